@@ -1,0 +1,19 @@
+"""qpservo: constrained visual servoing with a quadratic program solved at every control step."""
+
+from . import spatial
+from .camera import PinholeCamera
+from .errors import (
+    InvalidBoundsError,
+    InvalidDepthError,
+    InvalidFrameError,
+    InvalidShapeError,
+    InvalidValueError,
+    ModelError,
+    NonFiniteError,
+    QpServoError,
+    SolverError,
+    UnknownOptionError,
+)
+from .features import Depth, Feature, ImagePoint, Point3D, PolarPoint, project_points, transform_points
+
+__version__ = "0.1.0"

@@ -1,0 +1,57 @@
+"""Argument checks shared by the whole package (shapes, finiteness, depths, bounds)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import InvalidBoundsError, InvalidDepthError, InvalidShapeError, NonFiniteError
+
+
+def as_finite(name: str, value, shape: tuple | None = None, ndim: int | None = None) -> np.ndarray:
+    """Return ``value`` as a float array, checking its shape and finiteness.
+
+    ``shape`` may hold ``None`` entries for free dimensions. Raises :class:`InvalidShapeError`
+    or :class:`NonFiniteError` naming ``name``.
+    """
+    arr = np.asarray(value, dtype=float)
+    if ndim is not None and arr.ndim != ndim:
+        raise InvalidShapeError(f"{name} must have {ndim} dimension(s), got shape {arr.shape}")
+    if shape is not None:
+        if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
+            want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
+            raise InvalidShapeError(f"{name} must have shape {want}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise NonFiniteError(f"{name} must be finite, got {arr}")
+    return arr
+
+
+def as_pose(name: str, M) -> np.ndarray:
+    """Return ``M`` as a finite (4, 4) homogeneous matrix with a rotation block and last row (0, 0, 0, 1)."""
+    M = as_finite(name, M, shape=(4, 4))
+    R = M[:3, :3]
+    if not np.allclose(M[3], (0.0, 0.0, 0.0, 1.0)) or not np.allclose(R @ R.T, np.eye(3), atol=1e-6):
+        raise InvalidShapeError(f"{name} must be a homogeneous transform (rotation block, last row 0 0 0 1)")
+    return M
+
+
+def positive_depth(name: str, Z) -> np.ndarray:
+    """Check that every depth is finite and strictly positive [m]."""
+    Z = as_finite(name, Z)
+    if np.any(Z <= 0.0):
+        raise InvalidDepthError(f"{name} must be > 0 (point in front of the camera), got {Z}")
+    return Z
+
+
+def ordered_bounds(name: str, lower, upper) -> tuple[np.ndarray, np.ndarray]:
+    """Check that ``lower <= upper`` elementwise (both finite, same shape)."""
+    lower = as_finite(f"{name} lower bound", lower)
+    upper = as_finite(f"{name} upper bound", upper)
+    if lower.shape != upper.shape:
+        raise InvalidShapeError(f"{name} bounds differ in shape: {lower.shape} vs {upper.shape}")
+    if np.any(lower > upper):
+        bad = np.flatnonzero(np.atleast_1d(lower > upper))
+        raise InvalidBoundsError(
+            f"{name} lower bound exceeds upper bound at index {bad.tolist()}: "
+            f"{np.atleast_1d(lower)[bad]} > {np.atleast_1d(upper)[bad]}"
+        )
+    return lower, upper

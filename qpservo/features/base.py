@@ -1,0 +1,80 @@
+r"""Base class of every visual feature: a value ``s`` (k,), an interaction matrix ``L`` (k, 6) with
+:math:`\dot s = L v` for the camera twist ``v`` expressed in the camera frame, and an error to a
+desired feature with angles wrapped to [-pi, pi].
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+from ..errors import InvalidShapeError, QpServoError
+
+
+def wrap_angle(a):
+    """Wrap angles [rad] to [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+class Feature:
+    """A visual feature: ``value`` (k,), ``interaction_matrix()`` (k, 6), ``error(desired)`` (k,).
+
+    Subclasses set ``angle_indices`` (components wrapped in the error; for stacked features the
+    pattern repeats every ``angle_period`` components) and implement ``value`` and
+    ``interaction_matrix``. Pose features whose desired value is zero implement ``zero_desired``.
+    """
+
+    angle_indices: ClassVar[tuple[int, ...]] = ()
+    angle_period: ClassVar[int | None] = None
+
+    @property
+    def value(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def interaction_matrix(self) -> np.ndarray:
+        raise NotImplementedError
+
+    @property
+    def dim(self) -> int:
+        """Number of components k of the feature."""
+        return int(self.value.shape[0])
+
+    def __len__(self) -> int:
+        return self.dim
+
+    def angle_mask(self) -> np.ndarray:
+        """Boolean mask (k,) of the angular components (wrapped to [-pi, pi] in the error)."""
+        k = self.dim
+        mask = np.zeros(k, dtype=bool)
+        if self.angle_indices:
+            period = self.angle_period or k
+            for i in self.angle_indices:
+                mask[i::period] = True
+        return mask
+
+    def zero_desired(self) -> Feature:
+        """Desired feature used when none is given (only pose features, whose s* is 0, have one)."""
+        raise QpServoError(
+            f"{type(self).__name__} needs an explicit desired feature (only pose features default to s* = 0)"
+        )
+
+    def error(self, desired: Feature | None = None) -> np.ndarray:
+        r"""Error :math:`s - s^*` (k,) to a feature of the same kind; angular components wrapped."""
+        if desired is None:
+            desired = self.zero_desired()
+        if type(desired) is not type(self):
+            raise InvalidShapeError(
+                f"desired feature must be a {type(self).__name__}, got {type(desired).__name__}"
+            )
+        s, sd = self.value, desired.value
+        if s.shape != sd.shape:
+            raise InvalidShapeError(f"desired {type(self).__name__} has shape {sd.shape}, current {s.shape}")
+        e = s - sd
+        mask = self.angle_mask()
+        if mask.any():
+            e[mask] = wrap_angle(e[mask])
+        return e
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(value={np.array2string(self.value, precision=4)})"

@@ -1,0 +1,220 @@
+r"""Point features: image point (x, y), polar point (rho, theta), 3D point (X, Y, Z), depth log(Z/Z*).
+
+All accept N points at once (scalars or arrays of shape (N,)) and stack the values point after
+point, ``(x1, y1, x2, y2, ...)``, with the (2N, 6) interaction matrix built without Python loops.
+Source: Chaumette & Hutchinson 2006 (eq. 11), seed eqs. 6-7; ViSP ``vpFeaturePoint``,
+``vpFeaturePointPolar``, ``vpFeaturePoint3D``, ``vpFeatureDepth``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validation import as_finite, positive_depth
+from ..errors import InvalidShapeError, InvalidValueError
+from .base import Feature
+
+
+def _same_length(**arrays) -> int:
+    sizes = {name: a.shape[0] for name, a in arrays.items()}
+    if len(set(sizes.values())) != 1:
+        raise InvalidShapeError(f"arguments must hold the same number of points, got {sizes}")
+    return next(iter(sizes.values()))
+
+
+def _vector(name: str, value) -> np.ndarray:
+    """A scalar or (N,) argument as a finite (N,) float array."""
+    arr = np.atleast_1d(as_finite(name, value))
+    if arr.ndim != 1:
+        raise InvalidShapeError(f"{name} must be a scalar or have shape (N,), got {arr.shape}")
+    return arr.copy()
+
+
+class ImagePoint(Feature):
+    r"""Normalized image points :math:`s = (x, y)` with depth Z [m] (seed eq. 6).
+
+    .. math::
+        L = \begin{bmatrix} -1/Z & 0 & x/Z & xy & -(1+x^2) & y \\
+                            0 & -1/Z & y/Z & 1+y^2 & -xy & -x \end{bmatrix}
+
+    Args:
+        x, y: normalized coordinates [-], scalars or (N,).
+        Z: depths [m], > 0, scalar (shared) or (N,).
+    """
+
+    def __init__(self, x, y, Z):
+        self.x = _vector("x", x)
+        self.y = _vector("y", y)
+        Z = _vector("Z", Z)
+        if Z.shape[0] == 1 and self.x.shape[0] > 1:
+            Z = np.full(self.x.shape[0], Z[0])
+        self.Z = positive_depth("Z", Z)
+        self.n = _same_length(x=self.x, y=self.y, Z=self.Z)
+
+    @classmethod
+    def from_points(cls, cP) -> ImagePoint:
+        """Image points of camera-frame 3D points ``cP`` (N, 3) [m], all in front of the camera."""
+        cP = as_finite("cP", np.atleast_2d(cP), shape=(None, 3))
+        Z = positive_depth("Z", cP[:, 2])
+        return cls(cP[:, 0] / Z, cP[:, 1] / Z, Z)
+
+    @property
+    def value(self) -> np.ndarray:
+        """Stacked ``(x1, y1, ..., xN, yN)``, shape (2N,)."""
+        return np.column_stack([self.x, self.y]).reshape(-1)
+
+    def interaction_matrix(self) -> np.ndarray:
+        """Stacked interaction matrix (2N, 6)."""
+        x, y, iZ = self.x, self.y, 1.0 / self.Z
+        L = np.zeros((self.n, 2, 6))
+        L[:, 0, 0] = -iZ
+        L[:, 0, 2] = x * iZ
+        L[:, 0, 3] = x * y
+        L[:, 0, 4] = -(1.0 + x * x)
+        L[:, 0, 5] = y
+        L[:, 1, 1] = -iZ
+        L[:, 1, 2] = y * iZ
+        L[:, 1, 3] = 1.0 + y * y
+        L[:, 1, 4] = -x * y
+        L[:, 1, 5] = -x
+        return L.reshape(2 * self.n, 6)
+
+    def pixels(self, camera) -> np.ndarray:
+        """Pixel coordinates (N, 2) [px] through a :class:`~qpservo.camera.PinholeCamera`."""
+        u, v = camera.normalized_to_pixel(self.x, self.y)
+        return np.column_stack([u, v])
+
+
+class PolarPoint(Feature):
+    r"""Polar image points :math:`s = (\rho, \theta)`, :math:`x = \rho\cos\theta,\ y = \rho\sin\theta` (seed eq. 7).
+
+    .. math::
+        L_\rho = [-c/Z,\ -s/Z,\ \rho/Z,\ (1+\rho^2) s,\ -(1+\rho^2) c,\ 0], \quad
+        L_\theta = [s/(\rho Z),\ -c/(\rho Z),\ 0,\ c/\rho,\ s/\rho,\ -1]
+
+    Args:
+        rho: radius [-], != 0 (theta is undefined at the principal point); scalars or (N,).
+        theta: angle [rad].
+        Z: depths [m], > 0.
+    """
+
+    angle_indices = (1,)
+    angle_period = 2
+
+    def __init__(self, rho, theta, Z):
+        self.rho = _vector("rho", rho)
+        self.theta = _vector("theta", theta)
+        Z = _vector("Z", Z)
+        if Z.shape[0] == 1 and self.rho.shape[0] > 1:
+            Z = np.full(self.rho.shape[0], Z[0])
+        self.Z = positive_depth("Z", Z)
+        self.n = _same_length(rho=self.rho, theta=self.theta, Z=self.Z)
+        if np.any(self.rho == 0.0):
+            raise InvalidValueError(f"PolarPoint rho must be != 0 (theta undefined at the center), got {self.rho}")
+
+    @classmethod
+    def from_cartesian(cls, x, y, Z) -> PolarPoint:
+        """Polar points of normalized image points (x, y) with depths Z [m]."""
+        x, y = _vector("x", x), _vector("y", y)
+        return cls(np.hypot(x, y), np.arctan2(y, x), Z)
+
+    @classmethod
+    def from_points(cls, cP) -> PolarPoint:
+        """Polar image points of camera-frame 3D points ``cP`` (N, 3) [m]."""
+        p = ImagePoint.from_points(cP)
+        return cls.from_cartesian(p.x, p.y, p.Z)
+
+    @property
+    def value(self) -> np.ndarray:
+        """Stacked ``(rho1, theta1, ..., rhoN, thetaN)``, shape (2N,)."""
+        return np.column_stack([self.rho, self.theta]).reshape(-1)
+
+    def interaction_matrix(self) -> np.ndarray:
+        """Stacked interaction matrix (2N, 6)."""
+        r, iZ = self.rho, 1.0 / self.Z
+        c, s = np.cos(self.theta), np.sin(self.theta)
+        L = np.zeros((self.n, 2, 6))
+        L[:, 0, 0] = -c * iZ
+        L[:, 0, 1] = -s * iZ
+        L[:, 0, 2] = r * iZ
+        L[:, 0, 3] = (1.0 + r * r) * s
+        L[:, 0, 4] = -(1.0 + r * r) * c
+        L[:, 1, 0] = s * iZ / r
+        L[:, 1, 1] = -c * iZ / r
+        L[:, 1, 3] = c / r
+        L[:, 1, 4] = s / r
+        L[:, 1, 5] = -1.0
+        return L.reshape(2 * self.n, 6)
+
+
+class Point3D(Feature):
+    r"""3D points :math:`s = (X, Y, Z)` [m] in the camera frame: :math:`L = [-I_3,\ [P]_\times]`.
+
+    Args:
+        X, Y, Z: coordinates [m], scalars or (N,). Z may be any sign (no projection is involved).
+    """
+
+    def __init__(self, X, Y, Z):
+        X, Y, Z = _vector("X", X), _vector("Y", Y), _vector("Z", Z)
+        self.n = _same_length(X=X, Y=Y, Z=Z)
+        self.P = np.column_stack([X, Y, Z])
+
+    @classmethod
+    def from_points(cls, cP) -> Point3D:
+        """3D point features of camera-frame points ``cP`` (N, 3) [m]."""
+        cP = as_finite("cP", np.atleast_2d(cP), shape=(None, 3))
+        return cls(cP[:, 0], cP[:, 1], cP[:, 2])
+
+    @property
+    def value(self) -> np.ndarray:
+        """Stacked ``(X1, Y1, Z1, ...)`` [m], shape (3N,)."""
+        return self.P.reshape(-1)
+
+    def interaction_matrix(self) -> np.ndarray:
+        """Stacked interaction matrix (3N, 6)."""
+        X, Y, Z = self.P.T
+        L = np.zeros((self.n, 3, 6))
+        L[:, 0, 0] = L[:, 1, 1] = L[:, 2, 2] = -1.0
+        # [P]x
+        L[:, 0, 4], L[:, 0, 5] = -Z, Y
+        L[:, 1, 3], L[:, 1, 5] = Z, -X
+        L[:, 2, 3], L[:, 2, 4] = -Y, X
+        return L.reshape(3 * self.n, 6)
+
+
+class Depth(Feature):
+    r"""Log-depth :math:`s = \log(Z/Z^*)` of image points, :math:`L = [0,\ 0,\ -1/Z,\ -y,\ x,\ 0]`.
+
+    Its desired value is 0 (Z = Z*), so ``error()`` needs no desired feature.
+
+    Args:
+        x, y: normalized coordinates [-] of the points, scalars or (N,).
+        Z: current depths [m], > 0.
+        Z_desired: desired depths Z* [m], > 0.
+    """
+
+    def __init__(self, x, y, Z, Z_desired):
+        self.x = _vector("x", x)
+        self.y = _vector("y", y)
+        self.Z = positive_depth("Z", _vector("Z", Z))
+        self.Z_desired = positive_depth("Z_desired", _vector("Z_desired", Z_desired))
+        if self.Z_desired.shape[0] == 1 and self.x.shape[0] > 1:
+            self.Z_desired = np.full(self.x.shape[0], self.Z_desired[0])
+        self.n = _same_length(x=self.x, y=self.y, Z=self.Z, Z_desired=self.Z_desired)
+
+    @property
+    def value(self) -> np.ndarray:
+        """``log(Z / Z*)`` [-], shape (N,)."""
+        return np.log(self.Z / self.Z_desired)
+
+    def interaction_matrix(self) -> np.ndarray:
+        """Interaction matrix (N, 6)."""
+        L = np.zeros((self.n, 6))
+        L[:, 2] = -1.0 / self.Z
+        L[:, 3] = -self.y
+        L[:, 4] = self.x
+        return L
+
+    def zero_desired(self) -> Depth:
+        """The desired log-depth 0: the same points at their desired depths."""
+        return Depth(self.x, self.y, self.Z_desired, self.Z_desired)

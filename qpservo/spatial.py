@@ -1,0 +1,77 @@
+r"""SE(3) helpers over pinocchio, in the frame conventions of ``conventions.md``.
+
+Symbols: ``aMb`` is the pose of frame b in frame a (4x4); a twist is ``v = (vx, vy, vz, wx, wy, wz)``
+[m/s, rad/s], translation first, expressed in the frame it is named after.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from ._validation import as_finite, as_pose
+
+
+def skew(w) -> np.ndarray:
+    r"""Cross-product matrix :math:`[w]_\times` of a 3-vector, shape (3, 3)."""
+    return pin.skew(np.asarray(w, dtype=float))
+
+
+def pose(R=None, t=None) -> np.ndarray:
+    """Homogeneous (4, 4) transform from a rotation (3, 3) [default identity] and a translation (3,) [m]."""
+    M = np.eye(4)
+    if R is not None:
+        M[:3, :3] = as_finite("R", R, shape=(3, 3))
+    if t is not None:
+        M[:3, 3] = as_finite("t", t, shape=(3,))
+    return M
+
+
+def pose_from_theta_u(t, theta_u) -> np.ndarray:
+    r"""Homogeneous transform from a translation (3,) [m] and a rotation vector :math:`\theta u` (3,) [rad]."""
+    return pose(pin.exp3(as_finite("theta_u", theta_u, shape=(3,))), t)
+
+
+def inverse(aMb) -> np.ndarray:
+    """Inverse of a homogeneous transform: ``bMa`` from ``aMb`` (4, 4)."""
+    R, t = aMb[:3, :3], aMb[:3, 3]
+    M = np.eye(4)
+    M[:3, :3] = R.T
+    M[:3, 3] = -R.T @ t
+    return M
+
+
+def twist_transform(aMb) -> np.ndarray:
+    r"""Velocity twist transform ``aVb`` (6, 6) of seed eq. 4.
+
+    .. math:: {}^a V_b = \begin{bmatrix} {}^aR_b & [{}^at_b]_\times {}^aR_b \\ 0 & {}^aR_b \end{bmatrix}
+
+    so that ``v_a = aVb @ v_b`` for twists ``(v, w)`` expressed in frames a and b. Identical to
+    pinocchio's ``SE3(aMb).action``.
+    """
+    return pin.SE3(as_pose("aMb", aMb)).action
+
+
+def exp6(v) -> np.ndarray:
+    """SE(3) exponential of a twist (6,) [m, rad] as a (4, 4) transform (pinocchio ``exp6``)."""
+    return pin.exp6(np.asarray(v, dtype=float)).homogeneous
+
+
+def log6(M) -> np.ndarray:
+    """SE(3) logarithm of a (4, 4) transform as a twist (6,) [m, rad] (pinocchio ``log6``)."""
+    return pin.log6(pin.SE3(np.asarray(M, dtype=float))).vector
+
+
+def integrate_twist(wMc, v, dt: float) -> np.ndarray:
+    r"""Advance a pose by a body twist held for ``dt`` seconds: :math:`{}^wM_c \exp(v\,dt)`.
+
+    ``v`` (6,) is expressed in the moving frame c [m/s, rad/s]. Same as ViSP's
+    ``vpExponentialMap::direct`` used by ``vpSimulatorCamera``.
+    """
+    v = as_finite("v", v, shape=(6,))
+    return np.asarray(wMc) @ pin.exp6(v * dt).homogeneous
+
+
+def theta_u(R) -> np.ndarray:
+    r"""Rotation vector :math:`\theta u` (3,) [rad] of a rotation matrix, theta in [0, pi] (pinocchio ``log3``)."""
+    return pin.log3(np.asarray(R, dtype=float))
