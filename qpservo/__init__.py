@@ -15,5 +15,8 @@ from .errors import (
     UnknownOptionError,
 )
 from .features import Depth, Feature, ImagePoint, Point3D, PolarPoint, project_points, transform_points
+from .laws import AdaptiveGain, ClassicLaw
+from .sim.free_camera import FreeFlyingCamera
+from .task import VisualTask
 
 __version__ = "0.1.0"

@@ -1,0 +1,161 @@
+r"""Classic visual-servoing law (seed eq. 8; Chaumette & Hutchinson 2006), as ViSP ``vpServo``.
+
+.. math::
+    \dot q = -\lambda\, J^+ e + J^+ \dot s^* - J^+ \widehat{\frac{\partial s}{\partial t}}
+             \; (+ P\, \dot e_2)
+
+with :math:`J = L` (free-flying camera, the output is the camera twist), :math:`J = L\,{}^cV_e\,{}^eJ_e`
+(eye-in-hand) or :math:`J = -L\,{}^cV_f\,{}^fV_e\,{}^eJ_e` (eye-to-hand). As ViSP, an adaptive gain is
+evaluated on the infinity norm of :math:`J^+ e`, and :math:`J^+` drops singular values not above
+``pinv_threshold`` times the largest. The secondary task :math:`\dot e_2` is projected by the classic
+operator :math:`I - J^+ J` or by the large projection operator (seed eqs. 9-10, Marey & Chaumette 2010).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validation import as_finite
+from ..errors import InvalidShapeError, InvalidValueError, UnknownOptionError
+from ..task import VisualTask
+from .gain import AdaptiveGain, as_gain, gain_value
+from .redundancy import (
+    check_secondary,
+    classic_projector,
+    joint_limit_avoidance,
+    large_projector,
+    pseudo_inverse,
+)
+
+PROJECTORS = ("classic", "large")
+
+
+class ClassicLaw:
+    """Classic visual-servoing law with constant or adaptive gain.
+
+    Args:
+        gain: :math:`\\lambda` [1/s], a float > 0 or an :class:`AdaptiveGain`.
+        pinv_threshold: relative singular-value threshold of the pseudo-inverse (ViSP: 1e-6).
+
+    After each call the law keeps the step's ``J`` (k, n), ``J_pinv`` (n, k), ``rank``, ``error`` (k,) and
+    ``lambda_`` (the gain used), so the projectors and the joint-limit task can be built from them.
+    """
+
+    def __init__(self, gain: "float | AdaptiveGain" = 0.5, pinv_threshold: float = 1e-6):
+        self.gain = as_gain(gain)
+        if not 0.0 < pinv_threshold < 1.0:
+            raise InvalidValueError(f"pinv_threshold must be in (0, 1), got {pinv_threshold}")
+        self.pinv_threshold = float(pinv_threshold)
+        self.J = self.J_pinv = self.error = self._Vr = None
+        self.rank = 0
+        self.lambda_ = float("nan")
+
+    # -- the three robot configurations ------------------------------------------------------
+    def camera_velocity(self, task: VisualTask, desired_rate=None, target_motion=None) -> np.ndarray:
+        """Camera twist (6,) [m/s, rad/s] in the camera frame (free-flying camera, ViSP EYEINHAND_CAMERA)."""
+        return self.velocity(task.interaction_matrix(), task.error(), desired_rate, target_motion)
+
+    def joint_velocity(
+        self,
+        task: VisualTask,
+        cVe,
+        eJe,
+        secondary=None,
+        projector: str = "classic",
+        desired_rate=None,
+        target_motion=None,
+    ) -> np.ndarray:
+        r"""Eye-in-hand joint velocity (n,) [rad/s] with :math:`J = L\,{}^cV_e\,{}^eJ_e` (seed eq. 3).
+
+        Args:
+            cVe: twist transform (6, 6) from end-effector to camera frame.
+            eJe: end-effector Jacobian (6, n), twist expressed in the end-effector frame.
+            secondary: secondary task :math:`\dot e_2` (n,) [rad/s], projected by ``projector``
+                (``"classic"`` or ``"large"``) and added (seed eqs. 9-10).
+        """
+        cVe = as_finite("cVe", cVe, shape=(6, 6))
+        eJe = as_finite("eJe", eJe, shape=(6, None))
+        J = task.interaction_matrix() @ (cVe @ eJe)
+        return self.velocity(J, task.error(), desired_rate, target_motion, secondary, projector)
+
+    def eye_to_hand_velocity(
+        self,
+        task: VisualTask,
+        cVf,
+        fVe,
+        eJe,
+        secondary=None,
+        projector: str = "classic",
+        desired_rate=None,
+        target_motion=None,
+    ) -> np.ndarray:
+        r"""Eye-to-hand joint velocity (n,) [rad/s] with :math:`J = -L\,{}^cV_f\,{}^fV_e\,{}^eJ_e` (seed eq. 5).
+
+        Args:
+            cVf: twist transform (6, 6) from the robot base frame f to the fixed camera.
+            fVe: twist transform (6, 6) from the end-effector to the base frame.
+            eJe: end-effector Jacobian (6, n) in the end-effector frame.
+        """
+        cVf = as_finite("cVf", cVf, shape=(6, 6))
+        fVe = as_finite("fVe", fVe, shape=(6, 6))
+        eJe = as_finite("eJe", eJe, shape=(6, None))
+        J = -task.interaction_matrix() @ (cVf @ fVe @ eJe)
+        return self.velocity(J, task.error(), desired_rate, target_motion, secondary, projector)
+
+    # -- the law itself ----------------------------------------------------------------------
+    def velocity(
+        self,
+        J,
+        e,
+        desired_rate=None,
+        target_motion=None,
+        secondary=None,
+        projector: str = "classic",
+    ) -> np.ndarray:
+        r"""Seed eq. 8 for a task Jacobian ``J`` (k, n) and error ``e`` (k,).
+
+        Args:
+            desired_rate: :math:`\dot s^*` (k,), feedforward of a moving desired feature.
+            target_motion: :math:`\widehat{\partial s/\partial t}` (k,), estimated feature motion due to
+                the target's own motion (compensated, seed eq. 8).
+            secondary: :math:`\dot e_2` (n,) projected on the task's null space.
+        """
+        J = np.asarray(J, dtype=float)
+        e = np.asarray(e, dtype=float)
+        if J.ndim != 2 or e.shape != (J.shape[0],):
+            raise InvalidShapeError(f"J must be (k, n) and e (k,), got J {J.shape} and e {e.shape}")
+        if not (np.all(np.isfinite(J)) and np.all(np.isfinite(e))):
+            raise InvalidValueError("task Jacobian and error must be finite")
+        J_pinv, self.rank, self._Vr = pseudo_inverse(J, self.pinv_threshold)
+        self.J, self.J_pinv, self.error = J, J_pinv, e
+        e1 = J_pinv @ e
+        self.lambda_ = gain_value(self.gain, e1)
+        q_dot = -self.lambda_ * e1
+        k = J.shape[0]
+        if desired_rate is not None:
+            q_dot += J_pinv @ as_finite("desired_rate", desired_rate, shape=(k,))
+        if target_motion is not None:
+            q_dot -= J_pinv @ as_finite("target_motion", target_motion, shape=(k,))
+        if secondary is not None:
+            q_dot += self.projector(projector) @ check_secondary(secondary, J.shape[1])
+        return q_dot
+
+    def projector(self, kind: str = "classic") -> np.ndarray:
+        """Null-space projector (n, n) of the last step: ``"classic"`` (I - J^+ J) or ``"large"``."""
+        if kind not in PROJECTORS:
+            raise UnknownOptionError("projector", kind, PROJECTORS)
+        if self.J is None:
+            raise InvalidValueError("no control step computed yet: call a *_velocity method first")
+        classic = classic_projector(self._Vr)
+        return classic if kind == "classic" else large_projector(self.J, self.error, classic)
+
+    def joint_limit_avoidance(
+        self, q, q_dot, q_min, q_max, rho: float = 0.1, rho1: float = 0.3, lambda_tune: float = 0.7
+    ) -> np.ndarray:
+        """ViSP's joint-limit avoidance term (n,) [rad/s] with the large projector of the last step.
+
+        Add it to the last joint velocity (``q_dot = law.joint_velocity(...); q_dot +=
+        law.joint_limit_avoidance(q, q_dot_measured, q_min, q_max)``). See
+        :func:`qpservo.laws.redundancy.joint_limit_avoidance`.
+        """
+        return joint_limit_avoidance(q, q_dot, q_min, q_max, self.projector("large"), rho, rho1, lambda_tune)

@@ -1,0 +1,125 @@
+r"""Redundancy of the classic law (seed eqs. 9-10): pseudo-inverse, projection operators, joint-limit avoidance.
+
+- Classic projector :math:`P = I - J^+ J` onto the null space of the task Jacobian (Marchand et al. 2005).
+- Large projection operator of Marey & Chaumette 2010 (eq. 24), as ViSP ``vpServo::computeProjectionOperators``:
+  :math:`P_{\|e\|} = I - \frac{J^\top e e^\top J}{e^\top J J^\top e}`, blended with the classic projector by a
+  sigmoid of :math:`\|e\|` between 0.1 and 0.7, so the secondary task keeps acting when the main task
+  constrains every degree of freedom.
+- Joint-limit avoidance secondary task of Marey & Chaumette 2010b, as ViSP
+  ``vpServo::secondaryTaskJointLimitAvoidance``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validation import as_finite, ordered_bounds
+from ..errors import InvalidShapeError, InvalidValueError
+
+LARGE_PROJECTOR_SWITCH = (0.1, 0.7)  # |e| below: classic projector, above: large projector (ViSP e0_, e1_)
+
+
+def pseudo_inverse(J: np.ndarray, threshold: float = 1e-6) -> tuple[np.ndarray, int, np.ndarray]:
+    r"""Moore-Penrose pseudo-inverse with ViSP's rank threshold.
+
+    Singular values not above ``threshold * sigma_max`` are treated as 0 (ViSP
+    ``vpMatrix::pseudoInverse(Ap, sv, 1e-6, imA, imAt)``).
+
+    Returns:
+        ``(J_pinv (n, k), rank, Vr (n, rank))`` with ``Vr`` an orthonormal basis of the row space of J,
+        so that :math:`J^+ J = V_r V_r^\top`.
+    """
+    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    rank = int(np.count_nonzero(s > threshold * s[0])) if s.size and s[0] > 0 else 0
+    Ur, sr, Vr = U[:, :rank], s[:rank], Vt[:rank].T
+    return (Vr / sr) @ Ur.T, rank, Vr
+
+
+def classic_projector(Vr: np.ndarray) -> np.ndarray:
+    r"""Null-space projector :math:`I - J^+ J = I - V_r V_r^\top` (n, n) from the row-space basis of J."""
+    return np.eye(Vr.shape[0]) - Vr @ Vr.T
+
+
+def large_projector(J: np.ndarray, e: np.ndarray, classic: np.ndarray) -> np.ndarray:
+    r"""Large projection operator (n, n) of Marey & Chaumette 2010, eq. 24, with ViSP's smooth switching.
+
+    .. math::
+        P = \sigma(\|e\|)\, P_{\|e\|} + (1 - \sigma(\|e\|))\, (I - J^+ J), \quad
+        \sigma = \frac{1}{1 + \exp(-12 \frac{\|e\| - e_0}{e_1 - e_0} + 6)} \text{ on } [e_0, e_1]
+
+    with :math:`\sigma = 0` below :math:`e_0 = 0.1` and 1 above :math:`e_1 = 0.7`.
+    """
+    e0, e1 = LARGE_PROJECTOR_SWITCH
+    norm_e = float(np.linalg.norm(e))
+    if norm_e > e1:
+        sig = 1.0
+    elif norm_e >= e0:
+        sig = 1.0 / (1.0 + np.exp(-12.0 * (norm_e - e0) / (e1 - e0) + 6.0))
+    else:
+        sig = 0.0
+    if sig == 0.0:
+        return classic
+    Jte = J.T @ e
+    pp = float(Jte @ Jte)
+    if pp <= np.finfo(float).eps:  # e in the left null space of J: P_|e| undefined, keep the classic one
+        return classic
+    P_norm_e = np.eye(J.shape[1]) - np.outer(Jte, Jte) / pp
+    return sig * P_norm_e + (1.0 - sig) * classic
+
+
+def joint_limit_avoidance(
+    q,
+    q_dot,
+    q_min,
+    q_max,
+    P: np.ndarray,
+    rho: float = 0.1,
+    rho1: float = 0.3,
+    lambda_tune: float = 0.7,
+) -> np.ndarray:
+    r"""Joint-limit avoidance secondary task (n,) [rad/s], already projected by ``P`` (Marey & Chaumette 2010b).
+
+    Each joint range is shrunk by ``rho`` to the activation thresholds :math:`q_{l_0}` and widened back by
+    ``rho * rho1`` to the full-activation thresholds :math:`q_{l_1}`. Beyond :math:`q_{l_0}` the joint i
+    contributes :math:`-\lambda_l (1 + \lambda_{tune})\, b_i\, P g_i` with :math:`g_i = \pm e_i`,
+    :math:`b_i = |\dot q_i| / |(P g_i)_i|` (only when :math:`b_i < 1`) and :math:`\lambda_l` a sigmoid
+    reaching 1 at :math:`q_{l_1}`. Same as ViSP ``vpServo::secondaryTaskJointLimitAvoidance``.
+
+    Args:
+        q: joint positions (n,) [rad]; q_dot: current joint velocities (n,) [rad/s].
+        q_min, q_max: joint limits (n,) [rad].
+        P: projector (n, n), usually the large projection operator of the current task.
+        rho: in (0, 0.5); rho1: in (0, 1]; lambda_tune: in [0, 1].
+    """
+    q_min, q_max = ordered_bounds("joint limits", q_min, q_max)
+    n = q_min.shape[0]
+    q = as_finite("q", q, shape=(n,))
+    q_dot = as_finite("q_dot", q_dot, shape=(n,))
+    P = as_finite("P", P, shape=(n, n))
+    if not 0.0 < rho < 0.5 or not 0.0 < rho1 <= 1.0 or not 0.0 <= lambda_tune <= 1.0:
+        raise InvalidValueError(
+            f"need 0 < rho < 0.5, 0 < rho1 <= 1, 0 <= lambda_tune <= 1; got rho={rho}, rho1={rho1}, "
+            f"lambda_tune={lambda_tune}"
+        )
+    span = q_max - q_min
+    l0_min, l0_max = q_min + rho * span, q_max - rho * span
+    l1_min, l1_max = l0_min - rho * rho1 * span, l0_max + rho * rho1 * span
+    g = np.where(q < l0_min, -1.0, np.where(q > l0_max, 1.0, 0.0))
+    Pg_diag = np.abs(np.diag(P))  # |(P g_i)_i| = |P_ii|
+    with np.errstate(divide="ignore", invalid="ignore"):
+        b = np.where(Pg_diag > 0.0, np.abs(q_dot) / Pg_diag, np.inf)
+    sigmoid_max = 1.0 / (1.0 + np.exp(-12.0 * (q - l0_max) / (l1_max - l0_max) + 6.0))
+    sigmoid_min = 1.0 / (1.0 + np.exp(-12.0 * (q - l0_min) / (l1_min - l0_min) + 6.0))
+    beyond = (q < l1_min) | (q > l1_max)
+    lambda_l = np.where(beyond, 1.0, np.where(q >= l0_max, sigmoid_max, sigmoid_min))
+    active = (g != 0.0) & (b < 1.0)
+    coef = np.where(active, -lambda_l * (1.0 + lambda_tune) * np.where(active, b, 0.0), 0.0)
+    return P @ (g * coef)
+
+
+def check_secondary(secondary, n: int) -> np.ndarray:
+    """Validate a secondary-task velocity de2/dt (n,) [rad/s]."""
+    secondary = np.asarray(secondary, dtype=float)
+    if secondary.shape != (n,):
+        raise InvalidShapeError(f"secondary task must have shape ({n},), got {secondary.shape}")
+    return as_finite("secondary", secondary)

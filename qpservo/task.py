@@ -1,0 +1,78 @@
+r"""Visual task: a stack of (feature, desired feature) pairs with one error and one interaction matrix.
+
+The interaction matrix of the task is, as ViSP ``vpServo``: the current one :math:`L_s` (``"current"``),
+the desired one :math:`L_{s^*}` (``"desired"``) or their mean :math:`\tfrac12 (L_s + L_{s^*})`
+(``"mean"``, Malis 2004).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import InvalidShapeError, QpServoError, UnknownOptionError
+from .features.base import Feature
+
+INTERACTION_KINDS = ("current", "desired", "mean")
+
+
+class VisualTask:
+    """Stack of (feature, desired) pairs.
+
+    Args:
+        interaction: which interaction matrix the laws use: ``"current"``, ``"desired"`` or ``"mean"``.
+    """
+
+    def __init__(self, interaction: str = "current"):
+        if interaction not in INTERACTION_KINDS:
+            raise UnknownOptionError("interaction matrix kind", interaction, INTERACTION_KINDS)
+        self.interaction = interaction
+        self.pairs: list[tuple[Feature, Feature]] = []
+
+    def add(self, feature: Feature, desired: Feature | None = None) -> int:
+        """Add a feature and its desired value (omitted for pose features whose s* is 0); returns its index."""
+        self.pairs.append(self._checked(feature, desired))
+        return len(self.pairs) - 1
+
+    def update(self, index: int, feature: Feature, desired: Feature | None = None) -> None:
+        """Replace the current feature of pair ``index`` (and its desired one when given)."""
+        if not -len(self.pairs) <= index < len(self.pairs):
+            raise QpServoError(f"task has {len(self.pairs)} feature pairs, index {index} is out of range")
+        self.pairs[index] = self._checked(feature, desired if desired is not None else self.pairs[index][1])
+
+    @staticmethod
+    def _checked(feature, desired) -> tuple[Feature, Feature]:
+        if not isinstance(feature, Feature):
+            raise InvalidShapeError(f"task features must be qpservo Feature objects, got {type(feature).__name__}")
+        if desired is None:
+            desired = feature.zero_desired()
+        feature.error(desired)  # checks kind and size once, at the boundary
+        return feature, desired
+
+    @property
+    def dim(self) -> int:
+        """Number of rows k of the stacked error."""
+        return sum(f.dim for f, _ in self.pairs)
+
+    def _require_features(self) -> None:
+        if not self.pairs:
+            raise QpServoError("the task has no feature: call task.add(feature, desired) first")
+
+    def error(self) -> np.ndarray:
+        r"""Stacked error :math:`e = s - s^*` (k,), angles wrapped to [-pi, pi]."""
+        self._require_features()
+        return np.concatenate([f.error(d) for f, d in self.pairs])
+
+    def interaction_matrix(self) -> np.ndarray:
+        """Stacked interaction matrix (k, 6) of the chosen kind (current, desired or mean)."""
+        self._require_features()
+        if self.interaction == "current":
+            blocks = [f.interaction_matrix() for f, _ in self.pairs]
+        elif self.interaction == "desired":
+            blocks = [d.interaction_matrix() for _, d in self.pairs]
+        else:
+            blocks = [0.5 * (f.interaction_matrix() + d.interaction_matrix()) for f, d in self.pairs]
+        return np.vstack(blocks)
+
+    def features(self, kind: type[Feature]) -> list[Feature]:
+        """Current features of a given class (e.g. every ``ImagePoint`` of the task)."""
+        return [f for f, _ in self.pairs if isinstance(f, kind)]

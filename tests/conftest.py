@@ -1,0 +1,5 @@
+"""Shared test factories."""
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
