@@ -17,7 +17,9 @@ def as_finite(name: str, value, shape: tuple | None = None, ndim: int | None = N
     if ndim is not None and arr.ndim != ndim:
         raise InvalidShapeError(f"{name} must have {ndim} dimension(s), got shape {arr.shape}")
     if shape is not None:
-        if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
+        if arr.ndim != len(shape) or any(
+            s is not None and s != a for s, a in zip(shape, arr.shape)
+        ):
             want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
             raise InvalidShapeError(f"{name} must have shape {want}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -29,8 +31,12 @@ def as_pose(name: str, M) -> np.ndarray:
     """Return ``M`` as a finite (4, 4) homogeneous matrix with a rotation block and last row (0, 0, 0, 1)."""
     M = as_finite(name, M, shape=(4, 4))
     R = M[:3, :3]
-    if not np.allclose(M[3], (0.0, 0.0, 0.0, 1.0)) or not np.allclose(R @ R.T, np.eye(3), atol=1e-6):
-        raise InvalidShapeError(f"{name} must be a homogeneous transform (rotation block, last row 0 0 0 1)")
+    if not np.allclose(M[3], (0.0, 0.0, 0.0, 1.0)) or not np.allclose(
+        R @ R.T, np.eye(3), atol=1e-6
+    ):
+        raise InvalidShapeError(
+            f"{name} must be a homogeneous transform (rotation block, last row 0 0 0 1)"
+        )
     return M
 
 

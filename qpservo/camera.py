@@ -38,7 +38,9 @@ class PinholeCamera:
                 raise InvalidValueError(f"PinholeCamera.{name} must be finite and > 0, got {value}")
         for name in ("u0", "v0"):
             if not np.isfinite(getattr(self, name)):
-                raise InvalidValueError(f"PinholeCamera.{name} must be finite, got {getattr(self, name)}")
+                raise InvalidValueError(
+                    f"PinholeCamera.{name} must be finite, got {getattr(self, name)}"
+                )
 
     @property
     def K(self) -> np.ndarray:

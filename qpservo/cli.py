@@ -20,20 +20,29 @@ def _bench(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="qpservo", description="Constrained visual servoing with a QP solved at every control step."
+        prog="qpservo",
+        description="Constrained visual servoing with a QP solved at every control step.",
     )
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command")
 
-    demo = sub.add_parser("demo", help="run the default scenario (Panda 4-point IBVS, classic vs QP) headless")
+    demo = sub.add_parser(
+        "demo", help="run the default scenario (Panda 4-point IBVS, classic vs QP) headless"
+    )
     # --- demo arguments (owned by qpservo.sim) ---
-    demo.add_argument("--out", default="out", help="output folder for plots, video and metrics (default: out)")
+    demo.add_argument(
+        "--out", default="out", help="output folder for plots, video and metrics (default: out)"
+    )
     # --- end demo arguments ---
     demo.set_defaults(func=_demo)
 
-    bench = sub.add_parser("bench", help="time one control step for every solver vs the classic law")
+    bench = sub.add_parser(
+        "bench", help="time one control step for every solver vs the classic law"
+    )
     bench.add_argument("--repeats", type=int, default=2000, help="timed control steps per solver")
-    bench.add_argument("--out", default="benchmarks/results", help="folder for the JSON and Markdown results")
+    bench.add_argument(
+        "--out", default="benchmarks/results", help="folder for the JSON and Markdown results"
+    )
     bench.set_defaults(func=_bench)
     return parser
 

@@ -34,17 +34,19 @@ class InvalidBoundsError(QpServoError, ValueError):
 class UnknownOptionError(QpServoError, ValueError):
     """A named option (interaction matrix kind, solver, feature kind, ...) is not one of the valid names."""
 
-    def __init__(self, what: str, value: object, valid: "list[str] | tuple[str, ...]"):
+    def __init__(self, what: str, value: object, valid: list[str] | tuple[str, ...]):
         self.what = what
         self.value = value
         self.valid = tuple(valid)
-        super().__init__(f"unknown {what} {value!r}; valid options: {', '.join(map(str, self.valid))}")
+        super().__init__(
+            f"unknown {what} {value!r}; valid options: {', '.join(map(str, self.valid))}"
+        )
 
 
 class InvalidFrameError(QpServoError, KeyError):
     """A frame name is not in the robot model; the message lists the valid frames."""
 
-    def __init__(self, frame: str, valid: "list[str] | tuple[str, ...]"):
+    def __init__(self, frame: str, valid: list[str] | tuple[str, ...]):
         self.frame = frame
         self.valid = tuple(valid)
         super().__init__(f"frame {frame!r} not found; valid frames: {', '.join(self.valid)}")

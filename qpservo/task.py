@@ -36,13 +36,19 @@ class VisualTask:
     def update(self, index: int, feature: Feature, desired: Feature | None = None) -> None:
         """Replace the current feature of pair ``index`` (and its desired one when given)."""
         if not -len(self.pairs) <= index < len(self.pairs):
-            raise QpServoError(f"task has {len(self.pairs)} feature pairs, index {index} is out of range")
-        self.pairs[index] = self._checked(feature, desired if desired is not None else self.pairs[index][1])
+            raise QpServoError(
+                f"task has {len(self.pairs)} feature pairs, index {index} is out of range"
+            )
+        self.pairs[index] = self._checked(
+            feature, desired if desired is not None else self.pairs[index][1]
+        )
 
     @staticmethod
     def _checked(feature, desired) -> tuple[Feature, Feature]:
         if not isinstance(feature, Feature):
-            raise InvalidShapeError(f"task features must be qpservo Feature objects, got {type(feature).__name__}")
+            raise InvalidShapeError(
+                f"task features must be qpservo Feature objects, got {type(feature).__name__}"
+            )
         if desired is None:
             desired = feature.zero_desired()
         feature.error(desired)  # checks kind and size once, at the boundary
@@ -70,7 +76,9 @@ class VisualTask:
         elif self.interaction == "desired":
             blocks = [d.interaction_matrix() for _, d in self.pairs]
         else:
-            blocks = [0.5 * (f.interaction_matrix() + d.interaction_matrix()) for f, d in self.pairs]
+            blocks = [
+                0.5 * (f.interaction_matrix() + d.interaction_matrix()) for f, d in self.pairs
+            ]
         return np.vstack(blocks)
 
     def features(self, kind: type[Feature]) -> list[Feature]:

@@ -5,7 +5,7 @@ import pytest
 
 import qpservo as qs
 from qpservo.laws import classic_projector, joint_limit_avoidance, large_projector, pseudo_inverse
-from qpservo.spatial import twist_transform, pose_from_theta_u
+from qpservo.spatial import pose_from_theta_u, twist_transform
 
 rng = np.random.default_rng(7)
 
@@ -20,7 +20,9 @@ def point_task(n_points=4, seed=0, interaction="current"):
     cMo = pose_from_theta_u([0.02, -0.03, 1.0], r.uniform(-0.3, 0.3, 3))
     cdMo = pose_from_theta_u([0.0, 0.0, 0.8], [0.0, 0.0, 0.0])
     task = qs.VisualTask(interaction)
-    task.add(qs.ImagePoint(*qs.project_points(cMo, oP)), qs.ImagePoint(*qs.project_points(cdMo, oP)))
+    task.add(
+        qs.ImagePoint(*qs.project_points(cMo, oP)), qs.ImagePoint(*qs.project_points(cdMo, oP))
+    )
     return task
 
 
@@ -52,7 +54,9 @@ def test_bad_gain_raises(bad):
         qs.ClassicLaw(gain=bad)
 
 
-@pytest.mark.parametrize("args", [(0.4, 4.0, 1.0), (4.0, 0.0, 1.0), (4.0, 0.4, -1.0), (np.nan, 0.4, 1.0)])
+@pytest.mark.parametrize(
+    "args", [(0.4, 4.0, 1.0), (4.0, 0.0, 1.0), (4.0, 0.4, -1.0), (np.nan, 0.4, 1.0)]
+)
 def test_bad_adaptive_gain_raises(args):
     with pytest.raises(qs.InvalidValueError):
         qs.AdaptiveGain(*args)
@@ -169,7 +173,9 @@ def test_joint_limit_avoidance_pushes_away_from_limits():
     term = joint_limit_avoidance(q, q_dot, q_min, q_max, np.eye(3))
     assert term[0] < 0 and term[2] > 0 and term[1] == 0.0
     # inside the safe band nothing happens
-    np.testing.assert_array_equal(joint_limit_avoidance(np.zeros(3), q_dot, q_min, q_max, np.eye(3)), 0.0)
+    np.testing.assert_array_equal(
+        joint_limit_avoidance(np.zeros(3), q_dot, q_min, q_max, np.eye(3)), 0.0
+    )
 
 
 def test_joint_limit_avoidance_bad_input():
@@ -178,7 +184,9 @@ def test_joint_limit_avoidance_bad_input():
     with pytest.raises(qs.InvalidShapeError):
         joint_limit_avoidance(np.zeros(3), np.zeros(2), [-1.0, -1.0], [1.0, 1.0], np.eye(2))
     with pytest.raises(qs.InvalidValueError, match="rho"):
-        joint_limit_avoidance(np.zeros(2), np.zeros(2), [-1.0, -1.0], [1.0, 1.0], np.eye(2), rho=0.7)
+        joint_limit_avoidance(
+            np.zeros(2), np.zeros(2), [-1.0, -1.0], [1.0, 1.0], np.eye(2), rho=0.7
+        )
 
 
 def test_law_bad_shapes_and_options():

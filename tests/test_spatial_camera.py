@@ -52,7 +52,9 @@ def test_pinhole_camera_round_trip_and_bounds():
     lower, upper = cam.bounds(20.0)
     np.testing.assert_allclose(lower, [20.0, 20.0])
     np.testing.assert_allclose(upper, [619.0, 459.0])
-    np.testing.assert_array_equal(cam.contains([[10.0, 100.0], [300.0, 300.0]], margin=20.0), [False, True])
+    np.testing.assert_array_equal(
+        cam.contains([[10.0, 100.0], [300.0, 300.0]], margin=20.0), [False, True]
+    )
 
 
 def test_pinhole_camera_bad_input():

@@ -7,7 +7,10 @@ import qpservo as qs
 
 
 def test_interaction_kinds():
-    f, d = qs.ImagePoint([0.1, -0.2], [0.05, 0.1], [1.0, 1.2]), qs.ImagePoint([0.0, 0.1], [0.0, 0.0], 0.8)
+    f, d = (
+        qs.ImagePoint([0.1, -0.2], [0.05, 0.1], [1.0, 1.2]),
+        qs.ImagePoint([0.0, 0.1], [0.0, 0.0], 0.8),
+    )
     Lc, Ld = f.interaction_matrix(), d.interaction_matrix()
     for kind, expected in (("current", Lc), ("desired", Ld), ("mean", 0.5 * (Lc + Ld))):
         task = qs.VisualTask(kind)

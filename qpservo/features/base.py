@@ -69,7 +69,9 @@ class Feature:
             )
         s, sd = self.value, desired.value
         if s.shape != sd.shape:
-            raise InvalidShapeError(f"desired {type(self).__name__} has shape {sd.shape}, current {s.shape}")
+            raise InvalidShapeError(
+                f"desired {type(self).__name__} has shape {sd.shape}, current {s.shape}"
+            )
         e = s - sd
         mask = self.angle_mask()
         if mask.any():

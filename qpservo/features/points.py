@@ -110,7 +110,9 @@ class PolarPoint(Feature):
         self.Z = positive_depth("Z", Z)
         self.n = _same_length(rho=self.rho, theta=self.theta, Z=self.Z)
         if np.any(self.rho == 0.0):
-            raise InvalidValueError(f"PolarPoint rho must be != 0 (theta undefined at the center), got {self.rho}")
+            raise InvalidValueError(
+                f"PolarPoint rho must be != 0 (theta undefined at the center), got {self.rho}"
+            )
 
     @classmethod
     def from_cartesian(cls, x, y, Z) -> PolarPoint:

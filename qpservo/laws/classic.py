@@ -41,7 +41,7 @@ class ClassicLaw:
     ``lambda_`` (the gain used), so the projectors and the joint-limit task can be built from them.
     """
 
-    def __init__(self, gain: "float | AdaptiveGain" = 0.5, pinv_threshold: float = 1e-6):
+    def __init__(self, gain: float | AdaptiveGain = 0.5, pinv_threshold: float = 1e-6):
         self.gain = as_gain(gain)
         if not 0.0 < pinv_threshold < 1.0:
             raise InvalidValueError(f"pinv_threshold must be in (0, 1), got {pinv_threshold}")
@@ -51,7 +51,9 @@ class ClassicLaw:
         self.lambda_ = float("nan")
 
     # -- the three robot configurations ------------------------------------------------------
-    def camera_velocity(self, task: VisualTask, desired_rate=None, target_motion=None) -> np.ndarray:
+    def camera_velocity(
+        self, task: VisualTask, desired_rate=None, target_motion=None
+    ) -> np.ndarray:
         """Camera twist (6,) [m/s, rad/s] in the camera frame (free-flying camera, ViSP EYEINHAND_CAMERA)."""
         return self.velocity(task.interaction_matrix(), task.error(), desired_rate, target_motion)
 
@@ -158,4 +160,6 @@ class ClassicLaw:
         law.joint_limit_avoidance(q, q_dot_measured, q_min, q_max)``). See
         :func:`qpservo.laws.redundancy.joint_limit_avoidance`.
         """
-        return joint_limit_avoidance(q, q_dot, q_min, q_max, self.projector("large"), rho, rho1, lambda_tune)
+        return joint_limit_avoidance(
+            q, q_dot, q_min, q_max, self.projector("large"), rho, rho1, lambda_tune
+        )

@@ -33,7 +33,11 @@ class AdaptiveGain:
             )
         if slope0 < 0:
             raise InvalidValueError(f"AdaptiveGain slope0 must be >= 0, got {slope0}")
-        self.lambda0, self.lambda_inf, self.slope0 = float(lambda0), float(lambda_inf), float(slope0)
+        self.lambda0, self.lambda_inf, self.slope0 = (
+            float(lambda0),
+            float(lambda_inf),
+            float(slope0),
+        )
         self._a = self.lambda0 - self.lambda_inf
         self._b = self.slope0 / self._a if self._a > 0 else 0.0
 
@@ -50,14 +54,16 @@ class AdaptiveGain:
         return f"AdaptiveGain(lambda0={self.lambda0}, lambda_inf={self.lambda_inf}, slope0={self.slope0})"
 
 
-def as_gain(gain) -> "AdaptiveGain | float":
+def as_gain(gain) -> AdaptiveGain | float:
     """Validate a gain: a finite float > 0 [1/s] or an :class:`AdaptiveGain`."""
     if isinstance(gain, AdaptiveGain):
         return gain
     try:
         g = float(gain)
     except (TypeError, ValueError):
-        raise InvalidValueError(f"gain must be a float > 0 or an AdaptiveGain, got {gain!r}") from None
+        raise InvalidValueError(
+            f"gain must be a float > 0 or an AdaptiveGain, got {gain!r}"
+        ) from None
     if not np.isfinite(g) or g <= 0:
         raise InvalidValueError(f"gain must be finite and > 0 [1/s], got {gain}")
     return g

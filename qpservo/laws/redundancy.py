@@ -16,7 +16,10 @@ import numpy as np
 from .._validation import as_finite, ordered_bounds
 from ..errors import InvalidShapeError, InvalidValueError
 
-LARGE_PROJECTOR_SWITCH = (0.1, 0.7)  # |e| below: classic projector, above: large projector (ViSP e0_, e1_)
+LARGE_PROJECTOR_SWITCH = (
+    0.1,
+    0.7,
+)  # |e| below: classic projector, above: large projector (ViSP e0_, e1_)
 
 
 def pseudo_inverse(J: np.ndarray, threshold: float = 1e-6) -> tuple[np.ndarray, int, np.ndarray]:
@@ -61,7 +64,9 @@ def large_projector(J: np.ndarray, e: np.ndarray, classic: np.ndarray) -> np.nda
         return classic
     Jte = J.T @ e
     pp = float(Jte @ Jte)
-    if pp <= np.finfo(float).eps:  # e in the left null space of J: P_|e| undefined, keep the classic one
+    if (
+        pp <= np.finfo(float).eps
+    ):  # e in the left null space of J: P_|e| undefined, keep the classic one
         return classic
     P_norm_e = np.eye(J.shape[1]) - np.outer(Jte, Jte) / pp
     return sig * P_norm_e + (1.0 - sig) * classic

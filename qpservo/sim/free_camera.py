@@ -23,8 +23,13 @@ class FreeFlyingCamera:
     ViSP's ``vpRobot::saturateVelocities``.
     """
 
-    def __init__(self, wMc=None, dt: float = 0.04, max_translation: float | None = None,
-                 max_rotation: float | None = None):
+    def __init__(
+        self,
+        wMc=None,
+        dt: float = 0.04,
+        max_translation: float | None = None,
+        max_rotation: float | None = None,
+    ):
         self.wMc = np.eye(4) if wMc is None else as_pose("wMc", wMc).copy()
         if not np.isfinite(dt) or dt <= 0:
             raise InvalidValueError(f"dt must be finite and > 0 [s], got {dt}")
