@@ -1,0 +1,217 @@
+r"""Measurements of the target seen by a camera: ``geometric`` (true projection of the target's sites)
+or ``image`` (MuJoCo offscreen rendering + OpenCV), and a :class:`Sensor` adding the defects of a real
+camera (pixel noise, whole-frame latency, dropped frames).
+
+Pixel convention: (u, v) [px] are continuous coordinates where pixel (i, j) covers
+:math:`[i, i+1) \times [j, j+1)`, so the optical axis of an OpenGL/MuJoCo camera crosses the image at
+exactly (W/2, H/2) = (u0, v0) of the default :class:`~qpservo.camera.PinholeCamera`. OpenCV returns
+pixel-centre coordinates; the image measurement adds 0.5 px once, here.
+
+Target kinds (models/targets/): ``four_points`` (sites ``target_p*``, coloured disc centroids),
+``disc`` (rim sites ``target_r*``, ellipse moments), ``square`` (corner sites ``target_c*``),
+``aruco`` (marker corner sites ``target_m*``, corners and the solvePnP pose).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..camera import PinholeCamera
+from ..errors import InvalidValueError, UnknownOptionError
+from ..features.geometry import project_circle
+from ..spatial import inverse
+from .. import vision
+from .scene import Scene
+
+TARGET_KINDS = {"four_points": "target_p", "disc": "target_r", "square": "target_c", "aruco": "target_m"}
+MODES = ("geometric", "image")
+DISC_RADIUS = 0.06  # [m], models/targets/disc.xml
+
+
+@dataclass
+class Observation:
+    """What the camera measured of the target at one frame.
+
+    Attributes:
+        uv: tracked points (N, 2) [px] (disc centroids, square or marker corners, disc rim points in
+            geometric mode); NaN rows where not found.
+        found: (N,) bool.
+        cMo: target pose (4, 4) in the camera frame: the true one (geometric) or the solvePnP estimate
+            (image, ArUco target); ``None`` when not measured.
+        ellipse: ``(xc, yc, n20, n11, n02)`` (5,) of the disc in normalized coordinates of the
+            measurement's camera, or ``None``.
+        image: the rendered RGB image (image mode) or ``None``.
+        stale: True when this frame was dropped and the previous observation is repeated.
+        frame: index of the camera frame the measurement comes from.
+    """
+
+    uv: np.ndarray
+    found: np.ndarray
+    cMo: np.ndarray | None = None
+    ellipse: np.ndarray | None = None
+    image: np.ndarray | None = field(default=None, repr=False)
+    stale: bool = False
+    frame: int = 0
+
+    @property
+    def all_found(self) -> bool:
+        return bool(np.all(self.found))
+
+
+def target_object_points(scene: Scene, kind: str) -> np.ndarray:
+    """Object-frame coordinates oP (N, 3) [m] of the tracked sites of a target kind in ``scene``."""
+    if kind not in TARGET_KINDS:
+        raise UnknownOptionError("target kind", kind, list(TARGET_KINDS))
+    wP = scene.site_positions(scene.sites(TARGET_KINDS[kind]))
+    oMw = inverse(scene.body_pose("target"))
+    return wP @ oMw[:3, :3].T + oMw[:3, 3]
+
+
+class GeometricMeasurement:
+    """True projection of the target's sites through the true camera pose (no rendering).
+
+    Args:
+        scene: the scene; its body ``target`` and the tracked sites of ``kind``.
+        kind: target kind (see the module docstring).
+        camera: true intrinsics; camera_name: the camera frame name in the scene.
+    """
+
+    mode = "geometric"
+
+    def __init__(self, scene: Scene, kind: str, camera: PinholeCamera, camera_name: str = "camera",
+                 target_body: str = "target"):
+        self.scene, self.kind, self.camera, self.camera_name = scene, kind, camera, camera_name
+        self.target_body = target_body
+        self.oP = target_object_points(scene, kind)
+
+    def true_pose(self) -> np.ndarray:
+        """True ``cMo`` (4, 4) from the simulator."""
+        return inverse(self.scene.camera_pose(self.camera_name)) @ self.scene.body_pose(self.target_body)
+
+    def project(self, cMo) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pixels (N, 2) [px], depths Z (N,) [m] and visibility (N,) of the sites for a pose cMo."""
+        cP = self.oP @ cMo[:3, :3].T + cMo[:3, 3]
+        Z = cP[:, 2]
+        front = Z > 1e-6
+        uv = np.full((len(Z), 2), np.nan)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv[front, 0] = self.camera.u0 + self.camera.px * cP[front, 0] / Z[front]
+            uv[front, 1] = self.camera.v0 + self.camera.py * cP[front, 1] / Z[front]
+        inside = front & np.all((uv >= 0) & (uv <= [self.camera.width, self.camera.height]), axis=1)
+        return uv, Z, inside
+
+    def measure(self, frame: int = 0) -> Observation:
+        cMo = self.true_pose()
+        uv, _, inside = self.project(cMo)
+        ellipse = None
+        if self.kind == "disc":
+            try:
+                ellipse, _ = project_circle(cMo, np.zeros(3), np.array([0.0, 0.0, 1.0]), DISC_RADIUS)
+            except ValueError:
+                ellipse = None
+        uv = np.where(inside[:, None], uv, np.nan)
+        return Observation(uv=uv, found=inside, cMo=cMo, ellipse=ellipse, frame=frame)
+
+
+class ImageMeasurement(GeometricMeasurement):
+    """Measurements extracted with OpenCV from the image MuJoCo renders for the camera.
+
+    ``four_points``: hue-segmented disc centroids; ``disc``: moments of the dark region
+    (:func:`qpservo.vision.ellipse_moments`); ``square``: sub-pixel corners, their order kept from
+    frame to frame; ``aruco``: marker corners and the ``solvePnP`` pose.
+    """
+
+    mode = "image"
+
+    def __init__(self, scene: Scene, kind: str, camera: PinholeCamera, camera_name: str = "camera",
+                 target_body: str = "target"):
+        super().__init__(scene, kind, camera, camera_name, target_body)
+        # the same camera in OpenCV's pixel-centre convention
+        self._cv_camera = replace(camera, u0=camera.u0 - 0.5, v0=camera.v0 - 0.5)
+        self._previous_corners: np.ndarray | None = None
+
+    def measure(self, frame: int = 0) -> Observation:
+        img = self.scene.render(self.camera_name, self.camera.width, self.camera.height)
+        n = self.oP.shape[0]
+        uv = np.full((n, 2), np.nan)
+        found = np.zeros(n, dtype=bool)
+        cMo = ellipse = None
+        if self.kind == "four_points":
+            c, found = vision.colour_blobs(img)
+            uv = c + 0.5
+        elif self.kind == "disc":
+            mask = vision.dark_region_mask(img)
+            if mask.sum() >= 20:
+                ellipse = vision.ellipse_moments(mask, self._cv_camera)
+        elif self.kind == "square":
+            c = vision.square_corners(img)
+            if c is not None:
+                if self._previous_corners is None:  # initialise the order from the true projection
+                    ref, _, _ = self.project(self.true_pose())
+                    if np.all(np.isfinite(ref)):
+                        c = vision.match_cyclic_order(c, ref - 0.5)
+                else:
+                    c = vision.match_cyclic_order(c, self._previous_corners)
+                self._previous_corners = c
+                uv, found = c + 0.5, np.ones(n, dtype=bool)
+        elif self.kind == "aruco":
+            c = vision.detect_marker(img)
+            if c is not None:
+                uv, found = c + 0.5, np.ones(n, dtype=bool)
+                cMo = vision.marker_pose(c, self.oP, self._cv_camera)
+        return Observation(uv=uv, found=found, cMo=cMo, ellipse=ellipse, image=img, frame=frame)
+
+
+def make_measurement(mode: str, scene: Scene, kind: str, camera: PinholeCamera,
+                     camera_name: str = "camera", target_body: str = "target"):
+    """A :class:`GeometricMeasurement` or :class:`ImageMeasurement` by mode name."""
+    if mode not in MODES:
+        raise UnknownOptionError("measurement mode", mode, MODES)
+    cls = GeometricMeasurement if mode == "geometric" else ImageMeasurement
+    return cls(scene, kind, camera, camera_name, target_body)
+
+
+class Sensor:
+    r"""Camera defects on top of a measurement.
+
+    Args:
+        measurement: a geometric or image measurement.
+        noise_px: standard deviation of Gaussian noise added to every tracked pixel [px].
+        latency_frames: the controller receives the observation of ``latency_frames`` frames ago.
+        drop_rate: probability in [0, 1) that a frame is lost (the previous one is repeated, ``stale``).
+        seed: random seed of the noise and drops.
+    """
+
+    def __init__(self, measurement, noise_px: float = 0.0, latency_frames: int = 0,
+                 drop_rate: float = 0.0, seed: int = 0):
+        if not np.isfinite(noise_px) or noise_px < 0:
+            raise InvalidValueError(f"noise_px must be >= 0 [px], got {noise_px}")
+        if int(latency_frames) != latency_frames or latency_frames < 0:
+            raise InvalidValueError(f"latency_frames must be an integer >= 0, got {latency_frames}")
+        if not 0.0 <= drop_rate < 1.0:
+            raise InvalidValueError(f"drop_rate must be in [0, 1), got {drop_rate}")
+        self.measurement = measurement
+        self.noise_px, self.latency_frames, self.drop_rate = float(noise_px), int(latency_frames), drop_rate
+        self.rng = np.random.default_rng(seed)
+        self._queue: deque[Observation] = deque(maxlen=self.latency_frames + 1)
+        self._last: Observation | None = None
+        self._frame = 0
+
+    def read(self) -> Observation:
+        """Acquire one frame and return what the controller gets this control step."""
+        obs = self.measurement.measure(self._frame)
+        self._frame += 1
+        if self.noise_px > 0:
+            noisy = obs.uv + self.rng.normal(0.0, self.noise_px, obs.uv.shape)
+            obs = replace(obs, uv=noisy)
+            if obs.cMo is not None and self.measurement.mode == "image" and obs.all_found:
+                obs.cMo = vision.marker_pose(noisy - 0.5, self.measurement.oP, self.measurement._cv_camera)
+        self._queue.append(obs)
+        delayed = self._queue[0]
+        if self._last is not None and self.rng.random() < self.drop_rate:
+            return replace(self._last, stale=True)
+        self._last = delayed
+        return delayed

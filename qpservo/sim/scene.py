@@ -1,0 +1,165 @@
+r"""A MuJoCo scene of models/scenes/: robot + target + lights, with poses, sites, mocap and rendering.
+
+Conventions: the world frame of the scene is the robot's base frame (scenes include the robot at the
+origin). Camera poses are returned in the vision convention: the pose of a site or body named like the
+camera when the model carries one (the robot models' vision-convention ``camera`` frame), else the
+MuJoCo camera's pose converted by :func:`~qpservo.sim._mujoco.mujoco_camera_pose`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..camera import PinholeCamera
+from ..errors import InvalidFrameError, ModelError
+from ._mujoco import mujoco, mujoco_camera_pose
+
+SCENES_DIR = Path(__file__).resolve().parents[2] / "models" / "scenes"
+
+
+def scene_names() -> list[str]:
+    """Names of the scenes shipped in models/scenes/ (files not meant to be included alone excluded)."""
+    skip = {"common", "free_camera"}
+    return sorted(p.stem for p in SCENES_DIR.glob("*.xml") if p.stem not in skip)
+
+
+def scene_path(name: str | Path) -> Path:
+    """Absolute path of a scene given by name (``"panda_four_points"``) or by path."""
+    p = Path(name)
+    if p.suffix != ".xml":
+        p = SCENES_DIR / f"{name}.xml"
+    p = p.resolve()
+    if not p.is_file():
+        raise ModelError(f"scene {str(name)!r} not found at {p}; shipped scenes: {', '.join(scene_names())}")
+    return p
+
+
+def _pose(pos, mat) -> np.ndarray:
+    M = np.eye(4)
+    M[:3, :3] = np.asarray(mat).reshape(3, 3)
+    M[:3, 3] = pos
+    return M
+
+
+class Scene:
+    """MuJoCo model and data of a scene file, loaded by absolute path (MuJoCo resolves the assets of
+    included files relative to the main file only when given an absolute path).
+
+    Args:
+        name: scene name in models/scenes/ or a path to an MJCF file.
+    """
+
+    def __init__(self, name: str | Path):
+        self.path = scene_path(name)
+        try:
+            self.model = mujoco.MjModel.from_xml_path(str(self.path))
+        except ValueError as exc:  # MuJoCo reports XML and compile errors as ValueError
+            raise ModelError(f"MuJoCo cannot load {self.path}: {exc}") from exc
+        self.data = mujoco.MjData(self.model)
+        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        mujoco.mj_forward(self.model, self.data)
+
+    # -- names ----------------------------------------------------------------------------
+    def _id(self, kind, name: str) -> int:
+        i = mujoco.mj_name2id(self.model, kind, name)
+        if i < 0:
+            n = {mujoco.mjtObj.mjOBJ_SITE: self.model.nsite, mujoco.mjtObj.mjOBJ_BODY: self.model.nbody,
+                 mujoco.mjtObj.mjOBJ_CAMERA: self.model.ncam, mujoco.mjtObj.mjOBJ_JOINT: self.model.njnt}[kind]
+            valid = [mujoco.mj_id2name(self.model, kind, j) or "" for j in range(n)]
+            raise InvalidFrameError(name, [v for v in valid if v])
+        return i
+
+    def has(self, kind: str, name: str) -> bool:
+        """Whether the model has a ``kind`` ("site", "body", "camera", "joint") called ``name``."""
+        obj = getattr(mujoco.mjtObj, f"mjOBJ_{kind.upper()}")
+        return mujoco.mj_name2id(self.model, obj, name) >= 0
+
+    def sites(self, prefix: str) -> list[str]:
+        """Names of the sites ``prefix0, prefix1, ...`` in index order."""
+        names = []
+        while self.has("site", f"{prefix}{len(names)}"):
+            names.append(f"{prefix}{len(names)}")
+        if not names:
+            raise InvalidFrameError(f"{prefix}0", [self.model.site(i).name for i in range(self.model.nsite)])
+        return names
+
+    # -- poses ----------------------------------------------------------------------------
+    def site_positions(self, names: list[str]) -> np.ndarray:
+        """World positions (N, 3) [m] of the named sites."""
+        ids = [self._id(mujoco.mjtObj.mjOBJ_SITE, n) for n in names]
+        return self.data.site_xpos[ids].copy()
+
+    def body_pose(self, name: str) -> np.ndarray:
+        """World pose ``wMb`` (4, 4) of a body."""
+        i = self._id(mujoco.mjtObj.mjOBJ_BODY, name)
+        return _pose(self.data.xpos[i], self.data.xmat[i])
+
+    def site_pose(self, name: str) -> np.ndarray:
+        """World pose (4, 4) of a site."""
+        i = self._id(mujoco.mjtObj.mjOBJ_SITE, name)
+        return _pose(self.data.site_xpos[i], self.data.site_xmat[i])
+
+    def camera_pose(self, name: str = "camera") -> np.ndarray:
+        """Vision-convention pose ``wMc`` (4, 4) of camera ``name`` (see the module docstring)."""
+        if self.has("site", name):
+            return self.site_pose(name)
+        if self.has("body", name):
+            return self.body_pose(name)
+        return mujoco_camera_pose(self.data, self._id(mujoco.mjtObj.mjOBJ_CAMERA, name))
+
+    def camera_intrinsics(self, name: str = "camera") -> PinholeCamera:
+        r"""Intrinsics of MuJoCo camera ``name``: :math:`p_x = p_y = (h/2)/\tan(\mathrm{fovy}/2)`,
+        principal point at the image centre (W/2, H/2) in the pixel-corner convention (see
+        :mod:`qpservo.sim.measurement`). The resolution is the camera's ``resolution`` attribute."""
+        i = self._id(mujoco.mjtObj.mjOBJ_CAMERA, name)
+        w, h = (int(r) for r in self.model.cam_resolution[i])
+        if w <= 1 or h <= 1:
+            w, h = 640, 480
+        f = 0.5 * h / np.tan(0.5 * np.radians(self.model.cam_fovy[i]))
+        return PinholeCamera(width=w, height=h, px=f, py=f, u0=0.5 * w, v0=0.5 * h)
+
+    def set_mocap_pose(self, body: str, wMb) -> None:
+        """Place a mocap body at pose ``wMb`` (4, 4) (takes effect at the next forward/step)."""
+        i = self._id(mujoco.mjtObj.mjOBJ_BODY, body)
+        k = int(self.model.body_mocapid[i])
+        if k < 0:
+            raise ModelError(f"body {body!r} of {self.path.name} is not a mocap body")
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(wMb[:3, :3]).reshape(-1))
+        self.data.mocap_pos[k] = wMb[:3, 3]
+        self.data.mocap_quat[k] = quat
+
+    def forward(self) -> None:
+        """Recompute positions after changing qpos or mocap poses."""
+        mujoco.mj_forward(self.model, self.data)
+
+    # -- rendering --------------------------------------------------------------------------
+    def render(self, camera: str | int = "camera", width: int = 640, height: int = 480) -> np.ndarray:
+        """RGB image (height, width, 3) uint8 seen by a MuJoCo camera (name or id; -1: free view)."""
+        key = (width, height)
+        if key not in self._renderers:
+            self._renderers[key] = mujoco.Renderer(self.model, height=height, width=width)
+        r = self._renderers[key]
+        r.update_scene(self.data, camera=camera)
+        return r.render()
+
+    def render_external(self, width: int = 640, height: int = 480, lookat=(0.3, 0.0, 0.4),
+                        distance: float = 2.0, azimuth: float = 135.0, elevation: float = -25.0):
+        """RGB image of the scene from an orbiting free camera (for videos)."""
+        key = (width, height)
+        if key not in self._renderers:
+            self._renderers[key] = mujoco.Renderer(self.model, height=height, width=width)
+        cam = mujoco.MjvCamera()
+        cam.lookat[:] = lookat
+        cam.distance, cam.azimuth, cam.elevation = distance, azimuth, elevation
+        r = self._renderers[key]
+        r.update_scene(self.data, camera=cam)
+        return r.render()
+
+    def close(self) -> None:
+        """Release the renderers' OpenGL contexts."""
+        for r in self._renderers.values():
+            r.close()
+        self._renderers.clear()
