@@ -1,0 +1,394 @@
+r"""A robot read from the MJCF file MuJoCo simulates, through pinocchio: limits, poses, Jacobians.
+
+Symbols (conventions.md): ``f`` robot base = world frame of the MJCF, ``e`` end-effector (flange),
+``c`` camera (vision convention: +Z optical axis, X right, Y down). ``eJe(q)`` (6, nq) maps joint
+velocities [rad/s] to the end-effector twist ``(v, w)`` [m/s, rad/s] expressed in ``e``;
+``cVe`` (6, 6) is the twist transform of the hand-eye pose ``eMc``. Seed eqs. 2-5:
+
+.. math::
+    J_s = L_s\,{}^cV_e\,{}^eJ_e(q) \ \text{(eye-in-hand)}, \qquad
+    J_s = -L_s\,{}^cV_f\,{}^fV_e(q)\,{}^eJ_e(q) \ \text{(eye-to-hand)}.
+
+pinocchio reference frames: ``LOCAL`` is the twist of the frame expressed in the frame itself
+(ViSP's ``eJe``); ``WORLD`` is the spatial twist expressed in the world frame at the world origin,
+so that ``J_WORLD = fVe J_LOCAL`` (ViSP's ``fJe`` up to the point of application).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from . import models
+from ._validation import as_finite, as_pose
+from .errors import InvalidFrameError, InvalidShapeError, ModelError, NonFiniteError, UnknownOptionError
+from .spatial import inverse, twist_transform
+
+_REFERENCES = {
+    "local": pin.ReferenceFrame.LOCAL,
+    "world": pin.ReferenceFrame.WORLD,
+    "local_world_aligned": pin.ReferenceFrame.LOCAL_WORLD_ALIGNED,
+}
+_QPOS_SIZE = {"free": 7, "ball": 4, "slide": 1, "hinge": 1}
+
+
+@dataclass(frozen=True)
+class _MjcfRobotData:
+    """What pinocchio does not read from the MJCF: MuJoCo joint order, velocity limits, keyframe."""
+
+    joint_names: tuple[str, ...]  # actuated (robot) joints, MuJoCo order
+    v_max: dict[str, float]  # [rad/s] from <velocity> actuator ctrlrange
+    q_home: dict[str, float] | None  # [rad] from <key name="home">
+
+
+def _float_list(text: str | None) -> list[float]:
+    return [float(t) for t in text.split()] if text else []
+
+
+def _prepare_tree(root: ET.Element, file: Path) -> _MjcfRobotData:
+    """Read joints, velocity limits and the home key, then reshape ``root`` for pinocchio.
+
+    In place: free-floating bodies (targets) are dropped, every ``<worldbody>`` child is wrapped
+    in one jointless body named ``world`` (pinocchio reads only the first root body), and
+    keyframes are removed (scenes may write them for the full MuJoCo qpos).
+    """
+    defaults = models.Defaults(root)
+    worldbodies = root.findall("worldbody")
+    # MuJoCo joint order and qpos addresses: depth-first over bodies, joints in XML order.
+    joint_types: list[tuple[str | None, str]] = []
+    free_bodies: list[tuple[ET.Element, ET.Element]] = []
+
+    def joints_of(body: ET.Element, active: str) -> list[tuple[str | None, str]]:
+        active = body.get("childclass", active)
+        found = []
+        for child in body:
+            if child.tag == "freejoint":
+                found.append((child.get("name"), "free"))
+            elif child.tag == "joint":
+                found.append((child.get("name"), defaults.get(child, "type", active) or "hinge"))
+        return found
+
+    def walk(body: ET.Element, active: str) -> None:
+        joint_types.extend(joints_of(body, active))
+        active = body.get("childclass", active)
+        for child in body:
+            if child.tag == "body":
+                if any(kind == "free" for _, kind in joints_of(child, active)):
+                    free_bodies.append((body, child))
+                walk(child, active)
+
+    for wb in worldbodies:
+        walk(wb, "main")
+
+    # Actuated joints and velocity limits.
+    actuated: list[str] = []
+    v_max: dict[str, float] = {}
+    for section in root.findall("actuator"):
+        for act in section:
+            if act.tag not in models.ACTUATOR_TAGS:
+                continue
+            joint = act.get("joint") or act.get("jointinparent")
+            if joint is None:
+                continue
+            actuated.append(joint)
+            if act.tag != "velocity":
+                continue
+            limited = defaults.get(act, "ctrllimited", tags=models.ACTUATOR_TAGS) or "auto"
+            ctrlrange = _float_list(defaults.get(act, "ctrlrange", tags=models.ACTUATOR_TAGS))
+            if limited == "false" or len(ctrlrange) != 2:
+                continue
+            lo, hi = ctrlrange
+            if not lo < 0.0 < hi:
+                raise ModelError(
+                    f"velocity actuator of joint {joint!r} in {file} needs ctrlrange lo < 0 < hi "
+                    f"(the velocity limits [rad/s]), got {ctrlrange}"
+                )
+            v_max[joint] = min(-lo, hi)
+    names = [name for name, kind in joint_types if kind != "free"]
+    unknown = [j for j in actuated if j not in names]
+    if unknown:
+        raise ModelError(f"actuators in {file} drive unknown joints {unknown}; joints: {names}")
+    joint_names = tuple(n for n in names if n in actuated) if actuated else tuple(n for n in names if n)
+
+    # Home keyframe, in MuJoCo qpos layout (short keys are padded by MuJoCo, so are they here).
+    q_home = None
+    for section in root.findall("keyframe"):
+        for key in section.findall("key"):
+            if key.get("name") == "home":
+                qpos = _float_list(key.get("qpos"))
+                q_home, address = {}, 0
+                for name, kind in joint_types:
+                    if name in joint_names and address < len(qpos):
+                        q_home[name] = qpos[address]
+                    address += _QPOS_SIZE.get(kind, 1)
+        root.remove(section)
+
+    for parent, body in free_bodies:
+        parent.remove(body)
+    if worldbodies:
+        main = worldbodies[0]
+        children = [child for wb in worldbodies for child in list(wb)]
+        for wb in worldbodies[1:]:
+            root.remove(wb)
+        for child in list(main):
+            main.remove(child)
+        world = ET.SubElement(main, "body", {"name": "world"})
+        world.extend(children)
+    return _MjcfRobotData(joint_names, v_max, q_home)
+
+
+def _build_pinocchio(root: ET.Element) -> pin.Model:
+    fd, tmp = tempfile.mkstemp(suffix=".xml", prefix="qpservo_mjcf_")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            ET.ElementTree(root).write(f)
+        return pin.buildModelFromMJCF(tmp)
+    finally:
+        os.unlink(tmp)
+
+
+class Robot:
+    r"""Serial robot kinematics from an MJCF file (pinocchio model, preallocated data).
+
+    Attributes:
+        model, data: pinocchio ``Model`` and its ``Data`` (reused by every call).
+        nq: number of robot joints (the actuated joints of the MJCF, MuJoCo order).
+        joint_names: their names, tuple of length nq.
+        q_min, q_max: joint position limits (nq,) [rad] (MJCF ``range``).
+        v_max: joint velocity limits (nq,) [rad/s] (``ctrlrange`` of the MJCF ``<velocity>``
+            actuators; ``inf`` for a joint without one).
+        q_home: home configuration (nq,) [rad] (MJCF ``<key name="home">``; zeros without one).
+        frame_names: bodies and sites usable as frames, tuple of str.
+        camera_frame, end_effector_frame: names of the camera ``c`` and end-effector ``e`` frames.
+        path: the MJCF file.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        *,
+        joint_names,
+        q_home,
+        v_max,
+        camera_frame: str | None = "camera",
+        end_effector_frame: str = "flange",
+        path: Path | None = None,
+    ):
+        self.model = model
+        self.data = model.createData()
+        self.nq = int(model.nq)
+        if model.nq != model.nv:
+            raise ModelError(f"Robot supports revolute/prismatic joints only (nq = nv), got nq={model.nq} "
+                             f"nv={model.nv}")
+        self.joint_names = tuple(joint_names)
+        self.q_min = np.array(model.lowerPositionLimit, dtype=float)
+        self.q_max = np.array(model.upperPositionLimit, dtype=float)
+        self.v_max = as_finite_or_inf("v_max", v_max, self.nq)
+        self.q_home = as_finite("q_home", q_home, shape=(self.nq,)).copy()
+        self.path = path
+        self.frame_names = tuple(
+            f.name for f in model.frames if f.type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME)
+        )
+        self.end_effector_frame = end_effector_frame
+        self._ee_id = self.frame_id(end_effector_frame)
+        self.camera_frame = camera_frame
+        self._camera_id = None if camera_frame is None else self.frame_id(camera_frame)
+        self._eMc = None
+        if self._camera_id is not None:
+            cam, ee = model.frames[self._camera_id], model.frames[self._ee_id]
+            if cam.parentJoint == ee.parentJoint:  # rigidly attached: eMc is constant
+                self._eMc = (ee.placement.inverse() * cam.placement).homogeneous
+                self._cVe = twist_transform(inverse(self._eMc))
+        for a in (self.q_min, self.q_max, self.v_max, self.q_home):
+            a.setflags(write=False)
+
+    @classmethod
+    def from_mjcf(
+        cls,
+        path: str | Path,
+        camera_frame: str | None = "camera",
+        end_effector_frame: str = "flange",
+    ) -> Robot:
+        """Load a robot (or a scene containing one) from an MJCF file.
+
+        The robot joints are the joints driven by an actuator (all joints if there is none);
+        free-floating bodies are left out, other unactuated joints are locked at their MJCF
+        ``qpos0``. ``<include>`` is expanded as MuJoCo does.
+
+        Args:
+            path: MJCF file (e.g. ``qpservo.models.path("panda")``).
+            camera_frame: body or site of the camera in the vision convention (None: no camera).
+            end_effector_frame: body or site of the end-effector ``e``.
+
+        Raises:
+            ModelError: missing or invalid file (message names it), inconsistent model.
+            InvalidFrameError: a frame is not in the model (message lists the valid frames).
+        """
+        file = Path(path).expanduser().resolve()
+        if not file.is_file():
+            raise ModelError(f"MJCF file not found: {file}")
+        root = models.load_mjcf(file)
+        info = _prepare_tree(root, file)
+        try:
+            full = _build_pinocchio(root)
+        except (RuntimeError, ValueError) as exc:
+            raise ModelError(f"pinocchio cannot read {file}: {exc}") from None
+        full_names = [full.names[i] for i in range(1, full.njoints)]
+        missing = [j for j in info.joint_names if j not in full_names]
+        if missing:
+            raise ModelError(f"joints {missing} of {file} are not in the pinocchio model {full_names}")
+        locked = [full.getJointId(n) for n in full_names if n not in info.joint_names]
+        model = full
+        if locked:
+            q0 = pin.neutral(full)
+            for entry in full.referenceConfigurations:
+                if entry.key() == "qpos0":
+                    q0 = entry.data().copy()
+            model = pin.buildReducedModel(full, locked, q0)
+        names = [model.names[i] for i in range(1, model.njoints)]
+        if tuple(names) != info.joint_names:
+            raise ModelError(f"joint order differs between pinocchio {names} and MuJoCo {info.joint_names}")
+        q_home = [(info.q_home or {}).get(n, 0.0) for n in names]
+        v_max = [info.v_max.get(n, np.inf) for n in names]
+        return cls(model, joint_names=names, q_home=q_home, v_max=v_max, camera_frame=camera_frame,
+                   end_effector_frame=end_effector_frame, path=file)
+
+    # -- checks ---------------------------------------------------------------------------------
+
+    def frame_id(self, frame: str) -> int:
+        """pinocchio frame index of a body or site name; :class:`InvalidFrameError` if unknown."""
+        if frame not in self.frame_names:
+            raise InvalidFrameError(frame, self.frame_names)
+        return self.model.getFrameId(frame)
+
+    def _q(self, q) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.nq,):
+            raise InvalidShapeError(f"q must have shape ({self.nq},) for joints {self.joint_names}, got {q.shape}")
+        if not np.isfinite(q).all():
+            raise NonFiniteError(f"q must be finite, got {q}")
+        return q
+
+    # -- poses ----------------------------------------------------------------------------------
+
+    def frame_pose(self, q, frame: str) -> np.ndarray:
+        """Pose ``fMx`` (4, 4) of ``frame`` in the robot base / world frame at ``q`` (nq,) [rad]."""
+        fid = self.frame_id(frame)
+        q = self._q(q)
+        pin.forwardKinematics(self.model, self.data, q)
+        return pin.updateFramePlacement(self.model, self.data, fid).homogeneous
+
+    def fMe(self, q) -> np.ndarray:
+        """End-effector pose ``fMe`` (4, 4) in the base frame."""
+        return self.frame_pose(q, self.end_effector_frame)
+
+    def fMc(self, q) -> np.ndarray:
+        """Camera pose ``fMc`` (4, 4) in the base frame."""
+        return self.frame_pose(q, self._need_camera())
+
+    @property
+    def eMc(self) -> np.ndarray:
+        """Hand-eye transform ``eMc`` (4, 4): camera pose in the end-effector frame (from the MJCF)."""
+        self._need_rigid_camera()
+        return self._eMc.copy()
+
+    @property
+    def cVe(self) -> np.ndarray:
+        r"""Twist transform ``cVe`` (6, 6) = ``twist_transform(inverse(eMc))``: :math:`v_c = {}^cV_e v_e`."""
+        self._need_rigid_camera()
+        return self._cVe.copy()
+
+    def fVe(self, q) -> np.ndarray:
+        """Twist transform ``fVe(q)`` (6, 6) from end-effector to base frame."""
+        return twist_transform(self.fMe(q))
+
+    @staticmethod
+    def cVf(fMc) -> np.ndarray:
+        """Twist transform ``cVf`` (6, 6) of a fixed camera of pose ``fMc`` (4, 4) in the base frame."""
+        return twist_transform(inverse(as_pose("fMc", fMc)))
+
+    # -- Jacobians ------------------------------------------------------------------------------
+
+    def frame_jacobian(self, q, frame: str, reference: str = "local") -> np.ndarray:
+        r"""Jacobian (6, nq) of ``frame``: its twist ``(v, w)`` [m/s, rad/s] per joint velocity.
+
+        ``reference="local"``: pinocchio ``LOCAL``, twist expressed in the frame itself (``eJe``).
+        ``"world"``: pinocchio ``WORLD``, spatial twist in the base frame at its origin
+        (``fVe @ eJe``). ``"local_world_aligned"``: velocity of the frame origin and angular
+        velocity, both in base-frame axes.
+        """
+        if reference not in _REFERENCES:
+            raise UnknownOptionError("Jacobian reference", reference, list(_REFERENCES))
+        fid = self.frame_id(frame)
+        q = self._q(q)
+        return pin.computeFrameJacobian(self.model, self.data, q, fid, _REFERENCES[reference])
+
+    def eJe(self, q) -> np.ndarray:
+        """End-effector Jacobian ``eJe`` (6, nq), pinocchio LOCAL."""
+        return pin.computeFrameJacobian(self.model, self.data, self._q(q), self._ee_id, pin.LOCAL)
+
+    def camera_jacobian(self, q) -> np.ndarray:
+        r"""Camera Jacobian ``cJc`` (6, nq): camera twist expressed in the camera frame (LOCAL).
+
+        Equals :math:`{}^cV_e\,{}^eJ_e(q)` for an eye-in-hand camera. Hot path: one pinocchio
+        ``computeFrameJacobian`` call on preallocated data.
+        """
+        if self._camera_id is None:
+            self._need_camera()
+        return pin.computeFrameJacobian(self.model, self.data, self._q(q), self._camera_id, pin.LOCAL)
+
+    def eye_in_hand_jacobian(self, L, q) -> np.ndarray:
+        r"""Feature Jacobian :math:`J_s = L\,{}^cV_e\,{}^eJ_e(q)` (k, nq) (seed eq. 3).
+
+        Args:
+            L: interaction matrix (k, 6) of features seen by the camera.
+            q: joint configuration (nq,) [rad].
+        """
+        L = as_finite("L", L, shape=(None, 6))
+        return L @ self.camera_jacobian(q)
+
+    def eye_to_hand_jacobian(self, L, q, fMc) -> np.ndarray:
+        r"""Feature Jacobian :math:`J_s = -L\,{}^cV_f\,{}^fV_e(q)\,{}^eJ_e(q)` (k, nq) (seed eq. 5).
+
+        The features are carried by the end-effector and seen by a fixed camera of pose ``fMc``
+        (4, 4) in the base frame; moving the object by a twist is seen as moving the camera by
+        its opposite, hence the minus sign.
+        """
+        L = as_finite("L", L, shape=(None, 6))
+        fJe = self.frame_jacobian(q, self.end_effector_frame, "world")  # = fVe eJe
+        return -L @ (self.cVf(fMc) @ fJe)
+
+    # -- helpers --------------------------------------------------------------------------------
+
+    def _need_camera(self) -> str:
+        if self.camera_frame is None:
+            raise ModelError("this Robot was built with camera_frame=None")
+        return self.camera_frame
+
+    def _need_rigid_camera(self) -> None:
+        self._need_camera()
+        if self._eMc is None:
+            raise ModelError(
+                f"camera frame {self.camera_frame!r} is not rigidly attached to the end-effector "
+                f"frame {self.end_effector_frame!r}: eMc and cVe are not constant"
+            )
+
+    def __repr__(self) -> str:
+        path = f", path={str(self.path)!r}" if self.path else ""
+        return f"Robot(nq={self.nq}, joints={list(self.joint_names)}{path})"
+
+
+def as_finite_or_inf(name: str, value, n: int) -> np.ndarray:
+    """A (n,) array of positive limits, ``inf`` allowed (no limit), NaN refused."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (n,):
+        raise InvalidShapeError(f"{name} must have shape ({n},), got {arr.shape}")
+    if np.isnan(arr).any() or (arr <= 0).any():
+        raise ModelError(f"{name} must be > 0 (inf for no limit), got {arr}")
+    return arr.copy()
