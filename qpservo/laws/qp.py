@@ -1,0 +1,339 @@
+r"""The QP visual-servoing law: one quadratic program per control step (conventions.md, "QP law").
+
+.. math::
+    \min_{\dot q,\, w}\ \tfrac12 \|J_s \dot q + \lambda e - ff\|^2_W + \tfrac12 \mu \|\dot q\|^2
+        + \tfrac12 \rho \|w\|^2 \ (+ \text{secondary objectives})
+
+subject to the limits (joint position dampers, joint velocity box, field of view of every tracked image
+point, optionally joint accelerations), each hard or soft (slack :math:`w \ge 0`). :math:`J_s = L_s J_c`
+with :math:`J_c = {}^cV_e\,{}^eJ_e` (eye-in-hand, ``robot.camera_jacobian``) or
+:math:`J_c = -{}^cV_f\,{}^fV_e\,{}^eJ_e` (eye-to-hand, fixed camera at ``eye_to_hand_fMc``), and
+:math:`ff = \dot s^* - \widehat{\partial s/\partial t}` (seed eq. 8). Without active limits and with
+:math:`\mu = 0` the solution is the classic law :math:`-\lambda J_s^+ e` (minimum norm, made exact by a
+second lexicographic level when J is rank deficient).
+
+A failed solve is retried with every limit soft (status ``"relaxed"``); if that fails too the command is
+the last valid one decayed and clipped to the joint limits (status ``"safe_stop"``). ``step`` never
+raises from a solver and never returns a non-finite command.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._validation import as_finite, as_pose
+from ..errors import InvalidValueError, UnknownOptionError
+from ..features.points import ImagePoint
+from ..qp.builder import build_qp
+from ..qp.lexicographic import second_level
+from ..qp.limits.base import BoxLimit, Limit
+from ..qp.limits.field_of_view import FieldOfViewLimit
+from ..qp.objectives.base import Objective, as_weight
+from ..qp.objectives.damping import DampingObjective
+from ..qp.objectives.visual import VisualObjective
+from ..qp.problem import QPProblem
+from ..qp.solvers import make_solver
+from ..qp.state import ServoState
+from .gain import AdaptiveGain, as_gain, gain_value
+
+PRIORITIES = ("weighted", "strict")
+#: Slack values above this [units of the limit's rows] mark a step as "relaxed".
+SLACK_TOLERANCE = 1e-6
+#: Level-1 regularization of the strict mode, relative to trace(H)/n (keeps H positive definite).
+LEVEL1_REGULARIZATION = 1e-12
+
+
+@dataclass
+class QPStep:
+    """Result of one :meth:`QPLaw.step`.
+
+    Attributes:
+        q_dot: joint velocity command (n,) [rad/s], always finite and inside the hard box limits.
+        status: ``"optimal"`` (no slack used), ``"relaxed"`` (soft limits gave way, or the hard problem
+            was infeasible and was solved with every limit soft) or ``"safe_stop"`` (no solution: last
+            valid command decayed and clipped).
+        slack: slack values (n_w,) of the soft rows (empty when none).
+        solve_time: time spent in the solver(s) [s].
+        build_time: time spent computing features, Jacobians and the QP [s].
+        problem: the QP that produced ``q_dot`` (inspect it in tests and benchmarks).
+        message: the solver's status text(s).
+    """
+
+    q_dot: np.ndarray
+    status: str
+    slack: np.ndarray
+    solve_time: float
+    build_time: float
+    problem: QPProblem | None = None
+    x: np.ndarray | None = None
+    state: ServoState | None = None
+    message: str = ""
+    _active: list | None = field(default=None, repr=False)
+
+    @property
+    def active(self) -> list[str]:
+        """Labels of the limits active at ``q_dot`` (bounds reached or rows ``G x = h``, tolerance 1e-7)."""
+        if self._active is None:
+            self._active = active_constraints(self.problem, self.x, self.state)
+        return self._active
+
+    @property
+    def slack_by_limit(self) -> dict[str, np.ndarray]:
+        """Slack values per soft limit name."""
+        out = {}
+        if self.problem is None or self.x is None:
+            return out
+        for limit, start, stop, w0 in self.problem.rows:
+            if w0 >= 0:
+                out[limit.name] = self.x[w0 : w0 + stop - start]
+        return out
+
+
+def active_constraints(problem: QPProblem | None, x, state: ServoState | None, tol: float = 1e-7) -> list[str]:
+    """Labels of the active bounds (per hard box limit) and active inequality rows at x."""
+    if problem is None or x is None:
+        return []
+    labels = []
+    q_dot = x[: problem.nv]
+    for limit, lo, up in problem.box_parts:
+        for j in np.flatnonzero(np.abs(q_dot - up) <= tol * (1 + np.abs(up))):
+            labels.append(f"{limit.name}[joint {j} upper]")
+        for j in np.flatnonzero(np.abs(q_dot - lo) <= tol * (1 + np.abs(lo))):
+            labels.append(f"{limit.name}[joint {j} lower]")
+    if problem.G.shape[0]:
+        slack = problem.h - problem.G @ x
+        for limit, start, stop, _ in problem.rows:
+            for r in np.flatnonzero(np.abs(slack[start:stop]) <= tol * (1 + np.abs(problem.h[start:stop]))):
+                labels.append(limit.row_label(int(r), state))
+    return labels
+
+
+class QPLaw:
+    """QP visual-servoing law.
+
+    Args:
+        gain: :math:`\\lambda` [1/s], a float > 0 or an :class:`~qpservo.laws.gain.AdaptiveGain`
+            (evaluated on the infinity norm of the error e).
+        dt: control period [s], > 0 (used by the dampers and the visibility prediction).
+        solver: name of a backend in ``qpservo.qp.available_solvers()`` (``"qpsolvers:<name>"`` forces
+            the generic qpsolvers path).
+        limits: :class:`~qpservo.qp.limits.base.Limit` objects (hard or soft).
+        objectives: secondary :class:`~qpservo.qp.objectives.base.Objective` terms (posture, user tasks).
+        damping: :math:`\\mu` >= 0 of :math:`\\tfrac12 \\mu \\|\\dot q\\|^2`. ``0`` makes the law solve a
+            second, lexicographic level (minimum norm), as ``priorities="strict"``.
+        weight: W, scalar or (k,) weights of the visual error rows.
+        priorities: ``"weighted"`` (one QP, every term summed) or ``"strict"`` (level 1: visual task under
+            the limits; level 2: damping and secondary objectives in the remaining freedom).
+        eye_to_hand_fMc: pose (4, 4) of a fixed camera in the robot base frame; ``None`` = eye-in-hand.
+        relax: retry an infeasible hard problem with every limit soft.
+        safe_decay: factor in [0, 1] applied to the last valid command on a safe stop.
+        solver_options: keyword options of the solver adapter.
+    """
+
+    def __init__(
+        self,
+        gain: float | AdaptiveGain = 0.5,
+        dt: float = 0.01,
+        solver: str = "daqp",
+        limits: Sequence[Limit] = (),
+        objectives: Sequence[Objective] = (),
+        damping: float = 1e-6,
+        weight=1.0,
+        priorities: str = "weighted",
+        eye_to_hand_fMc=None,
+        relax: bool = True,
+        safe_decay: float = 0.5,
+        solver_options: dict | None = None,
+    ):
+        self.gain = as_gain(gain)
+        try:
+            dt_ok = np.isfinite(dt) and dt > 0
+        except TypeError:
+            dt_ok = False
+        if not dt_ok:
+            raise InvalidValueError(f"dt must be a finite number > 0 [s], got {dt!r}")
+        self.dt = float(dt)
+        self.solver = make_solver(solver, **(solver_options or {}))
+        self.solver_name = solver
+        for limit in limits:
+            if not isinstance(limit, Limit):
+                raise InvalidValueError(f"limits must be qpservo Limit objects, got {type(limit).__name__}")
+        for objective in objectives:
+            if not isinstance(objective, Objective):
+                raise InvalidValueError(
+                    f"objectives must be qpservo Objective objects, got {type(objective).__name__}"
+                )
+        self.limits = list(limits)
+        self.objectives = list(objectives)
+        if not np.isfinite(damping) or damping < 0:
+            raise InvalidValueError(f"damping must be finite and >= 0, got {damping}")
+        self.damping = float(damping)
+        self.visual = VisualObjective(weight)
+        if priorities not in PRIORITIES:
+            raise UnknownOptionError("priorities", priorities, PRIORITIES)
+        self.priorities = priorities
+        self.fMc = None if eye_to_hand_fMc is None else as_pose("eye_to_hand_fMc", eye_to_hand_fMc)
+        self.relax = bool(relax)
+        if not 0.0 <= safe_decay <= 1.0:
+            raise InvalidValueError(f"safe_decay must be in [0, 1], got {safe_decay}")
+        self.safe_decay = float(safe_decay)
+        self._fov = [lim for lim in self.limits if isinstance(lim, FieldOfViewLimit)]
+        self.q_dot_prev: np.ndarray | None = None
+
+    @property
+    def strict(self) -> bool:
+        """Whether the step solves two lexicographic levels."""
+        return self.priorities == "strict" or self.damping == 0.0
+
+    def reset(self) -> None:
+        """Forget the previous command and the solver's warm start."""
+        self.q_dot_prev = None
+        self.solver.reset()
+
+    # -- state -------------------------------------------------------------------------------
+    def camera_jacobian(self, robot, q) -> np.ndarray:
+        """(6, n) ``J_c``: ``robot.camera_jacobian(q)`` (eye-in-hand) or ``-cVf fVe eJe`` (eye-to-hand)."""
+        if self.fMc is None:
+            return np.asarray(robot.camera_jacobian(q))
+        return np.asarray(robot.eye_to_hand_jacobian(np.eye(6), q, self.fMc))
+
+    def servo_state(self, task, robot, q, keep_visible=None, desired_rate=None, target_motion=None) -> ServoState:
+        """The :class:`ServoState` of a step (error, L, J, tracked points), computed once."""
+        q = np.asarray(q, dtype=float)
+        e = task.error()
+        L = task.interaction_matrix()
+        J_c = self.camera_jacobian(robot, q)
+        J = L @ J_c
+        ff = None
+        if desired_rate is not None:
+            ff = as_finite("desired_rate", desired_rate, shape=e.shape)
+        if target_motion is not None:
+            tm = as_finite("target_motion", target_motion, shape=e.shape)
+            ff = -tm if ff is None else ff - tm
+        state = ServoState(q=q, robot=robot, J_c=J_c, error=e, L=L, J=J, gain=gain_value(self.gain, e),
+                           feedforward=ff, q_dot_prev=self.q_dot_prev)
+        if self._fov:
+            self._tracked_points(state, task, keep_visible)
+        return state
+
+    @staticmethod
+    def _tracked_points(state: ServoState, task, keep_visible) -> None:
+        if keep_visible is not None:
+            points = [keep_visible] if isinstance(keep_visible, ImagePoint) else list(keep_visible)
+            reuse = False
+        else:
+            points = [f for f, _ in task.pairs if isinstance(f, ImagePoint)]
+            # the task's own rows are these points' current interaction matrix: reuse J
+            reuse = task.interaction == "current" and len(points) == len(task.pairs)
+        if not points:
+            return
+        xy = np.vstack([np.column_stack([p.x, p.y]) for p in points])
+        if reuse:
+            J = state.J
+        else:
+            J = np.vstack([p.interaction_matrix() for p in points]) @ state.J_c
+        state.points_xy, state.points_J = xy, J
+
+    # -- the step ----------------------------------------------------------------------------
+    def build(self, state: ServoState, soften: bool = False) -> QPProblem:
+        """The (level-1) QP of a state."""
+        objectives: list[Objective] = [self.visual]
+        if not self.strict:
+            objectives += self.objectives
+            if self.damping > 0:
+                objectives.append(DampingObjective(self.damping))
+        problem = build_qp(objectives, self.limits, state, self.dt, soften=soften)
+        if self.strict:
+            n = problem.nv
+            reg = LEVEL1_REGULARIZATION * max(1.0, np.trace(problem.H[:n, :n]) / n)
+            problem.H[:n, :n] += reg * np.eye(n)
+        return problem
+
+    def _second_level(self, problem: QPProblem, x1: np.ndarray, state: ServoState) -> QPProblem | None:
+        n = problem.nv
+        H2 = np.eye(n) * (self.damping if self.damping > 0 else 1.0)
+        c2 = np.zeros(n)
+        for objective in self.objectives:
+            Hi, ci = objective.compute_qp_objective(state, self.dt)
+            H2 += Hi
+            c2 += ci
+        return second_level(problem, x1, state.J, H2, c2)
+
+    def _solve(self, problem: QPProblem, state: ServoState):
+        result = self.solver.solve(problem)
+        if result.found and self.strict:
+            problem2 = self._second_level(problem, result.x, state)
+            if problem2 is not None:
+                result2 = self.solver.solve(problem2)
+                if result2.found:
+                    return result2, problem2
+        return result, problem
+
+    def step(self, task, robot, q, keep_visible=None, desired_rate=None, target_motion=None) -> QPStep:
+        """One control step.
+
+        Args:
+            task: :class:`~qpservo.task.VisualTask`.
+            robot: :class:`~qpservo.robot.Robot` (``camera_jacobian`` or ``eye_to_hand_jacobian``).
+            q: joint positions (n,) [rad].
+            keep_visible: an :class:`~qpservo.features.points.ImagePoint` (N points) or a list of them kept
+                in view by the field-of-view limits instead of the task's own image points.
+            desired_rate: :math:`\\dot s^*` (k,); target_motion: :math:`\\widehat{\\partial s/\\partial t}` (k,).
+
+        Returns:
+            :class:`QPStep`.
+        """
+        t0 = time.perf_counter()
+        state = self.servo_state(task, robot, q, keep_visible, desired_rate, target_motion)
+        problem = self.build(state)
+        t1 = time.perf_counter()
+        result, solved = self._solve(problem, state)
+        messages = [result.status]
+        status = "optimal"
+        if not result.found and self.relax:
+            t2 = time.perf_counter()
+            relaxed = self.build(state, soften=True)
+            t1 += time.perf_counter() - t2
+            result, solved = self._solve(relaxed, state)
+            messages.append(f"relaxed: {result.status}")
+            status = "relaxed"
+        t3 = time.perf_counter()
+        n = state.nv
+        lb, ub = _hard_box(problem, n)
+        if result.found:
+            x = result.x
+            slack = x[n:]
+            if slack.size and np.max(slack) > SLACK_TOLERANCE:
+                status = "relaxed"
+            q_dot = np.clip(x[:n], lb, ub) if np.all(lb <= ub) else x[:n].copy()
+        else:
+            x, slack, solved = None, np.zeros(0), problem
+            q_dot = self.safe_command(lb, ub, n)
+            status = "safe_stop"
+        if not np.all(np.isfinite(q_dot)):  # defensive: never hand out a NaN
+            q_dot = np.zeros(n)
+            status = "safe_stop"
+        if status != "safe_stop":
+            self.q_dot_prev = q_dot.copy()
+        else:
+            self.q_dot_prev = q_dot.copy()
+        return QPStep(q_dot, status, slack, solve_time=t3 - t1, build_time=t1 - t0, problem=solved, x=x,
+                      state=state, message="; ".join(messages))
+
+    def safe_command(self, lb: np.ndarray, ub: np.ndarray, n: int) -> np.ndarray:
+        """Last valid command times ``safe_decay``, clipped to the hard box bounds (zero if none)."""
+        q_dot = np.zeros(n) if self.q_dot_prev is None else self.safe_decay * self.q_dot_prev
+        ok = lb <= ub
+        q_dot = np.where(ok, np.clip(q_dot, lb, ub), 0.0)
+        return np.where(np.isfinite(q_dot), q_dot, 0.0)
+
+
+def _hard_box(problem: QPProblem, n: int) -> tuple[np.ndarray, np.ndarray]:
+    return problem.lb[:n], problem.ub[:n]
+
+
+__all__ = ["QPLaw", "QPStep", "PRIORITIES", "as_weight"]

@@ -1,0 +1,9 @@
+"""QP objectives: terms ``(H, c)`` of the cost over the joint velocities."""
+
+from .base import Objective
+from .damping import DampingObjective
+from .linear import LinearObjective
+from .posture import PostureObjective
+from .visual import VisualObjective
+
+__all__ = ["Objective", "VisualObjective", "DampingObjective", "PostureObjective", "LinearObjective"]

@@ -1,0 +1,68 @@
+r"""Solver adapter interface: turn a :class:`~qpservo.qp.problem.QPProblem` into a :class:`SolverResult`.
+
+Multipliers follow qpsolvers' convention: ``z >= 0`` for ``G x <= h``, ``y`` for ``A x = b``,
+``z_box`` > 0 on an active upper bound and < 0 on an active lower bound, so that
+:math:`H x + c + G^T z + A^T y + z_{box} = 0` at the optimum.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..problem import QPProblem
+
+#: Exceptions a backend may raise on a numerically hopeless problem. They are turned into a failed
+#: :class:`SolverResult` at this boundary (and only here), so that ``QPLaw.step`` never raises.
+SOLVER_FAILURES = (ValueError, ArithmeticError, RuntimeError)
+
+#: Stand-in for an infinite bound in backends that want finite numbers (DAQP's own infinity).
+BIG = 1e30
+
+
+@dataclass
+class SolverResult:
+    """Outcome of one solve.
+
+    Attributes:
+        x: primal solution (nx,), or ``None`` when ``found`` is False.
+        found: the backend reports an optimal (or soft-optimal) solution.
+        status: the backend's own status text.
+        z, y, z_box: multipliers (see module docstring), ``None`` when the backend gives none.
+        iterations: iterations reported by the backend (-1 if unknown).
+    """
+
+    x: np.ndarray | None
+    found: bool
+    status: str = ""
+    z: np.ndarray | None = None
+    y: np.ndarray | None = None
+    z_box: np.ndarray | None = None
+    iterations: int = -1
+    extras: dict = field(default_factory=dict)
+
+
+class Solver:
+    """A QP backend behind one name. Persistent backends keep their setup between calls while
+    :meth:`QPProblem.structure` is unchanged (the fast path) and set up again otherwise."""
+
+    name: str = ""
+
+    def solve(self, problem: QPProblem) -> SolverResult:
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        """Forget any persistent setup / warm start."""
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.name!r})"
+
+
+def finite_result(result: SolverResult, nx: int) -> SolverResult:
+    """Mark a result as failed when its x is missing, mis-shaped or non-finite."""
+    x = result.x
+    if result.found and (x is None or x.shape != (nx,) or not np.all(np.isfinite(x))):
+        result.found = False
+        result.status += " (non-finite solution)"
+    return result

@@ -1,0 +1,76 @@
+"""OSQP (ADMM, Stellato et al. 2020) with a persistent workspace: ``setup`` once per problem structure,
+then ``update`` of the numerical values (dense sparsity pattern, so the structure never changes) and a
+warm-started ``solve`` with solution polishing."""
+
+from __future__ import annotations
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from ..problem import QPProblem
+from .base import SOLVER_FAILURES, Solver, SolverResult, finite_result
+
+
+def _dense_csc(M: np.ndarray) -> sp.csc_matrix:
+    """CSC matrix holding every entry of M (zeros included), so updates keep the pattern."""
+    rows, cols = M.shape
+    indptr = np.arange(0, rows * cols + 1, rows)
+    indices = np.tile(np.arange(rows), cols)
+    return sp.csc_matrix((M.T.ravel().copy(), indices, indptr), shape=M.shape)
+
+
+class OsqpSolver(Solver):
+    """OSQP backend; constraints stacked as ``l <= [G; A_eq; I] x <= u``.
+
+    Args:
+        **settings: OSQP settings (defaults: eps_abs = eps_rel = 1e-9, polishing, max_iter 20000).
+    """
+
+    name = "osqp"
+
+    def __init__(self, **settings):
+        self.settings = {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True, "max_iter": 20000,
+                         "verbose": False, "warm_starting": True, **settings}
+        self._solver = None
+        self._structure = None
+
+    def reset(self) -> None:
+        self._solver = None
+        self._structure = None
+
+    def solve(self, problem: QPProblem) -> SolverResult:
+        nx, m, p = problem.structure()
+        M = np.vstack([problem.G, problem.A, np.eye(nx)])
+        lower = np.concatenate([np.full(m, -np.inf), problem.b, problem.lb])
+        upper = np.concatenate([problem.h, problem.b, problem.ub])
+        iu = np.triu_indices(nx)
+        try:
+            if self._structure != (nx, m, p):
+                solver = osqp.OSQP()
+                P = sp.csc_matrix(np.triu(problem.H + 1e-14))  # pattern: full upper triangle
+                solver.setup(P=P, q=problem.c, A=_dense_csc(M), l=lower, u=upper, **self.settings)
+                self._solver, self._structure = solver, (nx, m, p)
+                self._triu_order = np.lexsort((iu[0], iu[1]))  # CSC order of the upper triangle
+                self._iu = iu
+            else:
+                Px = problem.H[self._iu][self._triu_order]
+                self._solver.update(Px=Px, q=problem.c, Ax=M.T.ravel(), l=lower, u=upper)
+            res = self._solver.solve()
+        except SOLVER_FAILURES as exc:
+            self.reset()
+            return SolverResult(None, False, f"{type(exc).__name__}: {exc}")
+        found = res.info.status_val in (1, 2)  # solved, solved inaccurate
+        if not found:
+            self.reset()
+        y = np.asarray(res.y)
+        result = SolverResult(
+            np.array(res.x) if found else None,
+            found,
+            str(res.info.status),
+            z=y[:m].copy(),
+            y=y[m : m + p].copy(),
+            z_box=y[m + p :].copy(),
+            iterations=int(res.info.iter),
+        )
+        return finite_result(result, nx)

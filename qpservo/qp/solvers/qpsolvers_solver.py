@@ -1,0 +1,53 @@
+"""Generic adapter over ``qpsolvers.solve_problem`` (any backend qpsolvers knows, chosen by name)."""
+
+from __future__ import annotations
+
+import numpy as np
+import qpsolvers
+
+from ..problem import QPProblem
+from .base import SOLVER_FAILURES, Solver, SolverResult, finite_result
+
+#: Tolerances tight enough for the 1e-8 equivalence with the classic law.
+DEFAULT_OPTIONS: dict[str, dict] = {
+    "clarabel": {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12},
+    "piqp": {"eps_abs": 1e-11, "eps_rel": 1e-11},
+    "proxqp": {"eps_abs": 1e-11, "eps_rel": 0.0},
+    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True, "max_iter": 20000},
+    "highs": {},
+    "quadprog": {},
+    "daqp": {},
+}
+
+
+class QpsolversSolver(Solver):
+    """Solve through qpsolvers (one Python conversion per call: the portable, slower path).
+
+    Args:
+        name: a name of ``qpsolvers.available_solvers``.
+        **options: backend options passed to qpsolvers (defaults: :data:`DEFAULT_OPTIONS`).
+    """
+
+    def __init__(self, name: str, **options):
+        self.name = name
+        self.options = {**DEFAULT_OPTIONS.get(name, {}), **options}
+
+    def solve(self, problem: QPProblem) -> SolverResult:
+        p = qpsolvers.Problem(
+            problem.H,
+            problem.c,
+            problem.G if problem.G.shape[0] else None,
+            problem.h if problem.G.shape[0] else None,
+            problem.A if problem.A.shape[0] else None,
+            problem.b if problem.A.shape[0] else None,
+            problem.lb,
+            problem.ub,
+        )
+        try:
+            sol = qpsolvers.solve_problem(p, solver=self.name, **self.options)
+        except (qpsolvers.QPError, *SOLVER_FAILURES) as exc:
+            return SolverResult(None, False, f"{type(exc).__name__}: {exc}")
+        found = bool(sol.found) and sol.x is not None
+        x = None if sol.x is None else np.asarray(sol.x, dtype=float)
+        result = SolverResult(x, found, "optimal" if found else "not found", sol.z, sol.y, sol.z_box)
+        return finite_result(result, problem.nx)
