@@ -74,15 +74,47 @@ class Ellipse(Feature):
         xc, yc, n20, n11, n02 = self._s
         A, B, C = self.plane
         iZ = A * xc + B * yc + C
-        return np.array([
-            [-iZ, 0.0, xc * iZ + 4.0 * (A * n20 + B * n11), xc * yc + 4.0 * n11,
-             -1.0 - xc * xc - 4.0 * n20, yc],
-            [0.0, -iZ, yc * iZ + 4.0 * (A * n11 + B * n02), 1.0 + yc * yc + 4.0 * n02,
-             -xc * yc - 4.0 * n11, -xc],
-            [-2.0 * (A * n20 + B * n11), 0.0, 2.0 * ((iZ + A * xc) * n20 + B * xc * n11),
-             2.0 * (yc * n20 + xc * n11), -4.0 * n20 * xc, 2.0 * n11],
-            [-A * n11 - B * n02, -A * n20 - B * n11, A * yc * n20 + (3.0 * iZ - C) * n11 + B * xc * n02,
-             3.0 * yc * n11 + xc * n02, -yc * n20 - 3.0 * xc * n11, n02 - n20],
-            [0.0, -2.0 * (A * n11 + B * n02), 2.0 * ((iZ + B * yc) * n02 + A * yc * n11),
-             4.0 * yc * n02, -2.0 * (yc * n11 + xc * n02), -2.0 * n11],
-        ])
+        return np.array(
+            [
+                [
+                    -iZ,
+                    0.0,
+                    xc * iZ + 4.0 * (A * n20 + B * n11),
+                    xc * yc + 4.0 * n11,
+                    -1.0 - xc * xc - 4.0 * n20,
+                    yc,
+                ],
+                [
+                    0.0,
+                    -iZ,
+                    yc * iZ + 4.0 * (A * n11 + B * n02),
+                    1.0 + yc * yc + 4.0 * n02,
+                    -xc * yc - 4.0 * n11,
+                    -xc,
+                ],
+                [
+                    -2.0 * (A * n20 + B * n11),
+                    0.0,
+                    2.0 * ((iZ + A * xc) * n20 + B * xc * n11),
+                    2.0 * (yc * n20 + xc * n11),
+                    -4.0 * n20 * xc,
+                    2.0 * n11,
+                ],
+                [
+                    -A * n11 - B * n02,
+                    -A * n20 - B * n11,
+                    A * yc * n20 + (3.0 * iZ - C) * n11 + B * xc * n02,
+                    3.0 * yc * n11 + xc * n02,
+                    -yc * n20 - 3.0 * xc * n11,
+                    n02 - n20,
+                ],
+                [
+                    0.0,
+                    -2.0 * (A * n11 + B * n02),
+                    2.0 * ((iZ + B * yc) * n02 + A * yc * n11),
+                    4.0 * yc * n02,
+                    -2.0 * (yc * n11 + xc * n02),
+                    -2.0 * n11,
+                ],
+            ]
+        )

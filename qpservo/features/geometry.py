@@ -136,18 +136,28 @@ def project_circle(cMo, center, normal, radius: float) -> tuple[np.ndarray, np.n
     n, d0 = plane_c[:3], -plane_c[3]
     c = cMo[:3, :3] @ as_finite("center", center, shape=(3,)) + cMo[:3, 3]
     if d0 == 0.0:
-        raise InvalidValueError("the circle's plane passes through the optical center (seen edge-on)")
-    Q = d0 * d0 * np.eye(3) - d0 * (np.outer(c, n) + np.outer(n, c)) + (c @ c - radius**2) * np.outer(n, n)
+        raise InvalidValueError(
+            "the circle's plane passes through the optical center (seen edge-on)"
+        )
+    Q = (
+        d0 * d0 * np.eye(3)
+        - d0 * (np.outer(c, n) + np.outer(n, c))
+        + (c @ c - radius**2) * np.outer(n, n)
+    )
     M, q, k5 = Q[:2, :2], Q[:2, 2], Q[2, 2]
     det = np.linalg.det(M)
     if det <= 0.0:
-        raise InvalidDepthError("the circle is not entirely in front of the camera (its image is not an ellipse)")
+        raise InvalidDepthError(
+            "the circle is not entirely in front of the camera (its image is not an ellipse)"
+        )
     Minv = np.linalg.inv(M)
     pc = -Minv @ q
     k = pc @ M @ pc - k5
     N = 0.25 * k * Minv
     if k <= 0.0:
-        raise InvalidDepthError("the circle is not entirely in front of the camera (its image is not an ellipse)")
+        raise InvalidDepthError(
+            "the circle is not entirely in front of the camera (its image is not an ellipse)"
+        )
     return np.array([pc[0], pc[1], N[0, 0], N[0, 1], N[1, 1]]), n / d0
 
 
@@ -178,6 +188,8 @@ def project_polygon(cMo, oP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     oP = as_finite("oP", oP, shape=(None, 3))
     cP = oP @ cMo[:3, :3].T + cMo[:3, 3]
     if np.any(cP[:, 2] <= 0.0):
-        raise InvalidDepthError(f"polygon vertices must be in front of the camera, depths {cP[:, 2]}")
+        raise InvalidDepthError(
+            f"polygon vertices must be in front of the camera, depths {cP[:, 2]}"
+        )
     plane = polygon_plane(cP)
     return cP[:, 0] / cP[:, 2], cP[:, 1] / cP[:, 2], inverse_depth_plane(plane)

@@ -52,7 +52,9 @@ class Line(Feature):
         self.theta = _vector("theta", theta)
         n = self.rho.shape[0]
         if self.theta.shape[0] != n:
-            raise InvalidShapeError(f"rho and theta must have the same length, got {n} and {self.theta.shape[0]}")
+            raise InvalidShapeError(
+                f"rho and theta must have the same length, got {n} and {self.theta.shape[0]}"
+            )
         plane = np.atleast_2d(as_finite("plane", plane))
         if plane.shape == (1, 4) and n > 1:
             plane = np.repeat(plane, n, axis=0)

@@ -64,7 +64,9 @@ class Segment(Feature):
         self.Z1, self.Z2 = vals["Z1"], vals["Z2"]
         self.l = np.hypot(self.x1 - self.x2, self.y1 - self.y2)
         if np.any(self.l == 0.0):
-            raise InvalidValueError(f"Segment endpoints must be distinct (length l = 0), got l = {self.l}")
+            raise InvalidValueError(
+                f"Segment endpoints must be distinct (length l = 0), got l = {self.l}"
+            )
         self.xc = 0.5 * (self.x1 + self.x2)
         self.yc = 0.5 * (self.y1 + self.y2)
         self.alpha = np.arctan2(self.y1 - self.y2, self.x1 - self.x2)
@@ -78,7 +80,9 @@ class Segment(Feature):
         cP2 = as_finite("cP2", np.atleast_2d(cP2), shape=(cP1.shape[0], 3))
         Z1 = positive_depth("Z1", cP1[:, 2])
         Z2 = positive_depth("Z2", cP2[:, 2])
-        return cls(cP1[:, 0] / Z1, cP1[:, 1] / Z1, Z1, cP2[:, 0] / Z2, cP2[:, 1] / Z2, Z2, normalized)
+        return cls(
+            cP1[:, 0] / Z1, cP1[:, 1] / Z1, Z1, cP2[:, 0] / Z2, cP2[:, 1] / Z2, Z2, normalized
+        )
 
     @classmethod
     def from_pose(cls, cMo, oP1, oP2, normalized: bool = False) -> Segment:
@@ -111,39 +115,86 @@ class Segment(Feature):
             zn_inv = lam2 * ln
             lc, ls = c / ln, s / ln
             xna = xn * c + yn * s
-            L[:, 0] = np.column_stack([
-                -zn_inv + lam * xn * c, lam * xn * s, lam1 * (xn * xna - c / 4.0),
-                s * c / 4.0 / ln - xn * xna * s / ln, -ln * (1.0 + lc * lc / 4.0) + xn * xna * c / ln, yn,
-            ])
-            L[:, 1] = np.column_stack([
-                lam * yn * c, -zn_inv + lam * yn * s, lam1 * (yn * xna - s / 4.0),
-                ln * (1.0 + ls * ls / 4.0) - yn * xna * s / ln, -s * c / 4.0 / ln + yn * xna * c / ln, -xn,
-            ])
-            L[:, 2] = np.column_stack([
-                lam * c * ln, lam * s * ln, -(zn_inv + lam * xna), -yn - xna * s, xn + xna * c,
-                np.zeros(self.n),
-            ])
-            L[:, 3] = np.column_stack([
-                -lam1 * s * ln, lam1 * c * ln, lam1 * (xn * s - yn * c),
-                (-xn * s * s + yn * c * s) / ln, (xn * c * s - yn * c * c) / ln, -np.ones(self.n),
-            ])
+            L[:, 0] = np.column_stack(
+                [
+                    -zn_inv + lam * xn * c,
+                    lam * xn * s,
+                    lam1 * (xn * xna - c / 4.0),
+                    s * c / 4.0 / ln - xn * xna * s / ln,
+                    -ln * (1.0 + lc * lc / 4.0) + xn * xna * c / ln,
+                    yn,
+                ]
+            )
+            L[:, 1] = np.column_stack(
+                [
+                    lam * yn * c,
+                    -zn_inv + lam * yn * s,
+                    lam1 * (yn * xna - s / 4.0),
+                    ln * (1.0 + ls * ls / 4.0) - yn * xna * s / ln,
+                    -s * c / 4.0 / ln + yn * xna * c / ln,
+                    -xn,
+                ]
+            )
+            L[:, 2] = np.column_stack(
+                [
+                    lam * c * ln,
+                    lam * s * ln,
+                    -(zn_inv + lam * xna),
+                    -yn - xna * s,
+                    xn + xna * c,
+                    np.zeros(self.n),
+                ]
+            )
+            L[:, 3] = np.column_stack(
+                [
+                    -lam1 * s * ln,
+                    lam1 * c * ln,
+                    lam1 * (xn * s - yn * c),
+                    (-xn * s * s + yn * c * s) / ln,
+                    (xn * c * s - yn * c * c) / ln,
+                    -np.ones(self.n),
+                ]
+            )
         else:
             xc, yc, l = self.xc, self.yc, self.l
-            L[:, 0] = np.column_stack([
-                -lam2, np.zeros(self.n), lam2 * xc - lam1 * l * c / 4.0,
-                xc * yc + l * l * c * s / 4.0, -(1.0 + xc * xc + l * l * c * c / 4.0), yc,
-            ])
-            L[:, 1] = np.column_stack([
-                np.zeros(self.n), -lam2, lam2 * yc - lam1 * l * s / 4.0,
-                1.0 + yc * yc + l * l * s * s / 4.0, -xc * yc - l * l * c * s / 4.0, -xc,
-            ])
-            L[:, 2] = np.column_stack([
-                lam1 * c, lam1 * s, lam2 * l - lam1 * (xc * c + yc * s),
-                l * (xc * c * s + yc * (1.0 + s * s)), -l * (xc * (1.0 + c * c) + yc * c * s),
-                np.zeros(self.n),
-            ])
-            L[:, 3] = np.column_stack([
-                -lam1 * s / l, lam1 * c / l, lam1 * (xc * s - yc * c) / l,
-                -xc * s * s + yc * c * s, xc * c * s - yc * c * c, -np.ones(self.n),
-            ])
+            L[:, 0] = np.column_stack(
+                [
+                    -lam2,
+                    np.zeros(self.n),
+                    lam2 * xc - lam1 * l * c / 4.0,
+                    xc * yc + l * l * c * s / 4.0,
+                    -(1.0 + xc * xc + l * l * c * c / 4.0),
+                    yc,
+                ]
+            )
+            L[:, 1] = np.column_stack(
+                [
+                    np.zeros(self.n),
+                    -lam2,
+                    lam2 * yc - lam1 * l * s / 4.0,
+                    1.0 + yc * yc + l * l * s * s / 4.0,
+                    -xc * yc - l * l * c * s / 4.0,
+                    -xc,
+                ]
+            )
+            L[:, 2] = np.column_stack(
+                [
+                    lam1 * c,
+                    lam1 * s,
+                    lam2 * l - lam1 * (xc * c + yc * s),
+                    l * (xc * c * s + yc * (1.0 + s * s)),
+                    -l * (xc * (1.0 + c * c) + yc * c * s),
+                    np.zeros(self.n),
+                ]
+            )
+            L[:, 3] = np.column_stack(
+                [
+                    -lam1 * s / l,
+                    lam1 * c / l,
+                    lam1 * (xc * s - yc * c) / l,
+                    -xc * s * s + yc * c * s,
+                    xc * c * s - yc * c * c,
+                    -np.ones(self.n),
+                ]
+            )
         return L.reshape(4 * self.n, 6)

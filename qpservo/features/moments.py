@@ -1,0 +1,505 @@
+r"""Image moments of a planar object and the moment-based features of Tahri & Chaumette 2005.
+
+Moments :math:`m_{ij} = \iint x^i y^j\,dx\,dy` of a dense region (here a polygon, by Green's
+theorem) or :math:`m_{ij} = \sum_k x_k^i y_k^j` of a set of points (discrete), the object lying on
+the plane :math:`1/Z = A x + B y + C`. Their interaction matrices (Chaumette 2004, eq. 11 with
+:math:`\delta = 1` dense, :math:`\delta = 0` discrete; ViSP ``vpFeatureMomentBasic``):
+
+.. math::
+    L_{m_{ij}} = \big[&-i(A m_{ij} + B m_{i-1,j+1} + C m_{i-1,j}) - \delta A m_{ij},\\
+                      &-j(A m_{i+1,j-1} + B m_{ij} + C m_{i,j-1}) - \delta B m_{ij},\\
+                      &(i+j+3\delta)(A m_{i+1,j} + B m_{i,j+1} + C m_{ij}) - \delta C m_{ij},\\
+                      &(i+j+3\delta) m_{i,j+1} + j m_{i,j-1},\
+                       -(i+j+3\delta) m_{i+1,j} - i m_{i-1,j},\
+                       \ i m_{i-1,j+1} - j m_{i+1,j-1}\big]
+
+Every feature below (centered moments, normalized center, normalized area, orientation,
+invariants) is an algebraic function of the :math:`m_{ij}`, so its interaction matrix follows by
+the chain rule. We carry each quantity as a value and its (6,) interaction row (forward-mode
+differentiation, :class:`_Jet`), which gives exactly the matrices ViSP writes out by hand in
+``vpFeatureMomentCentered``, ``vpFeatureMomentGravityCenterNormalized``,
+``vpFeatureMomentAreaNormalized``, ``vpFeatureMomentAlpha`` and ``vpFeatureMomentCInvariant``.
+
+Sources: Chaumette 2004, "Image moments: a general and useful set of features for visual
+servoing", IEEE T-RO 20(4); Tahri & Chaumette 2005, "Point-based and region-based image moments
+for visual servoing of planar objects", IEEE T-RO 21(6); ViSP 3.5 modules/core/src/tracking/moments
+and modules/visual_features/src/visual-feature/vpFeatureMoment*.cpp.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+import numpy as np
+
+from .._validation import as_finite, as_pose, positive_depth
+from ..errors import InvalidShapeError, InvalidValueError, UnknownOptionError
+from .base import Feature
+from .geometry import polygon_plane, project_polygon
+
+
+class _Jet:
+    """A scalar and its interaction row (6,): ``value`` and ``rate`` with d(value)/dt = rate @ v."""
+
+    __slots__ = ("value", "rate")
+
+    def __init__(self, value: float, rate: np.ndarray):
+        self.value = float(value)
+        self.rate = rate
+
+    @staticmethod
+    def _lift(other) -> _Jet:
+        return other if isinstance(other, _Jet) else _Jet(other, np.zeros(6))
+
+    def __add__(self, other) -> _Jet:
+        o = self._lift(other)
+        return _Jet(self.value + o.value, self.rate + o.rate)
+
+    __radd__ = __add__
+
+    def __neg__(self) -> _Jet:
+        return _Jet(-self.value, -self.rate)
+
+    def __sub__(self, other) -> _Jet:
+        return self + (-self._lift(other))
+
+    def __rsub__(self, other) -> _Jet:
+        return self._lift(other) - self
+
+    def __mul__(self, other) -> _Jet:
+        o = self._lift(other)
+        return _Jet(self.value * o.value, self.rate * o.value + o.rate * self.value)
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, other) -> _Jet:
+        o = self._lift(other)
+        q = self.value / o.value
+        return _Jet(q, (self.rate - q * o.rate) / o.value)
+
+    def __rtruediv__(self, other) -> _Jet:
+        return self._lift(other) / self
+
+    def __pow__(self, k: float) -> _Jet:
+        return _Jet(self.value**k, k * self.value ** (k - 1) * self.rate)
+
+    def sqrt(self) -> _Jet:
+        r = math.sqrt(self.value)
+        return _Jet(r, 0.5 * self.rate / r)
+
+
+def _atan2(y: _Jet, x: _Jet) -> _Jet:
+    d = x.value**2 + y.value**2
+    return _Jet(math.atan2(y.value, x.value), (x.value * y.rate - y.value * x.rate) / d)
+
+
+def polygon_moments(x, y, order: int) -> np.ndarray:
+    r"""Moments :math:`m_{pq}` (order+1, order+1) of the filled polygon with vertices (x, y) (N,), p+q <= order.
+
+    Green's theorem in Steger's closed form (1996), for vertices :math:`k` and :math:`k-1`:
+
+    .. math::
+        m_{pq} = \frac{1}{(p+q+2)(p+q+1)\binom{p+q}{p}} \sum_k (x_{k-1} y_k - x_k y_{k-1})
+        \sum_{i=0}^{p}\sum_{j=0}^{q} \binom{i+j}{i}\binom{p+q-i-j}{p-i}
+        x_k^i x_{k-1}^{p-i} y_k^j y_{k-1}^{q-j}
+
+    The sign is fixed so that :math:`m_{00}` (the area) is positive for either vertex order.
+    Entries with p+q > order are 0.
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    xp, yp = np.roll(x, 1), np.roll(y, 1)
+    cross = xp * y - x * yp
+    xk = x[None, :] ** np.arange(order + 1)[:, None]  # xk[i] = x_k^i
+    xl = xp[None, :] ** np.arange(order + 1)[:, None]
+    yk = y[None, :] ** np.arange(order + 1)[:, None]
+    yl = yp[None, :] ** np.arange(order + 1)[:, None]
+    m = np.zeros((order + 1, order + 1))
+    for p in range(order + 1):
+        for q in range(order + 1 - p):
+            acc = np.zeros_like(x)
+            for i in range(p + 1):
+                for j in range(q + 1):
+                    acc += (
+                        math.comb(i + j, i)
+                        * math.comb(p + q - i - j, p - i)
+                        * (xk[i] * xl[p - i] * yk[j] * yl[q - j])
+                    )
+            m[p, q] = (cross @ acc) / ((p + q + 2) * (p + q + 1) * math.comb(p + q, p))
+    return m if m[0, 0] >= 0.0 else -m
+
+
+def point_moments(x, y, order: int) -> np.ndarray:
+    r"""Discrete moments :math:`m_{pq} = \sum_k x_k^p y_k^q` (order+1, order+1), p+q <= order."""
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    powers = np.arange(order + 1)
+    m = (x[None, :] ** powers[:, None]) @ (y[None, :] ** powers[:, None]).T
+    return np.where(np.add.outer(powers, powers) <= order, m, 0.0)
+
+
+class ImageMoments(Feature):
+    r"""Raw image moments :math:`m_{ij}`, i+j <= ``order``, of a planar object and their interaction matrices.
+
+    As a :class:`Feature` its value is every :math:`m_{ij}` with i + j <= order in the order
+    (0,0), (1,0), (0,1), (2,0), (1,1), (0,2), ... The higher-level features take it as input.
+
+    Args:
+        x, y: normalized image coordinates (N,) of the polygon vertices (``kind="polygon"``, N >= 3,
+            in order around the contour, either direction) or of the points (``kind="points"``).
+        plane: ``(A, B, C)`` [1/m] of the object's plane :math:`1/Z = Ax + By + C`.
+        kind: ``"polygon"`` (dense region, ViSP ``DENSE_POLYGON``) or ``"points"`` (``DISCRETE``).
+        order: highest moment order exposed (>= 3 for the invariants; one more is computed for L).
+    """
+
+    KINDS: ClassVar[tuple[str, ...]] = ("polygon", "points")
+
+    def __init__(self, x, y, plane, kind: str = "polygon", order: int = 3):
+        if kind not in self.KINDS:
+            raise UnknownOptionError("moment object kind", kind, self.KINDS)
+        if int(order) != order or order < 0:
+            raise InvalidValueError(f"moment order must be a non-negative integer, got {order}")
+        self.x = as_finite("x", x, ndim=1).copy()
+        self.y = as_finite("y", y, shape=self.x.shape).copy()
+        self.plane = as_finite("plane", plane, shape=(3,)).copy()
+        need = 3 if kind == "polygon" else 1
+        if self.x.shape[0] < need:
+            raise InvalidShapeError(
+                f"a {kind} moment object needs at least {need} vertices, got {self.x.shape[0]}"
+            )
+        self.kind = kind
+        self.order = int(order)
+        self.delta = 1 if kind == "polygon" else 0
+        compute = polygon_moments if kind == "polygon" else point_moments
+        self.m = compute(self.x, self.y, self.order + 1)
+        if kind == "polygon" and self.m[0, 0] <= 0.0:
+            raise InvalidValueError("polygon has zero area (degenerate or self-overlapping)")
+        self._L = self._moment_rates()
+        self._mu: dict[tuple[int, int], _Jet] | None = None
+
+    @classmethod
+    def from_polygon(cls, cMo, oP, order: int = 3) -> ImageMoments:
+        """Dense moments of the planar polygon with object-frame vertices ``oP`` (N, 3) [m] seen from ``cMo``."""
+        x, y, plane = project_polygon(cMo, oP)
+        return cls(x, y, plane, "polygon", order)
+
+    @classmethod
+    def from_points(cls, cMo, oP, order: int = 3) -> ImageMoments:
+        """Discrete moments of coplanar object points ``oP`` (N >= 3, 3) [m] seen from ``cMo``."""
+        cMo = as_pose("cMo", cMo)
+        oP = as_finite("oP", oP, shape=(None, 3))
+        cP = oP @ cMo[:3, :3].T + cMo[:3, 3]
+        Z = positive_depth("Z", cP[:, 2])
+        plane = polygon_plane(cP)
+        if plane[3] == 0.0:
+            raise InvalidValueError("the points' plane passes through the optical center")
+        return cls(cP[:, 0] / Z, cP[:, 1] / Z, -plane[:3] / plane[3], "points", order)
+
+    def _moment_rates(self) -> np.ndarray:
+        """Interaction rows ``L[i, j]`` (6,) of :math:`m_{ij}` for i+j <= order (Chaumette 2004, eq. 11)."""
+        A, B, C = self.plane
+        d = self.delta
+        n = self.order + 1
+        mm = self.m
+
+        def m(i: int, j: int) -> float:
+            return mm[i, j] if i >= 0 and j >= 0 else 0.0
+
+        L = np.zeros((n, n, 6))
+        for i in range(n):
+            for j in range(n - i):
+                k = i + j + 3 * d
+                L[i, j] = (
+                    -i * (A * m(i, j) + B * m(i - 1, j + 1) + C * m(i - 1, j)) - d * A * m(i, j),
+                    -j * (A * m(i + 1, j - 1) + B * m(i, j) + C * m(i, j - 1)) - d * B * m(i, j),
+                    k * (A * m(i + 1, j) + B * m(i, j + 1) + C * m(i, j)) - d * C * m(i, j),
+                    k * m(i, j + 1) + j * m(i, j - 1),
+                    -k * m(i + 1, j) - i * m(i - 1, j),
+                    i * m(i - 1, j + 1) - j * m(i + 1, j - 1),
+                )
+        return L
+
+    def _indices(self) -> list[tuple[int, int]]:
+        return [(s - j, j) for s in range(self.order + 1) for j in range(s + 1)]
+
+    def moment(self, i: int, j: int) -> float:
+        r""":math:`m_{ij}` for i + j <= order."""
+        if i < 0 or j < 0 or i + j > self.order:
+            raise InvalidValueError(f"moment ({i}, {j}) outside orders 0..{self.order}")
+        return float(self.m[i, j])
+
+    def jet(self, i: int, j: int) -> _Jet:
+        r""":math:`m_{ij}` with its interaction row (6,)."""
+        self.moment(i, j)
+        return _Jet(self.m[i, j], self._L[i, j].copy())
+
+    def centered_jets(self) -> dict[tuple[int, int], _Jet]:
+        r"""Centered moments :math:`\mu_{pq} = \sum_{k,l}\binom{p}{k}\binom{q}{l}(-x_g)^{p-k}(-y_g)^{q-l} m_{kl}`, p+q <= order.
+
+        Returned with their interaction rows, keyed by (p, q); :math:`x_g = m_{10}/m_{00}`.
+        """
+        if self._mu is not None:
+            return self._mu
+        m00 = self.jet(0, 0)
+        nxg = -self.jet(1, 0) / m00
+        nyg = -self.jet(0, 1) / m00
+        mu = {}
+        for p, q in self._indices():
+            acc = _Jet(0.0, np.zeros(6))
+            for k in range(p + 1):
+                for l in range(q + 1):
+                    coef = math.comb(p, k) * math.comb(q, l)
+                    acc = acc + coef * (nxg ** (p - k)) * (nyg ** (q - l)) * self.jet(k, l)
+            mu[(p, q)] = acc
+        self._mu = mu
+        return mu
+
+    def area_jet(self) -> _Jet:
+        r"""Area a: :math:`m_{00}` (polygon) or :math:`\mu_{20} + \mu_{02}` (points), as ViSP."""
+        if self.kind == "polygon":
+            return self.jet(0, 0)
+        mu = self.centered_jets()
+        return mu[(2, 0)] + mu[(0, 2)]
+
+    @property
+    def area(self) -> float:
+        """Area a [-] (see :meth:`area_jet`): pass it as ``area_desired`` of the desired object."""
+        return self.area_jet().value
+
+    @property
+    def value(self) -> np.ndarray:
+        """Every :math:`m_{ij}`, i + j <= order, shape ((order+1)(order+2)/2,)."""
+        return np.array([self.m[i, j] for i, j in self._indices()])
+
+    def interaction_matrix(self) -> np.ndarray:
+        """Interaction matrices of the moments, stacked as ``value`` (k, 6)."""
+        return np.array([self._L[i, j] for i, j in self._indices()])
+
+
+def _check_moments(moments, need: int) -> ImageMoments:
+    if not isinstance(moments, ImageMoments):
+        raise InvalidShapeError(f"expected ImageMoments, got {type(moments).__name__}")
+    if moments.order < need:
+        raise InvalidValueError(
+            f"this feature needs moments up to order {need}, got order {moments.order}"
+        )
+    return moments
+
+
+def _positive(name: str, value: float) -> float:
+    value = float(as_finite(name, value, shape=()))
+    if value <= 0.0:
+        raise InvalidValueError(f"{name} must be > 0, got {value}")
+    return value
+
+
+class _JetFeature(Feature):
+    """A feature whose components are jets (value + interaction row)."""
+
+    def _jets(self) -> list[_Jet]:
+        raise NotImplementedError
+
+    @property
+    def value(self) -> np.ndarray:
+        return np.array([j.value for j in self._jets()])
+
+    def interaction_matrix(self) -> np.ndarray:
+        return np.array([j.rate for j in self._jets()])
+
+
+class MomentArea(_JetFeature):
+    r"""Normalized area :math:`a_n = Z^* \sqrt{a^*/a}` (1,), as ViSP ``vpFeatureMomentAreaNormalized``.
+
+    Controls the depth: :math:`a_n = Z^*` at the desired pose.
+
+    Args:
+        moments: :class:`ImageMoments` of the current object.
+        area_desired: desired area :math:`a^*` > 0 (``desired_moments.area``).
+        depth_desired: desired depth :math:`Z^*` [m] > 0.
+    """
+
+    def __init__(self, moments: ImageMoments, area_desired: float, depth_desired: float):
+        self.moments = _check_moments(moments, 0)
+        if moments.kind == "points":
+            _check_moments(moments, 2)
+        self.area_desired = _positive("area_desired", area_desired)
+        self.depth_desired = _positive("depth_desired", depth_desired)
+
+    def _jets(self) -> list[_Jet]:
+        a = self.moments.area_jet()
+        return [self.depth_desired * math.sqrt(self.area_desired) / a.sqrt()]
+
+
+class MomentCenter(MomentArea):
+    r"""Normalized center of gravity :math:`(x_n, y_n) = a_n (x_g, y_g)` (2,), as ViSP
+    ``vpFeatureMomentGravityCenterNormalized``. Same arguments as :class:`MomentArea`."""
+
+    def _jets(self) -> list[_Jet]:
+        (an,) = super()._jets()
+        m00 = self.moments.jet(0, 0)
+        return [an * self.moments.jet(1, 0) / m00, an * self.moments.jet(0, 1) / m00]
+
+
+class MomentAlpha(_JetFeature):
+    r"""Orientation :math:`\alpha = \tfrac12 \operatorname{atan2}(2\mu_{11}, \mu_{20} - \mu_{02})` (1,) [rad].
+
+    As ViSP ``vpMomentAlpha`` / ``vpFeatureMomentAlpha``: alone it lies in (-pi/2, pi/2]; with a
+    ``reference`` (the desired object) it is extended to (-pi, pi] by comparing the third-order
+    centered moments rotated by :math:`\alpha - \alpha_{ref}` with the reference ones and adding pi
+    on a sign change (for non-symmetric objects). Unlike ViSP's absolute 1e-6, ``threshold`` is
+    applied to :math:`\mu_3 / a^{5/2}`, which does not depend on the object's image size.
+    Wrapped to [-pi, pi] in the error.
+    """
+
+    angle_indices = (0,)
+
+    def __init__(
+        self, moments: ImageMoments, reference: ImageMoments | None = None, threshold: float = 1e-6
+    ):
+        self.moments = _check_moments(moments, 3 if reference is not None else 2)
+        self.reference = None if reference is None else _check_moments(reference, 3)
+        self.threshold = float(threshold)
+
+    @staticmethod
+    def _alpha(mu) -> _Jet:
+        return 0.5 * _atan2(2.0 * mu[(1, 1)], mu[(2, 0)] - mu[(0, 2)])
+
+    @staticmethod
+    def _mu3(moments: ImageMoments, mu) -> np.ndarray:
+        scale = moments.area**2.5
+        return (
+            np.array([mu[(3, 0)].value, mu[(2, 1)].value, mu[(1, 2)].value, mu[(0, 3)].value])
+            / scale
+        )
+
+    def _jets(self) -> list[_Jet]:
+        mu = self.moments.centered_jets()
+        alpha = self._alpha(mu)
+        if self.reference is None:
+            return [alpha]
+        mu_ref = self.reference.centered_jets()
+        alpha_ref = self._alpha(mu_ref).value
+        ref3 = self._mu3(self.reference, mu_ref)
+        cur3 = self._mu3(self.moments, mu)
+        # third-order moments of the current object rotated by alpha - alpha_ref (ViSP vpMomentAlpha)
+        c, s = math.cos(alpha.value - alpha_ref), math.sin(alpha.value - alpha_ref)
+        r11, r12, r21, r22 = c, s, -s, c
+        mu3 = dict(zip([(3, 0), (2, 1), (1, 2), (0, 3)], cur3))
+        rot = []
+        for i, j in [(3, 0), (2, 1), (1, 2), (0, 3)]:
+            acc = 0.0
+            for k in range(i + 1):
+                for l in range(j + 1):
+                    acc += (
+                        math.comb(i, k)
+                        * math.comb(j, l)
+                        * r11**k
+                        * r21**l
+                        * r12 ** (i - k)
+                        * r22 ** (j - l)
+                        * mu3[(k + l, i + j - k - l)]
+                    )
+            rot.append(acc)
+        rot = np.array(rot)
+        flip = np.any(
+            (np.abs(rot) > self.threshold) & (np.abs(ref3) > self.threshold) & (rot * ref3 < 0.0)
+        )
+        if flip:
+            alpha = alpha + (np.pi if alpha.value < 0.0 else -np.pi)
+        return [alpha]
+
+
+class MomentInvariants(_JetFeature):
+    r"""Two invariants (2,) to translation, scale and rotation about the optical axis, for the
+    out-of-plane rotations, as ViSP ``vpMomentCInvariant`` (Tahri & Chaumette 2005).
+
+    With :math:`c_1 = \mu_{20} - \mu_{02}`, :math:`s_1 = 2\mu_{11}`, :math:`c_2 = \mu_{03} - 3\mu_{21}`,
+    :math:`s_2 = \mu_{30} - 3\mu_{12}`, :math:`c_3 = c_1^2 - s_1^2`, :math:`s_3 = 2 s_1 c_1`,
+    :math:`I_1 = c_1^2 + s_1^2`, :math:`I_2 = c_2^2 + s_2^2`, :math:`I_3 = \mu_{20} + \mu_{02}`:
+
+    - ``"sxsy"`` (default; the pair ViSP's planar tutorials ``servoMomentPolygon.cpp`` and
+      ``servoMomentImage.cpp`` select, ``(1 << 10) | (1 << 11)``):
+      :math:`s_x = (c_2 c_3 + s_2 s_3)/K`, :math:`s_y = (s_2 c_3 - c_2 s_3)/K`,
+      :math:`K = I_1 I_3^{3/2} / \sqrt{a}`;
+    - ``"pxpy"``: :math:`p_x = I_1 / I_3^2`, :math:`p_y = a I_2 / I_3^3`.
+
+    ``sxsy`` is undefined for an object with :math:`I_1 = 0` (isotropic second-order moments, a disc
+    or a square): :class:`InvalidValueError`.
+    """
+
+    KINDS: ClassVar[tuple[str, ...]] = ("sxsy", "pxpy")
+
+    def __init__(self, moments: ImageMoments, kind: str = "sxsy"):
+        if kind not in self.KINDS:
+            raise UnknownOptionError("moment invariant kind", kind, self.KINDS)
+        self.moments = _check_moments(moments, 3)
+        self.kind = kind
+        self._cache = None
+        if kind == "sxsy":
+            mu = moments.centered_jets()
+            I1 = (mu[(2, 0)].value - mu[(0, 2)].value) ** 2 + 4.0 * mu[(1, 1)].value ** 2
+            I3 = mu[(2, 0)].value + mu[(0, 2)].value
+            if I1 <= 1e-12 * I3**2:
+                raise InvalidValueError(
+                    f"sx, sy are undefined for isotropic second-order moments (I1 = {I1:.3g}); use kind='pxpy'"
+                )
+
+    def _jets(self) -> list[_Jet]:
+        mu = self.moments.centered_jets()
+        a = self.moments.area_jet()
+        c1 = mu[(2, 0)] - mu[(0, 2)]
+        s1 = 2.0 * mu[(1, 1)]
+        c2 = mu[(0, 3)] - 3.0 * mu[(2, 1)]
+        s2 = mu[(3, 0)] - 3.0 * mu[(1, 2)]
+        I1 = c1 * c1 + s1 * s1
+        I3 = mu[(2, 0)] + mu[(0, 2)]
+        if self.kind == "pxpy":
+            I2 = c2 * c2 + s2 * s2
+            return [I1 / I3**2, a * I2 / I3**3]
+        c3 = c1 * c1 - s1 * s1
+        s3 = 2.0 * s1 * c1
+        K = I1 * I3**1.5 / a.sqrt()
+        return [(c2 * c3 + s2 * s3) / K, (s2 * c3 - c2 * s3) / K]
+
+
+class MomentCommon(_JetFeature):
+    r"""The six moment features of Tahri & Chaumette 2005 for a planar object, stacked (6,):
+    :math:`(x_n, y_n, a_n, i_1, i_2, \alpha)`, as ViSP ``vpFeatureMomentCommon`` used in
+    ``servoMomentPolygon.cpp``: the normalized center and area control the translation, the two
+    invariants (``"sxsy"`` or ``"pxpy"``) the out-of-plane rotations and alpha the rotation about
+    the optical axis. Build the desired with the same ``area_desired``/``depth_desired`` (see
+    :meth:`pair`).
+    """
+
+    angle_indices = (5,)
+
+    def __init__(
+        self,
+        moments: ImageMoments,
+        area_desired: float,
+        depth_desired: float,
+        invariants: str = "sxsy",
+        reference: ImageMoments | None = None,
+    ):
+        self.center = MomentCenter(moments, area_desired, depth_desired)
+        self.invariants = MomentInvariants(moments, invariants)
+        self.alpha = MomentAlpha(moments, reference)
+
+    @classmethod
+    def pair(
+        cls,
+        moments: ImageMoments,
+        desired: ImageMoments,
+        depth_desired: float,
+        invariants: str = "sxsy",
+    ) -> tuple[MomentCommon, MomentCommon]:
+        """Current and desired features; the desired moments give a* and the alpha reference."""
+        cur = cls(moments, desired.area, depth_desired, invariants, reference=desired)
+        des = cls(desired, desired.area, depth_desired, invariants, reference=None)
+        return cur, des
+
+    def _jets(self) -> list[_Jet]:
+        xn, yn = self.center._jets()
+        (an,) = MomentArea._jets(self.center)
+        return [xn, yn, an, *self.invariants._jets(), *self.alpha._jets()]
