@@ -131,6 +131,22 @@ def _prepare_tree(root: ET.Element, file: Path) -> _MjcfRobotData:
 
     for parent, body in free_bodies:
         parent.remove(body)
+    # pinocchio reads sections in file order and needs compiler and default classes first;
+    # MuJoCo accepts any order, so an included robot may follow the scene's worldbody.
+    merged = {}
+    for tag in ("compiler", "option", "default"):
+        sections = root.findall(tag)
+        if not sections:
+            continue
+        first = ET.Element(tag, dict(sections[0].attrib))
+        for section in sections:
+            first.attrib.update(section.attrib)
+            first.extend(list(section))
+            root.remove(section)
+        merged[tag] = first
+    for tag in ("default", "option", "compiler"):
+        if tag in merged:
+            root.insert(0, merged[tag])
     if worldbodies:
         main = worldbodies[0]
         children = [child for wb in worldbodies for child in list(wb)]
