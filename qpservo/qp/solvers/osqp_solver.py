@@ -31,7 +31,7 @@ class OsqpSolver(Solver):
 
     def __init__(self, **settings):
         self.settings = {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True, "max_iter": 20000,
-                         "verbose": False, "warm_starting": True, **settings}
+                         "verbose": False, "warm_starting": True, "raise_error": False, **settings}
         self._solver = None
         self._structure = None
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import qpsolvers
+import scipy.sparse as sp
 
 from ..problem import QPProblem
 from .base import SOLVER_FAILURES, Solver, SolverResult, finite_result
@@ -14,7 +15,7 @@ DEFAULT_OPTIONS: dict[str, dict] = {
     "piqp": {"eps_abs": 1e-11, "eps_rel": 1e-11},
     "proxqp": {"eps_abs": 1e-11, "eps_rel": 0.0},
     "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True, "max_iter": 20000},
-    "highs": {},
+    "highs": {"qp_regularization_value": 1e-12},
     "quadprog": {},
     "daqp": {},
 }
@@ -33,13 +34,16 @@ class QpsolversSolver(Solver):
         self.options = {**DEFAULT_OPTIONS.get(name, {}), **options}
 
     def solve(self, problem: QPProblem) -> SolverResult:
+        sparse = self.name in qpsolvers.sparse_solvers and self.name not in qpsolvers.dense_solvers
+        conv = sp.csc_matrix if sparse else (lambda M: M)  # sparse-only backends want CSC input
+        m, p_eq = problem.G.shape[0], problem.A.shape[0]
         p = qpsolvers.Problem(
-            problem.H,
+            conv(problem.H),
             problem.c,
-            problem.G if problem.G.shape[0] else None,
-            problem.h if problem.G.shape[0] else None,
-            problem.A if problem.A.shape[0] else None,
-            problem.b if problem.A.shape[0] else None,
+            conv(problem.G) if m else None,
+            problem.h if m else None,
+            conv(problem.A) if p_eq else None,
+            problem.b if p_eq else None,
             problem.lb,
             problem.ub,
         )

@@ -1,0 +1,104 @@
+"""Every installed QP solver on shared problem factories with known answers, checked by KKT residuals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from qpservo.errors import UnknownOptionError
+from qpservo.qp import QPProblem, available_solvers, make_solver
+from qpservo.qp.solvers import valid_solver_names
+
+SOLVERS = list(available_solvers()) + [f"qpsolvers:{n}" for n in ("daqp", "proxqp", "osqp")]
+
+
+def problem(H, c, G=None, h=None, A=None, b=None, lb=None, ub=None) -> QPProblem:
+    H = np.asarray(H, float)
+    n = H.shape[0]
+    G = np.zeros((0, n)) if G is None else np.asarray(G, float)
+    A = np.zeros((0, n)) if A is None else np.asarray(A, float)
+    return QPProblem(
+        H=H, c=np.asarray(c, float), G=G, h=np.zeros(0) if h is None else np.asarray(h, float),
+        A=A, b=np.zeros(0) if b is None else np.asarray(b, float),
+        lb=np.full(n, -np.inf) if lb is None else np.asarray(lb, float),
+        ub=np.full(n, np.inf) if ub is None else np.asarray(ub, float), nv=n,
+    )
+
+
+def unconstrained():
+    rng = np.random.default_rng(1)
+    M = rng.standard_normal((5, 5))
+    H = M @ M.T + np.eye(5)
+    c = rng.standard_normal(5)
+    return problem(H, c, lb=np.full(5, -1e3), ub=np.full(5, 1e3)), np.linalg.solve(H, -c)
+
+
+def box_active():
+    # min 1/2 |x|^2 + (-3, 0.5, 0) x s.t. -1 <= x <= 1  ->  x = (1, -0.5, 0), upper bound of x0 active
+    return problem(np.eye(3), [-3.0, 0.5, 0.0], lb=-np.ones(3), ub=np.ones(3)), np.array([1.0, -0.5, 0.0])
+
+
+def inequality_active():
+    # min 1/2 |x - (1, 1)|^2 s.t. x0 + x1 <= 1  ->  x = (0.5, 0.5), multiplier 0.5
+    return problem(np.eye(2), [-1.0, -1.0], G=[[1.0, 1.0]], h=[1.0], lb=[-5, -5], ub=[5, 5]), np.array([0.5, 0.5])
+
+
+def equality_and_inequality():
+    # min 1/2 |x|^2 - x2 s.t. x0 + x1 + x2 = 1, x2 <= 0.5  ->  x = (0.25, 0.25, 0.5)
+    P = problem(np.eye(3), [0.0, 0.0, -1.0], G=[[0.0, 0.0, 1.0]], h=[0.5], A=[[1.0, 1.0, 1.0]], b=[1.0],
+                lb=np.full(3, -10.0), ub=np.full(3, 10.0))
+    return P, np.array([0.25, 0.25, 0.5])
+
+
+FACTORIES = [unconstrained, box_active, inequality_active, equality_and_inequality]
+
+
+@pytest.mark.parametrize("factory", FACTORIES, ids=lambda f: f.__name__)
+@pytest.mark.parametrize("name", SOLVERS)
+def test_known_answer_and_kkt(name, factory):
+    P, x_star = factory()
+    result = make_solver(name).solve(P)
+    assert result.found, result.status
+    np.testing.assert_allclose(result.x, x_star, atol=1e-6)
+    kkt = P.kkt_residuals(result.x, result.z, result.y, result.z_box)
+    assert kkt["primal"] < 1e-6
+    assert kkt["dual"] < 1e-5, kkt
+    assert kkt["complementarity"] < 1e-5, kkt
+    assert kkt["dual_sign"] > -1e-6, kkt
+
+
+@pytest.mark.parametrize("name", SOLVERS)
+def test_persistent_solver_follows_new_data(name):
+    """A persistent backend re-uses its setup but must follow every change of the numbers."""
+    solver = make_solver(name)
+    for target in (-3.0, 0.2, 4.0):
+        P = problem(np.eye(3), [-target, 0.5, 0.0], G=[[1.0, 1.0, 1.0]], h=[2.0], lb=-np.ones(3), ub=np.ones(3))
+        result = solver.solve(P)
+        assert result.found
+        expected = np.array([np.clip(target, -1, 1), -0.5, 0.0])
+        np.testing.assert_allclose(result.x, expected, atol=1e-6)
+    bigger, x_star = equality_and_inequality()  # new structure: set up again
+    np.testing.assert_allclose(solver.solve(bigger).x, x_star, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", SOLVERS)
+def test_infeasible_is_a_result_not_an_exception(name):
+    # x0 <= -1 and x0 >= 1 (through G) with bounds: primal infeasible
+    P = problem(np.eye(2), [0.0, 0.0], G=[[1.0, 0.0], [-1.0, 0.0]], h=[-1.0, -1.0], lb=[-5, -5], ub=[5, 5])
+    result = make_solver(name).solve(P)
+    assert not result.found
+    assert result.x is None or not np.allclose(P.primal_residual(result.x), 0.0)
+
+
+def test_unknown_solver_lists_the_valid_names():
+    with pytest.raises(UnknownOptionError, match="nosuchsolver") as info:
+        make_solver("nosuchsolver")
+    for name in available_solvers():
+        assert name in str(info.value)
+    assert set(info.value.valid) == set(valid_solver_names())
+
+
+def test_every_qpsolvers_backend_is_registered():
+    import qpsolvers
+
+    assert set(available_solvers()) == set(qpsolvers.available_solvers)
