@@ -31,7 +31,7 @@ class OsqpSolver(Solver):
 
     def __init__(self, **settings):
         self.settings = {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True, "max_iter": 20000,
-                         "verbose": False, "warm_starting": True, "raise_error": False, **settings}
+                         "verbose": False, "warm_starting": True, **settings}
         self._solver = None
         self._structure = None
 
@@ -47,7 +47,7 @@ class OsqpSolver(Solver):
         iu = np.triu_indices(nx)
         try:
             if self._structure != (nx, m, p):
-                solver = osqp.OSQP()
+                solver = osqp.OSQP(raise_error=False)
                 P = sp.csc_matrix(np.triu(problem.H + 1e-14))  # pattern: full upper triangle
                 solver.setup(P=P, q=problem.c, A=_dense_csc(M), l=lower, u=upper, **self.settings)
                 self._solver, self._structure = solver, (nx, m, p)
