@@ -1,0 +1,263 @@
+"""Robot Jacobians against MuJoCo and finite differences; twist transforms; argument checks."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from qpservo import models
+from qpservo.errors import (
+    InvalidFrameError,
+    InvalidShapeError,
+    ModelError,
+    NonFiniteError,
+    UnknownOptionError,
+)
+from qpservo.features import ImagePoint
+from qpservo.robot import Robot
+from qpservo.spatial import inverse, log6, twist_transform
+
+CAMERA_ROBOTS = ("panda", "ur5e", "pan_tilt")
+
+
+@pytest.fixture(scope="module")
+def robots():
+    return {name: Robot.from_mjcf(models.path(name)) for name in (*CAMERA_ROBOTS, "panda_eye_to_hand")}
+
+
+def configurations(robot, n=25, seed=0):
+    rng = np.random.default_rng(seed)
+    return [robot.q_home] + [rng.uniform(robot.q_min, robot.q_max) for _ in range(n)]
+
+
+def mujoco_local_jacobian(m, d, body):
+    """Body twist Jacobian (6, nv) in the body frame from MuJoCo.
+
+    mj_jacBody gives the world-axes velocity of the body origin (jacp) and the world angular
+    velocity (jacr); rotating both by R^T gives the twist of the frame in the frame itself.
+    """
+    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    mujoco.mj_jacBody(m, d, jacp, jacr, body)
+    R = d.xmat[body].reshape(3, 3)
+    return np.vstack([R.T @ jacp, R.T @ jacr])
+
+
+@pytest.mark.parametrize("name", CAMERA_ROBOTS)
+def test_camera_jacobian_equals_mujoco(robots, name):
+    robot = robots[name]
+    m = mujoco.MjModel.from_xml_path(str(models.path(name)))
+    d = mujoco.MjData(m)
+    body = m.body("camera").id
+    for q in configurations(robot):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        np.testing.assert_allclose(robot.camera_jacobian(q), mujoco_local_jacobian(m, d, body), atol=1e-9)
+
+
+def test_site_frame_jacobian_equals_mujoco_site_jacobian(robots):
+    robot = robots["panda_eye_to_hand"]
+    m = mujoco.MjModel.from_xml_path(str(models.path("panda_eye_to_hand")))
+    d = mujoco.MjData(m)
+    site = m.site("marker2").id
+    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    for q in configurations(robot, n=10, seed=5):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_jacSite(m, d, jacp, jacr, site)
+        J = robot.frame_jacobian(q, "marker2", "local_world_aligned")
+        np.testing.assert_allclose(J, np.vstack([jacp, jacr]), atol=1e-9)
+
+
+def pose_fd_jacobian(robot, q, frame, h=1e-6):
+    """Central differences of the frame pose on SE(3): column i = log6(M0^-1 M(q +- h e_i)) / 2h."""
+    M0inv = inverse(robot.frame_pose(q, frame))
+    J = np.zeros((6, robot.nq))
+    for i in range(robot.nq):
+        dq = np.zeros(robot.nq)
+        dq[i] = h
+        plus = log6(M0inv @ robot.frame_pose(q + dq, frame))
+        minus = log6(M0inv @ robot.frame_pose(q - dq, frame))
+        J[:, i] = (plus - minus) / (2 * h)
+    return J
+
+
+@pytest.mark.parametrize("name", CAMERA_ROBOTS)
+def test_camera_jacobian_equals_finite_differences_of_the_pose(robots, name):
+    robot = robots[name]
+    for q in configurations(robot, n=8, seed=2):
+        np.testing.assert_allclose(robot.camera_jacobian(q), pose_fd_jacobian(robot, q, "camera"),
+                                   atol=1e-7)
+
+
+def test_world_jacobian_is_fVe_eJe_and_camera_jacobian_is_cVe_eJe(robots):
+    robot = robots["panda"]
+    for q in configurations(robot, n=5, seed=3):
+        eJe = robot.eJe(q)
+        np.testing.assert_allclose(robot.frame_jacobian(q, "flange", "local"), eJe, atol=1e-14)
+        np.testing.assert_allclose(robot.frame_jacobian(q, "flange", "world"), robot.fVe(q) @ eJe,
+                                   atol=1e-12)
+        np.testing.assert_allclose(robot.camera_jacobian(q), robot.cVe @ eJe, atol=1e-12)
+    np.testing.assert_allclose(robot.cVe, twist_transform(inverse(robot.eMc)))
+
+
+def test_hand_eye_transform_is_constant_and_matches_poses(robots):
+    for name in CAMERA_ROBOTS:
+        robot = robots[name]
+        for q in configurations(robot, n=3, seed=4):
+            np.testing.assert_allclose(inverse(robot.fMe(q)) @ robot.fMc(q), robot.eMc, atol=1e-12)
+
+
+def world_points_in_front(robot, q, n=4, depth=0.6, seed=0):
+    rng = np.random.default_rng(seed)
+    cP = np.column_stack([rng.uniform(-0.15, 0.15, (n, 2)), depth + rng.uniform(-0.1, 0.1, n)])
+    fMc = robot.fMc(q)
+    return (fMc[:3, :3] @ cP.T).T + fMc[:3, 3]
+
+
+def image_points(cMf, fP):
+    cP = (cMf[:3, :3] @ fP.T).T + cMf[:3, 3]
+    return ImagePoint.from_points(cP)
+
+
+@pytest.mark.parametrize("name", CAMERA_ROBOTS)
+def test_eye_in_hand_feature_jacobian_by_finite_differences(robots, name):
+    robot = robots[name]
+    rng = np.random.default_rng(6)
+    h = 1e-6
+    for q in configurations(robot, n=4, seed=7):
+        fP = world_points_in_front(robot, q)
+        L = image_points(inverse(robot.fMc(q)), fP).interaction_matrix()
+        J = robot.eye_in_hand_jacobian(L, q)
+        assert J.shape == (8, robot.nq)
+        dq = rng.normal(size=robot.nq)
+        s_plus = image_points(inverse(robot.fMc(q + h * dq)), fP).value
+        s_minus = image_points(inverse(robot.fMc(q - h * dq)), fP).value
+        np.testing.assert_allclose(J @ dq, (s_plus - s_minus) / (2 * h), atol=1e-6)
+
+
+def test_eye_to_hand_feature_jacobian_by_finite_differences(robots):
+    robot = robots["panda_eye_to_hand"]
+    rng = np.random.default_rng(8)
+    h = 1e-6
+    for _ in range(6):  # near home, where the markers face the fixed camera
+        q = robot.q_home + rng.uniform(-0.2, 0.2, robot.nq)
+        fMc = robot.frame_pose(q, "fixed_camera")  # fixed: independent of q
+        np.testing.assert_allclose(robot.frame_jacobian(q, "fixed_camera"), 0.0)
+        cMf = inverse(fMc)
+
+        def markers(qq):
+            fP = np.array([robot.frame_pose(qq, f"marker{i}")[:3, 3] for i in range(4)])
+            return image_points(cMf, fP)
+
+        L = markers(q).interaction_matrix()
+        J = robot.eye_to_hand_jacobian(L, q, fMc)
+        dq = rng.normal(size=robot.nq)
+        fd = (markers(q + h * dq).value - markers(q - h * dq).value) / (2 * h)
+        np.testing.assert_allclose(J @ dq, fd, atol=1e-6)
+        cVf, fVe, eJe = robot.cVf(fMc), robot.fVe(q), robot.eJe(q)
+        np.testing.assert_allclose(J, -L @ cVf @ fVe @ eJe, atol=1e-12)
+
+
+def test_frame_pose_of_markers_matches_mujoco(robots):
+    robot = robots["panda_eye_to_hand"]
+    m = mujoco.MjModel.from_xml_path(str(models.path("panda_eye_to_hand")))
+    d = mujoco.MjData(m)
+    for q in configurations(robot, n=5, seed=10):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        for i in range(4):
+            M = robot.frame_pose(q, f"marker{i}")
+            np.testing.assert_allclose(M[:3, 3], d.site_xpos[m.site(f"marker{i}").id], atol=1e-12)
+            np.testing.assert_allclose(M[:3, :3], d.site_xmat[m.site(f"marker{i}").id].reshape(3, 3),
+                                       atol=1e-12)
+
+
+# -- arguments and errors ------------------------------------------------------------------------
+
+
+def test_unknown_frame_lists_valid_frames(robots):
+    robot = robots["panda"]
+    for call in (
+        lambda: robot.frame_pose(robot.q_home, "gripper"),
+        lambda: robot.frame_jacobian(robot.q_home, "gripper"),
+        lambda: Robot.from_mjcf(models.path("panda"), camera_frame="gripper"),
+        lambda: Robot.from_mjcf(models.path("panda"), end_effector_frame="gripper"),
+    ):
+        with pytest.raises(InvalidFrameError, match="'gripper'") as info:
+            call()
+        assert "flange" in str(info.value) and "camera" in str(info.value)
+        assert info.value.valid == robot.frame_names
+
+
+def test_q_of_wrong_size_or_not_finite(robots):
+    robot = robots["panda"]
+    for method in (robot.camera_jacobian, robot.eJe, robot.fMe, robot.fMc, robot.fVe):
+        with pytest.raises(InvalidShapeError, match=r"\(7,\).*\(6,\)"):
+            method(np.zeros(6))
+        with pytest.raises(InvalidShapeError, match=r"\(1, 7\)"):
+            method(np.zeros((1, 7)))
+        with pytest.raises(NonFiniteError, match="nan"):
+            method(np.r_[np.nan, np.zeros(6)])
+    with pytest.raises(InvalidShapeError, match="L"):
+        robot.eye_in_hand_jacobian(np.zeros((8, 5)), robot.q_home)
+    with pytest.raises(InvalidShapeError, match="fMc"):
+        robot.eye_to_hand_jacobian(np.zeros((8, 6)), robot.q_home, np.eye(3))
+
+
+def test_unknown_jacobian_reference(robots):
+    robot = robots["panda"]
+    with pytest.raises(UnknownOptionError, match="'body'.*local, world, local_world_aligned"):
+        robot.frame_jacobian(robot.q_home, "flange", reference="body")
+
+
+def test_camera_not_on_the_end_effector_or_absent():
+    robot = Robot.from_mjcf(models.path("panda_eye_to_hand"), camera_frame="fixed_camera")
+    with pytest.raises(ModelError, match="fixed_camera.*not rigidly attached"):
+        robot.eMc
+    assert robot.camera_jacobian(robot.q_home) == pytest.approx(np.zeros((6, 7)))
+    bare = Robot.from_mjcf(models.path("panda"), camera_frame=None)
+    with pytest.raises(ModelError, match="camera_frame=None"):
+        bare.camera_jacobian(bare.q_home)
+    with pytest.raises(ModelError, match="camera_frame=None"):
+        bare.cVe
+
+
+def test_bad_model_path():
+    with pytest.raises(ModelError, match="no_such_robot.xml"):
+        Robot.from_mjcf("/nonexistent/dir/no_such_robot.xml")
+
+
+BASE = """
+<mujoco>
+  <compiler angle="radian"/>
+  <worldbody>
+    <body name="l1"><joint name="j1" axis="0 0 1" range="-1 1"/><geom size="0.1" mass="1"/>
+      <body name="flange" pos="0 0 0.2"><site name="camera"/></body>
+    </body>
+  </worldbody>
+  <actuator>{actuator}</actuator>
+</mujoco>"""
+
+
+@pytest.mark.parametrize("actuator, message", [
+    ('<velocity joint="j1" kv="1" ctrlrange="0.5 1"/>', "lo < 0 < hi.*0.5"),
+    ('<velocity joint="j_missing" kv="1" ctrlrange="-1 1"/>', "j_missing"),
+])
+def test_inconsistent_actuators(tmp_path, actuator, message):
+    (tmp_path / "r.xml").write_text(BASE.format(actuator=actuator))
+    with pytest.raises(ModelError, match=message):
+        Robot.from_mjcf(tmp_path / "r.xml")
+
+
+def test_joint_without_velocity_actuator_has_no_velocity_limit(tmp_path):
+    (tmp_path / "r.xml").write_text(BASE.format(actuator='<motor joint="j1"/>'))
+    robot = Robot.from_mjcf(tmp_path / "r.xml")
+    assert robot.v_max.tolist() == [np.inf]
+    assert robot.nq == 1 and robot.q_min.tolist() == [-1.0]
+
+
+def test_limits_are_read_only(robots):
+    robot = robots["panda"]
+    with pytest.raises(ValueError):
+        robot.q_min[0] = 0.0
