@@ -29,22 +29,22 @@ from .._validation import as_finite, as_pose
 from ..errors import InvalidValueError, UnknownOptionError
 from ..features.points import ImagePoint
 from ..qp.builder import build_qp
-from ..qp.lexicographic import second_level
+from ..qp.lexicographic import row_space, second_level
 from ..qp.limits.base import BoxLimit, Limit
 from ..qp.limits.field_of_view import FieldOfViewLimit
 from ..qp.objectives.base import Objective, as_weight
 from ..qp.objectives.damping import DampingObjective
 from ..qp.objectives.visual import VisualObjective
 from ..qp.problem import QPProblem
-from ..qp.solvers import make_solver
+from ..qp.solvers import SolverResult, make_solver
 from ..qp.state import ServoState
 from .gain import AdaptiveGain, as_gain, gain_value
 
 PRIORITIES = ("weighted", "strict")
 #: Slack values above this [units of the limit's rows] mark a step as "relaxed".
 SLACK_TOLERANCE = 1e-6
-#: Level-1 regularization of the strict mode, relative to trace(H)/n (keeps H positive definite).
-LEVEL1_REGULARIZATION = 1e-12
+#: Level-1 null-space weight of the strict mode, relative to the largest squared singular value of J.
+LEVEL1_NULL_WEIGHT = 1e-6
 
 
 @dataclass
@@ -132,6 +132,7 @@ class QPLaw:
         relax: retry an infeasible hard problem with every limit soft.
         safe_decay: factor in [0, 1] applied to the last valid command on a safe stop.
         solver_options: keyword options of the solver adapter.
+        pinv_threshold: relative singular-value threshold of J's rank in the strict mode (ViSP: 1e-6).
     """
 
     def __init__(
@@ -148,6 +149,7 @@ class QPLaw:
         relax: bool = True,
         safe_decay: float = 0.5,
         solver_options: dict | None = None,
+        pinv_threshold: float = 1e-6,
     ):
         self.gain = as_gain(gain)
         try:
@@ -183,6 +185,9 @@ class QPLaw:
         self.safe_decay = float(safe_decay)
         self._fov = [lim for lim in self.limits if isinstance(lim, FieldOfViewLimit)]
         self.q_dot_prev: np.ndarray | None = None
+        if not 0.0 < pinv_threshold < 1.0:
+            raise InvalidValueError(f"pinv_threshold must be in (0, 1), got {pinv_threshold}")
+        self.pinv_threshold = float(pinv_threshold)
 
     @property
     def strict(self) -> bool:
@@ -248,9 +253,11 @@ class QPLaw:
                 objectives.append(DampingObjective(self.damping))
         problem = build_qp(objectives, self.limits, state, self.dt, soften=soften)
         if self.strict:
-            n = problem.nv
-            reg = LEVEL1_REGULARIZATION * max(1.0, np.trace(problem.H[:n, :n]) / n)
-            problem.H[:n, :n] += reg * np.eye(n)
+            V, N, s_max = row_space(state.J, self.pinv_threshold)
+            state.row_space = V
+            if N.shape[1]:
+                eps = LEVEL1_NULL_WEIGHT * max(s_max * s_max, 1e-12)
+                problem.H[: problem.nv, : problem.nv] += eps * (N @ N.T)
         return problem
 
     def _second_level(self, problem: QPProblem, x1: np.ndarray, state: ServoState) -> QPProblem | None:
@@ -261,9 +268,11 @@ class QPLaw:
             Hi, ci = objective.compute_qp_objective(state, self.dt)
             H2 += Hi
             c2 += ci
-        return second_level(problem, x1, state.J, H2, c2)
+        return second_level(problem, x1, state.row_space, H2, c2)
 
     def _solve(self, problem: QPProblem, state: ServoState):
+        if not _finite(problem):  # a NaN from a user limit or objective never reaches a backend
+            return SolverResult(None, False, "non-finite problem data"), problem
         result = self.solver.solve(problem)
         if result.found and self.strict:
             problem2 = self._second_level(problem, result.x, state)
@@ -330,6 +339,11 @@ class QPLaw:
         ok = lb <= ub
         q_dot = np.where(ok, np.clip(q_dot, lb, ub), 0.0)
         return np.where(np.isfinite(q_dot), q_dot, 0.0)
+
+
+def _finite(problem: QPProblem) -> bool:
+    total = problem.H.sum() + problem.c.sum() + problem.G.sum() + problem.h.sum()
+    return bool(np.isfinite(total)) and not (np.isnan(problem.lb).any() or np.isnan(problem.ub).any())
 
 
 def _hard_box(problem: QPProblem, n: int) -> tuple[np.ndarray, np.ndarray]:

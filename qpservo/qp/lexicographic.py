@@ -5,6 +5,11 @@ Level 1 minimizes the visual term under the limits and returns :math:`\dot q_1`.
 :math:`J \dot q + \lambda e - ff` is then unique over all level-1 optima, so level 2 keeps it with the
 equality :math:`V_r^T \dot q = V_r^T \dot q_1`, where :math:`V_r` (n, r) spans the row space of
 J (SVD, rank r), and minimizes the secondary terms in the remaining freedom (the null space of J).
+
+Level 1 alone is not strictly convex when J is rank deficient (a 4-point task on a 7-dof arm), so it
+gets :math:`\tfrac12 \epsilon \|N^T \dot q\|^2` with N (n, n - r) a basis of the null space: this
+leaves the task rows untouched (without active limits the level-1 task part is exact) and keeps
+:math:`H` well conditioned for every backend.
 """
 
 from __future__ import annotations
@@ -16,21 +21,24 @@ import numpy as np
 from .problem import QPProblem
 
 
-def row_space(J: np.ndarray, threshold: float = 1e-6) -> np.ndarray:
-    """Orthonormal basis (n, r) of the row space of J, singular values below ``threshold * s_max`` dropped."""
+def row_space(J: np.ndarray, threshold: float = 1e-6) -> tuple[np.ndarray, np.ndarray, float]:
+    """Orthonormal bases ``(V_r (n, r), N (n, n - r))`` of the row space and null space of J, and the
+    largest singular value; singular values not above ``threshold * s_max`` count as zero."""
+    n = J.shape[1]
     if J.size == 0:
-        return np.zeros((J.shape[1], 0))
-    _, s, Vt = np.linalg.svd(J, full_matrices=False)
-    r = int(np.sum(s > threshold * max(s[0], 1e-300)))
-    return Vt[:r].T
+        return np.zeros((n, 0)), np.eye(n), 0.0
+    _, s, Vt = np.linalg.svd(J, full_matrices=True)
+    s_max = float(s[0])
+    r = int(np.sum(s > threshold * max(s_max, 1e-300)))
+    return Vt[:r].T, Vt[r:].T, s_max
 
 
-def second_level(problem: QPProblem, x1: np.ndarray, J: np.ndarray, H2: np.ndarray, c2: np.ndarray,
-                 threshold: float = 1e-6) -> QPProblem | None:
+def second_level(problem: QPProblem, x1: np.ndarray, V: np.ndarray, H2: np.ndarray,
+                 c2: np.ndarray) -> QPProblem | None:
     """Level-2 problem: the same limits (and slack penalties), cost ``(H2, c2)`` over q_dot, and the
-    level-1 task residual fixed. ``None`` when J has full column rank (no freedom left)."""
+    level-1 task residual fixed through ``V`` (n, r) (:func:`row_space`). ``None`` when r = n (no
+    freedom left)."""
     n = problem.nv
-    V = row_space(J, threshold)
     r = V.shape[1]
     if r >= n:
         return None

@@ -15,7 +15,7 @@ import numpy as np
 
 @dataclass
 class ServoState:
-    """Everything an objective or a limit may read at one step (built once by ``QPLaw``).
+    r"""Everything an objective or a limit may read at one step (built once by ``QPLaw``).
 
     Attributes:
         q: joint positions (n,) [rad].
@@ -30,6 +30,7 @@ class ServoState:
         points_xy: normalized coordinates (N, 2) [-] of the image points kept in view, or ``None``.
         points_J: their Jacobian :math:`L_p J_c` (2N, n) [1/s per rad/s], rows (x1, y1, x2, y2, ...).
         q_dot_prev: previous command (n,) [rad/s] or ``None``.
+        row_space: (n, r) row-space basis of J (strict priorities only).
     """
 
     q: np.ndarray
@@ -43,6 +44,7 @@ class ServoState:
     points_xy: np.ndarray | None = None
     points_J: np.ndarray | None = None
     q_dot_prev: np.ndarray | None = None
+    row_space: np.ndarray | None = None
 
     @property
     def nv(self) -> int:

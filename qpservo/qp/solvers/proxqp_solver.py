@@ -17,13 +17,13 @@ class ProxqpSolver(Solver):
     """proxsuite ``proxqp.dense.QP`` with box constraints.
 
     Args:
-        eps_abs: absolute tolerance (default 1e-11: the 1e-8 equivalence with the classic law needs it).
+        eps_abs: absolute tolerance (default 1e-13: the 1e-8 equivalence with the classic law needs it).
         max_iter: iteration limit.
     """
 
     name = "proxqp"
 
-    def __init__(self, eps_abs: float = 1e-11, max_iter: int = 1000):
+    def __init__(self, eps_abs: float = 1e-13, max_iter: int = 1000):
         self.eps_abs = eps_abs
         self.max_iter = max_iter
         self._qp = None
