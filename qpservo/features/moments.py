@@ -411,8 +411,8 @@ class MomentAlpha(_JetFeature):
 
 
 class MomentInvariants(_JetFeature):
-    r"""Two invariants (2,) to translation, scale and rotation about the optical axis, for the
-    out-of-plane rotations, as ViSP ``vpMomentCInvariant`` (Tahri & Chaumette 2005).
+    r"""Two moment invariants (2,) for the out-of-plane rotations, as ViSP ``vpMomentCInvariant``
+    (Tahri & Chaumette 2005).
 
     With :math:`c_1 = \mu_{20} - \mu_{02}`, :math:`s_1 = 2\mu_{11}`, :math:`c_2 = \mu_{03} - 3\mu_{21}`,
     :math:`s_2 = \mu_{30} - 3\mu_{12}`, :math:`c_3 = c_1^2 - s_1^2`, :math:`s_3 = 2 s_1 c_1`,
@@ -421,8 +421,17 @@ class MomentInvariants(_JetFeature):
     - ``"sxsy"`` (default; the pair ViSP's planar tutorials ``servoMomentPolygon.cpp`` and
       ``servoMomentImage.cpp`` select, ``(1 << 10) | (1 << 11)``):
       :math:`s_x = (c_2 c_3 + s_2 s_3)/K`, :math:`s_y = (s_2 c_3 - c_2 s_3)/K`,
-      :math:`K = I_1 I_3^{3/2} / \sqrt{a}`;
-    - ``"pxpy"``: :math:`p_x = I_1 / I_3^2`, :math:`p_y = a I_2 / I_3^3`.
+      :math:`K = I_1 I_3^{3/2} / \sqrt{a}`. Invariant to image translation and scale; under a
+      rotation of the image by phi, :math:`(s_x, s_y)` turns by phi like a 2D vector (it is a
+      third-order harmonic against the square of the second-order one), so it couples with
+      :math:`\omega_z`, which alpha controls.
+    - ``"pxpy"``: :math:`p_x = I_1 / I_3^2`, :math:`p_y = a I_2 / I_3^3`, invariant to image
+      translation, scale and rotation.
+
+    For ``kind="points"`` moments (:math:`\mu_{pq}` scaling as :math:`s^{p+q}`, not
+    :math:`s^{p+q+2}`) we drop the area factor a (set a = 1) so that the features stay scale
+    invariant; ViSP keeps :math:`a = \mu_{20} + \mu_{02}` there, which makes its discrete
+    :math:`s_x, s_y, p_y` depend on the depth.
 
     ``sxsy`` is undefined for an object with :math:`I_1 = 0` (isotropic second-order moments, a disc
     or a square): :class:`InvalidValueError`.
@@ -435,7 +444,6 @@ class MomentInvariants(_JetFeature):
             raise UnknownOptionError("moment invariant kind", kind, self.KINDS)
         self.moments = _check_moments(moments, 3)
         self.kind = kind
-        self._cache = None
         if kind == "sxsy":
             mu = moments.centered_jets()
             I1 = (mu[(2, 0)].value - mu[(0, 2)].value) ** 2 + 4.0 * mu[(1, 1)].value ** 2
@@ -447,7 +455,7 @@ class MomentInvariants(_JetFeature):
 
     def _jets(self) -> list[_Jet]:
         mu = self.moments.centered_jets()
-        a = self.moments.area_jet()
+        a = self.moments.area_jet() if self.moments.kind == "polygon" else _Jet(1.0, np.zeros(6))
         c1 = mu[(2, 0)] - mu[(0, 2)]
         s1 = 2.0 * mu[(1, 1)]
         c2 = mu[(0, 3)] - 3.0 * mu[(2, 1)]
