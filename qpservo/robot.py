@@ -27,7 +27,13 @@ import pinocchio as pin
 
 from . import models
 from ._validation import as_finite, as_pose
-from .errors import InvalidFrameError, InvalidShapeError, ModelError, NonFiniteError, UnknownOptionError
+from .errors import (
+    InvalidFrameError,
+    InvalidShapeError,
+    ModelError,
+    NonFiniteError,
+    UnknownOptionError,
+)
 from .spatial import inverse, twist_transform
 
 _REFERENCES = {
@@ -51,17 +57,10 @@ def _float_list(text: str | None) -> list[float]:
     return [float(t) for t in text.split()] if text else []
 
 
-def _prepare_tree(root: ET.Element, file: Path) -> _MjcfRobotData:
-    """Read joints, velocity limits and the home key, then reshape ``root`` for pinocchio.
-
-    In place: free-floating bodies (targets) are dropped, every ``<worldbody>`` child is wrapped
-    in one jointless body named ``world`` (pinocchio reads only the first root body), and
-    keyframes are removed (scenes may write them for the full MuJoCo qpos).
-    """
-    defaults = models.Defaults(root)
-    worldbodies = root.findall("worldbody")
-    # MuJoCo joint order and qpos addresses: depth-first over bodies, joints in XML order.
-    joint_types: list[tuple[str | None, str]] = []
+def _mujoco_joints(root: ET.Element, defaults: models.Defaults):
+    """Joints ``[(name, type)]`` in MuJoCo order (bodies depth-first, joints in XML order) and the
+    ``(parent, body)`` pairs of free-floating bodies."""
+    joints: list[tuple[str | None, str]] = []
     free_bodies: list[tuple[ET.Element, ET.Element]] = []
 
     def joints_of(body: ET.Element, active: str) -> list[tuple[str | None, str]]:
@@ -75,7 +74,7 @@ def _prepare_tree(root: ET.Element, file: Path) -> _MjcfRobotData:
         return found
 
     def walk(body: ET.Element, active: str) -> None:
-        joint_types.extend(joints_of(body, active))
+        joints.extend(joints_of(body, active))
         active = body.get("childclass", active)
         for child in body:
             if child.tag == "body":
@@ -83,18 +82,20 @@ def _prepare_tree(root: ET.Element, file: Path) -> _MjcfRobotData:
                     free_bodies.append((body, child))
                 walk(child, active)
 
-    for wb in worldbodies:
-        walk(wb, "main")
+    for worldbody in root.findall("worldbody"):
+        walk(worldbody, "main")
+    return joints, free_bodies
 
-    # Actuated joints and velocity limits.
+
+def _actuated_joints(root: ET.Element, defaults: models.Defaults, file: Path):
+    """Joints driven by an actuator (XML order) and the velocity limits [rad/s] of the joints
+    driven by a ``<velocity>`` actuator: ``min(-lo, hi)`` of its ``ctrlrange``."""
     actuated: list[str] = []
     v_max: dict[str, float] = {}
     for section in root.findall("actuator"):
         for act in section:
-            if act.tag not in models.ACTUATOR_TAGS:
-                continue
             joint = act.get("joint") or act.get("jointinparent")
-            if joint is None:
+            if act.tag not in models.ACTUATOR_TAGS or joint is None:
                 continue
             actuated.append(joint)
             if act.tag != "velocity":
@@ -110,52 +111,73 @@ def _prepare_tree(root: ET.Element, file: Path) -> _MjcfRobotData:
                     f"(the velocity limits [rad/s]), got {ctrlrange}"
                 )
             v_max[joint] = min(-lo, hi)
-    names = [name for name, kind in joint_types if kind != "free"]
-    unknown = [j for j in actuated if j not in names]
-    if unknown:
-        raise ModelError(f"actuators in {file} drive unknown joints {unknown}; joints: {names}")
-    joint_names = tuple(n for n in names if n in actuated) if actuated else tuple(n for n in names if n)
+    return actuated, v_max
 
-    # Home keyframe, in MuJoCo qpos layout (short keys are padded by MuJoCo, so are they here).
-    q_home = None
+
+def _home_key(root: ET.Element, joints, wanted) -> dict[str, float] | None:
+    """Values of ``<key name="home" qpos=...>`` for the ``wanted`` joints, read in MuJoCo's qpos
+    layout (free 7, ball 4, hinge and slide 1); a short key leaves the rest at qpos0, as MuJoCo."""
     for section in root.findall("keyframe"):
         for key in section.findall("key"):
-            if key.get("name") == "home":
-                qpos = _float_list(key.get("qpos"))
-                q_home, address = {}, 0
-                for name, kind in joint_types:
-                    if name in joint_names and address < len(qpos):
-                        q_home[name] = qpos[address]
-                    address += _QPOS_SIZE.get(kind, 1)
-        root.remove(section)
+            if key.get("name") != "home":
+                continue
+            qpos = _float_list(key.get("qpos"))
+            home, address = {}, 0
+            for name, kind in joints:
+                if name in wanted and address < len(qpos):
+                    home[name] = qpos[address]
+                address += _QPOS_SIZE.get(kind, 1)
+            return home
+    return None
 
+
+def _reshape_for_pinocchio(root: ET.Element, free_bodies) -> None:
+    """Make ``root`` readable by pinocchio 4.1, in place.
+
+    Free-floating bodies (targets) and keyframes are dropped; compiler, option and default
+    sections are merged and moved first (pinocchio reads in file order, MuJoCo in any order);
+    every ``<worldbody>`` child is wrapped in one jointless body ``world`` (pinocchio reads only
+    the first root body).
+    """
     for parent, body in free_bodies:
         parent.remove(body)
-    # pinocchio reads sections in file order and needs compiler and default classes first;
-    # MuJoCo accepts any order, so an included robot may follow the scene's worldbody.
+    for section in root.findall("keyframe"):
+        root.remove(section)
     merged = {}
     for tag in ("compiler", "option", "default"):
         sections = root.findall(tag)
-        if not sections:
-            continue
-        first = ET.Element(tag, dict(sections[0].attrib))
-        for section in sections:
-            first.attrib.update(section.attrib)
-            first.extend(list(section))
-            root.remove(section)
-        merged[tag] = first
+        if sections:
+            merged[tag] = ET.Element(tag)
+            for section in sections:
+                merged[tag].attrib.update(section.attrib)
+                merged[tag].extend(list(section))
+                root.remove(section)
     for tag in ("default", "option", "compiler"):
         if tag in merged:
             root.insert(0, merged[tag])
+    worldbodies = root.findall("worldbody")
     if worldbodies:
-        main = worldbodies[0]
         children = [child for wb in worldbodies for child in list(wb)]
-        for wb in worldbodies[1:]:
+        position = list(root).index(worldbodies[0])
+        for wb in worldbodies:
             root.remove(wb)
-        for child in list(main):
-            main.remove(child)
-        world = ET.SubElement(main, "body", {"name": "world"})
-        world.extend(children)
+        worldbody = ET.Element("worldbody")
+        ET.SubElement(worldbody, "body", {"name": "world"}).extend(children)
+        root.insert(position, worldbody)
+
+
+def _prepare_tree(root: ET.Element, file: Path) -> _MjcfRobotData:
+    """Read what pinocchio does not (joint order, velocity limits, home key), then reshape ``root``."""
+    defaults = models.Defaults(root)
+    joints, free_bodies = _mujoco_joints(root, defaults)
+    actuated, v_max = _actuated_joints(root, defaults, file)
+    names = [name for name, kind in joints if kind != "free" and name]
+    unknown = [j for j in actuated if j not in names]
+    if unknown:
+        raise ModelError(f"actuators in {file} drive unknown joints {unknown}; joints: {names}")
+    joint_names = tuple(n for n in names if n in actuated) if actuated else tuple(names)
+    q_home = _home_key(root, joints, joint_names)
+    _reshape_for_pinocchio(root, free_bodies)
     return _MjcfRobotData(joint_names, v_max, q_home)
 
 
@@ -205,7 +227,7 @@ class Robot:
         self.joint_names = tuple(joint_names)
         self.q_min = np.array(model.lowerPositionLimit, dtype=float)
         self.q_max = np.array(model.upperPositionLimit, dtype=float)
-        self.v_max = as_finite_or_inf("v_max", v_max, self.nq)
+        self.v_max = _positive_limits("v_max", v_max, self.nq)
         self.q_home = as_finite("q_home", q_home, shape=(self.nq,)).copy()
         self.path = path
         self.frame_names = tuple(
@@ -366,8 +388,7 @@ class Robot:
             L: interaction matrix (k, 6) of features seen by the camera.
             q: joint configuration (nq,) [rad].
         """
-        L = as_finite("L", L, shape=(None, 6))
-        return L @ self.camera_jacobian(q)
+        return _interaction(L) @ self.camera_jacobian(q)
 
     def eye_to_hand_jacobian(self, L, q, fMc) -> np.ndarray:
         r"""Feature Jacobian :math:`J_s = -L\,{}^cV_f\,{}^fV_e(q)\,{}^eJ_e(q)` (k, nq) (seed eq. 5).
@@ -376,9 +397,10 @@ class Robot:
         (4, 4) in the base frame; moving the object by a twist is seen as moving the camera by
         its opposite, hence the minus sign.
         """
-        L = as_finite("L", L, shape=(None, 6))
-        fJe = self.frame_jacobian(q, self.end_effector_frame, "world")  # = fVe eJe
-        return -L @ (self.cVf(fMc) @ fJe)
+        L = _interaction(L)
+        cMf = pin.SE3(_pose("fMc", fMc)).inverse()
+        fJe = pin.computeFrameJacobian(self.model, self.data, self._q(q), self._ee_id, pin.WORLD)
+        return -L @ (cMf.action @ fJe)  # fJe (pinocchio WORLD) = fVe eJe
 
     # -- helpers --------------------------------------------------------------------------------
 
@@ -400,7 +422,30 @@ class Robot:
         return f"Robot(nq={self.nq}, joints={list(self.joint_names)}{path})"
 
 
-def as_finite_or_inf(name: str, value, n: int) -> np.ndarray:
+def _interaction(L) -> np.ndarray:
+    """An interaction matrix (k, 6), checked cheaply (hot path)."""
+    L = np.asarray(L, dtype=float)
+    if L.ndim != 2 or L.shape[1] != 6:
+        raise InvalidShapeError(f"L must have shape (k, 6), got {L.shape}")
+    if not np.isfinite(L).all():
+        raise NonFiniteError(f"L must be finite, got {L}")
+    return L
+
+
+def _pose(name: str, M) -> np.ndarray:
+    """A finite (4, 4) homogeneous transform, checked cheaply (hot path)."""
+    M = np.asarray(M, dtype=float)
+    if M.shape != (4, 4):
+        raise InvalidShapeError(f"{name} must have shape (4, 4), got {M.shape}")
+    if not np.isfinite(M).all():
+        raise NonFiniteError(f"{name} must be finite, got {M}")
+    R = M[:3, :3]
+    if np.abs(R @ R.T - np.eye(3)).max() > 1e-6 or np.abs(M[3] - (0.0, 0.0, 0.0, 1.0)).max() > 1e-9:
+        raise InvalidShapeError(f"{name} must be a homogeneous transform (rotation block, last row 0 0 0 1)")
+    return M
+
+
+def _positive_limits(name: str, value, n: int) -> np.ndarray:
     """A (n,) array of positive limits, ``inf`` allowed (no limit), NaN refused."""
     arr = np.asarray(value, dtype=float)
     if arr.shape != (n,):

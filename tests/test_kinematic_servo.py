@@ -27,8 +27,9 @@ def project(cMf, fP):
     return ImagePoint.from_points(cP)
 
 
-def run(robot, q0, measure, jacobian_velocity, camera=PinholeCamera()):
+def run(robot, q0, measure, jacobian_velocity):
     """Integrate q += q_dot dt; return the error norms (STEPS + 1,) and the final q."""
+    camera = PinholeCamera()
     q = q0.copy()
     norms = []
     for _ in range(STEPS):

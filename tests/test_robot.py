@@ -146,7 +146,7 @@ def test_eye_to_hand_feature_jacobian_by_finite_differences(robots):
         np.testing.assert_allclose(robot.frame_jacobian(q, "fixed_camera"), 0.0)
         cMf = inverse(fMc)
 
-        def markers(qq):
+        def markers(qq, cMf=cMf):
             fP = np.array([robot.frame_pose(qq, f"marker{i}")[:3, 3] for i in range(4)])
             return image_points(cMf, fP)
 
@@ -214,13 +214,13 @@ def test_unknown_jacobian_reference(robots):
 def test_camera_not_on_the_end_effector_or_absent():
     robot = Robot.from_mjcf(models.path("panda_eye_to_hand"), camera_frame="fixed_camera")
     with pytest.raises(ModelError, match="fixed_camera.*not rigidly attached"):
-        robot.eMc
+        _ = robot.eMc
     assert robot.camera_jacobian(robot.q_home) == pytest.approx(np.zeros((6, 7)))
     bare = Robot.from_mjcf(models.path("panda"), camera_frame=None)
     with pytest.raises(ModelError, match="camera_frame=None"):
         bare.camera_jacobian(bare.q_home)
     with pytest.raises(ModelError, match="camera_frame=None"):
-        bare.cVe
+        _ = bare.cVe
 
 
 def test_bad_model_path():
