@@ -283,3 +283,16 @@ def test_invalid_xml_wrong_root_and_bad_includes(tmp_path):
     (tmp_path / "inc.xml").write_text("<mujoco><include file='missing_part.xml'/></mujoco>")
     with pytest.raises(ModelError, match="missing_part.xml"):
         Robot.from_mjcf(tmp_path / "inc.xml")
+
+
+def test_pan_tilt_and_ur5e_cameras_as_documented():
+    pan_tilt = Robot.from_mjcf(models.path("pan_tilt"))
+    R = np.array([[0, 0, 1], [-1, 0, 0], [0, -1, 0.0]])
+    np.testing.assert_allclose(pan_tilt.eMc, qs.spatial.pose(R, [0.03, 0.0, 0.04]), atol=1e-15)
+    fMc = pan_tilt.fMc(np.zeros(2))
+    np.testing.assert_allclose(fMc[:3, 2], [1, 0, 0], atol=1e-15)  # optical axis = world +x
+    np.testing.assert_allclose(fMc[:3, 1], [0, 0, -1], atol=1e-15)  # image Y down
+    assert pan_tilt.fMc([0.0, 0.3])[2, 2] < 0  # positive tilt looks down
+    ur5e = Robot.from_mjcf(models.path("ur5e"))
+    np.testing.assert_allclose(ur5e.eMc, qs.spatial.pose(t=[0.07, 0.0, 0.03]), atol=1e-15)
+    np.testing.assert_allclose(ur5e.fMe(ur5e.q_home)[:3, 2], [0, 0, -1], atol=1e-12)
