@@ -296,3 +296,74 @@ def test_pan_tilt_and_ur5e_cameras_as_documented():
     ur5e = Robot.from_mjcf(models.path("ur5e"))
     np.testing.assert_allclose(ur5e.eMc, qs.spatial.pose(t=[0.07, 0.0, 0.03]), atol=1e-15)
     np.testing.assert_allclose(ur5e.fMe(ur5e.q_home)[:3, 2], [0, 0, -1], atol=1e-12)
+
+
+# -- MuJoCo physics and rendering agree with the kinematic model ----------------------------------
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5e", "pan_tilt"])
+def test_velocity_actuators_track_and_gravity_is_compensated(name):
+    m = mj_model(name)
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+    q0 = d.qpos.copy()
+    for _ in range(250):  # 0.5 s at ctrl = 0: the arm holds its pose
+        mujoco.mj_step(m, d)
+    assert np.abs(d.qpos - q0).max() < 1e-6
+    d.ctrl[:] = 0.3  # [rad/s]
+    for _ in range(100):  # 0.2 s
+        mujoco.mj_step(m, d)
+    np.testing.assert_allclose(d.qvel, 0.3, atol=0.01)
+
+
+def red_mask(img):
+    img = img.astype(int)
+    return (img[..., 0] > 60) & (img[..., 0] > 2 * np.maximum(img[..., 1], img[..., 2]))
+
+
+def test_rendered_fixed_camera_sees_each_marker_where_the_pinhole_model_projects_it():
+    m = mj_model("panda_eye_to_hand")
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+    mujoco.mj_forward(m, d)
+    camera = PinholeCamera()
+    with mujoco.Renderer(m, camera.height, camera.width) as renderer:
+        renderer.update_scene(d, camera="fixed_camera")
+        img = renderer.render()
+    robot = Robot.from_mjcf(models.path("panda_eye_to_hand"))
+    cMf = qs.spatial.inverse(robot.frame_pose(robot.q_home, "fixed_camera"))
+    colours = [(1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 0)]
+    for i, colour in enumerate(colours):
+        u, v = camera.project((cMf @ robot.frame_pose(robot.q_home, f"marker{i}"))[None, :3, 3])[0]
+        pixel = img[int(round(v)), int(round(u))].astype(int)
+        assert all((c > 150) if on else (c < 60) for c, on in zip(pixel, colour)), (i, pixel)
+
+
+def test_rendered_eye_in_hand_camera_is_in_the_vision_convention(tmp_path):
+    robot = Robot.from_mjcf(models.path("panda"))
+    cP = np.array([0.08, -0.05, 0.4])  # right and up of the optical axis
+    fP = (robot.fMc(robot.q_home) @ np.r_[cP, 1.0])[:3]
+    scene = tmp_path / "scene.xml"
+    scene.write_text(f"""
+    <mujoco>
+      <include file="{models.path('panda')}"/>
+      <worldbody>
+        <body name="ball" pos="{fP[0]} {fP[1]} {fP[2]}" mocap="true">
+          <geom type="sphere" size="0.01" rgba="1 0 0 1" contype="0" conaffinity="0"/>
+        </body>
+      </worldbody>
+    </mujoco>""")
+    m = mujoco.MjModel.from_xml_path(str(scene))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+    mujoco.mj_forward(m, d)
+    camera = PinholeCamera()
+    with mujoco.Renderer(m, camera.height, camera.width) as renderer:
+        renderer.update_scene(d, camera="camera")
+        img = renderer.render()
+    u, v = camera.project(cP[None])[0]
+    assert u > camera.u0 and v < camera.v0
+    vs, us = np.nonzero(red_mask(img))
+    assert len(us) > 300  # the ball (radius ~15 px) is in view
+    # its image centre is where the pinhole model projects it (not mirrored, not flipped)
+    assert abs(us.mean() - u) < 1.5 and abs(vs.mean() - v) < 1.5
