@@ -30,7 +30,7 @@ from ..errors import InvalidValueError, UnknownOptionError
 from ..features.points import ImagePoint
 from ..qp.builder import build_qp
 from ..qp.lexicographic import row_space, second_level
-from ..qp.limits.base import BoxLimit, Limit
+from ..qp.limits.base import Limit
 from ..qp.limits.field_of_view import FieldOfViewLimit
 from ..qp.objectives.base import Objective, as_weight
 from ..qp.objectives.damping import DampingObjective

@@ -10,7 +10,13 @@ from .limits import (
     JointVelocityLimit,
     Limit,
 )
-from .objectives import DampingObjective, LinearObjective, Objective, PostureObjective, VisualObjective
+from .objectives import (
+    DampingObjective,
+    LinearObjective,
+    Objective,
+    PostureObjective,
+    VisualObjective,
+)
 from .problem import QPProblem
 from .solvers import Solver, SolverResult, available_solvers, make_solver
 from .state import ServoState

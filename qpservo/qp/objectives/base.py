@@ -15,7 +15,7 @@ from ...errors import InvalidValueError
 from ..state import ServoState
 
 
-def as_weight(name: str, weight) -> "float | np.ndarray":
+def as_weight(name: str, weight) -> float | np.ndarray:
     """A finite weight >= 0: a scalar or a vector of per-row weights."""
     w = np.asarray(weight, dtype=float)
     if w.ndim > 1 or not np.all(np.isfinite(w)) or np.any(w < 0):

@@ -5,7 +5,6 @@ Any secondary task with a Jacobian fits here (e.g. a frame velocity, manipulabil
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from ..._validation import as_finite
