@@ -1,6 +1,6 @@
 """qpservo: constrained visual servoing with a quadratic program solved at every control step."""
 
-from . import spatial
+from . import models, spatial
 from .camera import PinholeCamera
 from .errors import (
     InvalidBoundsError,
@@ -16,6 +16,7 @@ from .errors import (
 )
 from .features import Depth, Feature, ImagePoint, Point3D, PolarPoint, project_points, transform_points
 from .laws import AdaptiveGain, ClassicLaw
+from .robot import Robot
 from .sim.free_camera import FreeFlyingCamera
 from .task import VisualTask
 
