@@ -426,7 +426,8 @@ class MomentInvariants(_JetFeature):
       third-order harmonic against the square of the second-order one), so it couples with
       :math:`\omega_z`, which alpha controls.
     - ``"pxpy"``: :math:`p_x = I_1 / I_3^2`, :math:`p_y = a I_2 / I_3^3`, invariant to image
-      translation, scale and rotation.
+      translation, scale and rotation; even in the tilt of a fronto-parallel object, so their rows
+      of L vanish there (prefer ``sxsy`` for a fronto-parallel goal, as ViSP's tutorials do).
 
     For ``kind="points"`` moments (:math:`\mu_{pq}` scaling as :math:`s^{p+q}`, not
     :math:`s^{p+q+2}`) we drop the area factor a (set a = 1) so that the features stay scale
