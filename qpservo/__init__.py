@@ -1,4 +1,8 @@
-"""qpservo: constrained visual servoing with a quadratic program solved at every control step."""
+"""qpservo: constrained visual servoing with a quadratic program solved at every control step.
+
+The controller (features, task, laws, qp, robot) needs only numpy, pinocchio and a QP solver;
+MuJoCo, OpenCV and matplotlib are used by ``qpservo.sim`` and ``qpservo.vision`` only.
+"""
 
 from . import models, spatial
 from .camera import PinholeCamera
@@ -14,8 +18,44 @@ from .errors import (
     SolverError,
     UnknownOptionError,
 )
-from .features import Depth, Feature, ImagePoint, Point3D, PolarPoint, project_points, transform_points
+from .features import (
+    Depth,
+    Ellipse,
+    Feature,
+    ImageMoments,
+    ImagePoint,
+    Line,
+    MomentAlpha,
+    MomentArea,
+    MomentCenter,
+    MomentCommon,
+    MomentInvariants,
+    Point3D,
+    PolarPoint,
+    Segment,
+    ThetaU,
+    Translation,
+    TwoHalfD,
+    project_circle,
+    project_line,
+    project_points,
+    project_polygon,
+    transform_points,
+    two_half_d,
+)
 from .laws import AdaptiveGain, ClassicLaw
+from .laws.qp import QPLaw, QPStep
+from .qp import (
+    DampingObjective,
+    FieldOfViewLimit,
+    JointAccelerationLimit,
+    JointPositionLimit,
+    JointVelocityLimit,
+    Limit,
+    Objective,
+    PostureObjective,
+    available_solvers,
+)
 from .robot import Robot
 from .sim.free_camera import FreeFlyingCamera
 from .task import VisualTask
