@@ -20,7 +20,7 @@ def as_finite(name: str, value, shape: tuple | None = None, ndim: int | None = N
         if arr.ndim != len(shape) or any(
             s is not None and s != a for s, a in zip(shape, arr.shape)
         ):
-            want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
+            want = str(tuple("N" if s is None else s for s in shape)).replace("'N'", "N")
             raise InvalidShapeError(f"{name} must have shape {want}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise NonFiniteError(f"{name} must be finite, got {arr}")
