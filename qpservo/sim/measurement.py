@@ -9,7 +9,8 @@ pixel-centre coordinates; the image measurement adds 0.5 px once, here.
 
 Target kinds (models/targets/): ``four_points`` (sites ``target_p*``, coloured disc centroids),
 ``disc`` (rim sites ``target_r*``, ellipse moments), ``square`` (corner sites ``target_c*``),
-``aruco`` (marker corner sites ``target_m*``, corners and the solvePnP pose).
+``aruco`` (marker corner sites ``target_m*``, corners and the solvePnP pose), ``ee_markers`` (the
+coloured discs ``marker*`` on the Panda's flange, body ``flange``, for eye-to-hand).
 """
 
 from __future__ import annotations
@@ -19,14 +20,16 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .. import vision
 from ..camera import PinholeCamera
 from ..errors import InvalidValueError, UnknownOptionError
 from ..features.geometry import project_circle
 from ..spatial import inverse
-from .. import vision
 from .scene import Scene
 
-TARGET_KINDS = {"four_points": "target_p", "disc": "target_r", "square": "target_c", "aruco": "target_m"}
+TARGET_KINDS = {"four_points": "target_p", "disc": "target_r", "square": "target_c", "aruco": "target_m",
+                "ee_markers": "marker"}
+"""Target kind -> prefix of its tracked sites (``ee_markers``: the discs on the Panda's flange plate)."""
 MODES = ("geometric", "image")
 DISC_RADIUS = 0.06  # [m], models/targets/disc.xml
 
@@ -61,12 +64,12 @@ class Observation:
         return bool(np.all(self.found))
 
 
-def target_object_points(scene: Scene, kind: str) -> np.ndarray:
+def target_object_points(scene: Scene, kind: str, target_body: str = "target") -> np.ndarray:
     """Object-frame coordinates oP (N, 3) [m] of the tracked sites of a target kind in ``scene``."""
     if kind not in TARGET_KINDS:
         raise UnknownOptionError("target kind", kind, list(TARGET_KINDS))
     wP = scene.site_positions(scene.sites(TARGET_KINDS[kind]))
-    oMw = inverse(scene.body_pose("target"))
+    oMw = inverse(scene.body_pose(target_body))
     return wP @ oMw[:3, :3].T + oMw[:3, 3]
 
 
@@ -85,7 +88,7 @@ class GeometricMeasurement:
                  target_body: str = "target"):
         self.scene, self.kind, self.camera, self.camera_name = scene, kind, camera, camera_name
         self.target_body = target_body
-        self.oP = target_object_points(scene, kind)
+        self.oP = target_object_points(scene, kind, target_body)
 
     def true_pose(self) -> np.ndarray:
         """True ``cMo`` (4, 4) from the simulator."""
@@ -139,7 +142,7 @@ class ImageMeasurement(GeometricMeasurement):
         uv = np.full((n, 2), np.nan)
         found = np.zeros(n, dtype=bool)
         cMo = ellipse = None
-        if self.kind == "four_points":
+        if self.kind in ("four_points", "ee_markers"):
             c, found = vision.colour_blobs(img)
             uv = c + 0.5
         elif self.kind == "disc":

@@ -1,0 +1,89 @@
+r"""Controllers the harness can run: one call signature over the classic law and the QP law.
+
+``controller(task, robot, q, q_dot_measured, keep_visible=None, target_motion=None) -> Command``.
+The classic law builds :math:`J = L\,{}^cJ_c(q)` (eye-in-hand) or
+:math:`J = -L\,{}^cV_f\,{}^fV_e\,{}^eJ_e` (eye-to-hand) and applies seed eq. 8, optionally with ViSP's
+joint-limit avoidance (seed eqs. 9-10); the QP law is :meth:`qpservo.laws.qp.QPLaw.step`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..laws.classic import ClassicLaw
+from ..spatial import inverse, twist_transform
+
+
+@dataclass
+class Command:
+    """One control step's output: joint velocity (n,) [rad/s], status, solve / build times [s]."""
+
+    q_dot: np.ndarray
+    status: str = "ok"
+    solve_time: float = 0.0
+    build_time: float = 0.0
+
+
+class ClassicController:
+    """Seed eq. 8 on the robot, eye-in-hand (default) or eye-to-hand (``fMc`` of the fixed camera).
+
+    Args:
+        law: a :class:`~qpservo.laws.classic.ClassicLaw`.
+        joint_limit_avoidance: add ViSP's joint-limit avoidance secondary task (large projector).
+        fMc: fixed camera pose (4, 4) in the robot base frame for eye-to-hand, else ``None``.
+    """
+
+    name = "classic"
+
+    def __init__(self, law: ClassicLaw, joint_limit_avoidance: bool = False, fMc=None):
+        self.law = law
+        self.joint_limit_avoidance = joint_limit_avoidance
+        self.fMc = fMc
+
+    def __call__(self, task, robot, q, q_dot_measured, keep_visible=None, target_motion=None) -> Command:
+        t0 = time.perf_counter()
+        L = task.interaction_matrix()
+        if self.fMc is None:
+            J = L @ robot.camera_jacobian(q)
+        else:
+            J = robot.eye_to_hand_jacobian(L, q, self.fMc)
+        q_dot = self.law.velocity(J, task.error(), target_motion=target_motion)
+        if self.joint_limit_avoidance:
+            q_dot = q_dot + self.law.joint_limit_avoidance(q, q_dot_measured, robot.q_min, robot.q_max)
+        return Command(q_dot, "ok", solve_time=time.perf_counter() - t0)
+
+
+class QPController:
+    """The QP law: ``law.step(task, robot, q, keep_visible, target_motion=...)``."""
+
+    name = "qp"
+
+    def __init__(self, law):
+        self.law = law
+
+    def __call__(self, task, robot, q, q_dot_measured, keep_visible=None, target_motion=None) -> Command:
+        step = self.law.step(task, robot, q, keep_visible=keep_visible, target_motion=target_motion)
+        return Command(step.q_dot, step.status, step.solve_time, step.build_time)
+
+
+class HandEyeError:
+    r"""A robot whose camera Jacobian uses a wrong hand-eye transform :math:`{}^eM_{c'} = {}^eM_c\,{}^cM_{c'}`:
+    :math:`{}^{c'}J = {}^{c'}V_c\,{}^cJ`. Every other attribute is the true robot's.
+
+    Args:
+        robot: the true :class:`~qpservo.robot.Robot`.
+        cMc_error: (4, 4) pose of the believed camera frame c' in the true one.
+    """
+
+    def __init__(self, robot, cMc_error):
+        self._robot = robot
+        self._V = twist_transform(inverse(np.asarray(cMc_error, dtype=float)))
+
+    def camera_jacobian(self, q) -> np.ndarray:
+        return self._V @ self._robot.camera_jacobian(q)
+
+    def __getattr__(self, name):
+        return getattr(self._robot, name)

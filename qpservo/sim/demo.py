@@ -1,0 +1,86 @@
+"""``qpservo demo``: run a scenario (default: Panda eye-in-hand 4-point IBVS, classic vs QP, image
+measurements) headless, print the metrics of both laws, write plots, a video and the metrics JSON."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from .metrics import format_table
+from .plots import plot_runs
+from .scenarios import LAWS, SCENARIOS, prepare, run_scenario, scenario
+from .video import compose_frames, write_video
+
+DEFAULTS = dict(scenario="panda_ibvs", law="both", solver="daqp", mode="image", out="out", steps=None,
+                video=True, video_every=4)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The demo subcommand's options (also used by ``python -m qpservo.sim.demo``)."""
+    parser.add_argument("--scenario", default=DEFAULTS["scenario"], choices=sorted(SCENARIOS),
+                        help="scenario to run (default: panda_ibvs)")
+    parser.add_argument("--law", default=DEFAULTS["law"], choices=["both", *LAWS],
+                        help="control law: classic, qp or both (default: both, same start)")
+    parser.add_argument("--solver", default=DEFAULTS["solver"], help="QP solver backend (default: daqp)")
+    parser.add_argument("--mode", default=DEFAULTS["mode"], choices=["geometric", "image"],
+                        help="measurements: rendered images + OpenCV, or true projection (default: image)")
+    parser.add_argument("--out", default=DEFAULTS["out"], help="output folder (default: ./out)")
+    parser.add_argument("--steps", type=int, default=None, help="control steps (default: the scenario's)")
+    parser.add_argument("--no-video", dest="video", action="store_false", help="skip the video")
+
+
+def main(args: argparse.Namespace | None = None) -> int:
+    """Run the demo; returns 0 on success."""
+    opts = dict(DEFAULTS)
+    if args is not None:
+        opts.update({k: v for k, v in vars(args).items() if k in DEFAULTS})
+    sc = scenario(opts["scenario"])
+    laws = list(LAWS) if opts["law"] == "both" else [opts["law"]]
+    steps = opts["steps"] or sc.steps
+    out = Path(opts["out"])
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"scenario {sc.name}: {sc.description}")
+    print(f"mode {opts['mode']}, laws {', '.join(laws)}, solver {opts['solver']}, {steps} steps at "
+          f"{sc.control_rate:g} Hz")
+    records, metrics = [], []
+    video_every = opts["video_every"] if opts["video"] else 0
+    with tqdm(total=steps * len(laws), unit="step", desc=sc.name) as bar:
+        for law in laws:
+            setup = prepare(sc)
+            rec, m = run_scenario(sc, law, opts["mode"], opts["solver"], steps, video_every=video_every,
+                                  progress=bar.update, setup=setup)
+            setup.scene.close()
+            records.append(rec)
+            metrics.append(m)
+    print()
+    print(format_table(metrics))
+    written = [plot_runs(records, out / f"{sc.name}.png", fov_margin=sc.fov_margin,
+                         title=f"{sc.name} ({opts['mode']} measurements)")]
+    if video_every:
+        frames = []
+        for rec in records:
+            frames += compose_frames(rec)
+        written.append(write_video(frames, out / f"{sc.name}.mp4", fps=sc.control_rate / video_every))
+    metrics_path = out / f"{sc.name}_metrics.json"
+    metrics_path.write_text(json.dumps([m.as_dict() for m in metrics], indent=2, default=_json))
+    written.append(metrics_path)
+    print()
+    for p in written:
+        print(f"wrote {p}")
+    return 0
+
+
+def _json(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    return str(x)
+
+
+if __name__ == "__main__":
+    p = argparse.ArgumentParser(description=__doc__)
+    add_arguments(p)
+    raise SystemExit(main(p.parse_args()))

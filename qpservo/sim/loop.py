@@ -1,0 +1,250 @@
+r"""The MuJoCo closed loop: physics at the model's timestep, the servo at the camera rate.
+
+Each control step k (period :math:`\Delta t = 1/f_{cam}`):
+
+1. place the moving target (scripted trajectory) and read the camera (:class:`~.measurement.Sensor`);
+2. build the task from the observation, ask the controller for :math:`\dot q`;
+3. send :math:`\dot q` to the actuators (MuJoCo ``<velocity>`` actuators track it through their own
+   dynamics; ``<position>`` actuators get the integrated reference) and step the physics
+   :math:`\Delta t / \delta t` times;
+4. record q, the command, the measured :math:`\dot q`, features, errors, the true image points, the
+   constraint margins (field of view [px], joint limits [rad]) and the solver's status and times.
+
+The constraint margins and pixel errors of the record are computed from the true geometry
+(:class:`~.measurement.GeometricMeasurement`), whatever the controller measured.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..camera import PinholeCamera
+from ..errors import InvalidValueError, ModelError
+from ._mujoco import mujoco
+from .controllers import Command
+from .measurement import GeometricMeasurement, Sensor
+from .scene import Scene
+
+
+@dataclass
+class Record:
+    """Per control step arrays of a run (first axis: step)."""
+
+    t: list = field(default_factory=list)  # [s]
+    q: list = field(default_factory=list)  # (n,) [rad]
+    q_dot_cmd: list = field(default_factory=list)  # (n,) [rad/s]
+    q_dot_meas: list = field(default_factory=list)  # (n,) [rad/s]
+    v_camera: list = field(default_factory=list)  # (6,) camera twist from measured q_dot [m/s, rad/s]
+    error: list = field(default_factory=list)  # (k,) task error s - s* (NaN-free or None if lost)
+    error_norm: list = field(default_factory=list)  # |e| [-]
+    uv: list = field(default_factory=list)  # (N, 2) true pixels of the tracked points [px]
+    uv_measured: list = field(default_factory=list)  # (N, 2) what the controller measured [px]
+    error_px: list = field(default_factory=list)  # max_i |uv_i - uv*_i| [px]
+    fov_margin: list = field(default_factory=list)  # min distance of a point to the image border [px]
+    joint_margin: list = field(default_factory=list)  # min_i min(q_i - q_min_i, q_max_i - q_i) [rad]
+    status: list = field(default_factory=list)
+    solve_time: list = field(default_factory=list)  # [s]
+    build_time: list = field(default_factory=list)  # [s]
+    target_position: list = field(default_factory=list)  # (3,) world [m]
+    frames: list = field(default_factory=list)  # (camera image, external image) for the video
+    uv_desired: np.ndarray | None = None  # (N, 2) [px]
+    q_min: np.ndarray | None = None
+    q_max: np.ndarray | None = None
+    camera: PinholeCamera | None = None
+    dt: float = 0.0
+    name: str = ""
+
+    def arrays(self, key: str) -> np.ndarray:
+        """A recorded series as an array (steps first)."""
+        return np.asarray(getattr(self, key), dtype=float)
+
+
+def _fov_margin(uv, camera: PinholeCamera) -> float:
+    if not np.all(np.isfinite(uv)):
+        return -np.inf
+    d = np.concatenate([uv[:, 0], camera.width - uv[:, 0], uv[:, 1], camera.height - uv[:, 1]])
+    return float(d.min())
+
+
+class Actuation:
+    """Sends joint velocities to the scene's actuators for the robot's joints (by joint name)."""
+
+    def __init__(self, scene: Scene, joint_names):
+        m = scene.model
+        self.qpos, self.qvel, self.act, self.kind = [], [], [], []
+        for name in joint_names:
+            j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
+            if j < 0:
+                raise ModelError(f"joint {name!r} of the robot is not in scene {scene.path.name}")
+            self.qpos.append(int(m.jnt_qposadr[j]))
+            self.qvel.append(int(m.jnt_dofadr[j]))
+            acts = [a for a in range(m.nu) if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
+                    and m.actuator_trnid[a, 0] == j]
+            if not acts:
+                raise ModelError(f"joint {name!r} of scene {scene.path.name} has no actuator")
+            a = acts[0]
+            self.act.append(a)
+            # <velocity>: bias = -kv qdot; <position>: bias = -kp q
+            self.kind.append("position" if m.actuator_biasprm[a, 1] != 0 else "velocity")
+        self.scene = scene
+        self.q_ref = None
+
+    def q(self) -> np.ndarray:
+        return self.scene.data.qpos[self.qpos].copy()
+
+    def q_dot(self) -> np.ndarray:
+        return self.scene.data.qvel[self.qvel].copy()
+
+    def set_q(self, q) -> None:
+        self.scene.data.qpos[self.qpos] = q
+        self.scene.data.qvel[self.qvel] = 0.0
+        self.q_ref = np.asarray(q, dtype=float).copy()
+
+    def apply(self, q_dot, dt: float) -> None:
+        """Set the controls for one physics step of ``dt`` [s]."""
+        d = self.scene.data
+        if self.q_ref is None:
+            self.q_ref = self.q()
+        self.q_ref = self.q_ref + np.asarray(q_dot) * dt
+        for i, a in enumerate(self.act):
+            d.ctrl[a] = self.q_ref[i] if self.kind[i] == "position" else q_dot[i]
+
+
+Trajectory = Callable[[float], np.ndarray]
+"""A scripted target trajectory: time [s] -> world pose (4, 4) of the mocap body ``target``."""
+
+
+def run_servo(
+    scene: Scene,
+    robot,
+    controller: Callable[..., Command],
+    sensor: Sensor,
+    builder,
+    q0,
+    steps: int,
+    control_rate: float = 50.0,
+    truth: GeometricMeasurement | None = None,
+    uv_desired=None,
+    trajectory: Trajectory | None = None,
+    feedforward: bool = False,
+    controller_robot=None,
+    video_every: int = 0,
+    external_view: dict | None = None,
+    progress=None,
+    name: str = "",
+    lost_timeout: float | None = 1.0,
+) -> Record:
+    r"""Run one closed loop and return its :class:`Record`.
+
+    Args:
+        scene: the MuJoCo scene (robot + target); robot: the :class:`~qpservo.robot.Robot` of its joints.
+        controller: :class:`~.controllers.ClassicController` or :class:`~.controllers.QPController`.
+        sensor: the measurement with its defects; builder: a :mod:`~.tasks` builder (desired set).
+        q0: start configuration (n,) [rad]; steps: number of control steps.
+        control_rate: servo (camera) rate [Hz]; the physics runs at the model's timestep, which must
+            divide the control period.
+        truth: geometric measurement of the tracked points used for the record's margins and errors.
+        uv_desired: desired pixels (N, 2) of the tracked points [px] (pixel error).
+        trajectory: moving target: time [s] -> ``wMo`` (4, 4), applied at every physics step.
+        feedforward: compensate the target motion with the estimate
+            :math:`\widehat{\partial e/\partial t} = (e_k - e_{k-1})/\Delta t - J_{k-1}\dot q_{k-1}` (ViSP).
+        controller_robot: the robot model the controller uses (e.g. :class:`~.controllers.HandEyeError`);
+            defaults to ``robot``.
+        video_every: keep (camera image, external image) every this many steps (0: none).
+        progress: optional callable ``progress(n)`` advanced once per step (a tqdm ``update``).
+        lost_timeout: stop the run once the target has been lost this long [s] (None: never), as a
+            real servo would; the record then ends there.
+    """
+    dt_phys = float(scene.model.opt.timestep)
+    if not np.isfinite(control_rate) or control_rate <= 0:
+        raise InvalidValueError(f"control_rate must be > 0 [Hz], got {control_rate}")
+    n_sub = int(round(1.0 / (control_rate * dt_phys)))
+    if n_sub < 1 or abs(n_sub * dt_phys * control_rate - 1.0) > 1e-6:
+        raise InvalidValueError(
+            f"control period 1/{control_rate} s is not a multiple of the physics timestep {dt_phys} s"
+        )
+    dt = n_sub * dt_phys
+    act = Actuation(scene, robot.joint_names)
+    ctrl_robot = controller_robot or robot
+    d = scene.data
+    mocap = d.mocap_pos.copy(), d.mocap_quat.copy()  # the scenario placed the target: keep it
+    mujoco.mj_resetData(scene.model, d)
+    d.mocap_pos[:], d.mocap_quat[:] = mocap
+    act.set_q(np.asarray(q0, dtype=float))
+    t = 0.0
+    if trajectory is not None:
+        scene.set_mocap_pose("target", trajectory(0.0))
+    scene.forward()
+    rec = Record(q_min=np.asarray(robot.q_min), q_max=np.asarray(robot.q_max), dt=dt, name=name,
+                 camera=truth.camera if truth is not None else None,
+                 uv_desired=None if uv_desired is None else np.asarray(uv_desired, dtype=float))
+    e_prev = J_prev = None
+    q_dot_cmd = np.zeros(robot.nq)
+    lost_for = 0
+    for k in range(steps):
+        obs = sensor.read()
+        q, q_dot_meas = act.q(), act.q_dot()
+        cMo_true = truth.true_pose() if truth is not None else None
+        built = builder.build(obs, cMo_true)
+        if built is None:
+            cmd = Command(np.zeros(robot.nq), "lost")
+            e = None
+        else:
+            task, keep = built
+            e = task.error()
+            target_motion = None
+            if feedforward and e_prev is not None and e_prev.shape == e.shape:
+                target_motion = (e - e_prev) / dt - J_prev @ q_dot_meas
+            cmd = controller(task, ctrl_robot, q, q_dot_meas, keep_visible=keep, target_motion=target_motion)
+            if feedforward:
+                J_prev = task.interaction_matrix() @ ctrl_robot.camera_jacobian(q)
+            e_prev = e
+        q_dot_cmd = np.clip(np.nan_to_num(cmd.q_dot), -np.asarray(robot.v_max), np.asarray(robot.v_max))
+        # record the state the command was computed from
+        rec.t.append(t)
+        rec.q.append(q)
+        rec.q_dot_cmd.append(q_dot_cmd)
+        rec.q_dot_meas.append(q_dot_meas)
+        try:
+            rec.v_camera.append(robot.camera_jacobian(q) @ q_dot_meas)
+        except Exception:  # noqa: BLE001 - a robot without eye-in-hand camera (eye-to-hand)
+            rec.v_camera.append(np.zeros(6))
+        rec.error.append(e)
+        rec.error_norm.append(np.nan if e is None else float(np.linalg.norm(e)))
+        rec.uv_measured.append(obs.uv.copy())
+        if truth is not None:
+            uv, _, _ = truth.project(cMo_true)
+            rec.uv.append(uv)
+            rec.fov_margin.append(_fov_margin(uv, truth.camera))
+            if rec.uv_desired is not None:
+                err = np.linalg.norm(uv - rec.uv_desired, axis=1)
+                rec.error_px.append(float(np.max(err)) if np.all(np.isfinite(err)) else np.inf)
+        rec.joint_margin.append(float(np.min(np.minimum(q - robot.q_min, robot.q_max - q))))
+        rec.status.append(cmd.status)
+        rec.solve_time.append(cmd.solve_time)
+        rec.build_time.append(cmd.build_time)
+        rec.target_position.append(scene.body_pose("target")[:3, 3].copy() if scene.has("body", "target")
+                                   else np.zeros(3))
+        if video_every and k % video_every == 0:
+            cam_img = obs.image if obs.image is not None else scene.render(
+                truth.camera_name if truth else "camera", 640, 480)
+            ext = scene.render_external(640, 480, **(external_view or {}))
+            rec.frames.append((cam_img.copy(), ext.copy(), obs.uv.copy()))
+        for _ in range(n_sub):
+            act.apply(q_dot_cmd, dt_phys)
+            mujoco.mj_step(scene.model, d)
+            t += dt_phys
+            if trajectory is not None:
+                scene.set_mocap_pose("target", trajectory(t))
+        if progress is not None:
+            progress(1)
+        lost_for = lost_for + 1 if cmd.status == "lost" else 0
+        if lost_timeout is not None and lost_for * dt >= lost_timeout:
+            if progress is not None:
+                progress(steps - k - 1)
+            break
+    scene.forward()
+    return rec

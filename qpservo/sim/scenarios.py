@@ -1,0 +1,330 @@
+r"""Named scenarios: scene, robot, target placement, desired pose, start, features, gains; and
+:func:`run_scenario` that wires scene, measurement, task builder, law and loop together.
+
+Every eye-in-hand scenario is built the same way: the desired camera pose is the robot's camera at
+``q_desired`` (home unless stated), the target is placed at ``cdMo`` in front of it, and the servo
+starts from ``q_start``. Gains are in [1/s]; the camera runs at ``control_rate`` [Hz] and the physics
+at the model's timestep (2 ms).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .. import models
+from ..camera import PinholeCamera
+from ..errors import UnknownOptionError
+from ..laws.classic import ClassicLaw
+from ..laws.gain import AdaptiveGain
+from ..laws.qp import QPLaw
+from ..qp.limits.field_of_view import FieldOfViewLimit
+from ..qp.limits.joint_position import JointPositionLimit
+from ..qp.limits.joint_velocity import JointVelocityLimit
+from ..qp.objectives.posture import PostureObjective
+from ..robot import Robot
+from ..spatial import inverse, pose_from_theta_u
+from . import tasks
+from .controllers import ClassicController, HandEyeError, QPController
+from .loop import Record, run_servo
+from .measurement import Sensor, make_measurement
+from .metrics import Metrics, compute_metrics
+from .scene import Scene
+
+LAWS = ("classic", "qp")
+
+
+@dataclass
+class Scenario:
+    """Everything that defines one closed-loop experiment.
+
+    Attributes:
+        name, description: identification.
+        scene: scene name (models/scenes/) or path; robot: model name of :func:`qpservo.models.path`.
+        kind: target kind (:data:`~.measurement.TARGET_KINDS`); builder: task builder class of
+            :mod:`.tasks`; builder_options: its keyword options.
+        cdMo: desired target pose in the desired camera (4, 4) (eye-in-hand), or ``None`` to use
+            ``q_desired`` (eye-to-hand: desired flange pose seen by the fixed camera).
+        q_start: start configuration offset from home (n,) [rad]; q_desired: desired offset (n,).
+        steps: control steps; control_rate: [Hz]; gain: lambda [1/s] or AdaptiveGain.
+        camera_name / target_body: names in the scene; eye_to_hand: the camera is fixed.
+        trajectory: ``f(t, wMo0) -> wMo`` for a moving target (None: static).
+        joint_margin: the QP keeps joints this far [rad] inside the model's limits.
+        fov_margin: the QP keeps points this far [px] inside the image.
+        threshold_px: convergence threshold [px].
+        joint_limit_avoidance: the classic law adds ViSP's joint-limit avoidance.
+        posture_weight: the QP law adds a posture (joint-centering) objective of this weight.
+    """
+
+    name: str
+    description: str
+    scene: str
+    robot: str
+    kind: str
+    builder: type
+    q_start: tuple
+    cdMo: np.ndarray | None = None
+    q_desired: tuple | None = None
+    builder_options: dict = field(default_factory=dict)
+    steps: int = 400
+    control_rate: float = 50.0
+    gain: object = 0.5
+    camera_name: str = "camera"
+    target_body: str = "target"
+    eye_to_hand: bool = False
+    trajectory: Callable | None = None
+    joint_margin: float = 0.01
+    fov_margin: float = 20.0
+    threshold_px: float = 1.0
+    joint_limit_avoidance: bool = False
+    posture_weight: float = 0.0
+    external_view: dict = field(default_factory=dict)
+
+
+def _facing(distance: float, theta_u=(0.0, 0.0, 0.0), t=(0.0, 0.0)) -> np.ndarray:
+    """cdMo: target ``distance`` [m] in front of the desired camera, its visible (-z) face towards it."""
+    return pose_from_theta_u([t[0], t[1], distance], theta_u)
+
+
+def _lissajous(amplitude: float = 0.25, period: float = 4.0):
+    """Target motion in a vertical plane in front of the pan-tilt: (y, z) on a Lissajous curve [m]."""
+
+    def trajectory(t: float, wMo0: np.ndarray) -> np.ndarray:
+        w = 2.0 * np.pi / period
+        M = wMo0.copy()
+        M[1, 3] += amplitude * np.sin(w * t)
+        M[2, 3] += 0.5 * amplitude * np.sin(2.0 * w * t)
+        return M
+
+    return trajectory
+
+
+SCENARIOS: dict[str, Scenario] = {
+    "panda_ibvs": Scenario(
+        name="panda_ibvs",
+        description="Panda eye-in-hand 4-point IBVS, start rotated 132 deg about the optical axis "
+        "(joint 7 offset -2.3 rad): the classic law's camera retreat stretches the arm and "
+        "saturates joints until the points leave the image; the QP keeps them in view.",
+        scene="panda_four_points",
+        robot="panda",
+        kind="four_points",
+        builder=tasks.PointsTask,
+        cdMo=_facing(0.5),
+        q_start=(0, 0, 0, 0, 0, 0, -2.3),
+        gain=AdaptiveGain(2.0, 0.5, 30.0),
+        steps=200,
+        control_rate=25.0,
+        external_view=dict(lookat=(0.35, 0.0, 0.35), distance=1.8, azimuth=150.0, elevation=-20.0),
+    ),
+    "pan_tilt_tracking": Scenario(
+        name="pan_tilt_tracking",
+        description="Pan-tilt camera keeping a target moving on a Lissajous curve centred (seed fig. 1 "
+        "top); with builder option feedforward the target motion is compensated.",
+        scene="pan_tilt_four_points",
+        robot="pan_tilt",
+        kind="four_points",
+        builder=tasks.PointsTask,
+        cdMo=_facing(1.2),
+        q_start=(0, 0),
+        gain=2.0,
+        steps=300,
+        trajectory=_lissajous(),
+        external_view=dict(lookat=(0.6, 0.0, 0.2), distance=2.2, azimuth=210.0, elevation=-15.0),
+    ),
+    "panda_pbvs": Scenario(
+        name="panda_pbvs",
+        description="Panda PBVS on the ArUco marker pose (solvePnP in image mode).",
+        scene="panda_aruco",
+        robot="panda",
+        kind="aruco",
+        builder=tasks.PoseTask,
+        cdMo=_facing(0.45),
+        q_start=(0.3, -0.2, 0.2, 0.25, -0.2, 0.2, -0.6),
+        gain=1.0,
+        steps=300,
+    ),
+    "panda_2half": Scenario(
+        name="panda_2half",
+        description="Panda 2-1/2D visual servoing (Malis 1999) on the ArUco marker.",
+        scene="panda_aruco",
+        robot="panda",
+        kind="aruco",
+        builder=tasks.TwoHalfDTask,
+        cdMo=_facing(0.45),
+        q_start=(0.3, -0.2, 0.2, 0.25, -0.2, 0.2, -0.6),
+        gain=1.0,
+        steps=300,
+    ),
+    "eye_to_hand": Scenario(
+        name="eye_to_hand",
+        description="Fixed camera steering the four discs on the Panda's flange to their image at home.",
+        scene=str(models.path("panda_eye_to_hand")),
+        robot="panda",
+        kind="ee_markers",
+        builder=tasks.PointsTask,
+        builder_options=dict(kind="ee_markers"),
+        q_start=(0.25, 0.15, -0.2, 0.2, 0.2, -0.2, 0.4),
+        q_desired=(0, 0, 0, 0, 0, 0, 0),
+        camera_name="fixed_camera",
+        target_body="flange",
+        eye_to_hand=True,
+        gain=1.0,
+        steps=300,
+    ),
+    "ur5e_ellipse": Scenario(
+        name="ur5e_ellipse",
+        description="UR5e servoing the ellipse moments of the disc (ViSP vpFeatureEllipse).",
+        scene="ur5e_disc",
+        robot="ur5e",
+        kind="disc",
+        builder=tasks.EllipseTask,
+        cdMo=_facing(0.4),
+        q_start=(0.15, -0.1, 0.1, 0.1, -0.1, 0.2),
+        gain=1.0,
+        steps=300,
+    ),
+    "panda_secondary": Scenario(
+        name="panda_secondary",
+        description="QP law with a posture (joint-centering) objective vs the classic law with ViSP's "
+        "joint-limit avoidance (seed eqs. 9-10), start near joint 6's lower limit.",
+        scene="panda_four_points",
+        robot="panda",
+        kind="four_points",
+        builder=tasks.PointsTask,
+        cdMo=_facing(0.5),
+        q_desired=(0, 0, 0, 0, 0, -1.4, 0),
+        q_start=(0.2, 0.1, -0.2, 0.1, 0.2, -1.3, 0.4),
+        gain=1.0,
+        steps=300,
+        joint_limit_avoidance=True,
+        posture_weight=1e-2,
+    ),
+}
+
+
+def scenario(name: str) -> Scenario:
+    """The named scenario (:class:`UnknownOptionError` lists the valid names)."""
+    if name not in SCENARIOS:
+        raise UnknownOptionError("scenario", name, list(SCENARIOS))
+    return SCENARIOS[name]
+
+
+@dataclass
+class Setup:
+    """A scenario made concrete: scene, robot, true camera, start/desired, measurement, builder."""
+
+    scenario: Scenario
+    scene: Scene
+    robot: Robot
+    camera: PinholeCamera
+    q0: np.ndarray
+    cdMo: np.ndarray
+    wMo: np.ndarray | None
+    fMc: np.ndarray | None
+    truth: object
+    uv_desired: np.ndarray
+
+
+def prepare(sc: Scenario) -> Setup:
+    """Load the scene and robot, place the target and compute the desired image."""
+    scene = Scene(sc.scene)
+    robot = Robot.from_mjcf(models.path(sc.robot), camera_frame=None if sc.eye_to_hand else "camera")
+    camera = scene.camera_intrinsics(sc.camera_name)
+    q_desired = robot.q_home + np.asarray(sc.q_desired if sc.q_desired is not None else np.zeros(robot.nq))
+    q0 = np.clip(robot.q_home + np.asarray(sc.q_start, dtype=float), robot.q_min, robot.q_max)
+    wMo = fMc = None
+    if sc.eye_to_hand:
+        fMc = scene.camera_pose(sc.camera_name)
+        cdMo = inverse(fMc) @ robot.frame_pose(q_desired, sc.target_body)
+    else:
+        cdMo = np.asarray(sc.cdMo)
+        wMo = robot.fMc(q_desired) @ cdMo
+        scene.set_mocap_pose(sc.target_body, wMo)
+    scene.data.qpos[:] = 0
+    scene.forward()
+    from .measurement import GeometricMeasurement
+
+    truth = GeometricMeasurement(scene, sc.kind, camera, sc.camera_name, sc.target_body)
+    uv_desired, _, _ = truth.project(cdMo)
+    return Setup(sc, scene, robot, camera, q0, cdMo, wMo, fMc, truth, uv_desired)
+
+
+def make_controller(sc: Scenario, setup: Setup, law: str, solver: str = "daqp", dt: float | None = None):
+    """The classic or QP controller of a scenario (same gain; the QP with joint position, joint velocity
+    and field-of-view limits, the field of view ``fov_margin`` px inside the image)."""
+    if law not in LAWS:
+        raise UnknownOptionError("law", law, LAWS)
+    robot = setup.robot
+    dt = dt or 1.0 / sc.control_rate
+    if law == "classic":
+        return ClassicController(ClassicLaw(gain=sc.gain), joint_limit_avoidance=sc.joint_limit_avoidance,
+                                 fMc=setup.fMc)
+    limits = [
+        JointPositionLimit(robot, q_min=robot.q_min + sc.joint_margin, q_max=robot.q_max - sc.joint_margin),
+        JointVelocityLimit(robot),
+        FieldOfViewLimit(setup.camera, margin=sc.fov_margin),
+    ]
+    objectives = [PostureObjective(robot.q_home, weight=sc.posture_weight)] if sc.posture_weight else []
+    return QPController(QPLaw(gain=sc.gain, dt=dt, solver=solver, limits=limits, objectives=objectives,
+                              eye_to_hand_fMc=setup.fMc))
+
+
+def run_scenario(
+    name: str | Scenario = "panda_ibvs",
+    law: str = "qp",
+    mode: str = "geometric",
+    solver: str = "daqp",
+    steps: int | None = None,
+    noise_px: float = 0.0,
+    latency_frames: int = 0,
+    drop_rate: float = 0.0,
+    depth_scale: float = 1.0,
+    intrinsics_scale: float = 1.0,
+    hand_eye_error=None,
+    feedforward: bool = False,
+    video_every: int = 0,
+    seed: int = 0,
+    progress=None,
+    setup: Setup | None = None,
+) -> tuple[Record, Metrics]:
+    """Run one scenario with one law and return its record and metrics.
+
+    Args:
+        name: a scenario name of :data:`SCENARIOS` (or a :class:`Scenario`).
+        law: ``"classic"`` or ``"qp"``; solver: QP backend name.
+        mode: ``"geometric"`` or ``"image"`` measurements.
+        steps: override the scenario's number of control steps.
+        noise_px, latency_frames, drop_rate, seed: camera defects (:class:`~.measurement.Sensor`).
+        depth_scale: depth error of the controller [-]; intrinsics_scale: the controller's
+            focal lengths are the true ones times this.
+        hand_eye_error: (4, 4) pose of the camera frame the controller believes in, in the true one.
+        feedforward: compensate the estimated target motion (moving targets).
+        video_every: keep a video frame every this many steps.
+    """
+    sc = name if isinstance(name, Scenario) else scenario(name)
+    setup = setup or prepare(sc)
+    cam = setup.camera
+    ctrl_camera = replace(cam, px=cam.px * intrinsics_scale, py=cam.py * intrinsics_scale)
+    builder = sc.builder(ctrl_camera, **sc.builder_options, depth_scale=depth_scale)
+    builder.true_camera = cam
+    builder.set_desired(setup.cdMo, setup.truth.oP)
+    measurement = make_measurement(mode, setup.scene, sc.kind, cam, sc.camera_name, sc.target_body)
+    sensor = Sensor(measurement, noise_px, latency_frames, drop_rate, seed)
+    controller = make_controller(sc, setup, law, solver)
+    ctrl_robot = HandEyeError(setup.robot, hand_eye_error) if hand_eye_error is not None else None
+    trajectory = None
+    if sc.trajectory is not None:
+        wMo0 = setup.wMo
+
+        def trajectory(t, _f=sc.trajectory, _w=wMo0):
+            return _f(t, _w)
+
+    rec = run_servo(
+        setup.scene, setup.robot, controller, sensor, builder, setup.q0, steps or sc.steps,
+        sc.control_rate, truth=setup.truth, uv_desired=setup.uv_desired, trajectory=trajectory,
+        feedforward=feedforward, controller_robot=ctrl_robot, video_every=video_every,
+        external_view=sc.external_view, progress=progress, name=law if not feedforward else f"{law}+ff",
+    )
+    return rec, compute_metrics(rec, sc.threshold_px)

@@ -1,0 +1,194 @@
+r"""Task builders: turn one :class:`~qpservo.sim.measurement.Observation` into a
+:class:`~qpservo.task.VisualTask` (and the image points the QP law must keep in view).
+
+Each builder knows its target kind, computes its desired features from the desired pose ``cdMo``
+(the image the camera would see there: "teach by showing" without rendering), and converts pixels to
+normalized coordinates with the *controller's* camera, which may differ from the true one (intrinsics
+error). Depth-like information the features need (point depths Z, the target plane) comes from the
+true pose scaled by ``depth_scale`` (``depth="true"``) or from the desired depth (``depth="desired"``),
+as ViSP examples do.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..camera import PinholeCamera
+from ..errors import UnknownOptionError
+from ..features.ellipse import Ellipse
+from ..features.geometry import inverse_depth_plane, project_circle, transform_plane
+from ..features.lines import Line
+from ..features.points import ImagePoint
+from ..features.pose import ThetaU, Translation
+from ..features.two_half_d import TwoHalfD
+from ..spatial import inverse
+from ..task import VisualTask
+from ..vision.lines import lines_from_corners
+from .measurement import DISC_RADIUS, Observation
+
+DEPTH_SOURCES = ("true", "desired")
+_TARGET_PLANE = np.array([0.0, 0.0, 1.0, 0.0])  # z = 0 in the target frame
+
+
+def _normalized(camera: PinholeCamera, uv) -> np.ndarray:
+    uv = np.asarray(uv, dtype=float)
+    return np.column_stack([(uv[:, 0] - camera.u0) / camera.px, (uv[:, 1] - camera.v0) / camera.py])
+
+
+class TaskBuilder:
+    """Base class. Subclasses set ``kind`` and implement ``set_desired`` and ``build``.
+
+    Args:
+        camera: the controller's intrinsics [px].
+        interaction: ``"current"``, ``"desired"`` or ``"mean"`` (see :class:`~qpservo.task.VisualTask`).
+        depth: ``"true"`` (true depth times ``depth_scale``) or ``"desired"`` (depths of the desired pose).
+        depth_scale: multiplicative depth error [-] (1 = exact).
+    """
+
+    kind = "four_points"
+
+    def __init__(self, camera: PinholeCamera, interaction: str = "current", depth: str = "true",
+                 depth_scale: float = 1.0):
+        if depth not in DEPTH_SOURCES:
+            raise UnknownOptionError("depth source", depth, DEPTH_SOURCES)
+        self.camera, self.interaction, self.depth, self.depth_scale = camera, interaction, depth, depth_scale
+        self.cdMo: np.ndarray | None = None
+
+    def set_desired(self, cdMo, oP) -> None:
+        """Desired pose (4, 4) of the target in the desired camera and the tracked object points (N, 3)."""
+        self.cdMo = np.asarray(cdMo, dtype=float)
+        self.oP = np.asarray(oP, dtype=float)
+        cP = self.oP @ self.cdMo[:3, :3].T + self.cdMo[:3, 3]
+        self.Z_desired = cP[:, 2]
+        self.xy_desired = cP[:, :2] / cP[:, 2:]
+
+    def _depths(self, cMo) -> np.ndarray:
+        if self.depth == "desired":
+            return self.Z_desired.copy()
+        return (self.oP @ cMo[2, :3] + cMo[2, 3]) * self.depth_scale
+
+    def _points(self, obs: Observation, cMo) -> ImagePoint | None:
+        if not obs.all_found:
+            return None
+        xy = _normalized(self.camera, obs.uv)
+        Z = self._depths(cMo)
+        if np.any(Z <= 0):
+            return None
+        return ImagePoint(xy[:, 0], xy[:, 1], Z)
+
+    def build(self, obs: Observation, cMo_true) -> tuple[VisualTask, ImagePoint | None] | None:
+        raise NotImplementedError
+
+
+class PointsTask(TaskBuilder):
+    """IBVS on N image points (seed eq. 6); also the eye-to-hand markers."""
+
+    def __init__(self, camera, interaction="current", depth="true", depth_scale=1.0, kind="four_points"):
+        super().__init__(camera, interaction, depth, depth_scale)
+        self.kind = kind
+
+    def set_desired(self, cdMo, oP) -> None:
+        super().set_desired(cdMo, oP)
+        self.desired = ImagePoint(self.xy_desired[:, 0], self.xy_desired[:, 1], self.Z_desired)
+
+    def build(self, obs, cMo_true):
+        p = self._points(obs, cMo_true)
+        if p is None:
+            return None
+        task = VisualTask(self.interaction)
+        task.add(p, self.desired)
+        return task, None
+
+
+class PoseTask(TaskBuilder):
+    r"""PBVS: :math:`({}^{c^*}t_c, \theta u({}^{c^*}R_c))` from the measured marker pose ``obs.cMo``
+    (solvePnP in image mode), :math:`{}^{c^*}M_c = {}^{c^*}M_o\,({}^cM_o)^{-1}`; the marker corners
+    are kept in view."""
+
+    kind = "aruco"
+
+    def build(self, obs, cMo_true):
+        if obs.cMo is None:
+            return None
+        cdMc = self.cdMo @ inverse(obs.cMo)
+        task = VisualTask(self.interaction)
+        task.add(Translation.from_pose(cdMc, kind="cdMc"))
+        task.add(ThetaU.from_pose(cdMc, kind="cdRc"))
+        return task, self._points(obs, obs.cMo)
+
+
+class TwoHalfDTask(TaskBuilder):
+    """2-1/2D servoing (Malis 1999) on the marker centre, from the measured marker pose."""
+
+    kind = "aruco"
+
+    def build(self, obs, cMo_true):
+        if obs.cMo is None:
+            return None
+        task = VisualTask(self.interaction)
+        task.add(TwoHalfD.from_pose(obs.cMo, self.cdMo, np.zeros(3)))
+        return task, self._points(obs, obs.cMo)
+
+
+class EllipseTask(TaskBuilder):
+    r"""Ellipse moments of the disc (ViSP ``vpFeatureEllipse``), plane :math:`1/Z = Ax + By + C` from the
+    true pose (``depth_scale`` scales Z); the ends of the ellipse's principal axes are kept in view."""
+
+    kind = "disc"
+
+    def set_desired(self, cdMo, oP) -> None:
+        super().set_desired(cdMo, oP)
+        s, plane = project_circle(self.cdMo, np.zeros(3), np.array([0.0, 0.0, 1.0]), DISC_RADIUS)
+        self.desired = Ellipse(*s, plane=plane)
+
+    def build(self, obs, cMo_true):
+        if obs.ellipse is None:
+            return None
+        xc, yc, n20, n11, n02 = obs.ellipse
+        # the controller's camera: convert from the measurement's normalized coordinates through pixels
+        true_cam = self.true_camera or self.camera  # intrinsics of the measurement
+        u, v = true_cam.u0 + true_cam.px * xc, true_cam.v0 + true_cam.py * yc
+        c = self.camera
+        sx, sy = true_cam.px / c.px, true_cam.py / c.py
+        s = np.array([(u - c.u0) / c.px, (v - c.v0) / c.py, n20 * sx * sx, n11 * sx * sy, n02 * sy * sy])
+        if self.depth == "desired":
+            plane = self.desired.plane
+        else:
+            plane = inverse_depth_plane(transform_plane(cMo_true, _TARGET_PLANE)) / self.depth_scale
+        try:
+            feature = Ellipse(*s, plane=plane)
+        except ValueError:
+            return None
+        task = VisualTask(self.interaction)
+        task.add(feature, self.desired)
+        w, V = np.linalg.eigh(np.array([[s[2], s[3]], [s[3], s[4]]]))
+        axes = 2.0 * np.sqrt(np.maximum(w, 0.0))[None, :] * V  # columns: semi-axes (filled ellipse)
+        ends = np.array([s[:2] + axes[:, 0], s[:2] - axes[:, 0], s[:2] + axes[:, 1], s[:2] - axes[:, 1]])
+        iZ = plane[0] * ends[:, 0] + plane[1] * ends[:, 1] + plane[2]
+        keep = ImagePoint(ends[:, 0], ends[:, 1], 1.0 / iZ) if np.all(iZ > 0) else None
+        return task, keep
+
+    true_camera: PinholeCamera | None = None
+
+
+class LinesTask(TaskBuilder):
+    r"""The four edge lines :math:`(\rho, \theta)` of the square (ViSP ``vpFeatureLine``), through
+    consecutive measured corners, each on the target plane (from the true pose)."""
+
+    kind = "square"
+
+    def set_desired(self, cdMo, oP) -> None:
+        super().set_desired(cdMo, oP)
+        plane = transform_plane(self.cdMo, _TARGET_PLANE)
+        rt = lines_from_corners(self.xy_desired)
+        self.desired = Line(rt[:, 0], rt[:, 1], plane)
+
+    def build(self, obs, cMo_true):
+        if not obs.all_found:
+            return None
+        rt = lines_from_corners(_normalized(self.camera, obs.uv))
+        plane = transform_plane(cMo_true, _TARGET_PLANE)
+        plane[3] *= self.depth_scale
+        task = VisualTask(self.interaction)
+        task.add(Line(rt[:, 0], rt[:, 1], plane), self.desired)
+        return task, self._points(obs, cMo_true)
