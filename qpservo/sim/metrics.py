@@ -49,13 +49,20 @@ class Metrics:
         return asdict(self)
 
 
-def compute_metrics(rec: Record, threshold_px: float = 1.0, joint_tolerance: float = 0.0) -> Metrics:
-    """Metrics of a record; a joint counts as violated when its margin is below ``-joint_tolerance`` [rad]."""
+def compute_metrics(rec: Record, threshold_px: float = 1.0, joint_tolerance: float = 0.0,
+                    threshold_feature: float | None = None) -> Metrics:
+    """Metrics of a record; a joint counts as violated when its margin is below ``-joint_tolerance`` [rad].
+
+    With ``threshold_feature`` convergence is judged on the task error norm |s - s*| instead of the
+    pixels (features that leave some motion unobservable, e.g. the rotation of a disc about its axis).
+    """
     n = len(rec.t)
     err = rec.arrays("error_px") if rec.error_px else np.full(n, np.nan)
     fov = rec.arrays("fov_margin") if rec.fov_margin else np.full(n, np.inf)
     jm = rec.arrays("joint_margin")
     below = err < threshold_px
+    if threshold_feature is not None:
+        below = np.nan_to_num(rec.arrays("error_norm"), nan=np.inf) < threshold_feature
     converged = bool(n and below[-1])
     at = np.nan
     if converged:

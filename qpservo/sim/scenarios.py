@@ -53,7 +53,7 @@ class Scenario:
         trajectory: ``f(t, wMo0) -> wMo`` for a moving target (None: static).
         joint_margin: the QP keeps joints this far [rad] inside the model's limits.
         fov_margin: the QP keeps points this far [px] inside the image.
-        threshold_px: convergence threshold [px].
+        threshold_px: convergence threshold [px]; threshold_feature: on |s - s*| instead, when set.
         joint_limit_avoidance: the classic law adds ViSP's joint-limit avoidance.
         posture_weight: the QP law adds a posture (joint-centering) objective of this weight.
     """
@@ -78,6 +78,7 @@ class Scenario:
     joint_margin: float = 0.01
     fov_margin: float = 20.0
     threshold_px: float = 1.0
+    threshold_feature: float | None = None
     joint_limit_avoidance: bool = False
     posture_weight: float = 0.0
     external_view: dict = field(default_factory=dict)
@@ -141,7 +142,7 @@ SCENARIOS: dict[str, Scenario] = {
         kind="aruco",
         builder=tasks.PoseTask,
         cdMo=_facing(0.45),
-        q_start=(0.3, -0.2, 0.2, 0.25, -0.2, 0.2, -0.6),
+        q_start=(0.1, -0.1, 0.1, 0.1, -0.1, 0.1, -0.4),
         gain=1.0,
         steps=300,
     ),
@@ -153,7 +154,7 @@ SCENARIOS: dict[str, Scenario] = {
         kind="aruco",
         builder=tasks.TwoHalfDTask,
         cdMo=_facing(0.45),
-        q_start=(0.3, -0.2, 0.2, 0.25, -0.2, 0.2, -0.6),
+        q_start=(0.1, -0.1, 0.1, 0.1, -0.1, 0.1, -0.4),
         gain=1.0,
         steps=300,
     ),
@@ -181,7 +182,8 @@ SCENARIOS: dict[str, Scenario] = {
         kind="disc",
         builder=tasks.EllipseTask,
         cdMo=_facing(0.4),
-        q_start=(0.15, -0.1, 0.1, 0.1, -0.1, 0.2),
+        q_start=(0.05, -0.05, 0.05, 0.05, -0.05, 0.1),
+        threshold_feature=1e-3,
         gain=1.0,
         steps=300,
     ),
@@ -268,7 +270,7 @@ def make_controller(sc: Scenario, setup: Setup, law: str, solver: str = "daqp", 
     ]
     objectives = [PostureObjective(robot.q_home, weight=sc.posture_weight)] if sc.posture_weight else []
     return QPController(QPLaw(gain=sc.gain, dt=dt, solver=solver, limits=limits, objectives=objectives,
-                              eye_to_hand_fMc=setup.fMc))
+                              priorities="strict" if objectives else "weighted", eye_to_hand_fMc=setup.fMc))
 
 
 def run_scenario(
@@ -327,4 +329,4 @@ def run_scenario(
         feedforward=feedforward, controller_robot=ctrl_robot, video_every=video_every,
         external_view=sc.external_view, progress=progress, name=law if not feedforward else f"{law}+ff",
     )
-    return rec, compute_metrics(rec, sc.threshold_px)
+    return rec, compute_metrics(rec, sc.threshold_px, threshold_feature=sc.threshold_feature)

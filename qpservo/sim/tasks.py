@@ -122,11 +122,15 @@ class TwoHalfDTask(TaskBuilder):
 
     kind = "aruco"
 
+    def set_desired(self, cdMo, oP) -> None:
+        super().set_desired(cdMo, oP)
+        self.desired = TwoHalfD.from_pose(self.cdMo, self.cdMo, np.zeros(3))
+
     def build(self, obs, cMo_true):
         if obs.cMo is None:
             return None
         task = VisualTask(self.interaction)
-        task.add(TwoHalfD.from_pose(obs.cMo, self.cdMo, np.zeros(3)))
+        task.add(TwoHalfD.from_pose(obs.cMo, self.cdMo, np.zeros(3)), self.desired)
         return task, self._points(obs, obs.cMo)
 
 

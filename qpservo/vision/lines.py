@@ -40,7 +40,8 @@ def square_corners(image, threshold: int = 50) -> np.ndarray | None:
         side = b - a
         length = np.linalg.norm(side)
         t = (pts - a) @ side / length**2
-        dist = np.abs(np.cross(side, pts - a)) / length
+        rel = pts - a
+        dist = np.abs(side[0] * rel[:, 1] - side[1] * rel[:, 0]) / length
         keep = (t > 0.1) & (t < 0.9) & (dist < 3.0)
         if keep.sum() < 2:
             return None

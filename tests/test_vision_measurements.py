@@ -1,0 +1,100 @@
+"""Image-mode measurements (MuJoCo rendering + OpenCV) agree with the true projection."""
+
+import numpy as np
+import pytest
+
+from qpservo.errors import InvalidShapeError, InvalidValueError, ModelError, UnknownOptionError
+from qpservo.sim.measurement import GeometricMeasurement, ImageMeasurement, Sensor, make_measurement
+from qpservo.sim.scene import Scene
+from qpservo.spatial import pose_from_theta_u
+from qpservo import vision
+
+VISION_FROM_MJ = np.diag([1.0, -1.0, -1.0])
+
+
+def _place(kind, camera_tu=(0.1, 0.2, 0.3), camera_t=(0.02, -0.01, 0.0), depth=0.6):
+    scene = Scene(f"free_camera_{kind}")
+    wMc = pose_from_theta_u(camera_t, camera_tu)
+    wMc[:3, :3] = VISION_FROM_MJ @ wMc[:3, :3]  # looking down -z (world)
+    scene.set_mocap_pose("camera", wMc)
+    scene.set_mocap_pose("target", pose_from_theta_u([0.0, 0.0, -depth], [np.pi, 0.0, 0.0]))
+    scene.forward()
+    return scene, scene.camera_intrinsics()
+
+
+@pytest.mark.parametrize("pose", [((0.1, 0.2, 0.3), 0.6), ((-0.1, 0.05, -1.0), 0.55), ((0.0, 0.0, 0.0), 0.8)])
+def test_four_points_image_within_a_pixel_of_geometric(pose):
+    scene, cam = _place("four_points", camera_tu=pose[0], depth=pose[1])
+    g = GeometricMeasurement(scene, "four_points", cam).measure()
+    i = ImageMeasurement(scene, "four_points", cam).measure()
+    assert g.all_found and i.all_found
+    assert np.max(np.linalg.norm(g.uv - i.uv, axis=1)) < 1.0
+
+
+@pytest.mark.parametrize("pose", [((0.1, 0.2, 0.3), 0.6), ((-0.1, 0.1, -0.8), 0.5)])
+def test_marker_pose_within_millimetres(pose):
+    scene, cam = _place("aruco", camera_tu=pose[0], depth=pose[1])
+    g = GeometricMeasurement(scene, "aruco", cam).measure()
+    i = ImageMeasurement(scene, "aruco", cam).measure()
+    assert i.cMo is not None
+    assert np.linalg.norm(g.cMo[:3, 3] - i.cMo[:3, 3]) < 3e-3  # [m]
+    dR = g.cMo[:3, :3].T @ i.cMo[:3, :3]
+    assert np.degrees(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1, 1))) < 1.0
+    assert np.max(np.linalg.norm(g.uv - i.uv, axis=1)) < 1.0
+
+
+def test_square_corners_and_lines_agree():
+    scene, cam = _place("square")
+    g = GeometricMeasurement(scene, "square", cam).measure()
+    i = ImageMeasurement(scene, "square", cam).measure()
+    assert np.max(np.linalg.norm(g.uv - i.uv, axis=1)) < 1.0
+    xy = lambda uv: np.column_stack([(uv[:, 0] - cam.u0) / cam.px, (uv[:, 1] - cam.v0) / cam.py])  # noqa: E731
+    lg, li = vision.lines_from_corners(xy(g.uv)), vision.lines_from_corners(xy(i.uv))
+    assert np.allclose(lg, li, atol=3e-3)
+
+
+def test_disc_ellipse_moments_agree():
+    scene, cam = _place("disc")
+    g = GeometricMeasurement(scene, "disc", cam).measure()
+    i = ImageMeasurement(scene, "disc", cam).measure()
+    assert np.allclose(g.ellipse[:2], i.ellipse[:2], atol=1.0 / cam.px)  # centre within a pixel
+    assert np.allclose(g.ellipse[2:], i.ellipse[2:], rtol=0.03, atol=2e-5)
+
+
+def test_sensor_latency_noise_and_drops():
+    scene, cam = _place("four_points")
+    geo = GeometricMeasurement(scene, "four_points", cam)
+    clean = geo.measure().uv
+    late = Sensor(geo, latency_frames=2)
+    frames = [late.read().frame for _ in range(5)]
+    assert frames == [0, 0, 0, 1, 2]
+    noisy = Sensor(geo, noise_px=0.5, seed=1).read().uv
+    assert 0.05 < np.std(noisy - clean) < 1.5
+    dropping = Sensor(geo, drop_rate=0.5, seed=3)
+    stale = [dropping.read().stale for _ in range(40)]
+    assert 5 < sum(stale) < 35
+
+
+def test_bad_inputs_raise():
+    scene, cam = _place("four_points")
+    with pytest.raises(UnknownOptionError, match="xray"):
+        make_measurement("xray", scene, "four_points", cam)
+    with pytest.raises(UnknownOptionError, match="triangle"):
+        GeometricMeasurement(scene, "triangle", cam)
+    with pytest.raises(InvalidValueError, match="-1"):
+        Sensor(GeometricMeasurement(scene, "four_points", cam), noise_px=-1)
+    with pytest.raises(InvalidValueError, match="1.5"):
+        Sensor(GeometricMeasurement(scene, "four_points", cam), drop_rate=1.5)
+    with pytest.raises(InvalidValueError, match="0.5"):
+        Sensor(GeometricMeasurement(scene, "four_points", cam), latency_frames=0.5)
+    with pytest.raises(ModelError, match="no_such_scene"):
+        Scene("no_such_scene")
+    with pytest.raises(InvalidShapeError, match="(480, 640)"):
+        vision.colour_blobs(np.zeros((480, 640), np.uint8))
+    with pytest.raises(UnknownOptionError, match="purple"):
+        vision.colour_blobs(np.zeros((4, 4, 3), np.uint8), colours=("purple",))
+    with pytest.raises(UnknownOptionError, match="DICT_9X9"):
+        vision.detect_marker(np.zeros((4, 4, 3), np.uint8), dictionary="DICT_9X9")
+    with pytest.raises(InvalidValueError, match="empty"):
+        vision.ellipse_moments(np.zeros((cam.height, cam.width), bool), cam)
+    assert vision.detect_marker(np.full((64, 64, 3), 255, np.uint8)) is None
