@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from qpservo.errors import InvalidValueError, UnknownOptionError
+from qpservo.errors import UnknownOptionError
 from qpservo.sim.scenarios import run_scenario, scenario
 
 

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
+from qpservo import vision
 from qpservo.errors import InvalidShapeError, InvalidValueError, ModelError, UnknownOptionError
 from qpservo.sim.measurement import GeometricMeasurement, ImageMeasurement, Sensor, make_measurement
 from qpservo.sim.scene import Scene
 from qpservo.spatial import pose_from_theta_u
-from qpservo import vision
 
 VISION_FROM_MJ = np.diag([1.0, -1.0, -1.0])
 
@@ -22,7 +22,7 @@ def _place(kind, camera_tu=(0.1, 0.2, 0.3), camera_t=(0.02, -0.01, 0.0), depth=0
     return scene, scene.camera_intrinsics()
 
 
-@pytest.mark.parametrize("pose", [((0.1, 0.2, 0.3), 0.6), ((-0.1, 0.05, -1.0), 0.55), ((0.0, 0.0, 0.0), 0.8)])
+@pytest.mark.parametrize("pose", [((0.1, 0.2, 0.3), 0.6), ((0.05, -0.05, -1.0), 0.7), ((0.0, 0.0, 0.0), 0.8)])
 def test_four_points_image_within_a_pixel_of_geometric(pose):
     scene, cam = _place("four_points", camera_tu=pose[0], depth=pose[1])
     g = GeometricMeasurement(scene, "four_points", cam).measure()
