@@ -1,9 +1,10 @@
 """``qpservo bench``: time one full control step (features, interaction matrix, Jacobian, QP build, solve)
 for 4 image points on the 7-dof Panda with joint position, joint velocity and field-of-view limits.
 
-Rows: the classic law; :class:`~qpservo.laws.qp.QPLaw` for every installed solver (direct adapters) and
-through the generic qpsolvers path; the preallocated :class:`~qpservo.qp.fast.PointServoQP` fast path;
-and the solve alone (our adapter vs ``qpsolvers.solve_qp``) on the same QP. Medians and shifted
+Rows: the classic law; ``QPLaw.step`` on its automatic fast path (DAQP, preallocated
+:class:`~qpservo.qp.fast.PointServoQP`), the fast kernel alone and the feature update alone; the generic
+``QPLaw.step`` (``fast_path=False``) for every installed solver (direct adapters) and through the
+qpsolvers path; and the solve alone (our adapter vs ``qpsolvers.solve_qp``) on the same QP. Medians and shifted
 geometric means (shift 10 us, as qpbenchmark) in microseconds, written as JSON and Markdown with the
 machine, versions and date. Benchmarks report; they are not timed tests.
 """
@@ -106,7 +107,6 @@ def run(repeats: int) -> dict:
         available_solvers,
         make_solver,
     )
-    from .qp.fast import PointServoQP
     from .task import VisualTask
 
     warnings.simplefilter("ignore")
@@ -127,21 +127,26 @@ def run(repeats: int) -> dict:
 
     add("classic law step", "-", timings(classic_step, repeats))
 
-    fast = PointServoQP(robot, camera, 4, gain=0.5, dt=0.01, margin=20.0)
-    fast.set_desired(desired.x, desired.y)
-
-    def fast_step():
-        Z = cP[:, 2]
-        return fast.step(q, cP[:, 0] / Z, cP[:, 1] / Z, Z)
-
-    add("QP step, fast path", "daqp (direct)", timings(fast_step, repeats))
-
     def limits():
         return [JointPositionLimit(robot), JointVelocityLimit(robot), FieldOfViewLimit(camera, margin=20.0)]
 
+    fast = QPLaw(gain=0.5, dt=0.01, solver="daqp", limits=limits())
+    assert fast.step(task, robot, q).fast_path
+
+    def fast_step():
+        task.update(0, ImagePoint.from_points(cP))
+        return fast.step(task, robot, q).q_dot
+
+    add("QPLaw.step, fast path", "daqp (direct)", timings(fast_step, repeats))
+    kernel = fast._kernel
+    Z = cP[:, 2]
+    x, y = cP[:, 0] / Z, cP[:, 1] / Z
+    add("fast path kernel only", "daqp (direct)", timings(lambda: kernel.step(q, x, y, Z), repeats))
+    add("feature update only", "-", timings(lambda: task.update(0, ImagePoint.from_points(cP)), repeats))
+
     for name in available_solvers():
-        for label, solver_name in (("QPLaw.step", name), ("QPLaw.step via qpsolvers", f"qpsolvers:{name}")):
-            law = QPLaw(gain=0.5, dt=0.01, solver=solver_name, limits=limits())
+        for label, solver_name in (("QPLaw.step, generic", name), ("QPLaw.step via qpsolvers", f"qpsolvers:{name}")):
+            law = QPLaw(gain=0.5, dt=0.01, solver=solver_name, limits=limits(), fast_path=False)
 
             def qp_step(law=law):
                 task.update(0, ImagePoint.from_points(cP))
@@ -150,7 +155,7 @@ def run(repeats: int) -> dict:
             n_rep = repeats if name in ("daqp", "quadprog", "proxqp", "piqp", "osqp") else max(repeats // 10, 20)
             step = law.step(task, robot, q)
             add(label, solver_name, timings(qp_step, n_rep), status=step.status,
-                max_diff_vs_fast=float(np.max(np.abs(step.q_dot - fast_step()[0]))))
+                max_diff_vs_fast=float(np.max(np.abs(step.q_dot - fast_step()))))
         problem = law.step(task, robot, q).problem
         adapter = make_solver(name)
         n_rep = repeats if name in ("daqp", "quadprog", "proxqp", "piqp", "osqp") else max(repeats // 10, 20)

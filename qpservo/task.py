@@ -66,6 +66,9 @@ class VisualTask:
     def error(self) -> np.ndarray:
         r"""Stacked error :math:`e = s - s^*` (k,), angles wrapped to [-pi, pi]."""
         self._require_features()
+        if len(self.pairs) == 1:
+            feature, desired = self.pairs[0]
+            return feature.error(desired)
         return np.concatenate([f.error(d) for f, d in self.pairs])
 
     def interaction_matrix(self) -> np.ndarray:

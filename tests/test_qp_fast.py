@@ -1,49 +1,95 @@
-"""The preallocated fast path solves the same QP as QPLaw with the same three limits."""
+"""The fast path is chosen automatically by QPLaw and solves the same QP as the generic builder."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import qpservo as qs
 from qpservo.features.projection import transform_points
-from qpservo.laws.qp import QPLaw
-from qpservo.qp import FieldOfViewLimit, JointPositionLimit, JointVelocityLimit
-from qpservo.qp.fast import PointServoQP
-from qpservo.robot import Robot
 from qpservo.spatial import inverse
-from qpservo.task import VisualTask
 
 
-def test_fast_path_matches_qplaw_including_active_limits():
-    robot = Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
+@pytest.fixture(scope="module")
+def setup():
+    robot = qs.Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
     camera = qs.PinholeCamera()
     a, Z = 0.1, 0.5
     goal = np.array([[-a, -a, Z], [a, -a, Z], [a, a, Z], [-a, a, Z]])
     wP = transform_points(robot.fMc(robot.q_home), goal)
-    desired = qs.ImagePoint.from_points(goal)
-    fast = PointServoQP(robot, camera, 4, gain=40.0, dt=0.01, margin=20.0)
-    fast.set_desired(desired.x, desired.y)
-    law = QPLaw(gain=40.0, dt=0.01, solver="daqp",
-                limits=[JointPositionLimit(robot), JointVelocityLimit(robot), FieldOfViewLimit(camera, margin=20.0)])
+    return robot, camera, wP, qs.ImagePoint.from_points(goal)
+
+
+def make_law(robot, camera, fast_path=True, **kwargs):
+    limits = [qs.JointPositionLimit(robot), qs.JointVelocityLimit(robot),
+              qs.FieldOfViewLimit(camera, margin=20.0)]
+    return qs.QPLaw(gain=40.0, dt=0.01, solver="daqp", limits=limits, fast_path=fast_path, **kwargs)
+
+
+def test_fast_path_matches_generic_path_including_active_limits(setup):
+    robot, camera, wP, desired = setup
+    fast, generic = make_law(robot, camera), make_law(robot, camera, fast_path=False)
     rng = np.random.default_rng(0)
-    n_active = 0
-    n_tested = 0
-    while n_tested < 10:
+    n_active = n_tested = 0
+    while n_tested < 12:
         q = np.clip(robot.q_home + rng.normal(0, 0.15, robot.nq), robot.q_min + 1e-3, robot.q_max - 1e-3)
         cP = transform_points(inverse(robot.fMc(q)), wP)
         if np.any(cP[:, 2] < 0.05):
             continue
         current = qs.ImagePoint.from_points(cP)
         if not camera.contains(current.pixels(camera), margin=20.0).all():
-            continue  # hard FoV infeasible at this draw: QPLaw would relax, the fast path stops
+            continue  # hard FoV infeasible at this draw: both relax (tested elsewhere)
         n_tested += 1
-        np.testing.assert_allclose(fast.interaction_matrix(current.x, current.y, current.Z),
-                                   current.interaction_matrix(), atol=1e-14)
-        task = VisualTask()
+        task = qs.VisualTask()
         task.add(current, desired)
-        step = law.step(task, robot, q)
-        q_dot, flag = fast.step(q, current.x, current.y, current.Z)
-        assert flag >= 1 and step.status == "optimal"
-        np.testing.assert_allclose(q_dot, step.q_dot, atol=1e-7)
-        n_active += bool(step.active)
+        a, b = fast.step(task, robot, q), generic.step(task, robot, q)
+        assert a.fast_path and not b.fast_path
+        assert a.status == b.status == "optimal"
+        np.testing.assert_allclose(a.q_dot, b.q_dot, atol=1e-7)
+        # the fast step's problem, rebuilt on demand, is the generic one
+        np.testing.assert_allclose(a.problem.H, b.problem.H, atol=1e-12)
+        assert a.active == b.active
+        n_active += bool(b.active)
+        assert a.solve_time > 0 and a.build_time >= 0
     assert n_active > 0  # some draws do hit a limit, so the comparison covers active sets
+
+
+def test_fast_kernel_interaction_matrix_equals_feature(setup):
+    robot, camera, wP, desired = setup
+    law = make_law(robot, camera)
+    cP = transform_points(inverse(robot.fMc(robot.q_home + 0.05)), wP)
+    current = qs.ImagePoint.from_points(cP)
+    task = qs.VisualTask()
+    task.add(current, desired)
+    law.step(task, robot, robot.q_home + 0.05)
+    np.testing.assert_allclose(law._kernel.interaction_matrix(current.x, current.y, current.Z),
+                               current.interaction_matrix(), atol=1e-14)
+
+
+@pytest.mark.parametrize(
+    "kwargs, task_kind",
+    [({"solver": "proxqp"}, "current"), ({"damping": 0.0}, "current"), ({}, "mean"),
+     ({"gain": qs.AdaptiveGain(4.0, 0.4, 30.0)}, "current")],
+)
+def test_fast_path_not_taken_outside_its_structure(setup, kwargs, task_kind):
+    robot, camera, wP, desired = setup
+    limits = [qs.JointPositionLimit(robot), qs.JointVelocityLimit(robot), qs.FieldOfViewLimit(camera)]
+    args = {"gain": 0.5, "dt": 0.01, "solver": "daqp", **kwargs}
+    law = qs.QPLaw(limits=limits, **args)
+    cP = transform_points(inverse(robot.fMc(robot.q_home)), wP)
+    task = qs.VisualTask(task_kind)
+    task.add(qs.ImagePoint.from_points(cP), desired)
+    assert not law.step(task, robot, robot.q_home).fast_path
+
+
+def test_infeasible_fast_step_falls_back_to_relaxed(setup):
+    robot, camera, wP, desired = setup
+    law = make_law(robot, camera)
+    q = robot.q_home.copy()
+    q[0] = robot.q_max[0] + 0.5  # past its limit: the damper asks for more than v_max, the hard box is empty
+    cP = transform_points(inverse(robot.fMc(q)), wP)
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint.from_points(cP), desired)
+    step = law.step(task, robot, q)
+    assert not step.fast_path and step.status in ("relaxed", "safe_stop")
+    assert np.all(np.isfinite(step.q_dot)) and np.all(np.abs(step.q_dot) <= robot.v_max + 1e-9)

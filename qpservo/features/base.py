@@ -73,8 +73,8 @@ class Feature:
                 f"desired {type(self).__name__} has shape {sd.shape}, current {s.shape}"
             )
         e = s - sd
-        mask = self.angle_mask()
-        if mask.any():
+        if self.angle_indices:
+            mask = self.angle_mask()
             e[mask] = wrap_angle(e[mask])
         return e
 

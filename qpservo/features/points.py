@@ -8,6 +8,8 @@ Source: Chaumette & Hutchinson 2006 (eq. 11), seed eqs. 6-7; ViSP ``vpFeaturePoi
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .._validation import as_finite, positive_depth
@@ -43,25 +45,48 @@ class ImagePoint(Feature):
     """
 
     def __init__(self, x, y, Z):
-        self.x = _vector("x", x)
-        self.y = _vector("y", y)
-        Z = _vector("Z", Z)
-        if Z.shape[0] == 1 and self.x.shape[0] > 1:
-            Z = np.full(self.x.shape[0], Z[0])
-        self.Z = positive_depth("Z", Z)
-        self.n = _same_length(x=self.x, y=self.y, Z=self.Z)
+        x = np.asarray(x, dtype=float).reshape(-1) if np.ndim(x) == 0 else np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float).reshape(-1) if np.ndim(y) == 0 else np.asarray(y, dtype=float)
+        Z = np.asarray(Z, dtype=float).reshape(-1) if np.ndim(Z) == 0 else np.asarray(Z, dtype=float)
+        n = x.shape[0]
+        if x.ndim != 1 or y.shape != x.shape or Z.ndim != 1 or Z.shape[0] not in (1, n):
+            raise InvalidShapeError(
+                f"ImagePoint needs x, y of shape (N,) and Z of shape (N,) or a scalar, got "
+                f"{x.shape}, {y.shape}, {Z.shape}"
+            )
+        s = np.empty(2 * n)
+        s[0::2] = x
+        s[1::2] = y
+        self._set(s, np.repeat(Z, n) if Z.shape[0] != n else Z.copy())
+
+    def _set(self, s: np.ndarray, Z: np.ndarray) -> None:
+        """Store the interleaved values s (2N,) and depths Z (N,) after a few whole-array checks
+        (this runs at every control step); on failure raise the precise error."""
+        if not (math.isfinite(s @ s) and math.isfinite(Z @ Z) and Z.min() > 0.0):
+            as_finite("x", s[0::2]), as_finite("y", s[1::2]), positive_depth("Z", Z)
+        s.flags.writeable = False
+        Z.flags.writeable = False
+        self._s, self.x, self.y, self.Z, self.n = s, s[0::2], s[1::2], Z, Z.shape[0]
 
     @classmethod
     def from_points(cls, cP) -> ImagePoint:
         """Image points of camera-frame 3D points ``cP`` (N, 3) [m], all in front of the camera."""
-        cP = as_finite("cP", np.atleast_2d(cP), shape=(None, 3))
-        Z = positive_depth("Z", cP[:, 2])
-        return cls(cP[:, 0] / Z, cP[:, 1] / Z, Z)
+        cP = np.asarray(cP, dtype=float)
+        if cP.ndim == 1:
+            cP = cP[None]
+        if cP.ndim != 2 or cP.shape[1] != 3:
+            raise InvalidShapeError(f"cP must have shape (N, 3), got {cP.shape}")
+        Z = cP[:, 2]
+        if not Z.min() > 0.0:
+            positive_depth("Z", Z)  # raises the precise error (non-finite or Z <= 0)
+        point = cls.__new__(cls)
+        point._set((cP[:, :2] / Z[:, None]).reshape(-1), Z.copy())
+        return point
 
     @property
     def value(self) -> np.ndarray:
-        """Stacked ``(x1, y1, ..., xN, yN)``, shape (2N,)."""
-        return np.column_stack([self.x, self.y]).reshape(-1)
+        """Stacked ``(x1, y1, ..., xN, yN)``, shape (2N,) (read-only)."""
+        return self._s
 
     def interaction_matrix(self) -> np.ndarray:
         """Stacked interaction matrix (2N, 6)."""

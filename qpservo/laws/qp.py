@@ -19,9 +19,10 @@ raises from a solver and never returns a non-finite command.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
@@ -29,15 +30,19 @@ from .._validation import as_finite, as_pose
 from ..errors import InvalidValueError, UnknownOptionError
 from ..features.points import ImagePoint
 from ..qp.builder import build_qp
+from ..qp.fast import PointServoQP
 from ..qp.lexicographic import row_space, second_level
 from ..qp.limits.base import Limit
 from ..qp.limits.field_of_view import FieldOfViewLimit
+from ..qp.limits.joint_position import JointPositionLimit
+from ..qp.limits.joint_velocity import JointVelocityLimit
 from ..qp.objectives.base import Objective, as_weight
 from ..qp.objectives.damping import DampingObjective
 from ..qp.objectives.visual import VisualObjective
 from ..qp.problem import QPProblem
 from ..qp.solvers import SolverResult, make_solver
 from ..qp.state import ServoState
+from ..task import VisualTask
 from .gain import AdaptiveGain, as_gain, gain_value
 
 PRIORITIES = ("weighted", "strict")
@@ -47,7 +52,6 @@ SLACK_TOLERANCE = 1e-6
 LEVEL1_NULL_WEIGHT = 1e-6
 
 
-@dataclass
 class QPStep:
     """Result of one :meth:`QPLaw.step`.
 
@@ -59,20 +63,41 @@ class QPStep:
         slack: slack values (n_w,) of the soft rows (empty when none).
         solve_time: time spent in the solver(s) [s].
         build_time: time spent computing features, Jacobians and the QP [s].
-        problem: the QP that produced ``q_dot`` (inspect it in tests and benchmarks).
+        problem: the QP that produced ``q_dot`` (inspect it in tests and benchmarks). On the fast path
+            it is rebuilt by the generic builder on first access, so the hot loop does not pay for it.
+        x: the solver's solution (joint velocities then slacks), ``None`` on a safe stop.
+        state: the step's :class:`~qpservo.qp.state.ServoState` (rebuilt on first access on the fast path).
         message: the solver's status text(s).
+        fast_path: whether the preallocated fast path (:class:`~qpservo.qp.fast.PointServoQP`) solved it.
     """
 
-    q_dot: np.ndarray
-    status: str
-    slack: np.ndarray
-    solve_time: float
-    build_time: float
-    problem: QPProblem | None = None
-    x: np.ndarray | None = None
-    state: ServoState | None = None
-    message: str = ""
-    _active: list | None = field(default=None, repr=False)
+    def __init__(self, q_dot, status, slack, solve_time, build_time, problem=None, x=None, state=None,
+                 message="", fast_path=False, rebuild=None):
+        self.q_dot = q_dot
+        self.status = status
+        self.slack = slack
+        self.solve_time = solve_time
+        self.build_time = build_time
+        self.x = x
+        self.message = message
+        self.fast_path = fast_path
+        self._problem, self._state, self._rebuild = problem, state, rebuild
+        self._active = None
+
+    def _materialize(self) -> None:
+        if self._problem is None and self._rebuild is not None:
+            self._problem, self._state = self._rebuild()
+            self._rebuild = None
+
+    @property
+    def problem(self) -> QPProblem | None:
+        self._materialize()
+        return self._problem
+
+    @property
+    def state(self) -> ServoState | None:
+        self._materialize()
+        return self._state
 
     @property
     def active(self) -> list[str]:
@@ -91,6 +116,10 @@ class QPStep:
             if w0 >= 0:
                 out[limit.name] = self.x[w0 : w0 + stop - start]
         return out
+
+    def __repr__(self) -> str:
+        return (f"QPStep(status={self.status!r}, q_dot={np.array2string(self.q_dot, precision=4)}, "
+                f"solve_time={self.solve_time:.2e} s, fast_path={self.fast_path})")
 
 
 def active_constraints(problem: QPProblem | None, x, state: ServoState | None, tol: float = 1e-7) -> list[str]:
@@ -133,6 +162,11 @@ class QPLaw:
         safe_decay: factor in [0, 1] applied to the last valid command on a safe stop.
         solver_options: keyword options of the solver adapter.
         pinv_threshold: relative singular-value threshold of J's rank in the strict mode (ViSP: 1e-6).
+        fast_path: use the preallocated :class:`~qpservo.qp.fast.PointServoQP` whenever the step has its
+            structure (solver ``"daqp"``, exactly one hard joint position, joint velocity and field-of-view
+            limit, no secondary objective, weighted priorities, damping > 0, constant gain, eye-in-hand,
+            a task of one ``ImagePoint`` pair with the current interaction matrix, no ``keep_visible`` or
+            feedforward). Same QP, same answer (tested); a failed fast solve falls back to the generic path.
     """
 
     def __init__(
@@ -150,6 +184,7 @@ class QPLaw:
         safe_decay: float = 0.5,
         solver_options: dict | None = None,
         pinv_threshold: float = 1e-6,
+        fast_path: bool = True,
     ):
         self.gain = as_gain(gain)
         try:
@@ -188,6 +223,21 @@ class QPLaw:
         if not 0.0 < pinv_threshold < 1.0:
             raise InvalidValueError(f"pinv_threshold must be in (0, 1), got {pinv_threshold}")
         self.pinv_threshold = float(pinv_threshold)
+        self._fast_limits = self._fast_structure() if fast_path else None
+        self._kernel: PointServoQP | None = None
+        self._kernel_desired = None
+
+    def _fast_structure(self):
+        """The (position, velocity, field-of-view) limits when the law has the fast path's structure."""
+        if (self.solver_name != "daqp" or self.strict or self.objectives or self.fMc is not None
+                or isinstance(self.gain, AdaptiveGain) or len(self.limits) != 3
+                or any(limit.soft for limit in self.limits)):
+            return None
+        by_type = {type(limit): limit for limit in self.limits}
+        kinds = (JointPositionLimit, JointVelocityLimit, FieldOfViewLimit)
+        if set(by_type) != set(kinds):
+            return None
+        return tuple(by_type[kind] for kind in kinds)
 
     @property
     def strict(self) -> bool:
@@ -296,6 +346,11 @@ class QPLaw:
         Returns:
             :class:`QPStep`.
         """
+        if (self._fast_limits is not None and keep_visible is None and desired_rate is None
+                and target_motion is None):
+            fast = self._fast_step(task, robot, q)
+            if fast is not None:
+                return fast
         t0 = time.perf_counter()
         state = self.servo_state(task, robot, q, keep_visible, desired_rate, target_motion)
         problem = self.build(state)
@@ -318,7 +373,9 @@ class QPLaw:
             slack = x[n:]
             if slack.size and np.max(slack) > SLACK_TOLERANCE:
                 status = "relaxed"
-            q_dot = np.clip(x[:n], lb, ub) if np.all(lb <= ub) else x[:n].copy()
+            # clip to the hard box where it is consistent (a joint past its limit has lb > ub: there the
+            # relaxed problem kept the non-relaxable velocity box hard and x already respects it)
+            q_dot = np.where(lb <= ub, np.clip(x[:n], lb, ub), x[:n])
         else:
             x, slack, solved = None, np.zeros(0), problem
             q_dot = self.safe_command(lb, ub, n)
@@ -326,12 +383,50 @@ class QPLaw:
         if not np.all(np.isfinite(q_dot)):  # defensive: never hand out a NaN
             q_dot = np.zeros(n)
             status = "safe_stop"
-        if status != "safe_stop":
-            self.q_dot_prev = q_dot.copy()
-        else:
-            self.q_dot_prev = q_dot.copy()
+        self.q_dot_prev = q_dot.copy()
         return QPStep(q_dot, status, slack, solve_time=t3 - t1, build_time=t1 - t0, problem=solved, x=x,
                       state=state, message="; ".join(messages))
+
+    def _fast_step(self, task, robot, q) -> QPStep | None:
+        """The step on the fast path, or ``None`` when this task or q does not fit it (or DAQP failed)."""
+        pairs = task.pairs
+        if len(pairs) != 1 or task.interaction != "current":
+            return None
+        feature, desired = pairs[0]
+        if type(feature) is not ImagePoint:
+            return None
+        q = np.asarray(q, dtype=float)
+        if q.shape != (robot.nq,) or not math.isfinite(q @ q):
+            return None  # the generic path raises the precise error
+        t0 = time.perf_counter()
+        kernel = self._kernel
+        if kernel is None or kernel.robot is not robot or kernel.n_points != feature.n:
+            kernel = self._kernel = PointServoQP(robot, feature.n, *self._fast_limits, gain=self.gain,
+                                                 dt=self.dt, damping=self.damping)
+            self._kernel_desired = None
+        if desired is not self._kernel_desired:
+            kernel.set_desired(desired.x, desired.y)
+            self._kernel_desired = desired
+        x, exitflag = kernel.step(q, feature.value, feature.Z)
+        t1 = time.perf_counter()
+        if exitflag < 1 or not math.isfinite(x @ x):
+            return None
+        n = kernel.n
+        q_dot = np.minimum(x, kernel.upper[:n])  # DAQP meets the bounds to its tolerance: make it exact
+        np.maximum(q_dot, kernel.lower[:n], out=q_dot)
+        self.q_dot_prev = q_dot
+        rebuild = partial(self._rebuild, pairs[0], robot, q.copy())
+        solve = kernel.solve_time
+        return QPStep(q_dot, "optimal", np.zeros(0), solve_time=solve, build_time=t1 - t0 - solve, x=q_dot,
+                      message=f"{_EXIT_FAST.get(exitflag, exitflag)} (fast path)", fast_path=True,
+                      rebuild=rebuild)
+
+    def _rebuild(self, pair, robot, q) -> tuple[QPProblem, ServoState]:
+        """The generic problem and state of a fast-path step (for inspection)."""
+        task = VisualTask("current")
+        task.pairs.append(pair)
+        state = self.servo_state(task, robot, q)
+        return self.build(state), state
 
     def safe_command(self, lb: np.ndarray, ub: np.ndarray, n: int) -> np.ndarray:
         """Last valid command times ``safe_decay``, clipped to the hard box bounds (zero if none)."""
@@ -348,6 +443,9 @@ def _finite(problem: QPProblem) -> bool:
 
 def _hard_box(problem: QPProblem, n: int) -> tuple[np.ndarray, np.ndarray]:
     return problem.lb[:n], problem.ub[:n]
+
+
+_EXIT_FAST = {1: "optimal", 2: "soft optimal"}
 
 
 __all__ = ["QPLaw", "QPStep", "PRIORITIES", "as_weight"]

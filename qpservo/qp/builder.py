@@ -33,7 +33,8 @@ def build_qp(
         limits: constraints.
         state: the step's :class:`ServoState`.
         dt: control period [s].
-        soften: treat every limit as soft (the relaxed retry of ``QPLaw`` after an infeasible solve).
+        soften: treat every relaxable limit as soft (the relaxed retry of ``QPLaw`` after an infeasible
+            solve); limits with ``relaxable = False`` (the joint velocity box) stay hard.
     """
     n = state.nv
     H = np.zeros((n, n))
@@ -48,7 +49,7 @@ def build_qp(
     hard_G, hard_h, soft_G, soft_h, soft_rho, blocks = [], [], [], [], [], []
     m_hard = 0
     for limit in limits:
-        soft = soften or limit.soft
+        soft = limit.soft or (soften and limit.relaxable)
         if isinstance(limit, BoxLimit) and not soft:
             lo, up = limit.compute_bounds(state, dt)
             np.maximum(lb, lo, out=lb)

@@ -1,25 +1,32 @@
-r"""Fast path of the most common QP step: N image points, eye-in-hand, joint position dampers, joint
-velocity box and field of view, all hard, weighted priorities, solved by DAQP directly.
+r"""Fast path of the most common QP step, chosen automatically by :class:`~qpservo.laws.qp.QPLaw`:
+N image points (current interaction matrix), eye-in-hand, hard joint position dampers, hard joint
+velocity box and hard field of view, weighted priorities, constant gain, solved by DAQP directly.
 
-Same problem as :class:`~qpservo.laws.qp.QPLaw` with those limits (tested equal to it), built into
-preallocated arrays with no validation and no intermediate objects:
+Same problem as the generic :func:`~qpservo.qp.builder.build_qp` of those limits (tested equal), built
+into preallocated arrays with no validation and no intermediate objects:
 
 .. math::
     H = J^T J + \mu I,\quad c = \lambda J^T e,\quad
     \max(-\dot q_{max}, \gamma_q \tfrac{q_{min} - q}{dt}) \le \dot q \le
     \min(\dot q_{max}, \gamma_q \tfrac{q_{max} - q}{dt}),\quad
-    \pm dt\, \mathrm{diag}(p_x, p_y) J \dot q \le \gamma_f (\text{bounds} - \text{pixels})
+    \gamma_f (\text{lower} - \text{pixels}) \le dt\, \mathrm{diag}(p_x, p_y) J \dot q
+        \le \gamma_f (\text{upper} - \text{pixels})
 
-with :math:`J = L_s J_c` and :math:`L_s` the (2N, 6) point interaction matrix (seed eq. 6).
+with :math:`J = L_s J_c` and :math:`L_s` the (2N, 6) point interaction matrix (seed eq. 6). The
+field-of-view rows are two-sided (DAQP takes ``lower <= A x <= upper``), so there are 2N of them.
 """
 
 from __future__ import annotations
+
+from time import perf_counter
 
 import daqp
 import numpy as np
 import pinocchio as pin
 
-from ..camera import PinholeCamera
+from .limits.field_of_view import FieldOfViewLimit
+from .limits.joint_position import JointPositionLimit
+from .limits.joint_velocity import JointVelocityLimit
 
 
 def _point_interaction_coefficients() -> np.ndarray:
@@ -46,48 +53,62 @@ def _point_interaction_coefficients() -> np.ndarray:
     return C
 
 
+_C = _point_interaction_coefficients()
+
+
 class PointServoQP:
     """Preallocated QP step for N image points (call :meth:`step` at every control period).
 
     Args:
-        robot: :class:`~qpservo.robot.Robot` (pinocchio ``model``/``data``, ``camera_frame``, limits).
-        camera: :class:`PinholeCamera` of the FoV limit.
+        robot: :class:`~qpservo.robot.Robot` (pinocchio ``model``/``data``, ``camera_frame``).
         n_points: number of tracked points N.
+        position: the hard :class:`JointPositionLimit` (its q_min, q_max and damper gain).
+        velocity: the hard :class:`JointVelocityLimit` (its v_max).
+        fov: the hard :class:`FieldOfViewLimit` (its camera, margin bounds and damper gain).
         gain: lambda [1/s] (constant).
         dt: control period [s].
-        margin: FoV margin [px]; position_gain, fov_gain: damper gains gamma in (0, 1].
-        damping: mu.
+        damping: mu > 0.
     """
 
-    def __init__(self, robot, camera: PinholeCamera, n_points: int, gain=0.5, dt=0.01, margin=20.0,
-                 position_gain=0.5, fov_gain=0.5, damping=1e-6):
+    def __init__(
+        self,
+        robot,
+        n_points: int,
+        position: JointPositionLimit,
+        velocity: JointVelocityLimit,
+        fov: FieldOfViewLimit,
+        gain: float = 0.5,
+        dt: float = 0.01,
+        damping: float = 1e-6,
+    ):
         n, k = robot.nq, 2 * n_points
         self.robot, self.gain, self.dt, self.damping = robot, float(gain), float(dt), float(damping)
         self.n, self.k, self.n_points = n, k, n_points
         self._model, self._data = robot.model, robot.data
         self._camera_id = robot.frame_id(robot.camera_frame)
-        lower, upper = camera.bounds(margin)
-        kq = position_gain / dt
+        kq = position.gain / dt
         self._kq = kq
-        self._kq_q_max = kq * np.asarray(robot.q_max)
-        self._kq_q_min = kq * np.asarray(robot.q_min)
-        self._v_max = np.asarray(robot.v_max)
+        self._kq_q_max = kq * position.q_max
+        self._kq_q_min = kq * position.q_min
+        self._v_max = velocity.v_max.copy()
+        self._neg_v_max = -velocity.v_max
+        camera = fov.camera
         center = np.tile([camera.u0, camera.v0], n_points)
         scale = np.tile([camera.px, camera.py], n_points)
-        g = float(fov_gain)
+        g = fov.gain
         self._g_scale = g * scale
-        self._g_hi = g * (np.tile(upper, n_points) - center)  # upper row: g (hi - center) - g scale s
-        self._g_lo = g * (center - np.tile(lower, n_points))  # lower row: g scale s + g (center - lo)
+        self._g_hi = g * (np.tile(fov.upper, n_points) - center)  # g (hi - center) - g scale s
+        self._g_lo = g * (np.tile(fov.lower, n_points) - center)  # g (lo - center) - g scale s
         self._row_scale = (dt * scale)[:, None]
-        self._C = _point_interaction_coefficients()
         self.V = np.ones((n_points, 4))
         self.s_desired = np.zeros(k)
-        self.G = np.empty((2 * k, n))
-        self.upper = np.empty(n + 2 * k)
-        self.lower = np.empty(n + 2 * k)
-        self.lower[n:] = -1e30
-        self.sense = np.zeros(n + 2 * k, dtype=np.int32)
-        self._diag = np.arange(n) * (n + 1)
+        self.G = np.empty((k, n))
+        self.upper = np.empty(n + k)
+        self.lower = np.empty(n + k)
+        self.sense = np.zeros(n + k, dtype=np.int32)
+        self._mu_eye = self.damping * np.eye(n)
+        self._e = np.empty(k)
+        self.solve_time = 0.0
 
     def set_desired(self, xd, yd) -> None:
         """Desired normalized coordinates (N,) of the points."""
@@ -101,32 +122,38 @@ class PointServoQP:
         V[:, 2] = y
         np.divide(1.0, Z, out=V[:, 3])
         W = (V[:, :, None] * V[:, None, :]).reshape(self.n_points, 16)
-        return (W @ self._C).reshape(self.k, 6)
+        return (W @ _C).reshape(self.k, 6)
 
-    def step(self, q, x, y, Z):
-        """Joint velocities (n,) [rad/s] and DAQP's exit flag for points (x, y, Z) (N,).
+    def step(self, q, s, Z) -> tuple[np.ndarray, int]:
+        """Joint velocities (n,) [rad/s] and DAQP's exit flag for points ``s = (x1, y1, ..., xN, yN)``
+        (2N,) with depths Z (N,) [m], at q (n,) [rad].
 
-        On a failed solve (exit flag < 1) the command is zero (the hard box always contains it).
+        The caller checks the flag (>= 1: solved); on a failure the returned command is meaningless.
+        ``solve_time`` [s] holds the time spent inside DAQP.
         """
-        n, k = self.n, self.k
-        L = self.interaction_matrix(x, y, Z)
+        n = self.n
+        V = self.V
+        V[:, 1:3] = s.reshape(self.n_points, 2)
+        np.divide(1.0, Z, out=V[:, 3])
+        W = (V[:, :, None] * V[:, None, :]).reshape(self.n_points, 16)
+        L = (W @ _C).reshape(self.k, 6)
         J = L @ pin.computeFrameJacobian(self._model, self._data, q, self._camera_id, pin.LOCAL)
-        s = self.V[:, 1:3].reshape(k)  # (x1, y1, x2, y2, ...)
-        e = s - self.s_desired
         H = J.T @ J
-        H.flat[self._diag] += self.damping
-        c = J.T @ (self.gain * e)
+        H += self._mu_eye
+        e = np.subtract(s, self.s_desired, out=self._e)
+        e *= self.gain
+        c = J.T @ e
         up, lo = self.upper, self.lower
         kq_q = self._kq * q
-        np.minimum(self._v_max, self._kq_q_max - kq_q, out=up[:n])
-        np.maximum(-self._v_max, self._kq_q_min - kq_q, out=lo[:n])
+        np.subtract(self._kq_q_max, kq_q, out=up[:n])
+        np.minimum(up[:n], self._v_max, out=up[:n])
+        np.subtract(self._kq_q_min, kq_q, out=lo[:n])
+        np.maximum(lo[:n], self._neg_v_max, out=lo[:n])
         t = self._g_scale * s
-        np.subtract(self._g_hi, t, out=up[n : n + k])
-        np.add(t, self._g_lo, out=up[n + k :])
-        G = self.G
-        np.multiply(J, self._row_scale, out=G[:k])
-        np.negative(G[:k], out=G[k:])
-        q_dot, _, exitflag, _ = daqp.solve(H, c, G, up, lo, self.sense)
-        if exitflag < 1:
-            return np.zeros(n), exitflag
-        return np.asarray(q_dot), exitflag
+        np.subtract(self._g_hi, t, out=up[n:])
+        np.subtract(self._g_lo, t, out=lo[n:])
+        np.multiply(J, self._row_scale, out=self.G)
+        t0 = perf_counter()
+        q_dot, _, exitflag, _ = daqp.solve(H, c, self.G, up, lo, self.sense)
+        self.solve_time = perf_counter() - t0
+        return q_dot, exitflag

@@ -29,10 +29,16 @@ def check_gain(name: str, gain: float) -> float:
 class Limit:
     """Linear inequalities on the joint velocities ``q_dot`` (n,) [rad/s].
 
+    ``relaxable`` (class attribute): whether ``QPLaw`` may soften this limit when the hard problem is
+    infeasible. Physical actuator bounds (the joint velocity box) are not relaxable, so a relaxed
+    command still respects them.
+
     Args:
         soft: if True every row gets a slack penalized by ``slack_weight`` (the QP stays feasible).
         slack_weight: penalty rho > 0 of the squared slacks.
     """
+
+    relaxable: bool = True
 
     def __init__(self, soft: bool = False, slack_weight: float = 1e4):
         if not np.isfinite(slack_weight) or slack_weight <= 0:

@@ -19,6 +19,8 @@ class JointVelocityLimit(BoxLimit):
         soft, slack_weight: see :class:`~qpservo.qp.limits.base.Limit`.
     """
 
+    relaxable = False  # actuator bounds: a relaxed step still respects them
+
     def __init__(self, robot=None, v_max=None, soft=False, slack_weight=1e4):
         super().__init__(soft, slack_weight)
         v_max = as_finite("v_max", robot.v_max if v_max is None else v_max, ndim=1)
