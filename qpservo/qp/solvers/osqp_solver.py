@@ -56,7 +56,7 @@ class OsqpSolver(Solver):
             else:
                 Px = problem.H[self._iu][self._triu_order]
                 self._solver.update(Px=Px, q=problem.c, Ax=M.T.ravel(), l=lower, u=upper)
-            res = self._solver.solve()
+            res = self._solver.solve(raise_error=False)
         except SOLVER_FAILURES as exc:
             self.reset()
             return SolverResult(None, False, f"{type(exc).__name__}: {exc}")
