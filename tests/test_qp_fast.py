@@ -20,15 +20,16 @@ def setup():
     return robot, camera, wP, qs.ImagePoint.from_points(goal)
 
 
-def make_law(robot, camera, fast_path=True, **kwargs):
+def make_law(robot, camera, fast_path=True, gain=40.0, **kwargs):
     limits = [qs.JointPositionLimit(robot), qs.JointVelocityLimit(robot),
               qs.FieldOfViewLimit(camera, margin=20.0)]
-    return qs.QPLaw(gain=40.0, dt=0.01, solver="daqp", limits=limits, fast_path=fast_path, **kwargs)
+    return qs.QPLaw(gain=gain, dt=0.01, solver="daqp", limits=limits, fast_path=fast_path, **kwargs)
 
 
-def test_fast_path_matches_generic_path_including_active_limits(setup):
+@pytest.mark.parametrize("gain", [40.0, qs.AdaptiveGain(80.0, 20.0, 400.0)])
+def test_fast_path_matches_generic_path_including_active_limits(setup, gain):
     robot, camera, wP, desired = setup
-    fast, generic = make_law(robot, camera), make_law(robot, camera, fast_path=False)
+    fast, generic = make_law(robot, camera, gain=gain), make_law(robot, camera, gain=gain, fast_path=False)
     rng = np.random.default_rng(0)
     n_active = n_tested = 0
     while n_tested < 12:
@@ -69,11 +70,12 @@ def test_fast_kernel_interaction_matrix_equals_feature(setup):
 @pytest.mark.parametrize(
     "kwargs, task_kind",
     [({"solver": "proxqp"}, "current"), ({"damping": 0.0}, "current"), ({}, "mean"),
-     ({"gain": qs.AdaptiveGain(4.0, 0.4, 30.0)}, "current")],
+     ({"limits_soft": True}, "current")],
 )
 def test_fast_path_not_taken_outside_its_structure(setup, kwargs, task_kind):
     robot, camera, wP, desired = setup
-    limits = [qs.JointPositionLimit(robot), qs.JointVelocityLimit(robot), qs.FieldOfViewLimit(camera)]
+    soft = kwargs.pop("limits_soft", False)
+    limits = [qs.JointPositionLimit(robot), qs.JointVelocityLimit(robot), qs.FieldOfViewLimit(camera, soft=soft)]
     args = {"gain": 0.5, "dt": 0.01, "solver": "daqp", **kwargs}
     law = qs.QPLaw(limits=limits, **args)
     cP = transform_points(inverse(robot.fMc(robot.q_home)), wP)

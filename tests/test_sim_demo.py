@@ -47,13 +47,14 @@ def test_control_rate_must_divide_the_physics_step():
 
 def test_metrics_convergence_and_violations():
     rec = Record(t=[0.0, 0.1, 0.2, 0.3], error_px=[5.0, 0.5, 2.0, 0.4], fov_margin=[3.0, -1.0, 2.0, 4.0],
-                 joint_margin=[0.1, 0.1, -0.01, 0.2], status=["optimal"] * 4, solve_time=[1e-4] * 4,
+                 joint_margin=[0.1, 0.1, -0.01, 0.2], status=["optimal"] * 3 + ["lost"], solve_time=[1e-4] * 4,
+                 build_time=[2e-5, 2e-5, 2e-5, 0.0],
                  error_norm=[1.0, 0.1, 0.2, 0.05], name="x")
     m = compute_metrics(rec, threshold_px=1.0)
     assert m.converged and m.converged_at == pytest.approx(0.3)
     assert (m.fov_violations, m.joint_violations, m.steps_violated) == (1, 1, 2)
     assert m.worst_fov_margin_px == -1.0 and m.worst_joint_margin_rad == -0.01
-    assert m.solve_time_median_us == pytest.approx(100.0)
+    assert m.step_time_median_us == pytest.approx(120.0)  # solve + build, the lost step left out
     assert not compute_metrics(rec, threshold_px=0.3).converged
     assert "steps violated" in format_table([m]) and "2 / 4" in format_table([m])
     assert np.isfinite(m.tracking_error_px)

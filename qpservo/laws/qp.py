@@ -164,7 +164,7 @@ class QPLaw:
         pinv_threshold: relative singular-value threshold of J's rank in the strict mode (ViSP: 1e-6).
         fast_path: use the preallocated :class:`~qpservo.qp.fast.PointServoQP` whenever the step has its
             structure (solver ``"daqp"``, exactly one hard joint position, joint velocity and field-of-view
-            limit, no secondary objective, weighted priorities, damping > 0, constant gain, eye-in-hand,
+            limit, no secondary objective, weighted priorities, damping > 0, eye-in-hand,
             a task of one ``ImagePoint`` pair with the current interaction matrix, no ``keep_visible`` or
             feedforward). Same QP, same answer (tested); a failed fast solve falls back to the generic path.
     """
@@ -230,7 +230,7 @@ class QPLaw:
     def _fast_structure(self):
         """The (position, velocity, field-of-view) limits when the law has the fast path's structure."""
         if (self.solver_name != "daqp" or self.strict or self.objectives or self.fMc is not None
-                or isinstance(self.gain, AdaptiveGain) or len(self.limits) != 3
+                or len(self.limits) != 3
                 or any(limit.soft for limit in self.limits)):
             return None
         by_type = {type(limit): limit for limit in self.limits}

@@ -1,6 +1,6 @@
 r"""Fast path of the most common QP step, chosen automatically by :class:`~qpservo.laws.qp.QPLaw`:
 N image points (current interaction matrix), eye-in-hand, hard joint position dampers, hard joint
-velocity box and hard field of view, weighted priorities, constant gain, solved by DAQP directly.
+velocity box and hard field of view, weighted priorities, solved by DAQP directly.
 
 Same problem as the generic :func:`~qpservo.qp.builder.build_qp` of those limits (tested equal), built
 into preallocated arrays with no validation and no intermediate objects:
@@ -65,7 +65,7 @@ class PointServoQP:
         position: the hard :class:`JointPositionLimit` (its q_min, q_max and damper gain).
         velocity: the hard :class:`JointVelocityLimit` (its v_max).
         fov: the hard :class:`FieldOfViewLimit` (its camera, margin bounds and damper gain).
-        gain: lambda [1/s] (constant).
+        gain: lambda [1/s], a float or an :class:`~qpservo.laws.gain.AdaptiveGain` (evaluated on |e|_inf).
         dt: control period [s].
         damping: mu > 0.
     """
@@ -82,7 +82,8 @@ class PointServoQP:
         damping: float = 1e-6,
     ):
         n, k = robot.nq, 2 * n_points
-        self.robot, self.gain, self.dt, self.damping = robot, float(gain), float(dt), float(damping)
+        self.robot, self.gain, self.dt, self.damping = robot, gain, float(dt), float(damping)
+        self._constant_gain = not callable(gain)
         self.n, self.k, self.n_points = n, k, n_points
         self._model, self._data = robot.model, robot.data
         self._camera_id = robot.frame_id(robot.camera_frame)
@@ -141,7 +142,7 @@ class PointServoQP:
         H = J.T @ J
         H += self._mu_eye
         e = np.subtract(s, self.s_desired, out=self._e)
-        e *= self.gain
+        e *= self.gain if self._constant_gain else self.gain(e)  # ViSP's adaptive gain: |e|_inf
         c = J.T @ e
         up, lo = self.upper, self.lower
         kq_q = self._kq * q

@@ -22,8 +22,11 @@ class Metrics:
         worst_joint_margin_rad: smallest distance of a joint to its limit [rad] (negative: past it).
         fov_violations, joint_violations: steps with a point outside the image / a joint past its limit.
         steps_violated: steps with any constraint violated.
-        tracking_error_px: mean pixel error over the second half of the run (moving targets) [px].
-        solve_time_median_us, solve_time_p95_us, solve_time_max_us: controller times [us].
+        tracking_error_px: mean pixel error over the second half of the run [px] (the tracking error of a
+            moving target).
+        step_time_median_us, step_time_p95_us, step_time_max_us: time of one control-law step [us]
+            (Jacobians, QP build and solve, or the classic law's pseudo-inverse), steps with a lost
+            target left out.
         lost_steps: steps where the measurement gave no task (target lost).
         statuses: count of each controller status.
     """
@@ -39,9 +42,9 @@ class Metrics:
     joint_violations: int
     steps_violated: int
     tracking_error_px: float
-    solve_time_median_us: float
-    solve_time_p95_us: float
-    solve_time_max_us: float
+    step_time_median_us: float
+    step_time_p95_us: float
+    step_time_max_us: float
     lost_steps: int
     statuses: dict
 
@@ -71,7 +74,8 @@ def compute_metrics(rec: Record, threshold_px: float = 1.0, joint_tolerance: flo
         at = float(rec.t[first])
     fov_bad = fov < 0.0
     joint_bad = jm < -joint_tolerance
-    st = np.asarray(rec.solve_time, dtype=float) * 1e6
+    st = (np.asarray(rec.solve_time, dtype=float) + np.asarray(rec.build_time, dtype=float)) * 1e6
+    st = st[np.asarray(rec.status) != "lost"] if n else st
     statuses: dict[str, int] = {}
     for s in rec.status:
         statuses[s] = statuses.get(s, 0) + 1
@@ -88,9 +92,9 @@ def compute_metrics(rec: Record, threshold_px: float = 1.0, joint_tolerance: flo
         joint_violations=int(joint_bad.sum()),
         steps_violated=int((fov_bad | joint_bad).sum()),
         tracking_error_px=float(np.mean(half[np.isfinite(half)])) if np.isfinite(half).any() else np.inf,
-        solve_time_median_us=float(np.median(st)) if n else np.nan,
-        solve_time_p95_us=float(np.percentile(st, 95)) if n else np.nan,
-        solve_time_max_us=float(np.max(st)) if n else np.nan,
+        step_time_median_us=float(np.median(st)) if st.size else np.nan,
+        step_time_p95_us=float(np.percentile(st, 95)) if st.size else np.nan,
+        step_time_max_us=float(np.max(st)) if st.size else np.nan,
         lost_steps=int(sum(s == "lost" for s in rec.status)),
         statuses=statuses,
     )
@@ -107,9 +111,9 @@ def format_table(metrics: list[Metrics]) -> str:
         ("steps violated", lambda m: f"{m.steps_violated} / {m.steps}"),
         ("  FoV / joint", lambda m: f"{m.fov_violations} / {m.joint_violations}"),
         ("target lost [steps]", lambda m: str(m.lost_steps)),
-        ("tracking error [px]", lambda m: f"{m.tracking_error_px:.3g}"),
-        ("solve time median [us]", lambda m: f"{m.solve_time_median_us:.0f}"),
-        ("solve time p95 [us]", lambda m: f"{m.solve_time_p95_us:.0f}"),
+        ("mean error, 2nd half [px]", lambda m: f"{m.tracking_error_px:.3g}"),
+        ("law step time median [us]", lambda m: f"{m.step_time_median_us:.0f}"),
+        ("law step time p95 [us]", lambda m: f"{m.step_time_p95_us:.0f}"),
         ("statuses", lambda m: ", ".join(f"{k}:{v}" for k, v in m.statuses.items())),
     ]
     head = ["metric"] + [m.name for m in metrics]
