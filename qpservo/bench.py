@@ -139,9 +139,8 @@ def run(repeats: int) -> dict:
 
     add("QPLaw.step, fast path", "daqp (direct)", timings(fast_step, repeats))
     kernel = fast._kernel
-    Z = cP[:, 2]
-    x, y = cP[:, 0] / Z, cP[:, 1] / Z
-    add("fast path kernel only", "daqp (direct)", timings(lambda: kernel.step(q, x, y, Z), repeats))
+    point = ImagePoint.from_points(cP)
+    add("fast path kernel only", "daqp (direct)", timings(lambda: kernel.step(q, point.value, point.Z), repeats))
     add("feature update only", "-", timings(lambda: task.update(0, ImagePoint.from_points(cP)), repeats))
 
     for name in available_solvers():
