@@ -27,6 +27,14 @@ def as_finite(name: str, value, shape: tuple | None = None, ndim: int | None = N
     return arr
 
 
+def as_vector(name: str, value) -> np.ndarray:
+    """A scalar or (N,) argument as a finite float array (N,) (a copy)."""
+    arr = np.atleast_1d(as_finite(name, value))
+    if arr.ndim != 1:
+        raise InvalidShapeError(f"{name} must be a scalar or have shape (N,), got {arr.shape}")
+    return arr.astype(float, copy=True)
+
+
 def as_pose(name: str, M) -> np.ndarray:
     """Return ``M`` as a finite (4, 4) homogeneous matrix with a rotation block and last row (0, 0, 0, 1)."""
     M = as_finite(name, M, shape=(4, 4))

@@ -8,17 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validation import as_finite
+from .._validation import as_finite, as_vector
 from ..errors import InvalidShapeError, InvalidValueError
 from .base import Feature
 from .geometry import project_line
-
-
-def _vector(name: str, value) -> np.ndarray:
-    arr = np.atleast_1d(as_finite(name, value))
-    if arr.ndim != 1:
-        raise InvalidShapeError(f"{name} must be a scalar or have shape (N,), got {arr.shape}")
-    return arr.astype(float, copy=True)
 
 
 class Line(Feature):
@@ -48,8 +41,8 @@ class Line(Feature):
     angle_period = 2
 
     def __init__(self, rho, theta, plane):
-        self.rho = _vector("rho", rho)
-        self.theta = _vector("theta", theta)
+        self.rho = as_vector("rho", rho)
+        self.theta = as_vector("theta", theta)
         n = self.rho.shape[0]
         if self.theta.shape[0] != n:
             raise InvalidShapeError(

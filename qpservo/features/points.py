@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .._validation import as_finite, positive_depth
+from .._validation import as_finite, as_vector, positive_depth
 from ..errors import InvalidShapeError, InvalidValueError
 from .base import Feature
 
@@ -23,13 +23,6 @@ def _same_length(**arrays) -> int:
         raise InvalidShapeError(f"arguments must hold the same number of points, got {sizes}")
     return next(iter(sizes.values()))
 
-
-def _vector(name: str, value) -> np.ndarray:
-    """A scalar or (N,) argument as a finite (N,) float array."""
-    arr = np.atleast_1d(as_finite(name, value))
-    if arr.ndim != 1:
-        raise InvalidShapeError(f"{name} must be a scalar or have shape (N,), got {arr.shape}")
-    return arr.copy()
 
 
 class ImagePoint(Feature):
@@ -127,9 +120,9 @@ class PolarPoint(Feature):
     angle_period = 2
 
     def __init__(self, rho, theta, Z):
-        self.rho = _vector("rho", rho)
-        self.theta = _vector("theta", theta)
-        Z = _vector("Z", Z)
+        self.rho = as_vector("rho", rho)
+        self.theta = as_vector("theta", theta)
+        Z = as_vector("Z", Z)
         if Z.shape[0] == 1 and self.rho.shape[0] > 1:
             Z = np.full(self.rho.shape[0], Z[0])
         self.Z = positive_depth("Z", Z)
@@ -142,7 +135,7 @@ class PolarPoint(Feature):
     @classmethod
     def from_cartesian(cls, x, y, Z) -> PolarPoint:
         """Polar points of normalized image points (x, y) with depths Z [m]."""
-        x, y = _vector("x", x), _vector("y", y)
+        x, y = as_vector("x", x), as_vector("y", y)
         return cls(np.hypot(x, y), np.arctan2(y, x), Z)
 
     @classmethod
@@ -182,7 +175,7 @@ class Point3D(Feature):
     """
 
     def __init__(self, X, Y, Z):
-        X, Y, Z = _vector("X", X), _vector("Y", Y), _vector("Z", Z)
+        X, Y, Z = as_vector("X", X), as_vector("Y", Y), as_vector("Z", Z)
         self.n = _same_length(X=X, Y=Y, Z=Z)
         self.P = np.column_stack([X, Y, Z])
 
@@ -221,10 +214,10 @@ class Depth(Feature):
     """
 
     def __init__(self, x, y, Z, Z_desired):
-        self.x = _vector("x", x)
-        self.y = _vector("y", y)
-        self.Z = positive_depth("Z", _vector("Z", Z))
-        self.Z_desired = positive_depth("Z_desired", _vector("Z_desired", Z_desired))
+        self.x = as_vector("x", x)
+        self.y = as_vector("y", y)
+        self.Z = positive_depth("Z", as_vector("Z", Z))
+        self.Z_desired = positive_depth("Z_desired", as_vector("Z_desired", Z_desired))
         if self.Z_desired.shape[0] == 1 and self.x.shape[0] > 1:
             self.Z_desired = np.full(self.x.shape[0], self.Z_desired[0])
         self.n = _same_length(x=self.x, y=self.y, Z=self.Z, Z_desired=self.Z_desired)

@@ -9,16 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validation import as_finite, as_pose, positive_depth
+from .._validation import as_finite, as_pose, as_vector, positive_depth
 from ..errors import InvalidShapeError, InvalidValueError
 from .base import Feature
-
-
-def _vector(name: str, value) -> np.ndarray:
-    arr = np.atleast_1d(as_finite(name, value))
-    if arr.ndim != 1:
-        raise InvalidShapeError(f"{name} must be a scalar or have shape (N,), got {arr.shape}")
-    return arr.astype(float, copy=True)
 
 
 class Segment(Feature):
@@ -51,10 +44,10 @@ class Segment(Feature):
     angle_period = 4
 
     def __init__(self, x1, y1, Z1, x2, y2, Z2, normalized: bool = False):
-        vals = {k: _vector(k, v) for k, v in dict(x1=x1, y1=y1, x2=x2, y2=y2).items()}
+        vals = {k: as_vector(k, v) for k, v in dict(x1=x1, y1=y1, x2=x2, y2=y2).items()}
         n = max(a.shape[0] for a in vals.values())
-        Z1 = positive_depth("Z1", _vector("Z1", Z1))
-        Z2 = positive_depth("Z2", _vector("Z2", Z2))
+        Z1 = positive_depth("Z1", as_vector("Z1", Z1))
+        Z2 = positive_depth("Z2", as_vector("Z2", Z2))
         vals.update(Z1=Z1, Z2=Z2)
         for k, a in vals.items():
             if a.shape[0] not in (1, n):
