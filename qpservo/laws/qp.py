@@ -417,8 +417,8 @@ class QPLaw:
         self.q_dot_prev = q_dot
         rebuild = partial(self._rebuild, pairs[0], robot, q.copy())
         solve = kernel.solve_time
-        return QPStep(q_dot, "optimal", np.zeros(0), solve_time=solve, build_time=t1 - t0 - solve, x=q_dot,
-                      message=f"{_EXIT_FAST.get(exitflag, exitflag)} (fast path)", fast_path=True,
+        return QPStep(q_dot, "optimal", _NO_SLACK, solve_time=solve, build_time=t1 - t0 - solve, x=q_dot,
+                      message=_EXIT_FAST.get(exitflag, "optimal (fast path)"), fast_path=True,
                       rebuild=rebuild)
 
     def _rebuild(self, pair, robot, q) -> tuple[QPProblem, ServoState]:
@@ -445,7 +445,9 @@ def _hard_box(problem: QPProblem, n: int) -> tuple[np.ndarray, np.ndarray]:
     return problem.lb[:n], problem.ub[:n]
 
 
-_EXIT_FAST = {1: "optimal", 2: "soft optimal"}
+_EXIT_FAST = {1: "optimal (fast path)", 2: "soft optimal (fast path)"}  # DAQP exit flags
+_NO_SLACK = np.zeros(0)
+_NO_SLACK.flags.writeable = False
 
 
 __all__ = ["QPLaw", "QPStep", "PRIORITIES", "as_weight"]
