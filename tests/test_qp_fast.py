@@ -95,3 +95,16 @@ def test_infeasible_fast_step_falls_back_to_relaxed(setup):
     step = law.step(task, robot, q)
     assert not step.fast_path and step.status in ("relaxed", "safe_stop")
     assert np.all(np.isfinite(step.q_dot)) and np.all(np.abs(step.q_dot) <= robot.v_max + 1e-9)
+
+
+def test_non_finite_q_on_the_fast_path_raises_the_generic_error(setup):
+    robot, camera, wP, desired = setup
+    law = make_law(robot, camera)
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint.from_points(transform_points(inverse(robot.fMc(robot.q_home)), wP)), desired)
+    q = robot.q_home.copy()
+    q[2] = np.nan
+    with pytest.raises(qs.NonFiniteError):
+        law.step(task, robot, q)
+    with pytest.raises(qs.InvalidShapeError):
+        law.step(task, robot, q[:5])

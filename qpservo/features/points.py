@@ -52,10 +52,11 @@ class ImagePoint(Feature):
         s[1::2] = y
         self._set(s, np.repeat(Z, n) if Z.shape[0] != n else Z.copy())
 
-    def _set(self, s: np.ndarray, Z: np.ndarray) -> None:
+    def _set(self, s: np.ndarray, Z: np.ndarray, checked: bool = False) -> None:
         """Store the interleaved values s (2N,) and depths Z (N,) after a few whole-array checks
-        (this runs at every control step); on failure raise the precise error."""
-        if not (math.isfinite(s @ s) and math.isfinite(Z @ Z) and Z.min() > 0.0):
+        (this runs at every control step; ``checked``: the caller already checked them); on failure
+        raise the precise error."""
+        if not checked and not (math.isfinite(s @ s) and math.isfinite(Z @ Z) and Z.min() > 0.0):
             as_finite("x", s[0::2]), as_finite("y", s[1::2]), positive_depth("Z", Z)
         s.flags.writeable = False
         Z.flags.writeable = False
@@ -70,10 +71,11 @@ class ImagePoint(Feature):
         if cP.ndim != 2 or cP.shape[1] != 3:
             raise InvalidShapeError(f"cP must have shape (N, 3), got {cP.shape}")
         Z = cP[:, 2]
-        if not Z.min() > 0.0:
-            positive_depth("Z", Z)  # raises the precise error (non-finite or Z <= 0)
+        flat = cP.reshape(-1)
+        if not (Z.min() > 0.0 and math.isfinite(flat @ flat)):  # Z > 0 and finite: x, y are finite
+            as_finite("cP", cP), positive_depth("Z", Z)  # raise the precise error
         point = cls.__new__(cls)
-        point._set((cP[:, :2] / Z[:, None]).reshape(-1), Z.copy())
+        point._set((cP[:, :2] / Z[:, None]).reshape(-1), Z.copy(), checked=True)
         return point
 
     @property

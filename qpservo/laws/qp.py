@@ -396,8 +396,9 @@ class QPLaw:
         if type(feature) is not ImagePoint:
             return None
         q = np.asarray(q, dtype=float)
-        if q.shape != (robot.nq,) or not math.isfinite(q @ q):
+        if q.shape != (robot.nq,):
             return None  # the generic path raises the precise error
+        # a non-finite q gives a non-finite x below, which falls back to the generic path (and its error)
         t0 = time.perf_counter()
         kernel = self._kernel
         if kernel is None or kernel.robot is not robot or kernel.n_points != feature.n:
