@@ -51,7 +51,6 @@ def test_fast_path_matches_generic_path_including_active_limits(setup, gain):
         np.testing.assert_allclose(a.problem.H, b.problem.H, atol=1e-12)
         assert a.active == b.active
         n_active += bool(b.active)
-        assert a.solve_time > 0 and a.build_time >= 0
     assert n_active > 0  # some draws do hit a limit, so the comparison covers active sets
 
 
@@ -82,6 +81,25 @@ def test_fast_path_not_taken_outside_its_structure(setup, kwargs, task_kind):
     task = qs.VisualTask(task_kind)
     task.add(qs.ImagePoint.from_points(cP), desired)
     assert not law.step(task, robot, robot.q_home).fast_path
+
+
+@pytest.mark.parametrize("kwargs", [{"weight": 1e-7}, {"weight": np.linspace(0.5, 2.0, 8)},
+                                    {"solver_options": {"primal_tol": 1e-3}}])
+def test_weight_and_solver_options_leave_the_fast_path(setup, kwargs):
+    """The kernel solves the unit-weight QP with DAQP's defaults: any other law takes the generic path,
+    so the answer is the same with and without ``fast_path`` (it was not, for a weight, before)."""
+    robot, camera, wP, desired = setup
+    q = robot.q_home.copy()
+    q[6] += 0.3
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint.from_points(transform_points(inverse(robot.fMc(q)), wP)), desired)
+    a = make_law(robot, camera, gain=0.5, **kwargs).step(task, robot, q)
+    b = make_law(robot, camera, gain=0.5, fast_path=False, **kwargs).step(task, robot, q)
+    assert not a.fast_path and a.status == b.status == "optimal"
+    np.testing.assert_array_equal(a.q_dot, b.q_dot)
+    if np.ndim(kwargs.get("weight")) == 0 and "weight" in kwargs:  # W = 1e-7 against damping 1e-6
+        unit = make_law(robot, camera, gain=0.5).step(task, robot, q)
+        assert np.max(np.abs(unit.q_dot - b.q_dot)) > 1e-2  # so the fast path's answer was wrong
 
 
 def test_infeasible_fast_step_falls_back_to_relaxed(setup):

@@ -163,8 +163,9 @@ class QPLaw:
         solver_options: keyword options of the solver adapter.
         pinv_threshold: relative singular-value threshold of J's rank in the strict mode (ViSP: 1e-6).
         fast_path: use the preallocated :class:`~qpservo.qp.fast.PointServoQP` whenever the step has its
-            structure (solver ``"daqp"``, exactly one hard joint position, joint velocity and field-of-view
-            limit, no secondary objective, weighted priorities, damping > 0, eye-in-hand,
+            structure (solver ``"daqp"`` without ``solver_options``, exactly one hard joint position,
+            joint velocity and field-of-view limit, no secondary objective, weighted priorities,
+            damping > 0, unit ``weight``, eye-in-hand,
             a task of one ``ImagePoint`` pair with the current interaction matrix, no ``keep_visible`` or
             feedforward). Same QP, same answer (tested); a failed fast solve falls back to the generic path.
     """
@@ -194,7 +195,8 @@ class QPLaw:
         if not dt_ok:
             raise InvalidValueError(f"dt must be a finite number > 0 [s], got {dt!r}")
         self.dt = float(dt)
-        self.solver = make_solver(solver, **(solver_options or {}))
+        self.solver_options = dict(solver_options or {})
+        self.solver = make_solver(solver, **self.solver_options)
         self.solver_name = solver
         for limit in limits:
             if not isinstance(limit, Limit):
@@ -229,8 +231,10 @@ class QPLaw:
 
     def _fast_structure(self):
         """The (position, velocity, field-of-view) limits when the law has the fast path's structure."""
+        # the kernel solves |J q_dot + lambda e|^2 with W = 1 and DAQP's default settings
+        unit_weight = np.ndim(self.visual.weight) == 0 and self.visual.weight == 1.0
         if (self.solver_name != "daqp" or self.strict or self.objectives or self.fMc is not None
-                or len(self.limits) != 3
+                or not unit_weight or self.solver_options or len(self.limits) != 3
                 or any(limit.soft for limit in self.limits)):
             return None
         by_type = {type(limit): limit for limit in self.limits}
