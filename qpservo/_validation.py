@@ -4,7 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import InvalidBoundsError, InvalidDepthError, InvalidShapeError, NonFiniteError
+from .errors import (
+    InvalidBoundsError,
+    InvalidDepthError,
+    InvalidShapeError,
+    InvalidValueError,
+    NonFiniteError,
+)
+
+
+def _check_shape(name: str, arr: np.ndarray, shape: tuple) -> None:
+    """Raise :class:`InvalidShapeError` unless ``arr.shape`` matches ``shape`` (``None``: any size)."""
+    if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
+        want = str(tuple("N" if s is None else s for s in shape)).replace("'N'", "N")
+        raise InvalidShapeError(f"{name} must have shape {want}, got {arr.shape}")
 
 
 def as_finite(name: str, value, shape: tuple | None = None, ndim: int | None = None) -> np.ndarray:
@@ -17,11 +30,7 @@ def as_finite(name: str, value, shape: tuple | None = None, ndim: int | None = N
     if ndim is not None and arr.ndim != ndim:
         raise InvalidShapeError(f"{name} must have {ndim} dimension(s), got shape {arr.shape}")
     if shape is not None:
-        if arr.ndim != len(shape) or any(
-            s is not None and s != a for s, a in zip(shape, arr.shape)
-        ):
-            want = str(tuple("N" if s is None else s for s in shape)).replace("'N'", "N")
-            raise InvalidShapeError(f"{name} must have shape {want}, got {arr.shape}")
+        _check_shape(name, arr, shape)
     if not np.all(np.isfinite(arr)):
         raise NonFiniteError(f"{name} must be finite, got {arr}")
     return arr
@@ -36,16 +45,31 @@ def as_vector(name: str, value) -> np.ndarray:
 
 
 def as_pose(name: str, M) -> np.ndarray:
-    """Return ``M`` as a finite (4, 4) homogeneous matrix with a rotation block and last row (0, 0, 0, 1)."""
+    """Return ``M`` as a finite (4, 4) homogeneous matrix: orthonormal rotation block (to 1e-5) and
+    last row (0, 0, 0, 1) (to 1e-8). Cheap enough for a control step (no ``allclose``)."""
     M = as_finite(name, M, shape=(4, 4))
     R = M[:3, :3]
-    if not np.allclose(M[3], (0.0, 0.0, 0.0, 1.0)) or not np.allclose(
-        R @ R.T, np.eye(3), atol=1e-6
-    ):
+    if np.abs(R @ R.T - np.eye(3)).max() > 1e-5 or np.abs(M[3] - (0.0, 0.0, 0.0, 1.0)).max() > 1e-8:
         raise InvalidShapeError(
-            f"{name} must be a homogeneous transform (rotation block, last row 0 0 0 1)"
+            f"{name} must be a homogeneous transform (orthonormal rotation block, last row "
+            f"0 0 0 1), got {M.tolist()}"
         )
     return M
+
+
+def positive_limits(name: str, value, shape: tuple | None = None) -> np.ndarray:
+    """A copy of ``value`` as float limits > 0, ``+inf`` allowed (no limit), NaN refused.
+
+    ``shape`` as in :func:`as_finite` (default: 1-D of any length). Raises
+    :class:`InvalidShapeError`, :class:`NonFiniteError` (NaN) or :class:`InvalidValueError` (<= 0).
+    """
+    arr = np.array(value, dtype=float)
+    _check_shape(name, arr, (None,) if shape is None else shape)
+    if np.isnan(arr).any():
+        raise NonFiniteError(f"{name} must not hold NaN (inf means no limit), got {arr}")
+    if (arr <= 0).any():
+        raise InvalidValueError(f"{name} must be > 0 (inf for no limit), got {arr}")
+    return arr
 
 
 def positive_depth(name: str, Z) -> np.ndarray:

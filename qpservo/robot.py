@@ -26,7 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import models
-from ._validation import as_finite, as_pose
+from ._validation import as_finite, as_pose, positive_limits
 from .errors import (
     InvalidFrameError,
     InvalidShapeError,
@@ -227,7 +227,7 @@ class Robot:
         self.joint_names = tuple(joint_names)
         self.q_min = np.array(model.lowerPositionLimit, dtype=float)
         self.q_max = np.array(model.upperPositionLimit, dtype=float)
-        self.v_max = _positive_limits("v_max", v_max, self.nq)
+        self.v_max = positive_limits("v_max", v_max, shape=(self.nq,))
         self.q_home = as_finite("q_home", q_home, shape=(self.nq,)).copy()
         self.path = path
         self.frame_names = tuple(
@@ -365,11 +365,11 @@ class Robot:
             raise UnknownOptionError("Jacobian reference", reference, list(_REFERENCES))
         fid = self.frame_id(frame)
         q = self._q(q)
-        return pin.computeFrameJacobian(self.model, self.data, q, fid, _REFERENCES[reference])
+        return self._jacobian(q, fid, _REFERENCES[reference])
 
     def eJe(self, q) -> np.ndarray:
         """End-effector Jacobian ``eJe`` (6, nq), pinocchio LOCAL."""
-        return pin.computeFrameJacobian(self.model, self.data, self._q(q), self._ee_id, pin.LOCAL)
+        return self._jacobian(self._q(q), self._ee_id, pin.LOCAL)
 
     def camera_jacobian(self, q) -> np.ndarray:
         r"""Camera Jacobian ``cJc`` (6, nq): camera twist expressed in the camera frame (LOCAL).
@@ -379,7 +379,7 @@ class Robot:
         """
         if self._camera_id is None:
             self._need_camera()
-        return pin.computeFrameJacobian(self.model, self.data, self._q(q), self._camera_id, pin.LOCAL)
+        return self._jacobian(self._q(q), self._camera_id, pin.LOCAL)
 
     def eye_in_hand_jacobian(self, L, q) -> np.ndarray:
         r"""Feature Jacobian :math:`J_s = L\,{}^cV_e\,{}^eJ_e(q)` (k, nq) (seed eq. 3).
@@ -388,7 +388,7 @@ class Robot:
             L: interaction matrix (k, 6) of features seen by the camera.
             q: joint configuration (nq,) [rad].
         """
-        return _interaction(L) @ self.camera_jacobian(q)
+        return as_finite("L", L, shape=(None, 6)) @ self.camera_jacobian(q)
 
     def eye_to_hand_jacobian(self, L, q, fMc) -> np.ndarray:
         r"""Feature Jacobian :math:`J_s = -L\,{}^cV_f\,{}^fV_e(q)\,{}^eJ_e(q)` (k, nq) (seed eq. 5).
@@ -397,12 +397,17 @@ class Robot:
         (4, 4) in the base frame; moving the object by a twist is seen as moving the camera by
         its opposite, hence the minus sign.
         """
-        L = _interaction(L)
-        cMf = pin.SE3(_pose("fMc", fMc)).inverse()
-        fJe = pin.computeFrameJacobian(self.model, self.data, self._q(q), self._ee_id, pin.WORLD)
+        L = as_finite("L", L, shape=(None, 6))
+        cMf = pin.SE3(as_pose("fMc", fMc)).inverse()
+        fJe = self._jacobian(self._q(q), self._ee_id, pin.WORLD)
         return -L @ (cMf.action @ fJe)  # fJe (pinocchio WORLD) = fVe eJe
 
     # -- helpers --------------------------------------------------------------------------------
+
+    def _jacobian(self, q: np.ndarray, fid: int, reference) -> np.ndarray:
+        """pinocchio ``computeFrameJacobian`` (6, nq) on the preallocated data (q already checked)."""
+        J = pin.computeFrameJacobian(self.model, self.data, q, fid, reference)
+        return J if J.ndim == 2 else J.reshape(6, self.nq)  # eigenpy returns (6,) for one joint
 
     def _need_camera(self) -> str:
         if self.camera_frame is None:
@@ -421,35 +426,3 @@ class Robot:
         path = f", path={str(self.path)!r}" if self.path else ""
         return f"Robot(nq={self.nq}, joints={list(self.joint_names)}{path})"
 
-
-def _interaction(L) -> np.ndarray:
-    """An interaction matrix (k, 6), checked cheaply (hot path)."""
-    L = np.asarray(L, dtype=float)
-    if L.ndim != 2 or L.shape[1] != 6:
-        raise InvalidShapeError(f"L must have shape (k, 6), got {L.shape}")
-    if not np.isfinite(L).all():
-        raise NonFiniteError(f"L must be finite, got {L}")
-    return L
-
-
-def _pose(name: str, M) -> np.ndarray:
-    """A finite (4, 4) homogeneous transform, checked cheaply (hot path)."""
-    M = np.asarray(M, dtype=float)
-    if M.shape != (4, 4):
-        raise InvalidShapeError(f"{name} must have shape (4, 4), got {M.shape}")
-    if not np.isfinite(M).all():
-        raise NonFiniteError(f"{name} must be finite, got {M}")
-    R = M[:3, :3]
-    if np.abs(R @ R.T - np.eye(3)).max() > 1e-6 or np.abs(M[3] - (0.0, 0.0, 0.0, 1.0)).max() > 1e-9:
-        raise InvalidShapeError(f"{name} must be a homogeneous transform (rotation block, last row 0 0 0 1)")
-    return M
-
-
-def _positive_limits(name: str, value, n: int) -> np.ndarray:
-    """A (n,) array of positive limits, ``inf`` allowed (no limit), NaN refused."""
-    arr = np.asarray(value, dtype=float)
-    if arr.shape != (n,):
-        raise InvalidShapeError(f"{name} must have shape ({n},), got {arr.shape}")
-    if np.isnan(arr).any() or (arr <= 0).any():
-        raise ModelError(f"{name} must be > 0 (inf for no limit), got {arr}")
-    return arr.copy()

@@ -406,6 +406,8 @@ class QPLaw:
         t0 = time.perf_counter()
         kernel = self._kernel
         if kernel is None or kernel.robot is not robot or kernel.n_points != feature.n:
+            if robot.nq < 2:
+                return None  # pinocchio gives a one-joint Jacobian as (6,): the kernel wants (6, n)
             kernel = self._kernel = PointServoQP(robot, feature.n, *self._fast_limits, gain=self.gain,
                                                  dt=self.dt, damping=self.damping)
             self._kernel_desired = None

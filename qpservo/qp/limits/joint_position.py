@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..._validation import ordered_bounds
+from ...errors import InvalidValueError
 from ..state import ServoState
 from .base import BoxLimit, check_gain
 
@@ -27,6 +28,8 @@ class JointPositionLimit(BoxLimit):
 
     def __init__(self, robot=None, gain: float = 0.5, q_min=None, q_max=None, soft=False, slack_weight=1e4):
         super().__init__(soft, slack_weight)
+        if robot is None and (q_min is None or q_max is None):
+            raise InvalidValueError("JointPositionLimit needs a robot or both q_min and q_max (n,) [rad]")
         q_min = robot.q_min if q_min is None else q_min
         q_max = robot.q_max if q_max is None else q_max
         self.q_min, self.q_max = ordered_bounds("joint position", q_min, q_max)

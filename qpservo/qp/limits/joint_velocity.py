@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..._validation import as_finite
+from ..._validation import positive_limits
 from ...errors import InvalidValueError
 from ..state import ServoState
 from .base import BoxLimit
@@ -15,7 +15,7 @@ class JointVelocityLimit(BoxLimit):
 
     Args:
         robot: robot with ``v_max`` (n,) [rad/s] (or pass ``v_max``).
-        v_max: override (n,) [rad/s], > 0.
+        v_max: override (n,) [rad/s], > 0; ``inf`` for a joint without limit (as ``Robot.v_max``).
         soft, slack_weight: see :class:`~qpservo.qp.limits.base.Limit`.
     """
 
@@ -23,10 +23,11 @@ class JointVelocityLimit(BoxLimit):
 
     def __init__(self, robot=None, v_max=None, soft=False, slack_weight=1e4):
         super().__init__(soft, slack_weight)
-        v_max = as_finite("v_max", robot.v_max if v_max is None else v_max, ndim=1)
-        if np.any(v_max <= 0):
-            raise InvalidValueError(f"JointVelocityLimit v_max must be > 0 [rad/s], got {v_max}")
-        self.v_max = v_max.copy()
+        if v_max is None:
+            if robot is None:
+                raise InvalidValueError("JointVelocityLimit needs a robot or v_max (n,) [rad/s]")
+            v_max = robot.v_max
+        self.v_max = positive_limits("JointVelocityLimit v_max [rad/s]", v_max)
 
     def compute_bounds(self, state: ServoState, dt: float) -> tuple[np.ndarray, np.ndarray]:
         return -self.v_max, self.v_max

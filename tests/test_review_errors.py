@@ -1,0 +1,146 @@
+"""Raises that no other test reached, and the bugs found with them (controller review)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import qpservo as qs
+from qpservo._validation import as_pose, ordered_bounds, positive_limits
+from qpservo.errors import (
+    InvalidBoundsError,
+    InvalidShapeError,
+    InvalidValueError,
+    NonFiniteError,
+)
+from qpservo.robot import Robot
+
+ROBOT = """
+<mujoco>
+  <compiler angle="radian"/>
+  <worldbody>
+    <body name="l1"><joint name="j1" axis="0 1 0" range="-1 1"/><geom size="0.1" mass="1"/>
+      {second}
+    </body>
+  </worldbody>
+  <actuator>{actuators}</actuator>
+</mujoco>"""
+CAMERA = '<body name="flange" pos="0 0 0.2"><site name="camera"/></body>'
+SECOND = f'<body name="l2"><joint name="j2" axis="1 0 0" range="-1 1"/><geom size="0.1" mass="1"/>{CAMERA}</body>'
+
+
+def _robot(tmp_path_factory, n: int) -> Robot:
+    path = tmp_path_factory.mktemp("robot") / "r.xml"
+    actuators = "".join(f'<motor joint="j{i + 1}"/>' for i in range(n))
+    path.write_text(ROBOT.format(second=SECOND if n == 2 else CAMERA, actuators=actuators))
+    return Robot.from_mjcf(path)
+
+
+@pytest.fixture(scope="module")
+def unlimited_robot(tmp_path_factory):
+    """A 2-dof robot whose joints have no velocity actuator: ``v_max = inf``."""
+    return _robot(tmp_path_factory, 2)
+
+
+@pytest.fixture(scope="module")
+def one_joint_robot(tmp_path_factory):
+    return _robot(tmp_path_factory, 1)
+
+
+# -- bug: JointVelocityLimit refused the inf that Robot.v_max documents for an unlimited joint --------
+@pytest.mark.parametrize("fast_path", [True, False])
+def test_velocity_limit_accepts_a_joint_without_velocity_limit(unlimited_robot, fast_path):
+    robot = unlimited_robot
+    assert robot.v_max.tolist() == [np.inf, np.inf]
+    limit = qs.JointVelocityLimit(robot)
+    np.testing.assert_array_equal(limit.v_max, [np.inf, np.inf])
+    law = qs.QPLaw(gain=0.5, dt=0.01, fast_path=fast_path,
+                   limits=[qs.JointPositionLimit(robot), limit, qs.FieldOfViewLimit(qs.PinholeCamera())])
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint(0.05, 0.0, 1.0), qs.ImagePoint(0.0, 0.0, 1.0))
+    step = law.step(task, robot, np.zeros(2))
+    assert step.status == "optimal" and step.fast_path == fast_path
+    assert np.isfinite(step.q_dot).all() and np.abs(step.q_dot[0]) > 1e-3
+
+
+# -- bug: pinocchio (eigenpy) hands a one-joint Jacobian back as (6,), not (6, 1) ----------------------
+def test_one_joint_robot_jacobians_are_6_by_1(one_joint_robot):
+    robot, q = one_joint_robot, np.zeros(1)
+    assert robot.camera_jacobian(q).shape == (6, 1)
+    assert robot.eJe(q).shape == (6, 1)
+    assert robot.frame_jacobian(q, "flange", "world").shape == (6, 1)
+    assert robot.eye_in_hand_jacobian(np.ones((2, 6)), q).shape == (2, 1)
+    assert robot.eye_to_hand_jacobian(np.ones((2, 6)), q, np.eye(4)).shape == (2, 1)
+    law = qs.QPLaw(gain=0.5, dt=0.01, limits=[qs.JointPositionLimit(robot), qs.JointVelocityLimit(robot),
+                                               qs.FieldOfViewLimit(qs.PinholeCamera())])
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint(0.05, 0.0, 1.0), qs.ImagePoint(0.0, 0.0, 1.0))
+    step = law.step(task, robot, q)  # the fast path steps aside, the generic one serves
+    assert step.status == "optimal" and not step.fast_path
+    assert step.q_dot.shape == (1,) and step.q_dot[0] > 1e-3  # rotating about +y moves x toward 0
+
+
+@pytest.mark.parametrize("v_max, error, match", [
+    ([1.0, np.nan], NonFiniteError, "NaN"),
+    ([1.0, 0.0], InvalidValueError, r"> 0.*0\."),
+    ([[1.0]], InvalidShapeError, r"\(N,\)"),
+])
+def test_velocity_limit_bad_values(v_max, error, match):
+    with pytest.raises(error, match=match):
+        qs.JointVelocityLimit(v_max=v_max)
+
+
+def test_limits_without_robot_or_values_say_what_they_need():
+    with pytest.raises(InvalidValueError, match="robot or v_max"):
+        qs.JointVelocityLimit()
+    with pytest.raises(InvalidValueError, match="robot or both q_min and q_max"):
+        qs.JointPositionLimit(q_min=[-1.0])
+    limit = qs.JointPositionLimit(q_min=[-1.0], q_max=[2.0])
+    np.testing.assert_array_equal(limit.q_max, [2.0])
+
+
+def test_positive_limits_checks_the_shape():
+    with pytest.raises(InvalidShapeError, match=r"v_max must have shape \(3,\), got \(2,\)"):
+        positive_limits("v_max", [1.0, 2.0], shape=(3,))
+
+
+def test_robot_constructor_checks_v_max(unlimited_robot):
+    robot = unlimited_robot
+    kwargs = {"joint_names": robot.joint_names, "q_home": [0.0, 0.0]}
+    with pytest.raises(InvalidValueError, match="v_max must be > 0"):
+        Robot(robot.model, v_max=[-1.0, 1.0], **kwargs)
+    with pytest.raises(InvalidShapeError, match=r"\(2,\)"):
+        Robot(robot.model, v_max=[1.0], **kwargs)
+
+
+def test_ordered_bounds_shape_mismatch():
+    with pytest.raises(InvalidShapeError, match=r"differ in shape: \(2,\) vs \(3,\)"):
+        ordered_bounds("joint position", [0.0, 0.0], [1.0, 1.0, 1.0])
+    with pytest.raises(InvalidBoundsError, match=r"index \[1\]"):
+        ordered_bounds("joint position", [0.0, 2.0], [1.0, 1.0])
+
+
+def test_pose_message_shows_the_matrix():
+    M = np.eye(4)
+    M[3, 0] = 0.5
+    with pytest.raises(InvalidShapeError, match=r"last row 0 0 0 1\), got .*0\.5"):
+        as_pose("cMo", M)
+    M = np.eye(4)
+    M[0, 0] = 2.0
+    with pytest.raises(InvalidShapeError, match="orthonormal"):
+        as_pose("cMo", M)
+
+
+def test_robot_feature_jacobians_check_their_arguments(unlimited_robot):
+    robot = unlimited_robot
+    q = np.zeros(2)
+    with pytest.raises(InvalidShapeError, match=r"L must have shape \(N, 6\)"):
+        robot.eye_in_hand_jacobian(np.zeros((2, 5)), q)
+    with pytest.raises(NonFiniteError, match="L must be finite"):
+        robot.eye_in_hand_jacobian(np.full((2, 6), np.nan), q)
+    bad = np.eye(4)
+    bad[0, 3] = np.inf
+    with pytest.raises(NonFiniteError, match="fMc"):
+        robot.eye_to_hand_jacobian(np.zeros((2, 6)), q, bad)
+    with pytest.raises(InvalidShapeError, match="fMc"):
+        robot.eye_to_hand_jacobian(np.zeros((2, 6)), q, 2.0 * np.eye(4))
