@@ -325,3 +325,60 @@ def test_eye_to_hand_camera_jacobian(robot):
     h = 1e-6
     fd = (points(q + h * q_dot).value - p0.value) / h
     np.testing.assert_allclose(p0.interaction_matrix() @ J_c @ q_dot, fd, atol=1e-4)
+
+
+# -- feedforward, user objectives, slacks, reset (review: no test reached them) --------------------
+
+
+@pytest.mark.parametrize("name", ["daqp", "proxqp"])
+def test_feedforward_equals_classic_law(robot, name):
+    """ff = s*_dot - ds/dt_hat enters the visual term: with nothing active the QP gives seed eq. 8."""
+    q = robot.q_home
+    task = square_task(robot, q)
+    rng = np.random.default_rng(3)
+    desired_rate, target_motion = 1e-3 * rng.standard_normal(8), 1e-3 * rng.standard_normal(8)
+    law = QPLaw(gain=0.5, dt=0.01, solver=name, damping=0.0, limits=all_limits(robot))
+    step = law.step(task, robot, q, desired_rate=desired_rate, target_motion=target_motion)
+    classic = ClassicLaw(0.5).joint_velocity(task, np.eye(6), robot.camera_jacobian(q),
+                                             desired_rate=desired_rate, target_motion=target_motion)
+    assert step.status == "optimal" and not step.fast_path
+    np.testing.assert_allclose(step.q_dot, classic, atol=1e-8, rtol=0)
+    without = law.step(task, robot, q).q_dot
+    assert np.max(np.abs(without - classic)) > 1e-4  # the feedforward did change the command
+    with pytest.raises(qs.InvalidShapeError, match="desired_rate"):
+        law.step(task, robot, q, desired_rate=np.zeros(3))
+
+
+def test_linear_objective_fixed_and_callable(robot):
+    """A user task ``J q_dot = b`` (here: joint 0 at 0.1 rad/s) in the strict mode's second level."""
+    q = robot.q_home
+    task = square_task(robot, q)
+    J = np.zeros((1, robot.nq))
+    J[0, 0] = 1.0
+    for objective in (qs.qp.LinearObjective(J, [0.1]),
+                      qs.qp.LinearObjective(lambda state: J, lambda state: np.array([0.1]))):
+        law = QPLaw(solver="daqp", priorities="strict", objectives=[objective])
+        step = law.step(task, robot, q)
+        assert step.status == "optimal"
+        J_task = task.interaction_matrix() @ robot.camera_jacobian(q)
+        np.testing.assert_allclose(J_task @ step.q_dot, -0.5 * task.error(), atol=1e-8)
+        # the 1-dim null space reaches joint 0: 0.1 rad/s up to the level-2 damping mu = 1e-6
+        assert abs(step.q_dot[0] - 0.1) < 1e-5
+    plain = QPLaw(solver="daqp", priorities="strict").step(task, robot, q)
+    assert abs(plain.q_dot[0] - 0.1) > 1e-2
+
+
+def test_slack_by_limit_and_reset(robot):
+    q = robot.q_home
+    current = square_task(robot, q).pairs[0][1]  # centred square
+    task = VisualTask()  # goal out of the image: the soft field of view gives way
+    task.add(current, qs.ImagePoint(current.x + 0.6, current.y, current.Z))
+    law = QPLaw(gain=50.0, solver="daqp", limits=[FieldOfViewLimit(CAMERA, soft=True, margin=100.0)])
+    step = law.step(task, robot, q)
+    slacks = step.slack_by_limit
+    assert list(slacks) == ["FieldOfViewLimit"] and slacks["FieldOfViewLimit"].shape == (16,)
+    assert step.status == "relaxed" and slacks["FieldOfViewLimit"].max() > 1e-6
+    np.testing.assert_array_equal(slacks["FieldOfViewLimit"], step.slack)
+    assert law.q_dot_prev is not None
+    law.reset()
+    assert law.q_dot_prev is None
