@@ -144,3 +144,38 @@ def test_robot_feature_jacobians_check_their_arguments(unlimited_robot):
         robot.eye_to_hand_jacobian(np.zeros((2, 6)), q, bad)
     with pytest.raises(InvalidShapeError, match="fMc"):
         robot.eye_to_hand_jacobian(np.zeros((2, 6)), q, 2.0 * np.eye(4))
+
+
+# -- laws ------------------------------------------------------------------------------------------
+def test_classic_law_checks_its_inputs():
+    law = qs.ClassicLaw(0.5)
+    with pytest.raises(InvalidValueError, match=r"pinv_threshold must be in \(0, 1\), got 2"):
+        qs.ClassicLaw(0.5, pinv_threshold=2.0)
+    with pytest.raises(InvalidShapeError, match=r"task error e must have shape \(2,\), got \(3,\)"):
+        law.velocity(np.eye(2), np.zeros(3))
+    with pytest.raises(InvalidShapeError, match="dimension"):
+        law.velocity(np.zeros(6), np.zeros(6))
+    with pytest.raises(NonFiniteError, match="task Jacobian"):
+        law.velocity(np.array([[1.0, np.nan]]), np.zeros(1))
+    with pytest.raises(NonFiniteError, match="task error"):
+        law.velocity(np.eye(2), np.array([0.0, np.inf]))
+    # an unknown projector is refused even when there is no secondary task to project
+    with pytest.raises(qs.UnknownOptionError, match="'big'.*classic, large"):
+        law.velocity(np.eye(2), np.ones(2), projector="big")
+    with pytest.raises(InvalidShapeError, match=r"secondary task must have shape \(2,\)"):
+        law.velocity(np.eye(2), np.ones(2), secondary=np.zeros(3))
+
+
+def test_classic_joint_limit_avoidance_uses_the_last_step():
+    """ClassicLaw.joint_limit_avoidance: joint 0 past its activation threshold is pushed back."""
+    law = qs.ClassicLaw(0.5)
+    J = np.array([[1.0, 1.0, 0.0]])  # one task row: a 2-dim null space
+    law.velocity(J, np.array([1.0]))
+    q_min, q_max = -np.ones(3), np.ones(3)
+    term = law.joint_limit_avoidance(np.array([0.95, 0.0, 0.0]), np.array([0.1, 0.0, 0.0]), q_min, q_max)
+    assert term[0] < 0.0 and abs(J @ term).max() < 1e-12  # back from the upper limit, task untouched
+
+
+def test_qp_law_pinv_threshold():
+    with pytest.raises(InvalidValueError, match=r"pinv_threshold must be in \(0, 1\), got 0.0"):
+        qs.QPLaw(pinv_threshold=0.0)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._validation import as_finite
-from ..errors import InvalidShapeError, InvalidValueError, UnknownOptionError
+from ..errors import InvalidValueError, UnknownOptionError
 from ..task import VisualTask
 from .gain import AdaptiveGain, as_gain, gain_value
 from .redundancy import (
@@ -121,13 +121,19 @@ class ClassicLaw:
             target_motion: :math:`\widehat{\partial s/\partial t}` (k,), estimated feature motion due to
                 the target's own motion (compensated, seed eq. 8).
             secondary: :math:`\dot e_2` (n,) projected on the task's null space.
+            projector: ``"classic"`` or ``"large"`` (see :meth:`projector`).
+
+        Returns:
+            :math:`\dot q` (n,) [rad/s] (or the camera twist (6,) [m/s, rad/s] when J = L).
+
+        Raises:
+            InvalidShapeError, NonFiniteError: J not (k, n), e not (k,), or not finite.
+            UnknownOptionError: an unknown ``projector``.
         """
-        J = np.asarray(J, dtype=float)
-        e = np.asarray(e, dtype=float)
-        if J.ndim != 2 or e.shape != (J.shape[0],):
-            raise InvalidShapeError(f"J must be (k, n) and e (k,), got J {J.shape} and e {e.shape}")
-        if not (np.all(np.isfinite(J)) and np.all(np.isfinite(e))):
-            raise InvalidValueError("task Jacobian and error must be finite")
+        if projector not in PROJECTORS:
+            raise UnknownOptionError("projector", projector, PROJECTORS)
+        J = as_finite("task Jacobian J (k, n)", J, ndim=2)
+        e = as_finite("task error e", e, shape=(J.shape[0],))
         J_pinv, self.rank, self._Vr = pseudo_inverse(J, self.pinv_threshold)
         self.J, self.J_pinv, self.error = J, J_pinv, e
         e1 = J_pinv @ e

@@ -14,12 +14,10 @@ from __future__ import annotations
 import numpy as np
 
 from .._validation import as_finite, ordered_bounds
-from ..errors import InvalidShapeError, InvalidValueError
+from ..errors import InvalidValueError
 
-LARGE_PROJECTOR_SWITCH = (
-    0.1,
-    0.7,
-)  # |e| below: classic projector, above: large projector (ViSP e0_, e1_)
+#: |e| below e0: classic projector; above e1: large projector; a sigmoid between (ViSP e0_, e1_).
+LARGE_PROJECTOR_SWITCH = (0.1, 0.7)
 
 
 def pseudo_inverse(J: np.ndarray, threshold: float = 1e-6) -> tuple[np.ndarray, int, np.ndarray]:
@@ -64,9 +62,7 @@ def large_projector(J: np.ndarray, e: np.ndarray, classic: np.ndarray) -> np.nda
         return classic
     Jte = J.T @ e
     pp = float(Jte @ Jte)
-    if (
-        pp <= np.finfo(float).eps
-    ):  # e in the left null space of J: P_|e| undefined, keep the classic one
+    if pp <= np.finfo(float).eps:  # e in the left null space of J: P_|e| undefined, keep the classic one
         return classic
     P_norm_e = np.eye(J.shape[1]) - np.outer(Jte, Jte) / pp
     return sig * P_norm_e + (1.0 - sig) * classic
@@ -124,7 +120,4 @@ def joint_limit_avoidance(
 
 def check_secondary(secondary, n: int) -> np.ndarray:
     """Validate a secondary-task velocity de2/dt (n,) [rad/s]."""
-    secondary = np.asarray(secondary, dtype=float)
-    if secondary.shape != (n,):
-        raise InvalidShapeError(f"secondary task must have shape ({n},), got {secondary.shape}")
-    return as_finite("secondary", secondary)
+    return as_finite("secondary task", secondary, shape=(n,))
