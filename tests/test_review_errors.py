@@ -179,3 +179,41 @@ def test_classic_joint_limit_avoidance_uses_the_last_step():
 def test_qp_law_pinv_threshold():
     with pytest.raises(InvalidValueError, match=r"pinv_threshold must be in \(0, 1\), got 0.0"):
         qs.QPLaw(pinv_threshold=0.0)
+
+
+# -- features and geometry -------------------------------------------------------------------------
+def test_circle_edge_on_or_behind_the_camera():
+    with pytest.raises(InvalidValueError, match="edge-on.*D = 0"):
+        qs.project_circle(np.eye(4), [0.0, 0.0, 1.0], [1.0, 0.0, 0.0], 0.1)
+    with pytest.raises(qs.InvalidDepthError, match=r"center \[ ?0\. +0\. +-1\.\].*radius 0.1 m"):
+        qs.project_circle(np.eye(4), [0.0, 0.0, -1.0], [0.0, 0.0, 1.0], 0.1)
+    with pytest.raises(qs.InvalidDepthError, match="not entirely in front"):  # straddles Z = 0
+        qs.project_circle(np.eye(4), [0.3, 0.0, 0.05], [1.0, 0.0, 0.0], 0.1)
+
+
+def test_point_moments_plane_through_the_optical_center():
+    oP = [[0.0, 0.1, 1.0], [0.0, -0.1, 1.0], [0.0, 0.0, 2.0]]  # the plane X = 0
+    with pytest.raises(InvalidValueError, match="optical center"):
+        qs.ImageMoments.from_points(np.eye(4), oP)
+
+
+def test_point_features_shape_errors():
+    with pytest.raises(InvalidShapeError, match=r"ImagePoint needs x, y of shape \(N,\).*\(2,\), \(3,\)"):
+        qs.ImagePoint([0.0, 0.1], [0.0, 0.1, 0.2], 1.0)
+    with pytest.raises(InvalidShapeError, match=r"cP must have shape \(N, 3\), got \(2, 2\)"):
+        qs.ImagePoint.from_points(np.ones((2, 2)))
+    with pytest.raises(InvalidShapeError, match="same number of points.*'rho': 2.*'theta': 3"):
+        qs.PolarPoint([0.1, 0.2], [0.0, 0.1, 0.2], 1.0)
+    assert qs.ImagePoint.from_points([0.1, 0.2, 2.0]).value.tolist() == [0.05, 0.1]
+
+
+def test_depth_broadcasts_a_shared_desired_depth():
+    d = qs.Depth([0.0, 0.1], [0.0, 0.0], [1.0, 2.0], 1.0)
+    np.testing.assert_allclose(d.value, [0.0, np.log(2.0)])
+    np.testing.assert_allclose(d.error(), d.value)
+
+
+def test_camera_principal_point_must_be_finite():
+    with pytest.raises(InvalidValueError, match="u0 must be finite, got nan"):
+        qs.PinholeCamera(u0=np.nan)
+    np.testing.assert_array_equal(qs.PinholeCamera().K, [[600, 0, 320], [0, 600, 240], [0, 0, 1]])

@@ -16,6 +16,7 @@ import numpy as np
 
 from .._validation import as_finite, as_pose
 from ..errors import InvalidDepthError, InvalidShapeError, InvalidValueError
+from .projection import transform_points
 
 _PLANE_TOL = 1e-9
 
@@ -137,7 +138,8 @@ def project_circle(cMo, center, normal, radius: float) -> tuple[np.ndarray, np.n
     c = cMo[:3, :3] @ as_finite("center", center, shape=(3,)) + cMo[:3, 3]
     if d0 == 0.0:
         raise InvalidValueError(
-            "the circle's plane passes through the optical center (seen edge-on)"
+            f"the circle's plane passes through the optical center (seen edge-on): camera-frame "
+            f"plane {plane_c}, D = 0"
         )
     Q = (
         d0 * d0 * np.eye(3)
@@ -145,19 +147,21 @@ def project_circle(cMo, center, normal, radius: float) -> tuple[np.ndarray, np.n
         + (c @ c - radius**2) * np.outer(n, n)
     )
     M, q, k5 = Q[:2, :2], Q[:2, 2], Q[2, 2]
+    # lowest point of the circle: c_z - r sqrt(1 - n_z^2) (n unit); the cone alone cannot tell a
+    # circle behind the camera from its mirror image in front
+    z_min = c[2] - radius * np.sqrt(max(0.0, 1.0 - n[2] * n[2]))
     det = np.linalg.det(M)
-    if det <= 0.0:
-        raise InvalidDepthError(
-            "the circle is not entirely in front of the camera (its image is not an ellipse)"
-        )
-    Minv = np.linalg.inv(M)
-    pc = -Minv @ q
-    k = pc @ M @ pc - k5
-    N = 0.25 * k * Minv
+    k = -1.0
+    if z_min > 0.0 and det > 0.0:
+        Minv = np.linalg.inv(M)
+        pc = -Minv @ q
+        k = pc @ M @ pc - k5
     if k <= 0.0:
         raise InvalidDepthError(
-            "the circle is not entirely in front of the camera (its image is not an ellipse)"
+            f"the circle (camera-frame center {c} [m], radius {radius} m, lowest depth {z_min:.3g} m) "
+            f"is not entirely in front of the camera: its image is not an ellipse"
         )
+    N = 0.25 * k * Minv
     return np.array([pc[0], pc[1], N[0, 0], N[0, 1], N[1, 1]]), n / d0
 
 
@@ -184,9 +188,7 @@ def project_polygon(cMo, oP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     (:class:`InvalidDepthError`); a straight edge projects to a straight edge, so the image polygon
     is exact.
     """
-    cMo = as_pose("cMo", cMo)
-    oP = as_finite("oP", oP, shape=(None, 3))
-    cP = oP @ cMo[:3, :3].T + cMo[:3, 3]
+    cP = transform_points(cMo, as_finite("oP", oP, shape=(None, 3)), ("cMo", "oP"))
     if np.any(cP[:, 2] <= 0.0):
         raise InvalidDepthError(
             f"polygon vertices must be in front of the camera, depths {cP[:, 2]}"

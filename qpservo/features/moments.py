@@ -33,10 +33,11 @@ from typing import ClassVar
 
 import numpy as np
 
-from .._validation import as_finite, as_pose, positive_depth
+from .._validation import as_finite, positive_depth
 from ..errors import InvalidShapeError, InvalidValueError, UnknownOptionError
 from .base import Feature
-from .geometry import polygon_plane, project_polygon
+from .geometry import inverse_depth_plane, polygon_plane, project_polygon
+from .projection import transform_points
 
 
 class _Jet:
@@ -187,14 +188,10 @@ class ImageMoments(Feature):
     @classmethod
     def from_points(cls, cMo, oP, order: int = 3) -> ImageMoments:
         """Discrete moments of coplanar object points ``oP`` (N >= 3, 3) [m] seen from ``cMo``."""
-        cMo = as_pose("cMo", cMo)
-        oP = as_finite("oP", oP, shape=(None, 3))
-        cP = oP @ cMo[:3, :3].T + cMo[:3, 3]
+        cP = transform_points(cMo, as_finite("oP", oP, shape=(None, 3)), ("cMo", "oP"))
         Z = positive_depth("Z", cP[:, 2])
-        plane = polygon_plane(cP)
-        if plane[3] == 0.0:
-            raise InvalidValueError("the points' plane passes through the optical center")
-        return cls(cP[:, 0] / Z, cP[:, 1] / Z, -plane[:3] / plane[3], "points", order)
+        plane = inverse_depth_plane(polygon_plane(cP))  # raises if the plane holds the optical center
+        return cls(cP[:, 0] / Z, cP[:, 1] / Z, plane, "points", order)
 
     def _moment_rates(self) -> np.ndarray:
         """Interaction rows ``L[i, j]`` (6,) of :math:`m_{ij}` for i+j <= order (Chaumette 2004, eq. 11)."""
@@ -295,17 +292,27 @@ def _positive(name: str, value: float) -> float:
 
 
 class _JetFeature(Feature):
-    """A feature whose components are jets (value + interaction row)."""
+    """A feature whose components are jets (value + interaction row), computed once: a control step
+    asks for both ``value`` (the error) and ``interaction_matrix``, and the moments do not change."""
+
+    _cache: list[_Jet] | None = None
 
     def _jets(self) -> list[_Jet]:
         raise NotImplementedError
 
+    def _computed(self) -> list[_Jet]:
+        if self._cache is None:
+            self._cache = self._jets()
+        return self._cache
+
     @property
     def value(self) -> np.ndarray:
-        return np.array([j.value for j in self._jets()])
+        """Feature value (k,) (see the class docstring)."""
+        return np.array([j.value for j in self._computed()])
 
     def interaction_matrix(self) -> np.ndarray:
-        return np.array([j.rate for j in self._jets()])
+        """Interaction matrix (k, 6), chain rule of Chaumette 2004 eq. 11 (see the module docstring)."""
+        return np.array([j.rate for j in self._computed()])
 
 
 class MomentArea(_JetFeature):
@@ -337,6 +344,10 @@ class MomentCenter(MomentArea):
 
     def _jets(self) -> list[_Jet]:
         (an,) = super()._jets()
+        return self._center(an)
+
+    def _center(self, an: _Jet) -> list[_Jet]:
+        """:math:`(a_n x_g, a_n y_g)` for the normalized area jet ``an``."""
         m00 = self.moments.jet(0, 0)
         return [an * self.moments.jet(1, 0) / m00, an * self.moments.jet(0, 1) / m00]
 
@@ -509,6 +520,5 @@ class MomentCommon(_JetFeature):
         return cur, des
 
     def _jets(self) -> list[_Jet]:
-        xn, yn = self.center._jets()
-        (an,) = MomentArea._jets(self.center)
-        return [xn, yn, an, *self.invariants._jets(), *self.alpha._jets()]
+        (an,) = MomentArea._jets(self.center)  # computed once for xn, yn and an
+        return [*self.center._center(an), an, *self.invariants._jets(), *self.alpha._jets()]

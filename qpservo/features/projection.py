@@ -7,10 +7,12 @@ import numpy as np
 from .._validation import as_finite, as_pose
 
 
-def transform_points(aMb, bP) -> np.ndarray:
-    """Points ``bP`` (N, 3) [m] expressed in frame b, re-expressed in frame a: (N, 3)."""
-    aMb = as_pose("aMb", aMb)
-    bP = as_finite("points", np.atleast_2d(bP), shape=(None, 3))
+def transform_points(aMb, bP, names: tuple[str, str] = ("aMb", "points")) -> np.ndarray:
+    r"""Points ``bP`` (N, 3) or (3,) [m] expressed in frame b, re-expressed in frame a:
+    :math:`{}^aP = {}^aR_b\,{}^bP + {}^at_b`, shape (N, 3). ``names`` label the pose and the points in
+    error messages."""
+    aMb = as_pose(names[0], aMb)
+    bP = as_finite(names[1], np.atleast_2d(bP), shape=(None, 3))
     return bP @ aMb[:3, :3].T + aMb[:3, 3]
 
 

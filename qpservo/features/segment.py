@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validation import as_finite, as_pose, as_vector, positive_depth
+from .._validation import as_finite, as_vector, positive_depth
 from ..errors import InvalidShapeError, InvalidValueError
 from .base import Feature
+from .projection import transform_points
 
 
 class Segment(Feature):
@@ -80,11 +81,9 @@ class Segment(Feature):
     @classmethod
     def from_pose(cls, cMo, oP1, oP2, normalized: bool = False) -> Segment:
         """Segments between object points ``oP1``, ``oP2`` (3,) or (N, 3) [m] seen from ``cMo`` (4, 4)."""
-        cMo = as_pose("cMo", cMo)
-        R, t = cMo[:3, :3], cMo[:3, 3]
-        oP1 = as_finite("oP1", np.atleast_2d(oP1), shape=(None, 3))
-        oP2 = as_finite("oP2", np.atleast_2d(oP2), shape=(None, 3))
-        return cls.from_points(oP1 @ R.T + t, oP2 @ R.T + t, normalized)
+        cP1 = transform_points(cMo, oP1, ("cMo", "oP1"))
+        cP2 = transform_points(cMo, oP2, ("cMo", "oP2"))
+        return cls.from_points(cP1, cP2, normalized)
 
     @property
     def value(self) -> np.ndarray:

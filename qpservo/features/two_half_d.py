@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validation import as_finite, as_pose
+from .._validation import as_finite
 from ..spatial import inverse
 from .base import Feature
 from .points import Depth, ImagePoint
 from .pose import ThetaU
+from .projection import transform_points
 
 
 class TwoHalfD(Feature):
@@ -43,10 +44,9 @@ class TwoHalfD(Feature):
     @classmethod
     def from_pose(cls, cMo, cdMo, oP) -> TwoHalfD:
         """Current 2-1/2D feature of the object point ``oP`` (3,) [m] for poses ``cMo`` and ``cdMo`` (4, 4)."""
-        cMo, cdMo = as_pose("cMo", cMo), as_pose("cdMo", cdMo)
         oP = as_finite("oP", oP, shape=(3,))
-        cP = cMo[:3, :3] @ oP + cMo[:3, 3]
-        Zd = (cdMo[:3, :3] @ oP + cdMo[:3, 3])[2]
+        (cP,) = transform_points(cMo, oP, ("cMo", "oP"))
+        Zd = transform_points(cdMo, oP, ("cdMo", "oP"))[0, 2]
         cdMc = cdMo @ inverse(cMo)
         return cls(cP[0] / cP[2], cP[1] / cP[2], cP[2], Zd, cdMc[:3, :3])
 
