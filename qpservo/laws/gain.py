@@ -42,7 +42,7 @@ class AdaptiveGain:
         self._b = self.slope0 / self._a if self._a > 0 else 0.0
 
     def value(self, x: float) -> float:
-        """Gain at a scalar x >= 0."""
+        r"""Gain [1/s] at a scalar x >= 0 (units of the error): :math:`a e^{-b x} + \lambda_\infty`."""
         return self._a * np.exp(-self._b * x) + self.lambda_inf
 
     def __call__(self, x) -> float:

@@ -91,11 +91,13 @@ class QPStep:
 
     @property
     def problem(self) -> QPProblem | None:
+        """The :class:`~qpservo.qp.problem.QPProblem` that produced ``q_dot`` (see the class docstring)."""
         self._materialize()
         return self._problem
 
     @property
     def state(self) -> ServoState | None:
+        """The step's :class:`~qpservo.qp.state.ServoState` (error, L, J, tracked points)."""
         self._materialize()
         return self._state
 
@@ -371,7 +373,7 @@ class QPLaw:
             status = "relaxed"
         t3 = time.perf_counter()
         n = state.nv
-        lb, ub = _hard_box(problem, n)
+        lb, ub = problem.lb[:n], problem.ub[:n]  # the hard box (never softened: see build_qp)
         if result.found:
             x = result.x
             slack = x[n:]
@@ -444,12 +446,9 @@ class QPLaw:
 
 
 def _finite(problem: QPProblem) -> bool:
+    """No NaN anywhere and no infinity outside the bounds (one sum per array: cheap)."""
     total = problem.H.sum() + problem.c.sum() + problem.G.sum() + problem.h.sum()
     return bool(np.isfinite(total)) and not (np.isnan(problem.lb).any() or np.isnan(problem.ub).any())
-
-
-def _hard_box(problem: QPProblem, n: int) -> tuple[np.ndarray, np.ndarray]:
-    return problem.lb[:n], problem.ub[:n]
 
 
 _EXIT_FAST = {1: "optimal (fast path)", 2: "soft optimal (fast path)"}  # DAQP exit flags

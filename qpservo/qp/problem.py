@@ -25,8 +25,9 @@ class QPProblem:
         A, b: (p, nx), (p,) equalities ``A x = b`` (``p`` may be 0).
         lb, ub: (nx,) bounds (``-inf`` / ``+inf`` where free).
         nv: number of joint velocities n (the first n variables).
-        rows: ``(limit name, start, stop, slack start or -1)`` for each block of G rows.
-        box_parts: ``(limit name, lower (n,), upper (n,))`` of each hard box limit merged into lb/ub.
+        rows: ``(limit, start, stop, slack start or -1)`` for each block of G rows (``limit`` is the
+            :class:`~qpservo.qp.limits.base.Limit` object; ``limit.name`` labels it).
+        box_parts: ``(limit, lower (n,), upper (n,))`` [rad/s] of each hard box limit merged into lb/ub.
     """
 
     H: np.ndarray

@@ -48,6 +48,7 @@ class Limit:
 
     @property
     def name(self) -> str:
+        """Label of the limit in ``QPStep.active`` and ``slack_by_limit`` (the class name)."""
         return type(self).__name__
 
     def compute_qp_inequalities(self, state: ServoState, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -70,6 +71,8 @@ class BoxLimit(Limit):
         raise NotImplementedError
 
     def compute_qp_inequalities(self, state: ServoState, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """The box as rows (soft use): ``G = [I; -I]`` (m, n), ``h = [upper; -lower]``, infinite
+        sides dropped."""
         lower, upper = self.compute_bounds(state, dt)
         n = lower.shape[0]
         keep = np.concatenate([np.isfinite(upper), np.isfinite(lower)])

@@ -47,6 +47,8 @@ class FieldOfViewLimit(Limit):
         return self._center + self._scale * state.points_xy
 
     def compute_qp_inequalities(self, state: ServoState, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        r"""``G`` (4N, n) [px per rad/s], ``h`` (4N,) [px] of the module docstring (dt folded into G):
+        upper sides of (u1, v1, ...) then lower sides; no rows without tracked points."""
         if state.points_xy is None or state.points_J is None:
             return np.zeros((0, state.nv)), np.zeros(0)
         uv = self.pixels(state)

@@ -34,6 +34,7 @@ class PostureObjective(Objective):
         self.rate = float(rate)
 
     def reference(self, state: ServoState) -> np.ndarray:
+        """``q_ref`` (n,) [rad], or the middle of the robot's joint range."""
         if self.q_ref is not None:
             return self.q_ref
         return 0.5 * (np.asarray(state.robot.q_min) + np.asarray(state.robot.q_max))
