@@ -1,5 +1,11 @@
 """Example 3: PBVS on the ArUco marker pose estimated by solvePnP on the rendered images, and 2-1/2D
-servoing (Malis 1999), on the Panda with the QP law (gain lambda = 1.0 [1/s], 50 Hz)."""
+servoing (Malis 1999), on the Panda, classic law vs QP law (gain lambda = 1.0 [1/s], 50 Hz), from a
+start rotated 145 deg with the marker off-centre (see ``panda_pbvs`` in qpservo/sim/scenarios.py).
+
+PBVS with the classic law drives the marker out of the image (in image mode the detector then loses
+it and the run stops after 1 s without a measurement); the QP law with the field-of-view limit on the
+marker corners keeps them 20 px inside the image and converges. 2-1/2D servoes the image point of the
+marker centre and stays in view with both laws."""
 
 from __future__ import annotations
 
@@ -13,17 +19,21 @@ from qpservo.sim.metrics import format_table  # noqa: E402
 from qpservo.sim.plots import plot_runs  # noqa: E402
 from qpservo.sim.scenarios import run_scenario  # noqa: E402
 
+RUNS = (("panda_pbvs", "classic", "PBVS classic"), ("panda_pbvs", "qp", "PBVS QP"),
+        ("panda_2half", "classic", "2-1/2D classic"), ("panda_2half", "qp", "2-1/2D QP"))
+
 
 def main(argv=None) -> list:
     args = parser(__doc__, mode="image").parse_args(argv)
-    runs = [run_scenario(name, "qp", args.mode, steps=args.steps) for name in ("panda_pbvs", "panda_2half")]
-    for (rec, _), name in zip(runs, ("PBVS", "2-1/2D")):
-        rec.name = name
-    metrics = [m for _, m in runs]
-    for m, name in zip(metrics, ("PBVS", "2-1/2D")):
-        m.name = name
+    records, metrics = [], []
+    for name, law, label in RUNS:
+        rec, m = run_scenario(name, law, args.mode, steps=args.steps)
+        rec.name = m.name = label
+        records.append(rec)
+        metrics.append(m)
     print(format_table(metrics))
-    path = plot_runs([r for r, _ in runs], Path(args.out) / "03_panda_pbvs_2half.png")
+    path = plot_runs(records, Path(args.out) / "03_panda_pbvs_2half.png",
+                     title=f"PBVS and 2-1/2D, classic vs QP ({args.mode})")
     print(f"wrote {path}")
     return metrics
 

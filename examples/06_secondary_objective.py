@@ -1,19 +1,48 @@
-"""Example 6: the QP law with a posture (joint-centering) objective at a lower priority vs the classic
-law with ViSP's joint-limit avoidance (seed eqs. 9-10), start near joint 6's lower limit; gain
-lambda = 1.0 [1/s], posture weight 1e-2, 50 Hz."""
+"""Example 6: the QP law with a posture (joint-centering) objective at a lower priority vs the
+redundancy law (seed eqs. 9-10) without and with ViSP's joint-limit avoidance; gain lambda = 1.0
+[1/s], posture weight 1e-2, 50 Hz, geometric measurements by default.
+
+The desired image needs joint 7 past its upper limit unless the arm's self-motion takes over the
+rotation about the optical axis; the start is 0.21 rad from that limit (see ``panda_secondary`` in
+qpservo/sim/scenarios.py). Prints the worst joint-limit margin [rad] of each law: the classic law runs
+joint 7 into its limit and stalls, the joint-limit avoidance comes within a few hundredths of a radian
+of it, the QP law keeps its start margin."""
 
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import parser  # noqa: E402
-from _compare import compare  # noqa: E402
+
+from qpservo.sim.metrics import format_table  # noqa: E402
+from qpservo.sim.plots import plot_runs  # noqa: E402
+from qpservo.sim.scenarios import run_scenario, scenario  # noqa: E402
+
+NAME = "panda_secondary"
 
 
 def main(argv=None) -> list:
-    return compare("panda_secondary", parser(__doc__).parse_args(argv))
+    args = parser(__doc__).parse_args(argv)
+    sc = scenario(NAME)
+    runs = [(replace(sc, joint_limit_avoidance=False), "classic", "classic"),
+            (replace(sc, joint_limit_avoidance=True), "classic", "classic + joint-limit avoidance"),
+            (sc, "qp", "QP + posture")]
+    records, metrics = [], []
+    for s, law, label in runs:
+        rec, m = run_scenario(s, law, args.mode, steps=args.steps)
+        rec.name = m.name = label
+        records.append(rec)
+        metrics.append(m)
+    print(format_table(metrics))
+    for m in metrics:
+        print(f"{m.name}: worst joint-limit margin {m.worst_joint_margin_rad:.4f} rad")
+    path = plot_runs(records, Path(args.out) / f"{NAME}.png", fov_margin=sc.fov_margin,
+                     title=f"{NAME} ({args.mode})")
+    print(f"wrote {path}")
+    return metrics
 
 
 if __name__ == "__main__":

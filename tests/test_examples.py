@@ -30,14 +30,25 @@ def test_02_default_scenario_image_mode_briefly(tmp_path):
 
 
 def test_03_pbvs_and_2half_image_mode_briefly(tmp_path):
-    pbvs, half = _load("03_panda_pbvs_2half").main(["--out", str(tmp_path), "--steps", "10"])
-    for m in (pbvs, half):
-        # the ArUco detector misses some rendered frames at the start pose (known limitation)
-        assert m.lost_steps <= 0.3 * m.steps and m.steps_violated == 0 and np.isfinite(m.final_error_px)
+    pbvs_c, pbvs_qp, half_c, half_qp = _load("03_panda_pbvs_2half").main(
+        ["--out", str(tmp_path), "--steps", "12"])
+    # PBVS with the classic law drives the marker corners out of the image from step 6 on: the
+    # detector loses it; every other run detects the marker in every frame
+    assert pbvs_c.fov_violations >= 3 and pbvs_c.lost_steps >= 3
+    for m in (pbvs_qp, half_c, half_qp):
+        assert m.steps == 12 and m.lost_steps == 0 and m.steps_violated == 0 and np.isfinite(m.final_error_px)
+    assert (tmp_path / "03_panda_pbvs_2half.png").stat().st_size > 0
 
 
-@pytest.mark.parametrize("name, steps", [("04_eye_to_hand", 60), ("05_ur5e_ellipse", 60),
-                                         ("06_secondary_objective", 60)])
+def test_06_secondary_objective_margins(tmp_path):
+    classic, jla, qp = _load("06_secondary_objective").main(["--out", str(tmp_path)])
+    assert classic.joint_violations > 0 and not classic.converged
+    assert jla.converged and qp.converged and qp.steps_violated == 0
+    assert qp.worst_joint_margin_rad > 0.2 > jla.worst_joint_margin_rad + 0.05
+    assert (tmp_path / "panda_secondary.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("name, steps", [("04_eye_to_hand", 60), ("05_ur5e_ellipse", 60)])
 def test_compare_examples_reduce_the_error(tmp_path, name, steps):
     metrics = _load(name).main(["--out", str(tmp_path), "--steps", str(steps)])
     assert len(metrics) == 2

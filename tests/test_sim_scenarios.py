@@ -1,5 +1,7 @@
 """Closed-loop acceptance of the MuJoCo harness (geometric mode: fast, no rendering)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -32,17 +34,37 @@ def test_eye_to_hand_converges():
     assert m.converged and m.steps_violated == 0
 
 
-@pytest.mark.parametrize("name", ["panda_pbvs", "panda_2half"])
-def test_pose_based_scenarios_converge(name):
-    _, m = run_scenario(name, "qp", "geometric")
-    assert m.converged and m.final_error_px < 1.0 and m.steps_violated == 0
+def test_pbvs_classic_loses_the_marker_qp_keeps_it_in_view():
+    """The PBVS start (145 deg rotation, marker off-centre) was chosen for this difference."""
+    sc = scenario("panda_pbvs")
+    _, classic = run_scenario("panda_pbvs", "classic", "geometric")
+    _, qp = run_scenario("panda_pbvs", "qp", "geometric")
+    assert classic.worst_fov_margin_px < -50.0 and classic.fov_violations >= 30
+    assert qp.converged and qp.final_error_px < 1.0 and qp.steps_violated == 0
+    assert qp.worst_fov_margin_px >= sc.fov_margin - 1.0  # the limit holds, up to the damper's lag
+    # 2-1/2D servoes the image point of the marker centre: in view with both laws from the same start
+    for law in ("classic", "qp"):
+        _, half = run_scenario("panda_2half", law, "geometric")
+        assert half.converged and half.steps_violated == 0 and half.worst_fov_margin_px > sc.fov_margin
 
 
-def test_secondary_objective_scenario_converges_both_laws():
-    _, classic = run_scenario("panda_secondary", "classic", "geometric", steps=250)
-    _, qp = run_scenario("panda_secondary", "qp", "geometric", steps=250)
-    assert classic.converged and qp.converged
-    assert qp.worst_joint_margin_rad > 0.0 and classic.worst_joint_margin_rad > 0.0
+def test_secondary_objective_keeps_a_joint_margin_the_redundancy_law_does_not():
+    """Joint 7 starts 0.21 rad from its upper limit; the desired pose needs it past the limit unless the
+    self-motion helps (scenario panda_secondary)."""
+    sc = scenario("panda_secondary")
+    rec_c, classic = run_scenario(replace(sc, joint_limit_avoidance=False), "classic", "geometric")
+    _, jla = run_scenario(sc, "classic", "geometric")
+    rec_q, qp = run_scenario(sc, "qp", "geometric")
+    start_margin = rec_q.q_max[6] - rec_q.arrays("q")[0, 6]
+    assert start_margin == pytest.approx(0.212, abs=2e-3)
+    # the minimum-norm law runs joint 7 into its limit and stalls short of the goal
+    assert classic.worst_joint_margin_rad < 0.005 and classic.joint_violations > 0 and not classic.converged
+    assert np.argmin(np.min(rec_c.q_max - rec_c.arrays("q"), axis=0)) == 6
+    # ViSP's joint-limit avoidance converges but comes much closer to the limit than the QP law
+    assert jla.converged and jla.worst_joint_margin_rad < qp.worst_joint_margin_rad - 0.05
+    # the QP law keeps its start margin and converges with no violation: the self-motion did the rest
+    assert qp.converged and qp.steps_violated == 0
+    assert qp.worst_joint_margin_rad > start_margin - 0.01
 
 
 def test_hand_eye_and_depth_errors_still_converge_but_differ():

@@ -43,6 +43,44 @@ def test_marker_pose_within_millimetres(pose):
     assert np.max(np.linalg.norm(g.uv - i.uv, axis=1)) < 1.0
 
 
+def test_marker_detected_in_every_view_of_the_panda_scene():
+    """Random marker poses in front of the Panda's camera (floor behind, as in the PBVS scenarios):
+    0.2-0.5 m, tilted up to 60 deg, any roll, fully inside the image. OpenCV's default grouping of
+    nearby candidates (minMarkerDistanceRate 0.125) lost 5 % of these views (qpservo.vision.markers)."""
+    from qpservo import models
+    from qpservo.robot import Robot
+    from qpservo.sim.loop import Actuation
+
+    scene = Scene("panda_aruco")
+    robot = Robot.from_mjcf(models.path("panda"), camera_frame="camera")
+    Actuation(scene, robot.joint_names).set_q(robot.q_home)
+    scene.forward()
+    cam = scene.camera_intrinsics("camera")
+    geo = GeometricMeasurement(scene, "aruco", cam)
+    wMc = scene.camera_pose("camera")
+    rng = np.random.default_rng(0)
+    seen, n = [], 0
+    while n < 40:
+        Z, tilt, a = rng.uniform(0.2, 0.5), np.radians(rng.uniform(0, 60)), rng.uniform(0, 2 * np.pi)
+        cMo = pose_from_theta_u([0, 0, 0], [tilt * np.cos(a), tilt * np.sin(a), 0])
+        cMo = cMo @ pose_from_theta_u([0, 0, 0], [0, 0, rng.uniform(-np.pi, np.pi)])
+        cMo[:3, 3] = np.array([rng.uniform(-0.35, 0.35), rng.uniform(-0.28, 0.28), 1.0]) * Z
+        uv, _, inside = geo.project(cMo)
+        wMo = wMc @ cMo
+        if not np.all(inside) or np.min([uv.min(), (cam.width - uv[:, 0]).min(), (cam.height - uv[:, 1]).min()]) < 5:
+            continue
+        if np.min(geo.oP @ wMo[2, :3] + wMo[2, 3]) < 0.01:  # under the floor
+            continue
+        scene.set_mocap_pose("target", wMo)
+        scene.forward()
+        n += 1
+        c = vision.detect_marker(scene.render("camera", cam.width, cam.height))
+        seen.append(c is not None)
+        if c is not None:
+            assert np.max(np.linalg.norm(c + 0.5 - uv, axis=1)) < 1.5
+    assert all(seen), f"missed {seen.count(False)} of {len(seen)} views"
+
+
 def test_square_corners_and_lines_agree():
     scene, cam = _place("square")
     g = GeometricMeasurement(scene, "square", cam).measure()

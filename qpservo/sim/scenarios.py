@@ -102,6 +102,10 @@ def _lissajous(amplitude: float = 0.25, period: float = 4.0):
     return trajectory
 
 
+#: q_start of the PBVS and 2-1/2D scenarios: home + this [rad] (solved by inverse kinematics for the
+#: start camera pose described above ``panda_pbvs``).
+_PBVS_START = (0.581, 1.005, -0.351, 1.164, -0.057, -0.649, -2.319)
+
 SCENARIOS: dict[str, Scenario] = {
     "panda_ibvs": Scenario(
         name="panda_ibvs",
@@ -134,26 +138,52 @@ SCENARIOS: dict[str, Scenario] = {
         trajectory=_lissajous(),
         external_view=dict(lookat=(0.6, 0.0, 0.2), distance=2.2, azimuth=210.0, elevation=-15.0),
     ),
+    # PBVS and 2-1/2D start (both scenarios): the camera rotated 145 deg from the desired one
+    # (theta u = (0, -0.65, -2.45) rad in the desired camera frame: mostly about the optical axis,
+    # tilted 37 deg about y) and 0.54 m from the marker, which it sees off-centre at (u, v) ~ (158, 318)
+    # px (x, y = -0.27, 0.13). PBVS on (cd t c, theta u) moves the camera on a straight line and rotates
+    # it about the fixed axis u: the optical axis sweeps a cone about u and, 0.12 s in, the marker's
+    # corners leave the image (88 px out at worst, 61 steps out) and, in image mode, the marker is lost.
+    # The QP law with FieldOfViewLimit on the marker corners keeps them 20 px inside the image and
+    # converges; 2-1/2D, which servoes the image point of the marker centre, stays in view either way.
     "panda_pbvs": Scenario(
         name="panda_pbvs",
-        description="Panda PBVS on the ArUco marker pose (solvePnP in image mode).",
+        description="Panda PBVS (cdMc translation + theta-u) on the ArUco marker pose (solvePnP in image "
+        "mode), start rotated 145 deg with the marker off-centre: the classic law drives the marker out "
+        "of the image, the QP law with the field-of-view limit on its corners keeps it in view.",
         scene="panda_aruco",
         robot="panda",
         kind="aruco",
         builder=tasks.PoseTask,
         cdMo=_facing(0.45),
-        q_start=(0.1, -0.1, 0.1, 0.1, -0.1, 0.1, -0.4),
+        q_start=_PBVS_START,
         gain=1.0,
-        steps=300,
+        steps=400,
     ),
     "panda_2half": Scenario(
         name="panda_2half",
-        description="Panda 2-1/2D visual servoing (Malis 1999) on the ArUco marker.",
+        description="Panda 2-1/2D visual servoing (Malis 1999) on the ArUco marker from the PBVS start: "
+        "the image point of the marker centre is servoed, so the marker stays in view with both laws.",
         scene="panda_aruco",
         robot="panda",
         kind="aruco",
         builder=tasks.TwoHalfDTask,
         cdMo=_facing(0.45),
+        q_start=_PBVS_START,
+        gain=1.0,
+        steps=400,
+    ),
+    # Square target, four edge lines (rho, theta) (ViSP vpFeatureLine), same kind of start as the
+    # first PBVS scenario: a small offset of every joint.
+    "panda_lines": Scenario(
+        name="panda_lines",
+        description="Panda servoing the four edge lines (rho, theta) of the square target "
+        "(ViSP vpFeatureLine), lines through the measured corners, each on the target plane.",
+        scene="panda_square",
+        robot="panda",
+        kind="square",
+        builder=tasks.LinesTask,
+        cdMo=_facing(0.5),
         q_start=(0.1, -0.1, 0.1, 0.1, -0.1, 0.1, -0.4),
         gain=1.0,
         steps=300,
@@ -187,17 +217,28 @@ SCENARIOS: dict[str, Scenario] = {
         gain=1.0,
         steps=300,
     ),
+    # Secondary objective vs redundancy (seed eqs. 9-10). The desired camera pose is the camera at home
+    # with joint 7 (the flange roll) at home + 2.2 = 2.985 rad, past its upper limit 2.8973: the pose is
+    # reachable within the limits only through the arm's self-motion (joints 1, 3, 5 turning the camera
+    # about its optical axis). The start is home with joint 7 at home + 1.9 = 2.685 rad, 0.21 rad from
+    # the limit, so the desired image needs 17 deg more rotation about the optical axis in the same
+    # sense. The minimum-norm classic law puts most of it on joint 7, runs it into its limit (MuJoCo
+    # stops it there) and stalls 6 px from the goal; ViSP's joint-limit avoidance (large projector)
+    # acts from the start (joint 7 is within 10 % of its range from the limit) and converges with joint 7
+    # 0.07 rad from the limit; the QP law keeps the joint inside its damper and its posture
+    # (joint-centering) objective, strictly below the visual task, converges 0.21 rad from it.
     "panda_secondary": Scenario(
         name="panda_secondary",
-        description="QP law with a posture (joint-centering) objective vs the classic law with ViSP's "
-        "joint-limit avoidance (seed eqs. 9-10), start near joint 6's lower limit.",
+        description="QP law with a posture (joint-centering) objective vs the classic law without / with "
+        "ViSP's joint-limit avoidance (seed eqs. 9-10): the desired pose needs joint 7 past its limit "
+        "unless the self-motion helps; start 0.21 rad from that limit.",
         scene="panda_four_points",
         robot="panda",
         kind="four_points",
         builder=tasks.PointsTask,
         cdMo=_facing(0.5),
-        q_desired=(0, 0, 0, 0, 0, -1.4, 0),
-        q_start=(0.2, 0.1, -0.2, 0.1, 0.2, -1.3, 0.4),
+        q_desired=(0, 0, 0, 0, 0, 0, 2.2),
+        q_start=(0, 0, 0, 0, 0, 0, 1.9),
         gain=1.0,
         steps=300,
         joint_limit_avoidance=True,

@@ -3,6 +3,15 @@ r"""ArUco marker corners (``cv2.aruco``) and the marker pose by ``cv2.solvePnP``
 The pose ``cMo`` minimises the reprojection error of the four corners
 :math:`\sum_i \| \pi(K\, {}^cM_o\, {}^oP_i) - u_i \|^2` (planar IPPE initialisation, then
 Levenberg-Marquardt refinement). Source: Collins & Bartoli 2014 (IPPE); OpenCV ``solvePnP``.
+
+Detector parameters: OpenCV (>= 4.7) groups quadrilateral candidates whose corners lie on average
+closer than ``minMarkerDistanceRate`` times their perimeter and decodes one of the group. With the
+default 0.125, the marker's black square and the outline of its white quiet zone (one cell wide, i.e.
+1/24 of the marker perimeter, e.g. the 0.16 m plate of models/targets/aruco.xml around the 0.12 m
+marker) fall into one group whenever the background is darker than the plate; when the outline wins,
+the frame is lost (5 % of random views, and 3 of the first 4 frames of the 2-1/2D scenario). A rate of
+0.05 separates the two quadrilaterals (corner distance = cell width x sqrt(2) = 0.059 of the
+perimeter) and still merges duplicates of one square.
 """
 
 from __future__ import annotations
@@ -17,6 +26,8 @@ from ._image import as_rgb
 
 _DICTIONARIES = ("DICT_4X4_50", "DICT_4X4_100", "DICT_5X5_50", "DICT_6X6_50", "DICT_ARUCO_ORIGINAL")
 _detectors: dict[str, cv2.aruco.ArucoDetector] = {}
+#: Candidates closer than this times their perimeter are merged (OpenCV's default 0.125; see above).
+MIN_MARKER_DISTANCE_RATE = 0.05
 
 
 def _detector(dictionary: str) -> cv2.aruco.ArucoDetector:
@@ -25,6 +36,7 @@ def _detector(dictionary: str) -> cv2.aruco.ArucoDetector:
     if dictionary not in _detectors:
         params = cv2.aruco.DetectorParameters()
         params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+        params.minMarkerDistanceRate = MIN_MARKER_DISTANCE_RATE
         d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary))
         _detectors[dictionary] = cv2.aruco.ArucoDetector(d, params)
     return _detectors[dictionary]
