@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+FAST_SOLVERS = ("daqp", "quadprog", "proxqp", "piqp", "osqp")
 PACKAGES = ("numpy", "pin", "qpsolvers", "daqp", "proxsuite", "osqp", "clarabel", "piqp", "highspy", "quadprog")
 
 
@@ -131,7 +132,8 @@ def run(repeats: int) -> dict:
         return [JointPositionLimit(robot), JointVelocityLimit(robot), FieldOfViewLimit(camera, margin=20.0)]
 
     fast = QPLaw(gain=0.5, dt=0.01, solver="daqp", limits=limits())
-    assert fast.step(task, robot, q).fast_path
+    if not fast.step(task, robot, q).fast_path:
+        raise RuntimeError("the benchmark's QPLaw did not take the fast path: its structure changed")
 
     def fast_step():
         task.update(0, ImagePoint.from_points(cP))
@@ -144,6 +146,7 @@ def run(repeats: int) -> dict:
     add("feature update only", "-", timings(lambda: task.update(0, ImagePoint.from_points(cP)), repeats))
 
     for name in available_solvers():
+        n_rep = repeats if name in FAST_SOLVERS else max(repeats // 10, 20)  # interior point: ms per call
         for label, solver_name in (("QPLaw.step, generic", name), ("QPLaw.step via qpsolvers", f"qpsolvers:{name}")):
             law = QPLaw(gain=0.5, dt=0.01, solver=solver_name, limits=limits(), fast_path=False)
 
@@ -151,13 +154,11 @@ def run(repeats: int) -> dict:
                 task.update(0, ImagePoint.from_points(cP))
                 return law.step(task, robot, q)
 
-            n_rep = repeats if name in ("daqp", "quadprog", "proxqp", "piqp", "osqp") else max(repeats // 10, 20)
             step = law.step(task, robot, q)
             add(label, solver_name, timings(qp_step, n_rep), status=step.status,
                 max_diff_vs_fast=float(np.max(np.abs(step.q_dot - fast_step()))))
-        problem = law.step(task, robot, q).problem
+        problem = QPLaw(gain=0.5, dt=0.01, solver=name, limits=limits(), fast_path=False).step(task, robot, q).problem
         adapter = make_solver(name)
-        n_rep = repeats if name in ("daqp", "quadprog", "proxqp", "piqp", "osqp") else max(repeats // 10, 20)
         add("solve only, adapter", name, timings(lambda a=adapter, p=problem: a.solve(p), n_rep))
         P = problem
 

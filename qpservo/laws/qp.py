@@ -423,7 +423,7 @@ class QPLaw:
         n = kernel.n
         q_dot = np.minimum(x, kernel.upper[:n])  # DAQP meets the bounds to its tolerance: make it exact
         np.maximum(q_dot, kernel.lower[:n], out=q_dot)
-        self.q_dot_prev = q_dot
+        self.q_dot_prev = q_dot.copy()  # the caller may edit step.q_dot in place
         rebuild = partial(self._rebuild, pairs[0], robot, q.copy())
         solve = kernel.solve_time
         return QPStep(q_dot, "optimal", _NO_SLACK, solve_time=solve, build_time=t1 - t0 - solve, x=q_dot,
