@@ -32,7 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     # --- demo arguments (owned by qpservo.sim) ---
     demo.add_argument("--scenario", default="panda_ibvs",
                       help="scenario: panda_ibvs (default), pan_tilt_tracking, panda_pbvs, panda_2half, "
-                      "eye_to_hand, ur5e_ellipse, panda_secondary")
+                      "panda_lines, eye_to_hand, ur5e_ellipse, panda_secondary")
     demo.add_argument("--law", default="both", choices=["both", "classic", "qp"],
                       help="control law (default: both, from the same start)")
     demo.add_argument("--solver", default="daqp", help="QP solver backend (default: daqp)")
@@ -66,7 +66,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 0
-    return int(args.func(args) or 0)
+    from .errors import QpServoError
+
+    try:
+        return int(args.func(args) or 0)
+    except QpServoError as exc:  # a bad option or input: say it, without a traceback
+        parser.exit(2, f"qpservo: error: {exc}\n")
 
 
 if __name__ == "__main__":

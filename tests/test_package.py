@@ -33,3 +33,11 @@ def test_cli_help_lists_the_subcommands():
 
     text = build_parser().format_help()
     assert "demo" in text and "bench" in text
+
+
+def test_cli_reports_a_bad_option_without_traceback():
+    out = subprocess.run([sys.executable, "-m", "qpservo.cli", "demo", "--scenario", "nope"],
+                         capture_output=True, text=True)
+    assert out.returncode == 2
+    assert "unknown scenario 'nope'" in out.stderr and "panda_ibvs" in out.stderr
+    assert "Traceback" not in out.stderr

@@ -52,7 +52,9 @@ class ClassicController:
             J = robot.eye_to_hand_jacobian(L, q, self.fMc)
         q_dot = self.law.velocity(J, task.error(), target_motion=target_motion)
         if self.joint_limit_avoidance:
-            q_dot = q_dot + self.law.joint_limit_avoidance(q, q_dot_measured, robot.q_min, robot.q_max)
+            # as ViSP's examples: the primary task's commanded velocity, not the measured one (a joint
+            # held at its limit measures zero velocity, which would switch the avoidance off)
+            q_dot = q_dot + self.law.joint_limit_avoidance(q, q_dot, robot.q_min, robot.q_max)
         return Command(q_dot, "ok", solve_time=time.perf_counter() - t0)
 
 
