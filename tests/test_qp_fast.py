@@ -126,3 +126,28 @@ def test_non_finite_q_on_the_fast_path_raises_the_generic_error(setup):
         law.step(task, robot, q)
     with pytest.raises(qs.InvalidShapeError):
         law.step(task, robot, q[:5])
+
+
+def test_compiled_and_numpy_builds_are_the_same_qp(setup):
+    from qpservo.qp.fast import PointServoQP, compiled_fill
+
+    if compiled_fill() is None:
+        pytest.fail("numba is a dependency of qpservo (pyproject.toml): the compiled build must be importable")
+    robot, camera, wP, desired = setup
+    law = make_law(robot, camera)
+    limits = law._fast_limits
+    compiled = PointServoQP(robot, 4, *limits, gain=40.0, dt=0.01, compiled=True)
+    numpy_build = PointServoQP(robot, 4, *limits, gain=40.0, dt=0.01, compiled=False)
+    for kernel in (compiled, numpy_build):
+        kernel.set_desired(desired.x, desired.y)
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        q = robot.q_home + rng.normal(0, 0.1, robot.nq)
+        point = qs.ImagePoint.from_points(transform_points(inverse(robot.fMc(q)), wP))
+        x1, f1 = compiled.step(q, point.value, point.Z)
+        x2, f2 = numpy_build.step(q, point.value, point.Z)
+        assert f1 == f2
+        np.testing.assert_allclose(compiled.upper, numpy_build.upper, atol=1e-12)
+        np.testing.assert_allclose(compiled.lower, numpy_build.lower, atol=1e-12)
+        np.testing.assert_allclose(compiled.G, numpy_build.G, atol=1e-12)
+        np.testing.assert_allclose(x1, x2, atol=1e-9)
