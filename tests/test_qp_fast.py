@@ -144,9 +144,9 @@ def test_compiled_and_numpy_builds_are_the_same_qp(setup):
     for _ in range(10):
         q = robot.q_home + rng.normal(0, 0.1, robot.nq)
         point = qs.ImagePoint.from_points(transform_points(inverse(robot.fMc(q)), wP))
-        x1, f1 = compiled.step(q, point.value, point.Z)
-        x2, f2 = numpy_build.step(q, point.value, point.Z)
-        assert f1 == f2
+        x1 = compiled.step(q, point.value, point.Z)
+        x2 = numpy_build.step(q, point.value, point.Z)
+        assert compiled.exitflag == numpy_build.exitflag >= 1
         np.testing.assert_allclose(compiled.upper, numpy_build.upper, atol=1e-12)
         np.testing.assert_allclose(compiled.lower, numpy_build.lower, atol=1e-12)
         np.testing.assert_allclose(compiled.G, numpy_build.G, atol=1e-12)

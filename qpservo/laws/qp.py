@@ -19,7 +19,6 @@ raises from a solver and never returns a non-finite command.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
 from functools import partial
@@ -416,18 +415,15 @@ class QPLaw:
         if desired is not self._kernel_desired:
             kernel.set_desired(desired.x, desired.y)
             self._kernel_desired = desired
-        x, exitflag = kernel.step(q, feature.value, feature.Z)
+        q_dot = kernel.step(q, feature.value, feature.Z)  # clipped to the joint bounds, or None
         t1 = time.perf_counter()
-        if exitflag < 1 or not math.isfinite(x @ x):
+        if q_dot is None:
             return None
-        n = kernel.n
-        q_dot = np.minimum(x, kernel.upper[:n])  # DAQP meets the bounds to its tolerance: make it exact
-        np.maximum(q_dot, kernel.lower[:n], out=q_dot)
         self.q_dot_prev = q_dot.copy()  # the caller may edit step.q_dot in place
         rebuild = partial(self._rebuild, pairs[0], robot, q.copy())
         solve = kernel.solve_time
         return QPStep(q_dot, "optimal", _NO_SLACK, solve_time=solve, build_time=t1 - t0 - solve, x=q_dot,
-                      message=_EXIT_FAST.get(exitflag, "optimal (fast path)"), fast_path=True,
+                      message=_EXIT_FAST.get(kernel.exitflag, "optimal (fast path)"), fast_path=True,
                       rebuild=rebuild)
 
     def _rebuild(self, pair, robot, q) -> tuple[QPProblem, ServoState]:

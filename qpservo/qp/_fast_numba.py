@@ -13,6 +13,7 @@ and :math:`\gamma_f(\text{lo} - u) \le G \dot q \le \gamma_f(\text{hi} - u)`. Te
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 
@@ -58,3 +59,18 @@ def fill_point_qp(Jc, s, Z, s_desired, gain, mu, kq, q, joint, rows, J, H, c, G,
         lower[n + r] = rows[2, r] - t
         for j in range(n):
             G[r, j] = J[r, j] * rows[3, r]
+
+
+@njit(cache=True)
+def clip_command(x, lower, upper, out):  # pragma: no cover
+    """``out = clip(x, lower[:n], upper[:n])`` (n,); False if x holds a non-finite value."""
+    for i in range(x.shape[0]):
+        v = x[i]
+        if not np.isfinite(v):
+            return False
+        if v > upper[i]:
+            v = upper[i]
+        if v < lower[i]:
+            v = lower[i]
+        out[i] = v
+    return True

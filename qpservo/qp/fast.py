@@ -62,14 +62,13 @@ _C = _point_interaction_coefficients()
 
 
 def compiled_fill():
-    """The numba-compiled build :func:`~qpservo.qp._fast_numba.fill_point_qp`, or ``None`` without numba.
-
-    Imported on first use, so ``import qpservo`` does not load numba."""
+    """The numba-compiled ``(fill_point_qp, clip_command)`` of :mod:`qpservo.qp._fast_numba`, or
+    ``None`` without numba. Imported on first use, so ``import qpservo`` does not load numba."""
     try:
-        from ._fast_numba import fill_point_qp
+        from ._fast_numba import clip_command, fill_point_qp
     except ImportError:  # pragma: no cover - numba not installed
         return None
-    return fill_point_qp
+    return fill_point_qp, clip_command
 
 
 class PointServoQP:
@@ -104,7 +103,7 @@ class PointServoQP:
         fill = compiled_fill() if compiled is None or compiled else None
         if compiled and fill is None:
             raise SolverError("PointServoQP(compiled=True) needs numba: pip install numba")
-        self._fill = fill
+        self._fill, self._clip = fill if fill is not None else (None, None)
         self.compiled = fill is not None
         self.robot, self.gain, self.dt, self.damping = robot, gain, float(dt), float(damping)
         self._constant_gain = not callable(gain)
@@ -134,6 +133,7 @@ class PointServoQP:
         self._mu_eye = self.damping * np.eye(n)
         self._e = np.empty(k)
         self.solve_time = 0.0
+        self.exitflag = 0
         self._J = np.empty((k, n))
         self.H = np.empty((n, n))
         self.c = np.empty(n)
@@ -154,34 +154,34 @@ class PointServoQP:
         W = (V[:, :, None] * V[:, None, :]).reshape(self.n_points, 16)
         return (W @ _C).reshape(self.k, 6)
 
-    def step(self, q, s, Z) -> tuple[np.ndarray, int]:
-        """Joint velocities (n,) [rad/s] and DAQP's exit flag for points ``s = (x1, y1, ..., xN, yN)``
-        (2N,) with depths Z (N,) [m], at q (n,) [rad].
-
-        The caller checks the flag (>= 1: solved); on a failure the returned command is meaningless.
-        ``solve_time`` [s] holds the time spent inside DAQP.
+    def step(self, q, s, Z) -> np.ndarray | None:
+        """Joint velocities (n,) [rad/s] for points ``s = (x1, y1, ..., xN, yN)`` (2N,) with depths
+        Z (N,) [m] at q (n,) [rad], clipped to the joint bounds; ``None`` when DAQP fails or returns a
+        non-finite value (``exitflag`` holds DAQP's flag, ``solve_time`` [s] the time inside DAQP).
         """
+        n = self.n
         if self.compiled:
             gain = self.gain if self._constant_gain else self.gain(s - self.s_desired)
             Jc = pin.computeFrameJacobian(self._model, self._data, q, self._camera_id, pin.LOCAL)
             self._fill(Jc, s, Z, self.s_desired, gain, self.damping, self._kq, q, self._joint,
-                          self._rows, self._J, self.H, self.c, self.G, self.upper, self.lower)
+                       self._rows, self._J, self.H, self.c, self.G, self.upper, self.lower)
             t0 = perf_counter()
-            q_dot, _, exitflag, _ = daqp.solve(self.H, self.c, self.G, self.upper, self.lower, self.sense)
+            x, _, exitflag, _ = daqp.solve(self.H, self.c, self.G, self.upper, self.lower, self.sense)
             self.solve_time = perf_counter() - t0
-            return q_dot, exitflag
-        n = self.n
+            self.exitflag = exitflag
+            q_dot = np.empty(n)
+            return q_dot if exitflag >= 1 and self._clip(x, self.lower, self.upper, q_dot) else None
         V = self.V
         V[:, 1:3] = s.reshape(self.n_points, 2)
         np.divide(1.0, Z, out=V[:, 3])
         W = (V[:, :, None] * V[:, None, :]).reshape(self.n_points, 16)
         L = (W @ _C).reshape(self.k, 6)
         J = L @ pin.computeFrameJacobian(self._model, self._data, q, self._camera_id, pin.LOCAL)
-        H = J.T @ J
+        H = np.matmul(J.T, J, out=self.H)
         H += self._mu_eye
         e = np.subtract(s, self.s_desired, out=self._e)
         e *= self.gain if self._constant_gain else self.gain(e)  # ViSP's adaptive gain: |e|_inf
-        c = J.T @ e
+        c = np.matmul(J.T, e, out=self.c)
         up, lo = self.upper, self.lower
         kq_q = self._kq * q
         np.subtract(self._kq_q_max, kq_q, out=up[:n])
@@ -193,6 +193,10 @@ class PointServoQP:
         np.subtract(self._g_lo, t, out=lo[n:])
         np.multiply(J, self._row_scale, out=self.G)
         t0 = perf_counter()
-        q_dot, _, exitflag, _ = daqp.solve(H, c, self.G, up, lo, self.sense)
+        x, _, exitflag, _ = daqp.solve(H, c, self.G, up, lo, self.sense)
         self.solve_time = perf_counter() - t0
-        return q_dot, exitflag
+        self.exitflag = exitflag
+        if exitflag < 1 or not np.isfinite(x).all():
+            return None
+        q_dot = np.minimum(x, up[:n])  # DAQP meets the bounds to its tolerance: make it exact
+        return np.maximum(q_dot, lo[:n], out=q_dot)
