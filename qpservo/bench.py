@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 FAST_SOLVERS = ("daqp", "quadprog", "proxqp", "piqp", "osqp")
-PACKAGES = ("numpy", "pin", "qpsolvers", "daqp", "proxsuite", "osqp", "clarabel", "piqp", "highspy", "quadprog")
+PACKAGES = ("numpy", "numba", "pin", "qpsolvers", "daqp", "proxsuite", "osqp", "clarabel", "piqp", "highspy", "quadprog")
 
 
 def _cpu_model() -> str:
