@@ -29,7 +29,7 @@ from .._validation import as_finite, as_pose
 from ..errors import InvalidValueError, UnknownOptionError
 from ..features.points import ImagePoint
 from ..qp.builder import build_qp
-from ..qp.fast import PointServoQP
+from ..qp.fast import PointServoQP, compiled_fill
 from ..qp.lexicographic import row_space, second_level
 from ..qp.limits.base import Limit
 from ..qp.limits.field_of_view import FieldOfViewLimit
@@ -227,6 +227,8 @@ class QPLaw:
             raise InvalidValueError(f"pinv_threshold must be in (0, 1), got {pinv_threshold}")
         self.pinv_threshold = float(pinv_threshold)
         self._fast_limits = self._fast_structure() if fast_path else None
+        if self._fast_limits is not None:
+            compiled_fill()  # compile the fast build now (or load numba's cache), not in the first step
         self._kernel: PointServoQP | None = None
         self._kernel_desired = None
 

@@ -16,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+WARM = False  # set by qpservo.qp.fast.compiled_fill once warm_up() ran
+
 
 @njit(cache=True)
 def fill_point_qp(Jc, s, Z, s_desired, gain, mu, kq, q, joint, rows, J, H, c, G, upper, lower):  # pragma: no cover
@@ -74,3 +76,18 @@ def clip_command(x, lower, upper, out):  # pragma: no cover
             v = lower[i]
         out[i] = v
     return True
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) both functions for the argument types of a control step
+    (pinocchio's C-ordered Jacobian, a feature's read-only values), so the first step does not pay it."""
+    n, k = 2, 2
+    readonly = np.zeros(k), np.ones(k // 2)
+    for a in readonly:
+        a.flags.writeable = False
+    s, Z = readonly
+    work = [np.zeros((k, n)), np.zeros((n, n)), np.zeros(n), np.zeros((k, n)), np.zeros(n + k),
+            np.zeros(n + k)]
+    fill_point_qp(np.zeros((6, n)), s, Z, np.zeros(k), 1.0, 1.0, 1.0, np.zeros(n), np.zeros((3, n)),
+                  np.zeros((4, k)), *work)
+    clip_command(np.zeros(n), np.zeros(n + k), np.zeros(n + k), np.zeros(n))

@@ -63,12 +63,17 @@ _C = _point_interaction_coefficients()
 
 def compiled_fill():
     """The numba-compiled ``(fill_point_qp, clip_command)`` of :mod:`qpservo.qp._fast_numba`, or
-    ``None`` without numba. Imported on first use, so ``import qpservo`` does not load numba."""
+    ``None`` without numba. Imported on first use, so ``import qpservo`` does not load numba; the first
+    call compiles them (or loads numba's on-disk cache: ~0.3 s), which ``QPLaw`` does at construction
+    when it has the fast path's structure, so no control step pays it."""
     try:
-        from ._fast_numba import clip_command, fill_point_qp
+        from . import _fast_numba
     except ImportError:  # pragma: no cover - numba not installed
         return None
-    return fill_point_qp, clip_command
+    if not _fast_numba.WARM:
+        _fast_numba.warm_up()
+        _fast_numba.WARM = True
+    return _fast_numba.fill_point_qp, _fast_numba.clip_command
 
 
 class PointServoQP:
