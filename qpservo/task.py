@@ -51,7 +51,7 @@ class VisualTask:
             )
         if desired is None:
             desired = feature.zero_desired()
-        feature.error(desired)  # checks kind and size once, at the boundary
+        feature.check_desired(desired)  # kind and size, once, at the boundary
         return feature, desired
 
     @property

@@ -151,3 +151,118 @@ def test_compiled_and_numpy_builds_are_the_same_qp(setup):
         np.testing.assert_allclose(compiled.lower, numpy_build.lower, atol=1e-12)
         np.testing.assert_allclose(compiled.G, numpy_build.G, atol=1e-12)
         np.testing.assert_allclose(x1, x2, atol=1e-9)
+
+
+def test_work_buffer_views_are_contiguous_and_disjoint(setup):
+    """H, c, G, upper and lower are handed to DAQP as they are: each a contiguous view of ``work``."""
+    from qpservo.qp.fast import PointServoQP, split_work, work_size
+
+    robot, camera, wP, desired = setup
+    n, k = robot.nq, 8
+    work = np.zeros(work_size(n, k))
+    views = split_work(work, n, k)
+    assert [v.shape for v in views] == [(k, n), (n, n), (n,), (k, n), (n + k,), (n + k,)]
+    for i, v in enumerate(views):
+        assert v.flags.c_contiguous and np.shares_memory(v, work)
+        v[...] = i + 1
+    assert np.all(work > 0)  # the views cover the buffer, and (values i + 1 kept) do not overlap
+    assert sorted(np.unique(work).tolist()) == list(range(1, 7))
+    point_qp = PointServoQP(robot, 4, *make_law(robot, camera)._fast_limits)
+    for array in (point_qp.H, point_qp.c, point_qp.G, point_qp.upper, point_qp.lower):
+        assert np.shares_memory(array, point_qp.work)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_fast_bounds_are_the_dampers_the_box_and_the_image(setup, compiled):
+    """The one bound form min(a - b z, cap), max(l - b z, -cap) of the constant block gives the
+    formulas of the module docstring, row by row."""
+    from qpservo.qp.fast import PointServoQP
+
+    robot, camera, wP, desired = setup
+    position, velocity, fov = make_law(robot, camera)._fast_limits
+    dt = 0.01
+    kernel = PointServoQP(robot, 4, position, velocity, fov, gain=40.0, dt=dt, compiled=compiled)
+    kernel.set_desired(desired.x, desired.y)
+    q = robot.q_home + 0.05
+    point = qs.ImagePoint.from_points(transform_points(inverse(robot.fMc(q)), wP))
+    kernel.step(q, point.value, point.Z)
+    n, kq = robot.nq, position.gain / dt
+    np.testing.assert_allclose(kernel.upper[:n], np.minimum(velocity.v_max, kq * (position.q_max - q)))
+    np.testing.assert_allclose(kernel.lower[:n], np.maximum(-velocity.v_max, kq * (position.q_min - q)))
+    pixels = point.pixels(camera).reshape(-1)
+    np.testing.assert_allclose(kernel.upper[n:], fov.gain * (np.tile(fov.upper, 4) - pixels))
+    np.testing.assert_allclose(kernel.lower[n:], fov.gain * (np.tile(fov.lower, 4) - pixels))
+    np.testing.assert_allclose(kernel.s_desired, desired.value)
+
+
+def test_fast_step_command_is_a_copy_and_the_problem_is_built_on_access(setup):
+    robot, camera, wP, desired = setup
+    law = make_law(robot, camera)
+    q = robot.q_home + 0.05
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint.from_points(transform_points(inverse(robot.fMc(q)), wP)), desired)
+    step = law.step(task, robot, q)
+    assert step.fast_path and step.status == "optimal" and step.slack.size == 0
+    assert step._problem is None  # nothing built in the step itself
+    kept = law.q_dot_prev.copy()
+    step.q_dot[:] = 1e3  # the caller edits its command: the law's memory of it does not change
+    np.testing.assert_array_equal(law.q_dot_prev, kept)
+    q[:] = 0.0  # nor does editing q after the step change the rebuilt problem's state
+    np.testing.assert_allclose(step.state.q, robot.q_home + 0.05)
+    assert step.problem.H.shape == (robot.nq, robot.nq)
+
+
+# -- the per-step feature update (ImagePoint.from_points, VisualTask.update) ---------------------
+
+def test_from_points_is_the_projection_and_warns_for_nothing(setup):
+    import warnings
+
+    cP = np.array([[0.1, -0.2, 0.5], [0.0, 0.3, 2.0], [-0.4, 0.1, 1e-3]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        point = qs.ImagePoint.from_points(cP)
+    np.testing.assert_array_equal(point.x, cP[:, 0] / cP[:, 2])
+    np.testing.assert_array_equal(point.y, cP[:, 1] / cP[:, 2])
+    np.testing.assert_array_equal(point.Z, cP[:, 2])
+    cP[0, 2] = 7.0  # the feature keeps its own depths
+    assert point.Z[0] == 0.5
+    with pytest.raises(ValueError):
+        point.value[0] = 1.0  # read-only
+
+
+@pytest.mark.parametrize(
+    "bad, error, match",
+    [(lambda P: P.__setitem__((1, 2), 0.0), qs.InvalidDepthError, "Z must be > 0"),
+     (lambda P: P.__setitem__((2, 2), -1.0), qs.InvalidDepthError, "Z must be > 0"),
+     (lambda P: P.__setitem__((0, 0), np.nan), qs.NonFiniteError, "cP must be finite"),
+     (lambda P: P.__setitem__((0, 2), np.inf), qs.NonFiniteError, "cP must be finite"),
+     (lambda P: P.__setitem__((1, 1), -np.inf), qs.NonFiniteError, "cP must be finite")],
+)
+def test_from_points_raises_the_precise_error_without_warning(bad, error, match):
+    import warnings
+
+    cP = np.array([[0.1, -0.2, 0.5], [0.0, 0.3, 2.0], [-0.4, 0.1, 1.0]])
+    bad(cP)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(error, match=match):
+            qs.ImagePoint.from_points(cP)
+
+
+def test_from_points_without_a_point_raises():
+    with pytest.raises(qs.InvalidShapeError, match="no point"):
+        qs.ImagePoint.from_points(np.zeros((0, 3)))
+
+
+def test_task_update_checks_kind_and_size_without_the_error():
+    task = qs.VisualTask()
+    desired = qs.ImagePoint([0.0, 0.1], [0.0, 0.1], 1.0)
+    task.add(qs.ImagePoint([0.2, 0.1], [0.0, 0.3], 1.0), desired)
+    with pytest.raises(qs.InvalidShapeError, match="desired ImagePoint has shape"):
+        task.update(0, qs.ImagePoint([0.2], [0.0], 1.0))
+    with pytest.raises(qs.InvalidShapeError, match="must be a PolarPoint, got ImagePoint"):
+        task.update(0, qs.PolarPoint([0.2, 0.1], [0.0, 0.3], 1.0))
+    current = qs.ImagePoint([0.3, 0.1], [0.0, 0.2], 1.0)
+    task.update(0, current)
+    assert task.pairs[0] == (current, desired)
+    np.testing.assert_allclose(task.error(), [0.3, 0.0, 0.0, 0.1])

@@ -59,10 +59,13 @@ class Feature:
             f"{type(self).__name__} needs an explicit desired feature (only pose features default to s* = 0)"
         )
 
-    def error(self, desired: Feature | None = None) -> np.ndarray:
-        r"""Error :math:`s - s^*` (k,) to a feature of the same kind; angular components wrapped."""
-        if desired is None:
-            desired = self.zero_desired()
+    def check_desired(self, desired: Feature) -> None:
+        """Raise :class:`InvalidShapeError` unless ``desired`` is a feature of the same kind and
+        size (what :meth:`error` needs), without computing the error."""
+        self._values_with(desired)
+
+    def _values_with(self, desired: Feature) -> tuple[np.ndarray, np.ndarray]:
+        """``(s, s*)`` after checking that ``desired`` has this feature's kind and shape."""
         if type(desired) is not type(self):
             raise InvalidShapeError(
                 f"desired feature must be a {type(self).__name__}, got {type(desired).__name__}"
@@ -72,6 +75,13 @@ class Feature:
             raise InvalidShapeError(
                 f"desired {type(self).__name__} has shape {sd.shape}, current {s.shape}"
             )
+        return s, sd
+
+    def error(self, desired: Feature | None = None) -> np.ndarray:
+        r"""Error :math:`s - s^*` (k,) to a feature of the same kind; angular components wrapped."""
+        if desired is None:
+            desired = self.zero_desired()
+        s, sd = self._values_with(desired)
         e = s - sd
         if self.angle_indices:
             mask = self.angle_mask()

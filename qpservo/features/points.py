@@ -58,24 +58,38 @@ class ImagePoint(Feature):
         raise the precise error."""
         if not checked and not (math.isfinite(s @ s) and math.isfinite(Z @ Z) and Z.min() > 0.0):
             as_finite("x", s[0::2]), as_finite("y", s[1::2]), positive_depth("Z", Z)
-        s.flags.writeable = False
-        Z.flags.writeable = False
-        self._s, self.x, self.y, self.Z, self.n = s, s[0::2], s[1::2], Z, Z.shape[0]
+        s.setflags(write=False)
+        Z.setflags(write=False)
+        self._s, self.Z, self.n = s, Z, Z.shape[0]
+
+    @property
+    def x(self) -> np.ndarray:
+        """Normalized abscissae (N,) [-] (a read-only view of ``value``)."""
+        return self._s[0::2]
+
+    @property
+    def y(self) -> np.ndarray:
+        """Normalized ordinates (N,) [-] (a read-only view of ``value``)."""
+        return self._s[1::2]
 
     @classmethod
     def from_points(cls, cP) -> ImagePoint:
-        """Image points of camera-frame 3D points ``cP`` (N, 3) [m], all in front of the camera."""
+        r"""Image points :math:`x = X/Z,\ y = Y/Z` of camera-frame 3D points ``cP`` (N, 3) [m],
+        all in front of the camera (Z > 0)."""
         cP = np.asarray(cP, dtype=float)
         if cP.ndim == 1:
             cP = cP[None]
         if cP.ndim != 2 or cP.shape[1] != 3:
             raise InvalidShapeError(f"cP must have shape (N, 3), got {cP.shape}")
-        Z = cP[:, 2]
-        flat = cP.reshape(-1)
-        if not (Z.min() > 0.0 and math.isfinite(flat @ flat)):  # Z > 0 and finite: x, y are finite
-            as_finite("cP", cP), positive_depth("Z", Z)  # raise the precise error
+        if cP.shape[0] == 0:
+            raise InvalidShapeError("cP holds no point: it must have shape (N, 3) with N >= 1")
+        # checked on Python floats before dividing (no warning for a bad Z): for the few points of
+        # a control step this is several times cheaper than two numpy reductions
+        values = cP.ravel().tolist()
+        if not (min(values[2::3]) > 0.0 and math.isfinite(sum(values))):  # finite, Z > 0
+            as_finite("cP", cP), positive_depth("Z", cP[:, 2])  # raise the precise error
         point = cls.__new__(cls)
-        point._set((cP[:, :2] / Z[:, None]).reshape(-1), Z.copy(), checked=True)
+        point._set((cP[:, :2] / cP[:, 2:3]).ravel(), cP[:, 2].copy(), checked=True)
         return point
 
     @property

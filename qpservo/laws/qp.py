@@ -83,6 +83,13 @@ class QPStep:
         self._problem, self._state, self._rebuild = problem, state, rebuild
         self._active = None
 
+    @classmethod
+    def fast(cls, q_dot, solve_time, build_time, message, rebuild) -> QPStep:
+        """An optimal fast-path step: no slack, ``x`` is ``q_dot``, ``problem`` and ``state`` come
+        from ``rebuild()`` on first access (positional call: keywords cost ~0.7 us per step)."""
+        return cls(q_dot, "optimal", _NO_SLACK, solve_time, build_time, None, q_dot, None, message,
+                   True, rebuild)
+
     def _materialize(self) -> None:
         if self._problem is None and self._rebuild is not None:
             self._problem, self._state = self._rebuild()
@@ -424,9 +431,8 @@ class QPLaw:
         self.q_dot_prev = q_dot.copy()  # the caller may edit step.q_dot in place
         rebuild = partial(self._rebuild, pairs[0], robot, q.copy())
         solve = kernel.solve_time
-        return QPStep(q_dot, "optimal", _NO_SLACK, solve_time=solve, build_time=t1 - t0 - solve, x=q_dot,
-                      message=_EXIT_FAST.get(kernel.exitflag, "optimal (fast path)"), fast_path=True,
-                      rebuild=rebuild)
+        message = _EXIT_FAST.get(kernel.exitflag, _EXIT_FAST[1])
+        return QPStep.fast(q_dot, solve, t1 - t0 - solve, message, rebuild)
 
     def _rebuild(self, pair, robot, q) -> tuple[QPProblem, ServoState]:
         """The generic problem and state of a fast-path step (for inspection)."""

@@ -5,10 +5,13 @@ One compiled call fills H, c, the field-of-view rows G and the bounds of the QP 
 
 .. math::
     J = L_s J_c,\quad H = J^T J + \mu I,\quad c = \lambda J^T (s - s^*),\quad
-    G = dt\, \mathrm{diag}(p_x, p_y) J,
+    G = dt\, \mathrm{diag}(p_x, p_y) J,\quad
+    \text{upper} = \min(a - b z,\ \text{cap}),\quad \text{lower} = \max(l - b z,\ -\text{cap})
 
-bounds :math:`\max(-\dot q_{max}, k_q q_{min} - k_q q) \le \dot q \le \min(\dot q_{max}, k_q q_{max} - k_q q)`
-and :math:`\gamma_f(\text{lo} - u) \le G \dot q \le \gamma_f(\text{hi} - u)`. Tested equal to the numpy build.
+with :math:`z = (q, s)` and the rows a, l, b, cap of the constant block
+(:data:`~qpservo.qp.fast.CONST_ROWS`, formulas in :mod:`qpservo.qp.fast`). Tested equal to the
+numpy build. The arguments are packed (one constant block, one work buffer) because numba's
+dispatch costs about 0.15 us per array argument (16 arguments took ~2.7 us, these 8 ~1.4 us).
 """
 
 from __future__ import annotations
@@ -16,19 +19,31 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .fast import (
+    CAP,
+    OFFSET_LOWER,
+    OFFSET_UPPER,
+    ROW_SCALE,
+    S_DESIRED,
+    SLOPE,
+    split_work,
+    work_size,
+)
+
 WARM = False  # set by qpservo.qp.fast.compiled_fill once warm_up() ran
+
+_split_work = njit(cache=True)(split_work)
 
 
 @njit(cache=True)
-def fill_point_qp(Jc, s, Z, s_desired, gain, mu, kq, q, joint, rows, J, H, c, G, upper, lower):  # pragma: no cover
-    """Fill J (2N, n), H (n, n), c (n,), G (2N, n), upper/lower (n + 2N,) in place.
-
-    ``joint`` (3, n): kq q_max, kq q_min, v_max; ``rows`` (4, 2N): gamma (px, py), gamma (hi - center),
-    gamma (lo - center), dt (px, py).
-    """
+def fill_point_qp(Jc, s, Z, q, gain, mu, const, work):  # pragma: no cover
+    """Fill the views J (2N, n), H (n, n), c (n,), G (2N, n), upper/lower (n + 2N,) of ``work``
+    (:func:`~qpservo.qp.fast.split_work`) from Jc (6, n), s (2N,) [-], Z (N,) [m], q (n,) [rad],
+    gain lambda [1/s], damping mu and the constant block ``const`` (6, n + 2N)."""
     n_points = Z.shape[0]
     n = Jc.shape[1]
     k = 2 * n_points
+    J, H, c, G, upper, lower = _split_work(work, n, k)
     for i in range(n_points):
         x = s[2 * i]
         y = s[2 * i + 1]
@@ -49,18 +64,16 @@ def fill_point_qp(Jc, s, Z, s_desired, gain, mu, kq, q, joint, rows, J, H, c, G,
         H[a, a] += mu
         acc = 0.0
         for r in range(k):
-            acc += J[r, a] * (s[r] - s_desired[r])
+            acc += J[r, a] * (s[r] - const[S_DESIRED, n + r])
         c[a] = gain * acc
-        u = joint[0, a] - kq * q[a]
-        upper[a] = u if u < joint[2, a] else joint[2, a]
-        lo = joint[1, a] - kq * q[a]
-        lower[a] = lo if lo > -joint[2, a] else -joint[2, a]
+    for i in range(n + k):
+        bz = const[SLOPE, i] * (q[i] if i < n else s[i - n])
+        cap = const[CAP, i]
+        upper[i] = min(const[OFFSET_UPPER, i] - bz, cap)
+        lower[i] = max(const[OFFSET_LOWER, i] - bz, -cap)
     for r in range(k):
-        t = rows[0, r] * s[r]
-        upper[n + r] = rows[1, r] - t
-        lower[n + r] = rows[2, r] - t
         for j in range(n):
-            G[r, j] = J[r, j] * rows[3, r]
+            G[r, j] = J[r, j] * const[ROW_SCALE, n + r]
 
 
 @njit(cache=True)
@@ -86,8 +99,7 @@ def warm_up() -> None:
     for a in readonly:
         a.flags.writeable = False
     s, Z = readonly
-    work = [np.zeros((k, n)), np.zeros((n, n)), np.zeros(n), np.zeros((k, n)), np.zeros(n + k),
-            np.zeros(n + k)]
-    fill_point_qp(np.zeros((6, n)), s, Z, np.zeros(k), 1.0, 1.0, 1.0, np.zeros(n), np.zeros((3, n)),
-                  np.zeros((4, k)), *work)
+    const = np.zeros((6, n + k))
+    const[CAP] = 1.0
+    fill_point_qp(np.zeros((6, n)), s, Z, np.zeros(n), 1.0, 1.0, const, np.zeros(work_size(n, k)))
     clip_command(np.zeros(n), np.zeros(n + k), np.zeros(n + k), np.zeros(n))

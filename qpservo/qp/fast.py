@@ -15,6 +15,14 @@ into preallocated arrays with no validation and no intermediate objects:
 with :math:`J = L_s J_c` and :math:`L_s` the (2N, 6) point interaction matrix (seed eq. 6). The
 field-of-view rows are two-sided (DAQP takes ``lower <= A x <= upper``), so there are 2N of them.
 
+Every bound, joint box and field-of-view row alike, has one form over the stacked state
+:math:`z = (q, s)` (n + 2N,): :math:`\text{upper} = \min(a - b z,\ \text{cap})`,
+:math:`\text{lower} = \max(l - b z,\ -\text{cap})`, with :math:`a = k_q q_{max},\ l = k_q q_{min},\
+b = k_q,\ \text{cap} = \dot q_{max}` on the joints (:math:`k_q = \gamma_q / dt`) and
+:math:`a = \gamma_f(\text{hi} - c_0),\ l = \gamma_f(\text{lo} - c_0),\ b = \gamma_f (p_x, p_y),\
+\text{cap} = \infty` on the points (:math:`c_0 = (u_0, v_0)`, pixels :math:`= c_0 + (p_x, p_y) s`).
+These rows are the constant block ``PointServoQP.const`` (:data:`CONST_ROWS`).
+
 When numba is installed the build is one compiled call (:mod:`qpservo.qp._fast_numba`, about 3x
 faster here); without it the same arrays are filled with numpy, so the controller still needs only
 numpy, pinocchio and a QP solver.
@@ -60,6 +68,33 @@ def _point_interaction_coefficients() -> np.ndarray:
 
 _C = _point_interaction_coefficients()
 
+#: Rows of the constant block ``const`` (6, n + 2N) of :class:`PointServoQP` (module docstring).
+CONST_ROWS = ("offset_upper", "offset_lower", "slope", "cap", "s_desired", "row_scale")
+OFFSET_UPPER, OFFSET_LOWER, SLOPE, CAP, S_DESIRED, ROW_SCALE = range(len(CONST_ROWS))
+
+
+def split_work(work, n, k):
+    """Views ``(J (k, n), H (n, n), c (n,), G (k, n), upper (n + k,), lower (n + k,))`` of the fast
+    path's one work buffer ``work`` (2kn + n^2 + 3n + 2k,), each contiguous (DAQP takes them as they
+    are). Plain slicing, so numba compiles the same function for the compiled build."""
+    J = work[: k * n].reshape(k, n)
+    o = k * n
+    H = work[o : o + n * n].reshape(n, n)
+    o += n * n
+    c = work[o : o + n]
+    o += n
+    G = work[o : o + k * n].reshape(k, n)
+    o += k * n
+    upper = work[o : o + n + k]
+    o += n + k
+    lower = work[o : o + n + k]
+    return J, H, c, G, upper, lower
+
+
+def work_size(n, k):
+    """Length of the work buffer of :func:`split_work` for n joints and k = 2N point rows."""
+    return 2 * k * n + n * n + n + 2 * (n + k)
+
 
 def compiled_fill():
     """The numba-compiled ``(fill_point_qp, clip_command)`` of :mod:`qpservo.qp._fast_numba`, or
@@ -90,6 +125,14 @@ class PointServoQP:
         damping: mu > 0.
         compiled: build with the numba-compiled :func:`fill_point_qp` (default: when numba is
             installed); ``False`` uses numpy.
+
+    Attributes:
+        const: (6, n + 2N) constant block, rows :data:`CONST_ROWS`: the bound offsets a and l,
+            the slope b and the cap of the module docstring, the desired s* (point columns; [-])
+            and the field-of-view rows' scale dt (p_x, p_y) [s px] (point columns); the joint
+            columns of the last two are unused (0).
+        work: one buffer whose contiguous views (:func:`split_work`) are the QP's ``H`` (n, n),
+            ``c`` (n,), ``G`` (2N, n), ``upper``/``lower`` (n + 2N,) and the scratch ``J`` (2N, n).
     """
 
     def __init__(
@@ -115,35 +158,27 @@ class PointServoQP:
         self.n, self.k, self.n_points = n, k, n_points
         self._model, self._data = robot.model, robot.data
         self._camera_id = robot.frame_id(robot.camera_frame)
-        kq = position.gain / dt
-        self._kq = kq
-        self._kq_q_max = kq * position.q_max
-        self._kq_q_min = kq * position.q_min
-        self._v_max = velocity.v_max.copy()
-        self._neg_v_max = -velocity.v_max
         camera = fov.camera
-        center = np.tile([camera.u0, camera.v0], n_points)
-        scale = np.tile([camera.px, camera.py], n_points)
-        g = fov.gain
-        self._g_scale = g * scale
-        self._g_hi = g * (np.tile(fov.upper, n_points) - center)  # g (hi - center) - g scale s
-        self._g_lo = g * (np.tile(fov.lower, n_points) - center)  # g (lo - center) - g scale s
-        self._row_scale = (dt * scale)[:, None]
-        self.V = np.ones((n_points, 4))
-        self.s_desired = np.zeros(k)
-        self.G = np.empty((k, n))
-        self.upper = np.empty(n + k)
-        self.lower = np.empty(n + k)
+        center = np.tile([camera.u0, camera.v0], n_points)  # [px]
+        scale = np.tile([camera.px, camera.py], n_points)  # [px]
+        kq, g = position.gain / dt, fov.gain  # [1/s], [-]
+        const = np.zeros((len(CONST_ROWS), n + k))
+        hi, lo = np.tile(fov.upper, n_points), np.tile(fov.lower, n_points)  # [px]
+        const[OFFSET_UPPER] = np.concatenate([kq * position.q_max, g * (hi - center)])
+        const[OFFSET_LOWER] = np.concatenate([kq * position.q_min, g * (lo - center)])
+        const[SLOPE] = np.concatenate([np.full(n, kq), g * scale])
+        const[CAP] = np.concatenate([velocity.v_max, np.full(k, np.inf)])
+        const[ROW_SCALE, n:] = dt * scale
+        self.const = const
+        self.s_desired = const[S_DESIRED, n:]  # a view: set_desired writes into the block
+        self.work = np.zeros(work_size(n, k))
+        self._J, self.H, self.c, self.G, self.upper, self.lower = split_work(self.work, n, k)
         self.sense = np.zeros(n + k, dtype=np.int32)
+        self.V = np.ones((n_points, 4))
+        self._z = np.empty(n + k)
         self._mu_eye = self.damping * np.eye(n)
-        self._e = np.empty(k)
         self.solve_time = 0.0
         self.exitflag = 0
-        self._J = np.empty((k, n))
-        self.H = np.empty((n, n))
-        self.c = np.empty(n)
-        self._joint = np.vstack([self._kq_q_max, self._kq_q_min, self._v_max])
-        self._rows = np.vstack([self._g_scale, self._g_hi, self._g_lo, self._row_scale[:, 0]])
 
     def set_desired(self, xd, yd) -> None:
         """Desired normalized coordinates (N,) of the points."""
@@ -164,44 +199,39 @@ class PointServoQP:
         Z (N,) [m] at q (n,) [rad], clipped to the joint bounds; ``None`` when DAQP fails or returns a
         non-finite value (``exitflag`` holds DAQP's flag, ``solve_time`` [s] the time inside DAQP).
         """
-        n = self.n
+        gain = self.gain if self._constant_gain else self.gain(s - self.s_desired)
+        Jc = pin.computeFrameJacobian(self._model, self._data, q, self._camera_id, pin.LOCAL)
         if self.compiled:
-            gain = self.gain if self._constant_gain else self.gain(s - self.s_desired)
-            Jc = pin.computeFrameJacobian(self._model, self._data, q, self._camera_id, pin.LOCAL)
-            self._fill(Jc, s, Z, self.s_desired, gain, self.damping, self._kq, q, self._joint,
-                       self._rows, self._J, self.H, self.c, self.G, self.upper, self.lower)
-            t0 = perf_counter()
-            x, _, exitflag, _ = daqp.solve(self.H, self.c, self.G, self.upper, self.lower, self.sense)
-            self.solve_time = perf_counter() - t0
-            self.exitflag = exitflag
-            q_dot = np.empty(n)
-            return q_dot if exitflag >= 1 and self._clip(x, self.lower, self.upper, q_dot) else None
-        V = self.V
-        V[:, 1:3] = s.reshape(self.n_points, 2)
-        np.divide(1.0, Z, out=V[:, 3])
-        W = (V[:, :, None] * V[:, None, :]).reshape(self.n_points, 16)
-        L = (W @ _C).reshape(self.k, 6)
-        J = L @ pin.computeFrameJacobian(self._model, self._data, q, self._camera_id, pin.LOCAL)
-        H = np.matmul(J.T, J, out=self.H)
-        H += self._mu_eye
-        e = np.subtract(s, self.s_desired, out=self._e)
-        e *= self.gain if self._constant_gain else self.gain(e)  # ViSP's adaptive gain: |e|_inf
-        c = np.matmul(J.T, e, out=self.c)
-        up, lo = self.upper, self.lower
-        kq_q = self._kq * q
-        np.subtract(self._kq_q_max, kq_q, out=up[:n])
-        np.minimum(up[:n], self._v_max, out=up[:n])
-        np.subtract(self._kq_q_min, kq_q, out=lo[:n])
-        np.maximum(lo[:n], self._neg_v_max, out=lo[:n])
-        t = self._g_scale * s
-        np.subtract(self._g_hi, t, out=up[n:])
-        np.subtract(self._g_lo, t, out=lo[n:])
-        np.multiply(J, self._row_scale, out=self.G)
+            self._fill(Jc, s, Z, q, gain, self.damping, self.const, self.work)
+        else:
+            self._fill_numpy(Jc, s, Z, q, gain)
         t0 = perf_counter()
-        x, _, exitflag, _ = daqp.solve(H, c, self.G, up, lo, self.sense)
+        x, _, exitflag, _ = daqp.solve(self.H, self.c, self.G, self.upper, self.lower, self.sense)
         self.solve_time = perf_counter() - t0
         self.exitflag = exitflag
-        if exitflag < 1 or not np.isfinite(x).all():
+        if exitflag < 1:
             return None
-        q_dot = np.minimum(x, up[:n])  # DAQP meets the bounds to its tolerance: make it exact
-        return np.maximum(q_dot, lo[:n], out=q_dot)
+        q_dot = np.empty(self.n)
+        if self.compiled:
+            return q_dot if self._clip(x, self.lower, self.upper, q_dot) else None
+        if not np.isfinite(x).all():
+            return None
+        # DAQP meets the bounds to its tolerance: make them exact (as clip_command)
+        np.minimum(x, self.upper[: self.n], out=q_dot)
+        return np.maximum(q_dot, self.lower[: self.n], out=q_dot)
+
+    def _fill_numpy(self, Jc, s, Z, q, gain) -> None:
+        """The numpy build of H, c, G, upper and lower (the same arrays as the compiled one)."""
+        n, const = self.n, self.const
+        L = self.interaction_matrix(s[0::2], s[1::2], Z)
+        J = np.matmul(L, Jc, out=self._J)
+        H = np.matmul(J.T, J, out=self.H)
+        H += self._mu_eye
+        np.matmul(J.T, gain * (s - self.s_desired), out=self.c)
+        np.multiply(J, const[ROW_SCALE, n:, None], out=self.G)
+        z = self._z
+        z[:n] = q
+        z[n:] = s
+        bz = const[SLOPE] * z
+        np.minimum(const[OFFSET_UPPER] - bz, const[CAP], out=self.upper)
+        np.maximum(const[OFFSET_LOWER] - bz, -const[CAP], out=self.lower)
