@@ -61,6 +61,17 @@ class Record:
         """A recorded series as an array (steps first)."""
         return np.asarray(getattr(self, key), dtype=float)
 
+    def command_variation(self) -> tuple[float, float]:
+        r"""Smoothness of the joint velocity command: its total variation
+        :math:`\sum_k \|\dot q_{cmd,k+1} - \dot q_{cmd,k}\|_1` [rad/s] and its largest step-to-step
+        change of one joint :math:`\max_{k,i} |\dot q_{cmd,k+1,i} - \dot q_{cmd,k,i}|` [rad/s]
+        (0, 0 for fewer than two steps)."""
+        q_dot = self.arrays("q_dot_cmd")
+        if q_dot.shape[0] < 2:
+            return 0.0, 0.0
+        jumps = np.abs(np.diff(q_dot, axis=0))
+        return float(jumps.sum()), float(jumps.max())
+
 
 def _fov_margin(uv, camera: PinholeCamera) -> float:
     if not np.all(np.isfinite(uv)):

@@ -38,7 +38,7 @@ LAWS = ("classic", "qp")
 
 @dataclass
 class Scenario:
-    """Everything that defines one closed-loop experiment.
+    r"""Everything that defines one closed-loop experiment.
 
     Attributes:
         name, description: identification.
@@ -56,6 +56,10 @@ class Scenario:
         threshold_px: convergence threshold [px]; threshold_feature: on |s - s*| instead, when set.
         joint_limit_avoidance: the classic law adds ViSP's joint-limit avoidance.
         posture_weight: the QP law adds a posture (joint-centering) objective of this weight.
+        damping: mu of the QP law's :math:`\tfrac12 \mu \|\dot q\|^2` (damped least squares, Nakamura &
+            Hanafusa 1986) [(task error unit / rad)^2]: along a direction of :math:`J_s` with singular
+            value :math:`\sigma` the command is :math:`\sigma/(\sigma^2 + \mu)\,\lambda |u^T e|`, at most
+            :math:`\lambda |u^T e| / (2\sqrt{\mu})` [rad/s] however close the robot is to a singularity.
     """
 
     name: str
@@ -81,6 +85,7 @@ class Scenario:
     threshold_feature: float | None = None
     joint_limit_avoidance: bool = False
     posture_weight: float = 0.0
+    damping: float = 1e-6
     external_view: dict = field(default_factory=dict)
 
 
@@ -106,6 +111,18 @@ def _lissajous(amplitude: float = 0.25, period: float = 4.0):
 #: start camera pose described above ``panda_pbvs``).
 _PBVS_START = (0.581, 1.005, -0.351, 1.164, -0.057, -0.649, -2.319)
 
+# panda_ibvs: the camera retreat of the 132 deg rotation stretches the arm to its elbow singularity
+# (joint 4 at -0.47 rad, 0.87 of its range, where the wrist centre is farthest from the shoulder; the
+# smallest singular value of J_c falls from 0.07 to 8e-4). The task still asks lambda |u^T e| = 0.078 /s
+# along that direction, so with the law's default mu = 1e-6 the least-squares step asks 6 to 27 rad/s of
+# joint 4 (up to 12 times v_max): the velocity box clips it to +-2.175 rad/s, the 0.087 rad step crosses
+# the singularity, the sign flips, and joint 4 chatters bang-bang for 17 steps (t = 0.96 to 1.60 s; no
+# other limit is active then: FoV margin 130-140 px, joint 4 0.37 rad from its limit). mu = 3e-4 bounds
+# that step by 0.078 / (2 sqrt(mu)) = 2.25 rad/s, about v_max (1.9 rad/s on the same states): the elbow
+# slows down smoothly instead (command total variation 270 -> 16 rad/s, largest step-to-step jump
+# 4.35 -> 0.25 rad/s, convergence 6.64 -> 6.68 s). In image mode mu from 2e-4 to 5e-4 works; from 7e-4
+# the arm's slower stretch brings the shoulder in front of a target point near t = 1.2 s and the blob
+# detector loses it (the QP has no self-occlusion constraint).
 SCENARIOS: dict[str, Scenario] = {
     "panda_ibvs": Scenario(
         name="panda_ibvs",
@@ -121,6 +138,7 @@ SCENARIOS: dict[str, Scenario] = {
         gain=AdaptiveGain(2.0, 0.5, 30.0),
         steps=200,
         control_rate=25.0,
+        damping=3e-4,
         external_view=dict(lookat=(0.35, 0.0, 0.35), distance=1.8, azimuth=150.0, elevation=-20.0),
     ),
     "pan_tilt_tracking": Scenario(
@@ -311,7 +329,8 @@ def make_controller(sc: Scenario, setup: Setup, law: str, solver: str = "daqp", 
     ]
     objectives = [PostureObjective(robot.q_home, weight=sc.posture_weight)] if sc.posture_weight else []
     return QPController(QPLaw(gain=sc.gain, dt=dt, solver=solver, limits=limits, objectives=objectives,
-                              priorities="strict" if objectives else "weighted", eye_to_hand_fMc=setup.fMc))
+                              damping=sc.damping, priorities="strict" if objectives else "weighted",
+                              eye_to_hand_fMc=setup.fMc))
 
 
 def run_scenario(
