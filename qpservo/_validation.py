@@ -37,10 +37,10 @@ def as_finite(name: str, value, shape: tuple | None = None, ndim: int | None = N
 
 
 def as_vector(name: str, value) -> np.ndarray:
-    """A scalar or (N,) argument as a finite float array (N,) (a copy)."""
+    """A scalar or (N,) argument, N >= 1, as a finite float array (N,) (a copy)."""
     arr = np.atleast_1d(as_finite(name, value))
-    if arr.ndim != 1:
-        raise InvalidShapeError(f"{name} must be a scalar or have shape (N,), got {arr.shape}")
+    if arr.ndim != 1 or arr.shape[0] == 0:
+        raise InvalidShapeError(f"{name} must be a scalar or have shape (N,) with N >= 1, got {arr.shape}")
     return arr.astype(float, copy=True)
 
 

@@ -217,3 +217,13 @@ def test_camera_principal_point_must_be_finite():
     with pytest.raises(InvalidValueError, match="u0 must be finite, got nan"):
         qs.PinholeCamera(u0=np.nan)
     np.testing.assert_array_equal(qs.PinholeCamera().K, [[600, 0, 320], [0, 600, 240], [0, 0, 1]])
+
+
+@pytest.mark.parametrize(
+    "make",
+    [lambda: qs.ImagePoint([], [], []), lambda: qs.PolarPoint([], [], []),
+     lambda: qs.Depth([], [], [], []), lambda: qs.Point3D([], [], [])],
+)
+def test_point_features_refuse_zero_points(make):
+    with pytest.raises(qs.InvalidShapeError, match="N >= 1"):
+        make()

@@ -42,9 +42,9 @@ class ImagePoint(Feature):
         y = np.asarray(y, dtype=float).reshape(-1) if np.ndim(y) == 0 else np.asarray(y, dtype=float)
         Z = np.asarray(Z, dtype=float).reshape(-1) if np.ndim(Z) == 0 else np.asarray(Z, dtype=float)
         n = x.shape[0]
-        if x.ndim != 1 or y.shape != x.shape or Z.ndim != 1 or Z.shape[0] not in (1, n):
+        if n == 0 or x.ndim != 1 or y.shape != x.shape or Z.ndim != 1 or Z.shape[0] not in (1, n):
             raise InvalidShapeError(
-                f"ImagePoint needs x, y of shape (N,) and Z of shape (N,) or a scalar, got "
+                f"ImagePoint needs x, y of shape (N,), N >= 1, and Z of shape (N,) or a scalar, got "
                 f"{x.shape}, {y.shape}, {Z.shape}"
             )
         s = np.empty(2 * n)
