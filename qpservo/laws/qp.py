@@ -161,7 +161,11 @@ class QPLaw:
         limits: :class:`~qpservo.qp.limits.base.Limit` objects (hard or soft).
         objectives: secondary :class:`~qpservo.qp.objectives.base.Objective` terms (posture, user tasks).
         damping: :math:`\\mu` >= 0 of :math:`\\tfrac12 \\mu \\|\\dot q\\|^2`. ``0`` makes the law solve a
-            second, lexicographic level (minimum norm), as ``priorities="strict"``.
+            second, lexicographic level (minimum norm), as ``priorities="strict"``. Near a singularity
+            of J the undamped step along the weak direction u grows as :math:`\\lambda |u^T e| / \\sigma`
+            and the velocity box turns it into bang-bang commands; damped least squares bounds it by
+            :math:`\\lambda |u^T e| / (2\\sqrt{\\mu})`, so choose :math:`\\mu \\approx (\\lambda |e| / 2
+            \\dot q_{max})^2` when the path crosses one (the Panda demo uses 3e-4).
         weight: W, scalar or (k,) weights of the visual error rows.
         priorities: ``"weighted"`` (one QP, every term summed) or ``"strict"`` (level 1: visual task under
             the limits; level 2: damping and secondary objectives in the remaining freedom).
