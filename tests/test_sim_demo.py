@@ -12,6 +12,7 @@ from qpservo.sim import demo
 from qpservo.sim.loop import Record
 from qpservo.sim.metrics import compute_metrics, format_table
 from qpservo.sim.scenarios import SCENARIOS, make_controller, prepare, run_scenario
+from qpservo.sim.video import write_video
 
 
 def test_demo_writes_plot_video_and_metrics(tmp_path, capsys):
@@ -58,3 +59,20 @@ def test_metrics_convergence_and_violations():
     assert not compute_metrics(rec, threshold_px=0.3).converged
     assert "steps violated" in format_table([m]) and "2 / 4" in format_table([m])
     assert np.isfinite(m.tracking_error_px)
+
+
+def test_video_frames_are_labelled_with_their_own_time():
+    """9 steps at 0.1 s with a frame every 4 steps: frames at 0, 0.4, 0.8 s (the label was once
+    derived as len(t) // len(frames) = 3 steps apart: 0.6 s on the last frame)."""
+    from qpservo.sim.video import annotate, compose_frames
+
+    img = np.full((48, 320, 3), 255, np.uint8)
+    uv = np.array([[10.0, 20.0]])
+    rec = Record(t=[0.1 * k for k in range(9)], dt=0.1, name="qp", uv_desired=np.array([[30.0, 30.0]]),
+                 frames=[(0.1 * k, img, img, uv) for k in (0, 4, 8)])
+    frames = compose_frames(rec)
+    assert len(frames) == 3 and frames[-1].shape == (48, 640, 3)
+    assert np.array_equal(frames[-1][:, :320], annotate(img, uv, rec.uv_desired, "qp  t = 0.80 s"))
+    assert not np.array_equal(frames[-1][:, :320], annotate(img, uv, rec.uv_desired, "qp  t = 0.60 s"))
+    with pytest.raises(InvalidValueError, match="no frames"):
+        write_video([], "unused.mp4")

@@ -45,16 +45,17 @@ class Record:
     error_px: list = field(default_factory=list)  # max_i |uv_i - uv*_i| [px]
     fov_margin: list = field(default_factory=list)  # min distance of a point to the image border [px]
     joint_margin: list = field(default_factory=list)  # min_i min(q_i - q_min_i, q_max_i - q_i) [rad]
-    status: list = field(default_factory=list)
+    status: list = field(default_factory=list)  # controller status ("optimal", "lost", ...)
     solve_time: list = field(default_factory=list)  # [s]
     build_time: list = field(default_factory=list)  # [s]
     target_position: list = field(default_factory=list)  # (3,) world [m]
-    frames: list = field(default_factory=list)  # (camera image, external image) for the video
+    # (t [s], camera image (H, W, 3), external image (H', W', 3), measured uv (N, 2) [px]) for the video
+    frames: list = field(default_factory=list)
     uv_desired: np.ndarray | None = None  # (N, 2) [px]
-    q_min: np.ndarray | None = None
-    q_max: np.ndarray | None = None
-    camera: PinholeCamera | None = None
-    dt: float = 0.0
+    q_min: np.ndarray | None = None  # (n,) [rad]
+    q_max: np.ndarray | None = None  # (n,) [rad]
+    camera: PinholeCamera | None = None  # true intrinsics of the recorded pixels
+    dt: float = 0.0  # control period [s]
     name: str = ""
 
     def arrays(self, key: str) -> np.ndarray:
@@ -219,10 +220,9 @@ def run_servo(
         rec.q.append(q)
         rec.q_dot_cmd.append(q_dot_cmd)
         rec.q_dot_meas.append(q_dot_meas)
-        try:
-            rec.v_camera.append(robot.camera_jacobian(q) @ q_dot_meas)
-        except Exception:  # noqa: BLE001 - a robot without eye-in-hand camera (eye-to-hand)
-            rec.v_camera.append(np.zeros(6))
+        # eye-to-hand: the robot carries no camera, the fixed camera does not move
+        rec.v_camera.append(np.zeros(6) if robot.camera_frame is None
+                            else robot.camera_jacobian(q) @ q_dot_meas)
         rec.error.append(e)
         rec.error_norm.append(np.nan if e is None else float(np.linalg.norm(e)))
         rec.uv_measured.append(obs.uv.copy())
@@ -243,7 +243,7 @@ def run_servo(
             cam_img = obs.image if obs.image is not None else scene.render(
                 truth.camera_name if truth else "camera", 640, 480)
             ext = scene.render_external(640, 480, **(external_view or {}))
-            rec.frames.append((cam_img.copy(), ext.copy(), obs.uv.copy()))
+            rec.frames.append((t, cam_img.copy(), ext.copy(), obs.uv.copy()))
         for _ in range(n_sub):
             act.apply(q_dot_cmd, dt_phys)
             mujoco.mj_step(scene.model, d)

@@ -9,11 +9,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..errors import InvalidValueError
 from .loop import Record
 
 
 def annotate(camera_rgb, uv, uv_desired, label: str = "") -> np.ndarray:
-    """Camera image (H, W, 3) RGB with measured points (green circles) and desired ones (red crosses)."""
+    """Camera image (H, W, 3) RGB with measured points ``uv`` (N, 2) [px] (green circles) and desired
+    ones ``uv_desired`` (N, 2) [px] (red crosses, or ``None``); NaN rows are skipped."""
     img = np.ascontiguousarray(camera_rgb.copy())
     if uv_desired is not None:
         for u, v in uv_desired:
@@ -30,9 +32,8 @@ def annotate(camera_rgb, uv, uv_desired, label: str = "") -> np.ndarray:
 def compose_frames(rec: Record) -> list[np.ndarray]:
     """Side-by-side RGB frames (camera view | external view) of a record's kept frames."""
     out = []
-    every = max(1, len(rec.t) // max(1, len(rec.frames)))
-    for k, (cam, ext, uv) in enumerate(rec.frames):
-        label = f"{rec.name}  t = {k * every * rec.dt:.2f} s"
+    for t, cam, ext, uv in rec.frames:
+        label = f"{rec.name}  t = {t:.2f} s"
         left = annotate(cam, uv, rec.uv_desired, label)
         if ext.shape[0] != left.shape[0]:
             ext = cv2.resize(ext, (int(ext.shape[1] * left.shape[0] / ext.shape[0]), left.shape[0]))
@@ -41,11 +42,12 @@ def compose_frames(rec: Record) -> list[np.ndarray]:
 
 
 def write_video(frames: list[np.ndarray], path: str | Path, fps: float = 12.5) -> Path:
-    """Write RGB frames to ``path`` (.mp4); falls back to a GIF beside it if no MP4 encoder works."""
+    """Write RGB frames (H, W, 3) to ``path`` (.mp4) at ``fps`` [1/s]; falls back to a GIF beside it if
+    no MP4 encoder works. Returns the path written."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     if not frames:
-        raise ValueError("no frames to write")
+        raise InvalidValueError(f"no frames to write to {path}")
     h, w = frames[0].shape[:2]
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
     if writer.isOpened():
