@@ -31,7 +31,10 @@ def test_demo_single_law_no_video(tmp_path):
     args = argparse.Namespace(scenario="eye_to_hand", law="qp", solver="daqp", mode="geometric",
                               out=str(tmp_path), steps=5, video=False)
     assert demo.main(args) == 0
-    assert not list(tmp_path.glob("*.mp4"))
+    assert not list(tmp_path.glob("eye_to_hand.mp4")) and not list(tmp_path.glob("eye_to_hand.gif"))
+    assert (tmp_path / "eye_to_hand.png").stat().st_size > 0
+    metrics = json.loads((tmp_path / "eye_to_hand_metrics.json").read_text())
+    assert [(m["name"], m["steps"]) for m in metrics] == [("qp", 5)]
 
 
 def test_control_rate_must_divide_the_physics_step():

@@ -17,9 +17,10 @@ def test_default_scenario_qp_converges_without_violations_classic_violates():
     assert qp.worst_fov_margin_px > 0.0 and qp.worst_joint_margin_rad > 0.0
     assert qp.lost_steps == 0
     assert classic.steps_violated >= 1 and not classic.converged
-    # the QP commands stay within the velocity limits and are finite at every step
-    q_dot = rec.arrays("q_dot_cmd")
-    assert np.all(np.isfinite(q_dot))
+    # every step solved the QP with its limits hard: no relaxed limit, no safe stop (the loop clips and
+    # cleans the command it records, so the record's q_dot alone could not show a failed solve)
+    assert qp.statuses == {"optimal": qp.steps}
+    assert rec.arrays("q_dot_cmd").shape == (qp.steps, 7)
 
 
 def test_pan_tilt_feedforward_reduces_tracking_error():
@@ -67,12 +68,16 @@ def test_secondary_objective_keeps_a_joint_margin_the_redundancy_law_does_not():
     assert qp.worst_joint_margin_rad > start_margin - 0.01
 
 
-def test_hand_eye_and_depth_errors_still_converge_but_differ():
-    _, exact = run_scenario("panda_pbvs", "qp", "geometric", steps=60)
+def test_hand_eye_and_depth_errors_still_reduce_the_error_but_differ():
+    rec_exact, exact = run_scenario("panda_pbvs", "qp", "geometric", steps=60)
     err = np.eye(4)
     err[:3, 3] = (0.01, 0.0, 0.0)
-    _, biased = run_scenario("panda_pbvs", "qp", "geometric", steps=60, hand_eye_error=err,
-                             depth_scale=1.2)
+    rec_biased, biased = run_scenario("panda_pbvs", "qp", "geometric", steps=60, hand_eye_error=err,
+                                      depth_scale=1.2)
+    for rec, m in ((rec_exact, exact), (rec_biased, biased)):
+        e = rec.arrays("error_norm")
+        assert e[-1] < 0.4 * e[0]  # 1.2 s at lambda = 1/s: e^-1.2 = 0.30
+        assert m.steps_violated == 0 and m.lost_steps == 0
     assert biased.final_error_px != pytest.approx(exact.final_error_px, rel=1e-6)
 
 
