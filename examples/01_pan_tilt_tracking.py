@@ -9,22 +9,16 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import parser  # noqa: E402
+from _compare import run_all  # noqa: E402
 
-from qpservo.sim.metrics import format_table  # noqa: E402
 from qpservo.sim.plots import plot_tracking  # noqa: E402
-from qpservo.sim.scenarios import run_scenario  # noqa: E402
 
 
 def main(argv=None) -> list:
     args = parser(__doc__).parse_args(argv)
-    runs = [run_scenario("pan_tilt_tracking", "classic", args.mode, steps=args.steps, feedforward=ff)
-            for ff in (False, True)]
-    metrics = [m for _, m in runs]
-    print(format_table(metrics))
-    path = plot_tracking([r for r, _ in runs], Path(args.out) / "01_pan_tilt_tracking.png",
-                         "pan-tilt tracking: without / with feedforward")
-    print(f"wrote {path}")
-    return metrics
+    runs = [("pan_tilt_tracking", "classic", None, dict(feedforward=ff)) for ff in (False, True)]
+    return run_all(runs, args, "01_pan_tilt_tracking.png", "pan-tilt tracking: without / with feedforward",
+                   plot=plot_tracking)
 
 
 if __name__ == "__main__":
