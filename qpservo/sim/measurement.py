@@ -22,7 +22,7 @@ import numpy as np
 
 from .. import vision
 from ..camera import PinholeCamera
-from ..errors import InvalidValueError, UnknownOptionError
+from ..errors import InvalidDepthError, InvalidValueError, UnknownOptionError
 from ..features.geometry import project_circle
 from ..spatial import inverse
 from .scene import Scene
@@ -113,7 +113,7 @@ class GeometricMeasurement:
         if self.kind == "disc":
             try:
                 ellipse, _ = project_circle(cMo, np.zeros(3), np.array([0.0, 0.0, 1.0]), DISC_RADIUS)
-            except ValueError:
+            except (InvalidValueError, InvalidDepthError):  # seen edge-on or not in front: no ellipse
                 ellipse = None
         uv = np.where(inside[:, None], uv, np.nan)
         return Observation(uv=uv, found=inside, cMo=cMo, ellipse=ellipse, frame=frame)

@@ -29,7 +29,7 @@ from ..spatial import inverse, pose_from_theta_u
 from . import tasks
 from .controllers import ClassicController, HandEyeError, QPController
 from .loop import Record, run_servo
-from .measurement import Sensor, make_measurement
+from .measurement import GeometricMeasurement, Sensor, make_measurement
 from .metrics import Metrics, compute_metrics
 from .scene import Scene
 
@@ -274,7 +274,15 @@ def scenario(name: str) -> Scenario:
 
 @dataclass
 class Setup:
-    """A scenario made concrete: scene, robot, true camera, start/desired, measurement, builder."""
+    """A scenario made concrete.
+
+    Attributes:
+        scene, robot: the loaded MuJoCo scene and the controller's robot model; camera: true intrinsics.
+        q0: start configuration (n,) [rad]; cdMo: desired target pose in the camera (4, 4) [m].
+        wMo: target pose (4, 4) in the world (eye-in-hand) or ``None``; fMc: fixed camera pose (4, 4)
+            in the robot base (eye-to-hand) or ``None``.
+        truth: geometric measurement of the tracked points; uv_desired: their desired pixels (N, 2) [px].
+    """
 
     scenario: Scenario
     scene: Scene
@@ -284,7 +292,7 @@ class Setup:
     cdMo: np.ndarray
     wMo: np.ndarray | None
     fMc: np.ndarray | None
-    truth: object
+    truth: GeometricMeasurement
     uv_desired: np.ndarray
 
 
@@ -305,8 +313,6 @@ def prepare(sc: Scenario) -> Setup:
         scene.set_mocap_pose(sc.target_body, wMo)
     scene.data.qpos[:] = 0
     scene.forward()
-    from .measurement import GeometricMeasurement
-
     truth = GeometricMeasurement(scene, sc.kind, camera, sc.camera_name, sc.target_body)
     uv_desired, _, _ = truth.project(cdMo)
     return Setup(sc, scene, robot, camera, q0, cdMo, wMo, fMc, truth, uv_desired)
@@ -369,8 +375,7 @@ def run_scenario(
     setup = setup or prepare(sc)
     cam = setup.camera
     ctrl_camera = replace(cam, px=cam.px * intrinsics_scale, py=cam.py * intrinsics_scale)
-    builder = sc.builder(ctrl_camera, **sc.builder_options, depth_scale=depth_scale)
-    builder.true_camera = cam
+    builder = sc.builder(ctrl_camera, **sc.builder_options, depth_scale=depth_scale, true_camera=cam)
     builder.set_desired(setup.cdMo, setup.truth.oP)
     measurement = make_measurement(mode, setup.scene, sc.kind, cam, sc.camera_name, sc.target_body)
     sensor = Sensor(measurement, noise_px, latency_frames, drop_rate, seed)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..camera import PinholeCamera
-from ..errors import UnknownOptionError
+from ..errors import InvalidValueError, UnknownOptionError
 from ..features.ellipse import Ellipse
 from ..features.geometry import inverse_depth_plane, project_circle, transform_plane
 from ..features.lines import Line
@@ -31,8 +31,9 @@ _TARGET_PLANE = np.array([0.0, 0.0, 1.0, 0.0])  # z = 0 in the target frame
 
 
 def _normalized(camera: PinholeCamera, uv) -> np.ndarray:
+    """Normalized coordinates (N, 2) [-] of pixels ``uv`` (N, 2) [px] through ``camera``."""
     uv = np.asarray(uv, dtype=float)
-    return np.column_stack([(uv[:, 0] - camera.u0) / camera.px, (uv[:, 1] - camera.v0) / camera.py])
+    return np.column_stack(camera.pixel_to_normalized(uv[:, 0], uv[:, 1]))
 
 
 class TaskBuilder:
@@ -43,15 +44,18 @@ class TaskBuilder:
         interaction: ``"current"``, ``"desired"`` or ``"mean"`` (see :class:`~qpservo.task.VisualTask`).
         depth: ``"true"`` (true depth times ``depth_scale``) or ``"desired"`` (depths of the desired pose).
         depth_scale: multiplicative depth error [-] (1 = exact).
+        true_camera: the intrinsics the measurement used (normalized coordinates of ``obs.ellipse``);
+            ``None``: the controller's ``camera``.
     """
 
     kind = "four_points"
 
     def __init__(self, camera: PinholeCamera, interaction: str = "current", depth: str = "true",
-                 depth_scale: float = 1.0):
+                 depth_scale: float = 1.0, true_camera: PinholeCamera | None = None):
         if depth not in DEPTH_SOURCES:
             raise UnknownOptionError("depth source", depth, DEPTH_SOURCES)
         self.camera, self.interaction, self.depth, self.depth_scale = camera, interaction, depth, depth_scale
+        self.true_camera = true_camera
         self.cdMo: np.ndarray | None = None
 
     def set_desired(self, cdMo, oP) -> None:
@@ -77,14 +81,17 @@ class TaskBuilder:
         return ImagePoint(xy[:, 0], xy[:, 1], Z)
 
     def build(self, obs: Observation, cMo_true) -> tuple[VisualTask, ImagePoint | None] | None:
+        """The task and the image points to keep in view (or ``None``) for one observation; ``None``
+        when the observation does not give the features (target lost). ``cMo_true``: true pose (4, 4)."""
         raise NotImplementedError
 
 
 class PointsTask(TaskBuilder):
     """IBVS on N image points (seed eq. 6); also the eye-to-hand markers."""
 
-    def __init__(self, camera, interaction="current", depth="true", depth_scale=1.0, kind="four_points"):
-        super().__init__(camera, interaction, depth, depth_scale)
+    def __init__(self, camera, interaction="current", depth="true", depth_scale=1.0, true_camera=None,
+                 kind="four_points"):
+        super().__init__(camera, interaction, depth, depth_scale, true_camera)
         self.kind = kind
 
     def set_desired(self, cdMo, oP) -> None:
@@ -161,7 +168,7 @@ class EllipseTask(TaskBuilder):
             plane = inverse_depth_plane(transform_plane(cMo_true, _TARGET_PLANE)) / self.depth_scale
         try:
             feature = Ellipse(*s, plane=plane)
-        except ValueError:
+        except InvalidValueError:  # degenerate moments or centre behind the camera: no ellipse feature
             return None
         task = VisualTask(self.interaction)
         task.add(feature, self.desired)
@@ -171,8 +178,6 @@ class EllipseTask(TaskBuilder):
         iZ = plane[0] * ends[:, 0] + plane[1] * ends[:, 1] + plane[2]
         keep = ImagePoint(ends[:, 0], ends[:, 1], 1.0 / iZ) if np.all(iZ > 0) else None
         return task, keep
-
-    true_camera: PinholeCamera | None = None
 
 
 class LinesTask(TaskBuilder):
