@@ -82,7 +82,12 @@ def _fov_margin(uv, camera: PinholeCamera) -> float:
 
 
 class Actuation:
-    """Sends joint velocities to the scene's actuators for the robot's joints (by joint name)."""
+    """Sends joint velocities to the scene's actuators for the robot's joints (by joint name).
+
+    Args:
+        scene: the MuJoCo scene; joint_names: the robot's joints, in its order (n names), each driven
+            by one ``<velocity>`` or ``<position>`` actuator (:class:`ModelError` otherwise).
+    """
 
     def __init__(self, scene: Scene, joint_names):
         m = scene.model
@@ -105,18 +110,21 @@ class Actuation:
         self.q_ref = None
 
     def q(self) -> np.ndarray:
+        """Joint positions (n,) [rad] of the simulation."""
         return self.scene.data.qpos[self.qpos].copy()
 
     def q_dot(self) -> np.ndarray:
+        """Joint velocities (n,) [rad/s] of the simulation."""
         return self.scene.data.qvel[self.qvel].copy()
 
     def set_q(self, q) -> None:
+        """Place the joints at ``q`` (n,) [rad] at rest; the position references start there."""
         self.scene.data.qpos[self.qpos] = q
         self.scene.data.qvel[self.qvel] = 0.0
         self.q_ref = np.asarray(q, dtype=float).copy()
 
     def apply(self, q_dot, dt: float) -> None:
-        """Set the controls for one physics step of ``dt`` [s]."""
+        """Set the controls for one physics step of ``dt`` [s] from the command ``q_dot`` (n,) [rad/s]."""
         d = self.scene.data
         if self.q_ref is None:
             self.q_ref = self.q()

@@ -136,8 +136,10 @@ class Scene:
         mujoco.mj_forward(self.model, self.data)
 
     # -- rendering --------------------------------------------------------------------------
-    def render(self, camera: str | int = "camera", width: int = 640, height: int = 480) -> np.ndarray:
-        """RGB image (height, width, 3) uint8 seen by a MuJoCo camera (name or id; -1: free view)."""
+    def render(self, camera: str | int | mujoco.MjvCamera = "camera", width: int = 640,
+               height: int = 480) -> np.ndarray:
+        """RGB image (height, width, 3) uint8 seen by a MuJoCo camera (name, id, -1: free view, or an
+        ``MjvCamera``); one renderer per resolution [px], kept until :meth:`close`."""
         key = (width, height)
         if key not in self._renderers:
             self._renderers[key] = mujoco.Renderer(self.model, height=height, width=width)
@@ -147,16 +149,12 @@ class Scene:
 
     def render_external(self, width: int = 640, height: int = 480, lookat=(0.3, 0.0, 0.4),
                         distance: float = 2.0, azimuth: float = 135.0, elevation: float = -25.0):
-        """RGB image of the scene from an orbiting free camera (for videos)."""
-        key = (width, height)
-        if key not in self._renderers:
-            self._renderers[key] = mujoco.Renderer(self.model, height=height, width=width)
+        """RGB image (height, width, 3) of the scene from an orbiting free camera (for videos) looking
+        at ``lookat`` (3,) [m] from ``distance`` [m], ``azimuth`` and ``elevation`` [deg]."""
         cam = mujoco.MjvCamera()
         cam.lookat[:] = lookat
         cam.distance, cam.azimuth, cam.elevation = distance, azimuth, elevation
-        r = self._renderers[key]
-        r.update_scene(self.data, camera=cam)
-        return r.render()
+        return self.render(cam, width, height)
 
     def close(self) -> None:
         """Release the renderers' OpenGL contexts."""
