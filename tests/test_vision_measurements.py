@@ -9,13 +9,15 @@ from qpservo.sim.measurement import GeometricMeasurement, ImageMeasurement, Sens
 from qpservo.sim.scene import Scene
 from qpservo.spatial import pose_from_theta_u
 
-VISION_FROM_MJ = np.diag([1.0, -1.0, -1.0])
+#: rotation by pi about the world x axis (not a camera-frame conversion: the mocap body ``camera`` of
+#: models/scenes/free_camera.xml already is the vision camera frame, +Z forward)
+ROT_X_PI = np.diag([1.0, -1.0, -1.0])
 
 
 def _place(kind, camera_tu=(0.1, 0.2, 0.3), camera_t=(0.02, -0.01, 0.0), depth=0.6):
     scene = Scene(f"free_camera_{kind}")
     wMc = pose_from_theta_u(camera_t, camera_tu)
-    wMc[:3, :3] = VISION_FROM_MJ @ wMc[:3, :3]  # looking down -z (world)
+    wMc[:3, :3] = ROT_X_PI @ wMc[:3, :3]  # the camera's +Z looks down the world's -z
     scene.set_mocap_pose("camera", wMc)
     scene.set_mocap_pose("target", pose_from_theta_u([0.0, 0.0, -depth], [np.pi, 0.0, 0.0]))
     scene.forward()
