@@ -123,6 +123,22 @@ _PBVS_START = (0.581, 1.005, -0.351, 1.164, -0.057, -0.649, -2.319)
 # 4.35 -> 0.25 rad/s, convergence 6.64 -> 6.68 s). In image mode mu from 2e-4 to 5e-4 works; from 7e-4
 # the arm's slower stretch brings the shoulder in front of a target point near t = 1.2 s and the blob
 # detector loses it (the QP has no self-occlusion constraint).
+#: panda_pbvs (start: see the comment above its entry in SCENARIOS); panda_2half is it with the 2-1/2D task
+_PANDA_PBVS = Scenario(
+    name="panda_pbvs",
+    description="Panda PBVS (cdMc translation + theta-u) on the ArUco marker pose (solvePnP in image "
+    "mode), start rotated 145 deg with the marker off-centre: the classic law drives the marker out "
+    "of the image, the QP law with the field-of-view limit on its corners keeps it in view.",
+    scene="panda_aruco",
+    robot="panda",
+    kind="aruco",
+    builder=tasks.PoseTask,
+    cdMo=_facing(0.45),
+    q_start=_PBVS_START,
+    gain=1.0,
+    steps=400,
+)
+
 SCENARIOS: dict[str, Scenario] = {
     "panda_ibvs": Scenario(
         name="panda_ibvs",
@@ -164,32 +180,13 @@ SCENARIOS: dict[str, Scenario] = {
     # corners leave the image (88 px out at worst, 61 steps out) and, in image mode, the marker is lost.
     # The QP law with FieldOfViewLimit on the marker corners keeps them 20 px inside the image and
     # converges; 2-1/2D, which servoes the image point of the marker centre, stays in view either way.
-    "panda_pbvs": Scenario(
-        name="panda_pbvs",
-        description="Panda PBVS (cdMc translation + theta-u) on the ArUco marker pose (solvePnP in image "
-        "mode), start rotated 145 deg with the marker off-centre: the classic law drives the marker out "
-        "of the image, the QP law with the field-of-view limit on its corners keeps it in view.",
-        scene="panda_aruco",
-        robot="panda",
-        kind="aruco",
-        builder=tasks.PoseTask,
-        cdMo=_facing(0.45),
-        q_start=_PBVS_START,
-        gain=1.0,
-        steps=400,
-    ),
-    "panda_2half": Scenario(
+    "panda_pbvs": _PANDA_PBVS,
+    "panda_2half": replace(
+        _PANDA_PBVS,
         name="panda_2half",
         description="Panda 2-1/2D visual servoing (Malis 1999) on the ArUco marker from the PBVS start: "
         "the image point of the marker centre is servoed, so the marker stays in view with both laws.",
-        scene="panda_aruco",
-        robot="panda",
-        kind="aruco",
         builder=tasks.TwoHalfDTask,
-        cdMo=_facing(0.45),
-        q_start=_PBVS_START,
-        gain=1.0,
-        steps=400,
     ),
     # Square target, four edge lines (rho, theta) (ViSP vpFeatureLine), same kind of start as the
     # first PBVS scenario: a small offset of every joint.
@@ -263,6 +260,7 @@ SCENARIOS: dict[str, Scenario] = {
         posture_weight=1e-2,
     ),
 }
+
 
 
 def scenario(name: str) -> Scenario:
