@@ -16,7 +16,9 @@ from .loop import Record  # noqa: E402
 
 
 def plot_runs(records: list[Record], path: str | Path, fov_margin: float = 20.0, title: str = "") -> Path:
-    """One column per run, rows: image plane, pixel error [px] (log), camera twist, joints / limits."""
+    """One column per run, rows: image plane, pixel error [px] (log), camera twist, joints / limits.
+
+    ``fov_margin`` [px] is the dashed rectangle inside the image border; returns the PNG's path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     n = len(records)

@@ -34,6 +34,7 @@ def square_corners(image, threshold: int = 50) -> np.ndarray | None:
         return None
     pts = contour.reshape(-1, 2).astype(float)
     # contour pixels are pixel centres inside the region: shift them half a pixel outwards below
+    centre = approx.mean(axis=0)
     lines = []
     for k in range(4):
         a, b = approx[k], approx[(k + 1) % 4]
@@ -49,7 +50,6 @@ def square_corners(image, threshold: int = 50) -> np.ndarray | None:
         direction = np.array([vx, vy], dtype=float)
         normal = np.array([-vy, vx], dtype=float)
         point = np.array([x0, y0], dtype=float)
-        centre = approx.mean(axis=0)
         if normal @ (point - centre) < 0:
             normal = -normal
         lines.append((point + 0.5 * normal, direction))
@@ -60,8 +60,8 @@ def square_corners(image, threshold: int = 50) -> np.ndarray | None:
         A = np.column_stack([d, -e])
         s, _ = np.linalg.solve(A, q - p)
         corners[k] = p + s * d
-    centre = corners.mean(axis=0)
-    angle = np.arctan2(corners[:, 1] - centre[1], corners[:, 0] - centre[0])
+    mid = corners.mean(axis=0)
+    angle = np.arctan2(corners[:, 1] - mid[1], corners[:, 0] - mid[0])
     corners = corners[np.argsort(angle)]  # increasing image angle = clockwise on screen
     start = int(np.argmin(corners.sum(axis=1)))
     return np.roll(corners, -start, axis=0)
