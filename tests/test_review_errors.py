@@ -227,3 +227,12 @@ def test_camera_principal_point_must_be_finite():
 def test_point_features_refuse_zero_points(make):
     with pytest.raises(qs.InvalidShapeError, match="N >= 1"):
         make()
+
+
+def test_qp_per_row_weight_of_the_wrong_length_is_a_clear_error():
+    robot = Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint([0.1, -0.1], [0.0, 0.05], 1.0), qs.ImagePoint([0.0, 0.0], [0.0, 0.1], 1.0))
+    law = qs.QPLaw(solver="daqp", weight=np.ones(3))  # the task has 4 rows
+    with pytest.raises(qs.InvalidShapeError, match=r"\(4,\)"):
+        law.step(task, robot, robot.q_home)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...errors import InvalidValueError
+from ...errors import InvalidShapeError, InvalidValueError
 from ..state import ServoState
 
 
@@ -46,7 +46,14 @@ class Objective:
     @staticmethod
     def least_squares(J: np.ndarray, b: np.ndarray, weight) -> tuple[np.ndarray, np.ndarray]:
         r"""``(J^T W J, -J^T W b)`` of :math:`\tfrac12 \|J \dot q - b\|^2_W` (W scalar or diagonal)."""
-        WJ = J * weight if np.ndim(weight) == 0 else J * np.asarray(weight)[:, None]
+        if np.ndim(weight) == 0:
+            WJ = J * weight
+        elif np.shape(weight) != (J.shape[0],):
+            raise InvalidShapeError(
+                f"per-row weights must have shape ({J.shape[0]},) to match the task's rows, got {np.shape(weight)}"
+            )
+        else:
+            WJ = J * np.asarray(weight)[:, None]
         return WJ.T @ J, -(WJ.T @ b)
 
     def __repr__(self) -> str:
