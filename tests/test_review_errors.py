@@ -236,3 +236,11 @@ def test_qp_per_row_weight_of_the_wrong_length_is_a_clear_error():
     law = qs.QPLaw(solver="daqp", weight=np.ones(3))  # the task has 4 rows
     with pytest.raises(qs.InvalidShapeError, match=r"\(4,\)"):
         law.step(task, robot, robot.q_home)
+
+
+def test_depth_shares_a_scalar_depth_like_the_other_point_features():
+    d = qs.Depth([0.1, -0.2], [0.0, 0.1], 1.5, 1.0)
+    np.testing.assert_allclose(d.value, np.log([1.5, 1.5]))
+    assert d.interaction_matrix().shape == (2, 6)
+    with pytest.raises(qs.InvalidShapeError):
+        qs.Depth([0.1, -0.2], [0.0, 0.1], [1.5, 1.2, 1.1], 1.0)

@@ -225,17 +225,19 @@ class Depth(Feature):
 
     Args:
         x, y: normalized coordinates [-] of the points, scalars or (N,).
-        Z: current depths [m], > 0.
-        Z_desired: desired depths Z* [m], > 0.
+        Z: current depths [m], > 0, scalar (shared) or (N,).
+        Z_desired: desired depths Z* [m], > 0, scalar (shared) or (N,).
     """
 
     def __init__(self, x, y, Z, Z_desired):
         self.x = as_vector("x", x)
         self.y = as_vector("y", y)
-        self.Z = positive_depth("Z", as_vector("Z", Z))
-        self.Z_desired = positive_depth("Z_desired", as_vector("Z_desired", Z_desired))
-        if self.Z_desired.shape[0] == 1 and self.x.shape[0] > 1:
-            self.Z_desired = np.full(self.x.shape[0], self.Z_desired[0])
+        n = self.x.shape[0]
+        Z = positive_depth("Z", as_vector("Z", Z))
+        Z_desired = positive_depth("Z_desired", as_vector("Z_desired", Z_desired))
+        # a scalar depth is shared by every point, as in ImagePoint and PolarPoint
+        self.Z = np.full(n, Z[0]) if Z.shape[0] == 1 else Z
+        self.Z_desired = np.full(n, Z_desired[0]) if Z_desired.shape[0] == 1 else Z_desired
         self.n = _same_length(x=self.x, y=self.y, Z=self.Z, Z_desired=self.Z_desired)
 
     @property
