@@ -244,3 +244,14 @@ def test_depth_shares_a_scalar_depth_like_the_other_point_features():
     assert d.interaction_matrix().shape == (2, 6)
     with pytest.raises(qs.InvalidShapeError):
         qs.Depth([0.1, -0.2], [0.0, 0.1], [1.5, 1.2, 1.1], 1.0)
+
+
+def test_robot_with_a_ball_joint_is_refused(tmp_path):
+    path = tmp_path / "ball.xml"
+    path.write_text(
+        '<mujoco><worldbody><body name="b"><joint name="j" type="ball"/><geom size="0.1" mass="1"/>'
+        '<body name="camera" pos="0 0 0.1"/></body></worldbody>'
+        '<actuator><velocity joint="j" ctrlrange="-1 1" kv="1"/></actuator></mujoco>'
+    )
+    with pytest.raises(qs.ModelError, match="nq=4 nv=3"):
+        Robot.from_mjcf(path, camera_frame="camera")
