@@ -29,19 +29,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser(
         "demo", help="run the default scenario (Panda 4-point IBVS, classic vs QP) headless"
     )
-    # --- demo arguments (owned by qpservo.sim) ---
-    demo.add_argument("--scenario", default="panda_ibvs",
-                      help="scenario: panda_ibvs (default), pan_tilt_tracking, panda_pbvs, panda_2half, "
-                      "panda_lines, eye_to_hand, ur5e_ellipse, panda_secondary")
-    demo.add_argument("--law", default="both", choices=["both", "classic", "qp"],
-                      help="control law (default: both, from the same start)")
-    demo.add_argument("--solver", default="daqp", help="QP solver backend (default: daqp)")
-    demo.add_argument("--mode", default="image", choices=["geometric", "image"],
-                      help="measurements: rendered images + OpenCV (default) or true projection")
-    demo.add_argument("--out", default="out", help="output folder for plots, video and metrics (default: out)")
-    demo.add_argument("--steps", type=int, default=None, help="control steps (default: the scenario's)")
-    demo.add_argument("--no-video", dest="video", action="store_false", help="skip the video")
-    # --- end demo arguments ---
+    from .sim.demo import add_arguments  # one definition of the demo's options (loads MuJoCo lazily)
+
+    add_arguments(demo)
     demo.set_defaults(func=_demo)
 
     bench = sub.add_parser(

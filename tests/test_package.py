@@ -2,6 +2,8 @@
 
 import subprocess
 import sys
+import tempfile
+from pathlib import Path
 
 import qpservo as qs
 
@@ -36,8 +38,15 @@ def test_cli_help_lists_the_subcommands():
 
 
 def test_cli_reports_a_bad_option_without_traceback():
-    out = subprocess.run([sys.executable, "-m", "qpservo.cli", "demo", "--scenario", "nope"],
-                         capture_output=True, text=True)
-    assert out.returncode == 2
-    assert "unknown scenario 'nope'" in out.stderr and "panda_ibvs" in out.stderr
-    assert "Traceback" not in out.stderr
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "qpservo.cli", *args], capture_output=True, text=True)
+
+    bad_scenario = run("demo", "--scenario", "nope")  # refused by the parser, with the valid names
+    assert bad_scenario.returncode == 2
+    assert "nope" in bad_scenario.stderr and "panda_ibvs" in bad_scenario.stderr
+    bad_solver = run("demo", "--mode", "geometric", "--law", "qp", "--solver", "nope", "--steps", "1",
+                     "--no-video", "--out", str(Path(tempfile.mkdtemp())))
+    assert bad_solver.returncode == 2  # a QpServoError from the library: one line, no traceback
+    assert "qpservo: error: unknown QP solver 'nope'" in bad_solver.stderr and "daqp" in bad_solver.stderr
+    for out in (bad_scenario, bad_solver):
+        assert "Traceback" not in out.stderr
