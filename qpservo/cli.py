@@ -29,7 +29,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser(
         "demo", help="run the default scenario (Panda 4-point IBVS, classic vs QP) headless"
     )
-    from .sim.demo import add_arguments  # one definition of the demo's options (loads MuJoCo lazily)
+    from .sim.demo import (
+        add_arguments,  # one definition of the demo's options (loads MuJoCo lazily)
+    )
 
     add_arguments(demo)
     demo.set_defaults(func=_demo)
