@@ -323,11 +323,11 @@ class Robot:
         return pin.updateFramePlacement(self.model, self.data, fid).homogeneous
 
     def fMe(self, q) -> np.ndarray:
-        """End-effector pose ``fMe`` (4, 4) in the base frame."""
+        """End-effector pose ``fMe`` (4, 4) [m] in the base frame at ``q`` (nq,) [rad]."""
         return self.frame_pose(q, self.end_effector_frame)
 
     def fMc(self, q) -> np.ndarray:
-        """Camera pose ``fMc`` (4, 4) in the base frame."""
+        """Camera pose ``fMc`` (4, 4) [m] in the base frame at ``q`` (nq,) [rad]."""
         return self.frame_pose(q, self._need_camera())
 
     @property
@@ -343,7 +343,7 @@ class Robot:
         return self._cVe.copy()
 
     def fVe(self, q) -> np.ndarray:
-        """Twist transform ``fVe(q)`` (6, 6) from end-effector to base frame."""
+        """Twist transform ``fVe(q)`` (6, 6) from end-effector to base frame at ``q`` (nq,) [rad]."""
         return twist_transform(self.fMe(q))
 
     @staticmethod
@@ -368,7 +368,7 @@ class Robot:
         return self._jacobian(q, fid, _REFERENCES[reference])
 
     def eJe(self, q) -> np.ndarray:
-        """End-effector Jacobian ``eJe`` (6, nq), pinocchio LOCAL."""
+        """End-effector Jacobian ``eJe`` (6, nq) [m/s, rad/s per rad/s] at ``q`` (nq,) [rad], pinocchio LOCAL."""
         return self._jacobian(self._q(q), self._ee_id, pin.LOCAL)
 
     def camera_jacobian(self, q) -> np.ndarray:

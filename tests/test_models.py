@@ -321,15 +321,19 @@ def red_mask(img):
     return (img[..., 0] > 60) & (img[..., 0] > 2 * np.maximum(img[..., 1], img[..., 2]))
 
 
-def test_rendered_fixed_camera_sees_each_marker_where_the_pinhole_model_projects_it():
-    m = mj_model("panda_eye_to_hand")
+def render_home(m, camera_name, camera):
+    """RGB image (H, W, 3) of MuJoCo camera ``camera_name`` with the model at its ``home`` keyframe."""
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
     mujoco.mj_forward(m, d)
-    camera = PinholeCamera()
     with mujoco.Renderer(m, camera.height, camera.width) as renderer:
-        renderer.update_scene(d, camera="fixed_camera")
-        img = renderer.render()
+        renderer.update_scene(d, camera=camera_name)
+        return renderer.render()
+
+
+def test_rendered_fixed_camera_sees_each_marker_where_the_pinhole_model_projects_it():
+    camera = PinholeCamera()
+    img = render_home(mj_model("panda_eye_to_hand"), "fixed_camera", camera)
     robot = Robot.from_mjcf(models.path("panda_eye_to_hand"))
     cMf = qs.spatial.inverse(robot.frame_pose(robot.q_home, "fixed_camera"))
     colours = [(1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 0)]
@@ -353,14 +357,8 @@ def test_rendered_eye_in_hand_camera_is_in_the_vision_convention(tmp_path):
         </body>
       </worldbody>
     </mujoco>""")
-    m = mujoco.MjModel.from_xml_path(str(scene))
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
-    mujoco.mj_forward(m, d)
     camera = PinholeCamera()
-    with mujoco.Renderer(m, camera.height, camera.width) as renderer:
-        renderer.update_scene(d, camera="camera")
-        img = renderer.render()
+    img = render_home(mujoco.MjModel.from_xml_path(str(scene)), "camera", camera)
     u, v = camera.project(cP[None])[0]
     assert u > camera.u0 and v < camera.v0
     vs, us = np.nonzero(red_mask(img))

@@ -266,3 +266,16 @@ def test_task_update_checks_kind_and_size_without_the_error():
     task.update(0, current)
     assert task.pairs[0] == (current, desired)
     np.testing.assert_allclose(task.error(), [0.3, 0.0, 0.0, 0.1])
+
+
+def test_fast_path_follows_a_gain_changed_after_construction(setup):
+    robot, camera, wP, desired = setup
+    fast, generic = make_law(robot, camera), make_law(robot, camera, fast_path=False)
+    q = robot.q_home + 0.05
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint.from_points(transform_points(inverse(robot.fMc(q)), wP)), desired)
+    fast.step(task, robot, q)
+    fast.gain = generic.gain = 5.0  # the kernel built at gain 40 must not be reused
+    a, b = fast.step(task, robot, q), generic.step(task, robot, q)
+    assert a.fast_path
+    np.testing.assert_allclose(a.q_dot, b.q_dot, atol=1e-7)

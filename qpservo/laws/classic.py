@@ -162,8 +162,10 @@ class ClassicLaw:
     ) -> np.ndarray:
         """ViSP's joint-limit avoidance term (n,) [rad/s] with the large projector of the last step.
 
-        Add it to the last joint velocity (``q_dot = law.joint_velocity(...); q_dot +=
-        law.joint_limit_avoidance(q, q_dot_measured, q_min, q_max)``). See
+        Add it to the primary task's command, which is also its ``q_dot`` argument, as in ViSP's
+        examples (``q_dot = law.joint_velocity(...); q_dot += law.joint_limit_avoidance(q, q_dot,
+        q_min, q_max)``); a measured velocity reads zero at a joint held on its limit and switches
+        the avoidance off there. q, q_min, q_max (n,) [rad]; q_dot (n,) [rad/s]. See
         :func:`qpservo.laws.redundancy.joint_limit_avoidance`.
         """
         return joint_limit_avoidance(

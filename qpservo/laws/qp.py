@@ -12,7 +12,8 @@ with :math:`J_c = {}^cV_e\,{}^eJ_e` (eye-in-hand, ``robot.camera_jacobian``) or
 :math:`\mu = 0` the solution is the classic law :math:`-\lambda J_s^+ e` (minimum norm, made exact by a
 second lexicographic level when J is rank deficient).
 
-A failed solve is retried with every limit soft (status ``"relaxed"``); if that fails too the command is
+A failed solve is retried with every relaxable limit soft, the joint velocity box staying hard
+(status ``"relaxed"``); if that fails too the command is
 the last valid one decayed and clipped to the joint limits (status ``"safe_stop"``). ``step`` never
 raises from a solver and never returns a non-finite command.
 """
@@ -57,7 +58,7 @@ class QPStep:
     Attributes:
         q_dot: joint velocity command (n,) [rad/s], always finite and inside the hard box limits.
         status: ``"optimal"`` (no slack used), ``"relaxed"`` (soft limits gave way, or the hard problem
-            was infeasible and was solved with every limit soft) or ``"safe_stop"`` (no solution: last
+            was infeasible and was solved with its relaxable limits soft) or ``"safe_stop"`` (no solution: last
             valid command decayed and clipped).
         slack: slack values (n_w,) of the soft rows (empty when none).
         solve_time: time spent in the solver(s) [s].
@@ -170,7 +171,8 @@ class QPLaw:
         priorities: ``"weighted"`` (one QP, every term summed) or ``"strict"`` (level 1: visual task under
             the limits; level 2: damping and secondary objectives in the remaining freedom).
         eye_to_hand_fMc: pose (4, 4) of a fixed camera in the robot base frame; ``None`` = eye-in-hand.
-        relax: retry an infeasible hard problem with every limit soft.
+        relax: retry an infeasible hard problem with every relaxable limit soft (``Limit.relaxable``;
+            the joint velocity box is not).
         safe_decay: factor in [0, 1] applied to the last valid command on a safe stop.
         solver_options: keyword options of the solver adapter.
         pinv_threshold: relative singular-value threshold of J's rank in the strict mode (ViSP: 1e-6).
@@ -419,7 +421,8 @@ class QPLaw:
         # a non-finite q gives a non-finite x below, which falls back to the generic path (and its error)
         t0 = time.perf_counter()
         kernel = self._kernel
-        if kernel is None or kernel.robot is not robot or kernel.n_points != feature.n:
+        if (kernel is None or kernel.robot is not robot or kernel.n_points != feature.n
+                or kernel.gain is not self.gain or kernel.dt != self.dt or kernel.damping != self.damping):
             if robot.nq < 2:
                 return None  # pinocchio gives a one-joint Jacobian as (6,): the kernel wants (6, n)
             kernel = self._kernel = PointServoQP(robot, feature.n, *self._fast_limits, gain=self.gain,

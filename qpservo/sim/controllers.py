@@ -1,6 +1,6 @@
 r"""Controllers the harness can run: one call signature over the classic law and the QP law.
 
-``controller(task, robot, q, q_dot_measured, keep_visible=None, target_motion=None) -> Command``.
+``controller(task, robot, q, keep_visible=None, target_motion=None) -> Command`` (q (n,) [rad]).
 The classic law builds :math:`J = L\,{}^cJ_c(q)` (eye-in-hand) or
 :math:`J = -L\,{}^cV_f\,{}^fV_e\,{}^eJ_e` (eye-to-hand) and applies seed eq. 8, optionally with ViSP's
 joint-limit avoidance (seed eqs. 9-10); the QP law is :meth:`qpservo.laws.qp.QPLaw.step`.
@@ -43,7 +43,7 @@ class ClassicController:
         self.joint_limit_avoidance = joint_limit_avoidance
         self.fMc = fMc
 
-    def __call__(self, task, robot, q, q_dot_measured, keep_visible=None, target_motion=None) -> Command:
+    def __call__(self, task, robot, q, keep_visible=None, target_motion=None) -> Command:
         t0 = time.perf_counter()
         L = task.interaction_matrix()
         if self.fMc is None:
@@ -66,7 +66,7 @@ class QPController:
     def __init__(self, law):
         self.law = law
 
-    def __call__(self, task, robot, q, q_dot_measured, keep_visible=None, target_motion=None) -> Command:
+    def __call__(self, task, robot, q, keep_visible=None, target_motion=None) -> Command:
         step = self.law.step(task, robot, q, keep_visible=keep_visible, target_motion=target_motion)
         return Command(step.q_dot, step.status, step.solve_time, step.build_time)
 

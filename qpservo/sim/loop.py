@@ -218,7 +218,7 @@ def run_servo(
             target_motion = None
             if feedforward and e_prev is not None and e_prev.shape == e.shape:
                 target_motion = (e - e_prev) / dt - J_prev @ q_dot_meas
-            cmd = controller(task, ctrl_robot, q, q_dot_meas, keep_visible=keep, target_motion=target_motion)
+            cmd = controller(task, ctrl_robot, q, keep_visible=keep, target_motion=target_motion)
             if feedforward:
                 J_prev = task.interaction_matrix() @ ctrl_robot.camera_jacobian(q)
             e_prev = e
