@@ -8,7 +8,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from qpservo.bench import main
+from qpservo.bench.step import main
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__)

@@ -154,13 +154,11 @@ def build_parser() -> argparse.ArgumentParser:
     demo.set_defaults(func=_demo)
 
     bench = sub.add_parser(
-        "bench", help="time one control step for every solver vs the classic law"
+        "bench", help="benchmark suites: step timing, solvers, Monte Carlo, faults, scaling, peers"
     )
-    bench.add_argument("--repeats", type=int, default=2000, help="timed control steps per solver")
-    bench.add_argument(
-        "--out", default="benchmarks/results", help="folder for the JSON and Markdown results"
-    )
-    bench.add_argument("--quick", action="store_true", help="a short run (about 10 s) with fewer repeats")
+    from .bench import add_arguments as add_bench_arguments
+
+    add_bench_arguments(bench)
     bench.set_defaults(func=_bench)
 
     info_parser = sub.add_parser(

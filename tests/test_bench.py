@@ -1,4 +1,4 @@
-"""`qpservo bench --quick` runs end to end: every row, every solver, the in-loop probes, the plot.
+"""`qpservo bench step --quick` runs end to end: every row, every solver, the in-loop probes, the plot.
 No timing is asserted (benchmarks report; machines differ)."""
 
 import argparse
@@ -7,7 +7,7 @@ import json
 import pytest
 
 import qpservo as qs
-from qpservo.bench import REPLAYS, SCALING_POINTS, main
+from qpservo.bench.step import REPLAYS, SCALING_POINTS, main
 
 
 @pytest.fixture(scope="module")

@@ -33,22 +33,19 @@ they are not timed tests.
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import math
 import os
-import platform
 import subprocess
 import sys
 import time
 import warnings
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 
-PACKAGES = ("numpy", "scipy", "numba", "pin", "qpsolvers", "daqp", "proxsuite", "osqp", "clarabel", "piqp",
-            "highspy", "quadprog", "mujoco", "matplotlib")
+from .common import _load, interleaved, machine, summary, timings
+
 #: Interior-point backends (milliseconds per call here): a tenth of the repeats.
 SLOW_SOLVERS = ("clarabel", "highs")
 SCALING_POINTS = (4, 16, 64, 256, 1024)
@@ -56,94 +53,6 @@ SCALING_POINTS = (4, 16, 64, 256, 1024)
 PANDA_A_MAX = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
 LOOP_SCENARIO = "panda_ibvs"
 GAIN, DT = 0.5, 0.01
-
-# -- measurement helpers ----------------------------------------------------------------------
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-def _load() -> list[float] | None:
-    return [round(x, 2) for x in os.getloadavg()] if hasattr(os, "getloadavg") else None
-
-
-def machine() -> dict:
-    """Platform, CPU, cores, load average, Python and package versions, threading settings, date."""
-    versions = {}
-    for name in PACKAGES:
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            versions[name] = None
-    return {
-        "platform": platform.platform(),
-        "cpu": _cpu_model(),
-        "cores": os.cpu_count(),
-        "load_average": _load(),
-        "python": platform.python_version(),
-        "packages": versions,
-        "env": {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MUJOCO_GL")},
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-    }
-
-
-def timings(fn, repeats: int, warmup: int = 50, budget_s: float | None = None) -> np.ndarray:
-    """Per-call wall times [us] of ``fn()`` after ``warmup`` untimed calls. With ``budget_s`` the
-    number of timed calls is cut so that the row takes about that long (at least 20 calls)."""
-    t0 = time.perf_counter()
-    for _ in range(warmup):
-        fn()
-    if budget_s is not None and warmup:
-        per_call = (time.perf_counter() - t0) / warmup
-        repeats = max(min(repeats, int(budget_s / max(per_call, 1e-9))), min(repeats, 20))
-    out = np.empty(repeats)
-    clock = time.perf_counter_ns
-    for i in range(repeats):
-        t0 = clock()
-        fn()
-        out[i] = clock() - t0
-    return out * 1e-3
-
-
-def interleaved(fns: dict, repeats: int, blocks: int = 10, warmup: int = 50,
-                budget_s: float | None = None) -> dict:
-    """:func:`timings` of several functions in ``blocks`` alternating blocks (``repeats`` calls each in
-    all; with ``budget_s``, fewer so that all take about that long, at least 20 each):
-    ``{name: times [us]}``."""
-    t0 = time.perf_counter()
-    for fn in fns.values():
-        for _ in range(warmup):
-            fn()
-    if budget_s is not None and warmup:
-        per_round = (time.perf_counter() - t0) / warmup
-        repeats = max(min(repeats, int(budget_s / max(per_round, 1e-9))), min(repeats, 20))
-    blocks = max(min(blocks, repeats), 1)
-    sizes = [repeats // blocks + (1 if b < repeats % blocks else 0) for b in range(blocks)]
-    out = {name: [] for name in fns}
-    for size in sizes:
-        for name, fn in fns.items():
-            out[name].append(timings(fn, size, warmup=2))
-    return {name: np.concatenate(parts) for name, parts in out.items()}
-
-
-def summary(t, shift: float = 10.0) -> dict:
-    """Median, shifted geometric mean (shift in us, as qpbenchmark), p90 and min of times ``t`` [us]."""
-    t = np.asarray(t, dtype=float)
-    return {
-        "calls": int(t.size),
-        "median_us": float(np.median(t)),
-        "shifted_geomean_us": float(np.exp(np.mean(np.log(t + shift))) - shift),
-        "p90_us": float(np.percentile(t, 90)),
-        "min_us": float(np.min(t)),
-    }
-
 
 # -- the problems ---------------------------------------------------------------------------
 
@@ -185,7 +94,7 @@ def scene(points: int = 4):
 
 def three_limits(robot, camera) -> list:
     """Joint position dampers, joint velocity box, field of view with a 20 px margin."""
-    from .qp import FieldOfViewLimit, JointPositionLimit, JointVelocityLimit
+    from ..qp import FieldOfViewLimit, JointPositionLimit, JointVelocityLimit
 
     return [JointPositionLimit(robot), JointVelocityLimit(robot), FieldOfViewLimit(camera, margin=20.0)]
 
@@ -196,7 +105,7 @@ def three_limits(robot, camera) -> list:
 def loop_recorded_times(steps: int, mode: str = "geometric", runs: int = 1) -> dict:
     """The QP law in ``runs`` closed loops of ``panda_ibvs`` (``steps`` steps, no video, as
     ``run_scenario``): per step the recorded ``solve_time`` and ``build_time`` [us] and the statuses."""
-    from .sim.scenarios import prepare, run_scenario, scenario
+    from ..sim.scenarios import prepare, run_scenario, scenario
 
     sc = scenario(LOOP_SCENARIO)
     solve, build, status, medians = [], [], [], []
@@ -221,7 +130,7 @@ def _loop_child() -> None:  # pragma: no cover - run in a subprocess by the in-l
 
 def loop_in_subprocess(steps: int, runs: int, env: dict) -> dict:
     """:func:`loop_recorded_times` in a fresh Python process with environment ``env``."""
-    code = "from qpservo.bench import _loop_child; _loop_child()"
+    code = "from qpservo.bench.step import _loop_child; _loop_child()"
     out = subprocess.run([sys.executable, "-c", code, str(steps), str(runs)], env=env, check=True,
                          capture_output=True, text=True, timeout=600)
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -255,9 +164,9 @@ def probe_loop(steps: int, cycles: int, mode: str = "geometric", seed: int = 0) 
 
     import mujoco
 
-    from .sim.loop import run_servo
-    from .sim.measurement import Sensor, make_measurement
-    from .sim.scenarios import make_controller, prepare, scenario
+    from ..sim.loop import run_servo
+    from ..sim.measurement import Sensor, make_measurement
+    from ..sim.scenarios import make_controller, prepare, scenario
 
     sc = scenario(LOOP_SCENARIO)
     setup = prepare(sc)
@@ -356,7 +265,7 @@ class Suite:
     def __init__(self, repeats: int, quick: bool = False):
         import qpservo as qs
 
-        from .laws.classic import ClassicLaw
+        from ..laws.classic import ClassicLaw
 
         self.repeats, self.quick = repeats, quick
         self.loop_steps = 100 if quick else 300
@@ -375,7 +284,7 @@ class Suite:
 
     # the problems' pieces
     def qp_law(self, solver: str, extra: bool = False):
-        from .qp import JointAccelerationLimit, PostureObjective
+        from ..qp import JointAccelerationLimit, PostureObjective
 
         limits = three_limits(self.robot, self.camera)
         objectives = []
@@ -417,7 +326,7 @@ class Suite:
 
     # the plan
     def plan(self) -> list[tuple[str, object]]:
-        from .qp import available_solvers
+        from ..qp import available_solvers
 
         jobs = [("4-point steps", self.rows_step), ("QP step, 1024 points", self.row_1024)]
         for n in SCALING_POINTS:
@@ -471,8 +380,8 @@ class Suite:
     def rows_solver(self, name):
         import qpsolvers
 
-        from .qp import make_solver
-        from .qp.solvers.qpsolvers_solver import DEFAULT_OPTIONS
+        from ..qp import make_solver
+        from ..qp.solvers.qpsolvers_solver import DEFAULT_OPTIONS
 
         n_rep = max(self.repeats // 10, 20) if name in SLOW_SOLVERS else self.repeats
         n_rep = min(n_rep, self.repeats)
@@ -738,7 +647,9 @@ def main(args: argparse.Namespace) -> int:
     repeats = int(getattr(args, "repeats", 2000) or 2000)
     if quick:
         repeats = min(repeats, 50)
-    out = Path(getattr(args, "out", "benchmarks/results"))
+    out = Path(getattr(args, "out", None) or "benchmarks/results")
+    if out.suffix == ".json":  # the contract's --out FILE.json: the other files go beside it
+        out = out.parent
     report = run(repeats, quick, progress=bool(getattr(args, "progress", True)))
     out.mkdir(parents=True, exist_ok=True)
     (out / "step.json").write_text(json.dumps(report, indent=2) + "\n")

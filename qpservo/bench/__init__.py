@@ -1,0 +1,52 @@
+"""``qpservo bench <suite>``: the benchmark suites, each one module of this package with a
+``main(args) -> int`` (and optionally ``add_arguments(parser)`` for its own options).
+
+Every suite takes ``--quick`` (under a minute), ``--seed``, ``--trials``, ``--out FILE.json`` (a
+Markdown table and PNG plots are written beside it), ``--workers N`` (process pool) and
+``--scheduler ADDRESS`` (a Dask cluster); the JSON follows the contract of :mod:`.common`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+
+#: Suite names in the order ``qpservo bench --help`` lists them (a suite whose module is absent is
+#: not offered).
+SUITES = tuple(name for name in ("step", "solvers", "montecarlo", "faults", "scaling", "peers")
+               if importlib.util.find_spec(f"{__name__}.{name}") is not None)
+DEFAULT_SUITE = "step"
+RESULTS = "benchmarks/results"
+
+
+def suite(name: str):
+    """The module of suite ``name``."""
+    from ..errors import UnknownOptionError
+
+    if name not in SUITES:
+        raise UnknownOptionError("benchmark suite", name, list(SUITES))
+    return importlib.import_module(f"{__name__}.{name}")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options every suite shares (a suite reads the ones it needs)."""
+    parser.add_argument("suite", nargs="?", default=DEFAULT_SUITE, choices=SUITES,
+                        help=f"which suite to run (default: {DEFAULT_SUITE})")
+    parser.add_argument("--quick", action="store_true", help="a short run (under a minute)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random trials")
+    parser.add_argument("--trials", type=int, default=None, help="trials per row (suite default if omitted)")
+    parser.add_argument("--out", default=None,
+                        help=f"output JSON file (default {RESULTS}/<suite>.json; Markdown and PNG beside it)")
+    parser.add_argument("--workers", type=int, default=None, help="processes of the local pool (default: cores)")
+    parser.add_argument("--scheduler", default=None,
+                        help="address of a Dask scheduler to run the trials on (extra 'cluster')")
+    parser.add_argument("--repeats", type=int, default=2000, help="step suite: timed control steps per row")
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the suite ``args.suite`` (default ``step``)."""
+    name = getattr(args, "suite", None) or DEFAULT_SUITE
+    if getattr(args, "out", None) is None:
+        args.out = f"{RESULTS}/{name}.json"
+    return suite(name).main(args)
