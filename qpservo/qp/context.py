@@ -188,9 +188,18 @@ class StepContext:
 
     @property
     def task_jacobian(self) -> np.ndarray:
-        """Task Jacobian ``J = L J_c`` (k, n)."""
+        """Task Jacobian ``J = L J_c`` (k, n), or the task's own ``joint_jacobian`` (k, n) when it has
+        one (an estimated Jacobian, :class:`qpservo.estimation.EstimatedTask`): every term and both
+        laws then read it in place of the analytic one."""
         if self._J is None:
-            self._J = self.interaction_matrix @ self.camera_jacobian
+            J = getattr(self.task, "joint_jacobian", None)
+            if J is None:
+                self._J = self.interaction_matrix @ self.camera_jacobian
+            else:
+                if J.shape != (self.error.shape[0], self.nv):
+                    raise InvalidShapeError(f"the task's joint_jacobian must have shape "
+                                            f"({self.error.shape[0]}, {self.nv}), got {J.shape}")
+                self._J = J
         return self._J
 
     @property
