@@ -94,15 +94,25 @@ def interleaved(fns: dict, repeats: int, blocks: int = 10, warmup: int = 50,
     return {name: np.concatenate(parts) for name, parts in out.items()}
 
 
+def shifted_geomean(t, shift: float = 10.0) -> float:
+    r"""Shifted geometric mean :math:`\exp(\mathrm{mean}(\log(t + s))) - s` of times ``t`` [us] with
+    shift ``s`` [us] (qpbenchmark's summary: a few fast outliers do not dominate it)."""
+    t = np.asarray(t, dtype=float)
+    return float(np.exp(np.mean(np.log(t + shift))) - shift)
+
+
 def summary(t, shift: float = 10.0) -> dict:
-    """Median, shifted geometric mean (shift in us, as qpbenchmark), p90 and min of times ``t`` [us]."""
+    """Median, shifted geometric mean (shift in us, as qpbenchmark), p90, p99, min and max of times
+    ``t`` [us]."""
     t = np.asarray(t, dtype=float)
     return {
         "calls": int(t.size),
         "median_us": float(np.median(t)),
-        "shifted_geomean_us": float(np.exp(np.mean(np.log(t + shift))) - shift),
+        "shifted_geomean_us": shifted_geomean(t, shift),
         "p90_us": float(np.percentile(t, 90)),
+        "p99_us": float(np.percentile(t, 99)),
         "min_us": float(np.min(t)),
+        "max_us": float(np.max(t)),
     }
 
 
