@@ -1,4 +1,4 @@
-"""`qpservo bench step --quick` runs end to end: every row, every solver, the in-loop probes, the plot.
+"""`qpservo bench step --quick` runs end to end: every row, the in-loop probes, the output contract.
 No timing is asserted (benchmarks report; machines differ)."""
 
 import argparse
@@ -6,19 +6,18 @@ import json
 
 import pytest
 
-import qpservo as qs
-from qpservo.bench.step import REPLAYS, SCALING_POINTS, main
+from qpservo.bench.step import REPLAYS, main
 
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
-    assert main(argparse.Namespace(repeats=2000, out=str(out), quick=True, progress=False)) == 0
+    assert main(argparse.Namespace(repeats=2000, out=str(out / "step.json"), quick=True, progress=False)) == 0
     return out, json.loads((out / "step.json").read_text())
 
 
 def _cases(report):
-    return {(r["case"], r["solver"], r["points"]): r for r in report["results"]}
+    return {(r["case"], r["solver"], r["points"]): r for r in report["rows"]}
 
 
 def test_every_row_is_there(report):
@@ -27,11 +26,6 @@ def test_every_row_is_there(report):
     expected = [("classic law step", "-", 4), ("QP step, 4 points, 3 limits", "daqp", 4),
                 ("QP step, 4 points, 4 limits + posture", "daqp", 4), ("QP step, 1024 points, 3 limits", "daqp", 1024),
                 ("feature update only", "-", 4)]
-    expected += [(c, s, n) for n in SCALING_POINTS
-                 for c, s in (("scaling: QP step", "daqp"), ("scaling: classic law step", "-"))]
-    for name in qs.available_solvers():
-        expected += [("QP step, adapter", name, 4), ("QP step, via qpsolvers", f"qpsolvers:{name}", 4),
-                     ("solve only, adapter", name, 4), ("solve only, qpsolvers.solve_qp", name, 4)]
     loop = ["in-loop: recorded solve + build", "micro: recorded solve + build",
             "in-loop: controller call, first after physics", "in-loop: controller call, again at once",
             "in-loop: recorded, image mode", "in-loop, image mode: controller call, first after render",
@@ -42,28 +36,24 @@ def test_every_row_is_there(report):
     expected += [(c, "daqp", 4) for c in loop]
     missing = [e for e in expected if e not in cases]
     assert not missing
-    for r in rep["results"]:
+    for r in rep["rows"]:
         assert r["calls"] >= 1 and r["median_us"] > 0 and r["p90_us"] >= r["min_us"]
     assert cases[("QP step, 4 points, 4 limits + posture", "daqp", 4)]["ratio_to_3_limits"] > 0
 
 
-def test_qp_rows_are_optimal_and_solvers_agree_with_daqp(report):
+def test_qp_rows_are_optimal(report):
     _, rep = report
-    qp_rows = [r for r in rep["results"] if "status" in r]
-    assert len(qp_rows) > 30
+    qp_rows = [r for r in rep["rows"] if "status" in r]
+    assert len(qp_rows) > 15
     assert all(r["status"] == "optimal" for r in qp_rows), [(r["case"], r["status"]) for r in qp_rows]
-    solver_rows = [r for r in rep["results"] if r["section"] == "solvers"]
-    assert len(solver_rows) == 4 * len(qs.available_solvers())
-    assert all(r["max_diff_vs_daqp"] < 1e-5 for r in solver_rows), [
-        (r["case"], r["solver"], r["max_diff_vs_daqp"]) for r in solver_rows]
+    assert {r["section"] for r in rep["rows"]} == {"step", "in-loop"}  # scaling and solvers: own suites
 
 
 def test_report_files_and_machine(report):
     out, rep = report
+    assert rep["suite"] == "step" and rep["date"] == rep["machine"]["date"] and "seed" in rep
     m = rep["machine"]
     assert m["cores"] >= 1 and m["cpu"] and m["date"] and m["packages"]["numpy"] and m["packages"]["daqp"]
     assert rep["quick"] is True and rep["problem"]["loop"]["scenario"] == "panda_ibvs"
     md = (out / "step.md").read_text()
-    assert "| case |" in md and "## Scaling" in md and "## In the loop" in md
-    png = (out / "scaling.png").read_bytes()
-    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+    assert "| case |" in md and "## Step" in md and "## In the loop" in md

@@ -9,14 +9,6 @@ qpbenchmark; the machine, versions, load and date recorded with them):
     joint velocity box, field of view with a 20 px margin), the same with a ``PostureObjective`` and a
     ``JointAccelerationLimit`` (``QP step, 4 points, 4 limits + posture``), ``QP step, 1024 points,
     3 limits`` (a 32 x 32 grid, 2048 field-of-view rows) and ``feature update only``.
-``scaling``
-    ``scaling: QP step`` and ``scaling: classic law step`` for 4, 16, 64, 256 and 1024 points (square
-    grids); also plotted to ``scaling.png``.
-``solvers``
-    per installed solver: ``QP step, adapter`` (``QPLaw(solver=name)``), ``QP step, via qpsolvers``
-    (``"qpsolvers:<name>"``), and on the identical recorded problem of the DAQP step ``solve only,
-    adapter`` vs ``solve only, qpsolvers.solve_qp`` (``problem.one_sided()`` then ``solve_qp`` with the
-    adapter's options, both timed: each starts from the same ``QPProblem``). Each row records its status and ``max_diff_vs_daqp`` = max |q_dot - q_dot_daqp|.
 ``in-loop``
     the QP law inside a short MuJoCo closed loop (``panda_ibvs``, ``mode="geometric"``, no video): the
     recorded ``solve_time + build_time`` per step beside the micro-benchmark's same quantity (blocks of
@@ -25,9 +17,15 @@ qpbenchmark; the machine, versions, load and date recorded with them):
     loop's states replayed outside the loop with or without other work between the calls, image mode,
     fresh processes with the default and with one OpenBLAS thread). ``benchmarks/README.md`` reads them.
 
-Rows compared with each other (the 4-point steps, each scaling pair, the loop and the micro-benchmark)
-are measured in alternating blocks, so that a drift of the machine hits them alike. Benchmarks report;
-they are not timed tests.
+The growth with the number of points and of joints is the ``scaling`` suite's
+(:mod:`qpservo.bench.scaling`), every solver's step the ``solvers`` suite's
+(:mod:`qpservo.bench.solvers`); both build their problems with this module's :func:`scene`,
+:func:`qp_law`, :func:`qp_step_fn` and :func:`classic_step_fn`.
+
+Rows compared with each other (the 4-point steps, the loop and the micro-benchmark) are measured in
+alternating blocks, so that a drift of the machine hits them alike. Benchmarks report; they are not
+timed tests. The JSON follows the suites' contract (:func:`qpservo.bench.common.report`: ``suite``,
+``machine``, ``date``, ``seed``, ``trials``, ``rows``) with the problem's description beside the rows.
 """
 
 from __future__ import annotations
@@ -44,11 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import _load, interleaved, machine, summary, timings
+from .common import _load, interleaved, report, summary, timings, write_json
 
-#: Interior-point backends (milliseconds per call here): a tenth of the repeats.
-SLOW_SOLVERS = ("clarabel", "highs")
-SCALING_POINTS = (4, 16, 64, 256, 1024)
 #: Franka Panda joint acceleration limits [rad/s^2] (datasheet) for the acceleration-limit row.
 PANDA_A_MAX = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
 LOOP_SCENARIO = "panda_ibvs"
@@ -70,33 +65,79 @@ def grid_points(points: int, a: float = 0.1, Z: float = 0.5) -> np.ndarray:
     return np.column_stack([X.ravel(), Y.ravel(), np.full(points, Z)])
 
 
-def scene(points: int = 4):
-    """Panda at a pose 0.5 rad (joint 7) from the goal and ``points`` points 0.5 m ahead of the goal
-    camera (4: the square's corners 0.2 m apart; else a square grid over the same square).
+#: Start offset from the home pose [rad] per robot: the Panda turned 0.5 rad about the optical axis
+#: (joint 7), the UR5e the same on its last wrist joint, the pan-tilt unit 0.1 / 0.05 rad off.
+START_OFFSETS = {"panda": (0, 0, 0, 0, 0, 0, 0.5), "ur5e": (0, 0, 0, 0, 0, 0.5), "pan_tilt": (0.1, 0.05)}
 
-    Returns ``(robot, camera, q, cP, desired)``: cP (N, 3) the points in the camera at q (the step's
-    "measurement"), desired the :class:`~qpservo.features.points.ImagePoint` at the goal.
+
+def scene(points: int = 4, robot: str = "panda"):
+    """``robot`` (a model name of :data:`START_OFFSETS`) at its start offset from the goal (home) and
+    ``points`` points 0.5 m ahead of the goal camera (4: the square's corners 0.2 m apart; else a
+    square grid over the same square).
+
+    Returns ``(robot, camera, q, cP, desired)``: q (n,) [rad], cP (N, 3) [m] the points in the camera
+    at q (the step's "measurement"), desired the :class:`~qpservo.features.points.ImagePoint` at the
+    goal.
     """
     import qpservo as qs
     from qpservo.features.projection import transform_points
     from qpservo.robot import Robot
     from qpservo.spatial import inverse
 
-    robot = Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
+    model = Robot.from_mjcf(qs.models.path(robot), camera_frame="camera")
     camera = qs.PinholeCamera(width=640, height=480, px=600, py=600, u0=320, v0=240)
     cP_goal = grid_points(points)
-    wP = transform_points(robot.fMc(robot.q_home), cP_goal)
-    q = robot.q_home.copy()
-    q[6] += 0.5
-    cP = transform_points(inverse(robot.fMc(q)), wP)  # the "measurement" of this step
-    return robot, camera, q, cP, qs.ImagePoint.from_points(cP_goal)
+    wP = transform_points(model.fMc(model.q_home), cP_goal)
+    q = model.q_home + np.asarray(START_OFFSETS[robot], dtype=float)
+    cP = transform_points(inverse(model.fMc(q)), wP)  # the "measurement" of this step
+    return model, camera, q, cP, qs.ImagePoint.from_points(cP_goal)
 
 
-def three_limits(robot, camera) -> list:
-    """Joint position dampers, joint velocity box, field of view with a 20 px margin."""
+def three_limits(robot, camera, field_of_view: bool = True) -> list:
+    """Joint position dampers, joint velocity box, field of view with a 20 px margin (omitted with
+    ``field_of_view=False``)."""
     from ..qp import FieldOfViewLimit, JointPositionLimit, JointVelocityLimit
 
-    return [JointPositionLimit(robot), JointVelocityLimit(robot), FieldOfViewLimit(camera, margin=20.0)]
+    limits = [JointPositionLimit(robot), JointVelocityLimit(robot)]
+    return limits + [FieldOfViewLimit(camera, margin=20.0)] if field_of_view else limits
+
+
+def qp_law(robot, camera, solver: str = "daqp", extra: bool = False, field_of_view: bool = True):
+    """``QPLaw(gain=GAIN, dt=DT)`` with :func:`three_limits`; ``extra`` adds a ``PostureObjective`` and
+    the Panda's ``JointAccelerationLimit``."""
+    from ..laws.qp import QPLaw
+    from ..qp import JointAccelerationLimit, PostureObjective
+
+    limits = three_limits(robot, camera, field_of_view)
+    objectives = []
+    if extra:
+        limits.append(JointAccelerationLimit(a_max=np.array(PANDA_A_MAX)))
+        objectives.append(PostureObjective())
+    return QPLaw(gain=GAIN, dt=DT, solver=solver, limits=limits, objectives=objectives)
+
+
+def qp_step_fn(law, task, robot, q, cP):
+    """One timed QP control step: the feature update from the points cP (N, 3) [m], then
+    ``law.step(task, robot, q)`` (returns the :class:`~qpservo.qp.result.QPStep`)."""
+    from ..features.points import ImagePoint
+
+    def step():
+        task.update(0, ImagePoint.from_points(cP))
+        return law.step(task, robot, q)
+
+    return step
+
+
+def classic_step_fn(classic, task, robot, q, cP):
+    """One timed classic control step: the feature update, then
+    ``classic.joint_velocity(task, robot.cVe, robot.eJe(q))`` (Chaumette 2014, eq. 8; returns q_dot)."""
+    from ..features.points import ImagePoint
+
+    def step():
+        task.update(0, ImagePoint.from_points(cP))
+        return classic.joint_velocity(task, robot.cVe, robot.eJe(q))
+
+    return step
 
 
 # -- the closed loop ----------------------------------------------------------------------
@@ -284,36 +325,15 @@ class Suite:
 
     # the problems' pieces
     def qp_law(self, solver: str, extra: bool = False):
-        from ..qp import JointAccelerationLimit, PostureObjective
-
-        limits = three_limits(self.robot, self.camera)
-        objectives = []
-        if extra:
-            limits.append(JointAccelerationLimit(a_max=np.array(PANDA_A_MAX)))
-            objectives.append(PostureObjective())
-        return self.qs.QPLaw(gain=GAIN, dt=DT, solver=solver, limits=limits, objectives=objectives)
+        return qp_law(self.robot, self.camera, solver, extra)
 
     def qp_step(self, law, task=None, cP=None):
-        task = self.task if task is None else task
-        cP = self.cP if cP is None else cP
-        ImagePoint, robot, q = self.qs.ImagePoint, self.robot, self.q
-
-        def step():
-            task.update(0, ImagePoint.from_points(cP))
-            return law.step(task, robot, q)
-
-        return step
+        return qp_step_fn(law, self.task if task is None else task, self.robot, self.q,
+                          self.cP if cP is None else cP)
 
     def classic_step(self, task=None, cP=None):
-        task = self.task if task is None else task
-        cP = self.cP if cP is None else cP
-        ImagePoint, robot, q, classic = self.qs.ImagePoint, self.robot, self.q, self.classic
-
-        def step():
-            task.update(0, ImagePoint.from_points(cP))
-            return classic.joint_velocity(task, robot.cVe, robot.eJe(q))
-
-        return step
+        return classic_step_fn(self.classic, self.task if task is None else task, self.robot, self.q,
+                               self.cP if cP is None else cP)
 
     def diff(self, q_dot) -> float:
         return float(np.max(np.abs(np.asarray(q_dot)[: self.problem.nv] - self.reference.q_dot)))
@@ -326,13 +346,7 @@ class Suite:
 
     # the plan
     def plan(self) -> list[tuple[str, object]]:
-        from ..qp import available_solvers
-
         jobs = [("4-point steps", self.rows_step), ("QP step, 1024 points", self.row_1024)]
-        for n in SCALING_POINTS:
-            jobs.append((f"scaling, {n} points", lambda n=n: self.row_scaling(n)))
-        for name in available_solvers():
-            jobs.append((f"solver {name}", lambda name=name: self.rows_solver(name)))
         jobs += [("in-loop vs micro, recorded", self.rows_loop), ("in-loop probes and replays", self.rows_probe),
                  ("in-loop, image mode", self.row_image), ("in-loop, fresh processes", self.rows_processes)]
         return jobs
@@ -365,51 +379,6 @@ class Suite:
         self.add("step", "QP step, 1024 points, 3 limits", "daqp",
                  timings(step, self.repeats, warmup=10, budget_s=2.0 if self.quick else 10.0),
                  points=1024, status=s.status, rows=int(s.problem.G.shape[0]))
-
-    # scaling
-    def row_scaling(self, points):
-        task, cP = self._grid(points)
-        budget = 1.0 if self.quick else 8.0
-        step = self.qp_step(self.qp_law("daqp"), task, cP)
-        t = interleaved({"qp": step, "classic": self.classic_step(task, cP)}, self.repeats, warmup=10,
-                        budget_s=budget)
-        self.add("scaling", "scaling: QP step", "daqp", t["qp"], points=points, status=step().status)
-        self.add("scaling", "scaling: classic law step", "-", t["classic"], points=points)
-
-    # solvers
-    def rows_solver(self, name):
-        import qpsolvers
-
-        from ..qp import make_solver
-        from ..qp.solvers.qpsolvers_solver import DEFAULT_OPTIONS
-
-        n_rep = max(self.repeats // 10, 20) if name in SLOW_SOLVERS else self.repeats
-        n_rep = min(n_rep, self.repeats)
-        warm = 5 if name in SLOW_SOLVERS else 50
-        P = self.problem
-        adapter = make_solver(name)
-        A, b = (P.A, P.b) if P.A.shape[0] else (None, None)
-        options = DEFAULT_OPTIONS.get(name, {})
-
-        def plain():  # from the same QPProblem as the adapter: its one-sided form is part of the call
-            G1, h1 = P.one_sided()
-            return qpsolvers.solve_qp(P.H, P.c, G1, h1, A, b, P.lb, P.ub, solver=name, **options)
-
-        fns = {"QP step, adapter": self.qp_step(self.qp_law(name)),
-               "QP step, via qpsolvers": self.qp_step(self.qp_law(f"qpsolvers:{name}")),
-               "solve only, adapter": lambda: adapter.solve(P), "solve only, qpsolvers.solve_qp": plain}
-        steps = {case: fns[case]() for case in ("QP step, adapter", "QP step, via qpsolvers")}
-        result, x = adapter.solve(P), plain()
-        t = interleaved(fns, n_rep, warmup=warm)  # the four rows alternate (same machine state)
-        for case, solver_name in (("QP step, adapter", name), ("QP step, via qpsolvers", f"qpsolvers:{name}")):
-            self.add("solvers", case, solver_name, t[case], status=steps[case].status,
-                     max_diff_vs_daqp=self.diff(steps[case].q_dot))
-        self.add("solvers", "solve only, adapter", name, t["solve only, adapter"],
-                 status="optimal" if result.found else f"not found: {result.status}",
-                 max_diff_vs_daqp=self.diff(result.x) if result.found else float("inf"))
-        self.add("solvers", "solve only, qpsolvers.solve_qp", name, t["solve only, qpsolvers.solve_qp"],
-                 status="optimal" if x is not None else "not found",
-                 max_diff_vs_daqp=self.diff(x) if x is not None else float("inf"))
 
     # in the loop
     def _loop_row(self, case, data, **extra):
@@ -492,34 +461,28 @@ class Suite:
                               f"{r['median_us']:9.1f} us")
 
 
-def run(repeats: int, quick: bool = False, progress: bool = True) -> dict:
-    """Measure every row; returns the report (machine, settings, problem, rows)."""
+def run(repeats: int, quick: bool = False, progress: bool = True, seed: int = 0) -> dict:
+    """Measure every row; returns the report (the suites' contract, with the problem and settings)."""
     warnings.simplefilter("ignore")
     os.environ.setdefault("MUJOCO_GL", "egl")
-    info = machine()
-    t0 = time.perf_counter()
+    t0, load_start = time.perf_counter(), _load()
     suite = Suite(repeats, quick)
     suite.run(progress)
     P = suite.problem
-    return {
-        "machine": info,
-        "load_average_end": _load(),
-        "duration_s": round(time.perf_counter() - t0, 1),
-        "repeats": repeats,
-        "quick": quick,
-        "problem": {
-            "robot": "panda (7 dof), joint 7 0.5 rad from the goal",
-            "points": 4,
-            "limits": ["JointPositionLimit", "JointVelocityLimit", "FieldOfViewLimit(margin=20 px)"],
-            "extra": ["JointAccelerationLimit(a_max=Panda datasheet)", "PostureObjective()"],
-            "gain": GAIN, "dt": DT, "damping": 1e-6,
-            "variables": P.nx, "rows": int(P.G.shape[0]), "equalities": int(P.A.shape[0]),
-            "loop": {"scenario": LOOP_SCENARIO, "mode": "geometric", "steps": suite.loop_steps,
-                     "runs": suite.loop_runs, "image_steps": suite.image_steps,
-                     "replay_cycles": suite.replay_cycles},
-        },
-        "results": suite.rows,
+    problem = {
+        "robot": "panda (7 dof), joint 7 0.5 rad from the goal",
+        "points": 4,
+        "limits": ["JointPositionLimit", "JointVelocityLimit", "FieldOfViewLimit(margin=20 px)"],
+        "extra": ["JointAccelerationLimit(a_max=Panda datasheet)", "PostureObjective()"],
+        "gain": GAIN, "dt": DT, "damping": 1e-6,
+        "variables": P.nx, "rows": int(P.G.shape[0]), "equalities": int(P.A.shape[0]),
+        "loop": {"scenario": LOOP_SCENARIO, "mode": "geometric", "steps": suite.loop_steps,
+                 "runs": suite.loop_runs, "image_steps": suite.image_steps,
+                 "replay_cycles": suite.replay_cycles},
     }
+    return report("step", suite.rows, seed, None, load_average_start=load_start, load_average_end=_load(),
+                  duration_s=round(time.perf_counter() - t0, 1), repeats=repeats, quick=quick,
+                  problem=problem)
 
 
 # -- output ---------------------------------------------------------------------------------
@@ -535,15 +498,15 @@ def _find(rows, case, solver=None, points=None):
 
 def markdown(report: dict) -> str:
     """The report as Markdown tables."""
-    m, rows = report["machine"], report["results"]
+    m, rows = report["machine"], report["rows"]
     lines = [
         "# One control step of the QP law (one assembly path) beside the classic law",
         "",
         f"- date: {m['date']}; machine: {m['platform']}, {m['cpu']}, {m['cores']} cores; load average "
-        f"{m['load_average']} at start, {report['load_average_end']} at end; run {report['duration_s']} s",
+        f"{report['load_average_start']} at start, {report['load_average_end']} at end; run {report['duration_s']} s",
         f"- Python {m['python']}; " + ", ".join(f"{k} {v}" for k, v in m["packages"].items() if v),
-        f"- {report['repeats']} timed calls per row{' (quick run)' if report['quick'] else ''}; a tenth "
-        "for clarabel and highs, fewer where a row's time budget cuts them (column `calls`); times in "
+        f"- {report['repeats']} timed calls per row{' (quick run)' if report['quick'] else ''}; "
+        "fewer where a row's time budget cuts them (column `calls`); times in "
         "microseconds; shifted geomean: shift 10 us",
         "- problem: Panda 7 dof, joint 7 0.5 rad from the goal, image points 0.5 m ahead; DAQP unless "
         "stated; limits: joint position dampers, joint velocity box, field of view (20 px margin)",
@@ -561,25 +524,7 @@ def markdown(report: dict) -> str:
     if extra:
         lines += ["", f"Adding the posture objective and the joint acceleration limit: "
                       f"{extra['ratio_to_3_limits']:.2f}x the 3-limit step (medians)."]
-    lines += ["", "## Scaling with the number of points (median [us]; `scaling.png`)", "",
-              "| points | QP step (DAQP) | p90 | classic law step | p90 | QP / classic |",
-              "|---:|---:|---:|---:|---:|---:|"]
-    for n in SCALING_POINTS:
-        qp, cl = _find(rows, "scaling: QP step", points=n), _find(rows, "scaling: classic law step", points=n)
-        if qp and cl:
-            lines.append(f"| {n} | {qp['median_us']:.1f} | {qp['p90_us']:.1f} | {cl['median_us']:.1f} | "
-                         f"{cl['p90_us']:.1f} | {qp['median_us'] / cl['median_us']:.2f} |")
-    lines += ["", "## Solvers (4 points, 3 limits)", "",
-              "`QP step` rows: feature update + `QPLaw.step`; `solve only` rows: the DAQP step's recorded "
-              "problem, through the adapter or as `problem.one_sided()` + `qpsolvers.solve_qp` (same options); "
-              "`max diff` = max abs(q_dot - q_dot_daqp) [rad/s]. The four rows of a solver alternate.", "",
-              "| case | solver | calls | median [us] | shifted geomean [us] | p90 [us] | status | max diff |",
-              "|---|---|---:|---:|---:|---:|---|---:|"]
-    for r in rows:
-        if r["section"] == "solvers":
-            lines.append(f"| {r['case']} | {r['solver']} | {r['calls']} | {r['median_us']:.1f} | "
-                         f"{r['shifted_geomean_us']:.1f} | {r['p90_us']:.1f} | {r['status']} | "
-                         f"{r['max_diff_vs_daqp']:.1e} |")
+    lines += ["", "The growth with points and joints: `scaling.md`; every solver: `solvers.md`."]
     micro = _find(rows, "micro: recorded solve + build")
     loop = report["problem"]["loop"]
     lines += ["", f"## In the loop ({loop['scenario']}, geometric, {loop['steps']} steps x {loop['runs']} "
@@ -606,56 +551,22 @@ def markdown(report: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot_scaling(report: dict, path: Path) -> Path:
-    """Log-log plot of the step time vs the number of points (QP step and classic law, median and p90)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import matplotlib.ticker
-
-    rows = report["results"]
-    fig, ax = plt.subplots(figsize=(6.4, 4.4))
-    for case, label, style in (("scaling: QP step", "QP step (DAQP, 3 limits)", "o-"),
-                               ("scaling: classic law step", "classic law step", "s--")):
-        pts = [r for r in rows if r["case"] == case]
-        n = [r["points"] for r in pts]
-        med = [r["median_us"] for r in pts]
-        p90 = [r["p90_us"] for r in pts]
-        line, = ax.loglog(n, med, style, label=f"{label}, median")
-        ax.fill_between(n, med, p90, color=line.get_color(), alpha=0.15, label=f"{label}, median to p90")
-    ax.set_xlabel("image points (QP: 2 field-of-view rows each)")
-    ax.set_ylabel("step time [us] (feature update + law)")
-    ax.set_xticks(SCALING_POINTS, [str(n) for n in SCALING_POINTS])
-    ax.yaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
-    ax.yaxis.set_minor_formatter(matplotlib.ticker.ScalarFormatter())
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    m = report["machine"]
-    ax.set_title(f"Panda 7 dof, {m['date'][:10]}, {m['cpu'][:40]}", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
-
-
 def main(args: argparse.Namespace) -> int:
-    """Run the benchmark, print the tables, write ``step.json``, ``step.md`` and ``scaling.png`` into
-    ``args.out``. ``args.quick`` (optional): a run under about a minute (at most 50 calls per row,
-    shorter loops)."""
+    """Run the suite, print the tables, write ``step.json`` and ``step.md`` (``args.out``: a JSON file,
+    the Markdown beside it, or a folder). ``args.quick`` (optional): a run under about a minute (at
+    most 50 calls per row, shorter loops)."""
     quick = bool(getattr(args, "quick", False))
     repeats = int(getattr(args, "repeats", 2000) or 2000)
     if quick:
         repeats = min(repeats, 50)
-    out = Path(getattr(args, "out", None) or "benchmarks/results")
-    if out.suffix == ".json":  # the contract's --out FILE.json: the other files go beside it
-        out = out.parent
-    report = run(repeats, quick, progress=bool(getattr(args, "progress", True)))
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "step.json").write_text(json.dumps(report, indent=2) + "\n")
-    md = markdown(report)
-    (out / "step.md").write_text(md)
-    plot_scaling(report, out / "scaling.png")
+    out = Path(getattr(args, "out", None) or "benchmarks/results/step.json")
+    if out.suffix != ".json":
+        out = out / "step.json"
+    data = run(repeats, quick, progress=bool(getattr(args, "progress", True)),
+               seed=int(getattr(args, "seed", 0) or 0))
+    write_json(data, out)
+    md = markdown(data)
+    out.with_suffix(".md").write_text(md)
     print(md)
-    print(f"wrote {out / 'step.json'}, {out / 'step.md'}, {out / 'scaling.png'}")
+    print(f"wrote {out}, {out.with_suffix('.md')}")
     return 0
