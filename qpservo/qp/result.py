@@ -87,6 +87,8 @@ class QPStep:
         context: the step's :class:`~qpservo.qp.context.StepContext` (error, L, J, tracked points).
         results: the :class:`~qpservo.qp.solvers.base.SolverResult` of each attempt, as
             ``(("hard", result), ("relaxed", result))`` (the second only after a failed hard solve).
+        prediction: the :class:`~qpservo.qp.prediction.PredictionReport` of a law with latency
+            compensation or uncertain limits (prediction error, innovation, widening), else ``None``.
 
     Explanations (computed on first access): :attr:`solver_status`, :attr:`hard_status`,
     :attr:`solver_raw_status`, :attr:`active`, :attr:`slack_by_limit`, :attr:`violated_at_start`,
@@ -94,7 +96,8 @@ class QPStep:
     """
 
     __slots__ = ("q_dot", "status", "slack", "solve_time", "build_time", "x", "context", "results",
-                 "_problem", "_snapshot", "_level1", "_level2", "_active", "_violated", "_blocked", "_message")
+                 "_problem", "_snapshot", "_level1", "_level2", "_active", "_violated", "_blocked", "_message",
+                 "prediction")
 
     def __init__(self, q_dot, status, slack, solve_time, build_time, x=None, context=None, results=(),
                  problem: QPProblem | None = None, snapshot=None):
@@ -103,6 +106,7 @@ class QPStep:
         self.x, self.context, self.results = x, context, results
         self._level2, self._snapshot = problem, snapshot
         self._problem = self._level1 = self._active = self._violated = self._blocked = self._message = None
+        self.prediction = None
 
     # -- the problem ----------------------------------------------------------------------------
     @property
