@@ -1,0 +1,270 @@
+r"""Model-free partial pose from the homography between the desired and the current images of a planar
+target (Malis, Chaumette & Boudet 1999; Malis & Vargas 2007): the rotation :math:`{}^cR_{c^*}`, the
+translation up to the plane distance :math:`{}^ct_{c^*}/d^*`, the plane normal :math:`n^*` and the
+depth ratios :math:`Z/Z^*`, from matched points alone (no 3D model of the target).
+
+**The homography.** The target's points lie on a plane :math:`n^{*T} X^* = d^*` of the desired camera
+frame c* (unit normal :math:`n^*` pointing from the camera to the plane, distance :math:`d^* > 0` [m]).
+A point moves to the current camera as :math:`X = {}^cR_{c^*} X^* + {}^ct_{c^*}` and, on the plane,
+:math:`1 = n^{*T} X^* / d^*`, so
+
+.. math::
+    X = H X^*, \qquad H = {}^cR_{c^*} + \frac{{}^ct_{c^*}\, n^{*T}}{d^*}, \qquad
+    Z\, m = Z^*\, H\, m^*
+
+with :math:`m = (x, y, 1)` and :math:`m^* = (x^*, y^*, 1)` the normalized image points [-] of the same
+plane point in the current and desired images and Z, Z* its depths [m]. The points give H up to scale;
+the Euclidean H above has its middle singular value equal to 1 (Malis & Vargas 2007, §3), which fixes
+the scale, and the sign is the one that puts the points in front of both cameras (Z, Z* > 0).
+
+**Depth ratio.** The third row of :math:`Z m = Z^* H m^*` gives, for every point,
+
+.. math::
+    \frac{Z}{Z^*} = e_3^T H\, m^*
+                = \det(H)\, \frac{n^{*T} m^*}{n^T m}, \qquad
+    \det(H) = 1 + \frac{n^{*T}\, {}^{c^*}R_c\, {}^ct_{c^*}}{d^*} = \frac{d}{d^*}
+
+(:math:`n = {}^cR_{c^*} n^*` the normal in the current frame, :math:`d = d^* + n^T\,{}^ct_{c^*}` the
+current distance to the plane; the second form follows from :math:`Z = d / n^T m`,
+:math:`Z^* = d^* / n^{*T} m^*` and :math:`\det(R + t n^{*T}/d^*) = 1 + n^{*T} R^T t / d^*`). qpservo uses
+the first form, :math:`e_3^T H m^*`: it needs no decomposition, so it stays defined when the translation
+vanishes and the normal with it (at the goal).
+
+**Translation.** Only :math:`{}^ct_{c^*}/d^*` [-] is known: a scene twice as large and twice as far
+gives the same images. The 2-1/2D features need no translation, only the depth ratio and, in their
+interaction matrix, one metric scalar: the desired depth :math:`Z^*` [m] of the reference point.
+
+**Estimation.** H is the normalized direct linear transform (Hartley 1997) of the N >= 4 matches, in
+double precision: the points of each image are centred and scaled to a mean distance of sqrt(2), the
+2N x 9 system :math:`A h = 0` is solved by SVD (least squares for N > 4), and the conditioning is
+undone. OpenCV's ``findHomography`` converts the points to 32-bit floats, which limits it to a relative
+error of about 1e-7; the decomposition is OpenCV's ``decomposeHomographyMat`` (Malis & Vargas 2007) in
+double precision. The matches determine H when the design matrix has rank 8: its two smallest singular
+values, relative to the largest, are the test (``min_conditioning``); collinear points, or three of four
+on a line, give a rank below 8 and are refused (:class:`~qpservo.errors.InvalidValueError`), and so is a
+singular H (its smallest singular value below ``min_conditioning`` times its largest: the points of one
+image only are collinear).
+
+**Choosing the solution.** The decomposition gives four solutions, two pairs
+:math:`(R_a, \pm t_a, \pm n_a)`, :math:`(R_b, \pm t_b, \pm n_b)` (Malis & Vargas 2007, §4):
+
+1. *Visibility*: every point is in front of both cameras, :math:`n^{*T} m^*_i > 0` in the desired image
+   and :math:`(R n^*)^T m_i > 0` in the current one (the plane's depth :math:`Z = d/n^T m`, with d and d*
+   > 0). This keeps one solution of each pair.
+2. *Reference normal*: of the (usually two) left, the one whose normal :math:`n^*` is closest to a
+   reference normal, the largest :math:`n_{ref}^T n^*`. :math:`n^*` is the target plane's normal in the
+   desired camera, which does not change while the camera moves (static target): the reference is a
+   rough prior at the first image (``(0, 0, 1)``: the target roughly faces the desired camera) and the
+   previous image's choice afterwards (:class:`~qpservo.sim.tasks_homography.HomographyTwoHalfDTask`).
+   When the two normals are close the two rotations are too (less than half the normals' angle apart):
+   with the prior (0, 0, 1) and a target tilted 13 to 30 deg, a few percent of random views pick the
+   other solution; within about 10 deg of the prior, none did (tests/test_homography.py).
+
+**Noise.** Four points determine H exactly, so nothing averages their noise out, and the rotation
+absorbs the error of the normal, which comes from the perspective distortion of a small target alone:
+for a 0.12 m square 0.45 m away (90-300 px wide), Gaussian noise in both images gives a median rotation
+error of 0.19 deg at 0.05 px, 2.4 deg at 0.5 px and 10 deg at 2 px (about linear), twice that of
+solvePnP on the same points, which knows the square's size.
+
+With a pure rotation (:math:`\|H^T H - I\|_\infty < 10^{-3}`, about :math:`\|t\|/d^* < 5\cdot 10^{-4}`)
+OpenCV returns the one solution :math:`R = H`, t = 0, n = 0 (the normal is then undefined): qpservo
+keeps it and reports ``rotation_only``. Every rotation is the nearest rotation matrix (SVD) to OpenCV's,
+which only matters there: H is then within about :math:`\|t\|/2d^*` rad of a rotation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .._validation import as_finite
+from ..errors import InvalidShapeError, InvalidValueError
+
+#: default smallest relative singular value (8th / 1st) of the conditioned DLT system: about 0.3 for a
+#: square seen at a moderate angle, 0.03 at 85 deg of tilt, 4e-4 for three of four points within 0.5 px
+#: of a line in a 160 px wide image, 1e-17 for exactly collinear points
+MIN_CONDITIONING = 1e-3
+
+
+def _conditioning(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Hartley's conditioning: the points (N, 2) centred and scaled to a mean distance of sqrt(2), and
+    the (3, 3) similarity T that does it (``T @ (x, y, 1)``)."""
+    centre = xy.mean(axis=0)
+    spread = np.linalg.norm(xy - centre, axis=1).mean()
+    if spread <= 0.0:
+        raise InvalidValueError(f"the points must not all coincide, got {xy.tolist()}")
+    s = np.sqrt(2.0) / spread
+    T = np.array([[s, 0.0, -s * centre[0]], [0.0, s, -s * centre[1]], [0.0, 0.0, 1.0]])
+    return (xy - centre) * s, T
+
+
+def _matches(xy, xy_desired) -> tuple[np.ndarray, np.ndarray]:
+    xy = as_finite("xy (current normalized points)", xy, shape=(None, 2))
+    xy_desired = as_finite("xy_desired (desired normalized points)", xy_desired, shape=(None, 2))
+    if xy.shape != xy_desired.shape:
+        raise InvalidShapeError(
+            f"xy and xy_desired must match point for point, got shapes {xy.shape} and {xy_desired.shape}")
+    if xy.shape[0] < 4:
+        raise InvalidShapeError(f"a homography needs at least 4 matched points, got {xy.shape[0]}")
+    return xy, xy_desired
+
+
+def estimate_homography(xy, xy_desired, min_conditioning: float = MIN_CONDITIONING) -> np.ndarray:
+    r"""Euclidean homography H (3, 3) with :math:`m \propto H m^*` from matched normalized points.
+
+    Args:
+        xy: current normalized image points (N, 2) [-], N >= 4, on one plane of the scene.
+        xy_desired: the same points in the desired image (N, 2) [-].
+        min_conditioning: smallest accepted ratio of the DLT system's 8th to 1st singular value.
+
+    Returns:
+        H scaled to a middle singular value of 1, with the sign giving :math:`e_3^T H m^*_i > 0` (the
+        depth ratios :math:`Z_i / Z^*_i`) for every point.
+
+    Raises:
+        InvalidShapeError: fewer than 4 points, or shapes that differ; NonFiniteError: NaN or inf;
+        InvalidValueError: the points do not determine a homography (collinear, three of four on a
+        line, coincident), or no sign puts them all in front of both cameras.
+    """
+    xy, xy_desired = _matches(xy, xy_desired)
+    a, Ta = _conditioning(xy_desired)
+    b, Tb = _conditioning(xy)
+    n = a.shape[0]
+    ah = np.column_stack([a, np.ones(n)])
+    A = np.zeros((2 * n, 9))
+    A[0::2, 0:3] = ah
+    A[0::2, 6:9] = -b[:, :1] * ah
+    A[1::2, 3:6] = ah
+    A[1::2, 6:9] = -b[:, 1:] * ah
+    _, sv, Vt = np.linalg.svd(A)
+    ratio = sv[7] / sv[0]
+    if not ratio > min_conditioning:
+        raise InvalidValueError(
+            f"the {n} points do not determine a homography (collinear, or three of four on a line): "
+            f"relative singular value {ratio:.2e} of the DLT system <= {min_conditioning:g}")
+    H = np.linalg.solve(Tb, Vt[-1].reshape(3, 3) @ Ta)
+    sv = np.linalg.svd(H, compute_uv=False)
+    if not sv[2] > min_conditioning * sv[0]:
+        raise InvalidValueError(
+            f"the homography is singular (relative singular value {sv[2] / sv[0]:.2e} <= "
+            f"{min_conditioning:g}): the points of one image are collinear, or three of four on a line")
+    H /= sv[1]
+    ratios = np.column_stack([xy_desired, np.ones(n)]) @ H[2]
+    if np.all(ratios < 0.0):
+        H, ratios = -H, -ratios
+    if not np.all(ratios > 0.0):
+        raise InvalidValueError(
+            f"no rigid motion of a plane maps the desired points to the current ones with every point "
+            f"in front of both cameras (depth ratios {ratios.tolist()})")
+    return H
+
+
+def _nearest_rotation(M: np.ndarray) -> np.ndarray:
+    U, _, Vt = np.linalg.svd(M)
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    return U @ D @ Vt
+
+
+def decompose_homography(H) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    r"""All solutions ``(cRcd (3, 3), ctcd / d* (3,), n* (3,))`` of :math:`H = R + t n^{*T}` (OpenCV's
+    ``decomposeHomographyMat``, Malis & Vargas 2007): four, or one with t = n = 0 for a pure rotation.
+    Each rotation is the nearest rotation matrix to OpenCV's (see the module docstring)."""
+    H = as_finite("H", H, shape=(3, 3))
+    _, Rs, ts, ns = cv2.decomposeHomographyMat(H, np.eye(3))
+    return [(_nearest_rotation(R), t.ravel().copy(), n.ravel().copy()) for R, t, n in zip(Rs, ts, ns)]
+
+
+@dataclass(frozen=True)
+class PartialPose:
+    r"""The partial pose of the current camera relative to the desired one, from a homography.
+
+    Attributes:
+        H: Euclidean homography (3, 3), :math:`m \propto H m^*` (middle singular value 1).
+        cRcd: rotation (3, 3) of the desired camera in the current one, :math:`{}^cR_{c^*}`.
+        t_over_d: :math:`{}^ct_{c^*}/d^*` (3,) [-] (the translation up to the plane distance d*).
+        normal: :math:`n^*` (3,), unit normal of the target plane in the desired camera (towards the
+            plane), or zeros when ``rotation_only``.
+        depth_ratio: :math:`Z_i / Z^*_i = e_3^T H m^*_i` (N,) [-] of the matched points.
+        solutions: every solution of the decomposition, ``(R, t/d*, n*)`` tuples.
+        visible: indices into ``solutions`` of those that pass the visibility test.
+        chosen: index into ``solutions`` of the one returned.
+        rotation_only: H is a rotation to OpenCV's 1e-3: t = 0 and the normal is undefined.
+    """
+
+    H: np.ndarray
+    cRcd: np.ndarray
+    t_over_d: np.ndarray
+    normal: np.ndarray
+    depth_ratio: np.ndarray
+    solutions: tuple
+    visible: tuple
+    chosen: int
+    rotation_only: bool
+
+    @property
+    def cdRc(self) -> np.ndarray:
+        r""":math:`{}^{c^*}R_c = {}^cR_{c^*}^T` (3, 3), the rotation of the 2-1/2D feature's theta-u."""
+        return self.cRcd.T
+
+    def transfer(self, xy_desired) -> tuple[np.ndarray, np.ndarray]:
+        r"""Current image (M, 2) [-] and depth ratio :math:`Z/Z^*` (M,) [-] of the plane points whose
+        desired images are ``xy_desired`` (M, 2) (or one (2,) point): :math:`H m^*` and its third
+        component."""
+        pts = as_finite("xy_desired", xy_desired)
+        one = pts.shape == (2,)
+        pts = as_finite("xy_desired", np.atleast_2d(pts), shape=(None, 2))
+        mapped = np.column_stack([pts, np.ones(len(pts))]) @ self.H.T
+        ratio = mapped[:, 2]
+        if not np.all(ratio > 0.0):
+            raise InvalidValueError(f"a transferred point is behind a camera (depth ratio {ratio.tolist()})")
+        xy = mapped[:, :2] / ratio[:, None]
+        return (xy[0], ratio[0]) if one else (xy, ratio)
+
+
+def visible_solutions(solutions, xy, xy_desired) -> list[int]:
+    r"""Indices of the solutions ``(R, t/d*, n*)`` that put every point in front of both cameras:
+    :math:`n^{*T} m^*_i > 0` and :math:`(R n^*)^T m_i > 0` (Malis & Vargas 2007). A pure-rotation
+    solution (n = 0) has no plane to test and is kept."""
+    xy, xy_desired = _matches(xy, xy_desired)
+    m = np.column_stack([xy, np.ones(len(xy))])
+    md = np.column_stack([xy_desired, np.ones(len(xy))])
+    keep = []
+    for k, (R, _, n) in enumerate(solutions):
+        if not np.any(n) or (np.all(md @ n > 0.0) and np.all(m @ (R @ n) > 0.0)):
+            keep.append(k)
+    return keep
+
+
+def partial_pose(xy, xy_desired, reference_normal=(0.0, 0.0, 1.0),
+                 min_conditioning: float = MIN_CONDITIONING) -> PartialPose:
+    r"""The homography of the matches, its decomposition and the physically valid solution.
+
+    Args:
+        xy: current normalized image points (N, 2) [-], N >= 4, of a planar target.
+        xy_desired: the same points in the desired image (N, 2) [-].
+        reference_normal: (3,) the expected target normal in the desired camera (towards the plane):
+            a prior at the first image, the previous choice afterwards; the visible solution with the
+            closest normal is chosen (see the module docstring).
+        min_conditioning: see :func:`estimate_homography`.
+
+    Raises:
+        InvalidShapeError, NonFiniteError, InvalidValueError: as :func:`estimate_homography`; also
+        InvalidValueError when no solution passes the visibility test or the reference normal is zero.
+    """
+    ref = as_finite("reference_normal", reference_normal, shape=(3,))
+    if not np.linalg.norm(ref) > 0.0:
+        raise InvalidValueError(f"reference_normal must be a non-zero (3,) vector, got {ref.tolist()}")
+    xy, xy_desired = _matches(xy, xy_desired)
+    H = estimate_homography(xy, xy_desired, min_conditioning)
+    solutions = decompose_homography(H)
+    visible = visible_solutions(solutions, xy, xy_desired)
+    if not visible:
+        raise InvalidValueError(
+            "no solution of the homography decomposition puts every point in front of both cameras")
+    chosen = max(visible, key=lambda k: float(ref @ solutions[k][2]))
+    R, t, n = solutions[chosen]
+    ratio = np.column_stack([xy_desired, np.ones(len(xy))]) @ H[2]
+    return PartialPose(H=H, cRcd=R, t_over_d=t, normal=n, depth_ratio=ratio, solutions=tuple(solutions),
+                       visible=tuple(visible), chosen=chosen, rotation_only=not np.any(n))
