@@ -119,7 +119,8 @@ def test_checkout_reads_the_top_level_models_folder():
 
 #: import name -> distribution, where they differ (packages_distributions() misses compiled layouts)
 _DISTRIBUTION = {"cv2": "opencv-python-headless", "pinocchio": "pin", "PIL": "pillow", "proxsuite": "proxsuite",
-                 "highspy": "highspy"}
+                 "highspy": "highspy", "machinevisiontoolbox": "machinevision-toolbox-python",
+                 "spatialmath": "spatialmath-python"}  # the last two: the `peers` extra, maybe not installed
 
 
 def _third_party_imports(top: Path) -> set[str]:
@@ -168,7 +169,10 @@ def test_pyproject_declares_exactly_what_the_code_imports():
         return next((d for d in candidates if d in declared), candidates[0])
 
     imported = {m: distribution(m) for m in _third_party_imports(PACKAGE)}
-    undeclared = {m: d for m, d in imported.items() if d not in declared and d not in extra_dists}
+    # an optional extra (e.g. `peers`) declares what the modules behind it import
+    optional = {_requirement_name(s)[0] for specs in project.get("optional-dependencies", {}).values() for s in specs}
+    undeclared = {m: d for m, d in imported.items()
+                  if d not in declared and d not in extra_dists and d not in optional}
     assert undeclared == {}, "imported by qpservo/ but not declared in pyproject.toml"
     unused = set(declared) - set(imported.values())
     assert unused == set(), "declared in pyproject.toml but imported nowhere in qpservo/"
