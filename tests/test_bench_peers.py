@@ -1,0 +1,57 @@
+"""`qpservo bench peers --quick` end to end: the output contract, both pairs, the peers' agreement
+with qpservo, and a peer that is not installed reported as such. No timing is asserted."""
+
+import argparse
+import json
+import math
+
+import pytest
+
+import qpservo.bench.peers as peers
+from qpservo.bench.peers import PAIRS, main
+
+
+@pytest.fixture(scope="module")
+def result(tmp_path_factory):
+    out = tmp_path_factory.mktemp("peers") / "peers.json"
+    assert main(argparse.Namespace(quick=True, trials=20, seed=0, out=str(out), progress=False)) == 0
+    return out, json.loads(out.read_text())
+
+
+def test_the_json_follows_the_contract(result):
+    out, data = result
+    assert {"suite", "machine", "date", "seed", "trials", "rows"} <= set(data)
+    assert data["suite"] == "peers" and data["trials"] == 20 and isinstance(data["date"], str)
+    assert "NaN" not in out.read_text()
+    assert [(r["pair"], r["package"]) for r in data["rows"]] == [
+        (pair, package) for pair, *_, peer, _l, _f, _u in PAIRS for package in ("qpservo", peers.PEERS[peer][1])]
+    for r in data["rows"]:
+        if r["status"] == "ok":
+            assert isinstance(r["calls"], int) and r["calls"] >= 1
+            assert all(isinstance(r[k], float) and math.isfinite(r[k]) and r[k] > 0
+                       for k in ("median_us", "p90_us", "p99_us", "shifted_geomean_us"))
+        else:
+            assert r["status"] == "not installed" and r["median_us"] is None
+    md = out.with_suffix(".md").read_text()
+    assert "| pair |" in md and "free camera IBVS" in md and "Panda QP step" in md
+    assert out.with_suffix(".png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("peer, tolerance", [("mvtb", 1e-9), ("mink", 1e-7)])
+def test_an_installed_peer_computes_the_same_command(result, peer, tolerance):
+    if not peers.installed(peer):
+        pytest.skip(f"{peer} not installed")
+    _, data = result
+    row = next(r for r in data["rows"] if r["package"] == peers.PEERS[peer][1])
+    assert row["status"] == "ok" and row["version"]
+    assert row["max_diff_vs_qpservo"] < tolerance  # the same twist / joint velocity [m/s, rad/s]
+    assert row["ratio_to_qpservo"] > 0
+
+
+def test_a_missing_peer_is_a_row_that_says_so(monkeypatch):
+    monkeypatch.setattr(peers, "installed", lambda peer: False)
+    rows = peers.measure_pair(*PAIRS[0], calls=5, budget_s=0.05)
+    ours, theirs = rows
+    assert ours["status"] == "ok" and ours["median_us"] > 0
+    assert theirs["status"] == "not installed" and theirs["median_us"] is None and theirs["calls"] is None
+    assert "peers" in theirs["note"]
