@@ -11,7 +11,6 @@ of it, the QP law keeps its start margin."""
 from __future__ import annotations
 
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -27,8 +26,7 @@ NAME = "panda_secondary"
 def main(argv=None) -> list:
     args = parser(__doc__).parse_args(argv)
     sc = scenario(NAME)
-    runs = [(replace(sc, joint_limit_avoidance=False), "classic", "classic"),
-            (replace(sc, joint_limit_avoidance=True), "classic", "classic + joint-limit avoidance"),
+    runs = [(sc, "classic", "classic"), (sc, "redundancy", "classic + joint-limit avoidance"),
             (sc, "qp", "QP + posture")]
     records, metrics = run_runs(runs, args.mode, args.steps)
     print(format_table(metrics))

@@ -40,12 +40,10 @@ def test_demo_single_law_no_video(tmp_path):
 def test_control_rate_must_divide_the_physics_step():
     sc = SCENARIOS["panda_ibvs"]
     setup = prepare(sc)
-    from dataclasses import replace
-
     with pytest.raises(InvalidValueError, match="333"):
-        run_scenario(replace(sc, control_rate=333.0), "qp", "geometric", steps=2, setup=setup)
+        run_scenario(sc.replace(control_rate=333.0), "qp", "geometric", steps=2, setup=setup)
     with pytest.raises(InvalidValueError, match="-5"):
-        run_scenario(replace(sc, control_rate=-5.0), "classic", "geometric", steps=2, setup=setup)
+        run_scenario(sc.replace(control_rate=-5.0), "classic", "geometric", steps=2, setup=setup)
     assert make_controller(sc, setup, "classic").name == "classic"
 
 

@@ -1,7 +1,5 @@
 """Closed-loop acceptance of the MuJoCo harness (geometric mode: fast, no rendering)."""
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
 
@@ -53,8 +51,8 @@ def test_secondary_objective_keeps_a_joint_margin_the_redundancy_law_does_not():
     """Joint 7 starts 0.21 rad from its upper limit; the desired pose needs it past the limit unless the
     self-motion helps (scenario panda_secondary)."""
     sc = scenario("panda_secondary")
-    rec_c, classic = run_scenario(replace(sc, joint_limit_avoidance=False), "classic", "geometric")
-    _, jla = run_scenario(sc, "classic", "geometric")
+    rec_c, classic = run_scenario(sc, "classic", "geometric")
+    _, jla = run_scenario(sc, "redundancy", "geometric")
     rec_q, qp = run_scenario(sc, "qp", "geometric")
     start_margin = rec_q.q_max[6] - rec_q.arrays("q")[0, 6]
     assert start_margin == pytest.approx(0.212, abs=2e-3)

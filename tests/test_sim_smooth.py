@@ -6,7 +6,6 @@ command flips between +-v_max every step; the scenario's damped least squares (m
 smooth (scenarios.py, comment above ``SCENARIOS``).
 """
 
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -24,7 +23,7 @@ def runs():
     sc = scenario("panda_ibvs")
     setup = prepare(sc)
     damped = run_scenario(sc, "qp", "geometric", setup=setup)
-    undamped = run_scenario(replace(sc, damping=1e-6), "qp", "geometric", setup=setup)
+    undamped = run_scenario(sc.replace(damping=1e-6), "qp", "geometric", setup=setup)
     setup.scene.close()
     return damped, undamped
 

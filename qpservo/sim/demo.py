@@ -4,17 +4,18 @@ measurements) headless, print the metrics of both laws, write plots, a video and
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
-import numpy as np
 from tqdm import tqdm
 
+from ..bench.common import write_json
 from .metrics import format_table
 from .plots import KIND_NOTES, plot_runs
 from .scenarios import LAWS, SCENARIOS, run_runs, scenario
 from .video import compose_frames, write_video
 
+#: the laws of ``--law both``
+BOTH = ("classic", "qp")
 DEFAULTS = dict(scenario="panda_ibvs", law="both", solver="daqp", mode="image", out="out", steps=None,
                 video=True, video_every=4)
 
@@ -24,7 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default=DEFAULTS["scenario"], choices=sorted(SCENARIOS),
                         help="scenario to run (default: panda_ibvs)")
     parser.add_argument("--law", default=DEFAULTS["law"], choices=["both", *LAWS],
-                        help="control law: classic, qp or both (default: both, same start)")
+                        help="control law: classic, qp, redundancy (classic + joint-limit avoidance) or "
+                        "both (classic and qp, same start; the default)")
     parser.add_argument("--solver", default=DEFAULTS["solver"], help="QP solver backend (default: daqp)")
     parser.add_argument("--mode", default=DEFAULTS["mode"], choices=["geometric", "image"],
                         help="measurements: rendered images + OpenCV, or true projection (default: image)")
@@ -39,7 +41,7 @@ def main(args: argparse.Namespace | None = None) -> int:
     if args is not None:
         opts.update({k: v for k, v in vars(args).items() if k in DEFAULTS})
     sc = scenario(opts["scenario"])
-    laws = list(LAWS) if opts["law"] == "both" else [opts["law"]]
+    laws = list(BOTH) if opts["law"] == "both" else [opts["law"]]
     steps = opts["steps"] or sc.steps
     out = Path(opts["out"])
     out.mkdir(parents=True, exist_ok=True)
@@ -59,19 +61,12 @@ def main(args: argparse.Namespace | None = None) -> int:
         for rec in records:
             frames += compose_frames(rec)
         written.append(write_video(frames, out / f"{sc.name}.mp4", fps=sc.control_rate / video_every))
-    metrics_path = out / f"{sc.name}_metrics.json"
-    metrics_path.write_text(json.dumps([m.as_dict() for m in metrics], indent=2, default=_json))
-    written.append(metrics_path)
+    # JSON any parser reads: a non-finite value (converged_at of a run that did not converge) is null
+    written.append(write_json([m.as_dict() for m in metrics], out / f"{sc.name}_metrics.json"))
     print()
     for p in written:
         print(f"wrote {p}")
     return 0
-
-
-def _json(x):
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    return str(x)
 
 
 if __name__ == "__main__":

@@ -6,7 +6,10 @@ Each control step k (period :math:`\Delta t = 1/f_{cam}`):
 2. build the task from the observation, ask the controller for :math:`\dot q`;
 3. send :math:`\dot q` to the actuators (MuJoCo ``<velocity>`` actuators track it through their own
    dynamics; ``<position>`` actuators get the integrated reference) and step the physics
-   :math:`\Delta t / \delta t` times;
+   :math:`\Delta t / \delta t` times; or, with ``integration="kinematic"``, no physics at all:
+   :math:`q_{k+1} = q_k + \Delta t\,\dot q_{cmd,k}` (the command after the velocity clip), no joint
+   stops (a command past a limit shows as a joint violation), no dynamics, the measured
+   :math:`\dot q` is the command;
 4. record q, the command, the measured :math:`\dot q`, features, errors, the true image points, the
    constraint margins (field of view [px], joint limits [rad]) and the solver's status and times.
 
@@ -22,8 +25,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..camera import PinholeCamera
-from ..errors import InvalidValueError, ModelError
+from ..errors import InvalidValueError, ModelError, UnknownOptionError
 from ._mujoco import mujoco
+from .config import INTEGRATIONS
 from .controllers import Command
 from .measurement import GeometricMeasurement, Sensor
 from .scene import Scene
@@ -143,6 +147,12 @@ class Actuation:
         self.scene.data.qvel[self.qvel] = 0.0
         self.q_ref = np.asarray(q, dtype=float).copy()
 
+    def place(self, q, q_dot) -> None:
+        """Kinematic integration: set the joints to ``q`` (n,) [rad] moving at ``q_dot`` (n,) [rad/s]
+        (no physics step follows; the caller runs the forward kinematics)."""
+        self.scene.data.qpos[self.qpos] = q
+        self.scene.data.qvel[self.qvel] = q_dot
+
     def apply(self, q_dot, dt: float) -> None:
         """Set the controls for one physics step of ``dt`` [s] from the command ``q_dot`` (n,) [rad/s]."""
         d = self.scene.data
@@ -177,6 +187,7 @@ def run_servo(
     name: str = "",
     lost_timeout: float | None = 1.0,
     occluders=(),
+    integration: str = "physics",
 ) -> Record:
     r"""Run one closed loop and return its :class:`Record`.
 
@@ -200,7 +211,11 @@ def run_servo(
             real servo would; the record then ends there.
         occluders: :class:`~qpservo.qp.limits.occlusion.SphereOccluder` / ``CapsuleOccluder`` objects
             whose image (as the true camera sees them) the record keeps, for the plots.
+        integration: ``"physics"`` (MuJoCo actuators and dynamics) or ``"kinematic"`` (q integrated
+            from the command, no physics: module docstring, step 3).
     """
+    if integration not in INTEGRATIONS:
+        raise UnknownOptionError("integration", integration, INTEGRATIONS)
     dt_phys = float(scene.model.opt.timestep)
     if not np.isfinite(control_rate) or control_rate <= 0:
         raise InvalidValueError(f"control_rate must be > 0 [Hz], got {control_rate}")
@@ -278,12 +293,19 @@ def run_servo(
                 truth.camera_name if truth else "camera", 640, 480)
             ext = scene.render_external(640, 480, **(external_view or {}))
             rec.frames.append((t, cam_img.copy(), ext.copy(), obs.uv.copy()))
-        for _ in range(n_sub):
-            act.apply(q_dot_cmd, dt_phys)
-            mujoco.mj_step(scene.model, d)
-            t += dt_phys
+        if integration == "kinematic":
+            act.place(q + dt * q_dot_cmd, q_dot_cmd)
+            t += dt
             if trajectory is not None:
                 scene.set_mocap_pose("target", trajectory(t))
+            scene.forward()
+        else:
+            for _ in range(n_sub):
+                act.apply(q_dot_cmd, dt_phys)
+                mujoco.mj_step(scene.model, d)
+                t += dt_phys
+                if trajectory is not None:
+                    scene.set_mocap_pose("target", trajectory(t))
         if progress is not None:
             progress(1)
         lost_for = lost_for + 1 if cmd.status == "lost" else 0

@@ -1,22 +1,31 @@
-r"""Named scenarios: scene, robot, target placement, desired pose, start, features, gains; and
-:func:`run_scenario` that wires scene, measurement, task builder, law and loop together.
+r"""Named scenarios and the one runner: :func:`run_trial` wires scene, measurement, task builder, law
+and loop together for one configuration (:class:`Scenario`) and one seed.
+
+A :class:`Scenario` composes the small frozen configuration objects of :mod:`.config` (scene and
+robot, target and its motion, sensor and its faults, controller) with the start, the number of steps
+and the convergence threshold; a trial is the pure function ``run_trial(config, seed) -> (Record,
+Metrics)``, so a sweep is a list of ``(config, seed)`` pairs (:func:`qpservo.sim.sweep.run_trials`
+runs them on any executor). :meth:`Scenario.replace` changes any field by its name, wherever it lives
+(``sc.replace(law="classic", noise_px=2.0, steps=50)``).
 
 Every eye-in-hand scenario is built the same way: the desired camera pose is the robot's camera at
 ``q_desired`` (home unless stated), the target is placed at ``cdMo`` in front of it, and the servo
 starts from ``q_start``. Gains are in [1/s]; the camera runs at ``control_rate`` [Hz] and the physics
-at the model's timestep (2 ms).
+at the model's timestep (2 ms). :data:`SCENARIOS` holds the named ones; other modules add theirs with
+:func:`register_scenario`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
+from functools import partial
 
 import numpy as np
 
 from .. import models
+from .._validation import positive_number
 from ..camera import PinholeCamera
-from ..errors import UnknownOptionError
+from ..errors import InvalidValueError, UnknownOptionError
 from ..laws.classic import ClassicLaw
 from ..laws.gain import AdaptiveGain
 from ..laws.qp import QPLaw
@@ -28,92 +37,139 @@ from ..qp.objectives.posture import PostureObjective
 from ..robot import Robot
 from ..spatial import inverse, pose_from_theta_u
 from . import tasks
+from .config import (
+    LAWS,
+    ControllerConfig,
+    Lissajous,
+    SceneConfig,
+    SensorConfig,
+    TargetConfig,
+    matrix,
+    vector,
+)
 from .controllers import ClassicController, HandEyeError, QPController
 from .loop import Record, run_servo
 from .measurement import GeometricMeasurement, Sensor, make_measurement
 from .metrics import Metrics, compute_metrics
 from .scene import Scene
 
-LAWS = ("classic", "qp")
+__all__ = ["LAWS", "SCENARIOS", "Scenario", "Setup", "make_controller", "prepare", "qp_limits",
+           "register_scenario", "run_runs", "run_scenario", "run_trial", "scenario", "trial_metrics"]
+
+_PARTS = {"scene": SceneConfig, "target": TargetConfig, "sensor": SensorConfig, "controller": ControllerConfig}
 
 
-@dataclass
+@dataclass(frozen=True)
 class Scenario:
-    r"""Everything that defines one closed-loop experiment.
+    """Everything that defines one closed-loop trial (with a seed).
 
     Attributes:
         name, description: identification.
-        scene: scene name (models/scenes/) or path; robot: model name of :func:`qpservo.models.path`.
-        kind: target kind (:data:`~.measurement.TARGET_KINDS`); builder: task builder class of
-            :mod:`.tasks`; builder_options: its keyword options.
-        cdMo: desired target pose in the desired camera (4, 4) (eye-in-hand), or ``None`` to use
-            ``q_desired`` (eye-to-hand: desired flange pose seen by the fixed camera).
-        q_start: start configuration offset from home (n,) [rad]; q_desired: desired offset (n,).
-        steps: control steps; control_rate: [Hz]; gain: lambda [1/s] or AdaptiveGain.
-        camera_name / target_body: names in the scene; eye_to_hand: the camera is fixed.
-        trajectory: ``f(t, wMo0) -> wMo`` for a moving target (None: static).
-        joint_margin: the QP keeps joints this far [rad] inside the model's limits.
-        fov_margin: the QP keeps points this far [px] inside the image; fov_gain: its damper gain.
-        threshold_px: convergence threshold [px]; threshold_feature: on |s - s*| instead, when set.
-        joint_limit_avoidance: the classic law adds ViSP's joint-limit avoidance.
-        posture_weight: the QP law adds a posture (joint-centering) objective of this weight.
-        occluders: names of the scene's sphere / capsule / cylinder geoms the QP law keeps the tracked
-            points clear of (:class:`~qpservo.qp.limits.occlusion.OcclusionLimit`): world geoms or
-            robot-link geoms (self-occlusion); occluder_bodies: bodies whose round geoms all count
-            (a robot's links); occlusion_margin: their distance [px].
-        damping: mu of the QP law's :math:`\tfrac12 \mu \|\dot q\|^2` (damped least squares, Nakamura &
-            Hanafusa 1986) [(task error unit / rad)^2]: along a direction of :math:`J_s` with singular
-            value :math:`\sigma` the command is :math:`\sigma/(\sigma^2 + \mu)\,\lambda |u^T e|`, at most
-            :math:`\lambda |u^T e| / (2\sqrt{\mu})` [rad/s] however close the robot is to a singularity.
+        scene: :class:`~.config.SceneConfig` (scene, robot, camera, rate, integration, occluders).
+        target: :class:`~.config.TargetConfig` (kind, desired pose, motion).
+        controller: :class:`~.config.ControllerConfig` (law, task, gains, margins, damping).
+        q_start: start configuration as an offset from home (n,) [rad].
+        sensor: :class:`~.config.SensorConfig` (measurement mode and faults).
+        steps: control steps.
+        threshold_px: convergence threshold [px]; threshold_feature: on |s - s*| instead, when set
+            (features that leave a motion unobservable, e.g. a disc's turn about its axis).
     """
 
     name: str
     description: str
-    scene: str
-    robot: str
-    kind: str
-    builder: type
+    scene: SceneConfig
+    target: TargetConfig
+    controller: ControllerConfig
     q_start: tuple
-    cdMo: np.ndarray | None = None
-    q_desired: tuple | None = None
-    builder_options: dict = field(default_factory=dict)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
     steps: int = 400
-    control_rate: float = 50.0
-    gain: object = 0.5
-    camera_name: str = "camera"
-    target_body: str = "target"
-    eye_to_hand: bool = False
-    trajectory: Callable | None = None
-    joint_margin: float = 0.01
-    fov_margin: float = 20.0
-    fov_gain: float = 0.5
     threshold_px: float = 1.0
     threshold_feature: float | None = None
-    joint_limit_avoidance: bool = False
-    posture_weight: float = 0.0
-    damping: float = 1e-6
-    external_view: dict = field(default_factory=dict)
-    occluders: tuple = ()
-    occluder_bodies: tuple = ()
-    occlusion_margin: float = 10.0
+
+    def __post_init__(self):
+        for part, cls in _PARTS.items():
+            if not isinstance(getattr(self, part), cls):
+                raise InvalidValueError(f"Scenario.{part} must be a {cls.__name__}, got {getattr(self, part)!r}")
+        object.__setattr__(self, "q_start", vector("q_start [rad]", self.q_start))
+        if isinstance(self.steps, bool) or int(self.steps) != self.steps or self.steps < 1:
+            raise InvalidValueError(f"steps must be an integer >= 1, got {self.steps!r}")
+        object.__setattr__(self, "steps", int(self.steps))
+        positive_number("threshold_px [px]", self.threshold_px)
+        if self.threshold_feature is not None:
+            positive_number("threshold_feature", self.threshold_feature)
+
+    def replace(self, **changes) -> Scenario:
+        """A copy with fields changed by name, wherever they live: this object's own fields or those of
+        its scene, target, sensor or controller (``scene=`` a string is the scene name, a
+        :class:`~.config.SceneConfig` the whole part). Unknown names raise :class:`UnknownOptionError`."""
+        own, parts = {}, {part: {} for part in _PARTS}
+        for key, value in changes.items():
+            if key in _PARTS and isinstance(value, _PARTS[key]):
+                own[key] = value
+            elif key in _ROUTES:
+                parts[_ROUTES[key]][key] = value
+            elif key in _OWN:
+                own[key] = value
+            else:
+                raise UnknownOptionError("scenario field", key, sorted(_OWN | set(_ROUTES)))
+        for part, values in parts.items():
+            if values:
+                own[part] = replace(own.get(part, getattr(self, part)), **values)
+        return replace(self, **own)
+
+    # shorthands of the parts' most read fields
+    @property
+    def kind(self) -> str:
+        return self.target.kind
+
+    @property
+    def target_body(self) -> str:
+        return self.target.body
+
+    @property
+    def camera_name(self) -> str:
+        return self.scene.camera_name
+
+    @property
+    def control_rate(self) -> float:
+        return self.scene.control_rate
+
+    @property
+    def eye_to_hand(self) -> bool:
+        return self.scene.eye_to_hand
+
+    @property
+    def external_view(self) -> dict:
+        return self.scene.external_view
+
+    @property
+    def builder(self) -> type:
+        return self.controller.task
+
+    @property
+    def builder_options(self) -> dict:
+        return self.controller.task_options
+
+    @property
+    def fov_margin(self) -> float:
+        return self.controller.fov_margin
+
+    @property
+    def law(self) -> str:
+        return self.controller.law
+
+    @property
+    def mode(self) -> str:
+        return self.sensor.mode
+
+
+_OWN = {f.name for f in fields(Scenario)}
+_ROUTES = {f.name: part for part, cls in _PARTS.items() for f in fields(cls)}
 
 
 def _facing(distance: float, theta_u=(0.0, 0.0, 0.0), t=(0.0, 0.0)) -> np.ndarray:
     """cdMo: target ``distance`` [m] in front of the desired camera, its visible (-z) face towards it."""
     return pose_from_theta_u([t[0], t[1], distance], theta_u)
-
-
-def _lissajous(amplitude: float = 0.25, period: float = 4.0):
-    """Target motion in a vertical plane in front of the pan-tilt: (y, z) on a Lissajous curve [m]."""
-
-    def trajectory(t: float, wMo0: np.ndarray) -> np.ndarray:
-        w = 2.0 * np.pi / period
-        M = wMo0.copy()
-        M[1, 3] += amplitude * np.sin(w * t)
-        M[2, 3] += 0.5 * amplitude * np.sin(2.0 * w * t)
-        return M
-
-    return trajectory
 
 
 #: q_start of the PBVS and 2-1/2D scenarios: home + this [rad] (solved by inverse kinematics for the
@@ -138,17 +194,12 @@ _PANDA_IBVS = Scenario(
     description="Panda eye-in-hand 4-point IBVS, start rotated 132 deg about the optical axis "
     "(joint 7 offset -2.3 rad): the classic law's camera retreat stretches the arm and "
     "saturates joints until the points leave the image; the QP keeps them in view.",
-    scene="panda_four_points",
-    robot="panda",
-    kind="four_points",
-    builder=tasks.PointsTask,
-    cdMo=_facing(0.5),
+    scene=SceneConfig("panda_four_points", "panda", control_rate=25.0,
+                      external_view=dict(lookat=(0.35, 0.0, 0.35), distance=1.8, azimuth=150.0, elevation=-20.0)),
+    target=TargetConfig("four_points", cdMo=_facing(0.5)),
+    controller=ControllerConfig(tasks.PointsTask, gain=AdaptiveGain(2.0, 0.5, 30.0), damping=3e-4),
     q_start=(0, 0, 0, 0, 0, 0, -2.3),
-    gain=AdaptiveGain(2.0, 0.5, 30.0),
     steps=200,
-    control_rate=25.0,
-    damping=3e-4,
-    external_view=dict(lookat=(0.35, 0.0, 0.35), distance=1.8, azimuth=150.0, elevation=-20.0),
 )
 
 
@@ -158,180 +209,157 @@ _PANDA_PBVS = Scenario(
     description="Panda PBVS (cdMc translation + theta-u) on the ArUco marker pose (solvePnP in image "
     "mode), start rotated 145 deg with the marker off-centre: the classic law drives the marker out "
     "of the image, the QP law with the field-of-view limit on its corners keeps it in view.",
-    scene="panda_aruco",
-    robot="panda",
-    kind="aruco",
-    builder=tasks.PoseTask,
-    cdMo=_facing(0.45),
-    q_start=_PBVS_START,
-    gain=1.0,
-    steps=400,
+    scene=SceneConfig("panda_aruco", "panda"),
+    target=TargetConfig("aruco", cdMo=_facing(0.45)),
     # the start saturates joint 4 at v_max towards the image border; with the damper gain 0.5 the
     # corners' bound halves the remaining distance every step and the command drops 0.92 rad/s in one
     # step at t = 0.06 s; gain 0.2 spreads it (largest jump 0.26 rad/s, same convergence at 6.5 s)
-    fov_gain=0.2,
+    controller=ControllerConfig(tasks.PoseTask, gain=1.0, fov_gain=0.2),
+    q_start=_PBVS_START,
+    steps=400,
 )
 
 #: eye_to_hand; eye_to_hand_self_occlusion is it seen from the arm's side
 _EYE_TO_HAND = Scenario(
     name="eye_to_hand",
     description="Fixed camera steering the four discs on the Panda's flange to their image at home.",
-    scene=str(models.path("panda_eye_to_hand")),
-    robot="panda",
-    kind="ee_markers",
-    builder=tasks.PointsTask,
-    builder_options=dict(kind="ee_markers"),
+    scene=SceneConfig(str(models.path("panda_eye_to_hand")), "panda", camera_name="fixed_camera",
+                      eye_to_hand=True),
+    target=TargetConfig("ee_markers", body="flange", q_desired=(0, 0, 0, 0, 0, 0, 0)),
+    controller=ControllerConfig(tasks.PointsTask, task_options=dict(kind="ee_markers"), gain=1.0),
     q_start=(0.25, 0.15, -0.2, 0.2, 0.2, -0.2, 0.4),
-    q_desired=(0, 0, 0, 0, 0, 0, 0),
-    camera_name="fixed_camera",
-    target_body="flange",
-    eye_to_hand=True,
-    gain=1.0,
     steps=300,
 )
 
 
-SCENARIOS: dict[str, Scenario] = {
-    "panda_ibvs": _PANDA_IBVS,
-    "pan_tilt_tracking": Scenario(
-        name="pan_tilt_tracking",
-        description="Pan-tilt camera keeping a target moving on a Lissajous curve centred (Chaumette "
-        "2014, fig. 1 top); with builder option feedforward the target motion is compensated.",
-        scene="pan_tilt_four_points",
-        robot="pan_tilt",
-        kind="four_points",
-        builder=tasks.PointsTask,
-        cdMo=_facing(1.2),
-        q_start=(0, 0),
-        gain=2.0,
-        steps=300,
-        trajectory=_lissajous(),
-        external_view=dict(lookat=(0.6, 0.0, 0.2), distance=2.2, azimuth=210.0, elevation=-15.0),
-    ),
-    # PBVS and 2-1/2D start (both scenarios): the camera rotated 145 deg from the desired one
-    # (theta u = (0, -0.65, -2.45) rad in the desired camera frame: mostly about the optical axis,
-    # tilted 37 deg about y) and 0.54 m from the marker, which it sees off-centre at (u, v) ~ (158, 318)
-    # px (x, y = -0.27, 0.13). PBVS on (cd t c, theta u) moves the camera on a straight line and rotates
-    # it about the fixed axis u: the optical axis sweeps a cone about u and, 0.12 s in, the marker's
-    # corners leave the image (88 px out at worst, 61 steps out) and, in image mode, the marker is lost.
-    # The QP law with FieldOfViewLimit on the marker corners keeps them 20 px inside the image and
-    # converges; 2-1/2D, which servoes the image point of the marker centre, stays in view either way.
-    "panda_pbvs": _PANDA_PBVS,
-    "panda_2half": replace(
-        _PANDA_PBVS,
-        name="panda_2half",
-        description="Panda 2-1/2D visual servoing (Malis 1999) on the ArUco marker from the PBVS start: "
-        "the image point of the marker centre is servoed, so the marker stays in view with both laws.",
-        builder=tasks.TwoHalfDTask,
-    ),
-    # Square target, four edge lines (rho, theta) (ViSP vpFeatureLine), same kind of start as the
-    # first PBVS scenario: a small offset of every joint.
-    "panda_lines": Scenario(
-        name="panda_lines",
-        description="Panda servoing the four edge lines (rho, theta) of the square target "
-        "(ViSP vpFeatureLine), lines through the measured corners, each on the target plane.",
-        scene="panda_square",
-        robot="panda",
-        kind="square",
-        builder=tasks.LinesTask,
-        cdMo=_facing(0.5),
-        q_start=(0.1, -0.1, 0.1, 0.1, -0.1, 0.1, -0.4),
-        gain=1.0,
-        steps=300,
-    ),
-    # panda_occlusion: a start (base turned 0.3 rad, shoulder 0.2, elbow 0.2, flange 0.8) from which
-    # the classic law converges in 5 s; a 3 cm pole fixed 0.2 m in front of the camera crosses the
-    # image path of the yellow point about 0.8 s in. The QP law with the pole as an occluder keeps
-    # every point 10 px clear of its image.
-    "panda_occlusion": Scenario(
-        name="panda_occlusion",
-        description="Panda 4-point IBVS with a pole between the camera and the target across the "
-        "classic law's image path: the classic law's points pass behind it, the QP law's occlusion "
-        "limit keeps them in sight.",
-        scene="panda_four_points_pole",
-        robot="panda",
-        kind="four_points",
-        builder=tasks.PointsTask,
-        cdMo=_facing(0.5),
-        q_start=(0.3, 0.2, 0, 0.2, 0, 0, 0.8),
-        gain=1.0,
-        steps=200,
-        control_rate=25.0,
-        damping=3e-4,
-        occluders=("pole",),
-        occlusion_margin=25.0,  # the discs image 18 px wide in radius: the whole disc stays in sight
-        external_view=dict(lookat=(0.35, 0.0, 0.3), distance=1.4, azimuth=150.0, elevation=-25.0),
-    ),
-    # panda_ibvs with the robot's own links as occluders: in panda_ibvs the QP law's path brings the
-    # shoulder (link 2) in front of a target point for 4 steps near t = 1.2 s (3 in image mode); the
-    # links' capsules as occluders keep every disc 25 px clear of them.
-    "panda_self_occlusion": replace(
-        _PANDA_IBVS,
-        name="panda_self_occlusion",
-        description="panda_ibvs with the arm's links (0-5) as occluders of the QP law: the shoulder, "
-        "which hides a target point on the QP law's path without them, stays clear of the discs.",
-        occluder_bodies=tuple(f"panda_link{i}" for i in range(6)),
-        occlusion_margin=25.0,
-    ),
-    "eye_to_hand": _EYE_TO_HAND,
-    # eye_to_hand_self_occlusion: the fixed camera on the arm's side (0.307, -0.45, 0.25) looking at the
-    # flange home position; from this start the classic law's path puts the hand's own camera housing
-    # in front of the yellow marker for 20 steps (geometric). The QP law with the housing as an occluder
-    # (a capsule containing the box, 3 px: at the goal the marker is 4.9 px from its image) keeps every
-    # marker in sight and converges in geometric mode; in image mode it still loses the yellow disc's
-    # centroid behind the housing for 23 steps and ends 1.1 px from the goal (left open).
-    "eye_to_hand_self_occlusion": replace(
-        _EYE_TO_HAND,
-        name="eye_to_hand_self_occlusion",
-        description="Fixed camera on the arm's side: the hand's own camera housing passes between the "
-        "camera and a marker on the classic law's path; the QP law's occlusion limit keeps it clear.",
-        scene=str(models.path("panda_eye_to_hand_side")),
-        q_start=(0.24, 0.46, -0.22, 0.15, 0.2, -0.21, -0.5),
-        occluders=("camera_housing",),
-        occlusion_margin=3.0,
-    ),
-    "ur5e_ellipse": Scenario(
-        name="ur5e_ellipse",
-        description="UR5e servoing the ellipse moments of the disc (ViSP vpFeatureEllipse).",
-        scene="ur5e_disc",
-        robot="ur5e",
-        kind="disc",
-        builder=tasks.EllipseTask,
-        cdMo=_facing(0.4),
-        q_start=(0.05, -0.05, 0.05, 0.05, -0.05, 0.1),
-        threshold_feature=1e-3,
-        gain=1.0,
-        steps=300,
-    ),
-    # Secondary objective vs redundancy (Chaumette 2014, eqs. 9-10). The desired camera pose is the
-    # camera at home with joint 7 (the flange roll) at home + 2.2 = 2.985 rad, past its upper limit
-    # 2.8973: the pose is reachable within the limits only through the arm's self-motion (joints 1,
-    # 3, 5 turning the camera about its optical axis). The start is home with joint 7 at home + 1.9 = 2.685 rad, 0.21 rad from
-    # the limit, so the desired image needs 17 deg more rotation about the optical axis in the same
-    # sense. The minimum-norm classic law puts most of it on joint 7, runs it into its limit (MuJoCo
-    # stops it there) and stalls 6 px from the goal; ViSP's joint-limit avoidance (large projector)
-    # acts from the start (joint 7 is within 10 % of its range from the limit) and converges with joint 7
-    # 0.07 rad from the limit; the QP law keeps the joint inside its damper and its posture
-    # (joint-centering) objective, strictly below the visual task, converges 0.21 rad from it.
-    "panda_secondary": Scenario(
-        name="panda_secondary",
-        description="QP law with a posture (joint-centering) objective vs the classic law without / with "
-        "ViSP's joint-limit avoidance (Chaumette 2014, eqs. 9-10): the desired pose needs joint 7 "
-        "past its limit unless the self-motion helps; start 0.21 rad from that limit.",
-        scene="panda_four_points",
-        robot="panda",
-        kind="four_points",
-        builder=tasks.PointsTask,
-        cdMo=_facing(0.5),
-        q_desired=(0, 0, 0, 0, 0, 0, 2.2),
-        q_start=(0, 0, 0, 0, 0, 0, 1.9),
-        gain=1.0,
-        steps=300,
-        joint_limit_avoidance=True,
-        posture_weight=1e-2,
-    ),
-}
+SCENARIOS: dict[str, Scenario] = {}
+"""Name -> :class:`Scenario`; extend it with :func:`register_scenario`."""
 
+
+def register_scenario(sc: Scenario, replace_existing: bool = False) -> Scenario:
+    """Add ``sc`` to :data:`SCENARIOS` under ``sc.name`` and return it; a name already taken raises
+    :class:`InvalidValueError` unless ``replace_existing``."""
+    if not isinstance(sc, Scenario):
+        raise InvalidValueError(f"register_scenario takes a Scenario, got {sc!r}")
+    if sc.name in SCENARIOS and not replace_existing:
+        raise InvalidValueError(f"scenario {sc.name!r} is already registered (replace_existing=True to replace it)")
+    SCENARIOS[sc.name] = sc
+    return sc
+
+
+register_scenario(_PANDA_IBVS)
+register_scenario(Scenario(
+    name="pan_tilt_tracking",
+    description="Pan-tilt camera keeping a target moving on a Lissajous curve centred (Chaumette "
+    "2014, fig. 1 top); with the controller's feedforward the target motion is compensated.",
+    scene=SceneConfig("pan_tilt_four_points", "pan_tilt",
+                      external_view=dict(lookat=(0.6, 0.0, 0.2), distance=2.2, azimuth=210.0, elevation=-15.0)),
+    target=TargetConfig("four_points", cdMo=_facing(1.2), motion=Lissajous(0.25, 4.0)),
+    controller=ControllerConfig(tasks.PointsTask, gain=2.0),
+    q_start=(0, 0),
+    steps=300,
+))
+# PBVS and 2-1/2D start (both scenarios): the camera rotated 145 deg from the desired one
+# (theta u = (0, -0.65, -2.45) rad in the desired camera frame: mostly about the optical axis,
+# tilted 37 deg about y) and 0.54 m from the marker, which it sees off-centre at (u, v) ~ (158, 318)
+# px (x, y = -0.27, 0.13). PBVS on (cd t c, theta u) moves the camera on a straight line and rotates
+# it about the fixed axis u: the optical axis sweeps a cone about u and, 0.12 s in, the marker's
+# corners leave the image (88 px out at worst, 61 steps out) and, in image mode, the marker is lost.
+# The QP law with FieldOfViewLimit on the marker corners keeps them 20 px inside the image and
+# converges; 2-1/2D, which servoes the image point of the marker centre, stays in view either way.
+register_scenario(_PANDA_PBVS)
+register_scenario(_PANDA_PBVS.replace(
+    name="panda_2half",
+    description="Panda 2-1/2D visual servoing (Malis 1999) on the ArUco marker from the PBVS start: "
+    "the image point of the marker centre is servoed, so the marker stays in view with both laws.",
+    task=tasks.TwoHalfDTask,
+))
+# Square target, four edge lines (rho, theta) (ViSP vpFeatureLine), same kind of start as the
+# first PBVS scenario: a small offset of every joint.
+register_scenario(Scenario(
+    name="panda_lines",
+    description="Panda servoing the four edge lines (rho, theta) of the square target "
+    "(ViSP vpFeatureLine), lines through the measured corners, each on the target plane.",
+    scene=SceneConfig("panda_square", "panda"),
+    target=TargetConfig("square", cdMo=_facing(0.5)),
+    controller=ControllerConfig(tasks.LinesTask, gain=1.0),
+    q_start=(0.1, -0.1, 0.1, 0.1, -0.1, 0.1, -0.4),
+    steps=300,
+))
+# panda_occlusion: a start (base turned 0.3 rad, shoulder 0.2, elbow 0.2, flange 0.8) from which
+# the classic law converges in 5 s; a 3 cm pole fixed 0.2 m in front of the camera crosses the
+# image path of the yellow point about 0.8 s in. The QP law with the pole as an occluder keeps
+# every point 10 px clear of its image.
+register_scenario(Scenario(
+    name="panda_occlusion",
+    description="Panda 4-point IBVS with a pole between the camera and the target across the "
+    "classic law's image path: the classic law's points pass behind it, the QP law's occlusion "
+    "limit keeps them in sight.",
+    scene=SceneConfig("panda_four_points_pole", "panda", control_rate=25.0, occluders=("pole",),
+                      external_view=dict(lookat=(0.35, 0.0, 0.3), distance=1.4, azimuth=150.0, elevation=-25.0)),
+    target=TargetConfig("four_points", cdMo=_facing(0.5)),
+    # the discs image 18 px wide in radius: a 25 px margin keeps the whole disc in sight
+    controller=ControllerConfig(tasks.PointsTask, gain=1.0, damping=3e-4, occlusion_margin=25.0),
+    q_start=(0.3, 0.2, 0, 0.2, 0, 0, 0.8),
+    steps=200,
+))
+# panda_ibvs with the robot's own links as occluders: in panda_ibvs the QP law's path brings the
+# shoulder (link 2) in front of a target point for 4 steps near t = 1.2 s (3 in image mode); the
+# links' capsules as occluders keep every disc 25 px clear of them.
+register_scenario(_PANDA_IBVS.replace(
+    name="panda_self_occlusion",
+    description="panda_ibvs with the arm's links (0-5) as occluders of the QP law: the shoulder, "
+    "which hides a target point on the QP law's path without them, stays clear of the discs.",
+    occluder_bodies=tuple(f"panda_link{i}" for i in range(6)),
+    occlusion_margin=25.0,
+))
+register_scenario(_EYE_TO_HAND)
+# eye_to_hand_self_occlusion: the fixed camera on the arm's side (0.307, -0.45, 0.25) looking at the
+# flange home position; from this start the classic law's path puts the hand's own camera housing
+# in front of the yellow marker for 20 steps (geometric). The QP law with the housing as an occluder
+# (a capsule containing the box, 3 px: at the goal the marker is 4.9 px from its image) keeps every
+# marker in sight and converges in geometric mode; in image mode it still loses the yellow disc's
+# centroid behind the housing for 23 steps and ends 1.1 px from the goal (left open).
+register_scenario(_EYE_TO_HAND.replace(
+    name="eye_to_hand_self_occlusion",
+    description="Fixed camera on the arm's side: the hand's own camera housing passes between the "
+    "camera and a marker on the classic law's path; the QP law's occlusion limit keeps it clear.",
+    scene=str(models.path("panda_eye_to_hand_side")),
+    q_start=(0.24, 0.46, -0.22, 0.15, 0.2, -0.21, -0.5),
+    occluders=("camera_housing",),
+    occlusion_margin=3.0,
+))
+register_scenario(Scenario(
+    name="ur5e_ellipse",
+    description="UR5e servoing the ellipse moments of the disc (ViSP vpFeatureEllipse).",
+    scene=SceneConfig("ur5e_disc", "ur5e"),
+    target=TargetConfig("disc", cdMo=_facing(0.4)),
+    controller=ControllerConfig(tasks.EllipseTask, gain=1.0),
+    q_start=(0.05, -0.05, 0.05, 0.05, -0.05, 0.1),
+    threshold_feature=1e-3,
+    steps=300,
+))
+# Secondary objective vs redundancy (Chaumette 2014, eqs. 9-10). The desired camera pose is the
+# camera at home with joint 7 (the flange roll) at home + 2.2 = 2.985 rad, past its upper limit
+# 2.8973: the pose is reachable within the limits only through the arm's self-motion (joints 1,
+# 3, 5 turning the camera about its optical axis). The start is home with joint 7 at home + 1.9 = 2.685 rad, 0.21 rad from
+# the limit, so the desired image needs 17 deg more rotation about the optical axis in the same
+# sense. The minimum-norm classic law puts most of it on joint 7, runs it into its limit (MuJoCo
+# stops it there) and stalls 6 px from the goal; the redundancy law (ViSP's joint-limit avoidance,
+# large projector) acts from the start (joint 7 is within 10 % of its range from the limit) and
+# converges with joint 7 0.07 rad from the limit; the QP law keeps the joint inside its damper and its
+# posture (joint-centering) objective, strictly below the visual task, converges 0.21 rad from it.
+register_scenario(Scenario(
+    name="panda_secondary",
+    description="QP law with a posture (joint-centering) objective vs the classic law and the "
+    "redundancy law (ViSP's joint-limit avoidance, Chaumette 2014, eqs. 9-10): the desired pose needs "
+    "joint 7 past its limit unless the self-motion helps; start 0.21 rad from that limit.",
+    scene=SceneConfig("panda_four_points", "panda"),
+    target=TargetConfig("four_points", cdMo=_facing(0.5), q_desired=(0, 0, 0, 0, 0, 0, 2.2)),
+    controller=ControllerConfig(tasks.PointsTask, gain=1.0, posture_weight=1e-2),
+    q_start=(0, 0, 0, 0, 0, 0, 1.9),
+    steps=300,
+))
 
 
 def scenario(name: str) -> Scenario:
@@ -366,49 +394,144 @@ class Setup:
 
 
 def prepare(sc: Scenario) -> Setup:
-    """Load the scene and robot, place the target and compute the desired image."""
-    scene = Scene(sc.scene)
-    robot = Robot.from_mjcf(models.path(sc.robot), camera_frame=None if sc.eye_to_hand else "camera")
+    """Load the scene and robot, place the target and compute the desired image (what a trial needs
+    of ``sc.scene``, ``sc.target`` and ``sc.q_start``; the sensor and controller parts are free to
+    differ between trials that share one setup)."""
+    scene = Scene(sc.scene.scene)
+    robot = Robot.from_mjcf(models.path(sc.scene.robot), camera_frame=None if sc.eye_to_hand else "camera")
     camera = scene.camera_intrinsics(sc.camera_name)
-    q_desired = robot.q_home + np.asarray(sc.q_desired if sc.q_desired is not None else np.zeros(robot.nq))
+    target = sc.target
+    offset = np.zeros(robot.nq) if target.q_desired is None else np.asarray(target.q_desired)
+    for what, q in (("q_desired", offset), ("q_start", sc.q_start)):
+        if len(q) != robot.nq:
+            raise InvalidValueError(f"{what} of scenario {sc.name!r} has {len(q)} joints, robot "
+                                    f"{sc.scene.robot!r} has {robot.nq}")
+    q_desired = robot.q_home + offset
     q0 = np.clip(robot.q_home + np.asarray(sc.q_start, dtype=float), robot.q_min, robot.q_max)
     wMo = fMc = None
     if sc.eye_to_hand:
         fMc = scene.camera_pose(sc.camera_name)
-        cdMo = inverse(fMc) @ robot.frame_pose(q_desired, sc.target_body)
+        cdMo = inverse(fMc) @ robot.frame_pose(q_desired, target.body)
     else:
-        cdMo = np.asarray(sc.cdMo)
+        if target.cdMo is None:
+            raise InvalidValueError(f"eye-in-hand scenario {sc.name!r} needs target.cdMo")
+        cdMo = matrix(target.cdMo)
         wMo = robot.fMc(q_desired) @ cdMo
-        scene.set_mocap_pose(sc.target_body, wMo)
+        scene.set_mocap_pose(target.body, wMo)
     scene.data.qpos[:] = 0
     scene.forward()
-    truth = GeometricMeasurement(scene, sc.kind, camera, sc.camera_name, sc.target_body)
+    truth = GeometricMeasurement(scene, target.kind, camera, sc.camera_name, target.body)
     uv_desired, _, _ = truth.project(cdMo)
     return Setup(sc, scene, robot, camera, q0, cdMo, wMo, fMc, truth, uv_desired)
 
 
-def make_controller(sc: Scenario, setup: Setup, law: str, solver: str = "daqp", dt: float | None = None):
-    """The classic or QP controller of a scenario (same gain; the QP with joint position, joint velocity
-    and field-of-view limits, the field of view ``fov_margin`` px inside the image)."""
-    if law not in LAWS:
-        raise UnknownOptionError("law", law, LAWS)
-    robot = setup.robot
-    dt = dt or 1.0 / sc.control_rate
-    if law == "classic":
-        return ClassicController(ClassicLaw(gain=sc.gain), joint_limit_avoidance=sc.joint_limit_avoidance,
-                                 fMc=setup.fMc)
+def law_camera(camera: PinholeCamera, sensor: SensorConfig) -> PinholeCamera:
+    """The intrinsics the law believes in: focal lengths times ``focal_scale``, principal point moved
+    by ``principal_point_offset`` [px]."""
+    du, dv = sensor.principal_point_offset
+    s = sensor.focal_scale
+    return replace(camera, px=camera.px * s, py=camera.py * s, u0=camera.u0 + du, v0=camera.v0 + dv)
+
+
+def qp_limits(sc: Scenario, setup: Setup, camera: PinholeCamera, dt: float) -> list:
+    """The QP law's limits: joint position dampers ``joint_margin`` inside the model's limits, the joint
+    velocity box, the field of view ``fov_margin`` [px] inside the image of the law's ``camera``
+    (damper gain ``fov_gain``) and, with occluders, the occlusion limit.
+
+    ``sc.controller.uncertainty`` and ``compensate_latency`` reach this function; no limit uses them
+    yet, so setting either raises :class:`InvalidValueError` rather than running as if unset.
+    """
+    ctrl, robot = sc.controller, setup.robot
+    if ctrl.uncertainty is not None or ctrl.compensate_latency:
+        raise InvalidValueError("ControllerConfig.uncertainty / compensate_latency are not used by the "
+                                "QP's limits yet")
     limits = [
-        JointPositionLimit(robot, q_min=robot.q_min + sc.joint_margin, q_max=robot.q_max - sc.joint_margin),
+        JointPositionLimit(robot, q_min=robot.q_min + ctrl.joint_margin, q_max=robot.q_max - ctrl.joint_margin),
         JointVelocityLimit(robot),
-        FieldOfViewLimit(setup.camera, margin=sc.fov_margin, gain=sc.fov_gain),
+        FieldOfViewLimit(camera, margin=ctrl.fov_margin, gain=ctrl.fov_gain),
     ]
-    if sc.occluders or sc.occluder_bodies:
-        occluders = setup.scene.occluders(sc.occluders, sc.occluder_bodies)
-        limits.append(OcclusionLimit(setup.camera, occluders, margin=sc.occlusion_margin))
-    objectives = [PostureObjective(robot.q_home, weight=sc.posture_weight)] if sc.posture_weight else []
-    return QPController(QPLaw(gain=sc.gain, dt=dt, solver=solver, limits=limits, objectives=objectives,
-                              damping=sc.damping, priorities="strict" if objectives else "weighted",
+    if sc.scene.occluders or sc.scene.occluder_bodies:
+        occluders = setup.scene.occluders(sc.scene.occluders, sc.scene.occluder_bodies)
+        limits.append(OcclusionLimit(camera, occluders, margin=ctrl.occlusion_margin))
+    return limits
+
+
+def make_controller(sc: Scenario, setup: Setup, law: str | None = None, solver: str | None = None,
+                    dt: float | None = None):
+    """The controller of ``sc.controller`` (``law`` / ``solver`` override its own): the classic law,
+    the redundancy law (classic + ViSP's joint-limit avoidance) or the QP law with :func:`qp_limits`
+    and, with ``posture_weight``, a posture objective at a lower priority. The field of view is the
+    law's camera (:func:`law_camera`), as the law cannot know the true one."""
+    ctrl = sc.controller if law is None and solver is None else replace(
+        sc.controller, law=law or sc.controller.law, solver=solver or sc.controller.solver)
+    dt = dt or 1.0 / sc.control_rate
+    if ctrl.law in ("classic", "redundancy"):
+        return ClassicController(ClassicLaw(gain=ctrl.gain), joint_limit_avoidance=ctrl.law == "redundancy",
+                                 fMc=setup.fMc)
+    limits = qp_limits(replace(sc, controller=ctrl), setup, law_camera(setup.camera, sc.sensor), dt)
+    robot = setup.robot
+    objectives = [PostureObjective(robot.q_home, weight=ctrl.posture_weight)] if ctrl.posture_weight else []
+    return QPController(QPLaw(gain=ctrl.gain, dt=dt, solver=ctrl.solver, limits=limits, objectives=objectives,
+                              damping=ctrl.damping, priorities="strict" if objectives else "weighted",
                               eye_to_hand_fMc=setup.fMc))
+
+
+def run_trial(config: Scenario, seed: int = 0, *, setup: Setup | None = None, progress=None,
+              video_every: int = 0, name: str | None = None) -> tuple[Record, Metrics]:
+    """The one runner: a closed loop of ``config`` whose random defects (pixel noise, dropped frames)
+    draw from ``seed``; the same ``(config, seed)`` gives the same record.
+
+    Args:
+        config: the :class:`Scenario` (every part of the trial).
+        seed: seed of the sensor's random defects.
+        setup: a :func:`prepare` of a scenario with the same scene, target and start, to reuse
+            (``None``: prepared here and closed at the end).
+        progress: optional ``progress(n)`` advanced once per step; video_every: keep a video frame
+            every this many steps (0: none).
+        name: the record's and metrics' name (default: the law, ``+ff`` with feedforward).
+    """
+    sc = config
+    if not isinstance(sc, Scenario):
+        raise InvalidValueError(f"run_trial takes a Scenario, got {sc!r}")
+    ctrl, sens = sc.controller, sc.sensor
+    if sc.eye_to_hand and sens.hand_eye_error is not None:
+        raise InvalidValueError(f"scenario {sc.name!r} is eye-to-hand: a hand-eye error does not apply "
+                                "(the camera is not on the robot)")
+    if sc.eye_to_hand and sc.target.motion is not None:
+        raise InvalidValueError(f"scenario {sc.name!r} is eye-to-hand: its target is the robot's flange, "
+                                "a scripted target motion does not apply")
+    own = setup is None
+    setup = setup or prepare(sc)
+    try:
+        cam = setup.camera
+        builder = ctrl.task(law_camera(cam, sens), **ctrl.task_options, depth=sens.depth,
+                            depth_scale=sens.depth_scale, true_camera=cam)
+        builder.set_desired(setup.cdMo, setup.truth.oP)
+        measurement = make_measurement(sens.mode, setup.scene, sc.kind, cam, sc.camera_name, sc.target_body)
+        sensor = Sensor(measurement, sens.noise_px, sens.latency_frames, sens.drop_rate, seed)
+        controller = make_controller(sc, setup)
+        he = matrix(sens.hand_eye_error)
+        ctrl_robot = HandEyeError(setup.robot, he) if he is not None else None
+        motion = sc.target.motion
+        trajectory = None if motion is None else partial(motion, wMo0=setup.wMo)
+        rec = run_servo(
+            setup.scene, setup.robot, controller, sensor, builder, setup.q0, sc.steps, sc.control_rate,
+            truth=setup.truth, uv_desired=setup.uv_desired, trajectory=trajectory,
+            feedforward=ctrl.feedforward, controller_robot=ctrl_robot, video_every=video_every,
+            external_view=sc.external_view, progress=progress,
+            name=name or (ctrl.law if not ctrl.feedforward else f"{ctrl.law}+ff"),
+            occluders=setup.scene.occluders(sc.scene.occluders, sc.scene.occluder_bodies),
+            integration=sc.scene.integration,
+        )
+    finally:
+        if own:
+            setup.scene.close()
+    return rec, compute_metrics(rec, sc.threshold_px, threshold_feature=sc.threshold_feature)
+
+
+def trial_metrics(config: Scenario, seed: int = 0) -> Metrics:
+    """:func:`run_trial`'s metrics only (what a sweep sends back from its workers)."""
+    return run_trial(config, seed)[1]
 
 
 def run_scenario(
@@ -429,11 +552,12 @@ def run_scenario(
     progress=None,
     setup: Setup | None = None,
 ) -> tuple[Record, Metrics]:
-    """Run one scenario with one law and return its record and metrics.
+    """:func:`run_trial` of a scenario with these fields set to the arguments (whose defaults are the
+    nominal values: no fault, no feedforward); the scenario keeps the rest of its configuration.
 
     Args:
         name: a scenario name of :data:`SCENARIOS` (or a :class:`Scenario`).
-        law: ``"classic"`` or ``"qp"``; solver: QP backend name.
+        law: one of :data:`LAWS`; solver: QP backend name.
         mode: ``"geometric"`` or ``"image"`` measurements.
         steps: override the scenario's number of control steps.
         noise_px, latency_frames, drop_rate, seed: camera defects (:class:`~.measurement.Sensor`).
@@ -444,30 +568,10 @@ def run_scenario(
         video_every: keep a video frame every this many steps.
     """
     sc = name if isinstance(name, Scenario) else scenario(name)
-    setup = setup or prepare(sc)
-    cam = setup.camera
-    ctrl_camera = replace(cam, px=cam.px * intrinsics_scale, py=cam.py * intrinsics_scale)
-    builder = sc.builder(ctrl_camera, **sc.builder_options, depth_scale=depth_scale, true_camera=cam)
-    builder.set_desired(setup.cdMo, setup.truth.oP)
-    measurement = make_measurement(mode, setup.scene, sc.kind, cam, sc.camera_name, sc.target_body)
-    sensor = Sensor(measurement, noise_px, latency_frames, drop_rate, seed)
-    controller = make_controller(sc, setup, law, solver)
-    ctrl_robot = HandEyeError(setup.robot, hand_eye_error) if hand_eye_error is not None else None
-    trajectory = None
-    if sc.trajectory is not None:
-        wMo0 = setup.wMo
-
-        def trajectory(t, _f=sc.trajectory, _w=wMo0):
-            return _f(t, _w)
-
-    rec = run_servo(
-        setup.scene, setup.robot, controller, sensor, builder, setup.q0, steps or sc.steps,
-        sc.control_rate, truth=setup.truth, uv_desired=setup.uv_desired, trajectory=trajectory,
-        feedforward=feedforward, controller_robot=ctrl_robot, video_every=video_every,
-        external_view=sc.external_view, progress=progress, name=law if not feedforward else f"{law}+ff",
-        occluders=setup.scene.occluders(sc.occluders, sc.occluder_bodies),
-    )
-    return rec, compute_metrics(rec, sc.threshold_px, threshold_feature=sc.threshold_feature)
+    config = sc.replace(law=law, solver=solver, mode=mode, steps=steps or sc.steps, noise_px=noise_px,
+                        latency_frames=latency_frames, drop_rate=drop_rate, depth_scale=depth_scale,
+                        focal_scale=intrinsics_scale, hand_eye_error=hand_eye_error, feedforward=feedforward)
+    return run_trial(config, seed, setup=setup, progress=progress, video_every=video_every)
 
 
 def run_runs(runs, mode: str = "geometric", steps: int | None = None, solver: str = "daqp",
@@ -486,14 +590,9 @@ def run_runs(runs, mode: str = "geometric", steps: int | None = None, solver: st
     for run in runs:
         name, law, *label = run
         sc = name if isinstance(name, Scenario) else scenario(name)
-        setup = prepare(sc)
-        try:
-            rec, m = run_scenario(sc, law, mode, solver, steps, video_every=video_every, progress=progress,
-                                  setup=setup)
-        finally:
-            setup.scene.close()
-        if label:
-            rec.name = m.name = label[0]
+        config = sc.replace(law=law, mode=mode, solver=solver, steps=steps or sc.steps)
+        rec, m = run_trial(config, 0, progress=progress, video_every=video_every,
+                           name=label[0] if label else None)
         records.append(rec)
         metrics.append(m)
     return records, metrics

@@ -1,0 +1,273 @@
+r"""The configuration of one simulated trial: small frozen objects a sweep can vary.
+
+A trial is the pure function ``run_trial(config, seed) -> (Record, Metrics)`` of
+:mod:`.scenarios`; its ``config`` is a :class:`~.scenarios.Scenario`, which composes
+
+- :class:`SceneConfig`: the MuJoCo scene, the robot, its camera, the servo rate [Hz] and how q
+  moves (``integration``: ``"physics"``, the MuJoCo actuators track the command; ``"kinematic"``,
+  :math:`q_{k+1} = q_k + \Delta t\,\dot q_{cmd,k}` with no physics, no joint stops and no dynamics),
+- :class:`TargetConfig`: the target kind, its desired pose and a scripted motion,
+- :class:`SensorConfig`: the measurement mode and every defect between the world and the law (pixel
+  noise, latency, dropped frames, depth, intrinsics and hand-eye errors),
+- :class:`ControllerConfig`: the law and its task, gains, margins and damping.
+
+Every object is frozen and checks its values on construction (a :class:`~qpservo.errors.QpServoError`
+subclass naming the bad value), and holds only picklable values (tuples, numbers, names, classes,
+the motion objects below), so a configuration travels to a process pool or a Dask worker as it is.
+Poses are stored as nested tuples (4 x 4) and read back with :func:`matrix`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._validation import as_finite, as_pose, positive_number
+from ..errors import InvalidValueError, UnknownOptionError
+from ..spatial import pose_from_theta_u
+from .measurement import MODES
+from .tasks import DEPTH_SOURCES
+
+LAWS = ("classic", "qp", "redundancy")
+"""``classic``: Chaumette 2014 eq. 8; ``redundancy``: the classic law with ViSP's joint-limit avoidance
+as the secondary task (eqs. 9-10); ``qp``: :class:`~qpservo.laws.qp.QPLaw` with hard limits."""
+INTEGRATIONS = ("physics", "kinematic")
+"""How q moves: MuJoCo physics with the actuators, or integrated from the command (no physics)."""
+
+
+def pose_tuple(name: str, M) -> tuple | None:
+    """A (4, 4) homogeneous transform as nested tuples (``None`` stays ``None``); checked by
+    :func:`qpservo._validation.as_pose`."""
+    if M is None:
+        return None
+    return tuple(tuple(float(x) for x in row) for row in as_pose(name, M))
+
+
+def matrix(pose: tuple | None) -> np.ndarray | None:
+    """A stored pose as a (4, 4) array (``None`` stays ``None``)."""
+    return None if pose is None else np.array(pose, dtype=float)
+
+
+def vector(name: str, value, size: int | None = None) -> tuple:
+    """A finite vector (``size`` entries when given) as a tuple of floats."""
+    arr = np.atleast_1d(as_finite(name, value))
+    if arr.ndim != 1 or (size is not None and arr.shape[0] != size):
+        raise InvalidValueError(f"{name} must have {size or 'N'} finite entries, got {value!r}")
+    return tuple(float(x) for x in arr)
+
+
+def _option(what: str, value, valid) -> None:
+    if value not in valid:
+        raise UnknownOptionError(what, value, valid)
+
+
+# -- target motions ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Lissajous:
+    """Target motion in the world's vertical (y, z) plane: ``y += a sin(w t)``, ``z += a/2 sin(2 w t)``
+    (amplitude ``a`` [m], period ``2 pi / w`` [s]): the pan-tilt's moving target."""
+
+    amplitude: float = 0.25
+    period: float = 4.0
+
+    def __post_init__(self):
+        positive_number("Lissajous amplitude [m]", self.amplitude, allow_zero=True)
+        positive_number("Lissajous period [s]", self.period)
+
+    def __call__(self, t: float, wMo0: np.ndarray) -> np.ndarray:
+        w = 2.0 * np.pi / self.period
+        M = np.array(wMo0, dtype=float)
+        M[1, 3] += self.amplitude * np.sin(w * t)
+        M[2, 3] += 0.5 * self.amplitude * np.sin(2.0 * w * t)
+        return M
+
+
+@dataclass(frozen=True)
+class Drift:
+    """Target moving at a constant world ``velocity`` (3,) [m/s] from ``start`` for ``duration`` [s],
+    then still: a motion the law is not told about."""
+
+    velocity: tuple = (0.0, 0.05, 0.0)
+    duration: float = 2.0
+    start: float = 0.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "velocity", vector("Drift velocity [m/s]", self.velocity, 3))
+        positive_number("Drift duration [s]", self.duration, allow_zero=True)
+        positive_number("Drift start [s]", self.start, allow_zero=True)
+
+    def __call__(self, t: float, wMo0: np.ndarray) -> np.ndarray:
+        M = np.array(wMo0, dtype=float)
+        M[:3, 3] += np.asarray(self.velocity) * min(max(t - self.start, 0.0), self.duration)
+        return M
+
+
+# -- the four configuration objects ------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """Scene and robot.
+
+    Attributes:
+        scene: scene name (models/scenes/) or path; robot: model name of :func:`qpservo.models.path`.
+        camera_name: the camera in the scene; eye_to_hand: the camera is fixed (not on the robot).
+        control_rate: servo (camera) rate [Hz]; the physics timestep must divide its period.
+        integration: ``"physics"`` (MuJoCo actuators) or ``"kinematic"`` (q integrated from the
+            command, no physics: see the module docstring).
+        occluders: names of the scene's sphere / capsule / cylinder geoms that can hide the target
+            (the QP law keeps the tracked points clear of them); occluder_bodies: bodies whose round
+            geoms all count (a robot's links).
+        external_view: MuJoCo free-camera settings of the video's external view.
+    """
+
+    scene: str
+    robot: str
+    camera_name: str = "camera"
+    eye_to_hand: bool = False
+    control_rate: float = 50.0
+    integration: str = "physics"
+    occluders: tuple = ()
+    occluder_bodies: tuple = ()
+    external_view: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        positive_number("control_rate [Hz]", self.control_rate)
+        _option("integration", self.integration, INTEGRATIONS)
+        object.__setattr__(self, "occluders", tuple(self.occluders))
+        object.__setattr__(self, "occluder_bodies", tuple(self.occluder_bodies))
+
+
+@dataclass(frozen=True)
+class TargetConfig:
+    """Target and its motion.
+
+    Attributes:
+        kind: target kind (:data:`~.measurement.TARGET_KINDS`); body: its body in the scene.
+        cdMo: desired target pose in the desired camera (4, 4) (eye-in-hand), or ``None`` to use
+            ``q_desired`` (eye-to-hand: the desired flange pose seen by the fixed camera).
+        q_desired: desired configuration as an offset from home (n,) [rad] (``None``: home).
+        motion: scripted world motion ``motion(t, wMo0) -> wMo`` of the target (:class:`Lissajous`,
+            :class:`Drift`) or ``None`` (static); the law only sees it through its measurements.
+    """
+
+    kind: str
+    body: str = "target"
+    cdMo: tuple | None = None
+    q_desired: tuple | None = None
+    motion: object = None
+
+    def __post_init__(self):
+        object.__setattr__(self, "cdMo", pose_tuple("cdMo", self.cdMo))
+        if self.q_desired is not None:
+            object.__setattr__(self, "q_desired", vector("q_desired [rad]", self.q_desired))
+        if self.motion is not None and not callable(self.motion):
+            raise InvalidValueError(f"target motion must be callable (t, wMo0) -> wMo, got {self.motion!r}")
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """The measurement and its faults (what separates the world from what the law believes).
+
+    Attributes:
+        mode: ``"geometric"`` (true projection) or ``"image"`` (rendered image + OpenCV).
+        noise_px: standard deviation of Gaussian pixel noise [px]; latency_frames: the law gets the
+            frame of this many frames ago; drop_rate: probability in [0, 1) that a frame is lost.
+        depth: the depths the task uses: ``"true"`` (times ``depth_scale``) or ``"desired"`` (Z* for Z).
+        depth_scale: multiplicative depth error [-] (1: exact).
+        focal_scale: the law's focal lengths are the true ones times this [-]; principal_point_offset:
+            the law's (u0, v0) minus the true one (2,) [px].
+        hand_eye_error: pose (4, 4) of the camera frame the law believes in, in the true camera frame
+            (eye-in-hand), or ``None``.
+    """
+
+    mode: str = "geometric"
+    noise_px: float = 0.0
+    latency_frames: int = 0
+    drop_rate: float = 0.0
+    depth: str = "true"
+    depth_scale: float = 1.0
+    focal_scale: float = 1.0
+    principal_point_offset: tuple = (0.0, 0.0)
+    hand_eye_error: tuple | None = None
+
+    def __post_init__(self):
+        _option("measurement mode", self.mode, MODES)
+        _option("depth source", self.depth, DEPTH_SOURCES)
+        positive_number("noise_px [px]", self.noise_px, allow_zero=True)
+        if isinstance(self.latency_frames, bool) or int(self.latency_frames) != self.latency_frames \
+                or self.latency_frames < 0:
+            raise InvalidValueError(f"latency_frames must be an integer >= 0, got {self.latency_frames!r}")
+        object.__setattr__(self, "latency_frames", int(self.latency_frames))
+        if not (isinstance(self.drop_rate, (int, float)) and 0.0 <= self.drop_rate < 1.0):
+            raise InvalidValueError(f"drop_rate must be in [0, 1), got {self.drop_rate!r}")
+        positive_number("depth_scale [-]", self.depth_scale)
+        positive_number("focal_scale [-]", self.focal_scale)
+        object.__setattr__(self, "principal_point_offset",
+                           vector("principal_point_offset [px]", self.principal_point_offset, 2))
+        object.__setattr__(self, "hand_eye_error", pose_tuple("hand_eye_error", self.hand_eye_error))
+
+    @staticmethod
+    def hand_eye(t=(0.0, 0.0, 0.0), theta_u=(0.0, 0.0, 0.0)) -> tuple:
+        """A hand-eye error pose from a translation (3,) [m] and a rotation vector (3,) [rad]."""
+        return pose_tuple("hand_eye_error", pose_from_theta_u(t, theta_u))
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    r"""The control law and its settings.
+
+    Attributes:
+        task: task builder class of :mod:`.tasks` (the features); task_options: its keyword options.
+        law: one of :data:`LAWS`; solver: QP backend name (``qp`` law).
+        gain: :math:`\lambda` [1/s] or an :class:`~qpservo.laws.gain.AdaptiveGain`.
+        joint_margin: the QP keeps joints this far [rad] inside the model's limits.
+        fov_margin: the QP keeps points this far [px] inside the image; fov_gain: its damper gain.
+        occlusion_margin: distance [px] the QP keeps the points from the occluders' images.
+        damping: :math:`\mu` of the QP's :math:`\tfrac12\mu\|\dot q\|^2` (damped least squares, Nakamura &
+            Hanafusa 1986): along a direction of :math:`J_s` of singular value :math:`\sigma` the command
+            is at most :math:`\lambda |u^T e| / (2\sqrt{\mu})` [rad/s].
+        posture_weight: the QP law adds a posture (joint-centering) objective of this weight, at a
+            strictly lower priority than the visual task (0: none).
+        feedforward: compensate the estimated target motion (ViSP's
+            :math:`\widehat{\partial e/\partial t}`).
+        uncertainty: the bounds of the law's measurement errors its limits should allow for
+            (``None``: none); compensate_latency: the limits predict over the measurement latency.
+            Both are passed to where the QP's limits are built
+            (:func:`~.scenarios.qp_limits`).
+    """
+
+    task: type
+    task_options: dict = field(default_factory=dict)
+    law: str = "qp"
+    solver: str = "daqp"
+    gain: object = 0.5
+    joint_margin: float = 0.01
+    fov_margin: float = 20.0
+    fov_gain: float = 0.5
+    occlusion_margin: float = 10.0
+    damping: float = 1e-6
+    posture_weight: float = 0.0
+    feedforward: bool = False
+    uncertainty: object = None
+    compensate_latency: bool = False
+
+    def __post_init__(self):
+        _option("law", self.law, LAWS)
+        if not isinstance(self.task, type):
+            raise InvalidValueError(f"task must be a task builder class of qpservo.sim.tasks, got {self.task!r}")
+        if isinstance(self.gain, (int, float)):
+            positive_number("gain [1/s]", self.gain)
+        elif not hasattr(self.gain, "value"):
+            raise InvalidValueError(f"gain must be a number [1/s] or an AdaptiveGain, got {self.gain!r}")
+        positive_number("joint_margin [rad]", self.joint_margin, allow_zero=True)
+        positive_number("fov_margin [px]", self.fov_margin, allow_zero=True)
+        positive_number("fov_gain [-]", self.fov_gain)
+        if self.fov_gain > 1.0:
+            raise InvalidValueError(f"fov_gain must be in (0, 1], got {self.fov_gain!r}")
+        positive_number("occlusion_margin [px]", self.occlusion_margin, allow_zero=True)
+        positive_number("damping [-]", self.damping, allow_zero=True)
+        positive_number("posture_weight [-]", self.posture_weight, allow_zero=True)

@@ -1,0 +1,134 @@
+"""The simulator's configuration objects and the one runner: a trial is a pure function of
+(configuration, seed); bad values raise clear errors; the kinematic integration integrates the command."""
+
+import pickle
+
+import numpy as np
+import pytest
+
+from qpservo.errors import InvalidValueError, NonFiniteError, QpServoError, UnknownOptionError
+from qpservo.sim import tasks
+from qpservo.sim.config import (
+    ControllerConfig,
+    Drift,
+    Lissajous,
+    SceneConfig,
+    SensorConfig,
+    TargetConfig,
+)
+from qpservo.sim.scenarios import (
+    SCENARIOS,
+    Scenario,
+    register_scenario,
+    run_scenario,
+    run_trial,
+    scenario,
+)
+
+STEPS = 40
+
+
+def test_same_config_and_seed_same_record_other_seed_other_noise():
+    config = scenario("panda_ibvs").replace(law="qp", steps=STEPS, noise_px=1.0, drop_rate=0.1)
+    rec_a, m_a = run_trial(config, seed=3)
+    rec_b, m_b = run_trial(pickle.loads(pickle.dumps(config)), seed=3)  # as a worker receives it
+    rec_c, _ = run_trial(config, seed=4)
+    assert np.array_equal(rec_a.arrays("q"), rec_b.arrays("q"))
+    assert np.array_equal(rec_a.arrays("uv_measured"), rec_b.arrays("uv_measured"), equal_nan=True)
+    assert (m_a.final_error_px, m_a.steps, m_a.lost_steps) == (m_b.final_error_px, m_b.steps, m_b.lost_steps)
+    assert not np.array_equal(rec_a.arrays("uv_measured"), rec_c.arrays("uv_measured"), equal_nan=True)
+
+
+def test_run_scenario_is_the_runner_with_fields_replaced():
+    sc = scenario("panda_ibvs")
+    rec_wrapper, _ = run_scenario(sc, "classic", "geometric", steps=20, noise_px=0.5, seed=1)
+    rec_runner, _ = run_trial(sc.replace(law="classic", steps=20, noise_px=0.5), seed=1)
+    assert np.array_equal(rec_wrapper.arrays("q_dot_cmd"), rec_runner.arrays("q_dot_cmd"))
+
+
+def test_replace_routes_each_field_to_its_part():
+    sc = scenario("panda_pbvs")
+    new = sc.replace(law="classic", noise_px=2.0, integration="kinematic", kind="aruco", steps=7,
+                     principal_point_offset=(10, -5))
+    assert (new.controller.law, new.sensor.noise_px, new.scene.integration, new.steps) == ("classic", 2.0,
+                                                                                           "kinematic", 7)
+    assert new.sensor.principal_point_offset == (10.0, -5.0)
+    assert sc.controller.law == "qp" and sc.sensor.noise_px == 0.0  # frozen: the original is unchanged
+    assert new.replace(scene="panda_four_points").scene.scene == "panda_four_points"
+    with pytest.raises(UnknownOptionError, match="colour"):
+        sc.replace(colour="red")
+    with pytest.raises(AttributeError):
+        sc.steps = 3  # frozen
+
+
+@pytest.mark.parametrize("change, error, match", [
+    (dict(law="sideways"), UnknownOptionError, "sideways"),
+    (dict(mode="xray"), UnknownOptionError, "xray"),
+    (dict(integration="euler"), UnknownOptionError, "euler"),
+    (dict(noise_px=-1.0), InvalidValueError, "noise_px"),
+    (dict(latency_frames=1.5), InvalidValueError, "latency_frames"),
+    (dict(drop_rate=1.0), InvalidValueError, "drop_rate"),
+    (dict(depth_scale=0.0), InvalidValueError, "depth_scale"),
+    (dict(depth="guess"), UnknownOptionError, "guess"),
+    (dict(focal_scale=float("nan")), InvalidValueError, "focal_scale"),
+    (dict(principal_point_offset=(1.0, np.inf)), NonFiniteError, "principal_point_offset"),
+    (dict(hand_eye_error=np.ones((4, 4))), QpServoError, "hand_eye_error"),
+    (dict(control_rate=0.0), InvalidValueError, "control_rate"),
+    (dict(gain=-1.0), InvalidValueError, "gain"),
+    (dict(fov_gain=1.5), InvalidValueError, "fov_gain"),
+    (dict(fov_margin=-3.0), InvalidValueError, "fov_margin"),
+    (dict(steps=0), InvalidValueError, "steps"),
+    (dict(q_start=(0.0, np.nan)), NonFiniteError, "q_start"),
+    (dict(cdMo=np.eye(3)), QpServoError, "cdMo"),
+])
+def test_bad_config_values_raise_clear_errors(change, error, match):
+    with pytest.raises(error, match=match):
+        scenario("panda_ibvs").replace(**change)
+
+
+def test_faults_that_cannot_apply_raise_instead_of_running_nominal():
+    sc = scenario("eye_to_hand").replace(steps=2)
+    with pytest.raises(InvalidValueError, match="hand-eye"):
+        run_trial(sc.replace(hand_eye_error=SensorConfig.hand_eye((0.02, 0, 0))))
+    with pytest.raises(InvalidValueError, match="motion"):
+        run_trial(sc.replace(motion=Drift()))
+    with pytest.raises(InvalidValueError, match="joints"):
+        run_trial(scenario("panda_ibvs").replace(q_start=(0.0, 0.0), steps=2))
+
+
+def test_register_scenario_extends_the_registry_and_refuses_a_taken_name():
+    sc = Scenario("test_only_pan_tilt", "a pan-tilt scenario registered by a test",
+                  SceneConfig("pan_tilt_four_points", "pan_tilt"),
+                  TargetConfig("four_points", cdMo=scenario("pan_tilt_tracking").target.cdMo),
+                  ControllerConfig(tasks.PointsTask, gain=2.0), q_start=(0.1, -0.1), steps=30)
+    try:
+        assert register_scenario(sc) is sc and scenario("test_only_pan_tilt") is sc
+        with pytest.raises(InvalidValueError, match="already registered"):
+            register_scenario(sc)
+        rec, m = run_scenario("test_only_pan_tilt", "qp")
+        assert m.steps == 30 and m.final_error_px < 0.5 * rec.error_px[0]
+    finally:
+        SCENARIOS.pop("test_only_pan_tilt", None)
+
+
+def test_kinematic_integration_integrates_the_command_and_converges():
+    sc = scenario("panda_ibvs").replace(integration="kinematic", law="qp")
+    rec, m = run_trial(sc)
+    q, cmd = rec.arrays("q"), rec.arrays("q_dot_cmd")
+    np.testing.assert_allclose(q[1:], q[:-1] + rec.dt * cmd[:-1], atol=1e-12)
+    np.testing.assert_allclose(rec.arrays("q_dot_meas")[1:], cmd[:-1], atol=1e-12)
+    assert m.converged and m.steps_violated == 0
+
+
+def test_target_motions_move_the_target():
+    wMo0 = np.eye(4)
+    assert Drift((0.0, 0.1, 0.0), duration=2.0)(5.0, wMo0)[1, 3] == pytest.approx(0.2)
+    assert Lissajous(0.25, 4.0)(1.0, wMo0)[1, 3] == pytest.approx(0.25)
+    with pytest.raises(InvalidValueError, match="period"):
+        Lissajous(0.1, 0.0)
+    # an unexpected drift of the target: the same law ends farther from the goal than without it
+    sc = scenario("panda_pbvs")
+    _, still = run_trial(sc)
+    _, moved = run_trial(sc.replace(motion=Drift((0.0, 0.05, 0.0), duration=60.0)))
+    assert still.converged and still.final_error_px < 1.0
+    assert not moved.converged and moved.final_error_px > 5.0
