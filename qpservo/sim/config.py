@@ -238,6 +238,9 @@ class ControllerConfig:
             (``None``: none); compensate_latency: the limits predict over the measurement latency.
             Both are passed to where the QP's limits are built
             (:func:`~.scenarios.qp_limits`).
+        jacobian: where the law's task Jacobian comes from: ``None``, the analytic :math:`L J_c` of the
+            task; or an estimator configuration whose ``wrap(controller, setup)`` returns the controller
+            servoing with its estimate (e.g. :class:`~.scenarios_broyden.Broyden`).
     """
 
     task: type
@@ -254,9 +257,12 @@ class ControllerConfig:
     feedforward: bool = False
     uncertainty: object = None
     compensate_latency: bool = False
+    jacobian: object = None
 
     def __post_init__(self):
         _option("law", self.law, LAWS)
+        if self.jacobian is not None and not callable(getattr(self.jacobian, "wrap", None)):
+            raise InvalidValueError(f"jacobian must be None or have wrap(controller, setup), got {self.jacobian!r}")
         if not isinstance(self.task, type):
             raise InvalidValueError(f"task must be a task builder class of qpservo.sim.tasks, got {self.task!r}")
         if isinstance(self.gain, (int, float)):

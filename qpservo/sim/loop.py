@@ -41,6 +41,7 @@ class Record:
     q: list = field(default_factory=list)  # (n,) [rad]
     q_dot_cmd: list = field(default_factory=list)  # (n,) [rad/s]
     q_dot_meas: list = field(default_factory=list)  # (n,) [rad/s]
+    task_jacobian: list = field(default_factory=list)  # (k, n) the task Jacobian the law used (None if lost)
     v_camera: list = field(default_factory=list)  # (6,) camera twist from measured q_dot [m/s, rad/s]
     error: list = field(default_factory=list)  # (k,) task error s - s* (NaN-free or None if lost)
     error_norm: list = field(default_factory=list)  # |e| [-]
@@ -284,6 +285,7 @@ def run_servo(
                 rec.error_px.append(float(np.max(err)) if np.all(np.isfinite(err)) else np.inf)
         rec.joint_margin.append(float(np.min(np.minimum(q - robot.q_min, robot.q_max - q))))
         rec.status.append(cmd.status)
+        rec.task_jacobian.append(cmd.J)
         rec.solve_time.append(cmd.solve_time)
         rec.build_time.append(cmd.build_time)
         rec.target_position.append(scene.body_pose("target")[:3, 3].copy() if scene.has("body", "target")

@@ -461,10 +461,15 @@ def make_controller(sc: Scenario, setup: Setup, law: str | None = None, solver: 
     """The controller of ``sc.controller`` (``law`` / ``solver`` override its own): the classic law,
     the redundancy law (classic + ViSP's joint-limit avoidance) or the QP law with :func:`qp_limits`
     and, with ``posture_weight``, a posture objective at a lower priority. The field of view is the
-    law's camera (:func:`law_camera`), as the law cannot know the true one."""
+    law's camera (:func:`law_camera`), as the law cannot know the true one. With
+    ``sc.controller.jacobian`` the controller servoes on that estimate of the task Jacobian."""
     ctrl = sc.controller if law is None and solver is None else replace(
         sc.controller, law=law or sc.controller.law, solver=solver or sc.controller.solver)
-    dt = dt or 1.0 / sc.control_rate
+    controller = _law_controller(sc, setup, ctrl, dt or 1.0 / sc.control_rate)
+    return controller if ctrl.jacobian is None else ctrl.jacobian.wrap(controller, setup)
+
+
+def _law_controller(sc: Scenario, setup: Setup, ctrl: ControllerConfig, dt: float):
     if ctrl.law in ("classic", "redundancy"):
         return ClassicController(ClassicLaw(gain=ctrl.gain), joint_limit_avoidance=ctrl.law == "redundancy",
                                  fMc=setup.fMc)
