@@ -42,6 +42,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scheduler", default=None,
                         help="address of a Dask scheduler to run the trials on (extra 'cluster')")
     parser.add_argument("--repeats", type=int, default=2000, help="step suite: timed control steps per row")
+    for name in SUITES:  # each suite's own options (its module's add_arguments, when it has one)
+        own = getattr(importlib.import_module(f"{__name__}.{name}"), "add_arguments", None)
+        if own is not None:
+            own(parser)
 
 
 def main(args: argparse.Namespace) -> int:
