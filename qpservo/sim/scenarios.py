@@ -601,3 +601,7 @@ def run_runs(runs, mode: str = "geometric", steps: int | None = None, solver: st
         records.append(rec)
         metrics.append(m)
     return records, metrics
+
+
+# scenarios defined in their own modules register themselves when imported here
+from . import scenarios_homography  # noqa: E402, F401
