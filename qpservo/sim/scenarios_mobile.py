@@ -1,0 +1,205 @@
+r"""Scenario ``mobile_line_following``: a differential-drive base follows a floor line, its rotation
+servoed by vision, its translation by the odometry at a constant speed (Chaumette 2014, fig. 4 and
+eqs. 9-10).
+
+The base (``models/mobile_base.xml``, real wheels on the floor, :class:`~qpservo.mobile.MobileRobot`)
+starts 0.3 m to the left of the line, turned 0.3 rad towards it, its camera on the pan head straight
+ahead; the desired image is the line on the image's middle column, :math:`(\rho^*, \theta^*) = (0, 0)`
+(the camera above the line, along it). Two laws, the same primary task (the line's
+:math:`(\rho, \theta)`, :class:`~qpservo.features.lines.Line` on the floor plane), the same gain:
+
+- ``redundancy`` (``--law classic`` or ``redundancy``): Chaumette 2014, eqs. 9-10,
+  :math:`u = -\lambda J^+ e + (I - J^+ J)(v^*, 0, 0)` (:class:`~.mobile_loop.RedundancyController`);
+  nothing bounds it: its first commands ask the wheels more than their limit (the actuators clip
+  them), and the projected forward speed drops below v* while the error is large;
+- ``qp``: :class:`~qpservo.laws.qp.QPLaw` with the visual task first and the forward-speed objective
+  in its remaining freedom (``priorities="strict"``), under the wheel-speed limit, the input box, the
+  pan range and the field of view of the line's points at two image rows.
+
+With the camera fixed on the chassis (``camera_name="base_camera"``, two inputs), the visual task
+leaves no freedom: the redundancy law cannot drive on (its projector is 0) and the QP law weighs the
+forward speed against the task in one problem (``priorities="weighted"``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InvalidValueError
+from ..features.lines import Line
+from ..laws.classic import ClassicLaw
+from ..laws.qp import QPLaw
+from ..mobile import MobileRobot
+from ..qp.limits.field_of_view import FieldOfViewLimit
+from ..qp.limits.joint_position import JointPositionLimit
+from ..qp.limits.joint_velocity import JointVelocityLimit
+from ..qp.limits.wheel_speed import WheelSpeedLimit
+from ..qp.objectives.forward_speed import ForwardSpeedObjective
+from .config import ControllerConfig, SceneConfig, SensorConfig, TargetConfig
+from .controllers import QPController
+from .mobile_loop import (
+    FloorLine,
+    LineMeasurement,
+    MobileMetrics,
+    MobileRecord,
+    RedundancyController,
+    compute_mobile_metrics,
+    run_mobile_servo,
+)
+from .plots import plt
+from .scenarios import Scenario, law_camera, register_scenario
+from .scene import Scene
+
+NAME = "mobile_line_following"
+
+#: JointPositionLimit takes finite bounds: the distance and heading, unbounded, get these [m, rad]
+_UNBOUNDED = 1e9
+
+
+@dataclass(frozen=True)
+class MobileScenario(Scenario):
+    """A :class:`~.scenarios.Scenario` of the mobile base on a floor line, run by its own loop
+    (:func:`~.mobile_loop.run_mobile_servo`, through :meth:`run_own_trial`).
+
+    ``q_start`` is (d [m], heading [rad][, pan [rad]]) of the start (d is 0: the odometry starts
+    there); ``scene.camera_name`` picks the camera (``camera`` on the pan head, ``base_camera`` fixed).
+
+    Attributes:
+        start_xy: start position (x, y) [m] of the base (the axle's middle) in the world (the line is
+            the world x axis).
+        speed: set forward speed v* [m/s]; speed_weight: weight of the QP's forward-speed objective.
+        rows_px: image rows [px] of the line's points kept in view (and recorded).
+    """
+
+    start_xy: tuple = (0.0, 0.3)
+    speed: float = 0.3
+    speed_weight: float = 1.0
+    rows_px: tuple = (120.0, 380.0)
+
+    def robot(self, scene: Scene) -> MobileRobot:
+        """The base of the scene with this scenario's camera."""
+        return MobileRobot.from_mjcf(scene.path, camera_frame=self.camera_name)
+
+    def make_controller(self, robot: MobileRobot, camera, law: str | None = None):
+        """The redundancy controller (``classic`` / ``redundancy``) or the QP controller (``qp``) of
+        the module docstring, with the controller configuration's gain, margins and damping."""
+        ctrl = self.controller
+        law = law or ctrl.law
+        dt = 1.0 / self.control_rate
+        if law in ("classic", "redundancy"):
+            if robot.nq < 3:
+                raise InvalidValueError(
+                    f"the redundancy law needs a free input beside the line's 2 rows: camera "
+                    f"{self.camera_name!r} has {robot.nq} inputs (use the pan camera 'camera' or the qp law)")
+            return RedundancyController(ClassicLaw(gain=ctrl.gain), self.speed)
+        limits = [
+            JointPositionLimit(q_min=np.maximum(robot.q_min, -_UNBOUNDED), q_max=np.minimum(robot.q_max, _UNBOUNDED)),
+            JointVelocityLimit(robot),
+            WheelSpeedLimit(robot),
+            FieldOfViewLimit(camera, margin=ctrl.fov_margin, gain=ctrl.fov_gain),
+        ]
+        return QPController(QPLaw(gain=ctrl.gain, dt=dt, solver=ctrl.solver, limits=limits,
+                                  objectives=[ForwardSpeedObjective(self.speed, weight=self.speed_weight)],
+                                  damping=ctrl.damping, priorities="strict" if robot.nq == 3 else "weighted"))
+
+    def run_own_trial(self, seed: int = 0, *, progress=None, video_every: int = 0,
+                      name: str | None = None) -> tuple[MobileRecord, MobileMetrics]:
+        """One closed loop (deterministic: no random defect is modelled here, ``seed`` is unused).
+
+        Raises:
+            InvalidValueError: a sensor fault this loop does not model (noise, latency, dropped frames,
+                depth or intrinsics errors): it would run as if unset.
+        """
+        if self.sensor != SensorConfig(mode=self.sensor.mode):
+            raise InvalidValueError(f"scenario {self.name!r} models no sensor fault, got {self.sensor}")
+        scene = Scene(self.scene.scene)
+        try:
+            robot = self.robot(scene)
+            if len(self.q_start) != robot.nq:
+                raise InvalidValueError(f"q_start of {self.name!r} must be (d, heading[, pan]) ({robot.nq},), "
+                                        f"got {self.q_start}")
+            camera = scene.camera_intrinsics(self.camera_name)
+            measurement = LineMeasurement(scene, FloorLine(scene, self.target.body), camera, self.camera_name,
+                                          self.mode)
+            law = self.controller.law
+            controller = self.make_controller(robot, law_camera(camera, self.sensor), law)
+            start = (*self.start_xy, *self.q_start[1:])
+            label = name or ("redundancy" if law in ("classic", "redundancy") else law)
+            rec = run_mobile_servo(scene, robot, controller, measurement, start, self.steps, self.speed,
+                                   self.control_rate, rows_px=self.rows_px, video_every=video_every,
+                                   progress=progress, name=label)
+        finally:
+            scene.close()
+        return rec, compute_mobile_metrics(rec, self.threshold_px)
+
+    def plot_runs(self, records, path, fov_margin: float = 20.0, title: str = "", note: str = "") -> Path:
+        """Write :func:`plot_mobile_runs` of the records to the PNG ``path``."""
+        return plot_mobile_runs(records, path, title=title or self.name)
+
+
+def plot_mobile_runs(records: list[MobileRecord], path, title: str = "") -> Path:
+    """Six panels, every run on each: the path seen from above with the line, the lateral and the
+    heading errors, the forward speed with its set value, the commanded wheel speeds with their limit,
+    and the line's pixel error at the recorded rows (log)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(2, 3, figsize=(15, 8.5))
+    (top, lat, head), (speed, wheels, err) = axes
+    for rec in records:
+        t = np.asarray(rec.t)
+        pose = rec.arrays("pose")
+        line, = top.plot(pose[:, 0], pose[:, 1], label=rec.name)
+        colour = line.get_color()
+        top.plot(pose[0, 0], pose[0, 1], "o", color=colour)
+        lat.plot(t, 100.0 * rec.arrays("lateral_error"), color=colour, label=rec.name)
+        head.plot(t, np.degrees(rec.arrays("heading_error")), color=colour, label=rec.name)
+        speed.plot(t, rec.arrays("forward_speed"), color=colour, label=f"{rec.name} (encoders)")
+        w = rec.arrays("wheel_speed_cmd")
+        wheels.plot(t, w[:, 0], color=colour, label=f"{rec.name} left")
+        wheels.plot(t, w[:, 1], "--", color=colour, label=f"{rec.name} right")
+        err.semilogy(t, np.maximum(rec.arrays("error_px"), 1e-3), color=colour, label=rec.name)
+    if records:
+        rec = records[0]
+        point, direction = rec.line
+        xs = np.array([min(r.arrays("pose")[:, 0].min() for r in records) - 0.2,
+                       max(r.arrays("pose")[:, 0].max() for r in records) + 0.2])
+        top.plot(xs, point[1] + (xs - point[0]) * direction[1] / direction[0], "k-", lw=3, alpha=0.3,
+                 label="floor line")
+        speed.axhline(rec.speed_set, color="k", ls=":", label="set speed v*")
+        for s in (-1, 1):
+            wheels.axhline(s * rec.wheel_speed_max, color="tab:red", ls=":",
+                           label="wheel speed limit" if s > 0 else None)
+    top.set(title="path from above (start: dot)", xlabel="x [m]", ylabel="y [m]")
+    top.set_aspect("equal", adjustable="datalim")
+    lat.set(title="lateral error to the line", xlabel="t [s]", ylabel="[cm]")
+    head.set(title="heading error to the line", xlabel="t [s]", ylabel="[deg]")
+    speed.set(title="forward speed", xlabel="t [s]", ylabel="v [m/s]")
+    wheels.set(title="commanded wheel speeds", xlabel="t [s]", ylabel="[rad/s]")
+    err.set(title="line's pixel error at the kept rows", xlabel="t [s]", ylabel="max |u - u*| [px]")
+    for ax in axes.flat:
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
+
+
+MOBILE_LINE_FOLLOWING = register_scenario(MobileScenario(
+    name=NAME,
+    description="Differential-drive base with a pan camera following a floor line (Chaumette 2014, fig. 4): "
+    "vision on the rotation (the line's rho, theta), the odometry's constant forward speed 0.3 m/s as the "
+    "secondary task; the redundancy law of eqs. 9-10 vs the QP law with the wheel-speed and field-of-view "
+    "limits. Start 0.3 m left of the line, turned 0.3 rad towards it.",
+    scene=SceneConfig(NAME, "mobile_base", control_rate=25.0),
+    target=TargetConfig("floor_line", body="floor_line"),
+    controller=ControllerConfig(Line, gain=1.0),
+    q_start=(0.0, -0.3, 0.0),
+    steps=375,
+    threshold_px=3.0,
+))
+"""The registered scenario (geometric and image modes: ``qpservo demo --scenario mobile_line_following``)."""
