@@ -498,6 +498,9 @@ def run_trial(config: Scenario, seed: int = 0, *, setup: Setup | None = None, pr
     sc = config
     if not isinstance(sc, Scenario):
         raise InvalidValueError(f"run_trial takes a Scenario, got {sc!r}")
+    own_trial = getattr(sc, "run_own_trial", None)
+    if own_trial is not None:  # a scenario with its own loop (scenarios_mobile: a mobile base)
+        return own_trial(seed, progress=progress, video_every=video_every, name=name)
     ctrl, sens = sc.controller, sc.sensor
     if sc.eye_to_hand and sens.hand_eye_error is not None:
         raise InvalidValueError(f"scenario {sc.name!r} is eye-to-hand: a hand-eye error does not apply "
@@ -604,4 +607,4 @@ def run_runs(runs, mode: str = "geometric", steps: int | None = None, solver: st
 
 
 # scenarios defined in their own modules register themselves when imported here
-from . import scenarios_homography  # noqa: E402, F401
+from . import scenarios_homography, scenarios_mobile  # noqa: E402, F401
