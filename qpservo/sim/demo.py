@@ -54,7 +54,8 @@ def main(args: argparse.Namespace | None = None) -> int:
                                     progress=bar.update, video_every=video_every)
     print()
     print(format_table(metrics))
-    written = [plot_runs(records, out / f"{sc.name}.png", fov_margin=sc.fov_margin,
+    plot = getattr(sc, "plot_runs", plot_runs)  # a scenario may draw its own figure (mobile_line_following)
+    written = [plot(records, out / f"{sc.name}.png", fov_margin=sc.fov_margin,
                          title=f"{sc.name} ({opts['mode']} measurements)", note=KIND_NOTES.get(sc.kind, ""))]
     if video_every:
         frames = []
