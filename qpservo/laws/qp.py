@@ -37,11 +37,24 @@ from ..qp.limits.base import Limit
 from ..qp.objectives.base import Objective, as_weight
 from ..qp.objectives.damping import DampingObjective
 from ..qp.objectives.visual import VisualObjective
+from ..qp.prediction import (
+    DISPLACEMENT,
+    TWIST_BOUND,
+    WIDENING,
+    InnovationMonitor,
+    LatencyPredictor,
+    PredictionReport,
+    tracked_xy,
+    twist_bound,
+)
 from ..qp.result import QPStep, active_constraints
 from ..qp.solvers import SolverResult, make_solver
+from ..spatial import log6
 from .gain import AdaptiveGain, as_gain
 
 PRIORITIES = ("weighted", "strict")
+#: Re-solves of a step whose command exceeds the twist bound its uncertain rows were tightened for.
+CERTIFY_RETRIES = 4
 
 
 class QPLaw:
@@ -72,6 +85,16 @@ class QPLaw:
         pinv_threshold: relative singular-value threshold of J's rank in the strict mode (ViSP: 1e-6).
         measurement_timeout: a step whose ``measurement_age`` exceeds this [s] is a safe stop (``None``:
             never).
+        compensate_latency: predict the features and the tracked points from the time the measurement
+            was taken (``step(..., measurement_age=)``) to the step, from the law's own commands since
+            then (:mod:`qpservo.qp.prediction`).
+        innovation_noise_px: innovation [px] the monitor always allows (pixel noise), >= 0.
+
+    With ``compensate_latency`` or a limit given an ``uncertainty``, every step carries a
+    :class:`~qpservo.qp.prediction.PredictionReport` (``QPStep.prediction``): the prediction, its error once
+    the matching measurement arrives, and the innovation monitor's widening of the stated uncertainty;
+    the uncertain rows' twist bound is certified against the step's command (re-solved with a larger
+    bound when the command exceeds it). Without either, the step is unchanged.
 
     Lost measurements (a task updated with ``visible=``, see :class:`~qpservo.task.VisualTask`): the
     step servoes on the measured rows while they constrain the camera motion as the whole task does
@@ -99,6 +122,8 @@ class QPLaw:
         solver_options: dict | None = None,
         pinv_threshold: float = 1e-6,
         measurement_timeout: float | None = None,
+        compensate_latency: bool = False,
+        innovation_noise_px: float = 1.0,
     ):
         self.gain = gain
         self.dt = dt
@@ -123,6 +148,11 @@ class QPLaw:
         self.pinv_threshold = float(pinv_threshold)
         self.measurement_timeout = (None if measurement_timeout is None
                                     else positive_number("measurement_timeout [s]", measurement_timeout))
+        self.compensate_latency = bool(compensate_latency)
+        self.predictor = LatencyPredictor()
+        self.monitor = InnovationMonitor(positive_number("innovation_noise_px", innovation_noise_px, allow_zero=True))
+        self._clock = 0.0  # the law's time [s]: dt per step (the steps' and predictions' timestamps)
+        self._previous = None  # the last step's context (the innovation monitor's prediction)
         self.q_dot_prev: np.ndarray | None = None
         self._seen = None  # (robot, fMc) of the last robot check (:meth:`_check_robot`)
 
@@ -242,6 +272,15 @@ class QPLaw:
         """Forget the previous command and the solver's warm start."""
         self.q_dot_prev = None
         self.solver.reset()
+        self.predictor.reset()
+        self.monitor.reset()
+        self._clock = 0.0
+        self._previous = None
+
+    @property
+    def tracks_predictions(self) -> bool:
+        """Whether steps predict and monitor (``compensate_latency`` or a limit with an ``uncertainty``)."""
+        return self.compensate_latency or any(getattr(limit, "uncertainty", None) is not None for limit in self._limits)
 
     # -- the step ----------------------------------------------------------------------------
     def context(self, task, robot, q, keep_visible=None, desired_rate=None, target_motion=None) -> StepContext:
@@ -286,8 +325,51 @@ class QPLaw:
             ModelError: at the first step with a robot, a camera frame that no joint moves used
                 eye-in-hand (pass ``eye_to_hand_fMc`` for a fixed camera).
         """
+        if not self.tracks_predictions:
+            return self._step(task, robot, q, keep_visible, desired_rate, target_motion, measurement_age)
+        return self._predicted_step(task, robot, q, keep_visible, desired_rate, target_motion, measurement_age)
+
+    def _predicted_step(self, task, robot, q, keep_visible, desired_rate, target_motion, measurement_age) -> QPStep:
+        """:meth:`step` with latency compensation and the innovation monitor (module
+        :mod:`qpservo.qp.prediction`)."""
+        dt, now = self._dt, self._clock
+        age = 0.0 if measurement_age is None else float(measurement_age)
+        fov = next((limit for limit in self._limits if hasattr(limit, "prediction_bound")), None)
+        report = PredictionReport(age=age)
+        previous = self._previous
+        if previous is not None and fov is not None and previous.tracked_points is not None:
+            # the pixels of the last step moved by the joint motion measured since: tests the model
+            # (intrinsics, depths, calibration), not how closely the actuators followed the command
+            rate = (np.asarray(q, dtype=float) - previous.q) / dt
+            self.monitor.expect(now, fov.predicted_pixels(previous, rate), fov.prediction_bound(previous, rate),
+                                uncertain=fov.uncertainty is not None)
+        xy = tracked_xy(task, keep_visible)
+        if fov is not None and xy is not None:
+            report.prediction_error_px, report.allowed_px, report.status = self.monitor.compare(
+                now - age, fov.to_pixels(xy), dt)
+        memo = {WIDENING: self.monitor.widening}
+        if self.compensate_latency and age > 0 and self._stop_reason(task, measurement_age) is None:
+            task, keep_visible, mMn = self.predictor.predict(task, keep_visible, now, age, np.asarray(q, dtype=float))
+            report.compensated, report.displacement = True, log6(mMn)
+            memo[DISPLACEMENT] = np.abs(report.displacement)
+            predicted_xy = tracked_xy(task, keep_visible)
+            if fov is not None and xy is not None and predicted_xy is not None and predicted_xy.shape == xy.shape:
+                report.shift_px = float(np.abs(fov.to_pixels(predicted_xy) - fov.to_pixels(xy)).max())
+        report.widening = self.monitor.widening
+        step = self._step(task, robot, q, keep_visible, desired_rate, target_motion, measurement_age, memo, report)
+        ctx = step.context
+        self.predictor.record(now, ctx.camera_jacobian, ctx.q)
+        self._previous = ctx
+        self._clock = now + dt
+        step.prediction = report
+        return step
+
+    def _step(self, task, robot, q, keep_visible, desired_rate, target_motion, measurement_age, memo=None,
+              report=None) -> QPStep:
         t0 = perf_counter()
         ctx = self.context(task, robot, q, keep_visible, desired_rate, target_motion)
+        if memo is not None:
+            ctx.memo.update(memo)
         seen = self._seen
         if seen is None or seen[0] is not robot or seen[1] is not self.fMc:  # once per robot and camera
             self._check_robot(robot, ctx)
@@ -296,10 +378,16 @@ class QPLaw:
         if stop is not None:
             return self._stopped(ctx, t0, stop)
         assembly, problem, result, solved, solve_time = self._attempt(ctx, soften=False)
+        if report is not None:
+            assembly, problem, result, solved, solve_time = self._certify(ctx, False, report, assembly, problem,
+                                                                         result, solved, solve_time)
         lb, ub = problem.lb[:n], problem.ub[:n]  # the hard box: the command respects it
         results, status = ((_HARD, result),), "optimal"
         if not result.found and self.relax:  # the relaxed problem has its own buffer: lb, ub stay
             assembly, problem, result, solved, relaxed_time = self._attempt(ctx, soften=True)
+            if report is not None:
+                assembly, problem, result, solved, relaxed_time = self._certify(
+                    ctx, True, report, assembly, problem, result, solved, relaxed_time)
             solve_time += relaxed_time
             results, status = (*results, (_RELAXED, result)), "relaxed"
         if result.found:
@@ -319,6 +407,28 @@ class QPLaw:
         build_time = perf_counter() - t0 - solve_time
         return QPStep(q_dot, status, slack, solve_time, build_time, x, ctx, results,
                       None if solved is problem else solved, snapshot)
+
+    def _certify(self, ctx: StepContext, soften: bool, report: PredictionReport, *attempt):
+        """Re-solve while the command's camera twist exceeds the twist bound the uncertain rows were
+        tightened for (the bound grown to 1.5 times the command's, at most :data:`CERTIFY_RETRIES`
+        times); ``report.certified`` says whether the final command is covered."""
+        assembly, problem, result, solved, solve_time = attempt
+        n = ctx.nv
+        for retry in range(CERTIFY_RETRIES + 1):
+            if not result.found:
+                break
+            used = twist_bound(ctx)
+            v = np.abs(ctx.camera_jacobian @ result.x[:n])
+            if np.all(v <= used * (1.0 + 1e-6) + 1e-9):
+                report.certified = True
+                return assembly, problem, result, solved, solve_time
+            if retry == CERTIFY_RETRIES:
+                break
+            ctx.memo[TWIST_BOUND] = np.maximum(used, 1.5 * v)
+            assembly, problem, result, solved, t = self._attempt(ctx, soften)
+            solve_time += t
+        report.certified = False
+        return assembly, problem, result, solved, solve_time
 
     def _stop_reason(self, task, measurement_age) -> str | None:
         """Why this step must not servo (stale or unobservable measurements), or ``None``."""

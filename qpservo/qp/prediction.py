@@ -1,0 +1,263 @@
+r"""Latency compensation and the innovation monitor of the QP law (docs/conventions.md, "Constraints
+that hold for the real camera").
+
+**Prediction over the measurement age.** A measurement taken ``a`` [s] before the step describes the
+camera where it was then. The law keeps its last commands :math:`\dot q_k` (applied over
+:math:`[t_k, t_k + dt]`) with the believed camera Jacobian of their step :math:`J_{c,k}`; the camera's
+displacement since the image, in the image's camera frame m, is the product of exponentials
+
+.. math:: {}^mM_n = \prod_k \exp\big(J_{c,k}\,\dot q_k\,\tau_k\big)
+
+over the commands that overlap :math:`[t - a, t]` (:math:`\tau_k` [s] the overlap). Then
+
+- an ``ImagePoint`` (x, y, Z) is moved rigidly: :math:`P_n = {}^nM_m P_m`, :math:`P_m = Z (x, y, 1)`,
+  and re-projected (exact for a static target and an exact model);
+- a PBVS pose feature of kind ``cdMc`` / ``cdRc`` is composed: :math:`{}^{c^*}M_n = {}^{c^*}M_m\,{}^mM_n`;
+- any other feature moves to first order, :math:`s_n = s_m + L\,\xi`, :math:`\xi = \log({}^mM_n)`.
+
+The tracked points of the visibility limits are predicted likewise. The step's
+:class:`PredictionReport` holds the displacement and, once the measurement of the time a prediction
+was made for arrives, the prediction error.
+
+**Innovation monitor.** After each step the law predicts the tracked pixels at :math:`t + dt` from the
+command (:math:`u + dt\,\partial u/\partial q\,\dot q`) together with the error the stated
+:class:`~qpservo.uncertainty.Uncertainty` allows for that command (the field-of-view limit's
+:meth:`~qpservo.qp.limits.field_of_view.FieldOfViewLimit.prediction_bound`). When the measurement of that
+time arrives, the innovation :math:`\max_i |u_i^{meas} - u_i^{pred}|` [px] is compared with the allowed
+bound plus a noise floor; above it, the uncertainty the limits use is widened (by the ratio, at most
+:data:`MAX_WIDENING`) and the report's ``status`` says so; within it, the widening decays back to 1.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..features.base import Feature, wrap_angle
+from ..features.points import ImagePoint
+from ..features.pose import ThetaU, Translation
+from ..spatial import exp6, inverse, log6
+from ..task import VisualTask
+
+#: Keys of the step context's ``memo`` that the uncertain limits read.
+TWIST_BOUND = "uncertainty.twist_bound"  # (6,) bound on |J_c q_dot| of the step's command
+DISPLACEMENT = "uncertainty.displacement"  # (6,) |xi| of the latency prediction (None: not predicted)
+WIDENING = "uncertainty.widening"  # factor >= 1 of the innovation monitor
+#: Largest widening of the stated uncertainty by the innovation monitor.
+MAX_WIDENING = 8.0
+
+
+def twist_bound(context) -> np.ndarray:
+    """Component-wise bound (6,) [m/s, rad/s] on the believed camera twist of this step's command: the
+    law's certified bound (``memo``), else that of the previous command (zero at the first step)."""
+    found = context.memo.get(TWIST_BOUND)
+    if found is not None:
+        return found
+    prev = context.q_dot_prev
+    return np.zeros(6) if prev is None else np.abs(context.camera_jacobian @ prev)
+
+
+def position_bound(context):
+    """``|xi|`` (6,) of the step's latency prediction (the believed points' error then follows from the
+    pixel-rate bound over that displacement), or ``None`` when the points were measured, not predicted."""
+    return context.memo.get(DISPLACEMENT)
+
+
+def widened_uncertainty(uncertainty, context):
+    """``uncertainty`` widened by the innovation monitor's factor of this step (``None`` stays)."""
+    if uncertainty is None:
+        return None
+    w = context.memo.get(WIDENING, 1.0)
+    return uncertainty if w == 1.0 else uncertainty.widened(w)
+
+
+def tracked_xy(task, keep_visible) -> np.ndarray | None:
+    """Normalized coordinates (N, 2) [-] of the points the visibility limits track (``keep_visible``,
+    else the task's ``ImagePoint`` features, as :class:`~qpservo.qp.context.StepContext`), or ``None``."""
+    if keep_visible is not None:
+        points = [keep_visible] if isinstance(keep_visible, ImagePoint) else list(keep_visible)
+    elif task is not None:
+        points = [f for f, _ in task.pairs if isinstance(f, ImagePoint)]
+    else:
+        return None
+    if not points:
+        return None
+    return np.vstack([p.value.reshape(-1, 2) for p in points])
+
+
+@dataclass
+class PredictionReport:
+    """What the law predicted at one step and how well its earlier predictions held.
+
+    Attributes:
+        age: measurement age [s] the step was given (0 when none).
+        compensated: whether the features and tracked points were predicted over the age.
+        displacement: believed camera displacement since the image, :math:`\\log({}^mM_n)` (6,) [m, rad].
+        shift_px: largest move of a tracked point by the prediction [px] (0 when not predicted).
+        prediction_error_px: innovation of the prediction made for this measurement's time, the largest
+            :math:`|u^{meas} - u^{pred}|` of a tracked point [px] (NaN when there is none to compare).
+        allowed_px: what the stated uncertainty (times the widening then in force) allowed for it [px]
+            plus the monitor's noise floor (NaN likewise).
+        widening: factor applied to the stated uncertainty at this step (1: as stated).
+        certified: the rows' twist bound covers the command (the tightening holds for it).
+        status: ``"nominal"``, or a sentence saying that the innovation exceeded the allowed bound and the
+            margins were widened.
+    """
+
+    age: float = 0.0
+    compensated: bool = False
+    displacement: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    shift_px: float = 0.0
+    prediction_error_px: float = float("nan")
+    allowed_px: float = float("nan")
+    widening: float = 1.0
+    certified: bool = True
+    status: str = "nominal"
+
+
+class LatencyPredictor:
+    """History of the law's steps (time, joint positions, believed camera Jacobian) and the prediction
+    of features over a measurement age (module docstring). ``horizon``: how many steps are kept."""
+
+    def __init__(self, horizon: int = 50):
+        self.history: deque = deque(maxlen=int(horizon))  # (t_k [s], q_k (n,), J_c,k (6, n))
+
+    def reset(self) -> None:
+        self.history.clear()
+
+    def record(self, t: float, camera_jacobian: np.ndarray, q: np.ndarray) -> None:
+        """Remember the step at time ``t`` [s]: its joint positions (n,) [rad] and camera Jacobian (6, n)."""
+        self.history.append((float(t), np.array(q, dtype=float), np.array(camera_jacobian, dtype=float)))
+
+    def displacement(self, t: float, age: float, q: np.ndarray) -> np.ndarray:
+        r"""``mMn`` (4, 4): the believed camera motion from ``t - age`` to ``t`` [s], when the joints are
+        at ``q`` (n,) [rad]: :math:`\prod_k \exp(J_{c,k} (q_{k+1} - q_k)\,\phi_k)` over the recorded steps
+        since then (:math:`\phi_k` the part of step k's interval after ``t - age``)."""
+        M = np.eye(4)
+        start = t - age
+        steps = list(self.history)
+        for i, (t_k, q_k, J_k) in enumerate(steps):
+            t_next, q_next = (steps[i + 1][0], steps[i + 1][1]) if i + 1 < len(steps) else (t, q)
+            span = t_next - t_k
+            if t_next <= start + 1e-12 or span <= 1e-12:
+                continue
+            fraction = min(1.0, (t_next - start) / span)
+            M = M @ exp6(J_k @ (q_next - q_k) * fraction)
+        return M
+
+    @staticmethod
+    def predict_points(points: ImagePoint, nMm: np.ndarray) -> ImagePoint:
+        """The points moved rigidly into the new camera frame and re-projected (depths follow)."""
+        xy, Z = points.value.reshape(-1, 2), points.Z
+        P = np.column_stack([xy * Z[:, None], Z]) @ nMm[:3, :3].T + nMm[:3, 3]
+        Zn = np.maximum(P[:, 2], 1e-6)
+        return ImagePoint(P[:, 0] / Zn, P[:, 1] / Zn, Zn)
+
+    def predict_feature(self, feature, mMn: np.ndarray, nMm: np.ndarray, xi: np.ndarray):
+        """One feature at the new camera pose (module docstring)."""
+        if type(feature) is ImagePoint:
+            return self.predict_points(feature, nMm)
+        if type(feature) is Translation and feature.kind == "cdMc":
+            return Translation(feature.M @ mMn, "cdMc")
+        if type(feature) is ThetaU and feature.kind == "cdRc":
+            return ThetaU(feature.R @ mMn[:3, :3], "cdRc")
+        return ShiftedFeature(feature, feature.interaction_matrix() @ xi)
+
+    def predict(self, task, keep_visible, t: float, age: float, q: np.ndarray):
+        """``(task, keep_visible, mMn)`` predicted from ``t - age`` to ``t`` (joints at ``q`` now): a new task
+        of the predicted pairs (the original is untouched) and the predicted tracked points."""
+        mMn = self.displacement(t, age, q)
+        nMm = inverse(mMn)
+        xi = log6(mMn)
+        predicted = VisualTask(task.interaction)
+        for feature, desired in task.pairs:
+            predicted.add(self.predict_feature(feature, mMn, nMm, xi), desired)
+        jacobian = getattr(task, "joint_jacobian", None)
+        if jacobian is not None:
+            predicted.joint_jacobian = jacobian
+        if keep_visible is not None:
+            keep_visible = (self.predict_points(keep_visible, nMm) if isinstance(keep_visible, ImagePoint)
+                            else [self.predict_points(p, nMm) for p in keep_visible])
+        return predicted, keep_visible, mMn
+
+
+class ShiftedFeature(Feature):
+    """A feature whose value is moved by ``delta`` (k,) (first-order prediction); its interaction
+    matrix is the original's. Behaves as the original in a task (error to the original's desired)."""
+
+    def __init__(self, feature, delta):
+        self.feature, self.delta = feature, np.asarray(delta, dtype=float)
+
+    @property
+    def value(self) -> np.ndarray:
+        return self.feature.value + self.delta
+
+    @property
+    def dim(self) -> int:
+        return self.feature.dim
+
+    def __len__(self) -> int:
+        return self.feature.dim
+
+    def interaction_matrix(self) -> np.ndarray:
+        return self.feature.interaction_matrix()
+
+    def check_desired(self, desired) -> None:
+        self.feature.check_desired(desired)
+
+    def error(self, desired=None) -> np.ndarray:
+        e = self.feature.error(desired) + self.delta
+        if self.feature.angle_indices:
+            mask = self.feature.angle_mask()
+            e[mask] = wrap_angle(e[mask])
+        return e
+
+
+class InnovationMonitor:
+    """Predicted tracked pixels per future time, compared with the measurement of that time (module
+    docstring).
+
+    Args:
+        noise_px: innovation [px] always allowed (pixel noise, detection jitter), >= 0.
+        decay: factor in (0, 1] by which the widening shrinks back towards 1 at each step whose
+            innovation is within the allowed bound.
+    """
+
+    def __init__(self, noise_px: float = 1.0, decay: float = 0.9):
+        self.noise_px, self.decay = float(noise_px), float(decay)
+        self.widening = 1.0
+        self._pending: deque = deque(maxlen=64)  # (t [s], uv (N, 2) [px], allowed (N, 2) [px], uncertain)
+
+    def reset(self) -> None:
+        self.widening = 1.0
+        self._pending.clear()
+
+    def expect(self, t: float, uv: np.ndarray, allowed: np.ndarray, uncertain: bool = True) -> None:
+        """Remember the pixels (N, 2) [px] predicted for time ``t`` [s] and the error allowed (N, 2) [px];
+        ``uncertain``: an uncertainty was stated (without one the innovation is reported, never widens)."""
+        self._pending.append((float(t), np.array(uv, dtype=float), np.array(allowed, dtype=float), bool(uncertain)))
+
+    def compare(self, t_image: float, uv: np.ndarray | None, dt: float) -> tuple[float, float, str]:
+        """Compare the measured pixels (N, 2) of an image taken at ``t_image`` [s] with the prediction
+        made for that time: ``(innovation [px], allowed [px], status)``; NaNs and ``"nominal"`` when
+        there is none. Updates :attr:`widening`."""
+        match = None
+        while self._pending and self._pending[0][0] < t_image - 0.5 * dt:
+            self._pending.popleft()
+        if self._pending and abs(self._pending[0][0] - t_image) <= 0.5 * dt:
+            match = self._pending.popleft()
+        if match is None or uv is None or match[1].shape != np.shape(uv):
+            return float("nan"), float("nan"), "nominal"
+        gap = np.abs(np.asarray(uv, dtype=float) - match[1])
+        allowed = match[2] + self.noise_px
+        innovation, worst_allowed = float(gap.max()), float(allowed[np.unravel_index(gap.argmax(), gap.shape)])
+        ratio = float((gap / allowed).max())
+        if ratio > 1.0 and match[3]:
+            self.widening = min(MAX_WIDENING, max(self.widening, 1.0) * ratio)
+            return innovation, worst_allowed, (
+                f"innovation {innovation:.3g} px above the {worst_allowed:.3g} px the stated uncertainty allows: "
+                f"margins widened x{self.widening:.3g}")
+        self.widening = max(1.0, self.widening * self.decay)
+        return innovation, worst_allowed, "nominal"
