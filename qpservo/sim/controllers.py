@@ -1,6 +1,7 @@
 r"""Controllers the harness can run: one call signature over the classic law and the QP law.
 
-``controller(task, robot, q, keep_visible=None, target_motion=None) -> Command`` (q (n,) [rad]).
+``controller(task, robot, q, keep_visible=None, target_motion=None, measurement_age=None) -> Command``
+(q (n,) [rad], the measurement's age [s]).
 Both read the task Jacobian from one :class:`~qpservo.qp.context.StepContext` (so the Jacobian is
 composed in one place): :math:`J = L\,{}^cJ_c(q)` eye-in-hand or :math:`J = -L\,{}^cV_f\,{}^fV_e\,{}^eJ_e`
 eye-to-hand. The classic law applies Chaumette 2014, eq. 8, optionally with ViSP's joint-limit avoidance
@@ -47,7 +48,7 @@ class ClassicController:
         self.joint_limit_avoidance = joint_limit_avoidance
         self.fMc = fMc
 
-    def __call__(self, task, robot, q, keep_visible=None, target_motion=None) -> Command:
+    def __call__(self, task, robot, q, keep_visible=None, target_motion=None, measurement_age=None) -> Command:
         t0 = time.perf_counter()
         ctx = StepContext(robot, q, task, fMc=self.fMc)
         if target_motion is not None:
@@ -62,21 +63,36 @@ class ClassicController:
 
 
 class QPController:
-    """The QP law: ``law.step(task, robot, q, keep_visible, target_motion=...)``."""
+    """The QP law: ``law.step(task, robot, q, keep_visible, target_motion=..., measurement_age=...)``.
+    The last step's :class:`~qpservo.qp.prediction.PredictionReport` (or ``None``) is kept in
+    :attr:`prediction` and appended to :attr:`predictions`."""
 
     name = "qp"
 
     def __init__(self, law):
         self.law = law
+        self.prediction = None
+        self.predictions: list = []
 
-    def __call__(self, task, robot, q, keep_visible=None, target_motion=None) -> Command:
-        step = self.law.step(task, robot, q, keep_visible=keep_visible, target_motion=target_motion)
+    def __call__(self, task, robot, q, keep_visible=None, target_motion=None, measurement_age=None) -> Command:
+        step = self.law.step(task, robot, q, keep_visible=keep_visible, target_motion=target_motion,
+                             measurement_age=measurement_age)
+        self.prediction = step.prediction
+        if step.prediction is not None:
+            self.predictions.append(step.prediction)
         return Command(step.q_dot, step.status, step.solve_time, step.build_time, step.context.task_jacobian)
 
 
 class HandEyeError:
-    r"""A robot whose camera Jacobian uses a wrong hand-eye transform :math:`{}^eM_{c'} = {}^eM_c\,{}^cM_{c'}`:
-    :math:`{}^{c'}J = {}^{c'}V_c\,{}^cJ`. Every other attribute is the true robot's.
+    r"""A robot model with a wrong camera calibration, as the controller believes it.
+
+    - Eye-in-hand, the hand-eye transform :math:`{}^eM_{c'} = {}^eM_c\,{}^cM_{c'}`: the camera Jacobian is
+      :math:`{}^{c'}J = {}^{c'}V_c\,{}^cJ`.
+    - Eye-to-hand, the camera extrinsics :math:`{}^fM_{c'} = {}^fM_c\,{}^cM_{c'}`: the fixed camera's
+      Jacobian is computed with the believed pose (``eye_to_hand_jacobian(L, q, fMc)`` gets
+      :math:`{}^fM_c\,{}^cM_{c'}` for the law's ``fMc``).
+
+    Every other attribute is the true robot's.
 
     Args:
         robot: the true :class:`~qpservo.robot.Robot`.
@@ -85,10 +101,18 @@ class HandEyeError:
 
     def __init__(self, robot, cMc_error):
         self._robot = robot
-        self._V = twist_transform(inverse(np.asarray(cMc_error, dtype=float)))
+        self._cMc = np.asarray(cMc_error, dtype=float)
+        self._V = twist_transform(inverse(self._cMc))
 
     def camera_jacobian(self, q) -> np.ndarray:
         return self._V @ self._robot.camera_jacobian(q)
 
+    def eye_to_hand_jacobian(self, L, q, fMc) -> np.ndarray:
+        return self._robot.eye_to_hand_jacobian(L, q, np.asarray(fMc, dtype=float) @ self._cMc)
+
     def __getattr__(self, name):
         return getattr(self._robot, name)
+
+
+#: The eye-to-hand name of the same fault: the fixed camera's believed pose differs from the true one.
+CameraExtrinsicsError = HandEyeError

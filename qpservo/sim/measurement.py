@@ -49,6 +49,8 @@ class Observation:
         image: the rendered RGB image (image mode) or ``None``.
         stale: True when this frame was dropped and the previous observation is repeated.
         frame: index of the camera frame the measurement comes from.
+        time: when that frame was taken [s] (its index times the sensor's period); the controller's
+            ``measurement_age`` is the time of the step minus this.
     """
 
     uv: np.ndarray
@@ -58,6 +60,7 @@ class Observation:
     image: np.ndarray | None = field(default=None, repr=False)
     stale: bool = False
     frame: int = 0
+    time: float = 0.0
 
     @property
     def all_found(self) -> bool:
@@ -195,10 +198,14 @@ class Sensor:
         latency_frames: the controller receives the observation of ``latency_frames`` frames ago.
         drop_rate: probability in [0, 1) that a frame is lost (the previous one is repeated, ``stale``).
         seed: random seed of the noise and drops.
+        period: time between frames [s] (the control period), which stamps each observation's ``time``.
+
+    The pose of a marker target is not re-estimated here: the task builder estimates it from the
+    (noisy) corners through the controller's own intrinsics (:mod:`~.tasks`).
     """
 
     def __init__(self, measurement, noise_px: float = 0.0, latency_frames: int = 0,
-                 drop_rate: float = 0.0, seed: int = 0):
+                 drop_rate: float = 0.0, seed: int = 0, period: float = 0.0):
         if not np.isfinite(noise_px) or noise_px < 0:
             raise InvalidValueError(f"noise_px must be >= 0 [px], got {noise_px}")
         if int(latency_frames) != latency_frames or latency_frames < 0:
@@ -207,20 +214,30 @@ class Sensor:
             raise InvalidValueError(f"drop_rate must be in [0, 1), got {drop_rate}")
         self.measurement = measurement
         self.noise_px, self.latency_frames, self.drop_rate = float(noise_px), int(latency_frames), drop_rate
+        if not np.isfinite(period) or period < 0:
+            raise InvalidValueError(f"period must be >= 0 [s], got {period}")
+        self.period = float(period)
         self.rng = np.random.default_rng(seed)
         self._queue: deque[Observation] = deque(maxlen=self.latency_frames + 1)
         self._last: Observation | None = None
         self._frame = 0
 
+    @property
+    def now(self) -> float:
+        """Time [s] of the latest frame acquired (the current control step's)."""
+        return max(self._frame - 1, 0) * self.period
+
+    def age(self, obs: Observation) -> float:
+        """How old ``obs`` is at the current step [s] (latency and dropped frames)."""
+        return self.now - obs.time
+
     def read(self) -> Observation:
         """Acquire one frame and return what the controller gets this control step."""
         obs = self.measurement.measure(self._frame)
+        obs.time = self._frame * self.period
         self._frame += 1
         if self.noise_px > 0:
-            noisy = obs.uv + self.rng.normal(0.0, self.noise_px, obs.uv.shape)
-            obs = replace(obs, uv=noisy)
-            if obs.cMo is not None and self.measurement.mode == "image" and obs.all_found:
-                obs.cMo = vision.marker_pose(noisy - 0.5, self.measurement.oP, self.measurement._cv_camera)
+            obs = replace(obs, uv=obs.uv + self.rng.normal(0.0, self.noise_px, obs.uv.shape))
         self._queue.append(obs)
         delayed = self._queue[0]
         if self._last is not None and self.rng.random() < self.drop_rate:

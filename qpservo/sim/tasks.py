@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..camera import PinholeCamera
-from ..errors import InvalidValueError, UnknownOptionError
+from ..errors import InvalidValueError, NonFiniteError, UnknownOptionError
 from ..features.ellipse import Ellipse
 from ..features.geometry import inverse_depth_plane, project_circle, transform_plane
 from ..features.lines import Line
@@ -24,6 +24,7 @@ from ..features.two_half_d import TwoHalfD
 from ..spatial import inverse
 from ..task import VisualTask
 from ..vision.lines import lines_from_corners
+from ..vision.markers import marker_pose
 from .measurement import DISC_RADIUS, Observation
 
 DEPTH_SOURCES = ("true", "desired")
@@ -59,12 +60,31 @@ class TaskBuilder:
         self.cdMo: np.ndarray | None = None
 
     def set_desired(self, cdMo, oP) -> None:
-        """Desired pose (4, 4) of the target in the desired camera and the tracked object points (N, 3)."""
+        """Desired pose (4, 4) of the target in the desired camera and the tracked object points (N, 3).
+
+        The desired image points are taught by showing: the pixels the true camera sees at the desired
+        pose, normalized through the controller's camera like every measurement (so that, whatever the
+        intrinsics error, the features reach their desired value exactly when the image does)."""
         self.cdMo = np.asarray(cdMo, dtype=float)
         self.oP = np.asarray(oP, dtype=float)
         cP = self.oP @ self.cdMo[:3, :3].T + self.cdMo[:3, 3]
         self.Z_desired = cP[:, 2]
-        self.xy_desired = cP[:, :2] / cP[:, 2:]
+        true_cam = self.true_camera or self.camera
+        uv = np.column_stack(true_cam.normalized_to_pixel(cP[:, 0] / cP[:, 2], cP[:, 1] / cP[:, 2]))
+        self.xy_desired = _normalized(self.camera, uv)
+
+    def _pose(self, obs: Observation) -> np.ndarray | None:
+        """The target pose ``cMo`` (4, 4) the controller estimates from the measured corners (solvePnP
+        through its own intrinsics, in both measurement modes, so pixel noise and intrinsics errors
+        reach the pose). With a corner missing there is no estimate: ``obs.cMo``, which is the true pose
+        in geometric mode (the classic law's run past the image border stays comparable) and ``None``
+        in image mode (no marker detected)."""
+        if not obs.all_found:
+            return obs.cMo
+        try:
+            return marker_pose(obs.uv, self.oP, self.camera)
+        except (InvalidValueError, NonFiniteError):
+            return None
 
     def _depths(self, cMo) -> np.ndarray:
         if self.depth == "desired":
@@ -140,24 +160,26 @@ class PointsTask(TaskBuilder):
 
 
 class PoseTask(TaskBuilder):
-    r"""PBVS: :math:`({}^{c^*}t_c, \theta u({}^{c^*}R_c))` from the measured marker pose ``obs.cMo``
-    (solvePnP in image mode), :math:`{}^{c^*}M_c = {}^{c^*}M_o\,({}^cM_o)^{-1}`; the marker corners
-    are kept in view."""
+    r"""PBVS: :math:`({}^{c^*}t_c, \theta u({}^{c^*}R_c))` from the marker pose estimated from the
+    measured corners (:meth:`TaskBuilder._pose`, geometric and image modes alike),
+    :math:`{}^{c^*}M_c = {}^{c^*}M_o\,({}^cM_o)^{-1}`; the marker corners are kept in view."""
 
     kind = "aruco"
 
     def build(self, obs, cMo_true):
-        if obs.cMo is None:
+        cMo = self._pose(obs)
+        if cMo is None:
             return None
-        cdMc = self.cdMo @ inverse(obs.cMo)
+        cdMc = self.cdMo @ inverse(cMo)
         task = VisualTask(self.interaction)
         task.add(Translation.from_pose(cdMc, kind="cdMc"))
         task.add(ThetaU.from_pose(cdMc, kind="cdRc"))
-        return task, self._points(obs, obs.cMo)
+        return task, self._points(obs, cMo)
 
 
 class TwoHalfDTask(TaskBuilder):
-    """2-1/2D servoing (Malis 1999) on the marker centre, from the measured marker pose."""
+    """2-1/2D servoing (Malis 1999) on the marker centre, from the marker pose estimated from the
+    measured corners (:meth:`TaskBuilder._pose`)."""
 
     kind = "aruco"
 
@@ -166,11 +188,12 @@ class TwoHalfDTask(TaskBuilder):
         self.desired = TwoHalfD.from_pose(self.cdMo, self.cdMo, np.zeros(3))
 
     def build(self, obs, cMo_true):
-        if obs.cMo is None:
+        cMo = self._pose(obs)
+        if cMo is None:
             return None
         task = VisualTask(self.interaction)
-        task.add(TwoHalfD.from_pose(obs.cMo, self.cdMo, np.zeros(3)), self.desired)
-        return task, self._points(obs, obs.cMo)
+        task.add(TwoHalfD.from_pose(cMo, self.cdMo, np.zeros(3)), self.desired)
+        return task, self._points(obs, cMo)
 
 
 class EllipseTask(TaskBuilder):
