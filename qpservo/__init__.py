@@ -69,6 +69,7 @@ from .qp import (
 from .robot import Robot
 from .sim.free_camera import FreeFlyingCamera
 from .task import VisualTask
+from .uncertainty import Uncertainty
 
 __version__ = "0.1.0"
 
@@ -124,6 +125,7 @@ __all__ = [
     "ThetaU",
     "Translation",
     "TwoHalfD",
+    "Uncertainty",
     "UnknownOptionError",
     "VisualTask",
     "available_solvers",
