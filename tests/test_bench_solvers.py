@@ -1,0 +1,144 @@
+"""`qpservo bench solvers --quick` end to end: the output contract, every installed solver on every
+scenario and path, the replay of the identical problems, the export as qpsolvers Problem files.
+No timing is asserted (benchmarks report; machines differ)."""
+
+import argparse
+import json
+import math
+
+import numpy as np
+import pytest
+import qpsolvers
+
+import qpservo as qs
+from qpservo.bench import solvers as bench
+from qpservo.laws.qp import QPLaw
+
+CLOSED = ("adapter", "qpsolvers")
+
+
+@pytest.fixture(scope="module")
+def result(tmp_path_factory):
+    root = tmp_path_factory.mktemp("solvers")
+    out = root / "solvers.json"
+    args = argparse.Namespace(quick=True, trials=None, seed=1, out=str(out), progress=False,
+                              export=str(root / "export"), export_every=4)
+    assert bench.main(args) == 0
+    return root, json.loads(out.read_text())
+
+
+def _rows(data):
+    return {(r["scenario"], r["solver"], r["path"], r["replay_via"]): r for r in data["rows"]}
+
+
+def test_the_json_follows_the_contract(result):
+    root, data = result
+    assert {"suite", "machine", "date", "seed", "trials", "rows"} <= set(data)
+    assert data["suite"] == "solvers" and data["seed"] == 1 and data["trials"] == 1
+    assert isinstance(data["date"], str) and data["machine"]["packages"]["qpsolvers"]
+    text = (root / "solvers.json").read_text()
+    assert "NaN" not in text and "Infinity" not in text
+    for r in data["rows"]:
+        assert isinstance(r["solver"], str) and r["path"] in ("adapter", "qpsolvers", "replay")
+        assert isinstance(r["calls"], int) and r["calls"] >= 1
+        for key in ("success_rate", "over_time_limit"):
+            assert isinstance(r[key], float) and 0.0 <= r[key] <= 1.0
+        for key in ("solve_us_median", "solve_us_p90", "solve_us_p99", "solve_us_max", "solve_us_shifted_geomean"):
+            assert isinstance(r[key], float) and math.isfinite(r[key]) and r[key] > 0
+        assert r["solve_us_median"] <= r["solve_us_p99"] <= r["solve_us_max"]
+        assert (r["step_us_median"] is None) == (r["path"] == "replay")
+        assert r["max_violation"] is None or r["max_violation"] >= 0.0
+        assert sum(r["statuses"].values()) == r["calls"]
+
+
+def test_every_installed_solver_on_every_scenario_and_path(result):
+    _, data = result
+    rows = _rows(data)
+    assert data["solvers"] == list(qs.available_solvers())
+    for name in qs.available_solvers():
+        for sc in (*bench.SCENARIOS, bench.POOLED):
+            for path in CLOSED:
+                assert (sc, name, path, None) in rows
+            for via in ("adapter", "qpsolvers"):
+                assert (sc, name, "replay", via) in rows
+        for path in CLOSED:
+            assert (bench.ONE_STEP, name, path, None) in rows
+    assert len(rows) == len(data["rows"])
+    for sc in bench.SCENARIOS:  # closed loops: the quick run's steps, then the metrics of each run
+        r = rows[(sc, "daqp", "adapter", None)]
+        assert r["calls"] == bench.QUICK_STEPS and isinstance(r["converged"], bool)
+        assert r["final_error_px"] >= 0 and r["fov_violation_steps"] >= 0 and r["joint_violation_steps"] >= 0
+        assert data["replayed_problems"][sc] == bench.QUICK_STEPS
+    pooled = rows[(bench.POOLED, "daqp", "replay", "adapter")]
+    assert pooled["calls"] == sum(data["replayed_problems"].values())
+
+
+def test_the_replayed_problems_are_solved_alike(result):
+    """Strictly convex, feasible QPs: the reference solves them all, and every solution another solver
+    finds has the reference's optimal cost (x itself may wander along a direction whose only curvature is
+    the damping, as OSQP's does on PBVS). A solver may miss a few (ProxQP through qpsolvers stops at its
+    iteration limit on one PBVS problem at 1e-11): the rate says so, and most are found."""
+    _, data = result
+    rows = _rows(data)
+    for via in ("adapter", "qpsolvers"):
+        assert rows[(bench.POOLED, bench.REFERENCE, "replay", via)]["success_rate"] == 1.0
+    for r in data["rows"]:
+        if r["path"] == "replay":
+            where = (r["scenario"], r["solver"], r["replay_via"], r["statuses"])
+            assert r["success_rate"] >= 0.5, where
+            assert abs(r["max_objective_gap"]) < 1e-7, where
+            found = sum(n for status, n in r["statuses"].items() if status == "optimal")
+            assert found >= r["success_rate"] * r["calls"] - 1e-9  # a success is a found solution
+    ref = rows[(bench.POOLED, bench.REFERENCE, "replay", "adapter")]
+    assert ref["max_diff_vs_reference"] == 0.0 == ref["max_objective_gap"]  # the same solver, same problems
+
+
+def test_the_exported_problems_load_and_solve_to_the_recorded_command(result):
+    root, data = result
+    files = sorted((root / "export").glob("*.npz"))
+    per_scenario = math.ceil(bench.QUICK_STEPS / 4)
+    assert data["exported"] == len(files) == per_scenario * len(bench.SCENARIOS)
+    assert {f.name.rsplit("_", 1)[0] for f in files} == set(bench.SCENARIOS)
+    problem = qpsolvers.Problem.load(str(files[0]))
+    x = qpsolvers.solve_problem(problem, solver="daqp").x
+    assert x is not None and problem.check_constraints is not None
+    assert np.all(problem.G @ x <= problem.h + 1e-9) and np.all(x <= problem.ub + 1e-9)
+
+
+def test_the_report_files(result):
+    root, _ = result
+    md = (root / "solvers.md").read_text()
+    assert f"## {bench.POOLED}" in md and "## panda_ibvs" in md and f"## {bench.ONE_STEP}" in md
+    assert "replay via qpsolvers" in md
+    png = (root / "solvers.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+
+
+def test_to_qpsolvers_is_the_same_problem():
+    from qpservo.bench.step import qp_law, scene
+
+    robot, camera, q, cP, desired = scene(4, "panda")
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint.from_points(cP), desired)
+    step = qp_law(robot, camera).step(task, robot, q)
+    converted = bench.to_qpsolvers(step.problem)
+    x = qpsolvers.solve_problem(converted, solver="quadprog").x
+    np.testing.assert_allclose(x, step.x, atol=1e-8)
+    assert step.problem.primal_residual(x) < 1e-9
+
+
+def test_observed_steps_sees_each_step_and_restores_the_law():
+    from qpservo.bench.step import qp_law, scene
+
+    original = QPLaw.step
+    robot, camera, q, cP, desired = scene(4, "panda")
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint.from_points(cP), desired)
+    law = qp_law(robot, camera)
+    with pytest.raises(RuntimeError), bench.observed_steps() as seen:
+        first = law.step(task, robot, q)
+        law.step(task, robot, q)
+        raise RuntimeError("the block fails")
+    assert QPLaw.step is original and len(seen) == 2 and seen[0] is first
+    law.step(task, robot, q)
+    assert len(seen) == 2  # no longer observed
