@@ -183,23 +183,38 @@ def test_a_far_prior_can_pick_the_other_solution_whose_rotation_is_close_when_it
     assert 0 < wrong < 0.1 * len(scenes)
 
 
-def test_pure_rotation_is_one_solution_without_normal():
+def test_pure_rotation_is_one_solution_completed_with_the_reference_normal():
     cdMo = _pose(np.eye(3), [0.0, 0.0, 0.45])
     for tu in ([0.0, 0.0, 0.0], [0.2, -0.1, 0.4]):
         cMcd = _pose(pin.exp3(np.array(tu)), np.zeros(3))
         xy, Z = _project(cMcd @ cdMo, SQUARE)
         xy_d, Zd = _project(cdMo, SQUARE)
-        est = partial_pose(xy, xy_d)
+        est = partial_pose(xy, xy_d, reference_normal=(0.0, 0.0, 2.0))
         assert est.rotation_only and len(est.solutions) == 1
-        assert not np.any(est.normal) and not np.any(est.t_over_d)
+        np.testing.assert_allclose(est.normal, [0.0, 0.0, 1.0], atol=1e-15)  # the reference, unit
+        assert np.abs(est.t_over_d).max() < 1e-12
         assert np.abs(est.cRcd - cMcd[:3, :3]).max() < 1e-9
         np.testing.assert_allclose(est.depth_ratio, Z / Zd, atol=1e-12)
-    # almost a rotation (t/d* = 2e-4, inside OpenCV's rotation test): still a rotation matrix within t/2d*
-    cMcd = _pose(pin.exp3(np.array([0.1, 0.2, -0.3])), [9e-5, 0.0, 0.0])
-    est = partial_pose(_project(cMcd @ cdMo, SQUARE)[0], _project(cdMo, SQUARE)[0])
-    assert est.rotation_only
-    np.testing.assert_allclose(est.cRcd @ est.cRcd.T, np.eye(3), atol=1e-12)
-    assert _angle_deg(est.cRcd, cMcd[:3, :3]) < np.degrees(1e-4)
+    # without a reference the decomposition is OpenCV's: t = n = 0
+    R, t, n = decompose_homography(estimate_homography(xy, xy_d))[0]
+    assert not np.any(t) and not np.any(n) and np.abs(R - cMcd[:3, :3]).max() < 1e-9
+
+
+def test_nearly_pure_rotation_is_exact_with_the_true_normal():
+    """t/d* = 2e-4, inside OpenCV's rotation test (which returns R = H, 1e-4 rad off): with the true
+    normal as reference, R and t/d* are exact; with a normal 20 deg off, R stays within |t|/d* rad."""
+    cdMo = _pose(pin.exp3(np.array([0.15, -0.1, 0.0])), [0.01, 0.0, 0.45])
+    cMcd = _pose(pin.exp3(np.array([0.1, 0.2, -0.3])), [6e-5, -5e-5, 4e-5])
+    xy, _ = _project(cMcd @ cdMo, SQUARE)
+    xy_d, _ = _project(cdMo, SQUARE)
+    R, t_d, n, _ = _truth(cdMo, cMcd, SQUARE)
+    exact = partial_pose(xy, xy_d, reference_normal=n)
+    assert exact.rotation_only
+    assert np.abs(exact.cRcd - R).max() < 1e-9 and np.abs(exact.t_over_d - t_d).max() < 1e-9
+    off = pin.exp3(np.array([np.radians(20.0), 0.0, 0.0])) @ n
+    rough = partial_pose(xy, xy_d, reference_normal=off)
+    np.testing.assert_allclose(rough.cRcd @ rough.cRcd.T, np.eye(3), atol=1e-12)
+    assert 1e-9 < np.radians(_angle_deg(rough.cRcd, R)) < np.linalg.norm(t_d)
 
 
 def _pnp_rotation(oP, xy):

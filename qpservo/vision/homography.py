@@ -66,10 +66,16 @@ for a 0.12 m square 0.45 m away (90-300 px wide), Gaussian noise in both images 
 error of 0.19 deg at 0.05 px, 2.4 deg at 0.5 px and 10 deg at 2 px (about linear), twice that of
 solvePnP on the same points, which knows the square's size.
 
-With a pure rotation (:math:`\|H^T H - I\|_\infty < 10^{-3}`, about :math:`\|t\|/d^* < 5\cdot 10^{-4}`)
-OpenCV returns the one solution :math:`R = H`, t = 0, n = 0 (the normal is then undefined): qpservo
-keeps it and reports ``rotation_only``. Every rotation is the nearest rotation matrix (SVD) to OpenCV's,
-which only matters there: H is then within about :math:`\|t\|/2d^*` rad of a rotation.
+**Nearly a pure rotation.** When :math:`\|H^T H - I\|_\infty < 10^{-3}` (about
+:math:`\|t\|/d^* < 5\cdot 10^{-4}`, near the goal) OpenCV returns the one solution :math:`R = H`, t = 0,
+n = 0, which is within :math:`\|t\|/2d^*` rad of the rotation. H no longer tells the normal, so
+qpservo takes the reference normal as :math:`n^*` (the previous image's, while servoing) and the
+rotation that agrees with H on the plane orthogonal to it: with a, b, :math:`n^*` a right-handed
+orthonormal basis, :math:`R\,[a, b, n^*] = [Ha, Hb, Ha \times Hb]` (made orthonormal by SVD) and
+:math:`t/d^* = (H - R)\, n^*`. With the true normal this is the exact decomposition
+:math:`H = R + t n^{*T}`; with a normal off by an angle phi, R is off by about :math:`\|t\|/d^*\,\sin\phi`
+rad at most. The result reports ``rotation_only``. Every other rotation is also the nearest rotation
+matrix (SVD) to OpenCV's, a change at round-off level.
 """
 
 from __future__ import annotations
@@ -167,13 +173,31 @@ def _nearest_rotation(M: np.ndarray) -> np.ndarray:
     return U @ D @ Vt
 
 
-def decompose_homography(H) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+def _rotation_about_plane(H: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(R, t/d*)`` with ``H = R + t n^T`` for the unit normal ``n`` (see "Nearly a pure rotation")."""
+    n = normal / np.linalg.norm(normal)
+    a = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    basis = np.column_stack([a, np.cross(n, a), n])  # right-handed: a x b = n
+    Ha, Hb = H @ basis[:, 0], H @ basis[:, 1]
+    R = _nearest_rotation(np.column_stack([Ha, Hb, np.cross(Ha, Hb)])) @ basis.T
+    return R, (H - R) @ n
+
+
+def decompose_homography(H, reference_normal=None) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     r"""All solutions ``(cRcd (3, 3), ctcd / d* (3,), n* (3,))`` of :math:`H = R + t n^{*T}` (OpenCV's
-    ``decomposeHomographyMat``, Malis & Vargas 2007): four, or one with t = n = 0 for a pure rotation.
-    Each rotation is the nearest rotation matrix to OpenCV's (see the module docstring)."""
+    ``decomposeHomographyMat``, Malis & Vargas 2007): four, or one for a nearly pure rotation, which
+    is completed with ``reference_normal`` (3,) when given (t = n = 0 otherwise; see the module
+    docstring). Each rotation is the nearest rotation matrix to OpenCV's."""
     H = as_finite("H", H, shape=(3, 3))
     _, Rs, ts, ns = cv2.decomposeHomographyMat(H, np.eye(3))
-    return [(_nearest_rotation(R), t.ravel().copy(), n.ravel().copy()) for R, t, n in zip(Rs, ts, ns)]
+    solutions = [(_nearest_rotation(R), t.ravel().copy(), n.ravel().copy()) for R, t, n in zip(Rs, ts, ns)]
+    if len(solutions) == 1 and reference_normal is not None:
+        n = as_finite("reference_normal", reference_normal, shape=(3,))
+        n = n / np.linalg.norm(n)
+        R, t = _rotation_about_plane(H, n)
+        solutions = [(R, t, n)]
+    return solutions
 
 
 @dataclass(frozen=True)
@@ -185,12 +209,12 @@ class PartialPose:
         cRcd: rotation (3, 3) of the desired camera in the current one, :math:`{}^cR_{c^*}`.
         t_over_d: :math:`{}^ct_{c^*}/d^*` (3,) [-] (the translation up to the plane distance d*).
         normal: :math:`n^*` (3,), unit normal of the target plane in the desired camera (towards the
-            plane), or zeros when ``rotation_only``.
+            plane); the reference normal when ``rotation_only``.
         depth_ratio: :math:`Z_i / Z^*_i = e_3^T H m^*_i` (N,) [-] of the matched points.
         solutions: every solution of the decomposition, ``(R, t/d*, n*)`` tuples.
         visible: indices into ``solutions`` of those that pass the visibility test.
         chosen: index into ``solutions`` of the one returned.
-        rotation_only: H is a rotation to OpenCV's 1e-3: t = 0 and the normal is undefined.
+        rotation_only: H is a rotation to OpenCV's 1e-3: the normal is the reference one, not measured.
     """
 
     H: np.ndarray
@@ -258,8 +282,10 @@ def partial_pose(xy, xy_desired, reference_normal=(0.0, 0.0, 1.0),
         raise InvalidValueError(f"reference_normal must be a non-zero (3,) vector, got {ref.tolist()}")
     xy, xy_desired = _matches(xy, xy_desired)
     H = estimate_homography(xy, xy_desired, min_conditioning)
-    solutions = decompose_homography(H)
-    visible = visible_solutions(solutions, xy, xy_desired)
+    ref = ref / np.linalg.norm(ref)
+    solutions = decompose_homography(H, ref)
+    rotation_only = len(solutions) == 1
+    visible = [0] if rotation_only else visible_solutions(solutions, xy, xy_desired)
     if not visible:
         raise InvalidValueError(
             "no solution of the homography decomposition puts every point in front of both cameras")
@@ -267,4 +293,4 @@ def partial_pose(xy, xy_desired, reference_normal=(0.0, 0.0, 1.0),
     R, t, n = solutions[chosen]
     ratio = np.column_stack([xy_desired, np.ones(len(xy))]) @ H[2]
     return PartialPose(H=H, cRcd=R, t_over_d=t, normal=n, depth_ratio=ratio, solutions=tuple(solutions),
-                       visible=tuple(visible), chosen=chosen, rotation_only=not np.any(n))
+                       visible=tuple(visible), chosen=chosen, rotation_only=rotation_only)
