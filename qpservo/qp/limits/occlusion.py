@@ -26,6 +26,14 @@ segment to that depth (the part behind the camera is not imaged), and an occlude
 does not count. Rows of pairs that do not count are kept with an empty interval's lower side at
 :math:`-\infty` (the layout does not change when an occluder passes behind a point).
 Rows: point-major, ``row = i * M + j`` for N points and M occluders [px].
+
+With an :class:`~qpservo.uncertainty.Uncertainty`, row (i, j) keeps :math:`d_{ij} \ge m + b_{ij}` with
+:math:`b_{ij} = e_i + e_j + dt\,(\bar r_i + \bar r_j)/\gamma` [px]: :math:`e_j` bounds the error of the
+occluder's believed image (its end points' pixels, :meth:`~qpservo.uncertainty.Uncertainty.occluder_image_bound`,
+and its radius), :math:`\bar r_i` and :math:`\bar r_j` the errors of the point's and of the end points'
+pixel rates for the step's camera-twist bound (the camera's motion; a carried occluder's own motion is
+taken as exact), :math:`e_i` the error of a point predicted over the latency. Each tightening is capped at
+the current distance to the margin, as the field of view's (:func:`~qpservo.qp.limits.field_of_view.tightened_interval`).
 """
 
 from __future__ import annotations
@@ -37,6 +45,8 @@ import numpy as np
 from ..._validation import as_finite, positive_number
 from ...errors import InvalidValueError
 from ...spatial import inverse
+from ...uncertainty import Uncertainty
+from ..prediction import position_bound, twist_bound, widened_uncertainty
 from .barrier import Barrier
 
 WORLD = "world"
@@ -94,6 +104,8 @@ class OcclusionLimit(Barrier):
         margin: distance m [px] >= 0 kept between a point and an occluder's image.
         gain: damper gain gamma in (0, 1].
         soft, slack_weight: see :class:`~qpservo.qp.limits.base.Limit` (rows in [px]).
+        uncertainty: an :class:`~qpservo.uncertainty.Uncertainty`: each row is tightened so that the true
+            point stays clear of the true occluder's image (module docstring); ``None``: as believed.
 
     Which points: the same as :class:`~qpservo.qp.limits.field_of_view.FieldOfViewLimit` (the task's
     ``ImagePoint`` features, or ``keep_visible``).
@@ -102,8 +114,11 @@ class OcclusionLimit(Barrier):
     unit = "px"
 
     def __init__(self, camera, occluders: Sequence, margin: float = 10.0, gain: float = 0.5, soft=False,
-                 slack_weight=1e4):
+                 slack_weight=1e4, uncertainty: Uncertainty | None = None):
         super().__init__(gain, soft, slack_weight)
+        if uncertainty is not None and not isinstance(uncertainty, Uncertainty):
+            raise InvalidValueError(f"uncertainty must be a qpservo.Uncertainty or None, got {type(uncertainty).__name__}")
+        self.uncertainty = uncertainty
         self.camera = camera
         occluders = tuple(occluders)
         if not occluders or not all(isinstance(o, OCCLUDERS) for o in occluders):
@@ -218,14 +233,46 @@ class OcclusionLimit(Barrier):
         dy = np.einsum("imk,imkn->imn", normal, Ju[:, None] - J_closest) - J_rho
         Z_min = np.minimum(Az, Bz)
         active = counts[None] & (Z_min - R < points.Z[:, None])
+        self._last_ends = (A, B, rho)
         return y.ravel(), dy.reshape(N * M, n), active.ravel()
+
+    def tightening(self, context) -> np.ndarray | None:
+        """Per-row tightening b (N M,) [px] of this step (module docstring; call after the rows of this
+        step were computed), ``None`` without uncertainty."""
+        U = widened_uncertainty(self.uncertainty, context)
+        points = context.tracked_points
+        if U is None or points is None:
+            return None
+        A, B, rho = self._last_ends
+        cam, D = self.camera, self._D
+        c = np.array([cam.u0, cam.v0])
+        uv = c + D * points.xy
+        vbar, xi = twist_bound(context), position_bound(context)
+        r_point = np.linalg.norm(U.pixel_rate_bound(cam, uv, points.Z, vbar), axis=1)  # (N,)
+        e_point = np.zeros_like(r_point) if xi is None else np.linalg.norm(U.pixel_rate_bound(cam, uv, points.Z, xi), axis=1)
+        ends = np.stack([A, B], axis=1)  # (M, 2, 3)
+        xy_e = ends[..., :2] / ends[..., 2:3]
+        uv_e, Z_e = c + D * xy_e.reshape(-1, 2), ends[..., 2].reshape(-1)
+        r_occ = np.linalg.norm(U.pixel_rate_bound(cam, uv_e, Z_e, vbar), axis=1).reshape(-1, 2).max(axis=1)  # (M,)
+        e_occ = U.occluder_image_bound(cam, xy_e.reshape(-1, 2), Z_e).reshape(-1, 2).max(axis=1)
+        # radius rho = f R / (Z - R): the focal error, and the depth moved by the extrinsics' eps
+        R, Z_near = self._radii, np.minimum(A[:, 2], B[:, 2])
+        eps = 2.0 * np.sin(0.5 * U.rotation) * np.linalg.norm(ends, axis=2).max(axis=1) + U.translation
+        gap = np.maximum(Z_near - R - eps, 1e-3)
+        e_rho = rho.max(axis=0) * (U.radius_factor() - 1.0) + U.radius_factor() * self._f * R * eps / (gap * np.maximum(Z_near - R, 1e-3))
+        k = context.dt / self._gain
+        b = (e_point + k * r_point)[:, None] + (e_occ + e_rho + k * r_occ)[None, :]
+        return b.ravel()
 
     def barrier_rows(self, context):
         """``(d, dd/dq, margin or -inf, inf)``: pairs that do not count get an open interval."""
         y, dy, active = self._rows(context)
         m = active.shape[0]
-        return (np.where(active, y, 0.0), np.where(active[:, None], dy, 0.0),
-                np.where(active, self._margin, -np.inf), np.full(m, np.inf))
+        lower = np.where(active, self._margin, -np.inf)
+        b = self.tightening(context)
+        if b is not None:
+            lower = lower + np.minimum(b, np.maximum(y - self._margin, 0.0))
+        return (np.where(active, y, 0.0), np.where(active[:, None], dy, 0.0), lower, np.full(m, np.inf))
 
     def distances(self, context) -> np.ndarray:
         """Pixel distances d (N, M) [px] of each tracked point to each occluder's image (NaN where the
