@@ -403,3 +403,22 @@ def run_mobile_servo(
             break
     scene.forward()
     return rec
+
+
+def format_mobile_table(metrics: list[MobileMetrics]) -> str:
+    """Plain-text table of the base's own metrics of several runs (one column per run), to print
+    beside :func:`~.metrics.format_table`."""
+    rows = [
+        ("final lateral error [mm]", lambda m: f"{1e3 * m.final_lateral_error_m:.2f}"),
+        ("final heading error [deg]", lambda m: f"{np.degrees(m.final_heading_error_rad):.3f}"),
+        ("worst |lateral|, 2nd half [mm]", lambda m: f"{1e3 * m.worst_lateral_error_last_half_m:.2f}"),
+        ("worst |v - v*|, 2nd half [m/s]", lambda m: f"{m.speed_error_last_half_mps:.4f}"),
+        ("mean forward speed [m/s]", lambda m: f"{m.mean_speed_mps:.3f}"),
+        ("wheel-speed limit exceeded [steps]", lambda m: str(m.wheel_speed_violations)),
+        ("distance driven [m]", lambda m: f"{m.distance_m:.2f}"),
+    ]
+    head = ["metric"] + [m.name for m in metrics]
+    body = [[label] + [f(m) for m in metrics] for label, f in rows]
+    widths = [max(len(r[i]) for r in [head] + body) for i in range(len(head))]
+    line = lambda r: "  ".join(c.ljust(w) for c, w in zip(r, widths))  # noqa: E731
+    return "\n".join([line(head), "  ".join("-" * w for w in widths)] + [line(r) for r in body])

@@ -1,0 +1,121 @@
+"""Closed loops of the mobile base on the floor line (MuJoCo physics, real wheels): the line's feature
+error converges to a band, the forward speed holds its set value, the limits hold at every step; image
+mode on rendered frames; the demo and example 12."""
+
+import argparse
+import dataclasses
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from qpservo.errors import InvalidValueError
+from qpservo.sim import demo
+from qpservo.sim.scenarios import SCENARIOS, run_runs, run_trial
+from qpservo.sim.scenarios_mobile import NAME
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+SPEED = 0.3  # v* [m/s] of the scenario
+WHEEL_MAX = 10.0  # [rad/s], models/mobile_base.xml
+
+
+@pytest.fixture(scope="module")
+def geometric():
+    records, metrics = run_runs([(NAME, "redundancy"), (NAME, "qp")], "geometric")
+    return dict(zip(("redundancy", "qp"), zip(records, metrics)))
+
+
+def test_registered_with_its_own_loop():
+    sc = SCENARIOS[NAME]
+    assert sc.speed == SPEED and sc.camera_name == "camera" and sc.steps == 375
+
+
+@pytest.mark.parametrize("law", ["redundancy", "qp"])
+def test_feature_error_converges_to_a_band(geometric, law):
+    rec, m = geometric[law]
+    assert m.steps == 375 and m.lost_steps == 0
+    e = np.array([np.abs(x).max() for x in rec.error])
+    assert e[0] > 0.5  # the start: 0.3 m off the line, turned 0.3 rad
+    assert e[-100:].max() < 5e-3  # the last 4 s: within the band
+    assert m.converged and m.final_error_px < 0.1
+    assert abs(m.final_lateral_error_m) < 2e-3 and abs(m.final_heading_error_rad) < 5e-3
+    assert m.distance_m > 3.5
+
+
+def test_qp_holds_the_forward_speed_and_every_limit(geometric):
+    rec, m = geometric["qp"]
+    v_cmd = rec.arrays("q_dot_cmd")[:, 0]
+    v = rec.arrays("forward_speed")
+    after = np.asarray(rec.t) >= 0.2  # the wheels' velocity loop needs a few steps from rest
+    assert np.abs(v_cmd[after] - SPEED).max() < 0.05  # commanded at v* from the start on
+    assert np.abs(v[np.asarray(rec.t) >= 0.5] - SPEED).max() < 0.01  # and driven at it
+    assert m.wheel_speed_violations == 0
+    assert np.abs(rec.arrays("wheel_speed_cmd")).max() <= WHEEL_MAX + 1e-6
+    assert m.fov_violations == 0 and m.worst_fov_margin_px >= 20.0 - 1.0  # the limit's 20 px margin
+    assert m.joint_violations == 0 and m.worst_joint_margin_rad > 0.0  # pan within its range
+    assert set(m.statuses) == {"optimal"}
+    assert m.converged_at < 6.0
+
+
+def test_redundancy_law_asks_the_wheels_too_much_and_slows_down(geometric):
+    """Eqs. 9-10 have no limit: the minimum-norm primary task uses the translation while the error is
+    large (the wheels are commanded past 10 rad/s, the actuators clip it), and the projected forward
+    speed falls far below v* before the error has converged."""
+    rec, m = geometric["redundancy"]
+    assert m.wheel_speed_violations > 10
+    v = rec.arrays("forward_speed")
+    assert v.min() < 0.5 * SPEED < SPEED - 0.01 < v[-50:].min()  # back at v* once on the line
+    qp = geometric["qp"][1]
+    assert qp.converged_at < m.converged_at and qp.mean_speed_mps > m.mean_speed_mps
+
+
+def test_image_mode_tracks_the_line_on_rendered_frames():
+    records, metrics = run_runs([(NAME, "redundancy"), (NAME, "qp")], "image", steps=60)
+    for rec, m in zip(records, metrics):
+        assert m.steps == 60 and m.lost_steps == 0
+        err = rec.arrays("error_px")
+        assert err[-1] < 0.6 * err[0]  # 240 px at the start, decreasing
+        measured = np.asarray(rec.uv_measured)[:, :, 0]
+        assert np.abs(measured - np.asarray(rec.uv)[:, :, 0]).max() < 3.0  # detector vs truth [px]
+    assert metrics[1].wheel_speed_violations == 0 and metrics[1].fov_violations == 0
+
+
+def test_chassis_camera_qp_weighs_the_speed_and_converges():
+    sc = SCENARIOS[NAME].replace(camera_name="base_camera", q_start=(0.0, -0.3), law="qp")
+    rec, m = run_trial(sc)
+    assert m.converged and abs(m.final_lateral_error_m) < 2e-3
+    assert m.wheel_speed_violations == 0
+    assert abs(m.mean_speed_mps - SPEED) < 0.02
+    with pytest.raises(InvalidValueError, match="free input"):
+        run_trial(sc.replace(law="redundancy"))
+
+
+def test_sensor_faults_are_refused_not_ignored():
+    with pytest.raises(InvalidValueError, match="no sensor fault"):
+        run_trial(SCENARIOS[NAME].replace(noise_px=1.0, steps=2))
+    with pytest.raises(InvalidValueError, match="q_start"):
+        run_trial(dataclasses.replace(SCENARIOS[NAME], q_start=(0.0, 0.0), steps=2))
+
+
+def test_demo_writes_the_figure_and_the_metrics(tmp_path):
+    args = argparse.Namespace(scenario=NAME, law="both", mode="geometric", out=str(tmp_path), steps=25,
+                              video=False, solver="daqp")
+    assert demo.main(args) == 0
+    assert (tmp_path / f"{NAME}.png").stat().st_size > 0
+    data = json.loads((tmp_path / f"{NAME}_metrics.json").read_text())
+    assert [d["name"] for d in data] == ["redundancy", "qp"]
+    assert data[1]["wheel_speed_violations"] == 0 and data[0]["wheel_speed_violations"] > 0
+    assert all(d["steps"] == 25 for d in data)
+
+
+def test_example_12_briefly(tmp_path):
+    spec = importlib.util.spec_from_file_location("ex12", EXAMPLES / "12_mobile_line_following.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    redundancy, qp = mod.main(["--out", str(tmp_path), "--steps", "30"])
+    assert redundancy.steps == qp.steps == 30 and qp.lost_steps == 0 and qp.steps_violated == 0
+    assert qp.final_error_px < 0.8 * 240.0 and redundancy.final_error_px < 0.8 * 240.0  # 240 px at the start
+    assert (tmp_path / f"{NAME}.png").stat().st_size > 0
+    assert json.loads((tmp_path / f"{NAME}_metrics.json").read_text())[1]["name"] == "qp"
