@@ -142,3 +142,26 @@ def test_observed_steps_sees_each_step_and_restores_the_law():
     assert QPLaw.step is original and len(seen) == 2 and seen[0] is first
     law.step(task, robot, q)
     assert len(seen) == 2  # no longer observed
+
+
+def test_the_qpbenchmark_test_set_reads_the_exported_problems(tmp_path):
+    """benchmarks/qpbenchmark/qpservo_replay.py: a qpbenchmark TestSet over the committed problem files,
+    run by qpbenchmark itself for one solver and settings group."""
+    import importlib.util
+    from pathlib import Path
+
+    qpbenchmark = pytest.importorskip("qpbenchmark")
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "qpbenchmark" / "qpservo_replay.py"
+    spec = importlib.util.spec_from_file_location("qpservo_replay", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    test_set = module.QpservoReplay()
+    files = sorted(module.DATA.glob("*.npz"))
+    assert test_set.count_problems() == len(files) >= 4 * 10
+    assert {p.name.rsplit("_", 1)[0] for p in test_set} == set(bench.SCENARIOS)
+    assert test_set.tolerances["default"].runtime == module.TIME_LIMIT
+    results = qpbenchmark.Results(str(tmp_path / "results.csv"), test_set)
+    qpbenchmark.run(test_set, results, only_solver="daqp", only_settings="high_accuracy")
+    df = results.df
+    assert len(df) == len(files) and df["found"].all()
+    assert (df["primal_residual"] < 1e-9).all() and (df["dual_residual"] < 1e-9).all()
