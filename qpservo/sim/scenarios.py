@@ -438,21 +438,18 @@ def qp_limits(sc: Scenario, setup: Setup, camera: PinholeCamera, dt: float) -> l
     velocity box, the field of view ``fov_margin`` [px] inside the image of the law's ``camera``
     (damper gain ``fov_gain``) and, with occluders, the occlusion limit.
 
-    ``sc.controller.uncertainty`` and ``compensate_latency`` reach this function; no limit uses them
-    yet, so setting either raises :class:`InvalidValueError` rather than running as if unset.
+    ``sc.controller.uncertainty`` tightens the field-of-view and occlusion rows (the law's
+    ``compensate_latency`` is set by :func:`make_controller`).
     """
     ctrl, robot = sc.controller, setup.robot
-    if ctrl.uncertainty is not None or ctrl.compensate_latency:
-        raise InvalidValueError("ControllerConfig.uncertainty / compensate_latency are not used by the "
-                                "QP's limits yet")
     limits = [
         JointPositionLimit(robot, q_min=robot.q_min + ctrl.joint_margin, q_max=robot.q_max - ctrl.joint_margin),
         JointVelocityLimit(robot),
-        FieldOfViewLimit(camera, margin=ctrl.fov_margin, gain=ctrl.fov_gain),
+        FieldOfViewLimit(camera, margin=ctrl.fov_margin, gain=ctrl.fov_gain, uncertainty=ctrl.uncertainty),
     ]
     if sc.scene.occluders or sc.scene.occluder_bodies:
         occluders = setup.scene.occluders(sc.scene.occluders, sc.scene.occluder_bodies)
-        limits.append(OcclusionLimit(camera, occluders, margin=ctrl.occlusion_margin))
+        limits.append(OcclusionLimit(camera, occluders, margin=ctrl.occlusion_margin, uncertainty=ctrl.uncertainty))
     return limits
 
 
@@ -478,7 +475,7 @@ def _law_controller(sc: Scenario, setup: Setup, ctrl: ControllerConfig, dt: floa
     objectives = [PostureObjective(robot.q_home, weight=ctrl.posture_weight)] if ctrl.posture_weight else []
     return QPController(QPLaw(gain=ctrl.gain, dt=dt, solver=ctrl.solver, limits=limits, objectives=objectives,
                               damping=ctrl.damping, priorities="strict" if objectives else "weighted",
-                              eye_to_hand_fMc=setup.fMc))
+                              eye_to_hand_fMc=setup.fMc, compensate_latency=ctrl.compensate_latency))
 
 
 def run_trial(config: Scenario, seed: int = 0, *, setup: Setup | None = None, progress=None,
@@ -502,9 +499,6 @@ def run_trial(config: Scenario, seed: int = 0, *, setup: Setup | None = None, pr
     if own_trial is not None:  # a scenario with its own loop (scenarios_mobile: a mobile base)
         return own_trial(seed, progress=progress, video_every=video_every, name=name)
     ctrl, sens = sc.controller, sc.sensor
-    if sc.eye_to_hand and sens.hand_eye_error is not None:
-        raise InvalidValueError(f"scenario {sc.name!r} is eye-to-hand: a hand-eye error does not apply "
-                                "(the camera is not on the robot)")
     if sc.eye_to_hand and sc.target.motion is not None:
         raise InvalidValueError(f"scenario {sc.name!r} is eye-to-hand: its target is the robot's flange, "
                                 "a scripted target motion does not apply")
@@ -516,7 +510,8 @@ def run_trial(config: Scenario, seed: int = 0, *, setup: Setup | None = None, pr
                             depth_scale=sens.depth_scale, true_camera=cam)
         builder.set_desired(setup.cdMo, setup.truth.oP)
         measurement = make_measurement(sens.mode, setup.scene, sc.kind, cam, sc.camera_name, sc.target_body)
-        sensor = Sensor(measurement, sens.noise_px, sens.latency_frames, sens.drop_rate, seed)
+        sensor = Sensor(measurement, sens.noise_px, sens.latency_frames, sens.drop_rate, seed,
+                        period=1.0 / sc.control_rate)
         controller = make_controller(sc, setup)
         he = matrix(sens.hand_eye_error)
         ctrl_robot = HandEyeError(setup.robot, he) if he is not None else None
