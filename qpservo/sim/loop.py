@@ -257,7 +257,10 @@ def run_servo(
             target_motion = None
             if feedforward and e_prev is not None and e_prev.shape == e.shape:
                 target_motion = (e - e_prev) / dt - J_prev @ q_dot_meas
-            cmd = controller(task, ctrl_robot, q, keep_visible=keep, target_motion=target_motion)
+            # the measurement's age [s] (latency, dropped frames) reaches the law when it is not zero
+            age = sensor.age(obs) if hasattr(sensor, "age") else 0.0
+            cmd = controller(task, ctrl_robot, q, keep_visible=keep, target_motion=target_motion,
+                             **({"measurement_age": age} if age > 0 else {}))
             if feedforward:
                 J_prev = cmd.J  # the task Jacobian the controller used (eye-in-hand or eye-to-hand)
             e_prev = e
