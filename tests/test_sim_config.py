@@ -13,7 +13,6 @@ from qpservo.sim.config import (
     Drift,
     Lissajous,
     SceneConfig,
-    SensorConfig,
     TargetConfig,
 )
 from qpservo.sim.scenarios import (
@@ -88,8 +87,8 @@ def test_bad_config_values_raise_clear_errors(change, error, match):
 
 def test_faults_that_cannot_apply_raise_instead_of_running_nominal():
     sc = scenario("eye_to_hand").replace(steps=2)
-    with pytest.raises(InvalidValueError, match="hand-eye"):
-        run_trial(sc.replace(hand_eye_error=SensorConfig.hand_eye((0.02, 0, 0))))
+    # (a hand-eye error applies to eye-to-hand as the fixed camera's extrinsics error:
+    # tests/test_faults_reach_law.py)
     with pytest.raises(InvalidValueError, match="motion"):
         run_trial(sc.replace(motion=Drift()))
     with pytest.raises(InvalidValueError, match="joints"):
