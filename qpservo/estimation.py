@@ -49,11 +49,26 @@ step's context, computed with whatever depth and intrinsics the controller has (
 the desired one, and uncalibrated intrinsics): the estimate starts from the model and the data correct
 it where the motion excites it. Any (k, n) array works as well (an identity-free start is ``zeros``).
 
+**Joint or camera space.** The same update estimates any linear map from secants. In joint space
+the estimate is the task Jacobian :math:`\hat J` (k, n) from :math:`\Delta q`, which needs no robot
+model at all. On a redundant arm (n > 6) the true :math:`J = L J_c` has rank 6 at most: the arm's
+self-motion moves no feature. The secants cannot keep that null space (the measured
+:math:`\Delta q` of a robot with actuator dynamics has a small self-motion part, and the residual of
+the secant is partly attributed to it),
+so :math:`\hat J` gains a tiny spurious singular value (1e-4 against 3.5 on the Panda), which a
+pseudo-inverse turns into a 2-3 rad/s burst along the self-motion; the QP law's damping bounds it.
+When the robot's kinematics are known, estimate the interaction matrix :math:`\hat L` (k, 6) instead,
+from the camera displacement :math:`\Delta x = \bar J_c \Delta q` [m, rad] (with
+:math:`\bar J_c` the mean of the camera Jacobians at both ends), and let the step compose
+:math:`\hat L J_c` with the exact kinematics (:class:`EstimatedInteraction`): the rank stays at most 6
+and only what is really unknown (depths, intrinsics) is estimated.
+
 **Use in the laws.** :class:`EstimatedTask` wraps a :class:`~qpservo.task.VisualTask` and gives the
 estimate as its ``joint_jacobian``; the step's :class:`~qpservo.qp.context.StepContext` then hands it
 to every term in place of :math:`L J_c`: the classic law (:meth:`~qpservo.laws.classic.ClassicLaw.step`),
 the QP law's visual objective, its strict-priority levels, and the field-of-view rows of the task's own
-image points. ::
+image points. :class:`EstimatedInteraction` gives an estimated :math:`\hat L` as the task's
+interaction matrix instead. In joint space: ::
 
     estimator = None
     for each control step:
@@ -63,6 +78,10 @@ image points. ::
         estimator.observe(task.error(), q)                  # secant from the previous step
         q_dot = law.step(estimator.task(task), robot, q).q_dot
 
+In camera space: ``BroydenJacobian.from_context(ctx, space="camera")`` and
+``estimator.observe(task.error(), q, ctx.camera_jacobian)``; ``estimator.task(task)`` is then an
+:class:`EstimatedInteraction`.
+
 Errors of features whose value wraps (angles) must not cross :math:`\pm\pi` between two observations.
 """
 
@@ -71,37 +90,53 @@ from __future__ import annotations
 import numpy as np
 
 from ._validation import all_finite, as_finite, positive_number
-from .errors import InvalidShapeError, InvalidValueError, QpServoError
+from .errors import InvalidShapeError, InvalidValueError, QpServoError, UnknownOptionError
+
+SPACES = ("joint", "camera")
 
 
 class BroydenJacobian:
-    r"""Recursive estimate :math:`\hat J` (k, n) of a Jacobian :math:`\Delta s \approx J \Delta q` from
+    r"""Recursive estimate :math:`\hat J` (k, m) of a linear map :math:`\Delta s \approx J \Delta u` from
     secants (module docstring: the update, the forgetting and the guard).
 
     Args:
-        J0: initial estimate (k, n), finite, k >= 1, n >= 1 (feature units per rad).
+        J0: initial estimate (k, m), finite, k >= 1, m >= 1: the task Jacobian (k, n) in joint space,
+            the interaction matrix (k, 6) in camera space.
         forgetting: :math:`\lambda \in [0, 1]` (0: Broyden's rank-one update, 1: no forgetting).
-        prior: :math:`r_0 > 0` [rad^2]: the initial information :math:`R_0 = r_0 I`, how much joint
-            motion the initial estimate is worth (1e-4: as much as one 0.01 rad sample).
-        min_excitation: samples with :math:`\|\Delta q\|` below this [rad] (>= 0) are skipped.
+        prior: :math:`r_0 > 0` [rad^2, or m^2 and rad^2]: the initial information :math:`R_0 = r_0 I`,
+            how much motion the initial estimate is worth (1e-4: as much as one 0.01 rad sample).
+        min_excitation: samples with :math:`\|\Delta u\|` below this [rad, or m and rad] (>= 0) are
+            skipped.
+        space: ``"joint"`` (:math:`\Delta u = \Delta q`, the estimate is the task Jacobian) or
+            ``"camera"`` (:math:`\Delta u` the camera displacement, the estimate is the interaction
+            matrix): what :meth:`observe` differentiates and :meth:`task` wraps.
 
     Attributes:
         updates: number of samples used; skipped: number skipped (too small a motion).
     """
 
-    def __init__(self, J0, forgetting: float = 0.5, prior: float = 1e-4, min_excitation: float = 1e-4):
+    def __init__(self, J0, forgetting: float = 0.5, prior: float = 1e-4, min_excitation: float = 1e-4,
+                 space: str = "joint"):
+        if space not in SPACES:
+            raise UnknownOptionError("estimation space", space, SPACES)
+        self.space = space
         self.forgetting = forgetting
         self.prior = positive_number("prior [rad^2]", prior)
         self.min_excitation = positive_number("min_excitation [rad]", min_excitation, allow_zero=True)
         self._J = None
-        self.reset(as_finite("J0 (k, n)", J0, ndim=2))
+        self.reset(as_finite("J0 (k, m)", J0, ndim=2))
+        if space == "camera" and self._J.shape[1] != 6:
+            raise InvalidShapeError(f"a camera-space estimate is an interaction matrix (k, 6), got J0 of "
+                                    f"shape {self._J.shape}")
 
     @classmethod
-    def from_context(cls, context, **options) -> BroydenJacobian:
-        r"""The estimator started at a step's analytic task Jacobian :math:`L J_c` (k, n)
-        (``context.task_jacobian``: the controller's depth and intrinsics, through its robot object).
+    def from_context(cls, context, space: str = "joint", **options) -> BroydenJacobian:
+        r"""The estimator started at a step's analytic model: its task Jacobian :math:`L J_c` (k, n)
+        (joint space) or its interaction matrix :math:`L` (k, 6) (camera space), at the controller's
+        depth and intrinsics (``context.task_jacobian``, ``context.interaction_matrix``).
         ``options``: those of the constructor."""
-        return cls(np.array(context.task_jacobian, dtype=float), **options)
+        J0 = context.interaction_matrix if space == "camera" else context.task_jacobian
+        return cls(np.array(J0, dtype=float), space=space, **options)
 
     # -- state ---------------------------------------------------------------------------------
     @property
@@ -118,53 +153,55 @@ class BroydenJacobian:
 
     @property
     def J(self) -> np.ndarray:
-        r""":math:`\hat J` (k, n), read-only (a new array after every update)."""
+        r""":math:`\hat J` (k, m), read-only (a new array after every update)."""
         return self._J
 
     @property
     def shape(self) -> tuple[int, int]:
-        """(k, n)."""
+        """(k, m)."""
         return self._J.shape
 
     @property
     def information(self) -> np.ndarray:
-        """:math:`R` (n, n) [rad^2], read-only."""
+        """:math:`R` (m, m), read-only."""
         return self._R
 
     def reset(self, J0=None) -> None:
-        """Start again from ``J0`` (k, n) (default: the current estimate) with the prior information,
+        """Start again from ``J0`` (k, m) (default: the current estimate) with the prior information,
         and forget the last observation of :meth:`observe`."""
-        J0 = self._J if J0 is None else as_finite("J0 (k, n)", J0, ndim=2)
+        J0 = self._J if J0 is None else as_finite("J0 (k, m)", J0, ndim=2)
         if J0.shape[0] < 1 or J0.shape[1] < 1:
-            raise InvalidShapeError(f"J0 must have shape (k, n) with k, n >= 1, got {J0.shape}")
+            raise InvalidShapeError(f"J0 must have shape (k, m) with k, m >= 1, got {J0.shape}")
+        if self._J is not None and J0.shape != self._J.shape:
+            raise InvalidShapeError(f"J0 must keep the estimate's shape {self._J.shape}, got {J0.shape}")
         self._J = _frozen(J0)
         self._R = _frozen(self.prior * np.eye(J0.shape[1]))
-        self._last: tuple[np.ndarray, np.ndarray] | None = None
+        self._last: tuple | None = None
         self.updates = self.skipped = 0
 
     # -- the update ----------------------------------------------------------------------------
-    def update(self, ds, dq) -> bool:
-        r"""Correct :math:`\hat J` with one secant: the features moved by ``ds`` (k,) while the joints
-        moved by ``dq`` (n,) [rad]. Returns whether the sample was used (``False``: :math:`\|dq\|` below
-        ``min_excitation``).
+    def update(self, ds, du) -> bool:
+        r"""Correct :math:`\hat J` with one secant: the features moved by ``ds`` (k,) while the input
+        moved by ``du`` (m,) (joints [rad], or the camera [m, rad]). Returns whether the sample was used
+        (``False``: :math:`\|du\|` below ``min_excitation``).
 
         Raises:
-            InvalidShapeError, NonFiniteError: ds not (k,), dq not (n,), or not finite.
+            InvalidShapeError, NonFiniteError: ds not (k,), du not (m,), or not finite.
         """
-        k, n = self._J.shape
+        k, m = self._J.shape
         ds = as_finite("ds (k,)", ds, shape=(k,))
-        dq = as_finite("dq (n,) [rad]", dq, shape=(n,))
-        dq2 = float(dq @ dq)
-        if dq2 <= self.min_excitation ** 2 or dq2 == 0.0:
+        du = as_finite("du (m,)", du, shape=(m,))
+        du2 = float(du @ du)
+        if du2 <= self.min_excitation ** 2 or du2 == 0.0:
             self.skipped += 1
             return False
         R = self._R
-        Rdq = R @ dq
-        # directional forgetting: R dq dq^T R / (dq^T R dq) is the information along dq (u = dq/|dq|)
-        R_new = R - (1.0 - self._forgetting) * np.outer(Rdq, Rdq) / float(dq @ Rdq) + np.outer(dq, dq)
+        Rdu = R @ du
+        # directional forgetting: R du du^T R / (du^T R du) is the information along du
+        R_new = R - (1.0 - self._forgetting) * np.outer(Rdu, Rdu) / float(du @ Rdu) + np.outer(du, du)
         R_new = 0.5 * (R_new + R_new.T)
-        g = np.linalg.solve(R_new, dq)
-        J_new = self._J + np.outer(ds - self._J @ dq, g)
+        g = np.linalg.solve(R_new, du)
+        J_new = self._J + np.outer(ds - self._J @ du, g)
         if not all_finite(J_new):  # defensive: an ill-conditioned R never yields a NaN estimate
             raise QpServoError("the Broyden update gave a non-finite estimate (ill-conditioned information "
                                f"matrix, condition {np.linalg.cond(R_new):.3g}): reset() the estimator")
@@ -172,24 +209,43 @@ class BroydenJacobian:
         self.updates += 1
         return True
 
-    def observe(self, s, q, complete: bool = True) -> bool:
+    def observe(self, s, q, camera_jacobian=None, complete: bool = True) -> bool:
         r"""Update from the difference with the previous observation: features (or errors) ``s`` (k,)
-        measured at joint positions ``q`` (n,) [rad]. The first call only stores the sample. An
-        incomplete observation (``complete=False``: some features not measured, ``s`` may then hold
-        fewer rows) is not used and not stored, so the next complete one takes the secant over the
-        gap. Returns whether the estimate was updated."""
+        measured at joint positions ``q`` (n,) [rad]. In camera space ``camera_jacobian`` is
+        :math:`J_c(q)` (6, n) and the secant's input the camera displacement
+        :math:`\tfrac12 (J_c(q_{prev}) + J_c(q))\,(q - q_{prev})` [m, rad] (the step's
+        ``context.camera_jacobian``: eye-in-hand or eye-to-hand). The first call only stores the
+        sample. An incomplete observation (``complete=False``: some features not measured, ``s`` may
+        then hold fewer rows) is not used and not stored, so the next complete one takes the secant
+        over the gap. Returns whether the estimate was updated."""
         if not complete:
             return False
-        k, n = self._J.shape
+        k, m = self._J.shape
         s = as_finite("s (k,)", s, shape=(k,))
-        q = as_finite("q (n,) [rad]", q, shape=(n,))
-        last, self._last = self._last, (s.copy(), q.copy())
+        if self.space == "camera":
+            if camera_jacobian is None:
+                raise InvalidValueError("a camera-space estimate observes with camera_jacobian J_c (6, n)")
+            Jc = as_finite("camera_jacobian (6, n)", camera_jacobian, shape=(6, None))
+            q = as_finite("q (n,) [rad]", q, shape=(Jc.shape[1],))
+            Jc = Jc.copy()
+        else:
+            q = as_finite("q (n,) [rad]", q, shape=(m,))
+            Jc = None
+        last, self._last = self._last, (s.copy(), q.copy(), Jc)
         if last is None:
             return False
-        return self.update(s - last[0], q - last[1])
+        dq = q - last[1]
+        if Jc is None:
+            return self.update(s - last[0], dq)
+        if last[2].shape != Jc.shape:
+            raise InvalidShapeError(f"camera_jacobian changed shape: {last[2].shape} -> {Jc.shape}")
+        return self.update(s - last[0], 0.5 * (last[2] + Jc) @ dq)
 
-    def task(self, task) -> EstimatedTask:
-        """``task`` with this estimate as its Jacobian (:class:`EstimatedTask`)."""
+    def task(self, task):
+        """``task`` with this estimate: :class:`EstimatedTask` (joint space) or
+        :class:`EstimatedInteraction` (camera space)."""
+        if self.space == "camera":
+            return EstimatedInteraction(task, self._J)
         return EstimatedTask(task, self._J)
 
 
@@ -215,6 +271,36 @@ class EstimatedTask:
 
     def __repr__(self) -> str:
         return f"EstimatedTask({self.task!r}, J of shape {self.joint_jacobian.shape})"
+
+
+class EstimatedInteraction:
+    r"""A :class:`~qpservo.task.VisualTask` whose interaction matrix is given: ``interaction_matrix()``
+    returns the estimate :math:`\hat L` (k, 6) restricted to the task's measured rows, and the step's
+    :class:`~qpservo.qp.context.StepContext` composes the task Jacobian :math:`\hat L J_c` from it as
+    from the analytic one (eye-in-hand or eye-to-hand, through its robot object). The robot's
+    kinematics stay exact and only the interaction matrix is estimated (module docstring, "Joint or
+    camera space"). Everything else is the wrapped task's.
+
+    Args:
+        task: the visual task (its ``dim`` rows when every measurement is present).
+        L: the interaction matrix (k, 6) of the complete task, finite.
+    """
+
+    def __init__(self, task, L):
+        L = as_finite("L (k, 6)", L, shape=(None, 6))
+        rows = _measured_rows(task, L.shape[0])
+        self.task = task
+        self._L = L if rows is None else L[rows]
+
+    def interaction_matrix(self) -> np.ndarray:
+        r""":math:`\hat L` (k, 6) of the measured rows."""
+        return self._L
+
+    def __getattr__(self, name):
+        return getattr(self.task, name)
+
+    def __repr__(self) -> str:
+        return f"EstimatedInteraction({self.task!r}, L of shape {self._L.shape})"
 
 
 def _measured_rows(task, k: int) -> np.ndarray | None:
@@ -255,4 +341,4 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
-__all__ = ["BroydenJacobian", "EstimatedTask"]
+__all__ = ["SPACES", "BroydenJacobian", "EstimatedInteraction", "EstimatedTask"]

@@ -5,8 +5,14 @@ import numpy as np
 import pytest
 
 from qpservo import models
-from qpservo.errors import InvalidShapeError, InvalidValueError, NonFiniteError, QpServoError
-from qpservo.estimation import BroydenJacobian, EstimatedTask
+from qpservo.errors import (
+    InvalidShapeError,
+    InvalidValueError,
+    NonFiniteError,
+    QpServoError,
+    UnknownOptionError,
+)
+from qpservo.estimation import BroydenJacobian, EstimatedInteraction, EstimatedTask
 from qpservo.features import ImagePoint
 from qpservo.laws.classic import ClassicLaw
 from qpservo.laws.qp import QPLaw
@@ -158,9 +164,9 @@ def test_bad_arguments_raise_qpservo_errors():
     est = BroydenJacobian(np.ones((K, N)))
     with pytest.raises(InvalidShapeError, match=r"ds \(k,\)"):
         est.update(np.ones(K + 1), np.ones(N))
-    with pytest.raises(InvalidShapeError, match=r"dq \(n,\)"):
+    with pytest.raises(InvalidShapeError, match=r"du \(m,\)"):
         est.update(np.ones(K), np.ones((N, 1)))
-    with pytest.raises(NonFiniteError, match="dq"):
+    with pytest.raises(NonFiniteError, match="du"):
         est.update(np.ones(K), np.full(N, np.inf))
     with pytest.raises(InvalidShapeError, match=r"s \(k,\)"):
         est.observe(np.ones(K - 1), np.ones(N))
@@ -171,6 +177,19 @@ def test_bad_arguments_raise_qpservo_errors():
     with pytest.raises(QpServoError):
         est.update(np.ones(K), np.ones(N + 1))
     assert est.updates == 0 and est.skipped == 0
+    with pytest.raises(UnknownOptionError, match="valid options: joint, camera"):
+        BroydenJacobian(np.eye(2), space="cartesian")
+    with pytest.raises(InvalidShapeError, match=r"interaction matrix \(k, 6\)"):
+        BroydenJacobian(np.ones((K, N)), space="camera")
+    camera = BroydenJacobian(np.ones((K, 6)), space="camera")
+    with pytest.raises(InvalidValueError, match="camera_jacobian"):
+        camera.observe(np.ones(K), np.ones(N))
+    with pytest.raises(InvalidShapeError, match=r"camera_jacobian \(6, n\)"):
+        camera.observe(np.ones(K), np.ones(N), np.ones((N, 6)))
+    with pytest.raises(InvalidShapeError, match=r"L \(k, 6\)"):
+        EstimatedInteraction(_points_task(), np.ones((K, N)))
+    with pytest.raises(InvalidShapeError, match="keep the estimate's shape"):
+        camera.reset(np.ones((K, 5)))
 
 
 # -- the estimate in the laws (through the step's context) --------------------------------------
@@ -211,6 +230,20 @@ def test_lost_points_keep_their_rows_of_the_estimate(panda):
     np.testing.assert_array_equal(wrapped.joint_jacobian, J[[0, 1, 4, 5, 6, 7]])
     ctx = StepContext(panda, panda.q_home, wrapped)
     assert ctx.task_jacobian.shape == (6, N) and ctx.error.shape == (6,)
+
+
+def test_an_estimated_interaction_matrix_is_composed_with_the_kinematics(panda):
+    L = np.random.default_rng(11).normal(size=(K, 6))
+    q = panda.q_home
+    task = _points_task([True, True, False, True])
+    ctx = StepContext(panda, q, EstimatedInteraction(task, L))
+    rows = [0, 1, 2, 3, 6, 7]
+    np.testing.assert_allclose(ctx.interaction_matrix, L[rows])
+    np.testing.assert_allclose(ctx.task_jacobian, L[rows] @ panda.camera_jacobian(q), atol=1e-12)
+    assert np.linalg.matrix_rank(ctx.task_jacobian) == 6  # 7 joints, a camera twist of 6
+    est = BroydenJacobian.from_context(StepContext(panda, q, _points_task()), space="camera")
+    np.testing.assert_array_equal(est.J, _points_task().interaction_matrix())
+    assert isinstance(est.task(task), EstimatedInteraction)
 
 
 def test_a_wrong_shaped_joint_jacobian_is_refused_by_the_context(panda):
@@ -279,8 +312,9 @@ def test_true_jacobian_of_the_closed_loop_matches_finite_differences(panda):
         np.testing.assert_allclose(true_jacobian(q), fd, atol=1e-7)
 
 
+@pytest.mark.parametrize("space", ["joint", "camera"])
 @pytest.mark.parametrize("law", ["classic", "qp"])
-def test_closed_loop_with_the_estimate_converges(panda, law):
+def test_closed_loop_with_the_estimate_converges(panda, law, space):
     measured, true_jacobian = _scene(panda)
     desired = measured(panda.q_home)
     q = panda.q_home + np.array([0.1, -0.1, -0.1, 0.15, 0.1, -0.1, 0.5])
@@ -290,9 +324,10 @@ def test_closed_loop_with_the_estimate_converges(panda, law):
     for _ in range(STEPS):
         task = VisualTask()
         task.add(measured(q), desired)
+        ctx = StepContext(panda, q, task)
         if est is None:
-            est = BroydenJacobian.from_context(StepContext(panda, q, task), forgetting=0.5)
-        est.observe(task.error(), q)
+            est = BroydenJacobian.from_context(ctx, space=space, forgetting=0.5)
+        est.observe(task.error(), q, ctx.camera_jacobian if space == "camera" else None)
         wrapped = est.task(task)
         if law == "classic":
             q_dot = controller.step(StepContext(panda, q, wrapped))
@@ -301,7 +336,8 @@ def test_closed_loop_with_the_estimate_converges(panda, law):
         # how well each Jacobian predicts the feature rate of the command
         rate = true_jacobian(q) @ q_dot
         if np.linalg.norm(rate) > 1e-4:
-            predicted.append(np.linalg.norm(est.J @ q_dot - rate) / np.linalg.norm(rate))
+            J_used = StepContext(panda, q, wrapped).task_jacobian
+            predicted.append(np.linalg.norm(J_used @ q_dot - rate) / np.linalg.norm(rate))
             analytic = StepContext(panda, q, task).task_jacobian
             guessed.append(np.linalg.norm(analytic @ q_dot - rate) / np.linalg.norm(rate))
         norms.append(np.linalg.norm(task.error()))
@@ -314,3 +350,8 @@ def test_closed_loop_with_the_estimate_converges(panda, law):
     # after the first steps the estimate predicts the commanded feature rate far better than the model
     # at the guessed depth and intrinsics
     assert np.median(predicted[10:]) < 0.05 < 0.15 < np.median(guessed[10:])
+    # camera space: the estimate composed with J_c keeps the rank of L J_c (6 for the 7 joints); in
+    # joint space the rank holds here only because q += q_dot dt moves exactly in the row space of the
+    # estimate (with actuator dynamics, tests/test_sim_broyden.py, it does not)
+    if space == "camera":
+        assert np.linalg.svd(StepContext(panda, q, est.task(task)).task_jacobian, compute_uv=False)[-1] < 1e-12
