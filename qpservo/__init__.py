@@ -46,6 +46,7 @@ from .features import (
 )
 from .laws import AdaptiveGain, ClassicLaw
 from .laws.qp import QPLaw, QPStep
+from .mobile import MobileRobot
 from .qp import (
     Barrier,
     BoxLimit,
@@ -53,6 +54,7 @@ from .qp import (
     Constraint,
     DampingObjective,
     FieldOfViewLimit,
+    ForwardSpeedObjective,
     JointAccelerationLimit,
     JointPositionLimit,
     JointVelocityLimit,
@@ -64,6 +66,7 @@ from .qp import (
     PostureObjective,
     SphereOccluder,
     StepContext,
+    WheelSpeedLimit,
     available_solvers,
 )
 from .robot import Robot
@@ -85,6 +88,7 @@ __all__ = [
     "Ellipse",
     "Feature",
     "FieldOfViewLimit",
+    "ForwardSpeedObjective",
     "FreeFlyingCamera",
     "ImageMoments",
     "ImagePoint",
@@ -100,6 +104,7 @@ __all__ = [
     "Line",
     "LinearObjective",
     "ModelError",
+    "MobileRobot",
     "MomentAlpha",
     "MomentArea",
     "MomentCenter",
@@ -128,6 +133,7 @@ __all__ = [
     "Uncertainty",
     "UnknownOptionError",
     "VisualTask",
+    "WheelSpeedLimit",
     "available_solvers",
     "models",
     "project_circle",

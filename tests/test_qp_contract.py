@@ -54,6 +54,9 @@ LIMITS = {
     "OcclusionLimit": (lambda r: qs.OcclusionLimit(CAMERA, [qs.SphereOccluder(
         r.fMc(r.q_home)[:3, :3] @ [0.09, 0.0, 0.25] + r.fMc(r.q_home)[:3, 3], 0.01)], margin=5.0),
         lambda lim, q: setattr(lim, "margin", 150.0)),
+    # the first two joints read as a differential drive's (v, omega): the rows bind on any robot
+    "WheelSpeedLimit": (lambda r: qs.WheelSpeedLimit(wheel_radius=0.05, track=0.26, wheel_speed_max=10.0),
+                        lambda lim, q: setattr(lim, "wheel_speed_max", 1e-3)),
 }
 OBJECTIVES = {
     "VisualObjective": (lambda r: qp.VisualObjective(), lambda obj: setattr(obj, "weight", 20.0)),
@@ -62,6 +65,8 @@ OBJECTIVES = {
                          lambda obj: setattr(obj, "q_ref", obj.q_ref - 0.6)),
     "LinearObjective": (lambda r: qs.LinearObjective(np.eye(r.nq)[:1], [0.2], weight=0.5),
                         lambda obj: setattr(obj, "b", [-0.2])),
+    "ForwardSpeedObjective": (lambda r: qs.ForwardSpeedObjective(0.2, weight=0.5),
+                              lambda obj: setattr(obj, "speed", -0.2)),
 }
 
 

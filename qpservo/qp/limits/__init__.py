@@ -7,6 +7,7 @@ from .joint_acceleration import JointAccelerationLimit
 from .joint_position import JointPositionLimit
 from .joint_velocity import JointVelocityLimit
 from .occlusion import CapsuleOccluder, OcclusionLimit, SphereOccluder
+from .wheel_speed import WheelSpeedLimit
 
 __all__ = [
     "Limit",
@@ -20,4 +21,5 @@ __all__ = [
     "OcclusionLimit",
     "SphereOccluder",
     "CapsuleOccluder",
+    "WheelSpeedLimit",
 ]
