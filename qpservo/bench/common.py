@@ -50,6 +50,7 @@ def machine() -> dict:
         "load_average": _load(),
         "python": platform.python_version(),
         "packages": versions,
+        "versions": versions,  # the output contract's name for the same package -> version map
         "env": {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MUJOCO_GL")},
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
     }
