@@ -413,7 +413,10 @@ def run(trials: int, quick: bool = False, progress: bool = True, seed: int = 0, 
     exported = []
     if export_dir is not None:
         exported = [str(p) for p in export(records, export_dir, export_every)]
+    from ..qp.solvers import DIRECT_SOLVERS
+
     return report("solvers", rows, seed, trials, quick=quick, solvers=list(solvers), reference=REFERENCE,
+                  direct_adapters=sorted(n for n in DIRECT_SOLVERS if n in solvers),
                   scenarios=list(scenarios), steps=steps, primal_tolerance=PRIMAL_TOLERANCE, shift_us=SHIFT_US,
                   replayed_problems={r.scenario: len(r.problems) for r in records}, exported=len(exported),
                   load_average_start=load_start, load_average_end=_load(),
@@ -447,6 +450,8 @@ def markdown(data: dict) -> str:
         f"path) and as many replay passes{' (quick run: ' + str(data['steps']) + ' steps per scenario)' if data['quick'] else ''}; "
         f"replayed problems (the {data['reference']} adapter's runs): "
         + ", ".join(f"{k} {v}" for k, v in data["replayed_problems"].items()),
+        f"- direct adapters: {', '.join(data['direct_adapters'])}; the others' adapter is qpservo's qpsolvers "
+        "adapter, so their `adapter` and `qpsolvers` rows run the same code (the difference is noise)",
         "- times in microseconds: `solve_us` the solver (the law's `solve_time`; replay: the solve call), "
         "`step_us` the law's full step (`solve_time + build_time`); shifted geomean: shift "
         f"{data['shift_us']:g} us, a failure counted at the time limit (the control period, `time_limit_us`)",
@@ -508,13 +513,16 @@ def plot(data: dict, path: Path) -> Path:
     ax.grid(True, axis="x", which="both", alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(f"{POOLED}: " + ", ".join(data["scenarios"]), fontsize=9)
-    rates = []
-    for name in solvers:
-        r = next((r for r in rows if r["solver"] == name and _label(r) == "replay via adapter"), None)
-        rates.append(r["success_rate"] if r and r["success_rate"] is not None else np.nan)
-    ax2.barh(y, rates, color="tab:green")
-    for i, v in enumerate(rates):
-        ax2.text(min(v, 1.0) if np.isfinite(v) else 0.0, i, f" {v:.3f}", va="center", fontsize=8)
+    for j, via in enumerate(("adapter", "qpsolvers")):
+        rates = []
+        for name in solvers:
+            r = next((r for r in rows if r["solver"] == name and _label(r) == f"replay via {via}"), None)
+            rates.append(r["success_rate"] if r and r["success_rate"] is not None else np.nan)
+        ax2.barh(y + (j - 0.5) * 0.4, rates, height=0.4, color=("tab:green", "tab:red")[j], label=f"via {via}")
+        for i, v in enumerate(rates):
+            ax2.text(min(v, 1.0) if np.isfinite(v) else 0.0, i + (j - 0.5) * 0.4, f" {v:.3f}", va="center",
+                     fontsize=7)
+    ax2.legend(fontsize=7, loc="lower right")
     ax2.set_yticks(y, solvers)
     ax2.invert_yaxis()
     ax2.set_xlim(0, 1.25)
