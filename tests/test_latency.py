@@ -1,0 +1,146 @@
+"""Latency compensation: the prediction over the measurement age equals the true features for a known
+motion, the law servoes on the predicted features, the innovation monitor widens the stated bounds when
+the measurements disagree with them, and in MuJoCo the delayed PBVS loop keeps the marker in the image."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import qpservo as qs
+from qpservo.camera import PinholeCamera
+from qpservo.features.lines import Line
+from qpservo.qp.prediction import LatencyPredictor, ShiftedFeature
+from qpservo.sim.scenarios import run_trial, scenario
+from qpservo.spatial import exp6, inverse, pose_from_theta_u
+
+CAMERA = PinholeCamera()
+DT = 0.02
+
+
+class _Camera6:
+    """A free-flying camera as a 6-joint robot: the joint velocities are the camera twist."""
+
+    nq = 6
+    v_max = np.full(6, 5.0)
+    q_min, q_max = np.full(6, -50.0), np.full(6, 50.0)
+
+    def camera_jacobian(self, q):
+        return np.eye(6)
+
+
+OBJECT = np.array([[-0.1, -0.1, 0.0], [0.1, -0.1, 0.0], [0.1, 0.1, 0.0], [-0.1, 0.1, 0.0]])  # [m]
+
+
+def _points(cMo, depth_scale=1.0):
+    P = OBJECT @ cMo[:3, :3].T + cMo[:3, 3]
+    return qs.ImagePoint(P[:, 0] / P[:, 2], P[:, 1] / P[:, 2], P[:, 2] * depth_scale)
+
+
+def test_prediction_equals_the_true_future_features_for_a_constant_command():
+    v = np.array([0.10, -0.05, 0.08, 0.3, -0.2, 0.5])  # [m/s, rad/s]
+    cMo = pose_from_theta_u([0.02, -0.03, 0.6], [0.1, -0.2, 0.05])
+    predictor = LatencyPredictor()
+    for k in range(6):
+        predictor.record(k * DT, np.eye(6), k * DT * v)
+    t, age = 6 * DT, 3 * DT
+    mMn = predictor.displacement(t, age, 6 * DT * v)
+    np.testing.assert_allclose(mMn, exp6(v * age), atol=1e-12)
+    cnMo = inverse(exp6(v * age)) @ cMo  # the camera moved by exp6(v age) since the image
+    predicted = predictor.predict_points(_points(cMo), inverse(mMn))
+    truth = _points(cnMo)
+    np.testing.assert_allclose(predicted.value, truth.value, atol=1e-12)
+    np.testing.assert_allclose(predicted.Z, truth.Z, atol=1e-12)
+    # PBVS pose features compose exactly; other features move to first order
+    cdMc = pose_from_theta_u([0.1, 0.0, -0.05], [0.0, 0.4, 1.0])
+    task = qs.VisualTask()
+    task.add(qs.Translation.from_pose(cdMc, "cdMc"))
+    task.add(qs.ThetaU.from_pose(cdMc, "cdRc"))
+    line = Line(np.array([0.1]), np.array([0.3]), np.array([0.0, 0.0, 1.0, -0.6]))
+    task.add(line, Line(np.array([0.0]), np.array([0.0]), np.array([0.0, 0.0, 1.0, -0.6])))
+    new, keep, _ = predictor.predict(task, _points(cMo), t, age, 6 * DT * v)
+    (tr, _), (tu, _), (shifted, _) = new.pairs
+    np.testing.assert_allclose(tr.M, cdMc @ exp6(v * age), atol=1e-12)
+    np.testing.assert_allclose(tu.R, (cdMc @ exp6(v * age))[:3, :3], atol=1e-12)
+    assert isinstance(shifted, ShiftedFeature)
+    np.testing.assert_allclose(shifted.value, line.value + line.interaction_matrix() @ (v * age), atol=1e-14)
+    np.testing.assert_allclose(keep.value, truth.value, atol=1e-12)
+    assert task.pairs[0][0] is not tr  # the caller's task is untouched
+
+
+def _kinematic_loop(law, steps, latency, depth_scale=1.0):
+    """A free-flying camera (``wMc <- wMc exp6(q_dot dt)``) servoing 4 points; the law gets the image of
+    ``latency`` frames ago with its age. Returns the steps and the true errors at each step."""
+    robot = _Camera6()
+    wMo = pose_from_theta_u([0.0, 0.0, 0.7], [0.0, 0.0, 0.0])
+    wMc = pose_from_theta_u([0.08, -0.05, 0.0], [0.05, -0.1, 0.6])
+    desired = _points(inverse(pose_from_theta_u([0.0, 0.0, 0.0], [0.0, 0.0, 0.0])) @ wMo)
+    q = np.zeros(6)
+    images, out = [], []
+    for k in range(steps):
+        images.append(_points(inverse(wMc) @ wMo, depth_scale))
+        seen = images[max(0, k - latency)]
+        task = qs.VisualTask()
+        task.add(seen, desired)
+        truth = qs.VisualTask()
+        truth.add(_points(inverse(wMc) @ wMo, depth_scale), desired)
+        step = law.step(task, robot, q, measurement_age=min(k, latency) * DT)
+        out.append((step, truth.error()))
+        wMc = wMc @ exp6(step.q_dot * DT)
+        q = q + step.q_dot * DT
+    return out
+
+
+def test_the_law_servoes_on_the_features_predicted_over_the_measurement_age():
+    fov = qs.FieldOfViewLimit(CAMERA)
+    for compensate in (True, False):
+        law = qs.QPLaw(gain=2.0, dt=DT, limits=[qs.JointVelocityLimit(_Camera6()), fov], compensate_latency=compensate)
+        out = _kinematic_loop(law, 40, latency=3)
+        gaps = [np.abs(step.context.error - truth).max() for step, truth in out[3:20]]
+        if compensate:
+            assert max(gaps) < 1e-9  # the exact camera motion: the predicted error is the true one
+            assert all(step.prediction.compensated and step.prediction.shift_px > 0.1 for step, _ in out[3:20])
+            # the innovation (the last pixels moved by the measured motion, linearised, vs the image of
+            # that time when it arrives) is the linearisation's second order only: 0.05 px here
+            errors = [step.prediction.prediction_error_px for step, _ in out[6:40]]
+            assert np.isfinite(errors).all() and np.max(errors) < 0.2
+        else:
+            assert min(gaps) > 1e-3  # servoing on the delayed image
+            assert out[10][0].prediction is None
+
+
+def test_the_innovation_monitor_widens_the_margins_when_the_truth_leaves_the_stated_bounds():
+    """The believed depths are half the true ones: a stated 10 % depth error is contradicted by the
+    measurements (margins widened, status says so), a stated 60 % one is not."""
+    robot = _Camera6()
+    reports = {}
+    for stated in (0.1, 0.6):
+        fov = qs.FieldOfViewLimit(CAMERA, uncertainty=qs.Uncertainty(depth=stated))
+        law = qs.QPLaw(gain=2.0, dt=DT, limits=[qs.JointVelocityLimit(robot), fov], compensate_latency=True)
+        out = _kinematic_loop(law, 40, latency=2, depth_scale=0.5)
+        reports[stated] = [step.prediction for step, _ in out]
+    wide = reports[0.1]
+    assert max(r.widening for r in wide) > 1.5
+    assert any("widened" in r.status for r in wide)
+    assert all(r.widening == 1.0 and r.status == "nominal" for r in reports[0.6])
+    finite = [r for r in reports[0.6] if np.isfinite(r.prediction_error_px)]
+    assert finite and all(r.prediction_error_px <= r.allowed_px for r in finite)
+
+
+def test_delayed_pbvs_loop_keeps_the_marker_in_the_image_with_compensation():
+    """panda_pbvs (MuJoCo, geometric) with the image 6 frames late: the uncompensated QP law lets the
+    marker corners leave the image; predicting over the age keeps them inside."""
+    sc = scenario("panda_pbvs").replace(steps=120, latency_frames=6)
+    _, late = run_trial(sc)
+    _, compensated = run_trial(sc.replace(compensate_latency=True))
+    assert late.fov_violations > 10 and late.worst_fov_margin_px < -20
+    assert compensated.fov_violations == 0 and compensated.joint_violations == 0
+    assert compensated.worst_fov_margin_px > 10.0
+
+
+@pytest.mark.parametrize("frames", [1, 3])
+def test_compensated_loops_hold_every_constraint_under_short_latency(frames):
+    for name in ("panda_ibvs", "eye_to_hand"):
+        _, m = run_trial(scenario(name).replace(steps=100, latency_frames=frames, compensate_latency=True))
+        assert m.fov_violations == 0 and m.joint_violations == 0
+        assert m.final_error_px < 0.2 * 432.0  # the error decreases (panda_ibvs starts 432 px off)

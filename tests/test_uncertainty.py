@@ -1,0 +1,192 @@
+"""Uncertainty: its validation, the pixel-rate bound checked by sampling truths inside the bounds, and the
+tightened field-of-view rows keeping the sampled true points inside (linearised)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import qpservo as qs
+from qpservo.camera import PinholeCamera
+from qpservo.errors import InvalidValueError
+from qpservo.qp.context import StepContext
+from qpservo.qp.prediction import TWIST_BOUND
+from qpservo.spatial import exp6, twist_transform
+from qpservo.uncertainty import Uncertainty, twist_bound
+
+CAMERA = PinholeCamera()
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(focal=-0.1), "focal"),
+    (dict(focal=1.0), "focal"),
+    (dict(depth=1.0), "depth"),
+    (dict(depth=float("nan")), "depth"),
+    (dict(principal_point=float("inf")), "principal_point"),
+    (dict(rotation=4.0), "rotation"),
+    (dict(translation=-0.01), "translation"),
+    (dict(translation="2 cm"), "translation"),
+])
+def test_invalid_uncertainty_raises_a_clear_error(kwargs, match):
+    with pytest.raises(InvalidValueError, match=match):
+        Uncertainty(**kwargs)
+
+
+def test_uncertainty_is_exported_and_validated_where_it_is_used():
+    u = qs.Uncertainty(focal=0.2, principal_point=10, depth=0.5, rotation=0.1, translation=0.02)
+    assert not u.is_zero and Uncertainty().is_zero
+    wide = u.widened(2.0)
+    assert wide.focal == 0.4 and wide.principal_point == 20 and wide.depth == 0.9  # capped at 0.9
+    with pytest.raises(InvalidValueError, match="widening"):
+        u.widened(0.5)
+    with pytest.raises(InvalidValueError, match="uncertainty"):
+        qs.FieldOfViewLimit(CAMERA, uncertainty=0.2)
+    with pytest.raises(InvalidValueError, match="uncertainty"):
+        qs.OcclusionLimit(CAMERA, [qs.SphereOccluder([0, 0, 1], 0.05)], uncertainty={"focal": 0.2})
+
+
+def _rate_rows(px, py, u0, v0, uv, Z):
+    """The pixel-rate coefficients (N, 2, 6) of points at pixels uv (N, 2) [px], depths Z (N,) [m]."""
+    x, y = (uv[:, 0] - u0) / px, (uv[:, 1] - v0) / py
+    L = np.zeros((len(Z), 2, 6))
+    L[:, 0] = np.column_stack([-1 / Z, 0 * Z, x / Z, x * y, -(1 + x * x), y]) * px
+    L[:, 1] = np.column_stack([0 * Z, -1 / Z, y / Z, 1 + y * y, -x * y, -x]) * py
+    return L
+
+
+def _random_rotation(rng, max_angle):
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    return exp6(np.concatenate([np.zeros(3), axis * rng.uniform(0, max_angle)]))[:3, :3]
+
+
+def _sample_truth(rng, u: Uncertainty, camera, n):
+    """A true camera, true depth factors (n,) and a true-from-believed twist transform inside the bounds."""
+    scale = lambda: 1.0 / (1.0 + rng.uniform(-u.focal, u.focal))  # believed = true (1 + eps)  # noqa: E731
+    true = dict(px=camera.px * scale(), py=camera.py * scale(),
+                u0=camera.u0 + rng.uniform(-1, 1) * u.principal_point,
+                v0=camera.v0 + rng.uniform(-1, 1) * u.principal_point)
+    depth = 1.0 / (1.0 + rng.uniform(-u.depth, u.depth, n))  # Z' = Z / (1 + eps)
+    E = np.eye(4)
+    E[:3, :3] = _random_rotation(rng, u.rotation)
+    t = rng.normal(size=3)
+    E[:3, 3] = t / np.linalg.norm(t) * rng.uniform(0, u.translation)
+    return true, depth, twist_transform(E)
+
+
+@pytest.mark.parametrize("u", [
+    Uncertainty(focal=0.2),
+    Uncertainty(principal_point=10.0),
+    Uncertainty(depth=0.5),
+    Uncertainty(rotation=math.radians(5), translation=0.02),
+    Uncertainty(focal=0.2, principal_point=10.0, depth=0.5, rotation=math.radians(5), translation=0.02),
+])
+def test_sampled_truths_never_exceed_the_pixel_rate_bound(u):
+    rng = np.random.default_rng(3)
+    uv = rng.uniform([0, 0], [639, 479], (12, 2))
+    Z = rng.uniform(0.3, 1.5, 12)
+    vbar = np.array([0.3, 0.2, 0.25, 0.8, 1.0, 1.2])
+    bound = u.pixel_rate_bound(CAMERA, uv, Z, vbar)  # (12, 2) [px/s]
+    g = _rate_rows(CAMERA.px, CAMERA.py, CAMERA.u0, CAMERA.v0, uv, Z)
+    worst = np.zeros_like(bound)
+    for _ in range(400):
+        v = rng.uniform(-1, 1, 6) * vbar
+        true, depth, V = _sample_truth(rng, u, CAMERA, 12)
+        g_true = _rate_rows(true["px"], true["py"], true["u0"], true["v0"], uv, Z * depth)
+        error = np.abs(g_true @ (V @ v) - g @ v)
+        worst = np.maximum(worst, error)
+    assert np.all(worst <= bound * (1 + 1e-9) + 1e-9)
+    # and the bound is not vacuous: sampled truths reach a good part of it
+    assert worst.max() >= 0.25 * bound.max()
+
+
+def test_occluder_image_bound_holds_for_sampled_truths():
+    u = Uncertainty(focal=0.2, principal_point=10.0, rotation=math.radians(5), translation=0.02)
+    rng = np.random.default_rng(5)
+    P = np.column_stack([rng.uniform(-0.2, 0.2, (20, 2)), rng.uniform(0.4, 1.2, 20)])  # believed, camera frame
+    xy, Z = P[:, :2] / P[:, 2:], P[:, 2]
+    bound = u.occluder_image_bound(CAMERA, xy, Z)
+    believed = np.column_stack([CAMERA.u0 + CAMERA.px * xy[:, 0], CAMERA.v0 + CAMERA.py * xy[:, 1]])
+    worst = np.zeros(20)
+    for _ in range(300):
+        true, _, _ = _sample_truth(rng, u, CAMERA, 20)
+        R = _random_rotation(rng, u.rotation)
+        t = rng.normal(size=3)
+        Pt = P @ R.T + t / np.linalg.norm(t) * rng.uniform(0, u.translation)
+        uv = np.column_stack([true["u0"] + true["px"] * Pt[:, 0] / Pt[:, 2], true["v0"] + true["py"] * Pt[:, 1] / Pt[:, 2]])
+        worst = np.maximum(worst, np.linalg.norm(uv - believed, axis=1))
+    assert np.all(worst <= bound)
+    assert worst.max() >= 0.25 * bound.max()
+
+
+class _Camera6:
+    """A free-flying camera as a 6-joint robot: the joint velocities are the camera twist."""
+
+    nq = 6
+    v_max = np.full(6, 2.0)
+    q_min, q_max = np.full(6, -10.0), np.full(6, 10.0)
+
+    def camera_jacobian(self, q):
+        return np.eye(6)
+
+
+def test_tightened_rows_keep_sampled_true_points_inside_the_image_margin():
+    """One QP step near the image border with the uncertain limit: for every sampled truth inside the
+    bounds, the true (linearised) next pixel of every point that started at least its tightening inside
+    stays inside camera.bounds(margin), while the believed rows alone would let some truths out."""
+    u = Uncertainty(focal=0.2, principal_point=10.0, depth=0.5, rotation=math.radians(5), translation=0.02)
+    robot, dt, gamma, margin = _Camera6(), 0.04, 1.0, 20.0
+    uv = np.array([[585.0, 240.0], [540.0, 300.0], [600.0, 150.0], [560.0, 420.0]])
+    Z = np.array([0.6, 0.7, 0.5, 0.8])
+    x, y = CAMERA.pixel_to_normalized(uv[:, 0], uv[:, 1])
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint(x, y, Z), qs.ImagePoint(x + 0.4, y, Z))  # the task pulls every point to the right
+    fov = qs.FieldOfViewLimit(CAMERA, margin=margin, gain=gamma, uncertainty=u)
+    plain = qs.FieldOfViewLimit(CAMERA, margin=margin, gain=gamma)
+    results = {}
+    for name, limit in (("uncertain", fov), ("plain", plain)):
+        law = qs.QPLaw(gain=2.0, dt=dt, limits=[qs.JointVelocityLimit(robot), limit])
+        step = law.step(task, robot, np.zeros(6))
+        results[name] = step
+    step = results["uncertain"]
+    assert step.prediction is not None and step.prediction.certified
+    q_dot = step.q_dot
+    ctx = step.context
+    vbar = ctx.memo.get(TWIST_BOUND, twist_bound(ctx.camera_jacobian, np.zeros(6)))
+    assert np.all(np.abs(ctx.camera_jacobian @ q_dot) <= vbar * (1 + 1e-6) + 1e-9)
+    b = fov.tightening(ctx).reshape(-1, 2)
+    lower, upper = CAMERA.bounds(margin)
+    start_inside = np.minimum(uv - lower, upper - uv) >= b  # (N, 2): rows that start b inside
+    assert start_inside.any()
+    rng = np.random.default_rng(11)
+    escaped = {"uncertain": 0, "plain": 0}
+    for _ in range(500):
+        true, depth, V = _sample_truth(rng, u, CAMERA, 4)
+        g_true = _rate_rows(true["px"], true["py"], true["u0"], true["v0"], uv, Z * depth)
+        for name, s in results.items():
+            nxt = uv + dt * (g_true @ (V @ s.q_dot))
+            out = (nxt < lower - 1e-9) | (nxt > upper + 1e-9)
+            if name == "uncertain":
+                assert not np.any(out & start_inside)
+            escaped[name] += int(out.any())
+    assert escaped["uncertain"] == 0
+    assert escaped["plain"] > 0  # the plain rows hold for the belief only
+
+
+def test_a_zero_uncertainty_gives_the_plain_command():
+    robot = _Camera6()
+    uv = np.array([[600.0, 240.0], [540.0, 300.0], [500.0, 150.0], [560.0, 420.0]])
+    x, y = CAMERA.pixel_to_normalized(uv[:, 0], uv[:, 1])
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint(x, y, 0.6), qs.ImagePoint(x - 0.4, y, 0.6))
+    commands = []
+    for u in (None, Uncertainty()):
+        law = qs.QPLaw(gain=2.0, dt=0.04, limits=[qs.JointVelocityLimit(robot), qs.FieldOfViewLimit(CAMERA, uncertainty=u)])
+        step = law.step(task, robot, np.zeros(6))
+        commands.append(step.q_dot)
+        assert (step.prediction is None) == (u is None)
+    np.testing.assert_allclose(commands[0], commands[1], atol=1e-9)
+    ctx = StepContext(robot, np.zeros(6), task, 0.04)
+    assert qs.FieldOfViewLimit(CAMERA).tightening(ctx) is None
