@@ -3,6 +3,10 @@ model-based one on exact points, its interaction matrix matches finite differenc
 feature, its rotation agrees with the marker pose's on rendered images, and the closed loop converges
 with every constraint held."""
 
+import importlib.util
+import json
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -13,6 +17,8 @@ from qpservo.features.two_half_d import TwoHalfD
 from qpservo.robot import Robot
 from qpservo.sim.loop import Actuation
 from qpservo.sim.measurement import GeometricMeasurement, ImageMeasurement, Observation
+from qpservo.sim.scenarios import run_scenario
+from qpservo.sim.scenarios_homography import NAME
 from qpservo.sim.scene import Scene
 from qpservo.sim.tasks_homography import HomographyTwoHalfDTask
 from qpservo.spatial import exp6, inverse, pose_from_theta_u
@@ -156,3 +162,49 @@ def test_rotation_agrees_with_the_marker_pose_on_rendered_images():
         assert _angle_deg(cRcd_true, np.eye(3)) > 5.0  # the last frame is still far from the goal
     finally:
         scene.close()
+
+
+# ---- closed loop: the scenario panda_2half_homography -------------------------------------------------
+
+
+def _assert_converged_in_bounds(rec, m):
+    assert m.converged and m.final_error_px < 1.0
+    assert m.fov_violations == 0 and m.joint_violations == 0 and m.steps_violated == 0 and m.lost_steps == 0
+    assert min(rec.fov_margin) > 20.0 - 1e-6  # the QP's 20 px margin held at every step [px]
+    assert min(rec.joint_margin) > 0.0  # every joint inside its range at every step [rad]
+    error = np.asarray(rec.error_norm)
+    assert error[-1] < 1e-2 * error[0]
+
+
+def test_closed_loop_geometric_converges_like_the_model_based_2half():
+    """On exact points the homography's features are the pose's: the QP law follows panda_2half's path
+    joint for joint, converges and keeps every corner 20 px inside the image and every joint in range."""
+    rec, m = run_scenario(NAME, "qp", "geometric")
+    _assert_converged_in_bounds(rec, m)
+    assert set(m.statuses) == {"optimal"}
+    model, _ = run_scenario("panda_2half", "qp", "geometric")
+    assert np.abs(np.asarray(rec.q) - np.asarray(model.q)).max() < 1e-4  # [rad]
+
+
+def test_closed_loop_image_mode_converges_with_every_constraint_held():
+    """Rendered images, ArUco corners detected by OpenCV, the homography at every frame: converged
+    within 1 px at 5.96 s (of 6.2 s run here), no frame without a task."""
+    rec, m = run_scenario(NAME, "qp", "image", steps=310)
+    _assert_converged_in_bounds(rec, m)
+    assert m.converged_at < 6.1  # [s]
+
+
+def test_example_11_runs_briefly_in_image_mode_and_writes_its_metrics(tmp_path):
+    path = Path(__file__).resolve().parents[1] / "examples" / "11_panda_2half_homography.py"
+    spec = importlib.util.spec_from_file_location("example_11", path)
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    metrics = example.main(["--out", str(tmp_path), "--steps", "12"])
+    assert [m.name for m in metrics] == ["2-1/2D pose QP", "2-1/2D homography QP", "2-1/2D homography classic"]
+    for m in metrics:  # the marker detected in every frame, every constraint held, the error going down
+        assert m.steps == 12 and m.lost_steps == 0 and m.steps_violated == 0
+        assert m.final_error_px < 340.0  # from 375 px at the start, 308 px after 12 steps
+    saved = json.loads((tmp_path / f"11_{NAME}_metrics.json").read_text())
+    assert [row["name"] for row in saved] == [m.name for m in metrics]
+    assert {"converged", "final_error_px", "fov_violations", "joint_violations", "steps_violated"} <= set(saved[1])
+    assert (tmp_path / f"11_{NAME}.png").stat().st_size > 0
