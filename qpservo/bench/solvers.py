@@ -35,7 +35,8 @@ in [0, 1], the fraction of solves that took longer than the control period (a mi
 solvers are given no time limit of their own); ``max_violation`` the largest primal
 residual of a found solution on its own problem [row units: rad/s, px]; ``max_objective_gap`` (replay
 and one step) the largest relative excess of the cost over the reference's on the same problem
-(:func:`objective_gap`); ``final_error_px`` and
+(:func:`objective_gap`); ``iterations_median`` / ``_max`` (replay via the adapter, where the backend
+counts them); ``final_error_px`` and
 ``converged`` (closed loop, from the run's metrics), the steps with a point outside the image or a joint
 past its limit (``fov_violation_steps``, ``joint_violation_steps``); ``max_diff_vs_reference`` (replay)
 the largest |q_dot - q_dot_daqp| [rad/s] over the replayed problems.
@@ -140,13 +141,14 @@ class Samples:
     diff: list = field(default_factory=list)
     gap: list = field(default_factory=list)
     late: list = field(default_factory=list)
+    iterations: list = field(default_factory=list)  # the backend's count, where it reports one
     statuses: dict = field(default_factory=dict)
     metrics: list = field(default_factory=list)
     time_limit_us: float = np.inf
     wall_us: list = field(default_factory=list)  # one-step rows: the whole call (feature update included)
 
     def extend(self, other: Samples) -> None:
-        for key in ("solve_us", "step_us", "success", "violation", "diff", "gap", "late", "metrics"):
+        for key in ("solve_us", "step_us", "success", "violation", "diff", "gap", "late", "iterations", "metrics"):
             getattr(self, key).extend(getattr(other, key))
         for k, v in other.statuses.items():
             self.statuses[k] = self.statuses.get(k, 0) + v
@@ -223,6 +225,8 @@ def replay(recorded: list[Recorded], solvers, trials: int, seed: int, progress=N
                         dt = (clock() - t0) * 1e-3
                         x = result.x if result.found else None
                         status = result.status
+                        if result.iterations >= 0:
+                            samples.iterations.append(result.iterations)
                     else:
                         t0 = clock()
                         try:
@@ -329,6 +333,8 @@ def summarize(scenario: str, solver: str, path: str, s: Samples, trials: int, re
         "statuses": dict(sorted(s.statuses.items())),
         "max_diff_vs_reference": float(np.nanmax(diff)) if diff.size and np.isfinite(diff).any() else None,
         "max_objective_gap": float(np.nanmax(gap)) if gap.size and np.isfinite(gap).any() else None,
+        "iterations_median": float(np.median(s.iterations)) if s.iterations else None,
+        "iterations_max": int(max(s.iterations)) if s.iterations else None,
     }
     if metrics:
         row.update(
@@ -427,7 +433,7 @@ def run(trials: int, quick: bool = False, progress: bool = True, seed: int = 0, 
 
 _FMT = {**{f"{p}_{k}": ".1f" for p in ("solve_us", "step_us") for k in ("median", "p90", "p99", "max")},
         "solve_us_shifted_geomean": ".1f", "success_rate": ".3f", "over_time_limit": ".3f", "max_violation": ".1e",
-        "final_error_px": ".2f", "max_diff_vs_reference": ".1e", "max_objective_gap": ".1e",
+        "final_error_px": ".2f", "iterations_median": ".0f", "max_diff_vs_reference": ".1e", "max_objective_gap": ".1e",
         "call_us_median": ".1f"}
 
 
@@ -466,7 +472,8 @@ def markdown(data: dict) -> str:
         markdown_table([r for r in rows if r["scenario"] == POOLED],
                        ["solver", "path_label", "calls", "solve_us_median", "solve_us_p90", "solve_us_p99",
                         "solve_us_max", "solve_us_shifted_geomean", "step_us_median", "success_rate",
-                        "over_time_limit", "max_violation", "max_diff_vs_reference", "max_objective_gap"], _FMT),
+                        "over_time_limit", "max_violation", "max_diff_vs_reference", "max_objective_gap",
+                        "iterations_median", "iterations_max"], _FMT),
     ]
     for sc in data["scenarios"]:
         lines += ["", f"## {sc}", "",
