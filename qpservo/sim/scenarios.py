@@ -602,4 +602,4 @@ def run_runs(runs, mode: str = "geometric", steps: int | None = None, solver: st
 
 
 # scenarios defined in their own modules register themselves when imported here
-from . import scenarios_homography, scenarios_mobile  # noqa: E402, F401
+from . import scenarios_broyden, scenarios_homography, scenarios_mobile  # noqa: E402, F401
