@@ -75,6 +75,10 @@ class BroydenController:
     (n,) [rad], or against the camera displacement
     :math:`\tfrac12 (J_c(q_{k-1}) + J_c(q_k))\,\Delta q` (6,) [m, rad] in camera space.
 
+    The secant pairs the measurement with the joint positions of the step it is used at: with
+    measurement latency (``latency_frames``) it is biased by the motion during the delay.
+    Other keyword options of a call (``measurement_age``) go to the wrapped controller.
+
     Args:
         controller: the controller of the law (classic or QP); config: :class:`Broyden`;
         fMc: pose (4, 4) of a fixed camera in the robot base (eye-to-hand), else ``None``.
@@ -85,21 +89,21 @@ class BroydenController:
         self.name = getattr(controller, "name", "")
         self.estimator: BroydenJacobian | None = None
 
-    def __call__(self, task, robot, q, keep_visible=None, target_motion=None) -> Command:
+    def __call__(self, task, robot, q, keep_visible=None, target_motion=None, **options) -> Command:
         est = self.estimator
         if est is None and not task.complete:  # no row count of the whole task yet: the analytic law
-            return self.controller(task, robot, q, keep_visible, target_motion)
+            return self.controller(task, robot, q, keep_visible, target_motion, **options)
         camera = self.config.space == "camera"
         Jc = StepContext(robot, q, fMc=self.fMc).camera_jacobian if camera and task.complete else None
         if est is None:
-            cmd = self.controller(task, robot, q, keep_visible, target_motion)
+            cmd = self.controller(task, robot, q, keep_visible, target_motion, **options)
             c = self.config
             J0 = np.array(task.interaction_matrix(), dtype=float) if camera else cmd.J
             self.estimator = BroydenJacobian(J0, c.forgetting, c.prior, c.min_excitation, c.space)
             self.estimator.observe(task.error(), q, Jc)
             return cmd
         est.observe(task.error() if task.complete else None, q, Jc, complete=task.complete)
-        return self.controller(est.task(task), robot, q, keep_visible, target_motion)
+        return self.controller(est.task(task), robot, q, keep_visible, target_motion, **options)
 
 
 def true_task_jacobian(setup: Setup, sensor: SensorConfig, q) -> np.ndarray:
