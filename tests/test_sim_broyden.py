@@ -31,6 +31,7 @@ def test_the_scenario_is_registered_with_unknown_depth_and_intrinsics():
     assert sc is sb.PANDA_BROYDEN
     assert sc.sensor.depth == "desired" and sc.sensor.focal_scale == pytest.approx(1.2)
     assert isinstance(sc.controller.jacobian, sb.Broyden) and sc.controller.jacobian.space == "camera"
+    assert isinstance(sc.replace(law="classic"), sb.BroydenScenario)  # replace keeps the scenario's figure
 
 
 def test_true_jacobian_matches_central_differences_of_the_simulated_features():
@@ -189,3 +190,5 @@ def test_demo_runs_the_scenario_in_image_mode_briefly(tmp_path):
     assert [m["name"] for m in metrics] == ["classic", "qp"]
     for m in metrics:
         assert m["steps"] == 8 and m["lost_steps"] == 0 and m["steps_violated"] == 0
+    for name in (f"{sb.NAME}.png", f"{sb.NAME}_jacobian.png"):  # the scenario's figure adds the Jacobians
+        assert (tmp_path / name).stat().st_size > 10_000

@@ -35,7 +35,7 @@ def jacobian_figure(runs: list[tuple[str, JacobianErrors]], title: str = "", row
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for j in range(last.true.shape[2]):
         c = colors[j % len(colors)]
-        ax.plot(last.t, last.true[:, row, j], color=c, lw=3, alpha=0.35, label=f"joint {j + 1}: true" if j == 0 else None)
+        ax.plot(last.t, last.true[:, row, j], color=c, lw=3, alpha=0.35, label="true" if j == 0 else None)
         ax.plot(first.t, first.used[:, row, j], color=c, ls=":", lw=1.2, label=f"{first_label}" if j == 0 else None)
         ax.plot(last.t, last.used[:, row, j], color=c, lw=1.2, label=f"{last_label}" if j == 0 else None)
     ax.set_title(f"row {row} of J (per joint, one colour each): true (thick), {first_label} (dotted), "

@@ -17,6 +17,7 @@ coordinates and depths and :math:`D = \mathrm{diag}(p_x / \hat p_x, p_y / \hat p
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -166,7 +167,29 @@ def jacobian_errors(rec: Record, setup: Setup, sensor: SensorConfig) -> Jacobian
     return JacobianErrors(np.asarray(rec.t, dtype=float), frob, rate, used, true)
 
 
-PANDA_BROYDEN = register_scenario(Scenario(
+@dataclass(frozen=True)
+class BroydenScenario(Scenario):
+    """A :class:`~.scenarios.Scenario` whose demo figure adds the Jacobian plot
+    (:func:`~.plots_broyden.plot_jacobians`, next to the runs' figure as ``<name>_jacobian.png``)."""
+
+    def plot_runs(self, records, path, fov_margin: float = 20.0, title: str = "", note: str = "") -> Path:
+        """Write the runs' figure (:func:`~.plots.plot_runs`) to the PNG ``path`` and the Jacobian plot
+        of the same records beside it; returns ``path``."""
+        from .plots import plot_runs
+        from .plots_broyden import plot_jacobians
+
+        setup = prepare(self)
+        try:
+            errors = [(rec.name, jacobian_errors(rec, setup, self.sensor)) for rec in records]
+        finally:
+            setup.scene.close()
+        path = plot_runs(records, path, fov_margin=fov_margin, title=title, note=note)
+        plot_jacobians(errors, path.with_name(f"{path.stem}_jacobian.png"),
+                       title=f"{title or self.name}: the Jacobian each law used vs the true one")
+        return path
+
+
+PANDA_BROYDEN = register_scenario(BroydenScenario(
     name=NAME,
     description="Panda 4-point IBVS with unknown depth (Z* used) and focal lengths 20 % too long: both "
     "laws servo on the Broyden estimate of the task Jacobian, started from the analytic one at those "
