@@ -208,3 +208,25 @@ def test_example_11_runs_briefly_in_image_mode_and_writes_its_metrics(tmp_path):
     assert [row["name"] for row in saved] == [m.name for m in metrics]
     assert {"converged", "final_error_px", "fov_violations", "joint_violations", "steps_violated"} <= set(saved[1])
     assert (tmp_path / f"11_{NAME}.png").stat().st_size > 0
+
+
+def test_z_star_half_the_true_depth_the_classic_law_loses_the_marker_the_qp_law_converges():
+    """Z* = 0.225 m for 0.45 m: the translational columns of L are doubled, the camera translates too
+    little while it turns, and the classic law's marker corners leave the image 0.86 s in (then the run
+    stops, 1 s without a measurement). The QP law keeps them inside the image (its field-of-view rows
+    predict with the same wrong depths: 1.9 px of margin left instead of 20) and converges, later."""
+    classic, mc = run_scenario(NAME, "classic", "geometric", depth_scale=0.5, steps=700)
+    assert mc.fov_violations > 0 and mc.lost_steps > 0 and not mc.converged
+    rec, m = run_scenario(NAME, "qp", "geometric", depth_scale=0.5, steps=700)
+    assert m.converged and m.final_error_px < 1.0 and m.converged_at < 13.0  # [s], 6.04 s with Z* exact
+    assert m.fov_violations == 0 and m.joint_violations == 0 and m.lost_steps == 0
+    assert min(rec.fov_margin) > 0.0
+
+
+def test_intrinsics_error_still_converges_to_the_taught_image():
+    """Focal lengths 10 % long: the desired image is taught through the same wrong intrinsics, so H = I
+    exactly at the desired image whatever the intrinsics (the rotation is only biased on the way) and
+    the servo still reaches it (the solvePnP-based panda_2half, whose desired pose comes from the model,
+    stops 11 px away, where its biased pose estimate says the goal is)."""
+    rec, m = run_scenario(NAME, "qp", "geometric", intrinsics_scale=1.1)
+    assert m.converged and m.final_error_px < 1.0 and m.steps_violated == 0
