@@ -165,3 +165,15 @@ def test_the_qpbenchmark_test_set_reads_the_exported_problems(tmp_path):
     df = results.df
     assert len(df) == len(files) and df["found"].all()
     assert (df["primal_residual"] < 1e-9).all() and (df["dual_residual"] < 1e-9).all()
+
+
+def test_a_failed_hard_solve_is_no_success():
+    """A step whose hard problem the solver did not solve (then relaxed or stopped) counts as a failure."""
+    from types import SimpleNamespace
+
+    from qpservo.qp.solvers import SolverResult
+
+    ok, failed = SolverResult(np.zeros(2), True), SolverResult(None, False, "infeasible")
+    assert bench.hard_solved(SimpleNamespace(results=(("hard", ok),), x=np.zeros(2)))
+    assert not bench.hard_solved(SimpleNamespace(results=(("hard", failed), ("relaxed", ok)), x=np.zeros(2)))
+    assert not bench.hard_solved(SimpleNamespace(results=(("hard", failed),), x=None))

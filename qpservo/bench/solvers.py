@@ -30,7 +30,8 @@ Per row: median, p90, p99 and max of the solve and full-step times; the shifted 
 solve time (shift :data:`SHIFT_US`, as qpbenchmark) with every failure counted at the time limit, the
 control period (as qpbenchmark counts a failure at its time limit); ``success_rate`` in [0, 1], the
 fraction of solves that found a solution with a primal residual at most :data:`PRIMAL_TOLERANCE`
-(closed loop: and the step was not a safe stop), as qpbenchmark's success rate; ``over_time_limit``
+(closed loop: the step's hard problem was solved, :func:`hard_solved`: a ``"relaxed"`` step after a
+failed hard solve or a safe stop is a failure), as qpbenchmark's success rate; ``over_time_limit``
 in [0, 1], the fraction of solves that took longer than the control period (a missed deadline: the
 solvers are given no time limit of their own); ``max_violation`` the largest primal
 residual of a found solution on its own problem [row units: rad/s, px]; ``max_objective_gap`` (replay
@@ -159,6 +160,12 @@ def _count(statuses: dict, status: str) -> None:
     statuses[status] = statuses.get(status, 0) + 1
 
 
+def hard_solved(step) -> bool:
+    """Whether the step's first attempt, the hard problem, was solved (a ``"relaxed"`` step whose hard
+    solve failed, or a safe stop, is a failure of the solver; the scenarios' limits are all hard)."""
+    return bool(step.results) and bool(step.results[0][1].found) and step.x is not None
+
+
 def objective_gap(problem, x, x_ref) -> float:
     r"""The cost's excess over the reference's on the same problem, relative:
     :math:`(f(x) - f(x_{ref})) / (1 + |f(x_{ref})|)` [-] with :math:`f = \tfrac12 x^T H x + c^T x`. A
@@ -188,7 +195,7 @@ def closed_loop(scenario: str, solver: str, steps: int | None, seed: int, record
         out.step_us.append((s.solve_time + s.build_time) * 1e6)
         violation = _violation(s.problem, s.x) if found else float("nan")
         out.violation.append(violation)
-        out.success.append(found and violation <= PRIMAL_TOLERANCE)
+        out.success.append(hard_solved(s) and violation <= PRIMAL_TOLERANCE)
         out.late.append(s.solve_time > period)
         _count(out.statuses, s.status)
         if record is not None:
@@ -288,7 +295,7 @@ def one_step_samples(solvers, repeats: int, budget_s: float) -> dict:
             s.solve_us.append(st.solve_time * 1e6)
             s.step_us.append((st.solve_time + st.build_time) * 1e6)
             s.violation.append(violation)
-            s.success.append(found and violation <= PRIMAL_TOLERANCE)
+            s.success.append(hard_solved(st) and violation <= PRIMAL_TOLERANCE)
             s.late.append(st.solve_time > DT)
             s.diff.append(float(np.max(np.abs(st.q_dot - reference.q_dot))))
             if found:
@@ -462,7 +469,7 @@ def markdown(data: dict) -> str:
         "`step_us` the law's full step (`solve_time + build_time`); shifted geomean: shift "
         f"{data['shift_us']:g} us, a failure counted at the time limit (the control period, `time_limit_us`)",
         f"- `success_rate`: solution found with primal residual <= {data['primal_tolerance']:g} (closed loop: "
-        "no safe stop); `over_time_limit`: fraction of solves longer than the control period (no solver "
+        "of the step's hard problem; a `relaxed` step after a failed hard solve is a failure); `over_time_limit`: fraction of solves longer than the control period (no solver "
         "is given a time limit); `max_violation`: largest primal residual of a found solution "
         "[rad/s, px]; `max_diff_vs_reference`: largest |q_dot - q_dot_daqp| [rad/s] on the same problem; "
         "`max_objective_gap`: largest (f(x) - f(x_daqp)) / (1 + |f(x_daqp)|) on the same problem",
