@@ -13,8 +13,10 @@ import pytest
 
 from qpservo import models
 from qpservo.camera import PinholeCamera
+from qpservo.cli import build_parser
 from qpservo.features.two_half_d import TwoHalfD
 from qpservo.robot import Robot
+from qpservo.sim import demo
 from qpservo.sim.loop import Actuation
 from qpservo.sim.measurement import GeometricMeasurement, ImageMeasurement, Observation
 from qpservo.sim.scenarios import run_scenario
@@ -230,3 +232,14 @@ def test_intrinsics_error_still_converges_to_the_taught_image():
     stops 11 px away, where its biased pose estimate says the goal is)."""
     rec, m = run_scenario(NAME, "qp", "geometric", intrinsics_scale=1.1)
     assert m.converged and m.final_error_px < 1.0 and m.steps_violated == 0
+
+
+def test_demo_runs_the_scenario_and_writes_its_metrics(tmp_path):
+    """Geometric here; example 11 runs the same runner in image mode."""
+    args = build_parser().parse_args(["demo", "--scenario", NAME, "--mode", "geometric", "--steps", "6", "--no-video",
+                                      "--out", str(tmp_path)])
+    assert demo.main(args) == 0
+    saved = json.loads((tmp_path / f"{NAME}_metrics.json").read_text())
+    assert [(row["name"], row["steps"], row["lost_steps"], row["steps_violated"]) for row in saved] == \
+        [("classic", 6, 0, 0), ("qp", 6, 0, 0)]
+    assert (tmp_path / f"{NAME}.png").stat().st_size > 0
