@@ -244,6 +244,8 @@ def test_noise_degrades_the_estimate_gracefully():
                 est = partial_pose(noisy, noisy_d, reference_normal=n)
             except InvalidValueError:
                 continue
+            for Rk, _, _ in est.solutions:  # OpenCV's rotations of a noisy H are still rotations
+                assert np.abs(Rk @ Rk.T - np.eye(3)).max() < 1e-12 and np.linalg.det(Rk) > 0.0
             rot.append(_angle_deg(est.cRcd, R))
             rot_pnp.append(_angle_deg(_pnp_rotation(oP, noisy) @ _pnp_rotation(oP, noisy_d).T, R))
             ratio_err.append(np.abs(est.depth_ratio / ratio - 1.0).max())

@@ -74,8 +74,8 @@ rotation that agrees with H on the plane orthogonal to it: with a, b, :math:`n^*
 orthonormal basis, :math:`R\,[a, b, n^*] = [Ha, Hb, Ha \times Hb]` (made orthonormal by SVD) and
 :math:`t/d^* = (H - R)\, n^*`. With the true normal this is the exact decomposition
 :math:`H = R + t n^{*T}`; with a normal off by an angle phi, R is off by about :math:`\|t\|/d^*\,\sin\phi`
-rad at most. The result reports ``rotation_only``. Every other rotation is also the nearest rotation
-matrix (SVD) to OpenCV's, a change at round-off level.
+rad at most. The result reports ``rotation_only``. Otherwise OpenCV's rotations are kept: H scaled to
+a middle singular value of 1 always has an exact decomposition, and they are orthonormal to round-off.
 """
 
 from __future__ import annotations
@@ -135,6 +135,11 @@ def estimate_homography(xy, xy_desired, min_conditioning: float = MIN_CONDITIONI
         line, coincident), or no sign puts them all in front of both cameras.
     """
     xy, xy_desired = _matches(xy, xy_desired)
+    return _estimate(xy, xy_desired, min_conditioning)
+
+
+def _estimate(xy: np.ndarray, xy_desired: np.ndarray, min_conditioning: float) -> np.ndarray:
+    """:func:`estimate_homography` of checked points."""
     a, Ta = _conditioning(xy_desired)
     b, Tb = _conditioning(xy)
     n = a.shape[0]
@@ -187,17 +192,26 @@ def _rotation_about_plane(H: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray
 def decompose_homography(H, reference_normal=None) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     r"""All solutions ``(cRcd (3, 3), ctcd / d* (3,), n* (3,))`` of :math:`H = R + t n^{*T}` (OpenCV's
     ``decomposeHomographyMat``, Malis & Vargas 2007): four, or one for a nearly pure rotation, which
-    is completed with ``reference_normal`` (3,) when given (t = n = 0 otherwise; see the module
-    docstring). Each rotation is the nearest rotation matrix to OpenCV's."""
+    is completed with ``reference_normal`` (3,) when given (the nearest rotation to H, t = n = 0,
+    otherwise; see the module docstring)."""
     H = as_finite("H", H, shape=(3, 3))
+    if reference_normal is not None:
+        reference_normal = as_finite("reference_normal", reference_normal, shape=(3,))
+        if not np.linalg.norm(reference_normal) > 0.0:
+            raise InvalidValueError(f"reference_normal must be a non-zero (3,) vector, got {reference_normal}")
+    return _decompose(H, reference_normal)
+
+
+def _decompose(H: np.ndarray, reference_normal: np.ndarray | None) -> list:
+    """:func:`decompose_homography` of a checked H."""
     _, Rs, ts, ns = cv2.decomposeHomographyMat(H, np.eye(3))
-    solutions = [(_nearest_rotation(R), t.ravel().copy(), n.ravel().copy()) for R, t, n in zip(Rs, ts, ns)]
-    if len(solutions) == 1 and reference_normal is not None:
-        n = as_finite("reference_normal", reference_normal, shape=(3,))
-        n = n / np.linalg.norm(n)
-        R, t = _rotation_about_plane(H, n)
-        solutions = [(R, t, n)]
-    return solutions
+    if len(Rs) > 1:  # OpenCV's rotations are orthonormal to round-off: the decomposition is exact
+        return [(R, t.ravel(), n.ravel()) for R, t, n in zip(Rs, ts, ns)]
+    if reference_normal is None:
+        return [(_nearest_rotation(H), np.zeros(3), np.zeros(3))]
+    n = reference_normal / np.linalg.norm(reference_normal)
+    R, t = _rotation_about_plane(H, n)
+    return [(R, t, n)]
 
 
 @dataclass(frozen=True)
@@ -252,13 +266,17 @@ def visible_solutions(solutions, xy, xy_desired) -> list[int]:
     :math:`n^{*T} m^*_i > 0` and :math:`(R n^*)^T m_i > 0` (Malis & Vargas 2007). A pure-rotation
     solution (n = 0) has no plane to test and is kept."""
     xy, xy_desired = _matches(xy, xy_desired)
-    m = np.column_stack([xy, np.ones(len(xy))])
-    md = np.column_stack([xy_desired, np.ones(len(xy))])
-    keep = []
-    for k, (R, _, n) in enumerate(solutions):
-        if not np.any(n) or (np.all(md @ n > 0.0) and np.all(m @ (R @ n) > 0.0)):
-            keep.append(k)
-    return keep
+    return _visible(solutions, xy, xy_desired)
+
+
+def _visible(solutions, xy: np.ndarray, xy_desired: np.ndarray) -> list[int]:
+    R = np.array([s[0] for s in solutions])  # (K, 3, 3)
+    n = np.array([s[2] for s in solutions])  # (K, 3)
+    front_desired = xy_desired @ n[:, :2].T + n[:, 2] > 0.0  # (N, K): n*^T m*_i > 0
+    n_current = np.einsum("kij,kj->ki", R, n)
+    front_current = xy @ n_current[:, :2].T + n_current[:, 2] > 0.0  # (R n*)^T m_i > 0
+    keep = ~n.any(axis=1) | (front_desired.all(axis=0) & front_current.all(axis=0))
+    return np.flatnonzero(keep).tolist()
 
 
 def partial_pose(xy, xy_desired, reference_normal=(0.0, 0.0, 1.0),
@@ -281,11 +299,11 @@ def partial_pose(xy, xy_desired, reference_normal=(0.0, 0.0, 1.0),
     if not np.linalg.norm(ref) > 0.0:
         raise InvalidValueError(f"reference_normal must be a non-zero (3,) vector, got {ref.tolist()}")
     xy, xy_desired = _matches(xy, xy_desired)
-    H = estimate_homography(xy, xy_desired, min_conditioning)
+    H = _estimate(xy, xy_desired, min_conditioning)
     ref = ref / np.linalg.norm(ref)
-    solutions = decompose_homography(H, ref)
+    solutions = _decompose(H, ref)
     rotation_only = len(solutions) == 1
-    visible = [0] if rotation_only else visible_solutions(solutions, xy, xy_desired)
+    visible = [0] if rotation_only else _visible(solutions, xy, xy_desired)
     if not visible:
         raise InvalidValueError(
             "no solution of the homography decomposition puts every point in front of both cameras")
