@@ -3,7 +3,7 @@ the line's (rho, theta) in the pan camera's image drives the rotations (base yaw
 the odometry's constant forward speed v* = 0.3 m/s is the secondary task. The redundancy law of
 eqs. 9-10 vs the QP law (same gain lambda = 1.0 [1/s], the forward speed in the task's remaining
 freedom, under the wheel-speed limit 10 rad/s, the input box, the pan range and the field of view of
-the line's points at two image rows), camera at 25 Hz, real wheels in MuJoCo physics. Writes the
+the line where it crosses two image rows), camera at 25 Hz, real wheels in MuJoCo physics. Writes the
 figure (path from above, lateral and heading errors, speeds) and the metrics JSON."""
 
 from __future__ import annotations

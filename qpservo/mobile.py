@@ -51,12 +51,10 @@ from ._validation import all_finite, as_finite
 from .errors import (
     InvalidFrameError,
     InvalidShapeError,
-    InvalidValueError,
     ModelError,
     NonFiniteError,
     UnknownOptionError,
 )
-from .features.points import ImagePoint
 from .robot import _build_pinocchio
 from .spatial import inverse, twist_transform
 
@@ -278,20 +276,3 @@ class MobileRobot:
         return (f"MobileRobot(nq={self.nq}, camera={self.camera_frame!r}, r={self.wheel_radius:g} m, "
                 f"b={self.track:g} m{path})")
 
-
-def line_points(rho: float, theta: float, plane, y) -> ImagePoint:
-    r"""Image points of the line :math:`x\cos\theta + y\sin\theta = \rho` at the normalized ordinates
-    ``y`` (M,), with their depths on the camera-frame plane ``(A, B, C, D)`` holding the 3D line:
-    :math:`x = (\rho - y\sin\theta)/\cos\theta`, :math:`1/Z = -(A x + B y + C)/D`. These are the
-    points a field-of-view limit keeps in view for a line that crosses the image from bottom to top
-    (:class:`InvalidValueError` when it is horizontal, or a point lies behind the camera)."""
-    y = as_finite("y", np.atleast_1d(y), ndim=1)
-    A, B, C, D = as_finite("plane", plane, shape=(4,))
-    c, s = np.cos(theta), np.sin(theta)
-    if abs(c) < 1e-6:
-        raise InvalidValueError(f"line theta = {theta} rad is horizontal in the image: no abscissa at a row")
-    x = (rho - y * s) / c
-    inv_Z = -(A * x + B * y + C) / D
-    if np.any(inv_Z <= 0):
-        raise InvalidValueError(f"the line's points at y = {y} lie behind the camera (1/Z = {inv_Z})")
-    return ImagePoint(x, y, 1.0 / inv_Z)

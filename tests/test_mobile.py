@@ -1,6 +1,6 @@
 """The mobile base: its camera Jacobian (central differences of the camera pose along the unicycle
 motion, and MuJoCo's body velocity), the wheel map, the wheel-speed limit, the forward-speed objective,
-the line points of the field-of-view limit, the floor line measured on rendered images, and every raise."""
+the line's field-of-view rows (central differences), the floor line measured on rendered images, and every raise."""
 
 import mujoco
 import numpy as np
@@ -16,8 +16,9 @@ from qpservo.errors import (
     NonFiniteError,
     UnknownOptionError,
 )
-from qpservo.mobile import MobileRobot, line_points
+from qpservo.mobile import MobileRobot
 from qpservo.qp.context import StepContext
+from qpservo.qp.limits.line_field_of_view import LineFieldOfViewLimit
 from qpservo.qp.limits.wheel_speed import WheelSpeedLimit
 from qpservo.qp.objectives.forward_speed import ForwardSpeedObjective
 from qpservo.sim.mobile_loop import FloorLine, LineMeasurement, MobileBase
@@ -183,21 +184,6 @@ def test_qp_law_strict_forward_speed_in_the_task_null_space(pan):
     np.testing.assert_allclose(J[:, 0], 0.0, atol=1e-12)  # moving along the line does not move its image
 
 
-def test_line_points_lie_on_the_line_and_the_floor(pan):
-    q = np.array([0.0, 0.0, 0.2])
-    plane = pan.floor_plane(q)
-    rho, theta = 0.1, -0.4
-    p = line_points(rho, theta, plane, [-0.1, 0.25])
-    x, y = p.value[0::2], p.value[1::2]
-    np.testing.assert_allclose(x * np.cos(theta) + y * np.sin(theta), rho)
-    P = np.column_stack([x * p.Z, y * p.Z, p.Z])  # camera-frame points
-    np.testing.assert_allclose(P @ plane[:3] + plane[3], 0.0, atol=1e-12)
-    with pytest.raises(InvalidValueError, match="horizontal"):
-        line_points(0.1, np.pi / 2, plane, [0.0])
-    with pytest.raises(InvalidValueError, match="behind"):
-        line_points(0.0, 0.0, plane, [-0.9])  # above the horizon (y = -tan 35 deg = -0.70): no floor
-
-
 def test_floor_line_on_rendered_images():
     """The detected line matches the true projection of the scene's line within 2e-3."""
     scene = Scene("mobile_line_following")
@@ -220,6 +206,63 @@ def test_floor_line_on_rendered_images():
         assert meas.read() is None
     finally:
         scene.close()
+
+
+def _base_pose(x, y, yaw, r):
+    M = np.eye(4)
+    c, s = np.cos(yaw), np.sin(yaw)
+    M[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+    M[:3, 3] = x, y, r
+    return M
+
+
+def test_line_field_of_view_rows_central_differences(pan):
+    """u at the rows of the line re-measured after the unicycle motion (+-h), against dy/dq u."""
+    camera = qs.PinholeCamera()
+    limit = LineFieldOfViewLimit(camera, rows_px=(120.0, 300.0, 380.0))
+    P1, P2 = np.array([0.0, 0.0, 0.0]), np.array([5.0, 0.0, 0.0])  # a floor line along the world x axis
+    rng = np.random.default_rng(5)
+
+    def crossings(wMc):
+        rho, theta, _ = qs.project_line(inverse(wMc), P1, P2)
+        return camera.u0 + camera.px * (rho - limit._y * np.sin(theta)) / np.cos(theta)
+
+    for _ in range(6):
+        x, y, yaw, phi = -1.0 + rng.uniform(-0.2, 0.2), rng.uniform(-0.3, 0.3), rng.uniform(-0.4, 0.4), rng.uniform(-0.4, 0.4)
+        q = np.array([0.0, yaw, phi])
+        wMb = _base_pose(x, y, yaw, pan.wheel_radius)
+        rho, theta, _ = qs.project_line(inverse(wMb @ pan.bMc(q)), P1, P2)
+        task = qs.VisualTask()
+        task.add(qs.Line(rho, theta, pan.floor_plane(q)), qs.Line(0.0, 0.0, pan.floor_plane(q)))
+        ctx = StepContext(pan, q, task)
+        y0, dy_dq = limit.barrier(ctx)
+        np.testing.assert_allclose(y0, crossings(wMb @ pan.bMc(q)), atol=1e-9)
+        assert limit.num_rows(ctx) == 3 and dy_dq.shape == (3, 3)
+        for u in [*np.eye(3), *rng.normal(size=(2, 3))]:
+            h = 1e-6
+            moved = [crossings(wMb @ exp6(s * h * np.array([u[0], 0, 0, 0, 0, u[1]]))
+                               @ pan.bMc(q + s * h * np.array([0, 0, u[2]]))) for s in (1.0, -1.0)]
+            np.testing.assert_allclose(dy_dq @ u, (moved[0] - moved[1]) / (2 * h), rtol=1e-6, atol=1e-4)
+
+
+def test_line_field_of_view_rows_and_open_rows(pan):
+    camera = qs.PinholeCamera()
+    limit = LineFieldOfViewLimit(camera, rows_px=(120.0, 380.0), margin=20.0)
+    plane = pan.floor_plane(np.zeros(3))
+    task = qs.VisualTask()
+    task.add(qs.Line([0.1, 0.2], [-0.3, np.pi / 2], plane), qs.Line([0.0, 0.0], [0.0, 0.0], plane))  # 2nd: horizontal
+    ctx = StepContext(pan, np.zeros(3), task)
+    G, h, lower = limit.compute_qp_inequalities(ctx, 0.04)
+    assert G.shape == (4, 3)
+    np.testing.assert_array_equal(G[2:], 0.0)  # the horizontal line's rows are open
+    np.testing.assert_allclose(lower[2:], 0.5 * (20.0 - camera.u0))  # gamma (m - u0)
+    np.testing.assert_allclose(h[:2], 0.5 * (camera.width - 1 - 20.0 - limit.barrier(ctx)[0][:2]))
+    assert limit.row_label(1) == "LineFieldOfViewLimit[line 0 row 380 px max]"
+    assert LineFieldOfViewLimit(camera).num_rows(StepContext(pan, np.zeros(3), qs.VisualTask())) == 0
+    with pytest.raises(InvalidValueError, match="rows_px"):
+        LineFieldOfViewLimit(camera, rows_px=(-5.0,))
+    with pytest.raises(InvalidValueError):
+        LineFieldOfViewLimit(camera, margin=-1.0)
 
 
 def test_errors(pan):

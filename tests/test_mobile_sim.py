@@ -71,6 +71,22 @@ def test_redundancy_law_asks_the_wheels_too_much_and_slows_down(geometric):
     assert qp.converged_at < m.converged_at and qp.mean_speed_mps > m.mean_speed_mps
 
 
+def test_qp_brings_the_line_back_into_view_from_a_start_outside_it():
+    """A start 0.45 m off, turned 0.45 rad, the pan turned 0.5 rad: the line crosses the row 380 px
+    243 px outside the image. The QP law (its rows relaxed at the first step) brings both crossings
+    inside within 5 steps and converges; the redundancy law leaves one outside for 25 steps."""
+    sc = dataclasses.replace(SCENARIOS[NAME], q_start=(0.0, -0.45, 0.5), start_xy=(0.0, 0.45))
+    rec, m = run_trial(sc.replace(law="qp"))
+    margin = rec.arrays("fov_margin")
+    # the damper halves the distance to the margin band every step: in the image after 5 steps, then
+    # 20 px inside (the limit's margin) to the end
+    assert margin[0] < -200.0 and margin[5:].min() > 0.0 and margin[6:].min() >= 19.0
+    assert m.statuses.get("relaxed", 0) <= 2 and "safe_stop" not in m.statuses
+    assert m.converged and m.wheel_speed_violations == 0
+    _, red = run_trial(sc.replace(law="redundancy"))
+    assert red.fov_violations > 4 * m.fov_violations
+
+
 def test_image_mode_tracks_the_line_on_rendered_frames():
     records, metrics = run_runs([(NAME, "redundancy"), (NAME, "qp")], "image", steps=60)
     for rec, m in zip(records, metrics):

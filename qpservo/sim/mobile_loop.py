@@ -29,7 +29,7 @@ from ..errors import InvalidValueError, ModelError, UnknownOptionError
 from ..features.geometry import project_line
 from ..features.lines import Line
 from ..laws.classic import ClassicLaw
-from ..mobile import MobileRobot, line_points
+from ..mobile import MobileRobot
 from ..qp.context import StepContext
 from ..spatial import inverse
 from ..task import VisualTask
@@ -314,14 +314,15 @@ def run_mobile_servo(
 
     Args:
         scene, robot: the MuJoCo scene and the :class:`~qpservo.mobile.MobileRobot` of its base.
-        controller: ``controller(task, robot, q, keep_visible=...) -> Command`` (a
+        controller: ``controller(task, robot, q) -> Command`` (a
             :class:`RedundancyController` or :class:`~.controllers.QPController`).
         measurement: the :class:`LineMeasurement`.
         start: (x [m], y [m], yaw [rad][, pan [rad]]) of the base in the world.
         steps: control steps; speed: the set forward speed v* [m/s] (recorded; the controller holds it).
         control_rate: [Hz]; the physics timestep must divide the period.
-        rows_px: image rows [px] at which the line's points are kept in view (the controller's
-            ``keep_visible``) and recorded.
+        rows_px: image rows [px] where the line's crossings are recorded (pixel error and field-of-view
+            margin; the QP's :class:`~qpservo.qp.limits.line_field_of_view.LineFieldOfViewLimit` keeps
+            them in view).
         desired: the desired line ``(rho*, theta*)`` [-, rad] ((0, 0): the image's middle column).
         video_every: keep (camera image, external image) every this many steps (0: none).
         progress: optional ``progress(n)`` callable; lost_timeout: stop after the line has been lost
@@ -337,7 +338,6 @@ def run_mobile_servo(
     base.place(*start)
     camera = measurement.camera
     rows_px = np.asarray(rows_px, dtype=float)
-    y_rows = (rows_px - camera.v0) / camera.py
     q = base.odometry()
     desired_line = Line(*desired, robot.floor_plane(np.zeros(robot.nq)))
     task = VisualTask()
@@ -356,8 +356,7 @@ def run_mobile_servo(
             plane = robot.floor_plane(q)
             task.update(0, Line(*measured, plane), desired_line)
             e = task.error()
-            keep = line_points(measured[0], measured[1], plane, y_rows)
-            cmd = controller(task, robot, q, keep_visible=keep)
+            cmd = controller(task, robot, q)
         u = np.nan_to_num(np.asarray(cmd.q_dot, dtype=float))
         wMb = base.pose()
         lateral, heading = measurement.line.offset(wMb)

@@ -14,7 +14,8 @@ ahead; the desired image is the line on the image's middle column, :math:`(\rho^
   them), and the projected forward speed drops below v* while the error is large;
 - ``qp``: :class:`~qpservo.laws.qp.QPLaw` with the visual task first and the forward-speed objective
   in its remaining freedom (``priorities="strict"``), under the wheel-speed limit, the input box, the
-  pan range and the field of view of the line's points at two image rows.
+  pan range and the field of view of the line where it crosses two image rows
+  (:class:`~qpservo.qp.limits.line_field_of_view.LineFieldOfViewLimit`).
 
 With the camera fixed on the chassis (``camera_name="base_camera"``, two inputs), the visual task
 leaves no freedom: the redundancy law cannot drive on (its projector is 0) and the QP law weighs the
@@ -33,9 +34,9 @@ from ..features.lines import Line
 from ..laws.classic import ClassicLaw
 from ..laws.qp import QPLaw
 from ..mobile import MobileRobot
-from ..qp.limits.field_of_view import FieldOfViewLimit
 from ..qp.limits.joint_position import JointPositionLimit
 from ..qp.limits.joint_velocity import JointVelocityLimit
+from ..qp.limits.line_field_of_view import LineFieldOfViewLimit
 from ..qp.limits.wheel_speed import WheelSpeedLimit
 from ..qp.objectives.forward_speed import ForwardSpeedObjective
 from .config import ControllerConfig, SceneConfig, SensorConfig, TargetConfig
@@ -71,7 +72,7 @@ class MobileScenario(Scenario):
         start_xy: start position (x, y) [m] of the base (the axle's middle) in the world (the line is
             the world x axis).
         speed: set forward speed v* [m/s]; speed_weight: weight of the QP's forward-speed objective.
-        rows_px: image rows [px] of the line's points kept in view (and recorded).
+        rows_px: image rows [px] whose crossings by the line are kept in view (and recorded).
     """
 
     start_xy: tuple = (0.0, 0.3)
@@ -99,7 +100,9 @@ class MobileScenario(Scenario):
             JointPositionLimit(q_min=np.maximum(robot.q_min, -_UNBOUNDED), q_max=np.minimum(robot.q_max, _UNBOUNDED)),
             JointVelocityLimit(robot),
             WheelSpeedLimit(robot),
-            FieldOfViewLimit(camera, margin=ctrl.fov_margin, gain=ctrl.fov_gain),
+            # slack weight 1 /px^2 (not 1e4): a relaxed step of the strict level 1 (null-space weight
+            # 1e-6 sigma_max^2) with 1e4 /px^2 is too ill-conditioned for DAQP, ProxQP and OSQP alike
+            LineFieldOfViewLimit(camera, self.rows_px, margin=ctrl.fov_margin, gain=ctrl.fov_gain, slack_weight=1.0),
         ]
         return QPController(QPLaw(gain=ctrl.gain, dt=dt, solver=ctrl.solver, limits=limits,
                                   objectives=[ForwardSpeedObjective(self.speed, weight=self.speed_weight)],

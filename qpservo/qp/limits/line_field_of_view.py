@@ -1,0 +1,106 @@
+r"""Field-of-view limit of an image line: where it crosses given image rows stays inside the image.
+
+A line :math:`x\cos\theta + y\sin\theta = \rho` (:class:`~qpservo.features.lines.Line`) crosses the
+normalized row :math:`y_r` at :math:`x_r = (\rho - y_r \sin\theta)/\cos\theta`, the pixel
+:math:`u_r = u_0 + p_x x_r`. The barrier of :mod:`~qpservo.qp.limits.barrier` on
+:math:`y = (u_{r_1}, u_{r_2}, \dots)` [px], line after line, with the Jacobian of the line's own
+interaction matrix :math:`L_\ell` (2, 6) (the rows (rho, theta) of the task's current line):
+
+.. math::
+    \frac{\partial u_r}{\partial q} = p_x \begin{bmatrix} \dfrac{1}{\cos\theta} &
+    \dfrac{x_r \sin\theta - y_r\cos\theta}{\cos\theta} \end{bmatrix} L_\ell\, J_c, \qquad
+    \gamma (m - u_r) \le dt\, \frac{\partial u_r}{\partial q} \dot q \le \gamma (W - 1 - m - u_r)
+
+The crossing of a row is where a line that runs across the image (a floor line ahead of a mobile
+robot) leaves it; a line's 3-D points slide along it as the camera moves, so the point rows of
+:class:`~.field_of_view.FieldOfViewLimit` would predict another motion. A line within 1e-3 of
+horizontal in the image has no crossing: its rows are left open (``y`` at the middle, zero Jacobian).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ...errors import InvalidValueError
+from ...features.lines import Line
+from .barrier import Barrier
+
+_HORIZONTAL = 1e-3  # |cos theta| below this: the line has no crossing of a row
+
+
+class LineFieldOfViewLimit(Barrier):
+    """Keep where every :class:`~qpservo.features.lines.Line` of the task crosses the image rows
+    ``rows_px`` inside ``[margin, W - 1 - margin]`` [px].
+
+    Args:
+        camera: :class:`~qpservo.camera.PinholeCamera`.
+        rows_px: image rows v [px] (M,), inside the image.
+        margin: border margin m [px], >= 0; gain: damper gain gamma in (0, 1].
+        soft, slack_weight: see :class:`~qpservo.qp.limits.base.Limit` (rows in [px]).
+
+    Rows: line after line, row after row (M per line). ``margin`` may be reassigned between steps.
+    """
+
+    unit = "px"
+
+    def __init__(self, camera, rows_px=(120.0, 380.0), margin: float = 20.0, gain: float = 0.5, soft=False,
+                 slack_weight=1e4):
+        super().__init__(gain, soft, slack_weight)
+        self.camera = camera
+        rows = np.atleast_1d(np.asarray(rows_px, dtype=float))
+        if rows.ndim != 1 or rows.size == 0 or not np.all((rows >= 0) & (rows <= camera.height)):
+            raise InvalidValueError(f"rows_px must be image rows in [0, {camera.height}] px, got {rows_px!r}")
+        self.rows_px = rows
+        self._y = (rows - camera.v0) / camera.py  # normalized ordinates of the rows
+        self.margin = margin
+
+    @property
+    def margin(self) -> float:
+        """Border margin [px]."""
+        return self._margin
+
+    @margin.setter
+    def margin(self, value: float) -> None:
+        lower, upper = self.camera.bounds(value)  # raises InvalidValueError on a bad margin
+        self._u_bounds = (float(lower[0]), float(upper[0]))
+        self._margin = float(value)
+        self._intervals = {}
+
+    @staticmethod
+    def lines(context) -> list[Line]:
+        """The task's current :class:`~qpservo.features.lines.Line` features."""
+        task = context.task
+        return [] if task is None else [f for f, _ in task.pairs if isinstance(f, Line)]
+
+    def num_rows(self, context) -> int:
+        return self._y.size * sum(f.n for f in self.lines(context))
+
+    def interval(self, context):
+        m = self.num_rows(context)
+        found = self._intervals.get(m)
+        if found is None:
+            found = self._intervals[m] = (np.full(m, self._u_bounds[0]), np.full(m, self._u_bounds[1]))
+        return found
+
+    def barrier(self, context):
+        cam, y_r = self.camera, self._y
+        values, jacobians = [], []
+        for line in self.lines(context):
+            L = line.interaction_matrix() @ context.camera_jacobian  # (2N, n): rows rho_i, theta_i
+            for i in range(line.n):
+                rho, theta = line.rho[i], line.theta[i]
+                c, s = np.cos(theta), np.sin(theta)
+                if abs(c) < _HORIZONTAL:  # no crossing: an open row
+                    values.append(np.full(y_r.size, cam.u0))
+                    jacobians.append(np.zeros((y_r.size, context.nv)))
+                    continue
+                x_r = (rho - y_r * s) / c
+                d_rho, d_theta = 1.0 / c, (x_r * s - y_r * c) / c  # (M,) each
+                values.append(cam.u0 + cam.px * x_r)
+                jacobians.append(cam.px * (np.outer(d_rho, L[2 * i]) + np.outer(d_theta, L[2 * i + 1])))
+        return np.concatenate(values), np.vstack(jacobians)
+
+    def row_label(self, row: int, context=None, side: str = "upper") -> str:
+        m = self._y.size
+        return (f"{self.name}[line {row // m} row {self.rows_px[row % m]:g} px "
+                f"{'max' if side == 'upper' else 'min'}]")
