@@ -14,7 +14,7 @@ from qpservo.estimation import EstimatedInteraction, EstimatedTask
 from qpservo.features import ImagePoint
 from qpservo.sim import scenarios_broyden as sb
 from qpservo.sim.controllers import Command
-from qpservo.sim.scenarios import SCENARIOS, law_camera, prepare
+from qpservo.sim.scenarios import SCENARIOS, law_camera, prepare, run_trial
 from qpservo.task import VisualTask
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -192,3 +192,16 @@ def test_demo_runs_the_scenario_in_image_mode_briefly(tmp_path):
         assert m["steps"] == 8 and m["lost_steps"] == 0 and m["steps_violated"] == 0
     for name in (f"{sb.NAME}.png", f"{sb.NAME}_jacobian.png"):  # the scenario's figure adds the Jacobians
         assert (tmp_path / name).stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("space", ["joint", "camera"])
+def test_eye_to_hand_servoes_on_the_estimate_too(space):
+    """The hook is the scenario's controller configuration: the fixed camera's eye-to-hand Jacobian
+    (through the context, with the scenario's fMc) is what the camera-space estimate is composed with."""
+    sc = SCENARIOS["eye_to_hand"].replace(law="qp", focal_scale=1.2)
+    rec_a, m_a = run_trial(sc)
+    rec, m = run_trial(sc.replace(jacobian=sb.Broyden(space=space)))
+    assert m.converged and m.steps_violated == 0 and m.lost_steps == 0
+    assert m.converged_at < m_a.converged_at
+    np.testing.assert_allclose(rec.task_jacobian[0], rec_a.task_jacobian[0])
+    assert np.abs(rec.task_jacobian[10] - rec_a.task_jacobian[10]).max() > 1e-3
