@@ -4,10 +4,10 @@ recursive-least-squares form with a forgetting factor (Piepmeier, McMurray & Lip
 
 Chaumette & Hutchinson 2006 list two ways to know the interaction matrix: compute it from a model
 (:math:`L_s` at an estimated depth, with calibrated intrinsics) or "estimate off line or on line a
-numerical value". This module does the second, directly in joint space: between two control steps the
-robot moves by the measured :math:`\Delta q` (n,) [rad] and the features change by :math:`\Delta s`
-(k,) (feature units; :math:`\Delta e` when :math:`s^*` is constant), and the estimate :math:`\hat J`
-is corrected so that it explains that secant.
+numerical value". This module does the second, in joint space (or in camera space, below): between
+two control steps the robot moves by the measured :math:`\Delta q` (n,) [rad] and the features change
+by :math:`\Delta s` (k,) (feature units; :math:`\Delta e` when :math:`s^*` is constant), and the
+estimate :math:`\hat J` is corrected so that it explains that secant.
 
 **Update** (information form; :math:`R` (n, n) [rad^2] is the information about :math:`\hat J` per
 joint direction, :math:`\lambda \in [0, 1]` the forgetting factor):
