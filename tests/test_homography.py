@@ -282,6 +282,8 @@ def test_points_behind_a_camera_and_bad_reference_normal_are_refused():
     xy_d, _ = _project(cdMo, SQUARE)
     with pytest.raises(InvalidValueError, match="non-zero"):
         partial_pose(xy_d, xy_d, reference_normal=(0.0, 0.0, 0.0))
+    with pytest.raises(InvalidValueError, match="min_conditioning"):
+        partial_pose(xy_d, xy_d, min_conditioning=-1.0)
     # a mirrored point set: a point sent across the horizon has a negative depth ratio
     xy = xy_d.copy()
     xy[0] = [5.0, 5.0]

@@ -14,7 +14,7 @@ A point moves to the current camera as :math:`X = {}^cR_{c^*} X^* + {}^ct_{c^*}`
 
 with :math:`m = (x, y, 1)` and :math:`m^* = (x^*, y^*, 1)` the normalized image points [-] of the same
 plane point in the current and desired images and Z, Z* its depths [m]. The points give H up to scale;
-the Euclidean H above has its middle singular value equal to 1 (Malis & Vargas 2007, §3), which fixes
+the Euclidean H above has its middle singular value equal to 1 (Malis & Vargas 2007), which fixes
 the scale, and the sign is the one that puts the points in front of both cameras (Z, Z* > 0).
 
 **Depth ratio.** The third row of :math:`Z m = Z^* H m^*` gives, for every point,
@@ -39,18 +39,19 @@ double precision: the points of each image are centred and scaled to a mean dist
 2N x 9 system :math:`A h = 0` is solved by SVD (least squares for N > 4), and the conditioning is
 undone. OpenCV's ``findHomography`` converts the points to 32-bit floats, which limits it to a relative
 error of about 1e-7; the decomposition is OpenCV's ``decomposeHomographyMat`` (Malis & Vargas 2007) in
-double precision. The matches determine H when the design matrix has rank 8: its two smallest singular
-values, relative to the largest, are the test (``min_conditioning``); collinear points, or three of four
+double precision. The matches determine H when the design matrix has rank 8: its 8th singular value,
+relative to the largest, is the test (``min_conditioning``); collinear points, or three of four
 on a line, give a rank below 8 and are refused (:class:`~qpservo.errors.InvalidValueError`), and so is a
 singular H (its smallest singular value below ``min_conditioning`` times its largest: the points of one
 image only are collinear).
 
 **Choosing the solution.** The decomposition gives four solutions, two pairs
-:math:`(R_a, \pm t_a, \pm n_a)`, :math:`(R_b, \pm t_b, \pm n_b)` (Malis & Vargas 2007, §4):
+:math:`(R_a, \pm t_a, \pm n_a)`, :math:`(R_b, \pm t_b, \pm n_b)` (Malis & Vargas 2007):
 
 1. *Visibility*: every point is in front of both cameras, :math:`n^{*T} m^*_i > 0` in the desired image
    and :math:`(R n^*)^T m_i > 0` in the current one (the plane's depth :math:`Z = d/n^T m`, with d and d*
-   > 0). This keeps one solution of each pair.
+   > 0). This keeps at most one solution of each pair, and sometimes one in all (the current image
+   settles it).
 2. *Reference normal*: of the (usually two) left, the one whose normal :math:`n^*` is closest to a
    reference normal, the largest :math:`n_{ref}^T n^*`. :math:`n^*` is the target plane's normal in the
    desired camera, which does not change while the camera moves (static target): the reference is a
@@ -85,7 +86,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .._validation import as_finite
+from .._validation import as_finite, positive_number
 from ..errors import InvalidShapeError, InvalidValueError
 
 #: default smallest relative singular value (8th / 1st) of the conditioned DLT system: about 0.3 for a
@@ -135,7 +136,7 @@ def estimate_homography(xy, xy_desired, min_conditioning: float = MIN_CONDITIONI
         line, coincident), or no sign puts them all in front of both cameras.
     """
     xy, xy_desired = _matches(xy, xy_desired)
-    return _estimate(xy, xy_desired, min_conditioning)
+    return _estimate(xy, xy_desired, positive_number("min_conditioning [-]", min_conditioning))
 
 
 def _estimate(xy: np.ndarray, xy_desired: np.ndarray, min_conditioning: float) -> np.ndarray:
@@ -299,7 +300,7 @@ def partial_pose(xy, xy_desired, reference_normal=(0.0, 0.0, 1.0),
     if not np.linalg.norm(ref) > 0.0:
         raise InvalidValueError(f"reference_normal must be a non-zero (3,) vector, got {ref.tolist()}")
     xy, xy_desired = _matches(xy, xy_desired)
-    H = _estimate(xy, xy_desired, min_conditioning)
+    H = _estimate(xy, xy_desired, positive_number("min_conditioning [-]", min_conditioning))
     ref = ref / np.linalg.norm(ref)
     solutions = _decompose(H, ref)
     rotation_only = len(solutions) == 1
