@@ -14,6 +14,7 @@ import pytest
 from qpservo import models
 from qpservo.camera import PinholeCamera
 from qpservo.cli import build_parser
+from qpservo.errors import InvalidValueError, NonFiniteError
 from qpservo.features.two_half_d import TwoHalfD
 from qpservo.robot import Robot
 from qpservo.sim import demo
@@ -115,6 +116,15 @@ def test_degenerate_or_missing_points_give_no_task():
     flat = Observation(uv=np.column_stack([np.linspace(100, 300, 4), np.full(4, 240.0)]), found=obs.found)
     assert builder.build(flat, None) is None  # collinear: no homography, no measurement this frame
     assert builder.build(obs, None) is not None
+
+
+def test_builder_options_are_checked():
+    with pytest.raises(InvalidValueError, match="non-zero"):
+        HomographyTwoHalfDTask(CAMERA, reference_normal=(0.0, 0.0, 0.0))
+    with pytest.raises(NonFiniteError):
+        HomographyTwoHalfDTask(CAMERA, reference_normal=(0.0, np.nan, 1.0))
+    with pytest.raises(InvalidValueError, match="min_conditioning"):
+        HomographyTwoHalfDTask(CAMERA, min_conditioning=0.0)
 
 
 def test_previous_normal_is_the_reference_after_the_first_image():

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._validation import as_finite, positive_number
 from ..camera import PinholeCamera
 from ..errors import InvalidValueError
 from ..features.points import ImagePoint
@@ -63,8 +64,10 @@ class HomographyTwoHalfDTask(TaskBuilder):
                  reference_normal=(0.0, 0.0, 1.0), min_conditioning: float = MIN_CONDITIONING):
         super().__init__(camera, interaction, depth, depth_scale, true_camera)
         self.kind = kind
-        self.reference_normal = np.asarray(reference_normal, dtype=float)
-        self.min_conditioning = min_conditioning
+        self.reference_normal = as_finite("reference_normal", reference_normal, shape=(3,))
+        if not np.linalg.norm(self.reference_normal) > 0.0:
+            raise InvalidValueError(f"reference_normal must be a non-zero (3,) vector, got {reference_normal}")
+        self.min_conditioning = positive_number("min_conditioning [-]", min_conditioning)
         self.estimate: PartialPose | None = None
         self._normal = self.reference_normal.copy()
 
@@ -93,12 +96,12 @@ class HomographyTwoHalfDTask(TaskBuilder):
         xy_desired = self.xy_desired[found]
         try:
             est = partial_pose(xy, xy_desired, self._normal, self.min_conditioning)
+            (x, y), ratio = est.transfer(self.xy_ref)
         except InvalidValueError:  # degenerate view or no physical solution: no measurement this frame
             return None
         self.estimate = est
         if not est.rotation_only:
             self._normal = est.normal
-        (x, y), ratio = est.transfer(self.xy_ref)
         task = VisualTask(self.interaction)
         task.add(TwoHalfD(x, y, ratio * self.Z_ref, self.Z_ref, est.cdRc), self.desired)
         return task, ImagePoint(xy[:, 0], xy[:, 1], self._depths_in_view(est, xy_desired))
