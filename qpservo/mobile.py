@@ -56,7 +56,6 @@ from .errors import (
     UnknownOptionError,
 )
 from .robot import _build_pinocchio
-from .spatial import inverse, twist_transform
 
 _E3 = np.array([0.0, 0.0, 1.0])
 
@@ -115,6 +114,7 @@ class MobileRobot:
             raise InvalidFrameError(camera_frame, [f.name for f in model.frames if f.type == pin.FrameType.BODY])
         self.camera_frame = camera_frame
         self._camera_id = model.getFrameId(camera_frame)
+        self._frame_ids = {camera_frame: self._camera_id}
         self.wheel_radius, self.track = float(wheel_radius), float(track)
         self.wheel_speed_max = float(wheel_speed_max)
         if not (self.wheel_radius > 0 and self.track > 0 and self.wheel_speed_max > 0):
@@ -219,13 +219,19 @@ class MobileRobot:
             raise NonFiniteError(f"q must be finite [m, rad], got {q}")
         return q[2:]
 
+    def _frame_id(self, frame: str) -> int:
+        fid = self._frame_ids.get(frame)
+        if fid is None:
+            if not self.model.existFrame(frame):
+                raise InvalidFrameError(frame, [f.name for f in self.model.frames if f.type == pin.FrameType.BODY])
+            fid = self._frame_ids[frame] = self.model.getFrameId(frame)
+        return fid
+
     def frame_pose(self, q, frame: str) -> np.ndarray:
         """Pose ``bMx`` (4, 4) [m] of a frame of the base's subtree in the base frame b at ``q``."""
-        if not self.model.existFrame(frame):
-            raise InvalidFrameError(frame, [f.name for f in self.model.frames if f.type == pin.FrameType.BODY])
-        pan = self._pan(q)
-        pin.forwardKinematics(self.model, self.data, pan)
-        return pin.updateFramePlacement(self.model, self.data, self.model.getFrameId(frame)).homogeneous
+        fid = self._frame_id(frame)
+        pin.forwardKinematics(self.model, self.data, self._pan(q))
+        return pin.updateFramePlacement(self.model, self.data, fid).homogeneous
 
     def bMc(self, q) -> np.ndarray:
         """Camera pose ``bMc`` (4, 4) [m] in the base frame (vision convention) at ``q`` (nq,)."""
@@ -233,18 +239,23 @@ class MobileRobot:
 
     def frame_jacobian(self, q, frame: str, reference: str = "local") -> np.ndarray:
         r"""Jacobian (6, nq) of ``frame``: its twist expressed in itself [m/s, rad/s] per input
-        (v, omega[, pan rate]) (module docstring). Only ``reference="local"``: the base's world pose is
-        not a function of q (non-holonomic)."""
+        (v, omega[, pan rate]) (module docstring): with :math:`{}^bM_x = (R, t)`, the columns
+        :math:`(R^\top e_1, 0)`, :math:`(R^\top (e_3 \times t), R^\top e_3)` and pinocchio's LOCAL
+        column of the pan joint. Only ``reference="local"``: the base's world pose is not a function of
+        q (non-holonomic)."""
         if reference != "local":
             raise UnknownOptionError("mobile-robot Jacobian reference", reference, ("local",))
-        bMx = self.frame_pose(q, frame)
-        xVb = twist_transform(inverse(bMx))
-        J = np.empty((6, self.nq))
-        J[:, 0] = xVb[:, 0]
-        J[:, 1] = xVb[:, 5]
-        if self.nq == 3:
-            fid = self.model.getFrameId(frame)
-            J[:, 2] = pin.computeFrameJacobian(self.model, self.data, self._pan(q), fid, pin.LOCAL).reshape(6)
+        fid = self._frame_id(frame)
+        pan = self._pan(q)
+        J = np.zeros((6, self.nq))
+        if self.nq == 3:  # the pan column
+            J[:, 2] = pin.computeFrameJacobian(self.model, self.data, pan, fid, pin.LOCAL).reshape(6)
+        pin.forwardKinematics(self.model, self.data, pan)
+        bMx = pin.updateFramePlacement(self.model, self.data, fid)
+        Rt, t = bMx.rotation.T, bMx.translation
+        J[:3, 0] = Rt[:, 0]  # R^T e1
+        J[:3, 1] = Rt[:, 0] * -t[1] + Rt[:, 1] * t[0]  # R^T (e3 x t), e3 x t = (-t_y, t_x, 0)
+        J[3:, 1] = Rt[:, 2]  # R^T e3
         return J
 
     def camera_jacobian(self, q) -> np.ndarray:

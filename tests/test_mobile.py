@@ -258,6 +258,13 @@ def test_line_field_of_view_rows_and_open_rows(pan):
     np.testing.assert_allclose(lower[2:], 0.5 * (20.0 - camera.u0))  # gamma (m - u0)
     np.testing.assert_allclose(h[:2], 0.5 * (camera.width - 1 - 20.0 - limit.barrier(ctx)[0][:2]))
     assert limit.row_label(1) == "LineFieldOfViewLimit[line 0 row 380 px max]"
+    # a task whose matrix is not the current lines' (here "desired") computes the lines' own rows
+    desired_kind = qs.VisualTask(interaction="desired")
+    desired_kind.add(*task.pairs[0])
+    y2, dy2 = limit.barrier(StepContext(pan, np.zeros(3), desired_kind))
+    y1, dy1 = limit.barrier(ctx)
+    np.testing.assert_allclose(y2, y1)
+    np.testing.assert_allclose(dy2, dy1, atol=1e-12)
     assert LineFieldOfViewLimit(camera).num_rows(StepContext(pan, np.zeros(3), qs.VisualTask())) == 0
     with pytest.raises(InvalidValueError, match="rows_px"):
         LineFieldOfViewLimit(camera, rows_px=(-5.0,))

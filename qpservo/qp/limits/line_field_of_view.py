@@ -84,21 +84,24 @@ class LineFieldOfViewLimit(Barrier):
 
     def barrier(self, context):
         cam, y_r = self.camera, self._y
-        values, jacobians = [], []
-        for line in self.lines(context):
-            L = line.interaction_matrix() @ context.camera_jacobian  # (2N, n): rows rho_i, theta_i
-            for i in range(line.n):
-                rho, theta = line.rho[i], line.theta[i]
-                c, s = np.cos(theta), np.sin(theta)
-                if abs(c) < _HORIZONTAL:  # no crossing: an open row
-                    values.append(np.full(y_r.size, cam.u0))
-                    jacobians.append(np.zeros((y_r.size, context.nv)))
-                    continue
-                x_r = (rho - y_r * s) / c
-                d_rho, d_theta = 1.0 / c, (x_r * s - y_r * c) / c  # (M,) each
-                values.append(cam.u0 + cam.px * x_r)
-                jacobians.append(cam.px * (np.outer(d_rho, L[2 * i]) + np.outer(d_theta, L[2 * i + 1])))
-        return np.concatenate(values), np.vstack(jacobians)
+        lines = self.lines(context)
+        task = context.task
+        if task.interaction == "current" and len(lines) == len(task.pairs):
+            LJ = context.task_jacobian  # the task's rows are these lines' current matrix: reuse them
+        else:
+            LJ = np.vstack([f.interaction_matrix() for f in lines]) @ context.camera_jacobian
+        rho = np.concatenate([f.rho for f in lines])
+        theta = np.concatenate([f.theta for f in lines])
+        c, s = np.cos(theta), np.sin(theta)
+        crossing = np.abs(c) >= _HORIZONTAL  # (N,): a horizontal line has no crossing, its rows open
+        c_safe = np.where(crossing, c, 1.0)
+        x_r = (rho[:, None] - np.outer(s, y_r)) / c_safe[:, None]  # (N, M)
+        d_rho = np.broadcast_to((1.0 / c_safe)[:, None], x_r.shape)
+        d_theta = (x_r * s[:, None] - np.outer(c, y_r)) / c_safe[:, None]
+        y = np.where(crossing[:, None], cam.u0 + cam.px * x_r, cam.u0).reshape(-1)
+        dy_dq = cam.px * (d_rho[:, :, None] * LJ[0::2][:, None, :] + d_theta[:, :, None] * LJ[1::2][:, None, :])
+        dy_dq[~crossing] = 0.0
+        return y, dy_dq.reshape(-1, LJ.shape[1])
 
     def row_label(self, row: int, context=None, side: str = "upper") -> str:
         m = self._y.size
