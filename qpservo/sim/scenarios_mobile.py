@@ -97,7 +97,9 @@ class MobileScenario(Scenario):
                     f"{self.camera_name!r} has {robot.nq} inputs (use the pan camera 'camera' or the qp law)")
             return RedundancyController(ClassicLaw(gain=ctrl.gain), self.speed)
         limits = [
-            JointPositionLimit(q_min=np.maximum(robot.q_min, -_UNBOUNDED), q_max=np.minimum(robot.q_max, _UNBOUNDED)),
+            # the pan range joint_margin inside the model's (the distance and heading are unbounded)
+            JointPositionLimit(q_min=np.maximum(robot.q_min + ctrl.joint_margin, -_UNBOUNDED),
+                               q_max=np.minimum(robot.q_max - ctrl.joint_margin, _UNBOUNDED)),
             JointVelocityLimit(robot),
             WheelSpeedLimit(robot),
             # slack weight 1 /px^2 (not 1e4): a relaxed step of the strict level 1 (null-space weight
