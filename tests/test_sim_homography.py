@@ -212,10 +212,12 @@ def test_example_11_runs_briefly_in_image_mode_and_writes_its_metrics(tmp_path):
     example = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(example)
     metrics = example.main(["--out", str(tmp_path), "--steps", "12"])
-    assert [m.name for m in metrics] == ["2-1/2D pose QP", "2-1/2D homography QP", "2-1/2D homography classic"]
+    assert [m.name for m in metrics] == ["2-1/2D pose QP", "2-1/2D homography QP", "2-1/2D homography classic",
+                                         "homography classic, Z*/2", "homography QP, Z*/2"]
     for m in metrics:  # the marker detected in every frame, every constraint held, the error going down
         assert m.steps == 12 and m.lost_steps == 0 and m.steps_violated == 0
-        assert m.final_error_px < 340.0  # from 375 px at the start, 308 px after 12 steps
+        assert m.final_error_px < (372.0 if "Z*/2" in m.name else 340.0)  # 375 px at the start; 308 px,
+        # 369 px with Z* / 2, after 12 steps
     saved = json.loads((tmp_path / f"11_{NAME}_metrics.json").read_text())
     assert [row["name"] for row in saved] == [m.name for m in metrics]
     assert {"converged", "final_error_px", "fov_violations", "joint_violations", "steps_violated"} <= set(saved[1])
