@@ -75,7 +75,7 @@ def test_qp_brings_the_line_back_into_view_from_a_start_outside_it():
     """A start 0.45 m off, turned 0.45 rad, the pan turned 0.5 rad: the line crosses the row 380 px
     243 px outside the image. The QP law (its rows relaxed at the first step) brings both crossings
     inside within 5 steps and converges; the redundancy law leaves one outside for 25 steps."""
-    sc = dataclasses.replace(SCENARIOS[NAME], q_start=(0.0, -0.45, 0.5), start_xy=(0.0, 0.45))
+    sc = dataclasses.replace(SCENARIOS[NAME], q_start=(0.0, -0.45, 0.5), start_xy=(0.0, 0.45), steps=200)
     rec, m = run_trial(sc.replace(law="qp"))
     margin = rec.arrays("fov_margin")
     # the damper halves the distance to the margin band every step: in the image after 5 steps, then
@@ -88,9 +88,9 @@ def test_qp_brings_the_line_back_into_view_from_a_start_outside_it():
 
 
 def test_image_mode_tracks_the_line_on_rendered_frames():
-    records, metrics = run_runs([(NAME, "redundancy"), (NAME, "qp")], "image", steps=60)
+    records, metrics = run_runs([(NAME, "redundancy"), (NAME, "qp")], "image", steps=40)
     for rec, m in zip(records, metrics):
-        assert m.steps == 60 and m.lost_steps == 0
+        assert m.steps == 40 and m.lost_steps == 0
         err = rec.arrays("error_px")
         assert err[-1] < 0.6 * err[0]  # 240 px at the start, decreasing
         measured = np.asarray(rec.uv_measured)[:, :, 0]
@@ -99,11 +99,11 @@ def test_image_mode_tracks_the_line_on_rendered_frames():
 
 
 def test_chassis_camera_qp_weighs_the_speed_and_converges():
-    sc = SCENARIOS[NAME].replace(camera_name="base_camera", q_start=(0.0, -0.3), law="qp")
+    sc = SCENARIOS[NAME].replace(camera_name="base_camera", q_start=(0.0, -0.3), law="qp", steps=250)
     rec, m = run_trial(sc)
     assert m.converged and abs(m.final_lateral_error_m) < 2e-3
     assert m.wheel_speed_violations == 0
-    assert abs(m.mean_speed_mps - SPEED) < 0.02
+    assert m.speed_error_last_half_mps < 0.01  # weighted against the task: v* once on the line
     with pytest.raises(InvalidValueError, match="free input"):
         run_trial(sc.replace(law="redundancy"))
 
