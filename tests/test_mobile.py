@@ -245,6 +245,31 @@ def test_line_field_of_view_rows_central_differences(pan):
             np.testing.assert_allclose(dy_dq @ u, (moved[0] - moved[1]) / (2 * h), rtol=1e-6, atol=1e-4)
 
 
+@pytest.mark.parametrize("camera", ["camera", "base_camera"])
+def test_line_task_jacobian_central_differences(camera):
+    """J = L J_c of the floor line (its floor plane from the robot) against the re-measured
+    (rho, theta) after the unicycle motion (+-h)."""
+    robot = MobileRobot.from_mjcf(PATH, camera_frame=camera)
+    P1, P2 = np.array([0.0, 0.0, 0.0]), np.array([5.0, 0.0, 0.0])
+    rng = np.random.default_rng(6)
+    for _ in range(6):
+        x, y, yaw = -1.0 + rng.uniform(-0.2, 0.2), rng.uniform(-0.3, 0.3), rng.uniform(-0.4, 0.4)
+        q = np.array([0.0, yaw, rng.uniform(-0.4, 0.4)])[:robot.nq]
+        wMb = _base_pose(x, y, yaw, robot.wheel_radius)
+        line = qs.project_line(inverse(wMb @ robot.bMc(q)), P1, P2)[:2]
+        task = qs.VisualTask()
+        task.add(qs.Line(*line, robot.floor_plane(q)), qs.Line(0.0, 0.0, robot.floor_plane(q)))
+        J = task.interaction_matrix() @ robot.camera_jacobian(q)
+        for u in [*np.eye(robot.nq), *rng.normal(size=(2, robot.nq))]:
+            h = 1e-6
+            pan = np.zeros(robot.nq)
+            pan[2:] = u[2:]
+            moved = [np.array(qs.project_line(inverse(wMb @ exp6(s * h * np.array([u[0], 0, 0, 0, 0, u[1]]))
+                                                      @ robot.bMc(q + s * h * pan)), P1, P2)[:2])
+                     for s in (1.0, -1.0)]
+            np.testing.assert_allclose(J @ u, (moved[0] - moved[1]) / (2 * h), rtol=1e-6, atol=1e-8)
+
+
 def test_line_field_of_view_rows_and_open_rows(pan):
     camera = qs.PinholeCamera()
     limit = LineFieldOfViewLimit(camera, rows_px=(120.0, 380.0), margin=20.0)
