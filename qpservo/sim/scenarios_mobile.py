@@ -177,8 +177,7 @@ def plot_mobile_runs(records: list[MobileRecord], path, title: str = "") -> Path
         for s in (-1, 1):
             wheels.axhline(s * rec.wheel_speed_max, color="tab:red", ls=":",
                            label="wheel speed limit" if s > 0 else None)
-    top.set(title="path from above (start: dot)", xlabel="x [m]", ylabel="y [m]")
-    top.set_aspect("equal", adjustable="datalim")
+    top.set(title="path from above (start: dot; y stretched)", xlabel="x [m]", ylabel="y [m]")
     lat.set(title="lateral error to the line", xlabel="t [s]", ylabel="[cm]")
     head.set(title="heading error to the line", xlabel="t [s]", ylabel="[deg]")
     speed.set(title="forward speed", xlabel="t [s]", ylabel="v [m/s]")
