@@ -20,7 +20,7 @@ from qpservo.robot import Robot
 from qpservo.sim import demo
 from qpservo.sim.loop import Actuation
 from qpservo.sim.measurement import GeometricMeasurement, ImageMeasurement, Observation
-from qpservo.sim.scenarios import run_scenario
+from qpservo.sim.scenarios import run_scenario, scenario
 from qpservo.sim.scenarios_homography import NAME
 from qpservo.sim.scene import Scene
 from qpservo.sim.tasks_homography import HomographyTwoHalfDTask
@@ -255,3 +255,14 @@ def test_demo_runs_the_scenario_and_writes_its_metrics(tmp_path):
     assert [(row["name"], row["steps"], row["lost_steps"], row["steps_violated"]) for row in saved] == \
         [("classic", 6, 0, 0), ("qp", 6, 0, 0)]
     assert (tmp_path / f"{NAME}.png").stat().st_size > 0
+
+
+def test_four_disc_target_works_too():
+    """The builder on another target: the four disc centres of panda_ibvs (start turned 132 deg about
+    the optical axis), geometric; the QP law converges (8.36 s) with every disc in the image."""
+    sc = scenario("panda_ibvs").replace(task=HomographyTwoHalfDTask, task_options=dict(kind="four_points"),
+                                        steps=300)
+    rec, m = run_scenario(sc, "qp", "geometric")
+    assert m.converged and m.final_error_px < 1.0 and m.steps_violated == 0 and m.lost_steps == 0
+    # a disc starts 7.9 px from the border; the damper brings it 20 px inside within 0.16 s and keeps it
+    assert rec.fov_margin[0] < 20.0 and min(rec.fov_margin[4:]) > 20.0 - 1e-6
