@@ -54,6 +54,7 @@ def test_the_growth_is_fitted_and_stated(result):
         assert all(isinstance(fit[k], float) for k in ("exponent", "exponent_from_64", "fixed_us", "per_point_us"))
     md = out.with_suffix(".md").read_text()
     assert "## Image points" in md and "## Joints" in md and "t ~ N^" in md and "us per point" in md
+    assert "QP / classic" in md and "the QP step is the" in md
     png = out.with_suffix(".png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
 
@@ -65,3 +66,15 @@ def test_fit_growth_recovers_a_known_law():
     line = fit_growth(n, 40.0 + 0.2 * n)
     assert line["fixed_us"] == pytest.approx(40.0) and line["per_point_us"] == pytest.approx(0.2)
     assert line["exponent"] < 1.0  # a fixed cost flattens the log-log slope
+
+
+def test_the_crossover_is_said_as_measured():
+    from qpservo.bench.scaling import crossover_sentence
+
+    def rows(qp, classic):
+        return [{"axis": "points", "law": law, "points": n, "median_us": t}
+                for law, times in (("qp", qp), ("classic", classic)) for n, t in zip(POINTS, times)]
+
+    assert crossover_sentence(rows([50, 55, 60, 80, 170], [35, 40, 45, 90, 230])).endswith("from 256 points on.")
+    assert crossover_sentence(rows([50] * 5, [40] * 5)) == "the QP step is the dearer at every count."
+    assert crossover_sentence(rows([30, 50, 50, 50, 50], [40] * 5)) == "the QP step is the cheaper at 4 points."

@@ -187,6 +187,20 @@ def growth_sentence(fit: dict, law: str) -> str:
             f"{fit['fixed_us']:.0f} us + {fit['per_point_us']:.3f} us per point.")
 
 
+def crossover_sentence(rows: list[dict]) -> str:
+    """Where the QP step's median is below the classic law's in the ``points`` sweep."""
+    cheaper = []
+    for n in POINTS:
+        qp, classic = _find(rows, "points", "qp", points=n), _find(rows, "points", "classic", points=n)
+        if qp and classic and qp["median_us"] < classic["median_us"]:
+            cheaper.append(n)
+    if not cheaper:
+        return "the QP step is the dearer at every count."
+    if cheaper == [n for n in POINTS if n >= cheaper[0]]:
+        return f"the QP step is the cheaper from {cheaper[0]} points on."
+    return "the QP step is the cheaper at " + ", ".join(map(str, cheaper)) + " points."
+
+
 def markdown(data: dict) -> str:
     """The report as Markdown: the two sweeps and the fitted growth."""
     m, rows = data["machine"], data["rows"]
@@ -220,7 +234,8 @@ def markdown(data: dict) -> str:
     qp4, cl4 = _find(rows, "points", "qp", points=4), _find(rows, "points", "classic", points=4)
     if qp4 and cl4 and qp1024 and cl1024:
         lines += ["", f"QP / classic: {qp4['median_us'] / cl4['median_us']:.2f}x at 4 points, "
-                      f"{qp1024['median_us'] / cl1024['median_us']:.2f}x at 1024 points (medians)."]
+                      f"{qp1024['median_us'] / cl1024['median_us']:.2f}x at 1024 points (medians); "
+                      + crossover_sentence(rows)]
     lines += ["", "## Joints (4 points)", "",
               markdown_table([r for r in rows if r["axis"] == "dof"],
                              ["robot", "dof", "law", "qp_rows", "calls", "median_us", "p90_us", "p99_us",
