@@ -21,7 +21,7 @@ from qpservo.qp.context import StepContext
 from qpservo.qp.limits.line_field_of_view import LineFieldOfViewLimit
 from qpservo.qp.limits.wheel_speed import WheelSpeedLimit
 from qpservo.qp.objectives.forward_speed import ForwardSpeedObjective
-from qpservo.sim.mobile_loop import FloorLine, LineMeasurement, MobileBase
+from qpservo.sim.mobile_loop import FloorLine, LineMeasurement, MobileBase, line_from_crossings
 from qpservo.sim.scene import Scene
 from qpservo.spatial import exp6, inverse, log6
 from qpservo.vision.line import floor_line, line_parameters
@@ -185,25 +185,35 @@ def test_qp_law_strict_forward_speed_in_the_task_null_space(pan):
 
 
 def test_floor_line_on_rendered_images():
-    """The detected line matches the true projection of the scene's line within 2e-3."""
+    """The detected line matches the true projection of the scene's line within 2e-3, and its
+    crossings of the rows within 1 px."""
     scene = Scene("mobile_line_following")
     try:
         robot = MobileRobot.from_mjcf(scene.path)
         camera = scene.camera_intrinsics("camera")
-        meas = LineMeasurement(scene, FloorLine(scene), camera, "camera", "image")
+        rows = (120.0, 380.0)
+        meas = LineMeasurement(scene, FloorLine(scene), camera, "camera", "image", rows)
+        truth = LineMeasurement(scene, FloorLine(scene), camera, "camera", "geometric", rows)
         base = MobileBase(scene, robot)
         for start in [(0.0, 0.3, -0.3, 0.0), (1.0, -0.1, 0.2, 0.3), (2.0, 0.05, 0.0, -0.2)]:
             base.place(*start, settle=20)
             scene.forward()
-            measured = meas.read()
-            true = meas.true_line()
-            np.testing.assert_allclose(measured, true, atol=2e-3)
-            points = floor_line(meas.image)
+            obs, true = meas.measure(), truth.measure()
+            assert obs.found.all() and obs.image is not None
+            np.testing.assert_allclose(obs.uv, true.uv, atol=1.0)
+            measured = line_from_crossings(obs.uv, rows, camera)
+            np.testing.assert_allclose(measured, truth.true_line(), atol=2e-3)
+            np.testing.assert_allclose(line_from_crossings(true.uv, rows, camera), truth.true_line(), atol=1e-9)
+            points = floor_line(obs.image)
             assert points[0, 1] > points[1, 1]  # the near (lower) point first
-            np.testing.assert_allclose(line_parameters(points, camera), measured)
+            np.testing.assert_allclose(line_parameters(points, camera), measured, atol=1e-9)
         base.place(0.0, 1.2, 1.2, 0.0, settle=5)  # facing the wall: no line in view
         scene.forward()
-        assert meas.read() is None
+        for m in (meas, truth):
+            lost = m.measure()
+            assert not lost.found.any() and np.isnan(lost.uv).all()
+        with pytest.raises(InvalidValueError, match="rows_px"):
+            LineMeasurement(scene, FloorLine(scene), camera, "camera", "image", (120.0,))
     finally:
         scene.close()
 

@@ -108,11 +108,27 @@ def test_chassis_camera_qp_weighs_the_speed_and_converges():
         run_trial(sc.replace(law="redundancy"))
 
 
-def test_sensor_faults_are_refused_not_ignored():
-    with pytest.raises(InvalidValueError, match="no sensor fault"):
-        run_trial(SCENARIOS[NAME].replace(noise_px=1.0, steps=2))
+def test_sensor_noise_latency_and_drops_still_converge_inside_the_limits():
+    """1 px of noise on the line's crossings, 2 frames of latency and 10 % dropped frames (seeded)."""
+    sc = SCENARIOS[NAME].replace(law="qp", noise_px=1.0, latency_frames=2, drop_rate=0.1, steps=250)
+    rec, m = run_trial(sc, seed=3)
+    assert m.converged and m.final_error_px < 3.0 and abs(m.final_lateral_error_m) < 5e-3
+    assert m.wheel_speed_violations == 0 and m.fov_violations == 0
+    measured = np.asarray(rec.uv_measured)[:, :, 0]
+    assert 0.3 < np.std(measured[-50:] - np.asarray(rec.uv)[-50:, :, 0]) < 3.0  # the noise reached the law
+    again, _ = run_trial(sc, seed=3)
+    np.testing.assert_array_equal(again.arrays("q_dot_cmd"), rec.arrays("q_dot_cmd"))  # (config, seed) -> record
+
+
+def test_unmodelled_faults_are_refused_not_ignored():
+    with pytest.raises(InvalidValueError, match="no depth or hand-eye"):
+        run_trial(SCENARIOS[NAME].replace(depth_scale=1.2, steps=2))
+    with pytest.raises(InvalidValueError, match="no depth or hand-eye"):
+        run_trial(SCENARIOS[NAME].replace(hand_eye_error=((1, 0, 0, 0.01), (0, 1, 0, 0), (0, 0, 1, 0), (0, 0, 0, 1)),
+                                          steps=2))
     with pytest.raises(InvalidValueError, match="q_start"):
         run_trial(dataclasses.replace(SCENARIOS[NAME], q_start=(0.0, 0.0), steps=2))
+    assert SCENARIOS[NAME].replace(speed=0.2, law="qp").speed == 0.2  # its own fields route too
 
 
 def test_demo_writes_the_figure_and_the_metrics(tmp_path):

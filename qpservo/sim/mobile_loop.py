@@ -2,9 +2,12 @@ r"""The MuJoCo closed loop of a differential-drive base servoed on a floor line.
 
 Each control step k (period :math:`\Delta t = 1/f_{cam}`):
 
-1. measure the line (:class:`LineMeasurement`): the true projection of the scene's line (``geometric``)
-   or the line fitted on the rendered camera image (``image``, :func:`qpservo.vision.line.floor_line`);
-2. update the task's line feature :math:`(\rho, \theta)` (its plane: the floor seen by the robot
+1. measure the line (:class:`LineMeasurement`) as its crossings of two image rows [px]: the true
+   projection of the scene's line (``geometric``) or the line fitted on the rendered camera image
+   (``image``, :func:`qpservo.vision.line.floor_line`), through a :class:`~.measurement.Sensor`
+   (pixel noise, latency, dropped frames);
+2. update the task's line feature :math:`(\rho, \theta)` through the two crossings, in the law's
+   intrinsics (:func:`line_from_crossings`; its plane: the floor seen by the robot
    model, :meth:`~qpservo.mobile.MobileRobot.floor_plane`), ask the controller for the unicycle input
    :math:`u = (v, \omega[, \dot\varphi])` from the odometry state q = (d, psi[, phi]);
 3. send the wheel speeds :math:`(\omega_l, \omega_r) = W (v, \omega)` and the pan rate to the
@@ -37,6 +40,7 @@ from ..vision.line import floor_line, line_parameters
 from ._mujoco import mujoco
 from .controllers import Command
 from .loop import Record
+from .measurement import Observation, Sensor
 from .metrics import Metrics, compute_metrics
 from .scene import Scene
 
@@ -253,37 +257,60 @@ class MobileBase:
 
 
 class LineMeasurement:
-    """The line seen by the robot's camera: ``geometric`` (true projection) or ``image`` (rendered
-    image, :func:`~qpservo.vision.line.floor_line`).
+    """The line seen by the robot's camera, as the two pixels (M, 2) where it crosses the image rows
+    ``rows_px`` (an :class:`~.measurement.Observation`, so a :class:`~.measurement.Sensor` adds its
+    noise, latency and dropped frames to them): the true projection (``geometric``) or the line fitted
+    on the rendered image (``image``, :func:`~qpservo.vision.line.floor_line`).
 
     Args:
         scene, line: the scene and its :class:`FloorLine`; camera: the camera's true intrinsics;
-        camera_name: the vision-convention body and MuJoCo camera; mode: ``"geometric"`` or ``"image"``.
+        camera_name: the vision-convention body and MuJoCo camera; mode: ``"geometric"`` or ``"image"``;
+        rows_px: image rows [px] (M >= 2); threshold: the detector's gray level (0-255).
     """
 
     def __init__(self, scene: Scene, line: FloorLine, camera: PinholeCamera, camera_name: str, mode: str,
-                 threshold: int = 60):
+                 rows_px=(120.0, 380.0), threshold: int = 60):
         if mode not in MODES:
             raise UnknownOptionError("measurement mode", mode, MODES)
         self.scene, self.line, self.camera, self.camera_name, self.mode = scene, line, camera, camera_name, mode
+        self.rows_px = np.asarray(rows_px, dtype=float)
+        if self.rows_px.ndim != 1 or self.rows_px.size < 2 or np.unique(self.rows_px).size != self.rows_px.size:
+            raise InvalidValueError(f"rows_px must hold at least 2 distinct image rows [px], got {rows_px!r}")
         self.threshold = threshold
         self.image = None
 
     def true_line(self) -> tuple[float, float]:
-        """``(rho, theta)`` of the true line (the true camera pose)."""
+        """``(rho, theta)`` of the true line (the true camera pose and intrinsics)."""
         return self.line.image(inverse(self.scene.camera_pose(self.camera_name)))
 
-    def read(self) -> tuple[float, float] | None:
-        """The measured ``(rho, theta)``, or ``None`` when the line is not seen."""
+    def measure(self, frame: int = 0) -> Observation:
+        """The line's crossings of the rows (M, 2) [px] (``found`` all False, NaN pixels, when the line
+        is not seen: geometric, when it does not cross the image between its top and bottom rows)."""
+        rows, cam = self.rows_px, self.camera
+        lost = Observation(np.full((rows.size, 2), np.nan), np.zeros(rows.size, dtype=bool), frame=frame)
         if self.mode == "geometric":
             rho, theta = self.true_line()
-            # seen when it crosses the image between its top and bottom rows
-            u = _pixels_at_rows(rho, theta, self.camera, [0.0, self.camera.height])[:, 0]
-            outside = (u < 0).all() or (u > self.camera.width).all() or not np.isfinite(u).all()
-            return None if outside else (rho, theta)
-        self.image = self.scene.render(self.camera_name, self.camera.width, self.camera.height)
-        points = floor_line(self.image, self.threshold)
-        return None if points is None else line_parameters(points, self.camera)
+            u = _pixels_at_rows(rho, theta, cam, [0.0, cam.height])[:, 0]
+            if (u < 0).all() or (u > cam.width).all() or not np.isfinite(u).all():
+                return lost
+            uv = _pixels_at_rows(rho, theta, cam, rows)
+        else:
+            self.image = self.scene.render(self.camera_name, cam.width, cam.height)
+            ends = floor_line(self.image, self.threshold)
+            if ends is None:
+                return Observation(lost.uv, lost.found, image=self.image, frame=frame)
+            (u1, v1), (u2, v2) = ends
+            uv = np.column_stack([u1 + (rows - v1) * (u2 - u1) / (v2 - v1), rows])
+        return Observation(uv, np.ones(rows.size, dtype=bool), image=self.image, frame=frame)
+
+
+def line_from_crossings(uv, rows_px, camera: PinholeCamera) -> tuple[float, float]:
+    """``(rho, theta)`` through the crossings (M, 2) [px] of the rows ``rows_px`` (M,), in the
+    normalized coordinates of ``camera`` (the law's intrinsics), oriented from the lowest row (the
+    nearest floor) to the highest (:func:`~qpservo.vision.line.line_parameters`)."""
+    order = np.argsort(-np.asarray(rows_px, dtype=float))
+    uv = np.asarray(uv, dtype=float)[order]
+    return line_parameters(uv[[0, -1]], camera)
 
 
 def _pixels_at_rows(rho: float, theta: float, camera: PinholeCamera, rows_px) -> np.ndarray:
@@ -298,12 +325,12 @@ def run_mobile_servo(
     scene: Scene,
     robot: MobileRobot,
     controller,
-    measurement: LineMeasurement,
+    sensor: Sensor,
     start: tuple,
     steps: int,
     speed: float,
     control_rate: float = 25.0,
-    rows_px=(120.0, 380.0),
+    law_camera: PinholeCamera | None = None,
     desired=(0.0, 0.0),
     video_every: int = 0,
     progress=None,
@@ -316,13 +343,12 @@ def run_mobile_servo(
         scene, robot: the MuJoCo scene and the :class:`~qpservo.mobile.MobileRobot` of its base.
         controller: ``controller(task, robot, q) -> Command`` (a
             :class:`RedundancyController` or :class:`~.controllers.QPController`).
-        measurement: the :class:`LineMeasurement`.
+        sensor: a :class:`~.measurement.Sensor` on a :class:`LineMeasurement` (its rows are the
+            recorded ones: pixel error and field-of-view margin).
         start: (x [m], y [m], yaw [rad][, pan [rad]]) of the base in the world.
         steps: control steps; speed: the set forward speed v* [m/s] (recorded; the controller holds it).
         control_rate: [Hz]; the physics timestep must divide the period.
-        rows_px: image rows [px] where the line's crossings are recorded (pixel error and field-of-view
-            margin; the QP's :class:`~qpservo.qp.limits.line_field_of_view.LineFieldOfViewLimit` keeps
-            them in view).
+        law_camera: the intrinsics the law converts the measured pixels with (default: the true ones).
         desired: the desired line ``(rho*, theta*)`` [-, rad] ((0, 0): the image's middle column).
         video_every: keep (camera image, external image) every this many steps (0: none).
         progress: optional ``progress(n)`` callable; lost_timeout: stop after the line has been lost
@@ -336,8 +362,10 @@ def run_mobile_servo(
     dt = n_sub * dt_phys
     base = MobileBase(scene, robot)
     base.place(*start)
+    measurement = sensor.measurement
     camera = measurement.camera
-    rows_px = np.asarray(rows_px, dtype=float)
+    law_camera = law_camera or camera
+    rows_px = measurement.rows_px
     q = base.odometry()
     desired_line = Line(*desired, robot.floor_plane(np.zeros(robot.nq)))
     task = VisualTask()
@@ -349,7 +377,8 @@ def run_mobile_servo(
     t, lost_for = 0.0, 0
     for k in range(steps):
         q, u_meas = base.odometry(), base.measured_input()
-        measured = measurement.read()
+        obs = sensor.read()
+        measured = line_from_crossings(obs.uv, rows_px, law_camera) if obs.found.all() else None
         if measured is None:
             cmd, e = Command(np.zeros(robot.nq), "lost"), None
         else:
@@ -368,7 +397,7 @@ def run_mobile_servo(
         rec.v_camera.append(robot.camera_jacobian(q) @ u_meas)
         rec.error.append(e)
         rec.error_norm.append(np.nan if e is None else float(np.linalg.norm(e)))
-        rec.uv_measured.append(_pixels_at_rows(*measured, camera, rows_px) if measured else np.full((2, 2), np.nan))
+        rec.uv_measured.append(obs.uv.copy())
         rec.uv.append(uv)
         err = np.abs(uv[:, 0] - rec.uv_desired[:, 0])
         rec.error_px.append(float(err.max()) if np.all(np.isfinite(err)) else np.inf)
@@ -386,7 +415,7 @@ def run_mobile_servo(
         rec.wheel_speed.append(base.wheel_speeds())
         rec.wheel_speed_cmd.append(base.apply(u))
         if video_every and k % video_every == 0:
-            img = measurement.image if measurement.image is not None else scene.render(
+            img = obs.image if obs.image is not None else scene.render(
                 measurement.camera_name, camera.width, camera.height)
             ext = scene.render_external(640, 480, lookat=wMb[:3, 3], distance=2.5, azimuth=200.0, elevation=-35.0)
             rec.frames.append((t, img.copy(), ext.copy(), rec.uv_measured[-1].copy()))

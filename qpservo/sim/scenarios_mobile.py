@@ -17,6 +17,10 @@ ahead; the desired image is the line on the image's middle column, :math:`(\rho^
   pan range and the field of view of the line where it crosses two image rows
   (:class:`~qpservo.qp.limits.line_field_of_view.LineFieldOfViewLimit`).
 
+The sensor's pixel noise, latency and dropped frames act on the line's crossings of the two rows,
+and the law's intrinsics may be off (``focal_scale``, ``principal_point_offset``); depth and hand-eye
+errors are refused (the line's plane is the robot model's floor).
+
 With the camera fixed on the chassis (``camera_name="base_camera"``, two inputs), the visual task
 leaves no freedom: the redundancy law cannot drive on (its projector is 0) and the QP law weighs the
 forward speed against the task in one problem (``priorities="weighted"``).
@@ -24,6 +28,7 @@ forward speed against the task in one problem (``priorities="weighted"``).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,8 +44,9 @@ from ..qp.limits.joint_velocity import JointVelocityLimit
 from ..qp.limits.line_field_of_view import LineFieldOfViewLimit
 from ..qp.limits.wheel_speed import WheelSpeedLimit
 from ..qp.objectives.forward_speed import ForwardSpeedObjective
-from .config import ControllerConfig, SceneConfig, SensorConfig, TargetConfig
+from .config import ControllerConfig, SceneConfig, TargetConfig
 from .controllers import QPController
+from .measurement import Sensor
 from .mobile_loop import (
     FloorLine,
     LineMeasurement,
@@ -110,16 +116,27 @@ class MobileScenario(Scenario):
                                   objectives=[ForwardSpeedObjective(self.speed, weight=self.speed_weight)],
                                   damping=ctrl.damping, priorities="strict" if robot.nq == 3 else "weighted"))
 
+    def replace(self, **changes) -> MobileScenario:
+        """:meth:`Scenario.replace <.scenarios.Scenario.replace>`, plus this class's own fields
+        (``start_xy``, ``speed``, ``speed_weight``, ``rows_px``)."""
+        own = {k: changes.pop(k) for k in list(changes) if k in _MOBILE_FIELDS}
+        changed = super().replace(**changes) if changes else self
+        return dataclasses.replace(changed, **own) if own else changed
+
     def run_own_trial(self, seed: int = 0, *, progress=None, video_every: int = 0,
                       name: str | None = None) -> tuple[MobileRecord, MobileMetrics]:
-        """One closed loop (deterministic: no random defect is modelled here, ``seed`` is unused).
+        """One closed loop whose sensor defects (pixel noise on the line's crossings, latency, dropped
+        frames) draw from ``seed``; the law's intrinsics are ``focal_scale`` and
+        ``principal_point_offset`` off the true ones.
 
         Raises:
-            InvalidValueError: a sensor fault this loop does not model (noise, latency, dropped frames,
-                depth or intrinsics errors): it would run as if unset.
+            InvalidValueError: a sensor fault this loop does not model (depth source or scale, hand-eye
+                error): it would run as if unset.
         """
-        if self.sensor != SensorConfig(mode=self.sensor.mode):
-            raise InvalidValueError(f"scenario {self.name!r} models no sensor fault, got {self.sensor}")
+        sens = self.sensor
+        if sens.depth != "true" or sens.depth_scale != 1.0 or sens.hand_eye_error is not None:
+            raise InvalidValueError(f"scenario {self.name!r} models no depth or hand-eye error (the line's "
+                                    f"plane is the robot model's floor), got {sens}")
         scene = Scene(self.scene.scene)
         try:
             robot = self.robot(scene)
@@ -128,13 +145,15 @@ class MobileScenario(Scenario):
                                         f"got {self.q_start}")
             camera = scene.camera_intrinsics(self.camera_name)
             measurement = LineMeasurement(scene, FloorLine(scene, self.target.body), camera, self.camera_name,
-                                          self.mode)
-            law = self.controller.law
-            controller = self.make_controller(robot, law_camera(camera, self.sensor), law)
+                                          self.mode, self.rows_px)
+            sensor = Sensor(measurement, sens.noise_px, sens.latency_frames, sens.drop_rate, seed,
+                            period=1.0 / self.control_rate)
+            law, believed = self.controller.law, law_camera(camera, sens)
+            controller = self.make_controller(robot, believed, law)
             start = (*self.start_xy, *self.q_start[1:])
             label = name or ("redundancy" if law in ("classic", "redundancy") else law)
-            rec = run_mobile_servo(scene, robot, controller, measurement, start, self.steps, self.speed,
-                                   self.control_rate, rows_px=self.rows_px, video_every=video_every,
+            rec = run_mobile_servo(scene, robot, controller, sensor, start, self.steps, self.speed,
+                                   self.control_rate, law_camera=believed, video_every=video_every,
                                    progress=progress, name=label)
         finally:
             scene.close()
@@ -192,6 +211,8 @@ def plot_mobile_runs(records: list[MobileRecord], path, title: str = "") -> Path
     plt.close(fig)
     return path
 
+
+_MOBILE_FIELDS = {f.name for f in dataclasses.fields(MobileScenario)} - {f.name for f in dataclasses.fields(Scenario)}
 
 MOBILE_LINE_FOLLOWING = register_scenario(MobileScenario(
     name=NAME,
