@@ -211,6 +211,8 @@ class MobileBase:
         m, d = self.scene.model, self.scene.data
         mujoco.mj_resetData(m, d)
         a = self.free_qpos
+        # on its wheels on the corridor floor, whose top is 2 mm above the world plane (on a floor at
+        # z = 0 it drops 2 mm while it settles)
         d.qpos[a:a + 3] = x, y, self.robot.wheel_radius + 0.002
         d.qpos[a + 3:a + 7] = np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)
         if self.robot.pan_joint:
