@@ -13,8 +13,10 @@ import pytest
 
 from qpservo.errors import InvalidValueError
 from qpservo.sim import demo
+from qpservo.sim.mobile_loop import MobileMetrics
 from qpservo.sim.scenarios import SCENARIOS, run_runs, run_trial
 from qpservo.sim.scenarios_mobile import NAME
+from qpservo.sim.sweep import run_trials
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 SPEED = 0.3  # v* [m/s] of the scenario
@@ -118,6 +120,14 @@ def test_sensor_noise_latency_and_drops_still_converge_inside_the_limits():
     assert 0.3 < np.std(measured[-50:] - np.asarray(rec.uv)[-50:, :, 0]) < 3.0  # the noise reached the law
     again, _ = run_trial(sc, seed=3)
     np.testing.assert_array_equal(again.arrays("q_dot_cmd"), rec.arrays("q_dot_cmd"))  # (config, seed) -> record
+
+
+def test_sweeps_run_it_like_any_scenario():
+    """run_trials (the sweeps' runner) on (config, seed) pairs: the seeds draw different noise."""
+    sc = SCENARIOS[NAME].replace(law="qp", noise_px=2.0, steps=30)
+    a, b = run_trials([(sc, 0), (sc, 1)], workers=1, progress=False)
+    assert isinstance(a, MobileMetrics) and a.steps == b.steps == 30
+    assert a.final_error_px != b.final_error_px
 
 
 def test_unmodelled_faults_are_refused_not_ignored():
