@@ -14,7 +14,7 @@ from qpservo.sim.scenarios import scenario
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("faults") / "faults.json"
-    args = build_parser().parse_args(["bench", "faults", "--quick", "--workers", "2", "--out", str(out)])
+    args = build_parser().parse_args(["bench", "faults", "--quick", "--workers", "1", "--out", str(out)])
     assert args.func(args) == 0
     return out, json.loads(out.read_text())
 

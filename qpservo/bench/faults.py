@@ -168,10 +168,11 @@ def plot(data: dict, path: Path) -> Path:
         if r["trials"]:
             rate[i, j] = r["converged"] / r["trials"]
             bad = r["fov_violation_steps"] + r["joint_violation_steps"]
-            ax.text(j, i, str(bad), ha="center", va="center", fontsize=7, color="black" if bad == 0 else "darkred")
+            ax.text(j, i, str(bad), ha="center", va="center", fontsize=8, color="black",
+                    fontweight="normal" if bad == 0 else "bold")
         else:
             ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch="///", color="0.6", lw=0))
-    im = ax.imshow(rate, cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
+    im = ax.imshow(rate, cmap="RdYlGn", vmin=0, vmax=1, aspect="auto", alpha=0.6)
     ax.set_xticks(range(len(columns)), [f"{sc}\n{law}" for sc, law in columns], fontsize=7, rotation=30, ha="right")
     ax.set_yticks(range(len(faults)), faults, fontsize=8)
     fig.colorbar(im, ax=ax, label="convergence rate", shrink=0.8)

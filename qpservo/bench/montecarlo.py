@@ -80,11 +80,13 @@ def base_scenario(robot: str):
 
 
 class Sampler:
-    """Draws random trials of one base scenario: ``sampler(seed) -> Scenario`` (deterministic in the seed).
+    """Draws random trials of one base scenario: ``sampler(seed) -> Scenario`` (deterministic in its seed).
 
     The target is redrawn until its plate is above the floor, the start until every tracked point
     projects :data:`START_MARGIN` px inside the image and 0.15 m in front of the camera; the start and
-    the desired configuration are 0.05 rad inside the joint limits.
+    the desired configuration are 0.05 rad inside the joint limits. For the disc the whole rim (64
+    points) must be in view, not only the four rim marks: the QP law keeps the ends of the ellipse's
+    axes in view, which lie anywhere on the rim's image.
     """
 
     def __init__(self, robot: str):
@@ -97,6 +99,11 @@ class Sampler:
             self.robot, self.camera, self.oP = setup.robot, setup.camera, setup.truth.oP.copy()
         finally:
             setup.scene.close()
+        if self.base.kind == "disc":
+            from ..sim.measurement import DISC_RADIUS
+
+            a = np.linspace(0.0, 2.0 * np.pi, 64, endpoint=False)
+            self.oP = np.column_stack([DISC_RADIUS * np.cos(a), DISC_RADIUS * np.sin(a), np.zeros(64)])
         self.ranges = _ranges(robot)
 
     def _inside(self, q) -> bool:
