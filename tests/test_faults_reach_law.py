@@ -34,8 +34,8 @@ def test_matching_uncertainty_holds_the_true_field_of_view_and_joint_limits(name
         rec, m = run_trial(base.replace(**sensor, **fix))
         assert m.fov_violations == 0 and m.joint_violations == 0, (name, fault, m.worst_fov_margin_px)
         assert m.lost_steps == 0, (name, fault)
-        # closed loop, not a frozen robot: the pixel error decreases
-        assert rec.error_px[-1] < 0.8 * rec.error_px[0], (name, fault)
+        # closed loop, not a frozen robot: the task error decreases (PBVS's pixel error first grows)
+        assert rec.error_norm[-1] < 0.8 * rec.error_norm[0], (name, fault)
         assert set(m.statuses) <= {"optimal", "relaxed"}, (name, fault, m.statuses)
 
 

@@ -39,7 +39,6 @@ from ..qp.objectives.damping import DampingObjective
 from ..qp.objectives.visual import VisualObjective
 from ..qp.prediction import (
     DISPLACEMENT,
-    TWIST_BOUND,
     WIDENING,
     InnovationMonitor,
     LatencyPredictor,
@@ -53,8 +52,6 @@ from ..spatial import log6
 from .gain import AdaptiveGain, as_gain
 
 PRIORITIES = ("weighted", "strict")
-#: Re-solves of a step whose command exceeds the twist bound its uncertain rows were tightened for.
-CERTIFY_RETRIES = 4
 
 
 class QPLaw:
@@ -93,8 +90,8 @@ class QPLaw:
     With ``compensate_latency`` or a limit given an ``uncertainty``, every step carries a
     :class:`~qpservo.qp.prediction.PredictionReport` (``QPStep.prediction``): the prediction, its error once
     the matching measurement arrives, and the innovation monitor's widening of the stated uncertainty;
-    the uncertain rows' twist bound is certified against the step's command (re-solved with a larger
-    bound when the command exceeds it). Without either, the step is unchanged.
+    the uncertain rows enforce the camera-twist bound they were tightened for (``certified``). Without
+    either, the step is unchanged.
 
     Lost measurements (a task updated with ``visible=``, see :class:`~qpservo.task.VisualTask`): the
     step servoes on the measured rows while they constrain the camera motion as the whole task does
@@ -378,18 +375,14 @@ class QPLaw:
         if stop is not None:
             return self._stopped(ctx, t0, stop)
         assembly, problem, result, solved, solve_time = self._attempt(ctx, soften=False)
-        if report is not None:
-            assembly, problem, result, solved, solve_time = self._certify(ctx, False, report, assembly, problem,
-                                                                         result, solved, solve_time)
         lb, ub = problem.lb[:n], problem.ub[:n]  # the hard box: the command respects it
         results, status = ((_HARD, result),), "optimal"
         if not result.found and self.relax:  # the relaxed problem has its own buffer: lb, ub stay
             assembly, problem, result, solved, relaxed_time = self._attempt(ctx, soften=True)
-            if report is not None:
-                assembly, problem, result, solved, relaxed_time = self._certify(
-                    ctx, True, report, assembly, problem, result, solved, relaxed_time)
             solve_time += relaxed_time
             results, status = (*results, (_RELAXED, result)), "relaxed"
+        if report is not None:
+            self._certify(ctx, report, result)
         if result.found:
             x = result.x
             slack = x[n:]
@@ -408,27 +401,14 @@ class QPLaw:
         return QPStep(q_dot, status, slack, solve_time, build_time, x, ctx, results,
                       None if solved is problem else solved, snapshot)
 
-    def _certify(self, ctx: StepContext, soften: bool, report: PredictionReport, *attempt):
-        """Re-solve while the command's camera twist exceeds the twist bound the uncertain rows were
-        tightened for (the bound grown to 1.5 times the command's, at most :data:`CERTIFY_RETRIES`
-        times); ``report.certified`` says whether the final command is covered."""
-        assembly, problem, result, solved, solve_time = attempt
-        n = ctx.nv
-        for retry in range(CERTIFY_RETRIES + 1):
-            if not result.found:
-                break
-            used = twist_bound(ctx)
-            v = np.abs(ctx.camera_jacobian @ result.x[:n])
-            if np.all(v <= used * (1.0 + 1e-6) + 1e-9):
-                report.certified = True
-                return assembly, problem, result, solved, solve_time
-            if retry == CERTIFY_RETRIES:
-                break
-            ctx.memo[TWIST_BOUND] = np.maximum(used, 1.5 * v)
-            assembly, problem, result, solved, t = self._attempt(ctx, soften)
-            solve_time += t
-        report.certified = False
-        return assembly, problem, result, solved, solve_time
+    def _certify(self, ctx: StepContext, report: PredictionReport, result: SolverResult) -> None:
+        """``report.certified``: the command's camera twist is within the bound the uncertain rows were
+        tightened for (they enforce it as hard rows; a relaxed step may exceed it)."""
+        if result.found:
+            v = np.abs(ctx.camera_jacobian @ result.x[:ctx.nv])
+            report.certified = bool(np.all(v <= twist_bound(ctx) * (1.0 + 1e-6) + 1e-9))
+        else:
+            report.certified = False
 
     def _stop_reason(self, task, measurement_age) -> str | None:
         """Why this step must not servo (stale or unobservable measurements), or ``None``."""

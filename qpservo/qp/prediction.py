@@ -49,14 +49,30 @@ WIDENING = "uncertainty.widening"  # factor >= 1 of the innovation monitor
 MAX_WIDENING = 8.0
 
 
-def twist_bound(context) -> np.ndarray:
-    """Component-wise bound (6,) [m/s, rad/s] on the believed camera twist of this step's command: the
-    law's certified bound (``memo``), else that of the previous command (zero at the first step)."""
-    found = context.memo.get(TWIST_BOUND)
-    if found is not None:
-        return found
+#: The uncertain rows' twist bound grows at most this much per step from the previous command's twist ...
+TWIST_GROWTH = 2.0
+#: ... and is never below this (6,) [m/s, rad/s] (the first step, a start from rest).
+TWIST_FLOOR = np.array([0.1, 0.1, 0.1, 0.5, 0.5, 0.5])
+TWIST_FLOOR.flags.writeable = False
+
+
+def default_twist_bound(context) -> np.ndarray:
+    r""":math:`\max(\bar v_{floor}, g\,|J_c \dot q_{prev}|)` (6,) [m/s, rad/s] (:data:`TWIST_FLOOR`,
+    :data:`TWIST_GROWTH`): how fast the command may become at this step before the field of view scales
+    it down (:meth:`~qpservo.qp.limits.field_of_view.FieldOfViewLimit.tightening`)."""
     prev = context.q_dot_prev
-    return np.zeros(6) if prev is None else np.abs(context.camera_jacobian @ prev)
+    return TWIST_FLOOR if prev is None else np.maximum(TWIST_FLOOR, TWIST_GROWTH * np.abs(context.camera_jacobian @ prev))
+
+
+def twist_bound(context) -> np.ndarray:
+    r"""Component-wise bound :math:`\bar v` (6,) [m/s, rad/s] on the believed camera twist
+    :math:`J_c \dot q` of this step's command, which the uncertain limits tighten their rows for and
+    enforce (rows :math:`-\bar v \le J_c \dot q \le \bar v`): the step's ``memo`` value (set once per
+    step, by the first uncertain limit), else :func:`default_twist_bound`."""
+    found = context.memo.get(TWIST_BOUND)
+    if found is None:
+        found = context.memo[TWIST_BOUND] = default_twist_bound(context)
+    return found
 
 
 def position_bound(context):

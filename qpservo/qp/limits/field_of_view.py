@@ -12,7 +12,8 @@ the visibility constraints of Kanoun 2011 / Agravante 2019 (docs/conventions.md,
 
 With an :class:`~qpservo.uncertainty.Uncertainty`, each row is tightened by
 :math:`b = e + dt\,\bar r / \gamma` [px]: :math:`\bar r` bounds the error of the believed pixel rate
-(:meth:`~qpservo.uncertainty.Uncertainty.pixel_rate_bound`) for the step's camera-twist bound and
+(:meth:`~qpservo.uncertainty.Uncertainty.pixel_rate_bound`) for the step's camera-twist bound
+:math:`\bar v` (which 6 more rows enforce, :math:`|J_c \dot q| \le \bar v`) and
 :math:`e` the error of the believed pixel itself (a point predicted over the measurement latency,
 :mod:`~qpservo.qp.prediction`), so the true point stays inside ``camera.bounds(margin)`` whenever the
 truth is within the bounds (docs/conventions.md, "Constraints that hold for the real camera").
@@ -25,7 +26,14 @@ import numpy as np
 from ..._compiled import compiled
 from ...errors import InvalidValueError
 from ...uncertainty import Uncertainty
-from ..prediction import position_bound, twist_bound, widened_uncertainty
+from ..prediction import (
+    TWIST_BOUND,
+    TWIST_FLOOR,
+    default_twist_bound,
+    position_bound,
+    twist_bound,
+    widened_uncertainty,
+)
 from .barrier import Barrier
 
 
@@ -38,17 +46,28 @@ def pixel_barrier(xy, J, scale, center, y, dy_dq):
     np.multiply(scale.reshape(-1, 1), J, dy_dq)
 
 
+def twist_rows(context, gain: float, y, dy_dq, lower, upper):
+    r"""A barrier's rows ``(y, dy/dq, lower, upper)`` followed by the 6 rows that enforce the twist bound
+    its tightening was computed for, :math:`-\bar v \le J_c \dot q \le \bar v`
+    (:func:`~qpservo.qp.prediction.twist_bound`), in the barrier's form: ``y = 0``,
+    ``dy/dq = J_c`` and the interval :math:`\pm \bar v\,dt/\gamma`."""
+    side = twist_bound(context) * (context.dt / gain)
+    return (np.concatenate([y, np.zeros(6)]), np.vstack([dy_dq, context.camera_jacobian]),
+            np.concatenate([lower, -side]), np.concatenate([upper, side]))
+
+
 def tightened_interval(y, y_min, y_max, b):
-    r"""The interval ``[y_min + b_lo, y_max - b_up]`` of a barrier tightened by ``b`` (m,) >= 0, each side's
-    tightening capped at the current distance to it, :math:`b_{up} = \min(b, \max(y_{max} - y, 0))` (and
-    at half the interval): the tightened rows never exclude the current value, so they ask no more than
-    "do not move outwards" of a point inside the band (``q_dot = 0`` stays feasible, as with the plain
-    rows), and from a value at least b inside they keep the truth inside (module docstring)."""
-    half = 0.5 * (y_max - y_min)
-    b = np.minimum(b, half)
-    b_up = np.minimum(b, np.maximum(y_max - y, 0.0))
-    b_lo = np.minimum(b, np.maximum(y - y_min, 0.0))
-    return y_min + b_lo, y_max - b_up
+    r"""The interval ``[y_min + b_lo, y_max - b_up]`` of a barrier at y (m,) tightened by ``b`` (m,) >= 0
+    (module docstring), at most half the interval (soft rows need lower <= upper).
+
+    A value inside ``[y_min, y_max]`` gets the whole tightening on both sides: from there the truth stays
+    inside, :math:`D_{k+1} \ge (1-\gamma) D_k + \gamma e \ge 0`, and inside the band the rows ask at most
+    :math:`\gamma b` of inward motion per step. A value already past a side (a start outside the margin)
+    gets no tightening on that side: the plain damper brings it back, and the guarantee starts once it
+    is inside.
+    """
+    b = np.minimum(b, 0.5 * (y_max - y_min))
+    return y_min + np.where(y >= y_min, b, 0.0), y_max - np.where(y <= y_max, b, 0.0)
 
 
 class FieldOfViewLimit(Barrier):
@@ -105,18 +124,33 @@ class FieldOfViewLimit(Barrier):
 
     def tightening(self, context) -> np.ndarray | None:
         r"""Per-row tightening :math:`b = e + dt\,\bar r/\gamma` (2N,) [px] of this step (module
-        docstring), ``None`` without uncertainty. The twist bound, the widening of the innovation
-        monitor and the predicted points' error come from the step (:mod:`~qpservo.qp.prediction`)."""
+        docstring), ``None`` without uncertainty. The widening of the innovation monitor and the predicted
+        points' error come from the step (:mod:`~qpservo.qp.prediction`).
+
+        The twist bound :math:`\bar v` (when the step has none yet) is the default one scaled down until
+        every tightening fits inside the point's current distance to its sides (the tightened interval
+        then contains the current pixels, so ``q_dot = 0`` stays feasible), but not below
+        :data:`~qpservo.qp.prediction.TWIST_FLOOR`: the command slows down as a point nears a side."""
         U = widened_uncertainty(self._uncertainty, context)
         points = context.tracked_points
-        if U is None or points is None:
+        if U is None or U.is_zero or points is None:
             return None
         uv = self.pixels(context)
-        b = (context.dt / self._gain) * U.pixel_rate_bound(self.camera, uv, points.Z, twist_bound(context)).ravel()
+        k = context.dt / self._gain
         xi = position_bound(context)
-        if xi is not None:  # predicted points: the error of the prediction over the displacement xi
-            b = b + U.pixel_rate_bound(self.camera, uv, points.Z, xi).ravel()
-        return b
+        e = 0.0 if xi is None else U.pixel_rate_bound(self.camera, uv, points.Z, xi).ravel()
+        vbar = context.memo.get(TWIST_BOUND)
+        if vbar is None:
+            vbar = default_twist_bound(context)
+            rate = k * U.pixel_rate_bound(self.camera, uv, points.Z, vbar).ravel()
+            lower, upper = self._constants(points.n)[:2]
+            y = uv.ravel()
+            room = np.minimum(y - lower, upper - y) - e  # what the rate part may take of each row
+            ok = (room > 0.0) & (rate > room)
+            if ok.any():
+                vbar = np.maximum(TWIST_FLOOR, vbar * float((room[ok] / rate[ok]).min()))
+            context.memo[TWIST_BOUND] = vbar
+        return e + k * U.pixel_rate_bound(self.camera, uv, points.Z, vbar).ravel()
 
     def to_pixels(self, xy) -> np.ndarray:
         """Pixels (N, 2) [px] of normalized coordinates ``xy`` (N, 2) through this limit's camera."""
@@ -154,7 +188,8 @@ class FieldOfViewLimit(Barrier):
         b = self.tightening(context)
         if b is None:
             return y, dy_dq, y_min, y_max
-        return (y, dy_dq, *tightened_interval(y, y_min, y_max, b))
+        lower, upper = tightened_interval(y, y_min, y_max, b)
+        return twist_rows(context, self._gain, y, dy_dq, lower, upper)
 
     def _constants(self, n_points: int):
         """``(y_min, y_max, scale, center)`` (2N,) [px] of N points, built once per N."""
@@ -178,7 +213,9 @@ class FieldOfViewLimit(Barrier):
 
     def num_rows(self, context) -> int:
         points = context.tracked_points
-        return 0 if points is None else 2 * points.n
+        if points is None:
+            return 0
+        return 2 * points.n + (0 if self._uncertainty is None or self._uncertainty.is_zero else 6)
 
     def interval(self, context):
         return self._constants(context.tracked_points.n)[:2]
@@ -191,4 +228,7 @@ class FieldOfViewLimit(Barrier):
         return y, dy_dq
 
     def row_label(self, row: int, context=None, side: str = "upper") -> str:
+        points = None if context is None else context.tracked_points
+        if points is not None and row >= 2 * points.n:
+            return f"{self.name}[camera twist {row - 2 * points.n} {'max' if side == 'upper' else 'min'}]"
         return f"{self.name}[point {row // 2} {'uv'[row % 2]} {'max' if side == 'upper' else 'min'}]"

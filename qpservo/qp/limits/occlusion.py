@@ -31,9 +31,11 @@ With an :class:`~qpservo.uncertainty.Uncertainty`, row (i, j) keeps :math:`d_{ij
 :math:`b_{ij} = e_i + e_j + dt\,(\bar r_i + \bar r_j)/\gamma` [px]: :math:`e_j` bounds the error of the
 occluder's believed image (its end points' pixels, :meth:`~qpservo.uncertainty.Uncertainty.occluder_image_bound`,
 and its radius), :math:`\bar r_i` and :math:`\bar r_j` the errors of the point's and of the end points'
-pixel rates for the step's camera-twist bound (the camera's motion; a carried occluder's own motion is
-taken as exact), :math:`e_i` the error of a point predicted over the latency. Each tightening is capped at
-the current distance to the margin, as the field of view's (:func:`~qpservo.qp.limits.field_of_view.tightened_interval`).
+pixel rates for the step's camera-twist bound (enforced by 6 more rows, as the field of view's; the
+camera's motion: a carried occluder's own motion is
+taken as exact), :math:`e_i` the error of a point predicted over the latency. A pair already closer than
+the margin gets no tightening until it is clear again, as the field of view's rows
+(:func:`~qpservo.qp.limits.field_of_view.tightened_interval`).
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ from ...spatial import inverse
 from ...uncertainty import Uncertainty
 from ..prediction import position_bound, twist_bound, widened_uncertainty
 from .barrier import Barrier
+from .field_of_view import twist_rows
 
 WORLD = "world"
 #: An occluder end point closer than its radius plus this to the camera plane is clipped [m].
@@ -146,7 +149,9 @@ class OcclusionLimit(Barrier):
 
     def num_rows(self, context) -> int:
         points = context.tracked_points
-        return 0 if points is None else points.n * len(self.occluders)
+        if points is None:
+            return 0
+        return points.n * len(self.occluders) + (0 if self.uncertainty is None or self.uncertainty.is_zero else 6)
 
     def _camera(self, context):
         """``(cMf (4, 4), camera twist Jacobian (6, n))``: the true camera's pose and motion (a fixed
@@ -241,7 +246,7 @@ class OcclusionLimit(Barrier):
         step were computed), ``None`` without uncertainty."""
         U = widened_uncertainty(self.uncertainty, context)
         points = context.tracked_points
-        if U is None or points is None:
+        if U is None or U.is_zero or points is None:
             return None
         A, B, rho = self._last_ends
         cam, D = self.camera, self._D
@@ -269,10 +274,12 @@ class OcclusionLimit(Barrier):
         y, dy, active = self._rows(context)
         m = active.shape[0]
         lower = np.where(active, self._margin, -np.inf)
+        y, dy, upper = np.where(active, y, 0.0), np.where(active[:, None], dy, 0.0), np.full(m, np.inf)
         b = self.tightening(context)
-        if b is not None:
-            lower = lower + np.minimum(b, np.maximum(y - self._margin, 0.0))
-        return (np.where(active, y, 0.0), np.where(active[:, None], dy, 0.0), lower, np.full(m, np.inf))
+        if b is None:
+            return y, dy, lower, upper
+        lower = lower + np.where(y >= self._margin, b, 0.0)  # as tightened_interval
+        return twist_rows(context, self._gain, y, dy, lower, upper)
 
     def distances(self, context) -> np.ndarray:
         """Pixel distances d (N, M) [px] of each tracked point to each occluder's image (NaN where the
@@ -283,4 +290,7 @@ class OcclusionLimit(Barrier):
 
     def row_label(self, row: int, context=None, side: str = "upper") -> str:
         M = len(self.occluders)
+        points = None if context is None else context.tracked_points
+        if points is not None and row >= points.n * M:
+            return f"{self.name}[camera twist {row - points.n * M} {'max' if side == 'upper' else 'min'}]"
         return f"{self.name}[point {row // M} occluder {row % M}]"
