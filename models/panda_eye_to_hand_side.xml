@@ -1,14 +1,24 @@
 <!--
-  Eye-to-hand scene, camera on the arm's side (panda_eye_to_hand_side): the camera is at (0.307, -0.45, 0.25)
-  looking at the flange home position, so the arm's links can pass between it and the markers.
+  Eye-to-hand scene, camera beside the arm (panda_eye_to_hand_side): the fixed camera is at (0.61, 0.30, 0.325)
+  in the world = robot base frame, 0.50 m from the flange home position (0.307, 0, 0.590), below and in front
+  of it, looking at it. At home its line of sight is 58 deg off the marker plate's normal, across the
+  plate's side opposite the eye-in-hand camera's housing (camera_housing, on the flange's +x side, standing
+  21.5 mm proud of the discs): turning the flange about its axis brings the housing between the camera and
+  a disc (scenario eye_to_hand_self_occlusion).
 
   Otherwise as panda_eye_to_hand: the Panda of panda.xml (whose flange carries a plate with 4 coloured discs,
   sites marker0..3: red, green, blue, yellow) watched by a fixed camera.
 
-  Frames added: fixed_camera (body, vision convention: +Z optical axis, X right, Y down) at
-  fMc = [R, (0.5, 0, 0.3)] in the world = robot base frame, looking at the flange home position
-  (0.307, 0, 0.590); the MuJoCo <camera name="fixed_camera"> inside is turned by quat (0 1 0 0)
-  = diag(1, -1, -1). Same intrinsics as the eye-in-hand camera (fovy = 2 atan(240/600)).
+  Frames added: fixed_camera (body, vision convention: +Z optical axis, X right (horizontal), Y down);
+  the MuJoCo <camera name="fixed_camera"> inside is turned by quat (0 1 0 0) = diag(1, -1, -1). Same
+  intrinsics as the eye-in-hand camera (fovy = 2 atan(240/600)).
+
+  Lighting: a directional lamp pointing up (along the plate's normal at home), no headlight diffuse and a
+  dim ambient. The discs are 2 mm thick cylinders: under a headlight their lit side walls, seen 58 deg off
+  axis, pull every blob centroid 0.9 px off the projection of the disc's centre (the sites are on the top
+  faces); lit from below the walls stay darker than the blob detector's value threshold and the centroids
+  are within 0.2 px at home. The lamp casts no shadows (the housing's shadow would darken a disc).
+
   The include path is relative to this file's directory (MuJoCo resolves every include relative
   to the top-level file), so this file is loaded directly, not included from elsewhere.
 -->
@@ -16,13 +26,13 @@
   <include file="panda.xml"/>
 
   <visual>
-    <headlight ambient="0.4 0.4 0.4" diffuse="0.6 0.6 0.6"/>
+    <headlight ambient="0.15 0.15 0.15" diffuse="0 0 0"/>
   </visual>
 
   <worldbody>
-    <light name="eye_to_hand_light" pos="0.4 0 1.5" dir="0 0 -1" directional="true"/>
+    <light name="eye_to_hand_lamp" pos="0.3 0 0.05" dir="0 0 1" directional="true" castshadow="false"/>
     <geom name="floor" type="plane" size="1.5 1.5 0.05" rgba="0.8 0.8 0.8 1"/>
-    <body name="fixed_camera" pos="0.307 -0.45 0.25" quat="0.895219 -0.445627 0.000000 0.000000">
+    <body name="fixed_camera" pos="0.61 0.30 0.325" quat="0.336603 -0.187011 -0.448212 0.806741">
       <geom name="fixed_camera_housing" type="box" size="0.02 0.02 0.03" pos="0 0 -0.031" rgba="0.1 0.1 0.1 1" contype="0" conaffinity="0"/>
       <camera name="fixed_camera" quat="0 1 0 0" fovy="43.60281897270362"/>
     </body>
