@@ -314,20 +314,25 @@ register_scenario(_PANDA_IBVS.replace(
     occlusion_margin=25.0,
 ))
 register_scenario(_EYE_TO_HAND)
-# eye_to_hand_self_occlusion: the fixed camera on the arm's side (0.307, -0.45, 0.25) looking at the
-# flange home position; from this start the classic law's path puts the hand's own camera housing
-# in front of the yellow marker for 20 steps (geometric). The QP law with the housing as an occluder
-# (a capsule containing the box, 3 px: at the goal the marker is 4.9 px from its image) keeps every
-# marker in sight and converges in geometric mode; in image mode it still loses the yellow disc's
-# centroid behind the housing for 23 steps and ends 1.1 px from the goal (left open).
+# eye_to_hand_self_occlusion: the fixed camera of panda_eye_to_hand_side, below and in front of the
+# flange's home position, 0.50 m away, looks at the marker plate 58 deg off its normal, across the side
+# opposite the hand's own camera housing. The start turns the flange 1.64 rad about its axis (and the arm
+# a little): turning it back, the classic law's path brings the housing in front of the red disc, whose
+# centre is hidden for 21 steps (0.36-0.76 s; geometric and image mode alike; in image mode the partly
+# covered blob's centroid is pulled up to 5.2 px off the disc's projection). The QP law with the housing
+# as an occluder (the capsule containing the box) and a 13 px margin (the discs image 9-10 px in radius:
+# the whole disc stays clear) keeps every disc in sight (image mode: every centroid within 0.35 px of the
+# true projection at every step) and converges at 4.5 s in both modes; at the goal the nearest disc
+# centre is 24.7 px from the housing's image (15.5 px more than the disc's image radius).
 register_scenario(_EYE_TO_HAND.replace(
     name="eye_to_hand_self_occlusion",
-    description="Fixed camera on the arm's side: the hand's own camera housing passes between the "
-    "camera and a marker on the classic law's path; the QP law's occlusion limit keeps it clear.",
+    description="Fixed camera beside the arm: turning the flange back, the classic law's path brings the "
+    "hand's own camera housing between the camera and a disc; the QP law's occlusion limit keeps every "
+    "disc clear of it.",
     scene=str(models.path("panda_eye_to_hand_side")),
-    q_start=(0.24, 0.46, -0.22, 0.15, 0.2, -0.21, -0.5),
+    q_start=(0.04, 0.1, 0.02, 0.12, -0.1, 0.06, -1.64),
     occluders=("camera_housing",),
-    occlusion_margin=3.0,
+    occlusion_margin=13.0,
 ))
 register_scenario(Scenario(
     name="ur5e_ellipse",
