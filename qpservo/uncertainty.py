@@ -119,27 +119,40 @@ class Uncertainty:
         f, c, d = self.focal, self.principal_point, self.depth
         px, py = float(camera.px), float(camera.py)
         ub, vb = uv[:, 0] - camera.u0, uv[:, 1] - camera.v0
-        g = _coefficients(_point(px), _point(py), _point(ub), _point(vb), _point(iZ))[0]
+        zero = np.zeros_like(ub)
+        g = np.stack([np.stack([-px * iZ, zero, ub * iZ, ub * vb / py, -(px + ub * ub / px), (px / py) * vb], axis=-1),
+                      np.stack([zero, -py * iZ, vb * iZ, py + vb * vb / py, -ub * vb / px, -(py / px) * ub], axis=-1)],
+                     axis=1)
         P = (np.full_like(ub, px / (1 + f)), np.full_like(ub, px / (1 - f)))
         Q = (np.full_like(ub, py / (1 + f)), np.full_like(ub, py / (1 - f)))
         lo, hi = _coefficients(P, Q, (ub - c, ub + c), (vb - c, vb + c), ((1 - d) * iZ, (1 + d) * iZ))
         return g, lo, hi
 
+    def rate_terms(self, camera, uv, Z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r"""The parts of :meth:`pixel_rate_bound` that do not depend on the twist: :math:`\Delta` (N, 2, 6),
+        :math:`\|\bar g'_l\|` and :math:`\|\bar g'_\omega\|` (N, 2) (compute once per step, bound many twists
+        with :meth:`rate_bound_from`)."""
+        g, lo, hi = self.coefficient_intervals(camera, uv, Z)
+        delta = np.maximum(np.abs(hi - g), np.abs(lo - g))
+        gmax = np.maximum(np.abs(lo), np.abs(hi))
+        return delta, np.linalg.norm(gmax[..., :3], axis=-1), np.linalg.norm(gmax[..., 3:], axis=-1)
+
+    def rate_bound_from(self, terms, twist_bound) -> np.ndarray:
+        """:meth:`pixel_rate_bound` (N, 2) [px/s] from :meth:`rate_terms` and a twist bound (6,)."""
+        delta, g_l, g_w = terms
+        vb = np.abs(np.asarray(twist_bound, dtype=float).reshape(6))
+        bound = delta @ vb
+        if self.rotation or self.translation:
+            chord = 2.0 * math.sin(0.5 * self.rotation)
+            v_l, w = math.sqrt(float(vb[:3] @ vb[:3])), math.sqrt(float(vb[3:] @ vb[3:]))
+            bound = bound + g_l * (chord * v_l + self.translation * w) + g_w * (chord * w)
+        return bound
+
     def pixel_rate_bound(self, camera, uv, Z, twist_bound) -> np.ndarray:
         r"""Bound (N, 2) [px/s] on :math:`|g' \cdot v' - g \cdot v|`, the error of the believed pixel
         rate of each point's (u, v), for every believed camera twist with :math:`|v_k| \le` ``twist_bound``
         (6,) [m/s, rad/s] (module docstring)."""
-        g, lo, hi = self.coefficient_intervals(camera, uv, Z)
-        vb = np.abs(np.asarray(twist_bound, dtype=float).reshape(6))
-        delta = np.maximum(np.abs(hi - g), np.abs(lo - g))  # (N, 2, 6)
-        bound = delta @ vb
-        if self.rotation or self.translation:
-            gmax = np.maximum(np.abs(lo), np.abs(hi))
-            chord = 2.0 * math.sin(0.5 * self.rotation)
-            v_l, w = float(np.linalg.norm(vb[:3])), float(np.linalg.norm(vb[3:]))
-            dv_l, dw = chord * v_l + self.translation * w, chord * w
-            bound = bound + np.linalg.norm(gmax[..., :3], axis=-1) * dv_l + np.linalg.norm(gmax[..., 3:], axis=-1) * dw
-        return bound
+        return self.rate_bound_from(self.rate_terms(camera, uv, Z), twist_bound)
 
     def occluder_image_bound(self, camera, xy, Z, Z_far=None) -> np.ndarray:
         r"""Bound (M,) [px] on the error of the believed image of occluder points at normalized
@@ -165,11 +178,6 @@ class Uncertainty:
     def radius_factor(self) -> float:
         """Largest ratio of the true to the believed image radius of an occluder (focal error only)."""
         return 1.0 / (1.0 - self.focal)
-
-
-def _point(a):
-    a = np.asarray(a, dtype=float)
-    return a, a
 
 
 def _mul(a, b):

@@ -135,14 +135,14 @@ class FieldOfViewLimit(Barrier):
         points = context.tracked_points
         if U is None or U.is_zero or points is None:
             return None
-        uv = self.pixels(context)
+        uv, terms = self._rate_terms(context, U)
         k = context.dt / self._gain
         xi = position_bound(context)
-        e = 0.0 if xi is None else U.pixel_rate_bound(self.camera, uv, points.Z, xi).ravel()
+        e = 0.0 if xi is None else U.rate_bound_from(terms, xi).ravel()
         vbar = context.memo.get(TWIST_BOUND)
         if vbar is None:
             vbar = default_twist_bound(context)
-            rate = k * U.pixel_rate_bound(self.camera, uv, points.Z, vbar).ravel()
+            rate = k * U.rate_bound_from(terms, vbar).ravel()
             lower, upper = self._constants(points.n)[:2]
             y = uv.ravel()
             room = np.minimum(y - lower, upper - y) - e  # what the rate part may take of each row
@@ -150,7 +150,16 @@ class FieldOfViewLimit(Barrier):
             if ok.any():
                 vbar = np.maximum(TWIST_FLOOR, vbar * float((room[ok] / rate[ok]).min()))
             context.memo[TWIST_BOUND] = vbar
-        return e + k * U.pixel_rate_bound(self.camera, uv, points.Z, vbar).ravel()
+        return e + k * U.rate_bound_from(terms, vbar).ravel()
+
+    def _rate_terms(self, context, U):
+        """``(pixels (N, 2), U.rate_terms)`` of this step's tracked points, computed once per step."""
+        key = (self, "rate_terms")
+        found = context.memo.get(key)
+        if found is None or found[0] != U:
+            uv = self.pixels(context)
+            found = context.memo[key] = (U, uv, U.rate_terms(self.camera, uv, context.tracked_points.Z))
+        return found[1], found[2]
 
     def to_pixels(self, xy) -> np.ndarray:
         """Pixels (N, 2) [px] of normalized coordinates ``xy`` (N, 2) through this limit's camera."""
@@ -175,11 +184,11 @@ class FieldOfViewLimit(Barrier):
             return np.zeros((0, 2))
         if U is None:
             return np.zeros((points.n, 2))
-        uv = self.pixels(context)
-        bound = context.dt * U.pixel_rate_bound(self.camera, uv, points.Z, np.abs(context.camera_jacobian @ q_dot))
+        _, terms = self._rate_terms(context, U)
+        bound = context.dt * U.rate_bound_from(terms, np.abs(context.camera_jacobian @ q_dot))
         xi = position_bound(context)
         if xi is not None:
-            bound = bound + U.pixel_rate_bound(self.camera, uv, points.Z, xi)
+            bound = bound + U.rate_bound_from(terms, xi)
         return bound
 
     def barrier_rows(self, context):
