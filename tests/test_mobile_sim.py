@@ -161,3 +161,29 @@ def test_example_12_briefly(tmp_path):
     assert qp.final_error_px < 0.8 * 240.0 and redundancy.final_error_px < 0.8 * 240.0  # 240 px at the start
     assert (tmp_path / f"{NAME}.png").stat().st_size > 0
     assert json.loads((tmp_path / f"{NAME}_metrics.json").read_text())[1]["name"] == "qp"
+
+
+WALL = "mobile_wall_following"
+
+
+@pytest.mark.parametrize("mode, steps", [("geometric", 375), ("image", 40)])
+def test_wall_line_followed_at_its_offset(mode, steps):
+    """The wall-foot line 0.3 m to the left, the camera panned 0.6 rad: both laws reach the desired
+    path (the taught line); the QP at v* inside the wheel limit."""
+    records, metrics = run_runs([(WALL, "redundancy"), (WALL, "qp")], mode, steps=steps)
+    for rec, m in zip(records, metrics):
+        assert m.lost_steps == 0 and m.fov_violations == 0
+        lat = rec.arrays("lateral_error")
+        assert lat[0] == pytest.approx(-0.1, abs=2e-3)  # 0.4 m from the line, 0.1 m off the path
+        if mode == "geometric":
+            assert m.converged and m.worst_lateral_error_last_half_m < 2e-3
+            assert rec.follow_offset == 0.3 and np.asarray(rec.pose)[-1, 1] == pytest.approx(0.0, abs=2e-3)
+        else:
+            err = rec.arrays("error_px")
+            assert err[-1] < 0.6 * err[0]
+    qp = metrics[1]
+    assert qp.wheel_speed_violations == 0
+    if mode == "geometric":
+        v = records[1].arrays("forward_speed")
+        assert np.abs(v[np.asarray(records[1].t) >= 0.5] - SPEED).max() < 0.01
+        assert qp.converged_at < metrics[0].converged_at and qp.mean_speed_mps > metrics[0].mean_speed_mps + 0.03

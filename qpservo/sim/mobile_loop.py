@@ -57,7 +57,8 @@ class MobileRecord(Record):
     """
 
     pose: list = field(default_factory=list)  # (3,) true base pose (x [m], y [m], yaw [rad]) in the world
-    lateral_error: list = field(default_factory=list)  # signed distance of the axle's middle to the line [m]
+    # signed distance of the axle's middle to the desired path, follow_offset to the line's right [m]
+    lateral_error: list = field(default_factory=list)
     heading_error: list = field(default_factory=list)  # base yaw minus the line's direction, wrapped [rad]
     forward_speed: list = field(default_factory=list)  # v from the wheel encoders [m/s]
     wheel_speed_cmd: list = field(default_factory=list)  # (2,) commanded (omega_l, omega_r) [rad/s]
@@ -65,6 +66,7 @@ class MobileRecord(Record):
     speed_set: float = 0.0  # the set forward speed v* [m/s]
     wheel_speed_max: float = np.inf  # [rad/s]
     rows_px: tuple = ()  # image rows [px] of uv
+    follow_offset: float = 0.0  # desired distance of the base to the line (> 0: the line on its left) [m]
     line: tuple = ()  # (point (3,), direction (3,)) of the line in the world [m]
 
 
@@ -334,6 +336,8 @@ def run_mobile_servo(
     control_rate: float = 25.0,
     law_camera: PinholeCamera | None = None,
     desired=(0.0, 0.0),
+    desired_q=None,
+    follow_offset: float = 0.0,
     video_every: int = 0,
     progress=None,
     name: str = "",
@@ -351,7 +355,10 @@ def run_mobile_servo(
         steps: control steps; speed: the set forward speed v* [m/s] (recorded; the controller holds it).
         control_rate: [Hz]; the physics timestep must divide the period.
         law_camera: the intrinsics the law converts the measured pixels with (default: the true ones).
-        desired: the desired line ``(rho*, theta*)`` [-, rad] ((0, 0): the image's middle column).
+        desired: the desired line ``(rho*, theta*)`` [-, rad] ((0, 0): the image's middle column);
+            desired_q: the odometry state (nq,) it is seen from (its pan angle sets the desired line's
+            plane; default zeros); follow_offset: the desired distance [m] of the base to the line (> 0:
+            the line on its left), subtracted in the recorded lateral error.
         video_every: keep (camera image, external image) every this many steps (0: none).
         progress: optional ``progress(n)`` callable; lost_timeout: stop after the line has been lost
             this long [s] (None: never).
@@ -369,12 +376,13 @@ def run_mobile_servo(
     law_camera = law_camera or camera
     rows_px = measurement.rows_px
     q = base.odometry()
-    desired_line = Line(*desired, robot.floor_plane(np.zeros(robot.nq)))
+    desired_line = Line(*desired, robot.floor_plane(np.zeros(robot.nq) if desired_q is None else desired_q))
     task = VisualTask()
     task.add(Line(*desired, robot.floor_plane(q)), desired_line)
     rec = MobileRecord(q_min=robot.q_min, q_max=robot.q_max, dt=dt, name=name, camera=camera,
                        uv_desired=_pixels_at_rows(*desired, camera, rows_px), speed_set=float(speed),
                        wheel_speed_max=robot.wheel_speed_max, rows_px=tuple(rows_px),
+                       follow_offset=float(follow_offset),
                        line=(measurement.line.point.copy(), measurement.line.direction.copy()))
     t, lost_for = 0.0, 0
     for k in range(steps):
@@ -411,7 +419,7 @@ def run_mobile_servo(
         rec.build_time.append(cmd.build_time)
         rec.target_position.append(np.zeros(3))
         rec.pose.append(np.array([wMb[0, 3], wMb[1, 3], np.arctan2(wMb[1, 0], wMb[0, 0])]))
-        rec.lateral_error.append(lateral)
+        rec.lateral_error.append(lateral + follow_offset)  # the desired path: follow_offset to the right
         rec.heading_error.append(heading)
         rec.forward_speed.append(float(u_meas[0]))
         rec.wheel_speed.append(base.wheel_speeds())

@@ -1,6 +1,6 @@
-r"""Scenario ``mobile_line_following``: a differential-drive base follows a floor line, its rotation
-servoed by vision, its translation by the odometry at a constant speed (Chaumette 2014, fig. 4 and
-eqs. 9-10).
+r"""Scenarios ``mobile_line_following`` and ``mobile_wall_following``: a differential-drive base follows
+a floor line, its rotation servoed by vision, its translation by the odometry at a constant speed
+(Chaumette 2014, fig. 4 and eqs. 9-10).
 
 The base (``models/mobile_base.xml``, real wheels on the floor, :class:`~qpservo.mobile.MobileRobot`)
 starts 0.3 m to the left of the line, turned 0.3 rad towards it, its camera on the pan head straight
@@ -16,6 +16,11 @@ ahead; the desired image is the line on the image's middle column, :math:`(\rho^
   in its remaining freedom (``priorities="strict"``), under the wheel-speed limit, the input box, the
   pan range and the field of view of the line where it crosses two image rows
   (:class:`~qpservo.qp.limits.line_field_of_view.LineFieldOfViewLimit`).
+
+``mobile_wall_following`` (``models/scenes/mobile_wall_line.xml``) follows the dark strip at the foot
+of the left wall 0.3 m from it (``follow_offset``), the camera panned 0.6 rad towards the wall
+(``desired_pan``); its desired line is taught by showing (the true line seen from the base placed
+there), so it is not the middle column.
 
 The sensor's pixel noise, latency and dropped frames act on the line's crossings of the two rows,
 and the law's intrinsics may be off (``focal_scale``, ``principal_point_offset``); depth and hand-eye
@@ -50,6 +55,7 @@ from .measurement import Sensor
 from .mobile_loop import (
     FloorLine,
     LineMeasurement,
+    MobileBase,
     MobileMetrics,
     MobileRecord,
     RedundancyController,
@@ -79,12 +85,17 @@ class MobileScenario(Scenario):
             the world x axis).
         speed: set forward speed v* [m/s]; speed_weight: weight of the QP's forward-speed objective.
         rows_px: image rows [px] whose crossings by the line are kept in view (and recorded).
+        follow_offset: the desired distance [m] of the base (the axle's middle) to the line, > 0 with
+            the line on its left; desired_pan: the pan angle [rad] of the desired view. The desired line
+            is taught by showing: the true line seen with the base placed there, along the line.
     """
 
     start_xy: tuple = (0.0, 0.3)
     speed: float = 0.3
     speed_weight: float = 1.0
     rows_px: tuple = (120.0, 380.0)
+    follow_offset: float = 0.0
+    desired_pan: float = 0.0
 
     def robot(self, scene: Scene) -> MobileRobot:
         """The base of the scene with this scenario's camera."""
@@ -148,16 +159,33 @@ class MobileScenario(Scenario):
                                           self.mode, self.rows_px)
             sensor = Sensor(measurement, sens.noise_px, sens.latency_frames, sens.drop_rate, seed,
                             period=1.0 / self.control_rate)
+            desired_q = np.zeros(robot.nq)
+            desired_q[2:] = self.desired_pan
+            desired = self.desired_line(scene, robot, measurement, desired_q)
             law, believed = self.controller.law, law_camera(camera, sens)
             controller = self.make_controller(robot, believed, law)
             start = (*self.start_xy, *self.q_start[1:])
             label = name or ("redundancy" if law in ("classic", "redundancy") else law)
             rec = run_mobile_servo(scene, robot, controller, sensor, start, self.steps, self.speed,
-                                   self.control_rate, law_camera=believed, video_every=video_every,
+                                   self.control_rate, law_camera=believed, desired=desired, desired_q=desired_q,
+                                   follow_offset=self.follow_offset, video_every=video_every,
                                    progress=progress, name=label)
         finally:
             scene.close()
         return rec, compute_mobile_metrics(rec, self.threshold_px)
+
+    def desired_line(self, scene: Scene, robot: MobileRobot, measurement: LineMeasurement,
+                     desired_q) -> tuple[float, float]:
+        """``(rho*, theta*)``: the true line seen from the base placed ``follow_offset`` to the line's
+        right, along it, at the start's abscissa, with the pan at ``desired_q``."""
+        line = measurement.line
+        left = np.cross([0.0, 0.0, 1.0], line.direction)
+        s0 = float((np.array([*self.start_xy, 0.0]) - line.point) @ line.direction)
+        at = line.point + s0 * line.direction - self.follow_offset * left
+        yaw = float(np.arctan2(line.direction[1], line.direction[0]))
+        MobileBase(scene, robot).place(at[0], at[1], yaw, *desired_q[2:], settle=50)
+        scene.forward()
+        return measurement.true_line()
 
     def plot_runs(self, records, path, fov_margin: float = 20.0, title: str = "", note: str = "") -> Path:
         """Write :func:`plot_mobile_runs` of the records to the PNG ``path``."""
@@ -190,14 +218,16 @@ def plot_mobile_runs(records: list[MobileRecord], path, title: str = "") -> Path
         point, direction = rec.line
         xs = np.array([min(r.arrays("pose")[:, 0].min() for r in records) - 0.2,
                        max(r.arrays("pose")[:, 0].max() for r in records) + 0.2])
-        top.plot(xs, point[1] + (xs - point[0]) * direction[1] / direction[0], "k-", lw=3, alpha=0.3,
-                 label="floor line")
+        line_y = point[1] + (xs - point[0]) * direction[1] / direction[0]
+        top.plot(xs, line_y, "k-", lw=3, alpha=0.3, label="floor line")
+        if rec.follow_offset:
+            top.plot(xs, line_y - rec.follow_offset, "k--", lw=1, label="desired path")
         speed.axhline(rec.speed_set, color="k", ls=":", label="set speed v*")
         for s in (-1, 1):
             wheels.axhline(s * rec.wheel_speed_max, color="tab:red", ls=":",
                            label="wheel speed limit" if s > 0 else None)
     top.set(title="path from above (start: dot; y stretched)", xlabel="x [m]", ylabel="y [m]")
-    lat.set(title="lateral error to the line", xlabel="t [s]", ylabel="[cm]")
+    lat.set(title="lateral error to the desired path", xlabel="t [s]", ylabel="[cm]")
     head.set(title="heading error to the line", xlabel="t [s]", ylabel="[deg]")
     speed.set(title="forward speed", xlabel="t [s]", ylabel="v [m/s]")
     wheels.set(title="commanded wheel speeds", xlabel="t [s]", ylabel="[rad/s]")
@@ -228,3 +258,19 @@ MOBILE_LINE_FOLLOWING = register_scenario(MobileScenario(
     threshold_px=3.0,
 ))
 """The registered scenario (geometric and image modes: ``qpservo demo --scenario mobile_line_following``)."""
+
+
+MOBILE_WALL_FOLLOWING = register_scenario(dataclasses.replace(
+    MOBILE_LINE_FOLLOWING,
+    name="mobile_wall_following",
+    description="The base follows the line at the foot of the left wall 0.3 m from it, its pan camera turned "
+    "0.6 rad towards the wall (the desired line taught by showing); start 0.4 m from the line, turned "
+    "0.3 rad towards the wall, pan 0.4 rad: the redundancy law of eqs. 9-10 vs the QP law.",
+    scene=SceneConfig("mobile_wall_line", "mobile_base", control_rate=25.0),
+    target=TargetConfig("floor_line", body="wall_line"),
+    start_xy=(0.0, -0.1),
+    q_start=(0.0, 0.3, 0.4),
+    follow_offset=0.3,
+    desired_pan=0.6,
+))
+"""The wall-foot line followed at an offset (``qpservo demo --scenario mobile_wall_following``)."""
