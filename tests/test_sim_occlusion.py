@@ -6,8 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import qpservo as qs
 from qpservo.errors import InvalidValueError
-from qpservo.sim.scenarios import prepare, run_scenario, scenario
+from qpservo.features.projection import transform_points
+from qpservo.qp import StepContext
+from qpservo.qp.limits.occlusion import OcclusionLimit
+from qpservo.sim.scenarios import prepare, qp_limits, run_scenario, scenario
+from qpservo.spatial import inverse
 
 
 def test_occluders_from_scene_geoms_and_link_bodies():
@@ -44,12 +49,57 @@ def test_self_occlusion_rows_keep_the_shoulder_out_of_the_way():
     assert guarded.max_command_jump < 1.0  # [rad/s] per step
 
 
+def _housing_clearance(setup, q):
+    """Each disc centre's distance [px] to the housing's image as the QP law's occlusion limit measures it
+    (inf where the housing is behind the disc), and each disc's image radius [px], at configuration q."""
+    (limit,) = [lim for lim in qp_limits(setup.scenario, setup, setup.camera, 0.02) if isinstance(lim, OcclusionLimit)]
+    cP = transform_points(inverse(setup.fMc) @ setup.robot.frame_pose(q, "flange"), setup.truth.oP)
+    points = qs.ImagePoint.from_points(cP)
+    task = qs.VisualTask()
+    task.add(points, points)
+    y, _, active = limit._rows(StepContext(setup.robot, q, task, dt=0.02, gain=1.0, fMc=setup.fMc))
+    disc = setup.scene.model.geom("marker0_disc").size[0]  # [m]
+    return np.where(active, y, np.inf), setup.camera.px * disc / cP[:, 2]
+
+
+def test_eye_to_hand_self_occlusion_goal_and_start_are_clear_of_the_housing():
+    """The task is well posed: at the goal every disc centre is more than its image radius + 10 px from
+    the housing's image, at the start more than the QP law's margin, and the margin is at least the
+    disc's image radius + 2 px (a disc kept at the margin is wholly in sight)."""
+    setup = prepare(scenario("eye_to_hand_self_occlusion"))
+    try:
+        margin = setup.scenario.controller.occlusion_margin
+        d_goal, r_goal = _housing_clearance(setup, setup.robot.q_home)
+        d_start, r_start = _housing_clearance(setup, setup.q0)
+        assert np.isfinite(d_goal).any() and np.isfinite(d_start).any()  # the housing is in front of a disc
+        assert np.all(d_goal > r_goal + 10.0) and np.all(d_goal > margin + 10.0)
+        assert np.all(d_start > margin)
+        assert margin >= max(r_goal.max(), r_start.max()) + 2.0
+    finally:
+        setup.scene.close()
+
+
 def test_eye_to_hand_self_occlusion_by_the_hands_camera_housing():
-    """Fixed camera on the arm's side: the classic law's path hides a marker behind the hand's own
-    camera housing; the QP law with the housing as an occluder keeps every marker in sight (geometric
-    mode; image mode is left open: the blob behind the housing still biases the servo)."""
+    """Fixed camera beside the arm: turning the flange back to home, the classic law's path brings the
+    hand's own camera housing in front of a disc; the QP law with the housing as an occluder keeps every
+    disc in sight and converges (geometric mode)."""
     _, classic = run_scenario("eye_to_hand_self_occlusion", "classic")
     _, qp = run_scenario("eye_to_hand_self_occlusion", "qp")
     assert classic.occluded_steps > 0
     assert qp.occluded_steps == 0 and qp.converged
     assert qp.fov_violations == 0 and qp.joint_violations == 0
+
+
+def test_eye_to_hand_self_occlusion_in_image_mode():
+    """Rendered images, shortened runs: on the classic law's path (60 steps, past the occlusion at
+    0.36-0.76 s) the housing covers part of a disc, its centre is hidden and its blob's centroid is
+    pulled off the disc's projection; the QP law (250 steps) keeps every blob whole (each centroid within
+    0.5 px of the true projection at every step), nothing is hidden and the servo converges."""
+    rec, classic = run_scenario("eye_to_hand_self_occlusion", "classic", mode="image", steps=60)
+    off = np.linalg.norm(np.array(rec.uv_measured) - np.array(rec.uv), axis=2)  # (steps, 4) [px]
+    assert classic.occluded_steps > 0 and np.nanmax(off) > 2.0
+    rec, qp = run_scenario("eye_to_hand_self_occlusion", "qp", mode="image", steps=250)
+    off = np.linalg.norm(np.array(rec.uv_measured) - np.array(rec.uv), axis=2)
+    assert qp.occluded_steps == 0 and qp.lost_steps == 0
+    assert np.all(np.isfinite(off)) and off.max() < 0.5
+    assert qp.converged and qp.fov_violations == 0 and qp.joint_violations == 0
