@@ -79,3 +79,14 @@ def test_pbvs_intrinsics_error_biases_the_estimated_pose_and_ibvs_still_converge
     _, ibvs = run_trial(scenario("panda_ibvs").replace(focal_scale=1.2))
     assert pbvs.final_error_px > 10.0 and pbvs.fov_violations == 0
     assert ibvs.converged and ibvs.final_error_px < 1.0
+
+
+def test_occlusion_rows_with_the_focal_uncertainty_keep_the_true_points_in_sight():
+    """panda_occlusion with the law's focal lengths 20 % long: the pole's believed image is off, and the
+    plain rows let a point pass behind it; the rows tightened for the stated focal error do not."""
+    sc = scenario("panda_occlusion").replace(focal_scale=1.2)
+    _, plain = run_trial(sc)
+    _, tightened = run_trial(sc.replace(uncertainty=Uncertainty(focal=0.2)))
+    assert plain.occluded_steps > 5
+    assert tightened.occluded_steps == 0 and tightened.fov_violations == 0 and tightened.joint_violations == 0
+    assert tightened.converged

@@ -190,3 +190,30 @@ def test_a_zero_uncertainty_gives_the_plain_command():
     np.testing.assert_allclose(commands[0], commands[1], atol=1e-9)
     ctx = StepContext(robot, np.zeros(6), task, 0.04)
     assert qs.FieldOfViewLimit(CAMERA).tightening(ctx) is None
+
+
+class _Watched(_Camera6):
+    """The 6 joints move the target in front of a fixed camera (eye-to-hand form, J_c = I)."""
+
+    def eye_to_hand_jacobian(self, L, q, fMc):
+        return np.asarray(L, dtype=float) @ np.eye(6)
+
+
+def test_uncertain_occlusion_rows_are_tightened_and_enforce_the_twist_bound():
+    robot = _Watched()
+    x, y = CAMERA.pixel_to_normalized(np.array([220.0, 400.0]), np.array([240.0, 250.0]))
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint(x, y, 1.0), qs.ImagePoint(x + 0.05, y, 1.0))
+    occluder = [qs.SphereOccluder([0.0, 0.0, 0.5], 0.03)]  # at the optical axis, 0.5 m ahead ("world" = camera here)
+    plain = qs.OcclusionLimit(CAMERA, occluder, margin=10.0)
+    tight = qs.OcclusionLimit(CAMERA, occluder, margin=10.0, uncertainty=Uncertainty(focal=0.2, principal_point=5.0))
+    ctx = StepContext(robot, np.zeros(6), task, 0.04, fMc=np.eye(4))
+    assert tight.num_rows(ctx) == plain.num_rows(ctx) + 6
+    y0, _, lower0, _ = plain.barrier_rows(ctx)
+    y1, _, lower1, upper1 = tight.barrier_rows(ctx)
+    np.testing.assert_allclose(y1[:2], y0)
+    active = np.isfinite(lower0)
+    assert active.any() and np.all(lower1[:2][active] > lower0[active])  # tightened, capped at the distance
+    assert np.all(lower1[:2][active] <= np.maximum(y0[active], lower0[active]) + 1e-9)
+    vbar = ctx.memo["uncertainty.twist_bound"]
+    np.testing.assert_allclose(upper1[2:], vbar * 0.04 / tight.gain)  # the 6 twist rows

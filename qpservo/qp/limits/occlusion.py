@@ -33,9 +33,10 @@ occluder's believed image (its end points' pixels, :meth:`~qpservo.uncertainty.U
 and its radius), :math:`\bar r_i` and :math:`\bar r_j` the errors of the point's and of the end points'
 pixel rates for the step's camera-twist bound (enforced by 6 more rows, as the field of view's; the
 camera's motion: a carried occluder's own motion is
-taken as exact), :math:`e_i` the error of a point predicted over the latency. A pair already closer than
-the margin gets no tightening until it is clear again, as the field of view's rows
-(:func:`~qpservo.qp.limits.field_of_view.tightened_interval`).
+taken as exact), :math:`e_i` the error of a point predicted over the latency. Each tightening is capped
+at the pair's current distance to the margin: a pair at least :math:`b_{ij}` clear stays clear of the true
+image, a pair inside that band is held where it is (the occluder image's position error does not shrink
+with the command, and may be larger than the scene allows), a pair past the margin gets none.
 """
 
 from __future__ import annotations
@@ -278,7 +279,9 @@ class OcclusionLimit(Barrier):
         b = self.tightening(context)
         if b is None:
             return y, dy, lower, upper
-        lower = lower + np.where(y >= self._margin, b, 0.0)  # as tightened_interval
+        # a pair inside its tightened band is held there (never pushed out: the occluder image's position
+        # error is no twist's, and can exceed what the scene allows); a pair past the margin gets none
+        lower = lower + np.minimum(b, np.maximum(y - self._margin, 0.0))
         return twist_rows(context, self._gain, y, dy, lower, upper)
 
     def distances(self, context) -> np.ndarray:
