@@ -19,6 +19,7 @@ from .errors import (
     TermDefinitionError,
     UnknownOptionError,
 )
+from .estimation import BroydenJacobian, EstimatedInteraction, EstimatedTask
 from .features import (
     Depth,
     Ellipse,
@@ -78,6 +79,9 @@ __version__ = "0.1.0"
 
 __all__ = [
     "AdaptiveGain",
+    "BroydenJacobian",
+    "EstimatedInteraction",
+    "EstimatedTask",
     "Barrier",
     "BoxLimit",
     "CapsuleOccluder",

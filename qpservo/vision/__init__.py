@@ -3,7 +3,8 @@
 One module per measurement: :mod:`.blobs` (coloured disc centroids), :mod:`.regions` (area moments and
 the ellipse of a dark region), :mod:`.lines` (the edges of a dark square), :mod:`.line` (a dark
 line on the floor), :mod:`.markers` (ArUco corners
-and their pose by ``solvePnP``). Every function returns pixel coordinates [px] and takes a
+and their pose by ``solvePnP``), :mod:`.homography` (the partial pose
+between two images of a plane). Every function returns pixel coordinates [px] and takes a
 :class:`~qpservo.camera.PinholeCamera` where it converts to normalized coordinates. The controller never
 imports this package.
 """
