@@ -315,13 +315,14 @@ register_scenario(_PANDA_IBVS.replace(
 ))
 register_scenario(_EYE_TO_HAND)
 # eye_to_hand_self_occlusion: the fixed camera of panda_eye_to_hand_side, below and in front of the
-# flange's home position, 0.50 m away, looks at the marker plate 58 deg off its normal, across the side
-# opposite the hand's own camera housing. The start turns the flange 1.64 rad about its axis (and the arm
-# a little): turning it back, the classic law's path brings the housing in front of the red disc, whose
+# flange's home position, 0.50 m away, looks at the marker plate 58 deg off its normal, square to the
+# side the hand's own camera housing stands on. The start turns the flange 1.64 rad about its axis (and
+# the arm a little), so that the camera looks across the housing, whose image lies between the red and
+# the yellow disc; turning it back, the classic law's path sweeps the housing over the red disc, whose
 # centre is hidden for 21 steps (0.36-0.76 s; geometric and image mode alike; in image mode the partly
 # covered blob's centroid is pulled up to 5.2 px off the disc's projection). The QP law with the housing
 # as an occluder (the capsule containing the box) and a 13 px margin (the discs image 9-10 px in radius:
-# the whole disc stays clear) keeps every disc in sight (image mode: every centroid within 0.35 px of the
+# the whole disc stays clear) keeps every disc in sight (image mode: every centroid within 0.4 px of the
 # true projection at every step) and converges at 4.5 s in both modes; at the goal the nearest disc
 # centre is 24.7 px from the housing's image (15.5 px more than the disc's image radius).
 register_scenario(_EYE_TO_HAND.replace(
