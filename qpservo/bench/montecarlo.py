@@ -274,7 +274,8 @@ def plot(data: dict, path: Path) -> Path:
 
 
 def _group_label(row: dict) -> str:
-    return f"{row['scenario']}\n{row['mode']}, {row['integration']}"
+    """``robot / mode / integration`` on three lines (the scenario's first word is its robot)."""
+    return f"{row['scenario'].split('_')[0]}\n{row['mode']}\n{row['integration']}"
 
 
 def outputs(args: argparse.Namespace, suite: str) -> Path:
