@@ -39,6 +39,7 @@ from ..qp.objectives.damping import DampingObjective
 from ..qp.objectives.visual import VisualObjective
 from ..qp.prediction import (
     DISPLACEMENT,
+    TWIST_BOUND,
     WIDENING,
     InnovationMonitor,
     LatencyPredictor,
@@ -83,8 +84,8 @@ class QPLaw:
         measurement_timeout: a step whose ``measurement_age`` exceeds this [s] is a safe stop (``None``:
             never).
         compensate_latency: predict the features and the tracked points from the time the measurement
-            was taken (``step(..., measurement_age=)``) to the step, from the law's own commands since
-            then (:mod:`qpservo.qp.prediction`).
+            was taken (``step(..., measurement_age=)``) to the step, from the joint motion recorded at
+            the law's steps since then (:mod:`qpservo.qp.prediction`).
         innovation_noise_px: innovation [px] the monitor always allows (pixel noise), >= 0.
 
     With ``compensate_latency`` or a limit given an ``uncertainty``, every step carries a
@@ -381,7 +382,7 @@ class QPLaw:
             assembly, problem, result, solved, relaxed_time = self._attempt(ctx, soften=True)
             solve_time += relaxed_time
             results, status = (*results, (_RELAXED, result)), "relaxed"
-        if report is not None:
+        if report is not None and TWIST_BOUND in ctx.memo:  # an uncertain limit tightened its rows
             self._certify(ctx, report, result)
         if result.found:
             x = result.x
