@@ -43,6 +43,7 @@ def test_matching_uncertainty_holds_the_true_field_of_view_and_joint_limits(name
     ("panda_pbvs", "latency 3 frames", 40),
     ("panda_pbvs", "focal length +20 %", 40),
     ("eye_to_hand", "hand-eye 5 deg / 2 cm", 30),
+    ("panda_ibvs", "depth -50 %", 30),
 ])
 def test_matching_uncertainty_holds_the_true_field_of_view_in_image_mode(name, fault, steps):
     sensor, fix = FAULTS[fault]
