@@ -19,6 +19,7 @@ The constraint margins and pixel errors of the record are computed from the true
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -241,6 +242,7 @@ def run_servo(
                  camera=truth.camera if truth is not None else None,
                  uv_desired=None if uv_desired is None else np.asarray(uv_desired, dtype=float))
     e_prev = J_prev = None
+    takes_age = "measurement_age" in inspect.signature(controller).parameters
     q_dot_cmd = np.zeros(robot.nq)
     lost_for = 0
     for k in range(steps):
@@ -257,10 +259,11 @@ def run_servo(
             target_motion = None
             if feedforward and e_prev is not None and e_prev.shape == e.shape:
                 target_motion = (e - e_prev) / dt - J_prev @ q_dot_meas
-            # the measurement's age [s] (latency, dropped frames) reaches the law when it is not zero
+            # the measurement's age [s] (latency, dropped frames) reaches the law when it is not zero and
+            # the controller takes it (a wrapper with the older signature is called as before)
             age = sensor.age(obs) if hasattr(sensor, "age") else 0.0
-            cmd = controller(task, ctrl_robot, q, keep_visible=keep, target_motion=target_motion,
-                             **({"measurement_age": age} if age > 0 else {}))
+            extra = {"measurement_age": age} if age > 0 and takes_age else {}
+            cmd = controller(task, ctrl_robot, q, keep_visible=keep, target_motion=target_motion, **extra)
             if feedforward:
                 J_prev = cmd.J  # the task Jacobian the controller used (eye-in-hand or eye-to-hand)
             e_prev = e
