@@ -83,6 +83,8 @@ class _Jet:
         return self._lift(other) / self
 
     def __pow__(self, k: float) -> _Jet:
+        if k == 0:  # x^0 = 1 everywhere, also at x = 0 (where k x^(k-1) is 0 * inf)
+            return _Jet(1.0, np.zeros(6))
         return _Jet(self.value**k, k * self.value ** (k - 1) * self.rate)
 
     def sqrt(self) -> _Jet:
