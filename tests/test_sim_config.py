@@ -45,6 +45,15 @@ def test_run_scenario_is_the_runner_with_fields_replaced():
     assert np.array_equal(rec_wrapper.arrays("q_dot_cmd"), rec_runner.arrays("q_dot_cmd"))
 
 
+
+def test_run_scenario_keeps_the_scenarios_own_faults_unless_given():
+    faulty = scenario("panda_ibvs").replace(focal_scale=1.2, noise_px=0.5)
+    kept, _ = run_scenario(faulty, "qp", steps=5, seed=2)
+    same, _ = run_trial(faulty.replace(steps=5), seed=2)
+    nominal, _ = run_scenario(faulty, "qp", steps=5, seed=2, intrinsics_scale=1.0, noise_px=0.0)
+    assert np.array_equal(kept.arrays("q_dot_cmd"), same.arrays("q_dot_cmd"))
+    assert not np.allclose(kept.arrays("q_dot_cmd"), nominal.arrays("q_dot_cmd"))
+
 def test_replace_routes_each_field_to_its_part():
     sc = scenario("panda_pbvs")
     new = sc.replace(law="classic", noise_px=2.0, integration="kinematic", kind="aruco", steps=7,

@@ -549,20 +549,20 @@ def run_scenario(
     mode: str = "geometric",
     solver: str = "daqp",
     steps: int | None = None,
-    noise_px: float = 0.0,
-    latency_frames: int = 0,
-    drop_rate: float = 0.0,
-    depth_scale: float = 1.0,
-    intrinsics_scale: float = 1.0,
+    noise_px: float | None = None,
+    latency_frames: int | None = None,
+    drop_rate: float | None = None,
+    depth_scale: float | None = None,
+    intrinsics_scale: float | None = None,
     hand_eye_error=None,
-    feedforward: bool = False,
+    feedforward: bool | None = None,
     video_every: int = 0,
     seed: int = 0,
     progress=None,
     setup: Setup | None = None,
 ) -> tuple[Record, Metrics]:
-    """:func:`run_trial` of a scenario with these fields set to the arguments (whose defaults are the
-    nominal values: no fault, no feedforward); the scenario keeps the rest of its configuration.
+    """:func:`run_trial` of a scenario with the fields given set to the arguments; an argument left at
+    ``None`` keeps the scenario's own value (its faults, e.g. ``panda_broyden``'s focal error, stay).
 
     Args:
         name: a scenario name of :data:`SCENARIOS` (or a :class:`Scenario`).
@@ -577,9 +577,10 @@ def run_scenario(
         video_every: keep a video frame every this many steps.
     """
     sc = name if isinstance(name, Scenario) else scenario(name)
-    config = sc.replace(law=law, solver=solver, mode=mode, steps=steps or sc.steps, noise_px=noise_px,
-                        latency_frames=latency_frames, drop_rate=drop_rate, depth_scale=depth_scale,
-                        focal_scale=intrinsics_scale, hand_eye_error=hand_eye_error, feedforward=feedforward)
+    faults = dict(noise_px=noise_px, latency_frames=latency_frames, drop_rate=drop_rate, depth_scale=depth_scale,
+                  focal_scale=intrinsics_scale, hand_eye_error=hand_eye_error, feedforward=feedforward)
+    config = sc.replace(law=law, solver=solver, mode=mode, steps=steps or sc.steps,
+                        **{k: v for k, v in faults.items() if v is not None})
     return run_trial(config, seed, setup=setup, progress=progress, video_every=video_every)
 
 
