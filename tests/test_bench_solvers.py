@@ -150,7 +150,7 @@ def test_the_qpbenchmark_test_set_reads_the_exported_problems(tmp_path):
     import importlib.util
     from pathlib import Path
 
-    qpbenchmark = pytest.importorskip("qpbenchmark")
+    import qpbenchmark  # the test extra installs it
     path = Path(__file__).resolve().parents[1] / "benchmarks" / "qpbenchmark" / "qpservo_replay.py"
     spec = importlib.util.spec_from_file_location("qpservo_replay", path)
     module = importlib.util.module_from_spec(spec)

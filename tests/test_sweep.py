@@ -35,7 +35,7 @@ def test_a_trial_that_raises_raises_here():
 
 
 def test_dask_cluster_gives_the_process_pool_rows():
-    distributed = pytest.importorskip("dask.distributed")
+    from dask import distributed  # the test extra installs it
     planned = montecarlo.plan(1, 0, quick=True)
     pairs = [(c, s) for _, c, s in planned]
     pool = montecarlo.rows(planned, run_trials(pairs, workers=2, progress=False))
