@@ -31,7 +31,9 @@ solve time (shift :data:`SHIFT_US`, as qpbenchmark) with every failure counted a
 control period (as qpbenchmark counts a failure at its time limit); ``success_rate`` in [0, 1], the
 fraction of solves that found a solution with a primal residual at most :data:`PRIMAL_TOLERANCE`
 (closed loop: the step's hard problem was solved, :func:`hard_solved`: a ``"relaxed"`` step after a
-failed hard solve or a safe stop is a failure), as qpbenchmark's success rate; ``over_time_limit``
+failed hard solve or a safe stop is a failure; replay and one step: and its cost within
+:data:`OPTIMALITY_TOLERANCE` of the reference's, a feasible point is not an optimum), as qpbenchmark's
+success rate asks for the optimality conditions; ``over_time_limit``
 in [0, 1], the fraction of solves that took longer than the control period (a missed deadline: the
 solvers are given no time limit of their own); ``max_violation`` the largest primal
 residual of a found solution on its own problem [row units: rad/s, px]; ``max_objective_gap`` (replay
@@ -73,6 +75,9 @@ REFERENCE = "daqp"
 #: A found solution counts as a success when its largest constraint violation is at most this [row
 #: units: rad/s for the joint rows, px for the image rows].
 PRIMAL_TOLERANCE = 1e-6
+#: On a replayed problem a found solution counts as a success when its cost exceeds the reference's
+#: by at most this, relative (:func:`objective_gap`): feasible is not enough, it must be the optimum.
+OPTIMALITY_TOLERANCE = 1e-6
 SHIFT_US = 10.0
 DEFAULT_TRIALS = 3
 QUICK_STEPS = 15
@@ -248,12 +253,14 @@ def replay(recorded: list[Recorded], solvers, trials: int, seed: int, progress=N
                     violation = _violation(P, x)
                     samples.solve_us.append(dt)
                     samples.violation.append(violation)
-                    samples.success.append(x is not None and violation <= PRIMAL_TOLERANCE)
-                    samples.late.append(dt > limit_us)
                     ref = rec.x[k]
                     both = x is not None and ref is not None
+                    gap = objective_gap(P, x, ref) if both else float("nan")
+                    samples.success.append(x is not None and violation <= PRIMAL_TOLERANCE
+                                           and (ref is None or gap <= OPTIMALITY_TOLERANCE))
+                    samples.late.append(dt > limit_us)
                     samples.diff.append(float(np.max(np.abs(x[: P.nv] - ref[: P.nv]))) if both else float("nan"))
-                    samples.gap.append(objective_gap(P, x, ref) if both else float("nan"))
+                    samples.gap.append(gap)
                     _count(samples.statuses, status)
                 if progress is not None:
                     progress.update(1)
@@ -295,11 +302,11 @@ def one_step_samples(solvers, repeats: int, budget_s: float) -> dict:
             s.solve_us.append(st.solve_time * 1e6)
             s.step_us.append((st.solve_time + st.build_time) * 1e6)
             s.violation.append(violation)
-            s.success.append(hard_solved(st) and violation <= PRIMAL_TOLERANCE)
+            gap = objective_gap(st.problem, st.x, reference.x) if found else float("nan")
+            s.success.append(hard_solved(st) and violation <= PRIMAL_TOLERANCE and gap <= OPTIMALITY_TOLERANCE)
             s.late.append(st.solve_time > DT)
             s.diff.append(float(np.max(np.abs(st.q_dot - reference.q_dot))))
-            if found:
-                s.gap.append(objective_gap(st.problem, st.x, reference.x))
+            s.gap.append(gap)
             _count(s.statuses, st.status)
         s.wall_us = list(wall)
         out[key] = s
@@ -430,7 +437,8 @@ def run(trials: int, quick: bool = False, progress: bool = True, seed: int = 0, 
 
     return report("solvers", rows, seed, trials, quick=quick, solvers=list(solvers), reference=REFERENCE,
                   direct_adapters=sorted(n for n in DIRECT_SOLVERS if n in solvers),
-                  scenarios=list(scenarios), steps=steps, primal_tolerance=PRIMAL_TOLERANCE, shift_us=SHIFT_US,
+                  scenarios=list(scenarios), steps=steps, primal_tolerance=PRIMAL_TOLERANCE,
+                  optimality_tolerance=OPTIMALITY_TOLERANCE, shift_us=SHIFT_US,
                   replayed_problems={r.scenario: len(r.problems) for r in records}, exported=len(exported),
                   load_average_start=load_start, load_average_end=_load(),
                   duration_s=round(time.perf_counter() - t0, 1))
@@ -469,7 +477,8 @@ def markdown(data: dict) -> str:
         "`step_us` the law's full step (`solve_time + build_time`); shifted geomean: shift "
         f"{data['shift_us']:g} us, a failure counted at the time limit (the control period, `time_limit_us`)",
         f"- `success_rate`: solution found with primal residual <= {data['primal_tolerance']:g} (closed loop: "
-        "of the step's hard problem; a `relaxed` step after a failed hard solve is a failure); `over_time_limit`: fraction of solves longer than the control period (no solver "
+        "of the step's hard problem; a `relaxed` step after a failed hard solve is a failure; replay and one "
+        f"step: and a cost within {data['optimality_tolerance']:g} of DAQP's, relative); `over_time_limit`: fraction of solves longer than the control period (no solver "
         "is given a time limit); `max_violation`: largest primal residual of a found solution "
         "[rad/s, px]; `max_diff_vs_reference`: largest |q_dot - q_dot_daqp| [rad/s] on the same problem; "
         "`max_objective_gap`: largest (f(x) - f(x_daqp)) / (1 + |f(x_daqp)|) on the same problem",
