@@ -23,7 +23,8 @@ def test_every_scenario_fault_and_law_has_a_row(quick):
     out, data = quick
     check_contract(data, "faults", 1)
     keys = [(r["scenario"], r["fault"], r["law"]) for r in data["rows"]]
-    assert keys == [(s, f, law) for s in faults.SCENARIOS for f in faults.FAULTS for law in faults.LAWS]
+    assert keys == [(s, f, law) for s in faults.SCENARIOS for f in faults.FAULTS for law in faults.LAWS
+                    if law != "qp+bounds" or f in faults.MATCHING]
     assert len(faults.FAULTS) == 14
     md = out.with_suffix(".md").read_text()
     assert "Not applicable today" in md and out.with_suffix(".png").read_bytes()[:4] == b"\x89PNG"
@@ -33,7 +34,7 @@ def test_a_fault_that_does_not_apply_is_reported_not_run(quick):
     rows = {(r["scenario"], r["fault"], r["law"]): r for r in quick[1]["rows"]}
     for (name, fault, law), r in rows.items():
         reason = faults.not_applicable(scenario(name) if name != "panda_random_points" else
-                                       faults.Starts(name)(0), fault, law)
+                                       faults.Starts(name)(0), fault, "qp" if law == "qp+bounds" else law)
         assert r["applies"] == (reason is None) and r["note"] == reason
         assert (r["trials"] == 0) == (reason is not None)
     r = rows[("eye_to_hand", "unexpected target motion", "qp")]
@@ -55,5 +56,13 @@ def test_a_fault_changes_the_trial_it_applies_to():
     assert by_fault["latency 3 frames"].sensor.latency_frames == 3
     assert by_fault["depth Z* for Z"].sensor.depth == "desired"
     assert by_fault["unexpected target motion"].target.motion is not None
+    # qp+bounds: the same fault, and the law told its bound
+    stated = {key["fault"]: config for key, config, _ in planned
+              if key["scenario"] == "panda_random_points" and key["law"] == "qp+bounds"}
+    assert set(stated) == set(faults.MATCHING)
+    assert stated["depth -50 %"].sensor.depth_scale == 0.5
+    assert stated["depth -50 %"].controller.uncertainty.depth == 0.5
+    assert stated["latency 3 frames"].controller.compensate_latency
+    assert by_fault["latency 3 frames"].controller.compensate_latency is False
     with pytest.raises(Exception, match="cosmic rays"):
         faults.not_applicable(by_fault["none"], "cosmic rays", "qp")

@@ -6,23 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from qpservo.sim.config import SensorConfig
+from qpservo.bench.faults import MATCHING, fault_changes
 from qpservo.sim.scenarios import run_trial, scenario
 from qpservo.uncertainty import Uncertainty
 
-HAND_EYE = SensorConfig.hand_eye((0.02, 0.0, 0.0), (0.0, np.deg2rad(5.0), 0.0))  # 2 cm, 5 deg
-#: fault -> (sensor fields, the matching controller fields)
-FAULTS = {
-    "latency 1 frame": (dict(latency_frames=1), dict(compensate_latency=True)),
-    "latency 3 frames": (dict(latency_frames=3), dict(compensate_latency=True)),
-    "focal length +20 %": (dict(focal_scale=1.2), dict(uncertainty=Uncertainty(focal=0.2))),
-    "focal length -20 %": (dict(focal_scale=0.8), dict(uncertainty=Uncertainty(focal=0.2))),
-    "principal point 10 px": (dict(principal_point_offset=(10.0, 10.0)), dict(uncertainty=Uncertainty(principal_point=10.0))),
-    "hand-eye 5 deg / 2 cm": (dict(hand_eye_error=HAND_EYE),
-                              dict(uncertainty=Uncertainty(rotation=np.deg2rad(5.0), translation=0.02))),
-    "depth +50 %": (dict(depth_scale=1.5), dict(uncertainty=Uncertainty(depth=0.5))),
-    "depth -50 %": (dict(depth_scale=0.5), dict(uncertainty=Uncertainty(depth=0.5))),
-}
+#: fault -> (sensor fields, the matching controller fields): the fault suite's own (one place)
+FAULTS = {fault: (fault_changes(fault), stated) for fault, stated in MATCHING.items()}
 SCENARIOS = ("panda_pbvs", "panda_ibvs", "eye_to_hand")
 STEPS = 80  # the constraints are at stake early: the PBVS marker leaves the classic law's image 0.12 s in
 
@@ -61,7 +50,7 @@ def _commands(sc):
     ("panda_pbvs", dict(noise_px=2.0)),  # the pose is re-estimated from the noisy corners (geometric too)
     ("panda_pbvs", dict(focal_scale=1.2)),  # ... through the law's intrinsics
     ("panda_pbvs", dict(principal_point_offset=(10.0, 10.0))),
-    ("eye_to_hand", dict(hand_eye_error=HAND_EYE)),  # the fixed camera's extrinsics error
+    ("eye_to_hand", fault_changes("hand-eye 5 deg / 2 cm")),  # the fixed camera's extrinsics error
     ("panda_ibvs", dict(focal_scale=1.2)),
 ])
 @pytest.mark.parametrize("law", ["classic", "qp"])

@@ -1,8 +1,10 @@
 r"""``qpservo bench faults``: the classic law and the QP law under each defect of a real camera setup.
 
 For every scenario of :data:`SCENARIOS` and every fault of :data:`FAULTS`, seeded trials (a start
-drawn around the scenario's, the noise and dropped frames drawn from the same seed) run with both laws,
-geometric measurements and MuJoCo physics; a row holds the measures of :mod:`.montecarlo` (convergence,
+drawn around the scenario's, the noise and dropped frames drawn from the same seed) run with the
+classic law, the QP law, and (``qp+bounds``, for the faults of :data:`MATCHING`) the QP law given the
+fault's bound (an :class:`~qpservo.uncertainty.Uncertainty`, or latency compensation); geometric
+measurements and MuJoCo physics; a row holds the measures of :mod:`.montecarlo` (convergence,
 time to converge, final error [px], steps outside the image or past a joint limit, worst margins).
 
 Every (scenario, fault, law) has a row. A fault that does not reach a law's computation today is
@@ -20,7 +22,10 @@ import numpy as np
 from .common import report, write_json
 from .montecarlo import COLUMNS, Sampler, markdown, outputs, summarize
 
-LAWS = ("classic", "qp")
+LAWS = ("classic", "qp", "qp+bounds")
+"""``qp+bounds``: the QP law told what it does not know: the :data:`MATCHING` controller fields of the
+fault (an :class:`~qpservo.uncertainty.Uncertainty` that bounds it, or latency compensation); run only
+for the faults :data:`MATCHING` lists."""
 #: the scenarios: the montecarlo Panda trials (random start and target) and named scenarios with their
 #: start moved by up to START_SPREAD per joint
 SCENARIOS = ("panda_random_points", "panda_pbvs", "eye_to_hand", "ur5e_ellipse")
@@ -54,6 +59,36 @@ def _faults() -> dict:
 
 
 FAULTS = tuple(_faults())
+
+
+def _matching() -> dict:
+    from ..uncertainty import Uncertainty
+
+    return {
+        "depth +50 %": dict(uncertainty=Uncertainty(depth=0.5)),
+        "depth -50 %": dict(uncertainty=Uncertainty(depth=0.5)),
+        "focal length +20 %": dict(uncertainty=Uncertainty(focal=0.2)),
+        "focal length -20 %": dict(uncertainty=Uncertainty(focal=0.2)),
+        "principal point 10 px": dict(uncertainty=Uncertainty(principal_point=10.0)),
+        "hand-eye 5 deg / 2 cm": dict(uncertainty=Uncertainty(rotation=np.deg2rad(5.0), translation=0.02)),
+        "latency 1 frame": dict(compensate_latency=True),
+        "latency 3 frames": dict(compensate_latency=True),
+    }
+
+
+#: fault -> the controller fields that state it to the QP law (law ``qp+bounds``): the bound of the fault
+#: as an :class:`~qpservo.uncertainty.Uncertainty`, or latency compensation. The faults not listed (pixel
+#: noise, dropped frames, the unexpected target motion, Z* for Z) have no bound to state.
+MATCHING = _matching()
+
+
+def fault_changes(fault: str) -> dict:
+    """The scenario fields [sensor, target motion] that inject ``fault`` (one of :data:`FAULTS`)."""
+    if fault not in FAULTS:
+        from ..errors import UnknownOptionError
+
+        raise UnknownOptionError("fault", fault, FAULTS)
+    return _faults()[fault]
 
 #: (scenario tag, fault) -> why the fault does not reach the laws today: a reason (every law) or
 #: {law: reason}. The tag is ``eye_to_hand`` for a fixed camera, else the task builder's class name.
@@ -120,12 +155,16 @@ def plan(trials: int, seed: int, quick: bool = False) -> tuple[list, list]:
             configs = [c.replace(steps=min(c.steps, QUICK_STEPS)) for c in configs]
         for fault, changes in faults.items():
             for law in LAWS:
-                reason = not_applicable(configs[0], fault, law)
+                stated = MATCHING.get(fault) if law == "qp+bounds" else {}
+                if stated is None:
+                    continue  # nothing to state: the qp row is that run
+                reason = not_applicable(configs[0], fault, "qp" if law == "qp+bounds" else law)
                 key = dict(scenario=name, fault=fault, law=law, mode="geometric", integration="physics",
                            applies=reason is None, note=reason)
                 keys.append(key)
                 if reason is None:
-                    planned += [(key, c.replace(law=law, **changes), seed + i) for i, c in enumerate(configs)]
+                    planned += [(key, c.replace(law="qp" if law == "qp+bounds" else law, **changes, **stated),
+                                 seed + i) for i, c in enumerate(configs)]
     return keys, planned
 
 
