@@ -163,3 +163,25 @@ def markdown_table(rows: list[dict], columns: list[str], formats: dict | None = 
             cells.append("-" if v is None else format(v, formats.get(c, "")))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def output_path(args, suite: str) -> Path:
+    """The JSON path of ``args.out``: a ``.json`` file, or a folder to write ``<suite>.json`` in
+    (default ``benchmarks/results/<suite>.json``)."""
+    out = Path(getattr(args, "out", None) or f"benchmarks/results/{suite}.json")
+    return out if out.suffix == ".json" else out / f"{suite}.json"
+
+
+def write_outputs(data: dict, out: Path, markdown: str, plot=None, extra: str = "") -> int:
+    """Write a suite's report: ``out`` (JSON, null never NaN), the Markdown beside it (``.md``) and,
+    with ``plot(data, path)``, its PNG (``.png``); print the Markdown and what was written (``extra``
+    appended). Returns 0 (the suite's exit code)."""
+    write_json(data, out)
+    out.with_suffix(".md").write_text(markdown)
+    written = [out, out.with_suffix(".md")]
+    if plot is not None:
+        plot(data, out.with_suffix(".png"))
+        written.append(out.with_suffix(".png"))
+    print(markdown)
+    print("wrote " + ", ".join(str(p) for p in written) + extra)
+    return 0

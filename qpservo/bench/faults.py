@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import report, write_json
-from .montecarlo import COLUMNS, Sampler, markdown, outputs, summarize
+from .common import output_path, report, write_outputs
+from .montecarlo import COLUMNS, Sampler, markdown, summarize
 
 LAWS = ("classic", "qp", "qp+bounds")
 """``qp+bounds``: the QP law told what it does not know: the :data:`MATCHING` controller fields of the
@@ -241,11 +241,4 @@ def main(args: argparse.Namespace) -> int:
     trials = getattr(args, "trials", None) or (1 if quick else 5)
     data = run(trials, int(getattr(args, "seed", 0) or 0), quick, getattr(args, "workers", None),
                getattr(args, "scheduler", None), progress=bool(getattr(args, "progress", True)))
-    out = outputs(args, "faults")
-    write_json(data, out)
-    md = table(data)
-    out.with_suffix(".md").write_text(md)
-    plot(data, out.with_suffix(".png"))
-    print(md)
-    print(f"wrote {out}, {out.with_suffix('.md')}, {out.with_suffix('.png')}")
-    return 0
+    return write_outputs(data, output_path(args, "faults"), table(data), plot)

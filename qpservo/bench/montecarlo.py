@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import markdown_table, report, write_json
+from .common import markdown_table, output_path, report, write_outputs
 
 LAWS = ("classic", "redundancy", "qp")
 #: (measurement mode, integration) of the rows
@@ -278,12 +278,6 @@ def _group_label(row: dict) -> str:
     return f"{row['scenario'].split('_')[0]}\n{row['mode']}\n{row['integration']}"
 
 
-def outputs(args: argparse.Namespace, suite: str) -> Path:
-    """The JSON path of ``args.out`` (a ``.json`` file, or a folder to write ``<suite>.json`` in)."""
-    out = Path(getattr(args, "out", None) or f"benchmarks/results/{suite}.json")
-    return out if out.suffix == ".json" else out / f"{suite}.json"
-
-
 def run(trials: int, seed: int = 0, quick: bool = False, workers=None, scheduler=None, progress=True) -> dict:
     """Plan, run (:func:`qpservo.sim.sweep.run_trials`) and summarize the suite: the report dict."""
     from ..sim.sweep import run_trials
@@ -301,11 +295,4 @@ def main(args: argparse.Namespace) -> int:
     trials = getattr(args, "trials", None) or (2 if quick else 20)
     data = run(trials, int(getattr(args, "seed", 0) or 0), quick, getattr(args, "workers", None),
                getattr(args, "scheduler", None), progress=bool(getattr(args, "progress", True)))
-    out = outputs(args, "montecarlo")
-    write_json(data, out)
-    md = markdown(data)
-    out.with_suffix(".md").write_text(md)
-    plot(data, out.with_suffix(".png"))
-    print(md)
-    print(f"wrote {out}, {out.with_suffix('.md')}, {out.with_suffix('.png')}")
-    return 0
+    return write_outputs(data, output_path(args, "montecarlo"), markdown(data), plot)

@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import _load, interleaved, markdown_table, report, summary, write_json
+from .common import _load, interleaved, markdown_table, output_path, report, summary, write_outputs
 from .step import GAIN, classic_step_fn, qp_law, qp_step_fn, scene
 
 POINTS = (4, 16, 64, 256, 1024)
@@ -299,15 +299,6 @@ def main(args: argparse.Namespace) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     quick = bool(getattr(args, "quick", False))
     trials = getattr(args, "trials", None) or (QUICK_TRIALS if quick else DEFAULT_TRIALS)
-    out = Path(getattr(args, "out", None) or "benchmarks/results/scaling.json")
-    if out.suffix != ".json":
-        out = out / "scaling.json"
     data = run(int(trials), quick, progress=bool(getattr(args, "progress", True)),
                seed=int(getattr(args, "seed", 0) or 0))
-    write_json(data, out)
-    md = markdown(data)
-    out.with_suffix(".md").write_text(md)
-    plot(data, out.with_suffix(".png"))
-    print(md)
-    print(f"wrote {out}, {out.with_suffix('.md')}, {out.with_suffix('.png')}")
-    return 0
+    return write_outputs(data, output_path(args, "scaling"), markdown(data), plot)

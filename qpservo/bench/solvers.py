@@ -65,7 +65,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import _load, interleaved, markdown_table, report, shifted_geomean, write_json
+from .common import (
+    _load,
+    interleaved,
+    markdown_table,
+    output_path,
+    report,
+    shifted_geomean,
+    write_outputs,
+)
 
 SCENARIOS = ("panda_ibvs", "panda_pbvs", "eye_to_hand", "pan_tilt_tracking")
 ONE_STEP = "one step, 4 points"
@@ -570,16 +578,7 @@ def main(args: argparse.Namespace) -> int:
     """Run the suite; write ``args.out`` (JSON), ``solvers.md`` and ``solvers.png`` beside it."""
     quick = bool(getattr(args, "quick", False))
     trials = int(getattr(args, "trials", None) or (1 if quick else DEFAULT_TRIALS))
-    out = Path(getattr(args, "out", None) or "benchmarks/results/solvers.json")
-    if out.suffix != ".json":
-        out = out / "solvers.json"
     data = run(trials, quick, progress=bool(getattr(args, "progress", True)), seed=int(getattr(args, "seed", 0) or 0),
                export_dir=getattr(args, "export", None), export_every=int(getattr(args, "export_every", 1) or 1))
-    write_json(data, out)
-    md = markdown(data)
-    out.with_suffix(".md").write_text(md)
-    plot(data, out.with_suffix(".png"))
-    print(md)
-    print(f"wrote {out}, {out.with_suffix('.md')}, {out.with_suffix('.png')}"
-          + (f"; {data['exported']} problems in {args.export}" if data["exported"] else ""))
-    return 0
+    return write_outputs(data, output_path(args, "solvers"), markdown(data), plot,
+                         f"; {data['exported']} problems in {args.export}" if data["exported"] else "")

@@ -38,11 +38,10 @@ import subprocess
 import sys
 import time
 import warnings
-from pathlib import Path
 
 import numpy as np
 
-from .common import _load, interleaved, report, summary, timings, write_json
+from .common import _load, interleaved, output_path, report, summary, timings, write_outputs
 
 #: Franka Panda joint acceleration limits [rad/s^2] (datasheet) for the acceleration-limit row.
 PANDA_A_MAX = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
@@ -559,14 +558,6 @@ def main(args: argparse.Namespace) -> int:
     repeats = int(getattr(args, "repeats", 2000) or 2000)
     if quick:
         repeats = min(repeats, 50)
-    out = Path(getattr(args, "out", None) or "benchmarks/results/step.json")
-    if out.suffix != ".json":
-        out = out / "step.json"
     data = run(repeats, quick, progress=bool(getattr(args, "progress", True)),
                seed=int(getattr(args, "seed", 0) or 0))
-    write_json(data, out)
-    md = markdown(data)
-    out.with_suffix(".md").write_text(md)
-    print(md)
-    print(f"wrote {out}, {out.with_suffix('.md')}")
-    return 0
+    return write_outputs(data, output_path(args, "step"), markdown(data))
