@@ -102,3 +102,16 @@ def test_every_qpsolvers_backend_is_registered():
     import qpsolvers
 
     assert set(available_solvers()) == set(qpsolvers.available_solvers)
+
+
+@pytest.mark.parametrize("name", [n for n in ("highs", "clarabel") if n in available_solvers()])
+def test_a_backend_that_could_run_unbounded_has_a_time_limit(name):
+    """HiGHS and Clarabel get a wall-clock limit (a hard problem cannot hang the control loop); a solve
+    that hits it is a failed solve, which the law answers by relaxing or stopping safely."""
+    from qpservo.qp.solvers.qpsolvers_solver import DEFAULT_OPTIONS, TIME_LIMIT, QpsolversSolver
+
+    assert DEFAULT_OPTIONS[name]["time_limit"] == TIME_LIMIT > 0
+    P, x_expected = equality_and_inequality()
+    assert np.allclose(make_solver(name).solve(P).x, x_expected, atol=1e-6)
+    late = QpsolversSolver(name, time_limit=1e-9).solve(P)
+    assert not late.found and late.x is None

@@ -10,12 +10,17 @@ from ..problem import QPProblem
 from .base import SOLVER_FAILURES, Solver, SolverResult, exception_result, finite_result
 
 #: Tolerances tight enough for the 1e-8 equivalence with the classic law.
+#: Wall-clock limit [s] of the backends that have one and could otherwise run unbounded on a hard
+#: problem (HiGHS's QP solver was seen running for minutes on one random state of the property tests):
+#: a solve that hits it is a failed solve, so the law relaxes or stops safely instead of hanging.
+TIME_LIMIT = 1.0
+
 DEFAULT_OPTIONS: dict[str, dict] = {
-    "clarabel": {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12},
+    "clarabel": {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12, "time_limit": TIME_LIMIT},
     "piqp": {"eps_abs": 1e-11, "eps_rel": 1e-11},
     "proxqp": {"eps_abs": 1e-11, "eps_rel": 0.0},
     "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True, "max_iter": 20000},
-    "highs": {"qp_regularization_value": 1e-12},
+    "highs": {"qp_regularization_value": 1e-12, "time_limit": TIME_LIMIT},
     "quadprog": {},
     "daqp": {},
 }
