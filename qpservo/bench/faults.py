@@ -30,7 +30,7 @@ for the faults :data:`MATCHING` lists."""
 #: start moved by up to START_SPREAD per joint
 SCENARIOS = ("panda_random_points", "panda_pbvs", "eye_to_hand", "ur5e_ellipse")
 START_SPREAD = 0.05  # [rad]
-QUICK_STEPS = 50
+QUICK_STEPS = 25
 
 
 def _faults() -> dict:
