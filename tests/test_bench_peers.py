@@ -39,10 +39,13 @@ def test_the_json_follows_the_contract(result):
 
 @pytest.mark.parametrize("peer, tolerance", [("mvtb", 1e-9), ("mink", 1e-7)])
 def test_an_installed_peer_computes_the_same_command(result, peer, tolerance):
-    if not peers.installed(peer):
-        pytest.skip(f"{peer} not installed")
+    """With the peer installed (extra ``peers``) its command agrees with qpservo's; without it, its row
+    says "not installed" (no skip: both cases assert)."""
     _, data = result
     row = next(r for r in data["rows"] if r["package"] == peers.PEERS[peer][1])
+    if not peers.installed(peer):
+        assert row["status"] == "not installed" and row["median_us"] is None
+        return
     assert row["status"] == "ok" and row["version"]
     assert row["max_diff_vs_qpservo"] < tolerance  # the same twist / joint velocity [m/s, rad/s]
     assert row["ratio_to_qpservo"] > 0
