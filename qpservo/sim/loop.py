@@ -314,12 +314,18 @@ def run_servo(
                 t += dt_phys
                 if trajectory is not None:
                     scene.set_mocap_pose("target", trajectory(t))
-        if progress is not None:
-            progress(1)
         lost_for = lost_for + 1 if cmd.status == "lost" else 0
-        if lost_timeout is not None and lost_for * dt >= lost_timeout:
-            if progress is not None:
-                progress(steps - k - 1)
+        if step_done(progress, k, steps, lost_for * dt, lost_timeout):
             break
     scene.forward()
     return rec
+
+
+def step_done(progress, k: int, steps: int, lost_s: float, lost_timeout: float | None) -> bool:
+    """End of control step ``k`` of ``steps``: tick ``progress`` (a ``progress(n)`` callable or
+    ``None``) and say whether the run stops because the target has been lost for ``lost_s`` >=
+    ``lost_timeout`` [s] (then the remaining steps are ticked off too)."""
+    stop = lost_timeout is not None and lost_s >= lost_timeout
+    if progress is not None:
+        progress(steps - k if stop else 1)
+    return stop

@@ -39,7 +39,7 @@ from ..task import VisualTask
 from ..vision.line import floor_line, line_parameters
 from ._mujoco import mujoco
 from .controllers import Command
-from .loop import Record
+from .loop import Record, step_done
 from .measurement import Observation, Sensor
 from .metrics import Metrics, compute_metrics
 from .scene import Scene
@@ -432,12 +432,8 @@ def run_mobile_servo(
         for _ in range(n_sub):
             mujoco.mj_step(scene.model, scene.data)
             t += dt_phys
-        if progress is not None:
-            progress(1)
         lost_for = lost_for + 1 if cmd.status == "lost" else 0
-        if lost_timeout is not None and lost_for * dt >= lost_timeout:
-            if progress is not None:
-                progress(steps - k - 1)
+        if step_done(progress, k, steps, lost_for * dt, lost_timeout):
             break
     scene.forward()
     return rec
