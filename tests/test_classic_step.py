@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import qpservo as qs
+from qpservo import linalg
 from qpservo._validation import all_finite, as_finite
 from qpservo.features.projection import transform_points
 from qpservo.laws import classic_projector, large_projector, pseudo_inverse
@@ -83,12 +84,13 @@ def test_one_svd_per_step_even_with_the_large_projector(panda, monkeypatch):
     task, q = panda_task(panda)
     law = qs.ClassicLaw(0.5)
     calls = []
-    svd = np.linalg.svd
-    monkeypatch.setattr(np.linalg, "svd", lambda *a, **k: calls.append(1) or svd(*a, **k))
+    pinv_solve, svd = linalg.pinv_solve, np.linalg.svd
+    monkeypatch.setattr(linalg, "pinv_solve", lambda *a: calls.append("pinv_solve") or pinv_solve(*a))
+    monkeypatch.setattr(np.linalg, "svd", lambda *a, **k: calls.append("lapack") or svd(*a, **k))
     q_dot = law.joint_velocity(task, np.eye(6), panda.camera_jacobian(q), secondary=np.ones(7),
                                projector="large")
     law.joint_limit_avoidance(q, q_dot, panda.q_min, panda.q_max)
-    assert len(calls) == 1
+    assert calls == ["pinv_solve"] or calls == ["pinv_solve", "lapack"] and not linalg.uses_jacobi((8, 7))
 
 
 def test_pseudo_inverse_keeps_visp_threshold_semantics():

@@ -17,23 +17,23 @@ the rank and the row-space basis the projectors are built from, only when a seco
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from .. import linalg
 from .._validation import as_finite
 from ..errors import InvalidValueError, UnknownOptionError
 from ..task import VisualTask
 from .gain import AdaptiveGain, as_gain, gain_value
-from .redundancy import (
-    check_secondary,
-    classic_projector,
-    joint_limit_avoidance,
-    large_projector,
-    pseudo_inverse,
-)
+from .redundancy import check_secondary, classic_projector, joint_limit_avoidance, large_projector
 
 PROJECTORS = ("classic", "large")
+
+
+def _kernel_array(a: np.ndarray) -> np.ndarray:
+    """``a`` itself when C-contiguous and writeable, else a C-contiguous copy (a read-only cached
+    interaction matrix or a transposed view would compile the kernel once more)."""
+    flags = a.flags
+    return a if flags.c_contiguous and flags.writeable else np.array(a, order="C")
 
 
 class ClassicLaw:
@@ -167,17 +167,20 @@ class ClassicLaw:
             raise UnknownOptionError("projector", projector, PROJECTORS)
         J = np.asarray(J, dtype=float)
         e = np.asarray(e, dtype=float)
-        # one finiteness test for both (sums of squares: NaN or inf as soon as one entry is); the
-        # precise checks word the error (or pass, when only the squares overflowed)
-        if J.ndim != 2 or e.shape != J.shape[:1] or not math.isfinite(np.vdot(J, J) + np.vdot(e, e)):
+        if J.ndim != 2 or e.shape != J.shape[:1]:  # as_finite words the shape error
             J = as_finite("task Jacobian J (k, n)", J, ndim=2)
             e = as_finite("task error e", e, shape=(J.shape[0],))
+        # one call: finiteness of J and e, SVD, rank, J^+ and J^+ e (on C-contiguous writeable
+        # arrays: the one signature the kernel is compiled for)
+        finite, J_pinv, rank, Vr, q_dot = linalg.pinv_solve(_kernel_array(J), _kernel_array(e),
+                                                            self.pinv_threshold)
+        if not finite:  # as_finite names the bad array
+            as_finite("task Jacobian J (k, n)", J)
+            as_finite("task error e", e)
         k = J.shape[0]
-        J_pinv, self.rank, self._Vr = pseudo_inverse(J, self.pinv_threshold)
-        self.J, self.J_pinv, self.error = J, J_pinv, e
-        e1 = J_pinv @ e
-        self.lambda_ = gain_value(self.gain, e1)
-        q_dot = -self.lambda_ * e1
+        self.J, self.J_pinv, self.rank, self._Vr, self.error = J, J_pinv, rank, Vr, e
+        self.lambda_ = gain_value(self.gain, q_dot)
+        q_dot *= -self.lambda_  # q_dot held J^+ e
         if desired_rate is not None:
             q_dot += J_pinv @ as_finite("desired_rate", desired_rate, shape=(k,))
         if target_motion is not None:

@@ -17,8 +17,9 @@ from collections.abc import Callable
 
 import numpy as np
 
+from .. import linalg
 from .._validation import as_finite, ordered_bounds
-from ..errors import InvalidValueError
+from ..errors import InvalidValueError, NonFiniteError
 
 #: |e| below e0: classic projector; above e1: large projector; a sigmoid between (ViSP e0_, e1_).
 LARGE_PROJECTOR_SWITCH = (0.1, 0.7)
@@ -30,30 +31,25 @@ def pseudo_inverse(J: np.ndarray, threshold: float = 1e-6) -> tuple[np.ndarray, 
     r"""Moore-Penrose pseudo-inverse with ViSP's rank threshold, from one SVD.
 
     Singular values not above ``threshold * sigma_max`` are treated as 0 (ViSP
-    ``vpMatrix::pseudoInverse(Ap, sv, 1e-6, imA, imAt)``).
+    ``vpMatrix::pseudoInverse(Ap, sv, 1e-6, imA, imAt)``). The SVD is
+    :func:`qpservo.linalg.pinv_solve`'s (one-sided Jacobi for a step's small J, LAPACK for large ones).
 
     Args:
-        J: a finite (k, n) matrix (not checked here: the callers have).
+        J: a finite (k, n) matrix (its shape is not checked here: the callers have).
         threshold: relative singular-value threshold in (0, 1) [-].
 
     Returns:
         ``(J_pinv (n, k), rank, Vr (n, rank))`` with ``Vr`` an orthonormal basis of the row space of J,
         so that :math:`J^+ J = V_r V_r^\top`.
+
+    Raises:
+        NonFiniteError: J holds a NaN or an infinity.
     """
-    U, s, Vt = np.linalg.svd(J, full_matrices=False)
-    sv = s.tolist()  # sorted in decreasing order: the rank is the first index at or below the cut
-    rank = len(sv)
-    if rank and sv[0] > 0:
-        cut = threshold * sv[0]
-        while rank and sv[rank - 1] <= cut:
-            rank -= 1
-    else:
-        rank = 0
-    if rank == len(sv):  # full rank: no slicing
-        Vr = Vt.T
-        return (Vr / s) @ U.T, rank, Vr
-    Vr = Vt[:rank].T
-    return (Vr / s[:rank]) @ U[:, :rank].T, rank, Vr
+    J = np.ascontiguousarray(J, dtype=float)
+    finite, J_pinv, rank, Vr, _ = linalg.pinv_solve(J, np.zeros(J.shape[0]), threshold)
+    if not finite:
+        raise NonFiniteError(f"J must be finite, got {J}")
+    return J_pinv, rank, Vr
 
 
 def classic_projector(Vr: np.ndarray) -> np.ndarray:
