@@ -278,7 +278,12 @@ class QPLaw:
     @property
     def tracks_predictions(self) -> bool:
         """Whether steps predict and monitor (``compensate_latency`` or a limit with an ``uncertainty``)."""
-        return self.compensate_latency or any(getattr(limit, "uncertainty", None) is not None for limit in self._limits)
+        if self.compensate_latency:
+            return True
+        for limit in self._limits:
+            if limit.uncertainty is not None:
+                return True
+        return False
 
     # -- the step ----------------------------------------------------------------------------
     def context(self, task, robot, q, keep_visible=None, desired_rate=None, target_motion=None) -> StepContext:

@@ -16,12 +16,12 @@ One buffer also makes a snapshot of the step's problem one copy (:meth:`QPAssemb
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
 
 from .._compiled import compiled
+from .._validation import all_finite
 from .limits.base import BoxLimit, Limit
 from .objectives.base import Objective
 from .problem import QPProblem, RowBlock
@@ -113,19 +113,28 @@ class QPAssembly:
         self.objectives = tuple(objectives)
         self.limits = tuple(limits)
         self.soften = bool(soften)
+        self._boxes = tuple(isinstance(limit, BoxLimit) for limit in self.limits)
         self._key = None
         self.layout: Layout | None = None
 
-    def _kinds(self, context) -> tuple[tuple[int, ...], tuple[int, ...]]:
-        soften, n = self.soften, context.nv
-        kinds = tuple(SOFT if (limit.soft or (soften and limit.relaxable)) else
-                      BOX if isinstance(limit, BoxLimit) else HARD for limit in self.limits)
-        counts = tuple(n if kind == BOX else limit.num_rows(context) for limit, kind in zip(self.limits, kinds))
-        return kinds, counts
+    def _layout_key(self, context) -> tuple:
+        """``(n, kind_1, count_1, kind_2, count_2, ...)`` of this step: each limit's kind (a soft
+        flag may change between steps) and row count (the number of tracked points may)."""
+        soften = self.soften
+        key = [context.nv]
+        for limit, box in zip(self.limits, self._boxes):
+            if limit.soft or (soften and limit.relaxable):
+                key += (SOFT, limit.num_rows(context))
+            elif box:
+                key += (BOX, context.nv)
+            else:
+                key += (HARD, limit.num_rows(context))
+        return tuple(key)
 
-    def _configure(self, n: int, kinds, counts) -> None:
+    def _configure(self, key: tuple) -> None:
+        n, kinds, counts = key[0], key[1::2], key[2::2]
         layout = self.layout = Layout(n, self.limits, kinds, counts)
-        self._key = (n, kinds, counts)
+        self._key = key
         self.buffer = np.zeros(layout.size)
         self._finite_part = self.buffer[: layout.finite_end]
         v = layout.views(self.buffer)
@@ -158,9 +167,9 @@ class QPAssembly:
     def build(self, context) -> QPProblem:
         """The QP of this step (arrays are views of the assembly's buffer, overwritten by the next
         :meth:`build`: take :meth:`snapshot` to keep it)."""
-        kinds, counts = self._kinds(context)
-        if self._key is None or self._key[1] != kinds or self._key[2] != counts or self._key[0] != context.nv:
-            self._configure(context.nv, kinds, counts)
+        key = self._layout_key(context)
+        if key != self._key:
+            self._configure(key)
         dt = context.dt
         Hq, cq = self._Hq, self._cq
         Hq.fill(0.0)
@@ -178,10 +187,10 @@ class QPAssembly:
         return self.problem
 
     def is_finite(self) -> bool:
-        """No NaN or infinity in H, c and G (one sum; a bad term never reaches a solver). The
+        """No NaN or infinity in H, c and G (one compiled pass; a bad term never reaches a solver). The
         bounds and sides may be infinite; terms never make them NaN from finite inputs (user rows
         are checked when copied)."""
-        return math.isfinite(np.add.reduce(self._finite_part))
+        return all_finite(self._finite_part)
 
     def snapshot(self):
         """``(layout, buffer copy)``: the problem of the last :meth:`build`, kept (one copy);

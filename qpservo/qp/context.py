@@ -25,6 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._compiled import compiled
 from .._validation import all_finite, as_finite
 from ..errors import InvalidShapeError, InvalidValueError, NonFiniteError
 from ..features.points import ImagePoint
@@ -38,12 +39,15 @@ _EYE6.flags.writeable = False
 #: degrees is 0.05 rad, one at 30 deg is 30 rad).
 Q_RANGE_TOLERANCE = 0.5
 
-#: Up to this many joints the range check runs on Python floats (cheaper than numpy for a few).
-_FEW_JOINTS = 16
-
 #: One-entry cache of the widened range: the robot's ``q_min`` and ``q_max`` objects, then
-#: ``q_min - tol`` and ``q_max + tol`` as arrays and as lists, and whether both are finite.
-_RANGE: list = [None, None, None, None, None, None, False]
+#: ``q_min - tol`` and ``q_max + tol``, and whether both are finite.
+_RANGE: list = [None, None, None, None, False]
+
+
+@compiled
+def _within(q, lo, hi) -> bool:
+    """``lo <= q <= hi`` entry by entry (False at a NaN of q)."""
+    return bool(np.all((q >= lo) & (q <= hi)))
 
 
 def check_joint_range(robot, q: np.ndarray) -> bool:
@@ -52,8 +56,7 @@ def check_joint_range(robot, q: np.ndarray) -> bool:
     :class:`~qpservo.errors.NonFiniteError` when q is not finite. Returns whether q was compared with
     finite bounds (then it is also known to be finite); robots without ``q_min``/``q_max`` (or with
     other shapes) are not checked (``False``). Cheap: the widened range is kept while the robot's
-    limit arrays are the same objects, and a few joints are compared on Python floats (one pass for
-    the range and finiteness)."""
+    limit arrays are the same objects, and one compiled pass compares q with it (NaN fails too)."""
     try:
         q_min, q_max = robot.q_min, robot.q_max
     except AttributeError:
@@ -64,18 +67,14 @@ def check_joint_range(robot, q: np.ndarray) -> bool:
         hi = np.asarray(q_max, dtype=float) + Q_RANGE_TOLERANCE
         if lo.shape != q.shape or hi.shape != q.shape:
             return False
-        cache[:] = q_min, q_max, lo, hi, lo.tolist(), hi.tolist(), bool(np.isfinite(lo).all() and np.isfinite(hi).all())
-    if q.shape[0] <= _FEW_JOINTS:
-        for value, low, high in zip(q.tolist(), cache[4], cache[5]):
-            if not low <= value <= high:  # NaN too
-                break
-        else:
-            return cache[6]
-    elif (q >= cache[2]).all() and (q <= cache[3]).all():
-        return cache[6]
+        cache[:] = q_min, q_max, lo, hi, bool(np.isfinite(lo).all() and np.isfinite(hi).all())
+    lo, hi = cache[2], cache[3]
+    if lo.shape == q.shape and _within(q, lo, hi):
+        return cache[4]
+    if lo.shape != q.shape:
+        return False
     if not all_finite(q):
         raise NonFiniteError(f"q must be finite [rad], got {q}")
-    lo, hi = cache[2], cache[3]
     bad = np.flatnonzero((q < lo) | (q > hi))
     names = getattr(robot, "joint_names", None)
     j = int(bad[0])

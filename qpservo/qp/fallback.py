@@ -12,15 +12,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._compiled import compiled
+
 #: Slack values above this [units of the limit's rows] mark a step as "relaxed".
 SLACK_TOLERANCE = 1e-6
 
 
+@compiled
 def clip_to_box(x: np.ndarray, lb: np.ndarray, ub: np.ndarray, consistent: bool = False) -> np.ndarray:
     """``x`` (n,) clipped to ``[lb, ub]`` (n,) where ``lb <= ub`` (a new array); ``consistent``: the
     caller knows ``lb <= ub`` everywhere (the hard problem was solved)."""
-    q_dot = np.maximum(x, lb)
-    np.minimum(q_dot, ub, out=q_dot)
+    q_dot = np.minimum(np.maximum(x, lb), ub)
     if not consistent:
         inconsistent = lb > ub
         q_dot[inconsistent] = x[inconsistent]

@@ -265,6 +265,9 @@ class Limit:
     slack_weight: float = 1e4
     #: unit of the limit's quantity (a barrier's y, e.g. "m" or "px") in ``QPStep.message``; "" unknown
     unit: str = ""
+    #: the :class:`~qpservo.uncertainty.Uncertainty` the rows are tightened for (visibility limits), or
+    #: ``None``; with one, ``QPLaw`` predicts and monitors (``QPStep.prediction``)
+    uncertainty = None
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)

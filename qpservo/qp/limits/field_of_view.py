@@ -192,9 +192,11 @@ class FieldOfViewLimit(Barrier):
         return bound
 
     def barrier_rows(self, context):
-        y, dy_dq = self.barrier(context)
-        y_min, y_max = self.interval(context)
-        b = self.tightening(context)
+        points = context.tracked_points
+        y_min, y_max, scale, center = self._constants(points.n)
+        y, dy_dq = self._work(2 * points.n, context.nv)
+        pixel_barrier(points.xy, points.jacobian, scale, center, y, dy_dq)
+        b = None if self._uncertainty is None else self.tightening(context)
         if b is None:
             return y, dy_dq, y_min, y_max
         lower, upper = tightened_interval(y, y_min, y_max, b)

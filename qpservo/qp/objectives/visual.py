@@ -12,7 +12,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..._compiled import compiled
 from .base import Objective, add_least_squares
+
+
+@compiled
+def add_tracking(J, W, e, gain, ff, H, c, unit_weight=False):
+    r"""``H += J^T W J``, ``c -= J^T W b`` with ``b = -gain e (+ ff)``: the visual term for J (k, n), W
+    (k,), e (k,) and ff (k,) or ``None`` (one call for the step's target and its least squares)."""
+    b = -gain * e
+    if ff is not None:
+        b = b + ff
+    add_least_squares(J, W, b, H, c, unit_weight)
 
 
 class VisualObjective(Objective):
@@ -40,4 +51,4 @@ class VisualObjective(Objective):
             # the weight as a (k,) vector, kept while neither k nor the weight object changes
             W = self.row_weights(self._weight, k)
             rows = self._rows = (self._weight, k, W, bool(np.all(W == 1.0)))
-        add_least_squares(J, rows[2], self.target(context), H, c, rows[3])
+        add_tracking(J, rows[2], context.error, context.gain, context.feedforward, H, c, rows[3])

@@ -41,7 +41,7 @@ class DaqpSolver(Solver):
         self._structure = None
 
     def solve(self, problem: QPProblem) -> SolverResult:
-        nx, m, p = structure = problem.structure()
+        nx, m, p = structure = (problem.c.shape[0], problem.G.shape[0], problem.A.shape[0])
         if self._structure != structure:
             self._structure = structure
             self._sense = np.zeros(nx + m + p, dtype=np.int32)
