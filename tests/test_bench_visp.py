@@ -89,3 +89,12 @@ def test_missing_visp_libraries_are_named(tmp_path, monkeypatch):
     # without ViSP's headers the build stops before linking; without a compiler, at once
     assert "visp_qpservo_absent" in reason or "ViSP's headers" in reason or "compiler" in reason, reason
     assert not list(tmp_path.glob("ibvs_step-*"))  # nothing half-built left in the cache
+
+
+def test_missing_visp_headers_are_named(tmp_path, monkeypatch):
+    monkeypatch.setenv("QPSERVO_VISP_CACHE", str(tmp_path))
+    monkeypatch.setenv("CXX", "g++ --sysroot=/nonexistent")  # no system headers: ViSP's first include fails
+    reason = visp.visp_unavailable_reason()
+    assert reason is not None and visp.visp_step() is None
+    assert "ViSP's headers are not installed" in reason or "no C++ compiler" in reason, reason
+    assert "libvisp" in reason or "compiler" in reason, reason
