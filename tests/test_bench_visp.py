@@ -36,6 +36,18 @@ def test_visp_step_equals_the_classic_law_or_names_what_is_missing(reason):
     assert all(np.isfinite([out["median_us"], out["p90_us"], out["pinv_median_us"], out["by_hand_median_us"]]))
 
 
+def test_python_blocks_alternate_with_visp_runs(reason):
+    calls = []
+    times, out = visp.interleaved_with_visp({"a": lambda: calls.append(1), "b": lambda: None}, 10, rounds=2,
+                                            quick=True, blocks=2)
+    assert len(times["a"]) == len(times["b"]) == 10 and len(calls) > 10  # timed + warm-ups
+    if reason is not None:
+        assert out is None
+        return
+    assert out["runs"] == 2 and out["calls"] == len(out["times_us"]) == 10
+    assert out["max_diff_vs_classic"] < 1e-9
+
+
 def test_the_program_refuses_bad_numbers_with_a_message(reason):
     p = visp.benchmark_problem()
     if reason is not None:

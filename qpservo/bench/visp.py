@@ -39,7 +39,7 @@ import numpy as np
 
 from .._validation import as_finite, positive_depth, positive_number
 from ..errors import InvalidShapeError, InvalidValueError
-from .common import summary
+from .common import interleaved, summary
 
 #: The C++ program's folder (in a source checkout; an installed wheel does not ship it).
 SOURCE_DIR = Path(__file__).resolve().parents[2] / "benchmarks" / "visp"
@@ -200,6 +200,31 @@ def benchmark_problem() -> dict:
             "task": task, "robot": robot, "q": q}
 
 
+def _result(outs: list[dict], problem: dict) -> dict:
+    """The pooled result of one or more :func:`visp_law` runs on :func:`benchmark_problem`."""
+    from ..laws.classic import ClassicLaw
+
+    reference = ClassicLaw(gain=problem["gain"]).joint_velocity(problem["task"], problem["cVe"], problem["eJe"])
+    step, pinv, by_hand = (np.concatenate([o[k]["times_us"] for o in outs]) for k in ("step", "pinv", "by_hand"))
+    q_dot = np.asarray(outs[-1]["q_dot"])
+    return {
+        **summary(step),
+        "times_us": step.tolist(),
+        "q_dot": q_dot.tolist(),
+        "visp_version": outs[-1]["visp_version"],
+        "pinv_median_us": float(np.median(pinv)),
+        "pinv_p90_us": float(np.percentile(pinv, 90)),
+        "by_hand_median_us": float(np.median(by_hand)),
+        "by_hand_p90_us": float(np.percentile(by_hand, 90)),
+        "max_diff_vs_classic": float(max(np.max(np.abs(np.asarray(o["q_dot"]) - reference)) for o in outs)),
+        "by_hand_max_diff_vs_classic": float(max(np.max(np.abs(np.asarray(o["q_dot_by_hand"]) - reference))
+                                                 for o in outs)),
+        "rank": outs[-1]["rank"],
+        "gain": problem["gain"],
+        "runs": len(outs),
+    }
+
+
 def visp_step(repeats: int = 2000, quick: bool = False, blocks: int = 10) -> dict | None:
     """ViSP's classic step on the step suite's 4-point problem, timed; ``None`` when ViSP, a C++
     compiler or make is missing (:func:`visp_unavailable_reason` says which).
@@ -213,8 +238,6 @@ def visp_step(repeats: int = 2000, quick: bool = False, blocks: int = 10) -> dic
     ``q_dot`` (7,) [rad/s]; ``max_diff_vs_classic``: its max abs difference with
     ``ClassicLaw(gain=0.5).joint_velocity(task, cVe, eJe)`` on the same inputs (~1e-15).
     """
-    from ..laws.classic import ClassicLaw
-
     if visp_unavailable_reason() is not None:
         return None
     if quick:
@@ -222,20 +245,29 @@ def visp_step(repeats: int = 2000, quick: bool = False, blocks: int = 10) -> dic
     p = benchmark_problem()
     out = visp_law(p["cVe"], p["eJe"], p["cP"], p["cdP"], p["gain"], repeats=repeats,
                    warmup=20 if quick else 200, blocks=blocks)
-    reference = ClassicLaw(gain=p["gain"]).joint_velocity(p["task"], p["cVe"], p["eJe"])
-    q_dot = np.asarray(out["q_dot"])
-    step, pinv, by_hand = (np.asarray(out[k]["times_us"]) for k in ("step", "pinv", "by_hand"))
-    return {
-        **summary(step),
-        "times_us": step.tolist(),
-        "q_dot": q_dot.tolist(),
-        "visp_version": out["visp_version"],
-        "pinv_median_us": float(np.median(pinv)),
-        "pinv_p90_us": float(np.percentile(pinv, 90)),
-        "by_hand_median_us": float(np.median(by_hand)),
-        "by_hand_p90_us": float(np.percentile(by_hand, 90)),
-        "max_diff_vs_classic": float(np.max(np.abs(q_dot - reference))),
-        "by_hand_max_diff_vs_classic": float(np.max(np.abs(np.asarray(out["q_dot_by_hand"]) - reference))),
-        "rank": out["rank"],
-        "gain": p["gain"],
-    }
+    return _result([out], p)
+
+
+def interleaved_with_visp(fns: dict, repeats: int, rounds: int = 5, quick: bool = False,
+                          blocks: int = 10) -> tuple[dict, dict | None]:
+    """:func:`~qpservo.bench.common.interleaved` of the Python step functions ``fns`` alternated,
+    round by round, with runs of ViSP's program, so that a drift of the machine hits both alike.
+
+    ``rounds`` rounds of ``repeats / rounds`` calls of each function (in ``blocks / rounds``
+    alternating blocks), each followed by one ViSP run of as many calls. Returns
+    ``({name: times [us]}, the pooled ViSP result as :func:`visp_step`'s or None)``.
+    """
+    rounds = max(min(int(rounds), int(repeats)), 1)
+    available = visp_unavailable_reason() is None
+    p = benchmark_problem() if available else None
+    times: dict = {name: [] for name in fns}
+    outs = []
+    for r in range(rounds):
+        size = repeats // rounds + (1 if r < repeats % rounds else 0)
+        for name, t in interleaved(fns, size, blocks=max(blocks // rounds, 1), warmup=50 if r == 0 else 2).items():
+            times[name].append(t)
+        if available:
+            outs.append(visp_law(p["cVe"], p["eJe"], p["cP"], p["cdP"], p["gain"], repeats=size,
+                                 warmup=20 if quick else 200, blocks=max(blocks // rounds, 1)))
+    pooled = {name: np.concatenate(parts) for name, parts in times.items()}
+    return pooled, (_result(outs, p) if available else None)
