@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from ._compiled import compiled
+from ._compiled import COMPILED, compiled
 from .errors import (
     InvalidBoundsError,
     InvalidDepthError,
@@ -26,18 +26,21 @@ _FLOAT = np.dtype(float)
 
 @compiled
 def _finite_entries(arr) -> bool:
-    """Every entry of the float array ``arr`` is finite (compiled: one pass, stops at the first bad
-    entry)."""
-    return bool(np.isfinite(arr).all())
+    """Every entry of the float array ``arr`` is finite: one compiled pass that stops at the first bad
+    entry (no temporary array)."""
+    for value in arr.flat:
+        if not np.isfinite(value):
+            return False
+    return True
 
 
 def all_finite(arr: np.ndarray) -> bool:
     """True when every entry of the array ``arr`` (any shape) is finite.
 
-    Float64 arrays go through one compiled pass (:func:`qpservo._compiled.compiled`, ~0.4 us for a
-    step's arrays instead of ~2 us for a numpy reduction); other dtypes through numpy.
+    With numba, float64 arrays go through one compiled pass (~0.4 us for a step's arrays instead of
+    ~2 us for a numpy reduction); otherwise numpy's ``isfinite``.
     """
-    if arr.dtype is _FLOAT and arr.ndim and arr.size:
+    if COMPILED and arr.dtype is _FLOAT and arr.ndim:
         return _finite_entries(arr)
     return bool(np.isfinite(arr).all())
 

@@ -12,10 +12,14 @@ import pytest
 
 from qpservo._compiled import COMPILED
 from qpservo.features.points import _POINT_L, point_interaction_matrix
+from qpservo._validation import _finite_entries
 from qpservo.qp.assembly import intersect_boxes
+from qpservo.qp.context import _within
+from qpservo.qp.fallback import clip_to_box
 from qpservo.qp.limits.barrier import damped_bounds, damped_rows
 from qpservo.qp.limits.field_of_view import pixel_barrier
 from qpservo.qp.objectives.base import add_diagonal, add_least_squares
+from qpservo.qp.objectives.visual import add_tracking
 
 RNG = np.random.default_rng(11)
 
@@ -40,6 +44,19 @@ CASES = {
                                               np.tile([320.0, 240.0], 4), np.zeros(8), np.zeros((8, 7)))),
     "intersect_boxes": (intersect_boxes, lambda: (RNG.normal(size=(3, 7)), RNG.normal(size=(3, 7)) + 3, np.zeros(7),
                                                   np.zeros(7))),
+    "add_tracking": (add_tracking, lambda: (RNG.normal(size=(8, 7)), RNG.uniform(0, 2, 8), RNG.normal(size=8), 0.5,
+                                            RNG.normal(size=8), RNG.normal(size=(7, 7)), RNG.normal(size=7))),
+    "add_tracking without feedforward": (add_tracking, lambda: (RNG.normal(size=(8, 7)), np.ones(8), RNG.normal(size=8),
+                                                                0.5, None, RNG.normal(size=(7, 7)), RNG.normal(size=7),
+                                                                True)),
+    "clip_to_box": (clip_to_box, lambda: (RNG.normal(size=7), -RNG.uniform(size=7), RNG.uniform(size=7), True)),
+    "clip_to_box, a box past a limit": (clip_to_box, lambda: (RNG.normal(size=7), np.r_[0.5, -RNG.uniform(size=6)],
+                                                              np.r_[0.2, RNG.uniform(size=6)])),
+    "finite entries": (_finite_entries, lambda: (RNG.normal(size=(8, 7)),)),
+    "finite entries, a NaN": (_finite_entries, lambda: (np.r_[RNG.normal(size=5), np.nan],)),
+    "finite entries, an infinity in a view": (_finite_entries, lambda: (np.c_[RNG.normal(size=(3, 2)), [1, np.inf, 2]][:, 1:],)),
+    "within": (_within, lambda: (RNG.uniform(-1, 1, 7), np.full(7, -1.0), np.full(7, 1.0))),
+    "within, a NaN": (_within, lambda: (np.r_[RNG.uniform(-1, 1, 6), np.nan], np.full(7, -1.0), np.full(7, 1.0))),
 }
 
 
@@ -48,8 +65,8 @@ def test_kernel_compiled_equals_plain_numpy(name):
     kernel, make = CASES[name]
     args = make()
     for a, b in zip(outputs(kernel, *args), outputs(kernel.py_func, *args)):
-        if a is None:
-            assert b is None
+        if a is None or isinstance(a, bool):
+            assert a is b or a == b
         else:
             np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-14)
 
