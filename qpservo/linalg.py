@@ -36,26 +36,40 @@ _EPS = float(np.finfo(float).eps)
 
 
 @compiled
-def _jacobi_rows(D, R, nrm):
-    """One-sided Jacobi in place: rotate pairs of rows of ``D`` (m, p) until they are orthogonal,
-    applying the same rotations to ``R`` (m, m) (start from I: R then holds the rotation's rows).
-    ``nrm`` (m,) receives the squared row norms of the result. Returns the sweeps used."""
-    m, p = D.shape
-    tol = _EPS
+def _row_norm2(W, i, p):
+    """Squared norm of ``W[i, :p]``."""
+    acc = 0.0
+    for c in range(p):
+        acc += W[i, c] * W[i, c]
+    return acc
+
+
+@compiled
+def _jacobi_rows(W, p, nrm):
+    """One-sided Jacobi in place on ``W`` (m, p + m) = [D | R]: rotate pairs of rows until the rows
+    of D (m, p) are orthogonal, the same rotations applied to R (start from I: R then holds the
+    rotation's rows). ``nrm`` (m,) receives the squared row norms of D. Returns the sweeps used.
+
+    A pair is left alone when its cosine is at most eps, or when one of its rows has a norm at most
+    eps times the largest (zero to working precision: rotating it would only move rounding noise).
+    """
+    m, width = W.shape
     for sweep in range(MAX_SWEEPS):
+        big = 0.0
         for i in range(m):  # exact norms at the start of every sweep, updated by each rotation
-            acc = 0.0
-            for c in range(p):
-                acc += D[i, c] * D[i, c]
-            nrm[i] = acc
+            nrm[i] = _row_norm2(W, i, p)
+            big = max(big, nrm[i])
+        negligible = _EPS * _EPS * big
         rotated = False
         for i in range(m - 1):
             for j in range(i + 1, m):
                 alpha, beta = nrm[i], nrm[j]
+                if alpha <= negligible or beta <= negligible:
+                    continue
                 gamma = 0.0
                 for c in range(p):
-                    gamma += D[i, c] * D[j, c]
-                if gamma == 0.0 or abs(gamma) <= tol * math.sqrt(alpha) * math.sqrt(beta):
+                    gamma += W[i, c] * W[j, c]
+                if abs(gamma) <= _EPS * math.sqrt(alpha) * math.sqrt(beta):
                     continue
                 rotated = True
                 zeta = (beta - alpha) / (2.0 * gamma)
@@ -65,31 +79,23 @@ def _jacobi_rows(D, R, nrm):
                     t = (1.0 if zeta >= 0.0 else -1.0) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
                 cs = 1.0 / math.sqrt(1.0 + t * t)
                 sn = cs * t
-                for c in range(p):
-                    di, dj = D[i, c], D[j, c]
-                    D[i, c] = cs * di - sn * dj
-                    D[j, c] = sn * di + cs * dj
-                for c in range(m):
-                    ri, rj = R[i, c], R[j, c]
-                    R[i, c] = cs * ri - sn * rj
-                    R[j, c] = sn * ri + cs * rj
+                for c in range(width):
+                    wi, wj = W[i, c], W[j, c]
+                    W[i, c] = cs * wi - sn * wj
+                    W[j, c] = sn * wi + cs * wj
                 # the smaller norm decreases by |t gamma|: recomputed exactly when that cancels most
                 # of it (the update's rounding would then dominate it)
+                floor = 0.01 * min(alpha, beta)
                 nrm[i] = alpha - t * gamma
+                if nrm[i] < floor:
+                    nrm[i] = _row_norm2(W, i, p)
                 nrm[j] = beta + t * gamma
-                for r in (i, j):
-                    if nrm[r] < 0.01 * min(alpha, beta):
-                        acc = 0.0
-                        for c in range(p):
-                            acc += D[r, c] * D[r, c]
-                        nrm[r] = acc
+                if nrm[j] < floor:
+                    nrm[j] = _row_norm2(W, j, p)
         if not rotated:
             return sweep + 1
     for i in range(m):
-        acc = 0.0
-        for c in range(p):
-            acc += D[i, c] * D[i, c]
-        nrm[i] = acc
+        nrm[i] = _row_norm2(W, i, p)
     return MAX_SWEEPS
 
 
@@ -111,37 +117,37 @@ def _power_of_two_scale(A):
 
 @compiled
 def _jacobi_factors(A):
-    """Jacobi SVD factors of A (k, n), unsorted: ``(D, R, sigma, transposed, f1, f2)``.
+    """Jacobi SVD factors of A (k, n), unsorted: ``(W, p, sigma, transposed, f)``.
 
-    ``D`` (m, p) holds the orthogonalized rows of ``f1 f2 A^T`` (k >= n) or of ``f1 f2 A`` (k < n),
-    m = min(k, n); ``R`` (m, m) the rotation; ``sigma`` (m,) the singular values of the scaled matrix.
-    For k >= n (not transposed): ``D[i] = sigma_i u_i``, ``R[i] = v_i``; for k < n: ``D[i] = sigma_i
-    v_i``, ``R[i] = u_i``.
+    ``W`` (m, p + m) = [D | R], m = min(k, n): D (m, p) the orthogonalized rows of ``f A^T`` (k >= n)
+    or of ``f A`` (k < n), R (m, m) the rotation, ``f = f1 f2`` (:func:`_power_of_two_scale`) given
+    as its two factors; ``sigma`` (m,) the singular values of the scaled matrix. For k >= n (not
+    transposed): ``D[i] = sigma_i u_i``, ``R[i] = v_i``; for k < n: ``D[i] = sigma_i v_i``,
+    ``R[i] = u_i``.
     """
     k, n = A.shape
     f1, f2 = _power_of_two_scale(A)
     transposed = k < n
-    if transposed:
-        D = (A * f1) * f2
-    else:
-        D = np.ascontiguousarray(A.T) * f1 * f2
-    m = D.shape[0]
-    R = np.eye(m)
+    m, p = (k, n) if transposed else (n, k)
+    W = np.zeros((m, p + m))
+    for i in range(m):
+        for c in range(p):
+            W[i, c] = (A[i, c] if transposed else A[c, i]) * f1 * f2
+        W[i, p + i] = 1.0
     nrm = np.empty(m)
-    _jacobi_rows(D, R, nrm)
-    sigma = np.sqrt(nrm)
-    return D, R, sigma, transposed, f1, f2
+    _jacobi_rows(W, p, nrm)
+    return W, p, np.sqrt(nrm), transposed, (f1, f2)
 
 
 @compiled
 def jacobi_svd(A):
     """Thin SVD ``(U (k, m), s (m,), Vt (m, n))`` of a finite A (k, n), m = min(k, n), by one-sided
-    Jacobi, ``s`` in decreasing order (as ``np.linalg.svd(A, full_matrices=False)``). A column of U
-    or V of a zero singular value is a unit vector orthogonal to the others only for the rotated side
-    (V for k >= n, U for k < n); on the other side it is zero."""
+    Jacobi, ``s`` in decreasing order (as ``np.linalg.svd(A, full_matrices=False)``). The singular
+    vectors of a zero singular value (to working precision) are orthonormal on the rotated side only
+    (V for k >= n, U for k < n); on the other side they are zero."""
     k, n = A.shape
-    D, R, sigma, transposed, f1, f2 = _jacobi_factors(A)
-    m = D.shape[0]
+    W, p, sigma, transposed, f = _jacobi_factors(A)
+    m = W.shape[0]
     order = np.argsort(-sigma, kind="mergesort")
     s = np.empty(m)
     U = np.zeros((k, m))
@@ -149,14 +155,14 @@ def jacobi_svd(A):
     for o in range(m):
         i = order[o]
         si = sigma[i]
-        s[o] = si / f1 / f2
+        s[o] = si / f[0] / f[1]
         inv = 1.0 / si if si > 0.0 else 0.0
         if transposed:  # D[i] = sigma_i v_i, R[i] = u_i
-            U[:, o] = R[i]
-            Vt[o] = D[i] * inv
+            U[:, o] = W[i, p:]
+            Vt[o] = W[i, :p] * inv
         else:  # D[i] = sigma_i u_i, R[i] = v_i
-            U[:, o] = D[i] * inv
-            Vt[o] = R[i]
+            U[:, o] = W[i, :p] * inv
+            Vt[o] = W[i, p:]
     return U, s, Vt
 
 
@@ -165,7 +171,8 @@ def jacobi_pinv_solve(J, e, threshold):
     r"""Pseudo-inverse of a (k, n) J with ViSP's rank threshold, and :math:`J^+ e`, in one call.
 
     Singular values not above ``threshold`` times the largest count as 0 (as ViSP
-    ``vpMatrix::pseudoInverse``). First checks that every entry of J and e (k,) is finite.
+    ``vpMatrix::pseudoInverse``); :math:`J^+ = \sum_{\sigma_i > cut} v_i u_i^\top / \sigma_i`.
+    First checks that every entry of J and e (k,) is finite.
 
     Returns:
         ``(finite, J_pinv (n, k), rank, Vr (n, rank), J_pinv @ e (n,))``: ``Vr`` an orthonormal
@@ -173,17 +180,14 @@ def jacobi_pinv_solve(J, e, threshold):
         :math:`J^+ J = V_r V_r^\top`. When ``finite`` is False the other outputs are zeros.
     """
     k, n = J.shape
-    finite = True
     for v in J.ravel():
         if not math.isfinite(v):
-            finite = False
+            return False, np.zeros((n, k)), 0, np.zeros((n, 0)), np.zeros(n)
     for v in e:
         if not math.isfinite(v):
-            finite = False
-    if not finite:
-        return False, np.zeros((n, k)), 0, np.zeros((n, 0)), np.zeros(n)
-    D, R, sigma, transposed, f1, f2 = _jacobi_factors(J)
-    m = D.shape[0]
+            return False, np.zeros((n, k)), 0, np.zeros((n, 0)), np.zeros(n)
+    W, p, sigma, transposed, f = _jacobi_factors(J)
+    m = W.shape[0]
     order = np.argsort(-sigma, kind="mergesort")
     rank = 0
     if m and sigma[order[0]] > 0.0:
@@ -191,35 +195,64 @@ def jacobi_pinv_solve(J, e, threshold):
         for o in range(m):
             if sigma[order[o]] > cut:
                 rank += 1
+    # rows of the scaled J^+: v_i [n] times u_i [k] / sigma_i
+    v0, u0 = (0, p) if transposed else (p, 0)
     J_pinv = np.zeros((n, k))
     Vr = np.empty((n, rank))
     for o in range(rank):
         i = order[o]
         si = sigma[i]
-        w = 1.0 / (si * si)
-        if transposed:  # sum of v_i u_i^T / sigma_i with D[i] = sigma_i v_i, R[i] = u_i
-            Vr[:, o] = D[i] * (1.0 / si)
-            for r in range(n):
-                a = D[i, r] * w
-                for c in range(k):
-                    J_pinv[r, c] += a * R[i, c]
-        else:  # D[i] = sigma_i u_i, R[i] = v_i
-            Vr[:, o] = R[i]
-            for r in range(n):
-                a = R[i, r] * w
-                for c in range(k):
-                    J_pinv[r, c] += a * D[i, c]
-    # J = (f1 f2)^-1 J_scaled, so J^+ = f1 f2 J_scaled^+
-    for r in range(n):
-        for c in range(k):
-            J_pinv[r, c] = J_pinv[r, c] * f1 * f2
+        sv = 1.0 / si if transposed else 1.0  # D[i] = sigma_i v_i (k < n) or R[i] = v_i
+        su = 1.0 / si if not transposed else 1.0
+        for r in range(n):
+            vr = W[i, v0 + r] * sv
+            Vr[r, o] = vr
+            a = vr / si * su
+            for c in range(k):
+                J_pinv[r, c] += a * W[i, u0 + c]
+    # the kernel worked on f J (f = f1 f2, a power of two): J^+ = f (f J)^+
     e1 = np.zeros(n)
     for r in range(n):
         acc = 0.0
         for c in range(k):
+            J_pinv[r, c] = J_pinv[r, c] * f[0] * f[1]
             acc += J_pinv[r, c] * e[c]
         e1[r] = acc
     return True, J_pinv, rank, Vr, e1
+
+
+@compiled
+def first_nonfinite(A, B):
+    """0 when every entry of the 2-D arrays A and B is finite, else 1 (A holds a NaN or an
+    infinity) or 2 (only B does): one call instead of a check per array."""
+    for v in A.ravel():
+        if not math.isfinite(v):
+            return 1
+    for v in B.ravel():
+        if not math.isfinite(v):
+            return 2
+    return 0
+
+
+@compiled
+def chain_product(A, B, C):
+    """``A @ (B @ C)`` for 2-D A (k, l), B (l, m), C (m, n), by loops (no BLAS call per product:
+    cheaper at a step's sizes, e.g. L cVe eJe with k = 8, l = m = 6, n = 7)."""
+    k, l = A.shape
+    m, n = C.shape
+    BC = np.zeros((l, n))
+    for i in range(l):
+        for j in range(m):
+            b = B[i, j]
+            for c in range(n):
+                BC[i, c] += b * C[j, c]
+    out = np.zeros((k, n))
+    for i in range(k):
+        for j in range(l):
+            a = A[i, j]
+            for c in range(n):
+                out[i, c] += a * BC[j, c]
+    return out
 
 
 def uses_jacobi(shape: tuple) -> bool:

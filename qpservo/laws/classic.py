@@ -29,6 +29,15 @@ from .redundancy import check_secondary, classic_projector, joint_limit_avoidanc
 PROJECTORS = ("classic", "large")
 
 
+def _is_kernel_matrix(a, rows: int, cols: int | None = None) -> bool:
+    """Whether ``a`` is a C-contiguous writeable float64 matrix (rows, cols) (cols None: any), as
+    the kernels take it (its finiteness is checked by the kernel call that follows)."""
+    if type(a) is not np.ndarray or a.dtype != np.float64 or a.ndim != 2 or a.shape[0] != rows:
+        return False
+    flags = a.flags
+    return (cols is None or a.shape[1] == cols) and flags.c_contiguous and flags.writeable
+
+
 def _kernel_array(a: np.ndarray) -> np.ndarray:
     """``a`` itself when C-contiguous and writeable, else a C-contiguous copy (a read-only cached
     interaction matrix or a transposed view would compile the kernel once more)."""
@@ -83,9 +92,15 @@ class ClassicLaw:
                 (``"classic"`` or ``"large"``) and added (Chaumette 2014, eqs. 9-10).
             desired_rate, target_motion: as in :meth:`velocity`, (k,).
         """
-        cVe = as_finite("cVe", cVe, shape=(6, 6))
-        eJe = as_finite("eJe", eJe, shape=(6, None))
-        J = task.interaction_matrix() @ (cVe @ eJe)
+        if not (_is_kernel_matrix(cVe, 6, 6) and _is_kernel_matrix(eJe, 6)
+                and linalg.first_nonfinite(cVe, eJe) == 0):  # as_finite words the error
+            cVe = _kernel_array(as_finite("cVe", cVe, shape=(6, 6)))
+            eJe = _kernel_array(as_finite("eJe", eJe, shape=(6, None)))
+        L = task.interaction_matrix()
+        if L.ndim == 2 and L.shape[1] == 6:
+            J = linalg.chain_product(_kernel_array(L), cVe, eJe)
+        else:  # numpy's own error for a malformed matrix
+            J = L @ (cVe @ eJe)
         return self.velocity(J, task.error(), desired_rate, target_motion, secondary, projector)
 
     def eye_to_hand_velocity(
