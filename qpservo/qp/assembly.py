@@ -140,21 +140,23 @@ class QPAssembly:
         v = layout.views(self.buffer)
         self.problem = layout.problem(self.buffer)
         self._Hq, self._cq, self._H, self._c = v["Hq"], v["cq"], v["H"], v["c"]
+        self._Hq_cq = self.buffer[: layout.offsets["cq"][1]]  # Hq then cq: zeroed by one fill
+        self._n_w, self._n_box = layout.n_w, layout.n_box
         nx = layout.nx
         upper, lower = v["upper"], v["lower"]
         self._lb, self._ub = lower[:n], upper[:n]
         lower[n:nx] = -np.inf  # slacks are free
         upper[n:nx] = np.inf
         self._box_lower, self._box_upper = v["box"][0], v["box"][1]
-        self._fills = []  # (bound method, views...) per term, in order
+        self._fills = []  # (bound method, (views...)) per limit, in order
         G, r, w, b = v["G"], 0, n, 0
         for limit, kind, rows in zip(self.limits, kinds, counts):
             if kind == BOX:
-                self._fills.append((limit.fill_bounds, self._box_lower[b], self._box_upper[b]))
+                self._fills.append((limit.fill_bounds, (self._box_lower[b], self._box_upper[b])))
                 b += 1
                 continue
-            self._fills.append((limit.fill_rows, G[r : r + rows, :n], lower[nx + r : nx + r + rows],
-                                upper[nx + r : nx + r + rows]))
+            self._fills.append((limit.fill_rows, (G[r : r + rows, :n], lower[nx + r : nx + r + rows],
+                                                  upper[nx + r : nx + r + rows])))
             if kind == SOFT:
                 G[r : r + rows, w : w + rows] = -np.eye(rows)
                 np.fill_diagonal(self._H[w : w + rows, w : w + rows], limit.slack_weight)
@@ -172,17 +174,16 @@ class QPAssembly:
             self._configure(key)
         dt = context.dt
         Hq, cq = self._Hq, self._cq
-        Hq.fill(0.0)
-        cq.fill(0.0)
+        self._Hq_cq.fill(0.0)
         for objective in self.objectives:
             objective.fill(context, dt, Hq, cq)
-        if self.layout.n_w:
+        if self._n_w:
             n = context.nv
             self._H[:n, :n] = Hq
             self._c[:n] = cq
-        for fill, *views in self._fills:
+        for fill, views in self._fills:
             fill(context, dt, *views)
-        if self.layout.n_box:
+        if self._n_box:
             intersect_boxes(self._box_lower, self._box_upper, self._lb, self._ub)
         return self.problem
 
