@@ -30,6 +30,7 @@ def test_visp_step_equals_the_classic_law_or_names_what_is_missing(reason):
     reference = ClassicLaw(gain=0.5).joint_velocity(p["task"], p["cVe"], p["eJe"])
     np.testing.assert_allclose(out["q_dot"], reference, rtol=0, atol=1e-9)
     assert out["max_diff_vs_classic"] < 1e-9 and out["by_hand_max_diff_vs_classic"] < 1e-9
+    assert out["lapack"] is None or "lapack" in out["lapack"].lower() or "blas" in out["lapack"].lower()
     assert out["visp_version"].startswith("3.")
     assert out["rank"] == 6  # 8 x 7 task Jacobian of rank 6: L is 8 x 6
     assert out["calls"] == len(out["times_us"]) == 50

@@ -133,6 +133,17 @@ def visp_unavailable_reason() -> str | None:
     return None
 
 
+def linked_lapack(binary: Path) -> str | None:
+    """The LAPACK library the program loads (``ldd``, links resolved), or None where ``ldd`` cannot
+    tell: ViSP's pseudo-inverse is LAPACK's SVD, so its time depends on which one (on Debian,
+    the ``liblapack.so.3`` alternative: reference LAPACK, OpenBLAS, ...)."""
+    if shutil.which("ldd") is None:
+        return None
+    out = subprocess.run(["ldd", str(binary)], capture_output=True, text=True, timeout=60)
+    found = re.search(r"liblapack\S*\s+=>\s+(\S+)", out.stdout)
+    return os.path.realpath(found.group(1)) if found else None
+
+
 def _numbers(a) -> str:
     return " ".join(repr(float(v)) for v in np.ravel(a))
 
@@ -222,6 +233,7 @@ def _result(outs: list[dict], problem: dict) -> dict:
         "rank": outs[-1]["rank"],
         "gain": problem["gain"],
         "runs": len(outs),
+        "lapack": linked_lapack(build()),
     }
 
 
