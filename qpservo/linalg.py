@@ -116,27 +116,35 @@ def _power_of_two_scale(A):
 
 
 @compiled
-def _jacobi_factors(A):
-    """Jacobi SVD factors of A (k, n), unsorted: ``(W, p, sigma, transposed, f)``.
+def _jacobi_factor(A, W, sigma, order, scale):
+    """Jacobi SVD factors of A (k, n) into the workspace, m = min(k, n), p = max(k, n).
 
-    ``W`` (m, p + m) = [D | R], m = min(k, n): D (m, p) the orthogonalized rows of ``f A^T`` (k >= n)
-    or of ``f A`` (k < n), R (m, m) the rotation, ``f = f1 f2`` (:func:`_power_of_two_scale`) given
-    as its two factors; ``sigma`` (m,) the singular values of the scaled matrix. For k >= n (not
-    transposed): ``D[i] = sigma_i u_i``, ``R[i] = v_i``; for k < n: ``D[i] = sigma_i v_i``,
-    ``R[i] = u_i``.
+    ``W`` (m, p + m) receives [D | R]: D (m, p) the orthogonalized rows of ``f A^T`` (k >= n) or of
+    ``f A`` (k < n), R (m, m) the rotation, with ``f = scale[0] scale[1]`` a power of two
+    (:func:`_power_of_two_scale`); ``sigma`` (m,) the singular values of ``f A``; ``order`` (m,)
+    their indices in decreasing order. For k >= n: ``D[i] = sigma_i u_i``, ``R[i] = v_i``; for
+    k < n: ``D[i] = sigma_i v_i``, ``R[i] = u_i``.
     """
     k, n = A.shape
     f1, f2 = _power_of_two_scale(A)
+    scale[0], scale[1] = f1, f2
     transposed = k < n
-    m, p = (k, n) if transposed else (n, k)
-    W = np.zeros((m, p + m))
+    m, p = W.shape[0], W.shape[1] - W.shape[0]
+    W[:] = 0.0
     for i in range(m):
         for c in range(p):
             W[i, c] = (A[i, c] if transposed else A[c, i]) * f1 * f2
         W[i, p + i] = 1.0
-    nrm = np.empty(m)
-    _jacobi_rows(W, p, nrm)
-    return W, p, np.sqrt(nrm), transposed, (f1, f2)
+    _jacobi_rows(W, p, sigma)
+    for i in range(m):
+        sigma[i] = math.sqrt(sigma[i])
+    order[:] = np.argsort(-sigma, kind="mergesort")
+
+
+def _workspace(k: int, n: int):
+    """``(W, sigma, order, scale)`` for :func:`_jacobi_factor` of a (k, n) matrix."""
+    m, p = min(k, n), max(k, n)
+    return np.empty((m, p + m)), np.empty(m), np.empty(m, dtype=np.int64), np.empty(2)
 
 
 @compiled
@@ -146,16 +154,17 @@ def jacobi_svd(A):
     vectors of a zero singular value (to working precision) are orthonormal on the rotated side only
     (V for k >= n, U for k < n); on the other side they are zero."""
     k, n = A.shape
-    W, p, sigma, transposed, f = _jacobi_factors(A)
-    m = W.shape[0]
-    order = np.argsort(-sigma, kind="mergesort")
+    m, p = min(k, n), max(k, n)
+    W, sigma, order, scale = np.empty((m, p + m)), np.empty(m), np.empty(m, dtype=np.int64), np.empty(2)
+    _jacobi_factor(A, W, sigma, order, scale)
+    transposed = k < n
     s = np.empty(m)
     U = np.zeros((k, m))
     Vt = np.zeros((m, n))
     for o in range(m):
         i = order[o]
         si = sigma[i]
-        s[o] = si / f[0] / f[1]
+        s[o] = si / scale[0] / scale[1]
         inv = 1.0 / si if si > 0.0 else 0.0
         if transposed:  # D[i] = sigma_i v_i, R[i] = u_i
             U[:, o] = W[i, p:]
@@ -167,58 +176,73 @@ def jacobi_svd(A):
 
 
 @compiled
-def jacobi_pinv_solve(J, e, threshold):
-    r"""Pseudo-inverse of a (k, n) J with ViSP's rank threshold, and :math:`J^+ e`, in one call.
+def jacobi_solve(J, e, threshold, W, sigma, order, scale, out):
+    r"""One SVD of J (k, n) into the workspace (:func:`_jacobi_factor`), the rank with ViSP's
+    threshold and ``out = J^+ e`` (n,) for e (k,); returns the rank, or -1 (workspace and out
+    untouched) when J or e holds a NaN or an infinity.
 
     Singular values not above ``threshold`` times the largest count as 0 (as ViSP
-    ``vpMatrix::pseudoInverse``); :math:`J^+ = \sum_{\sigma_i > cut} v_i u_i^\top / \sigma_i`.
-    First checks that every entry of J and e (k,) is finite.
-
-    Returns:
-        ``(finite, J_pinv (n, k), rank, Vr (n, rank), J_pinv @ e (n,))``: ``Vr`` an orthonormal
-        basis of the row space of J (columns in decreasing singular-value order), so that
-        :math:`J^+ J = V_r V_r^\top`. When ``finite`` is False the other outputs are zeros.
+    ``vpMatrix::pseudoInverse``): :math:`J^+ e = \sum_{i < r} v_i\, (u_i^\top e) / \sigma_i`.
     """
     k, n = J.shape
     for v in J.ravel():
         if not math.isfinite(v):
-            return False, np.zeros((n, k)), 0, np.zeros((n, 0)), np.zeros(n)
+            return -1
     for v in e:
         if not math.isfinite(v):
-            return False, np.zeros((n, k)), 0, np.zeros((n, 0)), np.zeros(n)
-    W, p, sigma, transposed, f = _jacobi_factors(J)
-    m = W.shape[0]
-    order = np.argsort(-sigma, kind="mergesort")
+            return -1
+    _jacobi_factor(J, W, sigma, order, scale)
+    m, p = W.shape[0], W.shape[1] - W.shape[0]
     rank = 0
     if m and sigma[order[0]] > 0.0:
         cut = threshold * sigma[order[0]]
-        for o in range(m):
-            if sigma[order[o]] > cut:
-                rank += 1
-    # rows of the scaled J^+: v_i [n] times u_i [k] / sigma_i
-    v0, u0 = (0, p) if transposed else (p, 0)
+        while rank < m and sigma[order[rank]] > cut:
+            rank += 1
+    # u_i and v_i are the rows of W at offsets u0 and v0, one of them scaled by sigma_i
+    transposed = k < n
+    u0, v0 = (p, 0) if transposed else (0, p)
+    out[:] = 0.0
+    for o in range(rank):
+        i = order[o]
+        si = sigma[i]
+        ue = 0.0
+        for c in range(k):
+            ue += W[i, u0 + c] * e[c]
+        a = ue / (si * si)  # one of u_i, v_i carries sigma_i, and J^+ e another 1 / sigma_i
+        for r in range(n):
+            out[r] += W[i, v0 + r] * a
+    for r in range(n):  # the kernel factored f J (f a power of two): J^+ = f (f J)^+
+        out[r] = out[r] * scale[0] * scale[1]
+    return rank
+
+
+@compiled
+def jacobi_pinv(W, sigma, order, scale, rank, k, n):
+    r"""``(J_pinv (n, k), Vr (n, rank))`` from the factors :func:`jacobi_solve` left in the workspace
+    for a (k, n) J: :math:`J^+ = \sum_{i < r} v_i u_i^\top / \sigma_i` and ``Vr`` the v_i, an
+    orthonormal basis of the row space of J (:math:`J^+ J = V_r V_r^\top`)."""
+    p = W.shape[1] - W.shape[0]
+    transposed = k < n
+    u0, v0 = (p, 0) if transposed else (0, p)
     J_pinv = np.zeros((n, k))
     Vr = np.empty((n, rank))
     for o in range(rank):
         i = order[o]
         si = sigma[i]
-        sv = 1.0 / si if transposed else 1.0  # D[i] = sigma_i v_i (k < n) or R[i] = v_i
-        su = 1.0 / si if not transposed else 1.0
         for r in range(n):
-            vr = W[i, v0 + r] * sv
+            if transposed:  # D[i] = sigma_i v_i, R[i] = u_i
+                vr = W[i, r] / si
+                w = vr / si
+            else:  # D[i] = sigma_i u_i, R[i] = v_i
+                vr = W[i, v0 + r]
+                w = vr / (si * si)
             Vr[r, o] = vr
-            a = vr / si * su
             for c in range(k):
-                J_pinv[r, c] += a * W[i, u0 + c]
-    # the kernel worked on f J (f = f1 f2, a power of two): J^+ = f (f J)^+
-    e1 = np.zeros(n)
-    for r in range(n):
-        acc = 0.0
+                J_pinv[r, c] += w * W[i, u0 + c]
+    for r in range(n):  # J^+ = f (f J)^+
         for c in range(k):
-            J_pinv[r, c] = J_pinv[r, c] * f[0] * f[1]
-            acc += J_pinv[r, c] * e[c]
-        e1[r] = acc
-    return True, J_pinv, rank, Vr, e1
+            J_pinv[r, c] = J_pinv[r, c] * scale[0] * scale[1]
+    return J_pinv, Vr
 
 
 @compiled
@@ -270,33 +294,65 @@ def svd(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.linalg.svd(A, full_matrices=False)
 
 
-def _lapack_pinv_solve(J, e, threshold):
-    """:func:`jacobi_pinv_solve` through LAPACK (large matrices, or numba missing)."""
-    k, n = J.shape
-    if not (math.isfinite(np.vdot(J, J) + np.vdot(e, e)) or (np.isfinite(J).all() and np.isfinite(e).all())):
-        return False, np.zeros((n, k)), 0, np.zeros((n, 0)), np.zeros(n)
-    U, s, Vt = np.linalg.svd(J, full_matrices=False)
-    sv = s.tolist()  # decreasing: the rank is the number of values above the cut
-    rank = 0
-    if sv and sv[0] > 0:
-        cut = threshold * sv[0]
-        rank = sum(1 for v in sv if v > cut)
-    Vr = Vt[:rank].T
-    J_pinv = (Vr / s[:rank]) @ U[:, :rank].T
-    return True, J_pinv, rank, Vr, J_pinv @ e
+def kernel_array(a: np.ndarray) -> np.ndarray:
+    """A float64 array ``a`` itself when C-contiguous and writeable, else a C-contiguous copy: the
+    kernels are compiled for that one layout (a read-only or transposed array would compile them
+    once more)."""
+    flags = a.flags
+    return a if flags.c_contiguous and flags.writeable else np.array(a, order="C")
 
 
-def pinv_solve(J: np.ndarray, e: np.ndarray, threshold: float = 1e-6):
-    r"""Pseudo-inverse of J (k, n) with ViSP's rank threshold and :math:`J^+ e` for e (k,), one SVD.
+class PseudoInverse:
+    r"""Workspace of the pseudo-inverse of a (k, n) matrix with ViSP's rank threshold: one SVD per
+    :meth:`solve`, :math:`J^+` and the row-space basis only when asked (:meth:`pinv`).
 
-    Args:
-        J, e: C-contiguous float64 arrays (the callers have converted and shape-checked them).
-        threshold: relative singular-value threshold in (0, 1) [-].
-
-    Returns:
-        ``(finite, J_pinv (n, k), rank, Vr (n, rank), J_pinv @ e (n,))`` as :func:`jacobi_pinv_solve`;
-        ``finite`` False (and zeros) when J or e holds a NaN or an infinity.
+    The SVD is :func:`jacobi_solve`'s for small matrices (:func:`uses_jacobi`), LAPACK's otherwise;
+    the workspace is allocated once for the shape and reused by every solve.
     """
-    if uses_jacobi(J.shape):
-        return jacobi_pinv_solve(J, e, threshold)
-    return _lapack_pinv_solve(J, e, threshold)
+
+    __slots__ = ("shape", "rank", "_jacobi", "_work", "_lapack", "_pinv")
+
+    def __init__(self, k: int, n: int):
+        self.shape = (k, n)
+        self.rank = 0
+        self._jacobi = uses_jacobi(self.shape)
+        self._work = _workspace(k, n) if self._jacobi else None
+        self._lapack = None
+        self._pinv = None
+
+    def solve(self, J: np.ndarray, e: np.ndarray, threshold: float) -> np.ndarray | None:
+        r""":math:`J^+ e` (n,) (a new array) for J (k, n) and e (k,), C-contiguous writeable float64
+        arrays (the callers have converted and shape-checked them); ``None`` (and the last solve
+        kept) when J or e holds a NaN or an infinity. Sets :attr:`rank`.
+
+        Args:
+            threshold: relative singular-value threshold in (0, 1) [-]: singular values not above
+                ``threshold * sigma_max`` count as 0 (ViSP ``vpMatrix::pseudoInverse``).
+        """
+        out = np.empty(self.shape[1])
+        if self._jacobi:
+            rank = jacobi_solve(J, e, threshold, *self._work, out)
+            if rank < 0:
+                return None
+        else:
+            if not (math.isfinite(np.vdot(J, J) + np.vdot(e, e)) or (np.isfinite(J).all() and np.isfinite(e).all())):
+                return None
+            U, s, Vt = np.linalg.svd(J, full_matrices=False)
+            sv = s.tolist()  # decreasing: the rank is the number of values above the cut
+            rank = sum(1 for v in sv if v > threshold * sv[0]) if sv and sv[0] > 0 else 0
+            self._lapack = (U[:, :rank], s[:rank], Vt[:rank])
+            out[:] = Vt[:rank].T @ ((U[:, :rank].T @ e) / s[:rank])
+        self.rank, self._pinv = rank, None
+        return out
+
+    def pinv(self) -> tuple[np.ndarray, np.ndarray]:
+        r"""``(J_pinv (n, k), Vr (n, rank))`` of the last :meth:`solve`: :math:`J^+` and an orthonormal
+        basis of the row space of J (:math:`J^+ J = V_r V_r^\top`), computed once per solve."""
+        if self._pinv is None:
+            if self._jacobi:
+                self._pinv = jacobi_pinv(*self._work, self.rank, *self.shape)
+            else:
+                U, s, Vt = self._lapack
+                Vr = Vt.T
+                self._pinv = ((Vr / s) @ U.T, Vr)
+        return self._pinv

@@ -84,13 +84,13 @@ def test_one_svd_per_step_even_with_the_large_projector(panda, monkeypatch):
     task, q = panda_task(panda)
     law = qs.ClassicLaw(0.5)
     calls = []
-    pinv_solve, svd = linalg.pinv_solve, np.linalg.svd
-    monkeypatch.setattr(linalg, "pinv_solve", lambda *a: calls.append("pinv_solve") or pinv_solve(*a))
+    jacobi, svd = linalg.jacobi_solve, np.linalg.svd
+    monkeypatch.setattr(linalg, "jacobi_solve", lambda *a: calls.append("jacobi") or jacobi(*a))
     monkeypatch.setattr(np.linalg, "svd", lambda *a, **k: calls.append("lapack") or svd(*a, **k))
     q_dot = law.joint_velocity(task, np.eye(6), panda.camera_jacobian(q), secondary=np.ones(7),
                                projector="large")
     law.joint_limit_avoidance(q, q_dot, panda.q_min, panda.q_max)
-    assert calls == ["pinv_solve"] or calls == ["pinv_solve", "lapack"] and not linalg.uses_jacobi((8, 7))
+    assert calls == (["jacobi"] if linalg.uses_jacobi((8, 7)) else ["lapack"])
 
 
 def test_pseudo_inverse_keeps_visp_threshold_semantics():

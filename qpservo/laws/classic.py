@@ -38,13 +38,6 @@ def _is_kernel_matrix(a, rows: int, cols: int | None = None) -> bool:
     return (cols is None or a.shape[1] == cols) and flags.c_contiguous and flags.writeable
 
 
-def _kernel_array(a: np.ndarray) -> np.ndarray:
-    """``a`` itself when C-contiguous and writeable, else a C-contiguous copy (a read-only cached
-    interaction matrix or a transposed view would compile the kernel once more)."""
-    flags = a.flags
-    return a if flags.c_contiguous and flags.writeable else np.array(a, order="C")
-
-
 class ClassicLaw:
     """Classic visual-servoing law with constant or adaptive gain.
 
@@ -61,9 +54,21 @@ class ClassicLaw:
         if not 0.0 < pinv_threshold < 1.0:
             raise InvalidValueError(f"pinv_threshold must be in (0, 1), got {pinv_threshold}")
         self.pinv_threshold = float(pinv_threshold)
-        self.J = self.J_pinv = self.error = self._Vr = None
+        self.J = self.error = None
         self.rank = 0
         self.lambda_ = float("nan")
+        self._solver = None  # the pseudo-inverse workspace of the current J shape
+        self._solved = None  # the solver of the last step (J^+ and V_r read from it on demand)
+
+    @property
+    def J_pinv(self) -> np.ndarray | None:
+        """:math:`J^+` (n, k) of the last step (``None`` before the first), computed when first read."""
+        return None if self._solved is None else self._solved.pinv()[0]
+
+    @property
+    def _Vr(self) -> np.ndarray | None:
+        """Orthonormal basis (n, rank) of the row space of the last step's J (:math:`J^+ J = V_r V_r^T`)."""
+        return None if self._solved is None else self._solved.pinv()[1]
 
     # -- the three robot configurations ------------------------------------------------------
     def camera_velocity(
@@ -94,11 +99,11 @@ class ClassicLaw:
         """
         if not (_is_kernel_matrix(cVe, 6, 6) and _is_kernel_matrix(eJe, 6)
                 and linalg.first_nonfinite(cVe, eJe) == 0):  # as_finite words the error
-            cVe = _kernel_array(as_finite("cVe", cVe, shape=(6, 6)))
-            eJe = _kernel_array(as_finite("eJe", eJe, shape=(6, None)))
+            cVe = linalg.kernel_array(as_finite("cVe", cVe, shape=(6, 6)))
+            eJe = linalg.kernel_array(as_finite("eJe", eJe, shape=(6, None)))
         L = task.interaction_matrix()
         if L.ndim == 2 and L.shape[1] == 6:
-            J = linalg.chain_product(_kernel_array(L), cVe, eJe)
+            J = linalg.chain_product(linalg.kernel_array(L), cVe, eJe)
         else:  # numpy's own error for a malformed matrix
             J = L @ (cVe @ eJe)
         return self.velocity(J, task.error(), desired_rate, target_motion, secondary, projector)
@@ -185,21 +190,22 @@ class ClassicLaw:
         if J.ndim != 2 or e.shape != J.shape[:1]:  # as_finite words the shape error
             J = as_finite("task Jacobian J (k, n)", J, ndim=2)
             e = as_finite("task error e", e, shape=(J.shape[0],))
-        # one call: finiteness of J and e, SVD, rank, J^+ and J^+ e (on C-contiguous writeable
-        # arrays: the one signature the kernel is compiled for)
-        finite, J_pinv, rank, Vr, q_dot = linalg.pinv_solve(_kernel_array(J), _kernel_array(e),
-                                                            self.pinv_threshold)
-        if not finite:  # as_finite names the bad array
+        solver = self._solver
+        if solver is None or solver.shape != J.shape:
+            solver = self._solver = linalg.PseudoInverse(*J.shape)
+        # one call: finiteness of J and e, SVD, rank and J^+ e (J^+ itself only when read)
+        q_dot = solver.solve(linalg.kernel_array(J), linalg.kernel_array(e), self.pinv_threshold)
+        if q_dot is None:  # as_finite names the bad array
             as_finite("task Jacobian J (k, n)", J)
             as_finite("task error e", e)
         k = J.shape[0]
-        self.J, self.J_pinv, self.rank, self._Vr, self.error = J, J_pinv, rank, Vr, e
+        self.J, self.error, self.rank, self._solved = J, e, solver.rank, solver
         self.lambda_ = gain_value(self.gain, q_dot)
         q_dot *= -self.lambda_  # q_dot held J^+ e
         if desired_rate is not None:
-            q_dot += J_pinv @ as_finite("desired_rate", desired_rate, shape=(k,))
+            q_dot += self.J_pinv @ as_finite("desired_rate", desired_rate, shape=(k,))
         if target_motion is not None:
-            q_dot -= J_pinv @ as_finite("target_motion", target_motion, shape=(k,))
+            q_dot -= self.J_pinv @ as_finite("target_motion", target_motion, shape=(k,))
         if secondary is not None:
             q_dot += self.projector(projector) @ check_secondary(secondary, J.shape[1])
         return q_dot

@@ -32,7 +32,7 @@ def pseudo_inverse(J: np.ndarray, threshold: float = 1e-6) -> tuple[np.ndarray, 
 
     Singular values not above ``threshold * sigma_max`` are treated as 0 (ViSP
     ``vpMatrix::pseudoInverse(Ap, sv, 1e-6, imA, imAt)``). The SVD is
-    :func:`qpservo.linalg.pinv_solve`'s (one-sided Jacobi for a step's small J, LAPACK for large ones).
+    :class:`qpservo.linalg.PseudoInverse`'s (one-sided Jacobi for a step's small J, LAPACK for large ones).
 
     Args:
         J: a finite (k, n) matrix (its shape is not checked here: the callers have).
@@ -45,11 +45,12 @@ def pseudo_inverse(J: np.ndarray, threshold: float = 1e-6) -> tuple[np.ndarray, 
     Raises:
         NonFiniteError: J holds a NaN or an infinity.
     """
-    J = np.ascontiguousarray(J, dtype=float)
-    finite, J_pinv, rank, Vr, _ = linalg.pinv_solve(J, np.zeros(J.shape[0]), threshold)
-    if not finite:
+    J = linalg.kernel_array(np.asarray(J, dtype=float))
+    solver = linalg.PseudoInverse(*J.shape)
+    if solver.solve(J, np.zeros(J.shape[0]), threshold) is None:
         raise NonFiniteError(f"J must be finite, got {J}")
-    return J_pinv, rank, Vr
+    J_pinv, Vr = solver.pinv()
+    return J_pinv, solver.rank, Vr
 
 
 def classic_projector(Vr: np.ndarray) -> np.ndarray:
