@@ -34,7 +34,7 @@ from ..prediction import (
     twist_bound,
     widened_uncertainty,
 )
-from .barrier import Barrier
+from .barrier import Barrier, damped_bounds
 
 
 @compiled
@@ -44,6 +44,15 @@ def pixel_barrier(xy, J, scale, center, y, dy_dq):
     np.multiply(scale, xy.ravel(), y)
     y += center
     np.multiply(scale.reshape(-1, 1), J, dy_dq)
+
+
+@compiled
+def pixel_rows(xy, J, scale, center, dt, k_min, k_max, k, G, lower, upper):
+    """The field-of-view rows straight from the points (one pass over J instead of :func:`pixel_barrier`
+    then :func:`~qpservo.qp.limits.barrier.damped_rows`): ``G = dt scale J`` (2N, n) and the sides
+    ``k_min - k y``, ``k_max - k y`` (2N,) of the pixels ``y = center + scale xy``, in place."""
+    np.multiply(J, (dt * scale).reshape(-1, 1), G)
+    damped_bounds(center + scale * xy.ravel(), k_min, k_max, k, lower, upper)
 
 
 def twist_rows(context, gain: float, y, dy_dq, lower, upper):
@@ -190,6 +199,16 @@ class FieldOfViewLimit(Barrier):
         if xi is not None:
             bound = bound + U.rate_bound_from(terms, xi)
         return bound
+
+    def fill_rows(self, context, dt: float, G: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
+        if self._uncertainty is None and G.shape[0]:  # the plain rows: one kernel from the points
+            points = context.tracked_points
+            y_min, y_max, scale, center = self._constants(points.n)
+            k = self._gain
+            pixel_rows(points.xy, points.jacobian, scale, center, dt, *self._damped(y_min, y_max, k), k, G,
+                       lower, upper)
+        else:
+            super().fill_rows(context, dt, G, lower, upper)
 
     def barrier_rows(self, context):
         points = context.tracked_points
