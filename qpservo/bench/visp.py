@@ -48,6 +48,8 @@ INSTALL_HINT = ("Debian: apt-get install libvisp-dev (or libvisp-core-dev libvis
                 "libvisp-visual-features-dev); see benchmarks/visp/README.md")
 BUILD_TIMEOUT_S = 300.0
 RUN_TIMEOUT_S = 600.0
+#: The environment variables the build reads (the Makefile's overridable ones).
+BUILD_VARIABLES = ("CXX", "CXXFLAGS", "VISP_CFLAGS", "VISP_LIBS", "PKG_CONFIG_PATH")
 
 
 class VispUnavailable(Exception):
@@ -64,9 +66,9 @@ def cache_dir() -> Path:
 
 
 def _build_settings() -> dict:
-    """The build's inputs besides the source: the compiler and the Makefile's overridable flags."""
-    keys = ("CXX", "CXXFLAGS", "VISP_CFLAGS", "VISP_LIBS", "PKG_CONFIG_PATH")
-    return {k: os.environ[k] for k in keys if k in os.environ}
+    """The build's inputs besides the source: the compiler and the Makefile's overridable flags (the
+    ones set and not empty: an empty one means the Makefile's default)."""
+    return {k: os.environ[k] for k in BUILD_VARIABLES if os.environ.get(k, "").strip()}
 
 
 def _reason_from_build_log(log: str) -> str:
@@ -95,7 +97,7 @@ def build() -> Path:
     if shutil.which("make") is None:
         raise VispUnavailable("make is not installed (Debian: apt-get install make)")
     settings = _build_settings()
-    compiler = settings.get("CXX", "g++").split()[0]
+    compiler = settings.get("CXX", "g++").split()[0]  # make's default CXX: g++
     if shutil.which(compiler) is None:
         raise VispUnavailable(f"no C++ compiler: {compiler!r} not found (Debian: apt-get install g++)")
     digest = hashlib.sha256(source.read_bytes() + makefile.read_bytes() +
@@ -107,9 +109,10 @@ def build() -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     # build in a private folder, then move into place: concurrent builds never see half a binary
     with tempfile.TemporaryDirectory(dir=folder, prefix="build-") as tmp:
+        env = {k: v for k, v in os.environ.items() if k not in BUILD_VARIABLES} | settings
         try:
             out = subprocess.run(["make", "--no-print-directory", "-C", str(SOURCE_DIR), f"BUILD_DIR={tmp}"],
-                                 capture_output=True, text=True, timeout=BUILD_TIMEOUT_S)
+                                 capture_output=True, text=True, timeout=BUILD_TIMEOUT_S, env=env)
         except subprocess.TimeoutExpired as exc:
             raise VispUnavailable(f"building {PROGRAM} took over {BUILD_TIMEOUT_S:.0f} s") from exc
         built = Path(tmp) / PROGRAM
