@@ -41,11 +41,19 @@ import warnings
 
 import numpy as np
 
-from .common import _load, interleaved, output_path, report, summary, timings, write_outputs
+from .common import _load, output_path, report, summary, timings, write_outputs
+from .visp import interleaved_with_visp, visp_unavailable_reason
 
 #: Franka Panda joint acceleration limits [rad/s^2] (datasheet) for the acceleration-limit row.
 PANDA_A_MAX = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
 LOOP_SCENARIO = "panda_ibvs"
+VISP_CASE = "ViSP C++ law step (vpServo)"
+#: The speed targets as multiples of ViSP's C++ step measured in the same run (ViSP took 8 us where
+#: the targets were set: 4-point QP step 25 us, classic step 40 us, 1024-point QP step 150 us), and
+#: the posture + acceleration-limit step as a multiple of the 3-limit step.
+TARGETS = {"QP step, 4 points, 3 limits": 25 / 8, "classic law step": 40 / 8,
+           "QP step, 1024 points, 3 limits": 150 / 8}
+EXTRA_TARGET = 1.5
 GAIN, DT = 0.5, 0.01
 
 # -- the problems ---------------------------------------------------------------------------
@@ -313,6 +321,7 @@ class Suite:
         self.image_steps = 20 if quick else 100
         self.replay_cycles = 1 if quick else 3
         self.rows: list[dict] = []
+        self.visp_reason: str | None = None  # why ViSP's row is missing (None: measured)
         self.qs = qs
         self.robot, self.camera, self.q, self.cP, desired = scene()
         self.task = qs.VisualTask()
@@ -356,7 +365,12 @@ class Suite:
         task, cP, ImagePoint = self.task, self.cP, self.qs.ImagePoint
         fns = {"classic": self.classic_step(), "qp": self.qp_step(self.law), "extra": self.qp_step(extra_law),
                "features": lambda: task.update(0, ImagePoint.from_points(cP))}
-        t = interleaved(fns, self.repeats)
+        t, visp = interleaved_with_visp(fns, self.repeats, rounds=5, quick=self.quick)
+        self.visp_reason = visp_unavailable_reason()
+        if visp is not None:
+            self.add("step", VISP_CASE, "-", visp["times_us"], visp_version=visp["visp_version"],
+                     lapack=visp["lapack"], pinv_median_us=visp["pinv_median_us"],
+                     by_hand_median_us=visp["by_hand_median_us"], max_diff_vs_classic=visp["max_diff_vs_classic"])
         self.add("step", "classic law step", "-", t["classic"], max_diff_vs_daqp=self.diff(fns["classic"]()))
         self.add("step", "QP step, 4 points, 3 limits", "daqp", t["qp"], status=fns["qp"]().status,
                  rows=int(self.problem.G.shape[0]))
@@ -481,7 +495,7 @@ def run(repeats: int, quick: bool = False, progress: bool = True, seed: int = 0)
     }
     return report("step", suite.rows, seed, None, load_average_start=load_start, load_average_end=_load(),
                   duration_s=round(time.perf_counter() - t0, 1), repeats=repeats, quick=quick,
-                  problem=problem)
+                  problem=problem, visp_unavailable=suite.visp_reason)
 
 
 # -- output ---------------------------------------------------------------------------------
@@ -493,6 +507,28 @@ def _find(rows, case, solver=None, points=None):
                 points is None or r["points"] == points):
             return r
     return None
+
+
+def targets_table(rows, visp_unavailable: str | None) -> list[str]:
+    """Markdown lines: each row of :data:`TARGETS` against ViSP's step of the same run."""
+    visp = _find(rows, VISP_CASE)
+    if visp is None:
+        return ["", f"ViSP's C++ step was not measured ({visp_unavailable}): no target ratios."]
+    lines = ["", f"## Targets (ViSP {visp.get('visp_version', '')} C++ step in this run: "
+                 f"{visp['median_us']:.1f} us median)", "",
+             "| case | median [us] | / ViSP | target / ViSP | met |", "|---|---:|---:|---:|---|"]
+    for case, target in TARGETS.items():
+        r = _find(rows, case)
+        if r is not None:
+            ratio = r["median_us"] / visp["median_us"]
+            lines.append(f"| {case} | {r['median_us']:.1f} | {ratio:.2f} | {target:.2f} | "
+                         f"{'yes' if ratio <= target else 'no'} |")
+    extra = _find(rows, "QP step, 4 points, 4 limits + posture")
+    if extra:
+        ratio = extra["ratio_to_3_limits"]
+        lines.append(f"| posture + acceleration limit / 3-limit step | {extra['median_us']:.1f} | "
+                     f"{ratio:.2f} (of the 3-limit step) | {EXTRA_TARGET:.2f} | {'yes' if ratio <= EXTRA_TARGET else 'no'} |")
+    return lines
 
 
 def markdown(report: dict) -> str:
@@ -523,6 +559,7 @@ def markdown(report: dict) -> str:
     if extra:
         lines += ["", f"Adding the posture objective and the joint acceleration limit: "
                       f"{extra['ratio_to_3_limits']:.2f}x the 3-limit step (medians)."]
+    lines += targets_table(rows, report.get("visp_unavailable"))
     lines += ["", "The growth with points and joints: `scaling.md`; every solver: `solvers.md`."]
     micro = _find(rows, "micro: recorded solve + build")
     loop = report["problem"]["loop"]
