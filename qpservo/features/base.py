@@ -25,6 +25,8 @@ class Feature:
     ``interaction_matrix``. Pose features whose desired value is zero implement ``zero_desired``.
     """
 
+    __slots__ = ()  # subclasses without __slots__ keep a per-object dict; ImagePoint has none
+
     angle_indices: ClassVar[tuple[int, ...]] = ()
     angle_period: ClassVar[int | None] = None
 

@@ -48,9 +48,6 @@ def _point_interaction_coefficients() -> np.ndarray:
 
 _POINT_L = _point_interaction_coefficients()
 
-#: Up to this many points, ``ImagePoint.from_points`` checks its input on Python floats.
-_FEW_POINTS = 16
-
 #: Largest |x| or |y| [-] that ``ImagePoint(x, y, Z)`` accepts: 10 is 84.3 deg off the optical axis,
 #: far beyond any pinhole image (the default 640 x 480 camera with px = 600 sees |x| <= 0.53), while
 #: pixel coordinates passed by mistake are tens to thousands. Convert pixels with
@@ -62,7 +59,10 @@ _MAX_NORMALIZED_SQ = MAX_NORMALIZED * MAX_NORMALIZED
 @compiled
 def point_interaction_matrix(s, Z, C):
     """(2N, 6) interaction matrix of N points ``s = (x1, y1, ...)`` (2N,) with depths Z (N,) [m]:
-    the (N, 12) monomials of :math:`(x, y, 1)^T (x, y, 1, 1/Z)` times the constant C (12, 12)."""
+    the (N, 12) monomials of :math:`(x, y, 1)^T (x, y, 1, 1/Z)` times the constant C (12, 12).
+
+    The monomial form of :func:`fill_point_interaction_matrix` (the same floats, tested); the
+    features use that one, which writes the entries straight into the matrix."""
     n = Z.shape[0]
     w = np.empty((n, 4))  # per point (x, y, 1, 1/Z)
     w[:, :2] = s.reshape(n, 2)
@@ -72,6 +72,57 @@ def point_interaction_matrix(s, Z, C):
     for i in range(3):  # (x, y, 1) x (x, y, 1, 1/Z)
         monomials[:, i, :] = w[:, i : i + 1] * w
     return np.dot(monomials.reshape(n, 12), C).reshape(2 * n, 6)
+
+
+@compiled
+def fill_point_interaction_matrix(s, Z, L):
+    r"""Write into L (2N, 6) the interaction matrix of N points ``s = (x1, y1, ...)`` (2N,) with
+    depths Z (N,) [m], rows (x1, y1, x2, ...), entry by entry as the formula
+    :math:`[-1/Z,\ 0,\ x/Z,\ xy,\ -(1+x^2),\ y]`, :math:`[0,\ -1/Z,\ y/Z,\ 1+y^2,\ -xy,\ -x]`
+    (x/Z computed as x (1/Z)).
+
+    L is viewed as (N, 12), a point's two rows side by side: twelve whole-array column writes,
+    one compiled call with numba instead of about twenty numpy calls."""
+    n = Z.shape[0]
+    xy = s.reshape(n, 2)
+    x = xy[:, 0]
+    y = xy[:, 1]
+    iZ = 1.0 / Z
+    x_y = x * y
+    rows = L.reshape(n, 12)
+    rows[:, 0] = -iZ
+    rows[:, 1] = 0.0
+    rows[:, 2] = x * iZ
+    rows[:, 3] = x_y
+    rows[:, 4] = -(1.0 + x * x)
+    rows[:, 5] = y
+    rows[:, 6] = 0.0
+    rows[:, 7] = -iZ
+    rows[:, 8] = y * iZ
+    rows[:, 9] = 1.0 + y * y
+    rows[:, 10] = -x_y
+    rows[:, 11] = -x
+
+
+@compiled
+def project_points(cP, buffer, L):
+    """Image points of camera-frame points ``cP`` (N, 3) [m] written into ``buffer`` (3N,):
+    ``(x1, y1, ..., xN, yN)`` with x = X/Z, y = Y/Z [-], then the depths ``(Z1, ..., ZN)`` [m];
+    and their interaction matrix into L (2N, 6) (:func:`fill_point_interaction_matrix`).
+
+    Returns False, before any division, unless every coordinate is finite and every Z > 0: the
+    check, the projection and the matrix in one pass (the caller words the error)."""
+    n = cP.shape[0]
+    Z = buffer[2 * n :]
+    Z[:] = cP[:, 2]
+    if not (np.isfinite(cP).all() and Z.min() > 0.0):
+        return False
+    s = buffer[: 2 * n]
+    xy = s.reshape(n, 2)
+    xy[:, 0] = cP[:, 0] / Z
+    xy[:, 1] = cP[:, 1] / Z
+    fill_point_interaction_matrix(s, Z, L)
+    return True
 
 
 def _check_normalized(s: np.ndarray) -> None:
@@ -93,7 +144,8 @@ class ImagePoint(Feature):
                             0 & -1/Z & y/Z & 1+y^2 & -xy & -x \end{bmatrix}
 
     The object is immutable (``value``, ``x``, ``y``, ``Z`` are read-only), so its interaction
-    matrix is computed once, on first use, and shared (read-only) by every later call.
+    matrix is computed once (with the points by :meth:`from_points`, else on first use) and shared
+    (read-only) by every later call.
 
     Args:
         x, y: normalized coordinates :math:`x = X/Z,\ y = Y/Z` [-], scalars or (N,), with |x|, |y| <=
@@ -103,6 +155,8 @@ class ImagePoint(Feature):
             does not bound the angle (geometry, not a measurement).
         Z: depths [m], > 0, scalar (shared) or (N,).
     """
+
+    __slots__ = ("_s", "_Z", "_n", "_L")  # created at every control step: no per-object dict
 
     def __init__(self, x, y, Z):
         x = np.asarray(x, dtype=float).reshape(-1) if np.ndim(x) == 0 else np.asarray(x, dtype=float)
@@ -114,20 +168,24 @@ class ImagePoint(Feature):
                 f"ImagePoint needs x, y of shape (N,), N >= 1, and Z of shape (N,) or a scalar, got "
                 f"{x.shape}, {y.shape}, {Z.shape}"
             )
-        s = np.empty(2 * n)
-        s[0::2] = x
-        s[1::2] = y
-        self._set(s, np.repeat(Z, n) if Z.shape[0] != n else Z.copy())
+        buffer = np.empty(3 * n)  # (x1, y1, ..., xN, yN, Z1, ..., ZN), see _set
+        buffer[0 : 2 * n : 2] = x
+        buffer[1 : 2 * n : 2] = y
+        buffer[2 * n :] = Z  # a scalar depth is shared by every point
+        self._set(buffer, n)
 
-    def _set(self, s: np.ndarray, Z: np.ndarray, checked: bool = False) -> None:
-        """Store the interleaved values s (2N,) and depths Z (N,) after a few whole-array checks
-        (this runs at every control step; ``checked``: the caller already checked them); on failure
-        raise the precise error.
+    def _set(self, buffer: np.ndarray, n: int, checked: bool = False, L: np.ndarray | None = None) -> None:
+        """Store N points from ``buffer`` (3N,), the interleaved values s (2N,) then the depths Z
+        (N,), after a few whole-array checks (this runs at every control step; ``checked``: the
+        caller already checked them); on failure raise the precise error. The buffer becomes
+        read-only and ``value`` and ``Z`` are views of it; ``L``: their interaction matrix when the
+        caller computed it (made read-only too), else it is computed on first use.
 
         The one dot product ``s . s`` bounds every coordinate: when it is at most
         ``MAX_NORMALIZED^2`` no |x| or |y| can exceed :data:`MAX_NORMALIZED` (and it is finite), so
         only larger point sets pay for the exact check."""
         if not checked:
+            s, Z = buffer[: 2 * n], buffer[2 * n :]
             ss = s @ s
             depths_ok = math.isfinite(Z @ Z) and Z.min() > 0.0
             if not (ss <= _MAX_NORMALIZED_SQ and depths_ok):
@@ -135,9 +193,10 @@ class ImagePoint(Feature):
                     as_finite("x", s[0::2]), as_finite("y", s[1::2]), positive_depth("Z", Z)
                 if ss > _MAX_NORMALIZED_SQ:
                     _check_normalized(s)
-        s.setflags(write=False)
-        Z.setflags(write=False)
-        self._s, self._Z, self._n, self._L = s, Z, Z.shape[0], None
+        buffer.setflags(write=False)  # before taking the views: they inherit it, one call for both
+        if L is not None:
+            L.setflags(write=False)
+        self._s, self._Z, self._n, self._L = buffer[: 2 * n], buffer[2 * n :], n, L
 
     @property
     def n(self) -> int:
@@ -167,7 +226,10 @@ class ImagePoint(Feature):
     @classmethod
     def from_points(cls, cP) -> ImagePoint:
         r"""Image points :math:`x = X/Z,\ y = Y/Z` of camera-frame 3D points ``cP`` (N, 3) [m],
-        all in front of the camera (Z > 0)."""
+        all in front of the camera (Z > 0).
+
+        The check, the projection and the interaction matrix are one compiled pass
+        (:func:`project_points`): a control step measures its points and reads their matrix."""
         cP = np.asarray(cP, dtype=float)
         if cP.ndim == 1:
             cP = cP[None]
@@ -175,17 +237,12 @@ class ImagePoint(Feature):
             raise InvalidShapeError(f"cP must have shape (N, 3), got {cP.shape}")
         if cP.shape[0] == 0:
             raise InvalidShapeError("cP holds no point: it must have shape (N, 3) with N >= 1")
-        # checked before dividing (no warning for a bad Z): for the few points of a control step,
-        # on Python floats (several times cheaper than two numpy reductions); for many, with numpy
-        if cP.shape[0] <= _FEW_POINTS:
-            values = cP.ravel().tolist()
-            ok = min(values[2::3]) > 0.0 and math.isfinite(sum(values))  # finite, Z > 0
-        else:
-            ok = cP[:, 2].min() > 0.0 and math.isfinite(np.add.reduce(cP, axis=None))
-        if not ok:
+        n = cP.shape[0]
+        buffer, L = np.empty(3 * n), np.empty((2 * n, 6))
+        if not project_points(cP, buffer, L):  # checked before dividing: no warning for a bad Z
             as_finite("cP", cP), positive_depth("Z", cP[:, 2])  # raise the precise error
         point = cls.__new__(cls)
-        point._set((cP[:, :2] / cP[:, 2:3]).ravel(), cP[:, 2].copy(), checked=True)
+        point._set(buffer, n, checked=True, L=L)
         return point
 
     @property
@@ -194,17 +251,29 @@ class ImagePoint(Feature):
         return self._s
 
     def interaction_matrix(self) -> np.ndarray:
-        """Stacked interaction matrix (2N, 6), rows (x1, y1, x2, y2, ...) (read-only, computed once).
-
-        Every entry is one or two monomials of :math:`(x, y, 1, 1/Z)`: the (N, 12) monomial products
-        times a constant 0/+-1 matrix give the rows in a few whole-array operations for any N (the
-        sums are exact: the same floats as the formula entry by entry).
-        """
+        """Stacked interaction matrix (2N, 6), rows (x1, y1, x2, y2, ...) (read-only, computed once:
+        by :meth:`from_points` with the points, else here on first use, by the one compiled
+        :func:`fill_point_interaction_matrix`)."""
         L = self._L
         if L is None:
-            L = self._L = point_interaction_matrix(self._s, self._Z, _POINT_L)
+            L = np.empty((2 * self._n, 6))
+            fill_point_interaction_matrix(self._s, self._Z, L)
             L.setflags(write=False)
+            self._L = L
         return L
+
+    def check_desired(self, desired: Feature) -> None:
+        """As :meth:`Feature.check_desired` (a desired ``ImagePoint`` of as many points), on the
+        point counts: this runs at every update of a task."""
+        if type(desired) is not type(self) or desired._n != self._n:
+            super().check_desired(desired)  # raises, naming the kind or the shapes
+
+    def error(self, desired: Feature | None = None) -> np.ndarray:
+        r"""Error :math:`s - s^*` (2N,) [-] to a desired ``ImagePoint`` of as many points (as
+        :meth:`Feature.error`, which raises for any other ``desired``)."""
+        if type(desired) is not type(self) or desired._n != self._n:
+            return super().error(desired)
+        return self._s - desired._s
 
     def pixels(self, camera) -> np.ndarray:
         """Pixel coordinates (N, 2) [px] through a :class:`~qpservo.camera.PinholeCamera`."""
