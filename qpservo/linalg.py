@@ -2,19 +2,22 @@ r"""Small dense linear algebra of a control step: the SVD and the pseudo-inverse
 
 A step's task Jacobian is small (8 x 7 for four image points on a 7-dof arm), where LAPACK's
 ``dgesdd`` spends most of its time in setup (~18 us on a slow machine for 8 x 7). For such sizes the
-SVD here is one-sided Jacobi (Hestenes 1958; Demmel & Veselic 1992), compiled by
-:func:`~qpservo._compiled.compiled`: plane rotations orthogonalize the rows of :math:`J^\top`
-(:math:`k \ge n`) or of :math:`J` (:math:`k < n`), the smaller side, until every pair is orthogonal
-to working precision,
+SVD here is preconditioned one-sided Jacobi (Hestenes 1958; Demmel & Veselic 1992; Drmac & Veselic
+2008), compiled by :func:`~qpservo._compiled.compiled`. With X the matrix or its transpose, whichever
+is tall (p, m), p >= m:
 
-.. math:: |a_i^\top a_j| \le \epsilon\, \|a_i\|\, \|a_j\| \quad \text{for all } i < j,
+1. Householder QR with column pivoting :math:`X P = Q R` (R (m, m));
+2. plane rotations G of the rows of R until every pair is orthogonal to working precision,
+   :math:`|d_i^\top d_j| \le \epsilon \|d_i\| \|d_j\|` for the rows :math:`d_i` of :math:`D = G R`;
+3. :math:`X = \sum_i \sigma_i (Q g_i)(P d_i / \sigma_i)^\top` with :math:`\sigma_i = \|d_i\|`.
 
-then :math:`\sigma_i = \|a_i\|`. Like Eigen's ``JacobiSVD``, this is accurate to a few ulps (singular
-values to high relative accuracy), sorted in decreasing order as LAPACK's. The matrix is first
-scaled by a power of two (exact), so entries near the overflow or underflow thresholds are safe.
+Like Eigen's ``JacobiSVD``, this is accurate to a few ulps, singular values sorted in decreasing
+order as LAPACK's; the pivoting isolates a rank deficiency, so the sweeps converge in 3-5 sweeps.
+The matrix is first scaled by a power of two (exact), so entries near the overflow or underflow
+thresholds are safe.
 
-Above :data:`JACOBI_MAX_SIZE` (the smaller side), or without numba, the same functions call LAPACK
-(``np.linalg.svd``), which wins there.
+Beyond :data:`JACOBI_MAX_SIZE` and :data:`JACOBI_MAX_WORK`, or without numba, the same functions call
+LAPACK (``np.linalg.svd``), which wins there.
 """
 
 from __future__ import annotations
@@ -25,8 +28,11 @@ import numpy as np
 
 from ._compiled import COMPILED, compiled
 
-#: Largest smaller side min(k, n) solved by the Jacobi kernel; LAPACK above (and without numba).
+#: Largest smaller side m = min(k, n) solved by the Jacobi kernel, and largest p m^2 (p = max(k, n),
+#: the QR's work): LAPACK above (measured: Jacobi 8 x 7 ~9 us vs LAPACK ~35; even at 2048 x 7 and
+#: 24 x 24; LAPACK ahead at 32 x 32 and 200 x 24), and without numba.
 JACOBI_MAX_SIZE = 24
+JACOBI_MAX_WORK = 65536
 
 #: Sweeps after which the Jacobi kernel stops even if some pair is not orthogonal to working precision
 #: (never reached in practice: a handful of sweeps converge quadratically).
@@ -116,67 +122,153 @@ def _power_of_two_scale(A):
 
 
 @compiled
-def _jacobi_factor(A, W, sigma, order, scale):
-    """Jacobi SVD factors of A (k, n) into the workspace, m = min(k, n), p = max(k, n).
+def _householder_qrcp(X, tau, perm):
+    """Householder QR with column pivoting of X (p, m), p >= m, in place (LAPACK ``dgeqp3``'s
+    factorization, norms recomputed at each step): ``X[:, perm] = Q R`` with R (m, m) upper
+    triangular in X's upper triangle, and ``Q = H_0 ... H_{m-1}``, ``H_j = I - tau_j v_j v_j^T``,
+    ``v_j = (0, ..., 0, 1, X[j+1:, j])``. Pivoting moves the columns of negligible norm last, so
+    the Jacobi sweeps on the rows of R converge in a few sweeps."""
+    p, m = X.shape
+    for j in range(m):
+        perm[j] = j
+    for j in range(m):
+        best, piv = -1.0, j
+        for c in range(j, m):
+            acc = 0.0
+            for r in range(j, p):
+                acc += X[r, c] * X[r, c]
+            if acc > best:
+                best, piv = acc, c
+        if piv != j:
+            for r in range(p):
+                X[r, j], X[r, piv] = X[r, piv], X[r, j]
+            perm[j], perm[piv] = perm[piv], perm[j]
+        alpha = X[j, j]
+        xnorm = 0.0
+        for r in range(j + 1, p):
+            xnorm += X[r, j] * X[r, j]
+        xnorm = math.sqrt(xnorm)
+        if xnorm == 0.0:  # already triangular in this column: H_j = I
+            tau[j] = 0.0
+            continue
+        beta = -math.copysign(math.hypot(alpha, xnorm), alpha)
+        tau[j] = (beta - alpha) / beta
+        inv = 1.0 / (alpha - beta)
+        for r in range(j + 1, p):
+            X[r, j] *= inv
+        X[j, j] = beta
+        for c in range(j + 1, m):  # X[j:, c] -= tau v (v^T X[j:, c])
+            w = X[j, c]
+            for r in range(j + 1, p):
+                w += X[r, j] * X[r, c]
+            w *= tau[j]
+            X[j, c] -= w
+            for r in range(j + 1, p):
+                X[r, c] -= w * X[r, j]
 
-    ``W`` (m, p + m) receives [D | R]: D (m, p) the orthogonalized rows of ``f A^T`` (k >= n) or of
-    ``f A`` (k < n), R (m, m) the rotation, with ``f = scale[0] scale[1]`` a power of two
-    (:func:`_power_of_two_scale`); ``sigma`` (m,) the singular values of ``f A``; ``order`` (m,)
-    their indices in decreasing order. For k >= n: ``D[i] = sigma_i u_i``, ``R[i] = v_i``; for
-    k < n: ``D[i] = sigma_i v_i``, ``R[i] = u_i``.
+
+@compiled
+def _apply_householder(X, tau, y, transpose):
+    """``y <- Q^T y`` (``transpose``) or ``y <- Q y`` in place, y (p,), Q from :func:`_householder_qrcp`."""
+    p, m = X.shape
+    for step in range(m):
+        j = step if transpose else m - 1 - step
+        if tau[j] == 0.0:
+            continue
+        w = y[j]
+        for r in range(j + 1, p):
+            w += X[r, j] * y[r]
+        w *= tau[j]
+        y[j] -= w
+        for r in range(j + 1, p):
+            y[r] -= w * X[r, j]
+
+
+@compiled
+def _jacobi_factor(A, X, W, vectors, index, scale):
+    r"""SVD factors of A (k, n) into the workspace of :func:`_workspace`, m = min(k, n), p = max(k, n).
+
+    With :math:`X = f A` (k >= n) or :math:`f A^\top` (k < n), X (p, m), f = ``scale[0] scale[1]``
+    a power of two (:func:`_power_of_two_scale`): Householder QR with column pivoting
+    :math:`X P = Q R` (X keeps Q's reflectors, ``vectors[1]`` their tau, ``index[0]`` the
+    permutation), then one-sided Jacobi on the rows of R (Drmac & Veselic 2008's preconditioned
+    Jacobi): ``W`` (m, 2m) = [D | G] with :math:`G R = D`, the rows of D orthogonal. So
+    :math:`X = \sum_i \sigma_i a_i b_i^\top` with :math:`\sigma_i = \|D_i\|` (``vectors[0]``),
+    :math:`a_i = Q (G_i, 0)` and :math:`b_i[perm_c] = D_{ic} / \sigma_i`; ``index[1]`` orders the
+    :math:`\sigma_i` decreasingly. For k >= n, u_i = a_i, v_i = b_i; for k < n, u_i = b_i, v_i = a_i.
     """
     k, n = A.shape
     f1, f2 = _power_of_two_scale(A)
     scale[0], scale[1] = f1, f2
-    transposed = k < n
-    m, p = W.shape[0], W.shape[1] - W.shape[0]
+    p, m = X.shape
+    for r in range(p):
+        for c in range(m):
+            X[r, c] = (A[c, r] if k < n else A[r, c]) * f1 * f2
+    _householder_qrcp(X, vectors[1], index[0])
     W[:] = 0.0
     for i in range(m):
-        for c in range(p):
-            W[i, c] = (A[i, c] if transposed else A[c, i]) * f1 * f2
-        W[i, p + i] = 1.0
-    _jacobi_rows(W, p, sigma)
+        for c in range(i, m):
+            W[i, c] = X[i, c]
+        W[i, m + i] = 1.0
+    sigma = vectors[0]
+    _jacobi_rows(W, m, sigma)
     for i in range(m):
         sigma[i] = math.sqrt(sigma[i])
-    order[:] = np.argsort(-sigma, kind="mergesort")
+    index[1, :] = np.argsort(-sigma, kind="mergesort")
 
 
 def _workspace(k: int, n: int):
-    """``(W, sigma, order, scale)`` for :func:`_jacobi_factor` of a (k, n) matrix."""
+    """``(X (p, m), W (m, 2m), vectors (2, m), index (2, m), scale (2,))`` for :func:`_jacobi_factor`
+    of a (k, n) matrix, m = min(k, n), p = max(k, n)."""
     m, p = min(k, n), max(k, n)
-    return np.empty((m, p + m)), np.empty(m), np.empty(m, dtype=np.int64), np.empty(2)
+    return np.empty((p, m)), np.empty((m, 2 * m)), np.empty((2, m)), np.empty((2, m), dtype=np.int64), np.empty(2)
+
+
+@compiled
+def _left_vector(X, W, vectors, i, out):
+    """``out = a_i = Q (G_i, 0)`` (p,) of :func:`_jacobi_factor`."""
+    m = W.shape[0]
+    out[:] = 0.0
+    out[:m] = W[i, m:]
+    _apply_householder(X, vectors[1], out, False)
 
 
 @compiled
 def jacobi_svd(A):
-    """Thin SVD ``(U (k, m), s (m,), Vt (m, n))`` of a finite A (k, n), m = min(k, n), by one-sided
-    Jacobi, ``s`` in decreasing order (as ``np.linalg.svd(A, full_matrices=False)``). The singular
-    vectors of a zero singular value (to working precision) are orthonormal on the rotated side only
-    (V for k >= n, U for k < n); on the other side they are zero."""
+    """Thin SVD ``(U (k, m), s (m,), Vt (m, n))`` of a finite A (k, n), m = min(k, n), by
+    QR-preconditioned one-sided Jacobi (:func:`_jacobi_factor`), ``s`` in decreasing order (as
+    ``np.linalg.svd(A, full_matrices=False)``). The right singular vectors of X (V for k >= n, U for
+    k < n) of a zero singular value (to working precision) are zero instead of orthonormal."""
     k, n = A.shape
     m, p = min(k, n), max(k, n)
-    W, sigma, order, scale = np.empty((m, p + m)), np.empty(m), np.empty(m, dtype=np.int64), np.empty(2)
-    _jacobi_factor(A, W, sigma, order, scale)
-    transposed = k < n
+    X, W = np.empty((p, m)), np.empty((m, 2 * m))
+    vectors, index, scale = np.empty((2, m)), np.empty((2, m), dtype=np.int64), np.empty(2)
+    _jacobi_factor(A, X, W, vectors, index, scale)
+    sigma, perm, order = vectors[0], index[0], index[1]
     s = np.empty(m)
     U = np.zeros((k, m))
     Vt = np.zeros((m, n))
+    a = np.empty(p)
     for o in range(m):
         i = order[o]
         si = sigma[i]
         s[o] = si / scale[0] / scale[1]
         inv = 1.0 / si if si > 0.0 else 0.0
-        if transposed:  # D[i] = sigma_i v_i, R[i] = u_i
-            U[:, o] = W[i, p:]
-            Vt[o] = W[i, :p] * inv
-        else:  # D[i] = sigma_i u_i, R[i] = v_i
-            U[:, o] = W[i, :p] * inv
-            Vt[o] = W[i, p:]
+        _left_vector(X, W, vectors, i, a)
+        for c in range(m):
+            if k < n:  # u_i = b_i, v_i = a_i
+                U[perm[c], o] = W[i, c] * inv
+            else:
+                Vt[o, perm[c]] = W[i, c] * inv
+        if k < n:
+            Vt[o] = a
+        else:
+            U[:, o] = a
     return U, s, Vt
 
 
 @compiled
-def jacobi_solve(J, e, threshold, W, sigma, order, scale, out):
+def jacobi_solve(J, e, threshold, X, W, vectors, index, scale, out):
     r"""One SVD of J (k, n) into the workspace (:func:`_jacobi_factor`), the rank with ViSP's
     threshold and ``out = J^+ e`` (n,) for e (k,); returns the rank, or -1 (workspace and out
     untouched) when J or e holds a NaN or an infinity.
@@ -191,54 +283,67 @@ def jacobi_solve(J, e, threshold, W, sigma, order, scale, out):
     for v in e:
         if not math.isfinite(v):
             return -1
-    _jacobi_factor(J, W, sigma, order, scale)
-    m, p = W.shape[0], W.shape[1] - W.shape[0]
+    _jacobi_factor(J, X, W, vectors, index, scale)
+    m = W.shape[0]
+    sigma, perm, order = vectors[0], index[0], index[1]
     rank = 0
     if m and sigma[order[0]] > 0.0:
         cut = threshold * sigma[order[0]]
         while rank < m and sigma[order[rank]] > cut:
             rank += 1
-    # u_i and v_i are the rows of W at offsets u0 and v0, one of them scaled by sigma_i
-    transposed = k < n
-    u0, v0 = (p, 0) if transposed else (0, p)
-    out[:] = 0.0
-    for o in range(rank):
-        i = order[o]
-        si = sigma[i]
-        ue = 0.0
-        for c in range(k):
-            ue += W[i, u0 + c] * e[c]
-        a = ue / (si * si)  # one of u_i, v_i carries sigma_i, and J^+ e another 1 / sigma_i
-        for r in range(n):
-            out[r] += W[i, v0 + r] * a
+    # below, u_i^T e / sigma_i^2 times D_i (= sigma_i b_i) gives the term v_i u_i^T e / sigma_i
+    if k >= n:  # u_i = a_i: a_i^T e = G_i (Q^T e)[:m];  v_i = b_i
+        y = e.copy()
+        _apply_householder(X, vectors[1], y, True)
+        out[:] = 0.0
+        for o in range(rank):
+            i = order[o]
+            ue = 0.0
+            for c in range(m):
+                ue += W[i, m + c] * y[c]
+            a = ue / (sigma[i] * sigma[i])
+            for c in range(m):
+                out[perm[c]] += W[i, c] * a
+    else:  # u_i = b_i, v_i = a_i: J^+ e = Q (sum_i G_i (b_i^T e) / sigma_i, 0)
+        z = np.zeros(n)
+        for o in range(rank):
+            i = order[o]
+            ue = 0.0
+            for c in range(m):
+                ue += W[i, c] * e[perm[c]]
+            a = ue / (sigma[i] * sigma[i])
+            for c in range(m):
+                z[c] += W[i, m + c] * a
+        _apply_householder(X, vectors[1], z, False)
+        out[:] = z
     for r in range(n):  # the kernel factored f J (f a power of two): J^+ = f (f J)^+
         out[r] = out[r] * scale[0] * scale[1]
     return rank
 
 
 @compiled
-def jacobi_pinv(W, sigma, order, scale, rank, k, n):
+def jacobi_pinv(X, W, vectors, index, scale, rank, k, n):
     r"""``(J_pinv (n, k), Vr (n, rank))`` from the factors :func:`jacobi_solve` left in the workspace
     for a (k, n) J: :math:`J^+ = \sum_{i < r} v_i u_i^\top / \sigma_i` and ``Vr`` the v_i, an
     orthonormal basis of the row space of J (:math:`J^+ J = V_r V_r^\top`)."""
-    p = W.shape[1] - W.shape[0]
-    transposed = k < n
-    u0, v0 = (p, 0) if transposed else (0, p)
+    p, m = X.shape
+    sigma, perm, order = vectors[0], index[0], index[1]
     J_pinv = np.zeros((n, k))
     Vr = np.empty((n, rank))
+    a = np.empty(p)
+    b = np.empty(m)
     for o in range(rank):
         i = order[o]
         si = sigma[i]
+        _left_vector(X, W, vectors, i, a)
+        for c in range(m):
+            b[perm[c]] = W[i, c] / si
+        v, u = (a, b) if k < n else (b, a)
         for r in range(n):
-            if transposed:  # D[i] = sigma_i v_i, R[i] = u_i
-                vr = W[i, r] / si
-                w = vr / si
-            else:  # D[i] = sigma_i u_i, R[i] = v_i
-                vr = W[i, v0 + r]
-                w = vr / (si * si)
-            Vr[r, o] = vr
+            Vr[r, o] = v[r]
+            w = v[r] / si
             for c in range(k):
-                J_pinv[r, c] += w * W[i, u0 + c]
+                J_pinv[r, c] += w * u[c]
     for r in range(n):  # J^+ = f (f J)^+
         for c in range(k):
             J_pinv[r, c] = J_pinv[r, c] * scale[0] * scale[1]
@@ -280,9 +385,10 @@ def chain_product(A, B, C):
 
 
 def uses_jacobi(shape: tuple) -> bool:
-    """Whether a matrix of ``shape`` (k, n) goes to the Jacobi kernel (compiled, min(k, n) <=
-    :data:`JACOBI_MAX_SIZE`, not empty) rather than to LAPACK."""
-    return COMPILED and 0 < min(shape) <= JACOBI_MAX_SIZE
+    """Whether a matrix of ``shape`` (k, n) goes to the Jacobi kernel (compiled, not empty, within
+    :data:`JACOBI_MAX_SIZE` and :data:`JACOBI_MAX_WORK`) rather than to LAPACK."""
+    m, p = min(shape), max(shape)
+    return COMPILED and 0 < m <= JACOBI_MAX_SIZE and p * m * m <= JACOBI_MAX_WORK
 
 
 def svd(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -76,8 +76,9 @@ def test_jacobi_svd_matches_lapack(case, factor):
     tol = 8 * m * EPS * max(s0[0], 1e-300)
     np.testing.assert_allclose(s, s0, rtol=0, atol=tol)
     np.testing.assert_allclose((U * s) @ Vt, A / factor, rtol=0, atol=tol)
-    # the rotated side is orthonormal; the other one for every singular value above rounding
-    rotated, other = (Vt.T, U) if k >= n else (U, Vt.T)
+    # the left singular vectors of the tall side are orthonormal; the others for every singular
+    # value above rounding
+    rotated, other = (U, Vt.T) if k >= n else (Vt.T, U)
     np.testing.assert_allclose(rotated.T @ rotated, np.eye(m), rtol=0, atol=8 * m * EPS)
     big = s > 1e-10 * s[0]
     np.testing.assert_allclose(other[:, big].T @ other[:, big], np.eye(big.sum()), rtol=0, atol=8 * m * EPS)
@@ -180,6 +181,7 @@ def test_size_switch_and_empty_matrices():
     assert linalg.uses_jacobi((8, 7)) == linalg.COMPILED
     assert linalg.uses_jacobi((100, linalg.JACOBI_MAX_SIZE)) == linalg.COMPILED
     assert not linalg.uses_jacobi((100, linalg.JACOBI_MAX_SIZE + 1))
+    assert not linalg.uses_jacobi((linalg.JACOBI_MAX_WORK // 49 + 1, 7))  # tall: LAPACK's blocked QR
     assert not linalg.uses_jacobi((0, 7))
     A = np.random.default_rng(5).normal(size=(40, 30))  # LAPACK's
     U, s, Vt = linalg.svd(A)
@@ -206,7 +208,8 @@ def test_plain_numpy_kernels_give_the_compiled_numbers(monkeypatch):
     compiled = linalg.PseudoInverse(8, 7)
     q = compiled.solve(J, e, THRESHOLD)
     P, Vr = compiled.pinv()
-    for name in ("_row_norm2", "_jacobi_rows", "_power_of_two_scale", "_jacobi_factor"):
+    for name in ("_row_norm2", "_jacobi_rows", "_power_of_two_scale", "_householder_qrcp",
+                 "_apply_householder", "_jacobi_factor", "_left_vector"):
         monkeypatch.setattr(linalg, name, getattr(linalg, name).py_func)
     work = linalg._workspace(8, 7)
     out = np.empty(7)
