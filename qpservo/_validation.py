@@ -22,6 +22,8 @@ from .errors import (
 
 #: float64, the dtype of every array a step checks (compiled path of :func:`all_finite`)
 _FLOAT = np.dtype(float)
+#: above this many entries :func:`all_finite` takes one BLAS dot product instead of the compiled loop
+_DOT_ABOVE = 2000
 
 
 @compiled
@@ -37,10 +39,15 @@ def _finite_entries(arr) -> bool:
 def all_finite(arr: np.ndarray) -> bool:
     """True when every entry of the array ``arr`` (any shape) is finite.
 
-    With numba, float64 arrays go through one compiled pass (~0.4 us for a step's arrays instead of
-    ~2 us for a numpy reduction); otherwise numpy's ``isfinite``.
+    With numba, float64 arrays up to :data:`_DOT_ABOVE` entries go through one compiled pass (~0.4 us
+    for a step's arrays instead of ~2 us for a numpy reduction), larger ones through one BLAS dot
+    product ``arr . arr``; other dtypes through numpy's ``isfinite``.
     """
-    if COMPILED and arr.dtype is _FLOAT and arr.ndim:
+    if arr.dtype is _FLOAT and arr.ndim:
+        if arr.size > _DOT_ABOVE or not COMPILED:
+            # a sum of squares is NaN or inf as soon as one entry is (BLAS: faster on large arrays);
+            # only when it is not finite (a bad entry, or entries above ~1e154) are entries checked
+            return math.isfinite(np.vdot(arr, arr)) or bool(np.isfinite(arr).all())
         return _finite_entries(arr)
     return bool(np.isfinite(arr).all())
 
