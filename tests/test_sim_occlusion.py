@@ -30,8 +30,11 @@ def test_occluders_from_scene_geoms_and_link_bodies():
 
 @pytest.mark.parametrize("mode", ["geometric", "image"])
 def test_pole_hides_the_classic_path_and_the_qp_law_keeps_the_points_in_sight(mode):
-    _, classic = run_scenario("panda_occlusion", "classic", mode=mode)
-    _, qp = run_scenario("panda_occlusion", "qp", mode=mode)
+    """Shortened runs (25 Hz): the classic law's points pass behind the pole from step 16 (geometric) /
+    25 (image) on, 50 steps see it; the QP law converges at 5.5 s in both modes, 175 steps (7 s) hold
+    every point in sight past it."""
+    _, classic = run_scenario("panda_occlusion", "classic", mode=mode, steps=50)
+    _, qp = run_scenario("panda_occlusion", "qp", mode=mode, steps=175)
     assert classic.occluded_steps > 0
     assert qp.occluded_steps == 0 and qp.fov_violations == 0 and qp.joint_violations == 0
     assert qp.converged and qp.lost_steps == 0
@@ -91,11 +94,11 @@ def test_eye_to_hand_self_occlusion_by_the_hands_camera_housing():
 
 
 def test_eye_to_hand_self_occlusion_in_image_mode():
-    """Rendered images, shortened runs: on the classic law's path (60 steps, past the occlusion at
-    0.36-0.76 s) the housing covers part of a disc, its centre is hidden and its blob's centroid is
+    """Rendered images, shortened runs: on the classic law's path (45 steps, past the occlusion at
+    0.36-0.76 s, steps 18-38) the housing covers part of a disc, its centre is hidden and its blob's centroid is
     pulled off the disc's projection; the QP law (250 steps) keeps every blob whole (each centroid within
     0.5 px of the true projection at every step), nothing is hidden and the servo converges."""
-    rec, classic = run_scenario("eye_to_hand_self_occlusion", "classic", mode="image", steps=60)
+    rec, classic = run_scenario("eye_to_hand_self_occlusion", "classic", mode="image", steps=45)
     off = np.linalg.norm(np.array(rec.uv_measured) - np.array(rec.uv), axis=2)  # (steps, 4) [px]
     assert classic.occluded_steps > 0 and np.nanmax(off) > 2.0
     rec, qp = run_scenario("eye_to_hand_self_occlusion", "qp", mode="image", steps=250)
