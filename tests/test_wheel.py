@@ -88,7 +88,11 @@ m = mujoco.MjModel.from_xml_path(str(scene))
 print(m.ntex, m.nq)
 print(len(qs.models.names()))
 """
-    env = {**os.environ, "PYTHONPATH": str(site), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    # NUMBA_DISABLE_JIT: the fresh install has no numba cache beside its modules, and compiling the step
+    # kernels there cost the demo below over a minute; kernels run as written (the same numbers), and
+    # what this test checks, the installed package data, is the same either way
+    env = {**os.environ, "PYTHONPATH": str(site), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
+           "NUMBA_DISABLE_JIT": "1"}
     run = subprocess.run([sys.executable, "-c", code], cwd=elsewhere, env=env, capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     lines = run.stdout.splitlines()
