@@ -57,15 +57,16 @@ def test_project_points_compiled_equals_plain_numpy(n):
     cP = cloud(n)
     runs = []
     for kernel in (project_points, project_points.py_func):
-        buffer, L = np.full(3 * n, np.nan), np.full((2 * n, 6), np.nan)
-        assert kernel(cP, buffer, L) is True
-        runs.append((buffer, L))
-    for a, b in zip(*runs):
-        np.testing.assert_array_equal(a, b)
+        buffer = np.full(15 * n, np.nan)
+        assert kernel(cP, buffer) is True
+        runs.append(buffer)
+    np.testing.assert_array_equal(runs[0], runs[1])
+    p = qs.ImagePoint.from_points(cP)
+    np.testing.assert_array_equal(runs[0], np.concatenate([p.value, p.Z, p.interaction_matrix().ravel()]))
     bad = cP.copy()
     bad[-1, 2] = 0.0
     for kernel in (project_points, project_points.py_func):
-        assert not kernel(bad, np.empty(3 * n), np.empty((2 * n, 6)))
+        assert not kernel(bad, np.empty(15 * n))
 
 
 def test_from_points_values_and_matrix_are_read_only():

@@ -105,23 +105,24 @@ def fill_point_interaction_matrix(s, Z, L):
 
 
 @compiled
-def project_points(cP, buffer, L):
-    """Image points of camera-frame points ``cP`` (N, 3) [m] written into ``buffer`` (3N,):
-    ``(x1, y1, ..., xN, yN)`` with x = X/Z, y = Y/Z [-], then the depths ``(Z1, ..., ZN)`` [m];
-    and their interaction matrix into L (2N, 6) (:func:`fill_point_interaction_matrix`).
+def project_points(cP, buffer):
+    """Image points of camera-frame points ``cP`` (N, 3) [m] and their interaction matrix, written
+    into ``buffer`` (15N,): ``(x1, y1, ..., xN, yN)`` with x = X/Z, y = Y/Z [-], the depths
+    ``(Z1, ..., ZN)`` [m], then the (2N, 6) matrix row after row
+    (:func:`fill_point_interaction_matrix`).
 
     Returns False, before any division, unless every coordinate is finite and every Z > 0: the
     check, the projection and the matrix in one pass (the caller words the error)."""
     n = cP.shape[0]
-    Z = buffer[2 * n :]
+    s = buffer[: 2 * n]
+    Z = buffer[2 * n : 3 * n]
     Z[:] = cP[:, 2]
     if not (np.isfinite(cP).all() and Z.min() > 0.0):
         return False
-    s = buffer[: 2 * n]
     xy = s.reshape(n, 2)
     xy[:, 0] = cP[:, 0] / Z
     xy[:, 1] = cP[:, 1] / Z
-    fill_point_interaction_matrix(s, Z, L)
+    fill_point_interaction_matrix(s, Z, buffer[3 * n :].reshape(2 * n, 6))
     return True
 
 
@@ -174,18 +175,18 @@ class ImagePoint(Feature):
         buffer[2 * n :] = Z  # a scalar depth is shared by every point
         self._set(buffer, n)
 
-    def _set(self, buffer: np.ndarray, n: int, checked: bool = False, L: np.ndarray | None = None) -> None:
-        """Store N points from ``buffer`` (3N,), the interleaved values s (2N,) then the depths Z
-        (N,), after a few whole-array checks (this runs at every control step; ``checked``: the
-        caller already checked them); on failure raise the precise error. The buffer becomes
-        read-only and ``value`` and ``Z`` are views of it; ``L``: their interaction matrix when the
-        caller computed it (made read-only too), else it is computed on first use.
+    def _set(self, buffer: np.ndarray, n: int, checked: bool = False) -> None:
+        """Store N points from ``buffer``: the interleaved values s (2N,), the depths Z (N,) and,
+        when the buffer holds 15N numbers, their interaction matrix (2N, 6) row after row (else it
+        is computed on first use). Checked first with a few whole-array operations (this runs at
+        every control step; ``checked``: the caller already checked them), raising the precise
+        error on failure. The buffer becomes read-only; ``value``, ``Z`` and the matrix are views.
 
         The one dot product ``s . s`` bounds every coordinate: when it is at most
         ``MAX_NORMALIZED^2`` no |x| or |y| can exceed :data:`MAX_NORMALIZED` (and it is finite), so
         only larger point sets pay for the exact check."""
         if not checked:
-            s, Z = buffer[: 2 * n], buffer[2 * n :]
+            s, Z = buffer[: 2 * n], buffer[2 * n : 3 * n]
             ss = s @ s
             depths_ok = math.isfinite(Z @ Z) and Z.min() > 0.0
             if not (ss <= _MAX_NORMALIZED_SQ and depths_ok):
@@ -193,10 +194,9 @@ class ImagePoint(Feature):
                     as_finite("x", s[0::2]), as_finite("y", s[1::2]), positive_depth("Z", Z)
                 if ss > _MAX_NORMALIZED_SQ:
                     _check_normalized(s)
-        buffer.setflags(write=False)  # before taking the views: they inherit it, one call for both
-        if L is not None:
-            L.setflags(write=False)
-        self._s, self._Z, self._n, self._L = buffer[: 2 * n], buffer[2 * n :], n, L
+        buffer.setflags(write=False)  # before taking the views: they inherit it, one call for all
+        L = buffer[3 * n :].reshape(2 * n, 6) if buffer.shape[0] > 3 * n else None
+        self._s, self._Z, self._n, self._L = buffer[: 2 * n], buffer[2 * n : 3 * n], n, L
 
     @property
     def n(self) -> int:
@@ -238,11 +238,11 @@ class ImagePoint(Feature):
         if cP.shape[0] == 0:
             raise InvalidShapeError("cP holds no point: it must have shape (N, 3) with N >= 1")
         n = cP.shape[0]
-        buffer, L = np.empty(3 * n), np.empty((2 * n, 6))
-        if not project_points(cP, buffer, L):  # checked before dividing: no warning for a bad Z
+        buffer = np.empty(15 * n)  # s (2N), Z (N), L (2N x 6)
+        if not project_points(cP, buffer):  # checked before dividing: no warning for a bad Z
             as_finite("cP", cP), positive_depth("Z", cP[:, 2])  # raise the precise error
         point = cls.__new__(cls)
-        point._set(buffer, n, checked=True, L=L)
+        point._set(buffer, n, checked=True)
         return point
 
     @property
