@@ -41,7 +41,9 @@ def test_03_pbvs_and_2half_image_mode_briefly(tmp_path):
 
 
 def test_06_secondary_objective_margins(tmp_path):
-    classic, jla, qp = _load("06_secondary_objective").main(["--out", str(tmp_path)])
+    # 250 of the scenario's 300 steps: the two converging laws converge at 4.2 s (step 211), every
+    # worst margin falls before step 100
+    classic, jla, qp = _load("06_secondary_objective").main(["--out", str(tmp_path), "--steps", "250"])
     assert classic.joint_violations > 0 and not classic.converged
     assert jla.converged and qp.converged and qp.steps_violated == 0
     assert qp.worst_joint_margin_rad > 0.2 > jla.worst_joint_margin_rad + 0.05

@@ -34,26 +34,31 @@ def test_eye_to_hand_converges():
 
 
 def test_pbvs_classic_loses_the_marker_qp_keeps_it_in_view():
-    """The PBVS start (145 deg rotation, marker off-centre) was chosen for this difference."""
+    """The PBVS start (145 deg rotation, marker off-centre) was chosen for this difference.
+
+    Shortened runs (50 Hz): the classic law's marker is outside the image from step 6 to 66, 100 steps
+    see it; the QP law converges at 6.5 s and both 2-1/2D runs at 6.0 s, 360 and 350 steps (7.2 s, 7 s)
+    hold them converged past it."""
     sc = scenario("panda_pbvs")
-    _, classic = run_scenario("panda_pbvs", "classic", "geometric")
-    _, qp = run_scenario("panda_pbvs", "qp", "geometric")
+    _, classic = run_scenario("panda_pbvs", "classic", "geometric", steps=100)
+    _, qp = run_scenario("panda_pbvs", "qp", "geometric", steps=360)
     assert classic.worst_fov_margin_px < -50.0 and classic.fov_violations >= 30
     assert qp.converged and qp.final_error_px < 1.0 and qp.steps_violated == 0
     assert qp.worst_fov_margin_px >= sc.fov_margin - 1.0  # the limit holds, up to the damper's lag
     # 2-1/2D servoes the image point of the marker centre: in view with both laws from the same start
     for law in ("classic", "qp"):
-        _, half = run_scenario("panda_2half", law, "geometric")
+        _, half = run_scenario("panda_2half", law, "geometric", steps=350)
         assert half.converged and half.steps_violated == 0 and half.worst_fov_margin_px > sc.fov_margin
 
 
 def test_secondary_objective_keeps_a_joint_margin_the_redundancy_law_does_not():
     """Joint 7 starts 0.21 rad from its upper limit; the desired pose needs it past the limit unless the
-    self-motion helps (scenario panda_secondary)."""
+    self-motion helps (scenario panda_secondary). 250 of its 300 steps (50 Hz): both converging laws
+    converge at 4.2 s, the classic law meets the limit at step 89 and stalls 7 px away at 5 s."""
     sc = scenario("panda_secondary")
-    rec_c, classic = run_scenario(sc, "classic", "geometric")
-    _, jla = run_scenario(sc, "redundancy", "geometric")
-    rec_q, qp = run_scenario(sc, "qp", "geometric")
+    rec_c, classic = run_scenario(sc, "classic", "geometric", steps=250)
+    _, jla = run_scenario(sc, "redundancy", "geometric", steps=250)
+    rec_q, qp = run_scenario(sc, "qp", "geometric", steps=250)
     start_margin = rec_q.q_max[6] - rec_q.arrays("q")[0, 6]
     assert start_margin == pytest.approx(0.212, abs=2e-3)
     # the minimum-norm law runs joint 7 into its limit and stalls short of the goal
