@@ -43,7 +43,7 @@ def all_finite(arr: np.ndarray) -> bool:
     for a step's arrays instead of ~2 us for a numpy reduction), larger ones through one BLAS dot
     product ``arr . arr``; other dtypes through numpy's ``isfinite``.
     """
-    if arr.dtype is _FLOAT and arr.ndim:
+    if arr.ndim and arr.dtype == _FLOAT:  # (==: arrays made by numba carry an equal, other dtype object)
         if arr.size > _DOT_ABOVE or not COMPILED:
             # a sum of squares is NaN or inf as soon as one entry is (BLAS: faster on large arrays);
             # only when it is not finite (a bad entry, or entries above ~1e154) are entries checked
