@@ -15,7 +15,7 @@ from qpservo._validation import _finite_entries
 from qpservo.features.points import _POINT_L, point_interaction_matrix
 from qpservo.qp.assembly import intersect_boxes
 from qpservo.qp.context import _within
-from qpservo.qp.fallback import clip_to_box
+from qpservo.qp.fallback import _clip_into
 from qpservo.qp.limits.barrier import damped_bounds, damped_rows
 from qpservo.qp.limits.field_of_view import pixel_barrier, pixel_rows
 from qpservo.qp.objectives.base import add_diagonal, add_least_squares
@@ -52,9 +52,9 @@ CASES = {
     "add_tracking without feedforward": (add_tracking, lambda: (RNG.normal(size=(8, 7)), np.ones(8), RNG.normal(size=8),
                                                                 0.5, None, RNG.normal(size=(7, 7)), RNG.normal(size=7),
                                                                 True)),
-    "clip_to_box": (clip_to_box, lambda: (RNG.normal(size=7), -RNG.uniform(size=7), RNG.uniform(size=7), True)),
-    "clip_to_box, a box past a limit": (clip_to_box, lambda: (RNG.normal(size=7), np.r_[0.5, -RNG.uniform(size=6)],
-                                                              np.r_[0.2, RNG.uniform(size=6)])),
+    "clip": (_clip_into, lambda: (RNG.normal(size=7), -RNG.uniform(size=7), RNG.uniform(size=7), True, np.zeros(7))),
+    "clip, a box past a limit": (_clip_into, lambda: (RNG.normal(size=7), np.r_[0.5, -RNG.uniform(size=6)],
+                                                      np.r_[0.2, RNG.uniform(size=6)], False, np.zeros(7))),
     "finite entries": (_finite_entries, lambda: (RNG.normal(size=(8, 7)),)),
     "finite entries, a NaN": (_finite_entries, lambda: (np.r_[RNG.normal(size=5), np.nan],)),
     "finite entries, an infinity in a view": (_finite_entries, lambda: (np.c_[RNG.normal(size=(3, 2)), [1, np.inf, 2]][:, 1:],)),

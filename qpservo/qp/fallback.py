@@ -19,14 +19,20 @@ SLACK_TOLERANCE = 1e-6
 
 
 @compiled
+def _clip_into(x, lb, ub, consistent, out):
+    """``out = min(max(x, lb), ub)`` (n,), ``x`` kept where ``lb > ub`` unless ``consistent``."""
+    for i in range(x.shape[0]):
+        lo, up = lb[i], ub[i]
+        out[i] = x[i] if (not consistent and lo > up) else min(max(x[i], lo), up)
+
+
 def clip_to_box(x: np.ndarray, lb: np.ndarray, ub: np.ndarray, consistent: bool = False) -> np.ndarray:
     """``x`` (n,) clipped to ``[lb, ub]`` (n,) where ``lb <= ub`` (a new array); ``consistent``: the
-    caller knows ``lb <= ub`` everywhere (the hard problem was solved)."""
-    q_dot = np.minimum(np.maximum(x, lb), ub)
-    if not consistent:
-        inconsistent = lb > ub
-        q_dot[inconsistent] = x[inconsistent]
-    return q_dot
+    caller knows ``lb <= ub`` everywhere (the hard problem was solved). The array is made here, not
+    in the compiled kernel (a kernel's new array costs an unpickled dtype per call)."""
+    out = np.empty(x.shape[0])
+    _clip_into(x, lb, ub, consistent, out)
+    return out
 
 
 def used_slack(slack: np.ndarray) -> bool:
