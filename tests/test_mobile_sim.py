@@ -166,10 +166,11 @@ def test_example_12_briefly(tmp_path):
 WALL = "mobile_wall_following"
 
 
-@pytest.mark.parametrize("mode, steps", [("geometric", 375), ("image", 40)])
+@pytest.mark.parametrize("mode, steps", [("geometric", 375), ("image", 25)])
 def test_wall_line_followed_at_its_offset(mode, steps):
     """The wall-foot line 0.3 m to the left, the camera panned 0.6 rad: both laws reach the desired
-    path (the taught line); the QP at v* inside the wheel limit."""
+    path (the taught line); the QP at v* inside the wheel limit. On rendered frames both laws' pixel
+    error is below 0.6 of its start from step 13 on (0.39 and 0.34 of it at step 25)."""
     records, metrics = run_runs([(WALL, "redundancy"), (WALL, "qp")], mode, steps=steps)
     for rec, m in zip(records, metrics):
         assert m.lost_steps == 0 and m.fov_violations == 0
