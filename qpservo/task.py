@@ -50,7 +50,9 @@ class VisualTask:
         if interaction not in INTERACTION_KINDS:
             raise UnknownOptionError("interaction matrix kind", interaction, INTERACTION_KINDS)
         self.interaction = interaction
-        self._entries: list[list] = []  # [feature, full desired, visible (None: all; bool; or (N,) mask)]
+        # [feature, full desired, visible (None: all; bool; or (N,) mask), the desired points that
+        # mask selects (kept for an ImagePoint, immutable, while the desired and the mask stay)]
+        self._entries: list[list] = []
         self.pairs: list[tuple[Feature, Feature]] = []  # the measured (feature, desired) pairs
         self._required_rank: int | None = None
         #: whether every measurement of every pair is present (kept by add and update)
@@ -61,11 +63,11 @@ class VisualTask:
         index. ``visible``: as in :meth:`update` (``feature`` then holds the measured points only)."""
         self._required_rank = None
         if visible is not None:
-            self._entries.append([feature, desired, None])
+            self._entries.append([feature, desired, None, None])
             self.update(len(self._entries) - 1, feature, desired, visible)
             return len(self._entries) - 1
         pair = self._checked(feature, desired)
-        self._entries.append([pair[0], pair[1], None])
+        self._entries.append([pair[0], pair[1], None, None])
         self.pairs.append(pair)
         return len(self._entries) - 1
 
@@ -90,14 +92,14 @@ class VisualTask:
         full = desired if desired is not None else entry[1]
         if visible is None:
             pair = self._checked(feature, full)
-            entry[:] = [pair[0], pair[1], None]
+            entry[:] = [pair[0], pair[1], None, None]
             if len(entries) == 1 and len(self.pairs) == 1:  # the common case: one pair, all seen
                 self.pairs[0] = pair
                 self.complete = True
                 return
         elif visible is False or visible is True:
             pair = self._checked(feature, full)
-            entry[:] = [pair[0], pair[1], bool(visible) or False]
+            entry[:] = [pair[0], pair[1], bool(visible) or False, None]
         else:
             mask = np.asarray(visible, dtype=bool)
             if not isinstance(full, PER_POINT_FEATURES):
@@ -110,28 +112,36 @@ class VisualTask:
                 )
             if not isinstance(feature, Feature):
                 self._checked(feature, full)
-            if mask.all():
+            measured = int(mask.sum())
+            if measured == n_full:
                 pair = self._checked(feature, full)
-                entry[:] = [pair[0], pair[1], None]
+                entry[:] = [pair[0], pair[1], None, None]
             else:
-                if getattr(feature, "n", None) != int(mask.sum()):
+                if getattr(feature, "n", None) != measured:
                     raise InvalidShapeError(
-                        f"visible marks {int(mask.sum())} of {n_full} points as measured but the feature holds "
+                        f"visible marks {measured} of {n_full} points as measured but the feature holds "
                         f"{getattr(feature, 'n', None)}"
                     )
-                entry[:] = [feature, full, mask.copy()]
+                # the same desired object and the same mask select the same desired points
+                same = entry[3] is not None and entry[1] is full and np.array_equal(entry[2], mask)
+                entry[:] = [feature, full, mask.copy(), entry[3] if same else None]
         self._rebuild_pairs()
 
     def _rebuild_pairs(self) -> None:
         self.complete = all(entry[2] is None or entry[2] is True for entry in self._entries)
         pairs = []
-        for feature, desired, visible in self._entries:
+        for entry in self._entries:
+            feature, desired, visible, subset = entry
             if visible is None or visible is True:
                 pairs.append((feature, desired))
             elif visible is False or not visible.any():
                 continue
             else:
-                pairs.append(self._checked(feature, _points_subset(desired, visible)))
+                if subset is None:
+                    subset = _points_subset(desired, visible)
+                    if type(desired) is ImagePoint:  # immutable: the subset cannot go stale
+                        entry[3] = subset
+                pairs.append(self._checked(feature, subset))
         self.pairs[:] = pairs
 
     @property
@@ -145,7 +155,7 @@ class VisualTask:
         of their interaction matrix (relative singular-value ``threshold``) against that of the whole
         task at its desired features. Returns ``(ok, explanation)``."""
         if self._required_rank is None:
-            L = np.vstack([d.interaction_matrix() for _, d, _ in self._entries]) if self._entries else np.zeros((0, 6))
+            L = np.vstack([entry[1].interaction_matrix() for entry in self._entries]) if self._entries else np.zeros((0, 6))
             self._required_rank = _rank(L, threshold)
         if not self.pairs:
             return False, "no measurement: every feature of the task is lost"

@@ -164,19 +164,58 @@ def test_update_with_a_new_desired_and_several_pairs_is_fresh():
         f0.interaction_matrix(), f1.interaction_matrix(), depth.interaction_matrix()]))
 
 
-def test_update_with_visibility_masks_follows_the_points():
-    desired = qs.ImagePoint.from_points(cloud(4))
-    task = qs.VisualTask()
-    task.add(qs.ImagePoint.from_points(cloud(4)), desired)
+@pytest.mark.parametrize("kind", ["current", "desired", "mean"])
+def test_update_with_visibility_masks_follows_the_points_and_the_desired(kind):
+    rng = np.random.default_rng(3)
+    desired = qs.ImagePoint.from_points(cloud(4, rng))
+    task = qs.VisualTask(kind)
+    task.add(qs.ImagePoint.from_points(cloud(4, rng)), desired)
     task.error(), task.interaction_matrix()
-    for mask in ([True, False, True, True], [False, True, True, False], [True] * 4):
+    # the same mask twice (its desired points kept), a new desired object under the same mask, a new
+    # mask, all seen, dropped, then the first mask again
+    masks = [[True, False, True, True], [True, False, True, True], [True, False, True, True],
+             [False, True, True, False], [True] * 4, False, [True, False, True, True]]
+    kept = None
+    for step, mask in enumerate(masks):
+        if step == 2:
+            desired = qs.ImagePoint.from_points(cloud(4, rng))
+        cP = cloud(4, rng)
+        if mask is False:
+            task.update(0, qs.ImagePoint.from_points(cP), visible=False)
+            assert task.pairs == [] and not task.complete
+            continue
         mask = np.array(mask)
-        cP = cloud(4)
         seen = qs.ImagePoint.from_points(cP[mask])
-        task.update(0, seen, visible=mask)
-        np.testing.assert_array_equal(task.error(), seen.value - desired.value.reshape(4, 2)[mask].ravel())
-        np.testing.assert_array_equal(task.interaction_matrix(), formula(seen.x, seen.y, seen.Z))
+        task.update(0, seen, desired if step == 2 else None, visible=mask)
+        if step == 1:  # the same desired object under the same mask: its subset is kept
+            assert task.pairs[0][1] is kept
+        kept = task.pairs[0][1]
+        fresh = qs.VisualTask(kind)
+        fresh.add(qs.ImagePoint(seen.x, seen.y, seen.Z), qs.ImagePoint(desired.x, desired.y, desired.Z), visible=mask)
+        selected = desired.value.reshape(4, 2)[mask].ravel()
+        np.testing.assert_array_equal(task.error(), seen.value - selected)
+        np.testing.assert_array_equal(task.error(), fresh.error())
+        np.testing.assert_array_equal(task.interaction_matrix(), fresh.interaction_matrix())
+        Lc = formula(seen.x, seen.y, seen.Z)
+        Ld = formula(selected[0::2], selected[1::2], desired.Z[mask])
+        expected = {"current": Lc, "desired": Ld, "mean": 0.5 * (Lc + Ld)}[kind]
+        np.testing.assert_array_equal(task.interaction_matrix(), expected)
         assert task.complete == bool(mask.all())
+        if mask.all():
+            assert task.visible == [None]
+        else:
+            np.testing.assert_array_equal(task.visible[0], mask)
+
+
+def test_masked_update_of_a_mutable_desired_feature_reads_it_again():
+    desired = qs.Point3D.from_points(cloud(3))
+    task = qs.VisualTask()
+    mask = np.array([True, False, True])
+    task.add(qs.Point3D.from_points(cloud(2)), desired, visible=mask)
+    desired.P[:] = cloud(3)  # Point3D's points are a public array: nothing may keep an old subset
+    current = qs.Point3D.from_points(cloud(2))
+    task.update(0, current, visible=mask)
+    np.testing.assert_array_equal(task.error(), current.value - desired.P[mask].ravel())
 
 
 def test_error_against_a_wrong_desired_still_raises():
