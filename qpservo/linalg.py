@@ -42,6 +42,16 @@ _EPS = float(np.finfo(float).eps)
 
 
 @compiled
+def _all_finite(A):
+    """Whether every entry of the 2-D array A is finite (no NaN, no infinity)."""
+    for r in range(A.shape[0]):
+        for c in range(A.shape[1]):
+            if not math.isfinite(A[r, c]):
+                return False
+    return True
+
+
+@compiled
 def _row_norm2(W, i, p):
     """Squared norm of ``W[i, :p]``."""
     acc = 0.0
@@ -110,10 +120,9 @@ def _power_of_two_scale(A):
     """``(f1, f2)``, two powers of two with ``f1 f2 max|A|`` in [0.5, 1) (1, 1 when A is zero):
     ``A f1 f2`` is exact, and split in two factors so that neither over- nor underflows."""
     big = 0.0
-    for v in A.ravel():
-        a = abs(v)
-        if a > big:
-            big = a
+    for r in range(A.shape[0]):
+        for c in range(A.shape[1]):
+            big = max(big, abs(A[r, c]))
     if big == 0.0:
         return 1.0, 1.0
     ex = math.frexp(big)[1]  # big = m 2^ex, m in [0.5, 1)
@@ -205,16 +214,21 @@ def _jacobi_factor(A, X, W, vectors, index, scale):
         for c in range(m):
             X[r, c] = (A[c, r] if k < n else A[r, c]) * f1 * f2
     _householder_qrcp(X, vectors[1], index[0])
-    W[:] = 0.0
     for i in range(m):
-        for c in range(i, m):
-            W[i, c] = X[i, c]
-        W[i, m + i] = 1.0
+        for c in range(2 * m):
+            W[i, c] = X[i, c] if i <= c < m else (1.0 if c == m + i else 0.0)
     sigma = vectors[0]
     _jacobi_rows(W, m, sigma)
+    order = index[1]
     for i in range(m):
         sigma[i] = math.sqrt(sigma[i])
-    index[1, :] = np.argsort(-sigma, kind="mergesort")
+        order[i] = i
+    for i in range(1, m):  # stable insertion sort by decreasing sigma (np.argsort compiles for long)
+        cur, j = order[i], i
+        while j > 0 and sigma[order[j - 1]] < sigma[cur]:
+            order[j] = order[j - 1]
+            j -= 1
+        order[j] = cur
 
 
 def _workspace(k: int, n: int):
@@ -228,8 +242,8 @@ def _workspace(k: int, n: int):
 def _left_vector(X, W, vectors, i, out):
     """``out = a_i = Q (G_i, 0)`` (p,) of :func:`_jacobi_factor`."""
     m = W.shape[0]
-    out[:] = 0.0
-    out[:m] = W[i, m:]
+    for r in range(out.shape[0]):
+        out[r] = W[i, m + r] if r < m else 0.0
     _apply_householder(X, vectors[1], out, False)
 
 
@@ -260,10 +274,11 @@ def jacobi_svd(A):
                 U[perm[c], o] = W[i, c] * inv
             else:
                 Vt[o, perm[c]] = W[i, c] * inv
-        if k < n:
-            Vt[o] = a
-        else:
-            U[:, o] = a
+        for r in range(p):
+            if k < n:
+                Vt[o, r] = a[r]
+            else:
+                U[r, o] = a[r]
     return U, s, Vt
 
 
@@ -277,11 +292,10 @@ def jacobi_solve(J, e, threshold, X, W, vectors, index, scale, out):
     ``vpMatrix::pseudoInverse``): :math:`J^+ e = \sum_{i < r} v_i\, (u_i^\top e) / \sigma_i`.
     """
     k, n = J.shape
-    for v in J.ravel():
-        if not math.isfinite(v):
-            return -1
-    for v in e:
-        if not math.isfinite(v):
+    if not _all_finite(J):
+        return -1
+    for c in range(k):
+        if not math.isfinite(e[c]):
             return -1
     _jacobi_factor(J, X, W, vectors, index, scale)
     m = W.shape[0]
@@ -293,7 +307,9 @@ def jacobi_solve(J, e, threshold, X, W, vectors, index, scale, out):
             rank += 1
     # below, u_i^T e / sigma_i^2 times D_i (= sigma_i b_i) gives the term v_i u_i^T e / sigma_i
     if k >= n:  # u_i = a_i: a_i^T e = G_i (Q^T e)[:m];  v_i = b_i
-        y = e.copy()
+        y = np.empty(k)
+        for c in range(k):
+            y[c] = e[c]
         _apply_householder(X, vectors[1], y, True)
         out[:] = 0.0
         for o in range(rank):
@@ -305,7 +321,7 @@ def jacobi_solve(J, e, threshold, X, W, vectors, index, scale, out):
             for c in range(m):
                 out[perm[c]] += W[i, c] * a
     else:  # u_i = b_i, v_i = a_i: J^+ e = Q (sum_i G_i (b_i^T e) / sigma_i, 0)
-        z = np.zeros(n)
+        out[:] = 0.0
         for o in range(rank):
             i = order[o]
             ue = 0.0
@@ -313,9 +329,8 @@ def jacobi_solve(J, e, threshold, X, W, vectors, index, scale, out):
                 ue += W[i, c] * e[perm[c]]
             a = ue / (sigma[i] * sigma[i])
             for c in range(m):
-                z[c] += W[i, m + c] * a
-        _apply_householder(X, vectors[1], z, False)
-        out[:] = z
+                out[c] += W[i, m + c] * a
+        _apply_householder(X, vectors[1], out, False)
     for r in range(n):  # the kernel factored f J (f a power of two): J^+ = f (f J)^+
         out[r] = out[r] * scale[0] * scale[1]
     return rank
@@ -338,12 +353,12 @@ def jacobi_pinv(X, W, vectors, index, scale, rank, k, n):
         _left_vector(X, W, vectors, i, a)
         for c in range(m):
             b[perm[c]] = W[i, c] / si
-        v, u = (a, b) if k < n else (b, a)
         for r in range(n):
-            Vr[r, o] = v[r]
-            w = v[r] / si
+            vr = a[r] if k < n else b[r]
+            Vr[r, o] = vr
+            w = vr / si
             for c in range(k):
-                J_pinv[r, c] += w * u[c]
+                J_pinv[r, c] += w * (b[c] if k < n else a[c])
     for r in range(n):  # J^+ = f (f J)^+
         for c in range(k):
             J_pinv[r, c] = J_pinv[r, c] * scale[0] * scale[1]
@@ -354,13 +369,9 @@ def jacobi_pinv(X, W, vectors, index, scale, rank, k, n):
 def first_nonfinite(A, B):
     """0 when every entry of the 2-D arrays A and B is finite, else 1 (A holds a NaN or an
     infinity) or 2 (only B does): one call instead of a check per array."""
-    for v in A.ravel():
-        if not math.isfinite(v):
-            return 1
-    for v in B.ravel():
-        if not math.isfinite(v):
-            return 2
-    return 0
+    if not _all_finite(A):
+        return 1
+    return 0 if _all_finite(B) else 2
 
 
 @compiled
