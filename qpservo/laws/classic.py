@@ -11,8 +11,9 @@ evaluated on the infinity norm of :math:`J^+ e`, and :math:`J^+` drops singular 
 operator :math:`I - J^+ J` or by the large projection operator (Chaumette 2014, eqs. 9-10; Marey &
 Chaumette 2010). Symbols and units: docs/conventions.md, "Control laws".
 
-One step costs one SVD of J (:func:`~qpservo.laws.redundancy.pseudo_inverse` gives the pseudo-inverse,
-the rank and the row-space basis the projectors are built from, only when a secondary task asks).
+One step costs one SVD of J, by a compiled kernel for a step's small J
+(:class:`qpservo.linalg.PseudoInverse`: the rank and :math:`J^+ e` at once; :math:`J^+` and the
+row-space basis the projectors are built from only when a feedforward or a secondary task asks).
 """
 
 from __future__ import annotations
@@ -101,7 +102,7 @@ class ClassicLaw:
                 and linalg.first_nonfinite(cVe, eJe) == 0):  # as_finite words the error
             cVe = linalg.kernel_array(as_finite("cVe", cVe, shape=(6, 6)))
             eJe = linalg.kernel_array(as_finite("eJe", eJe, shape=(6, None)))
-        L = task.interaction_matrix()
+        L = np.asarray(task.interaction_matrix(), dtype=float)
         if L.ndim == 2 and L.shape[1] == 6:
             J = linalg.chain_product(linalg.kernel_array(L), cVe, eJe)
         else:  # numpy's own error for a malformed matrix
