@@ -13,6 +13,7 @@ import qpservo as qs
 from qpservo.features.points import (
     _POINT_L,
     fill_point_interaction_matrix,
+    image_points,
     point_interaction_matrix,
     project_points,
 )
@@ -43,7 +44,7 @@ def test_from_points_is_the_division_and_the_formula(n):
     np.testing.assert_array_equal(p.Z, cP[:, 2])
     L = p.interaction_matrix()
     np.testing.assert_array_equal(L, formula(p.x, p.y, p.Z))
-    # the constructor's lazy matrix, the monomial form and the kernel run as plain numpy: same floats
+    # the constructor's matrix, the monomial form and the kernel run as plain numpy: the same floats
     q = qs.ImagePoint(p.x, p.y, p.Z)
     np.testing.assert_array_equal(q.interaction_matrix(), L)
     np.testing.assert_array_equal(point_interaction_matrix(np.array(p.value), np.array(p.Z), _POINT_L), L)
@@ -67,6 +68,27 @@ def test_project_points_compiled_equals_plain_numpy(n):
     bad[-1, 2] = 0.0
     for kernel in (project_points, project_points.py_func):
         assert not kernel(bad, np.empty(15 * n))
+
+
+@pytest.mark.parametrize("n", [1, 4, 50])
+def test_image_points_compiled_equals_plain_numpy(n):
+    rng = np.random.default_rng(n)
+    x, y, Z = rng.uniform(-0.5, 0.5, n), rng.uniform(-0.5, 0.5, n), rng.uniform(0.3, 2.0, n)
+    for depths in (Z, Z[:1]):  # one depth per point, or one shared
+        runs = []
+        for kernel in (image_points, image_points.py_func):
+            buffer = np.full(15 * n, np.nan)
+            assert kernel(x, y, depths, buffer) == 0
+            runs.append(buffer)
+        np.testing.assert_array_equal(runs[0], runs[1])
+        p = qs.ImagePoint(x, y, depths[0] if depths.shape[0] == 1 else depths)
+        np.testing.assert_array_equal(runs[0], np.concatenate([p.value, p.Z, p.interaction_matrix().ravel()]))
+        np.testing.assert_array_equal(p.interaction_matrix(), formula(x, y, np.broadcast_to(depths, (n,))))
+    for bad_x, bad_Z, status in ((np.nan, 1.0, 1), (0.1, 0.0, 1), (0.1, np.inf, 1), (11.0, 1.0, 2), (-11.0, 1.0, 2)):
+        xb, Zb = x.copy(), Z.copy()
+        xb[-1], Zb[-1] = bad_x, bad_Z
+        for kernel in (image_points, image_points.py_func):
+            assert kernel(xb, y, Zb, np.empty(15 * n)) == status
 
 
 def test_from_points_values_and_matrix_are_read_only():

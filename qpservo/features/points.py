@@ -8,8 +8,6 @@ Source: Chaumette & Hutchinson 2006 (eq. 11), Chaumette 2014, eqs. 6-7; ViSP ``v
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .._compiled import compiled
@@ -53,7 +51,6 @@ _POINT_L = _point_interaction_coefficients()
 #: pixel coordinates passed by mistake are tens to thousands. Convert pixels with
 #: ``PinholeCamera.pixel_to_normalized(u, v)``.
 MAX_NORMALIZED = 10.0
-_MAX_NORMALIZED_SQ = MAX_NORMALIZED * MAX_NORMALIZED
 
 
 @compiled
@@ -126,6 +123,28 @@ def project_points(cP, buffer):
     return True
 
 
+@compiled
+def image_points(x, y, Z, buffer):
+    """N image points ``x``, ``y`` (N,) [-] with depths ``Z`` [m] ((N,), or (1,) shared by every
+    point) and their interaction matrix, written into ``buffer`` (15N,) as :func:`project_points`.
+
+    Returns 0; 1 when a coordinate is not finite or a depth not > 0, 2 when a coordinate exceeds
+    :data:`MAX_NORMALIZED` in magnitude (the matrix then unwritten; the caller words the error)."""
+    n = x.shape[0]
+    s = buffer[: 2 * n]
+    xy = s.reshape(n, 2)
+    xy[:, 0] = x
+    xy[:, 1] = y
+    depths = buffer[2 * n : 3 * n]
+    depths[:] = Z
+    if not (np.isfinite(s).all() and np.isfinite(depths).all() and depths.min() > 0.0):
+        return 1
+    if np.abs(s).max() > MAX_NORMALIZED:
+        return 2
+    fill_point_interaction_matrix(s, depths, buffer[3 * n :].reshape(2 * n, 6))
+    return 0
+
+
 def _check_normalized(s: np.ndarray) -> None:
     """Refuse interleaved coordinates s (2N,) beyond :data:`MAX_NORMALIZED` (pixels passed by mistake)."""
     far = np.abs(s) > MAX_NORMALIZED
@@ -145,8 +164,8 @@ class ImagePoint(Feature):
                             0 & -1/Z & y/Z & 1+y^2 & -xy & -x \end{bmatrix}
 
     The object is immutable (``value``, ``x``, ``y``, ``Z`` are read-only), so its interaction
-    matrix is computed once (with the points by :meth:`from_points`, else on first use) and shared
-    (read-only) by every later call.
+    matrix is computed once, with the points (one compiled pass checks, stores and differentiates
+    them), and shared (read-only) by every call.
 
     Args:
         x, y: normalized coordinates :math:`x = X/Z,\ y = Y/Z` [-], scalars or (N,), with |x|, |y| <=
@@ -169,34 +188,22 @@ class ImagePoint(Feature):
                 f"ImagePoint needs x, y of shape (N,), N >= 1, and Z of shape (N,) or a scalar, got "
                 f"{x.shape}, {y.shape}, {Z.shape}"
             )
-        buffer = np.empty(3 * n)  # (x1, y1, ..., xN, yN, Z1, ..., ZN), see _set
-        buffer[0 : 2 * n : 2] = x
-        buffer[1 : 2 * n : 2] = y
-        buffer[2 * n :] = Z  # a scalar depth is shared by every point
+        buffer = np.empty(15 * n)  # s (2N), Z (N), L (2N x 6)
+        status = image_points(x, y, Z, buffer)
+        if status:  # raise the precise error
+            if status == 1:
+                as_finite("x", x), as_finite("y", y), positive_depth("Z", buffer[2 * n : 3 * n])
+            _check_normalized(buffer[: 2 * n])
         self._set(buffer, n)
 
-    def _set(self, buffer: np.ndarray, n: int, checked: bool = False) -> None:
-        """Store N points from ``buffer``: the interleaved values s (2N,), the depths Z (N,) and,
-        when the buffer holds 15N numbers, their interaction matrix (2N, 6) row after row (else it
-        is computed on first use). Checked first with a few whole-array operations (this runs at
-        every control step; ``checked``: the caller already checked them), raising the precise
-        error on failure. The buffer becomes read-only; ``value``, ``Z`` and the matrix are views.
-
-        The one dot product ``s . s`` bounds every coordinate: when it is at most
-        ``MAX_NORMALIZED^2`` no |x| or |y| can exceed :data:`MAX_NORMALIZED` (and it is finite), so
-        only larger point sets pay for the exact check."""
-        if not checked:
-            s, Z = buffer[: 2 * n], buffer[2 * n : 3 * n]
-            ss = s @ s
-            depths_ok = math.isfinite(Z @ Z) and Z.min() > 0.0
-            if not (ss <= _MAX_NORMALIZED_SQ and depths_ok):
-                if not (depths_ok and math.isfinite(ss)):
-                    as_finite("x", s[0::2]), as_finite("y", s[1::2]), positive_depth("Z", Z)
-                if ss > _MAX_NORMALIZED_SQ:
-                    _check_normalized(s)
+    def _set(self, buffer: np.ndarray, n: int) -> None:
+        """Store N checked points from ``buffer`` (15N,), filled by :func:`project_points` or
+        :func:`image_points`: the interleaved values s (2N,), the depths Z (N,) and their
+        interaction matrix (2N, 6) row after row. The buffer becomes read-only, and ``value``,
+        ``Z`` and the matrix are views of it."""
         buffer.setflags(write=False)  # before taking the views: they inherit it, one call for all
-        L = buffer[3 * n :].reshape(2 * n, 6) if buffer.shape[0] > 3 * n else None
-        self._s, self._Z, self._n, self._L = buffer[: 2 * n], buffer[2 * n : 3 * n], n, L
+        self._s, self._Z, self._n = buffer[: 2 * n], buffer[2 * n : 3 * n], n
+        self._L = buffer[3 * n :].reshape(2 * n, 6)
 
     @property
     def n(self) -> int:
@@ -229,7 +236,7 @@ class ImagePoint(Feature):
         all in front of the camera (Z > 0).
 
         The check, the projection and the interaction matrix are one compiled pass
-        (:func:`project_points`): a control step measures its points and reads their matrix."""
+        (:func:`project_points`)."""
         cP = np.asarray(cP, dtype=float)
         if cP.ndim == 1:
             cP = cP[None]
@@ -242,7 +249,7 @@ class ImagePoint(Feature):
         if not project_points(cP, buffer):  # checked before dividing: no warning for a bad Z
             as_finite("cP", cP), positive_depth("Z", cP[:, 2])  # raise the precise error
         point = cls.__new__(cls)
-        point._set(buffer, n, checked=True)
+        point._set(buffer, n)
         return point
 
     @property
@@ -251,16 +258,9 @@ class ImagePoint(Feature):
         return self._s
 
     def interaction_matrix(self) -> np.ndarray:
-        """Stacked interaction matrix (2N, 6), rows (x1, y1, x2, y2, ...) (read-only, computed once:
-        by :meth:`from_points` with the points, else here on first use, by the one compiled
-        :func:`fill_point_interaction_matrix`)."""
-        L = self._L
-        if L is None:
-            L = np.empty((2 * self._n, 6))
-            fill_point_interaction_matrix(self._s, self._Z, L)
-            L.setflags(write=False)
-            self._L = L
-        return L
+        """Stacked interaction matrix (2N, 6), rows (x1, y1, x2, y2, ...) (read-only, computed with
+        the points by the one compiled :func:`fill_point_interaction_matrix`)."""
+        return self._L
 
     def check_desired(self, desired: Feature) -> None:
         """As :meth:`Feature.check_desired` (a desired ``ImagePoint`` of as many points), on the
