@@ -251,8 +251,9 @@ def _left_vector(X, W, vectors, i, out):
 def jacobi_svd(A):
     """Thin SVD ``(U (k, m), s (m,), Vt (m, n))`` of a finite A (k, n), m = min(k, n), by
     QR-preconditioned one-sided Jacobi (:func:`_jacobi_factor`), ``s`` in decreasing order (as
-    ``np.linalg.svd(A, full_matrices=False)``). The right singular vectors of X (V for k >= n, U for
-    k < n) of a zero singular value (to working precision) are zero instead of orthonormal."""
+    ``np.linalg.svd(A, full_matrices=False)``). The left singular vectors of the tall side (U for
+    k >= n, V for k < n) are orthonormal; on the other side, those of singular values at most eps
+    times the largest are not orthogonalized (rounding noise, zero for an exact zero)."""
     k, n = A.shape
     m, p = min(k, n), max(k, n)
     X, W = np.empty((p, m)), np.empty((m, 2 * m))

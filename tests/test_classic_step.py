@@ -197,3 +197,47 @@ def test_finiteness_checks_accept_huge_finite_values_and_name_the_bad_array():
         law.joint_velocity(qs.VisualTask(), np.eye(6), np.full((6, 7), np.nan))
     with pytest.raises(qs.InvalidShapeError, match=r"eJe must have shape \(6, N\)"):
         law.joint_velocity(qs.VisualTask(), np.eye(6), np.ones((5, 7)))
+
+
+def test_pseudo_inverse_is_computed_on_demand_and_kept_per_step(panda):
+    task, q = panda_task(panda)
+    law = qs.ClassicLaw(0.5)
+    assert law.J_pinv is None and law._Vr is None  # before the first step
+    law.joint_velocity(task, panda.cVe, panda.eJe(q))
+    J = law.J
+    np.testing.assert_allclose(law.J_pinv, np.linalg.pinv(J, rcond=1e-6), rtol=0, atol=1e-12)
+    first = law.J_pinv
+    assert law.J_pinv is first  # computed once per step
+    np.testing.assert_allclose(law.projector(), np.eye(7) - first @ J, atol=1e-12)
+    # the next step (same shape, same workspace) leaves the array read before unchanged
+    kept = first.copy()
+    task2, q2 = panda_task(panda, offset=0.2)
+    law.joint_velocity(task2, panda.cVe, panda.eJe(q2))
+    np.testing.assert_array_equal(first, kept)
+    assert law.J_pinv is not first
+    np.testing.assert_allclose(law.J_pinv, np.linalg.pinv(law.J, rcond=1e-6), rtol=0, atol=1e-12)
+    # a failed step keeps the last one's state
+    with pytest.raises(qs.NonFiniteError, match="task error e"):
+        law.velocity(law.J, np.full(8, np.nan))
+    np.testing.assert_allclose(law.J_pinv, np.linalg.pinv(law.J, rcond=1e-6), rtol=0, atol=1e-12)
+
+
+def test_any_array_layout_gives_the_same_velocity():
+    rng = np.random.default_rng(8)
+    J, e = rng.normal(size=(8, 7)), rng.normal(size=8)
+    expected = qs.ClassicLaw(0.5).velocity(J, e)
+    read_only = J.copy()
+    read_only.flags.writeable = False
+    for J_in, e_in in ((np.asfortranarray(J), e), (read_only, e), (J.tolist(), e.tolist()),
+                       (np.hstack([J, J])[:, :7], np.repeat(e, 2)[::2])):
+        np.testing.assert_array_equal(qs.ClassicLaw(0.5).velocity(J_in, e_in), expected)
+    # joint_velocity: cVe, eJe in any layout or dtype give the same J
+    robot_cVe, eJe = np.eye(6), rng.normal(size=(6, 7))
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint([0.1, -0.1, 0.05, 0.2], [0.0, 0.1, -0.1, 0.05], 0.8),
+             qs.ImagePoint([0.0, 0.0, 0.1, 0.1], [0.0, 0.1, 0.0, 0.1], 0.8))
+    law = qs.ClassicLaw(0.5)
+    q_dot = law.joint_velocity(task, robot_cVe, eJe)
+    np.testing.assert_allclose(law.J, task.interaction_matrix() @ eJe, rtol=1e-14, atol=1e-14)
+    again = qs.ClassicLaw(0.5).joint_velocity(task, robot_cVe.astype(np.float32).tolist(), np.asfortranarray(eJe))
+    np.testing.assert_allclose(again, q_dot, rtol=1e-14, atol=1e-14)
