@@ -8,6 +8,8 @@ the slope at 0. Given a vector, ViSP evaluates it at the vector's infinity norm.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..errors import InvalidValueError
@@ -48,7 +50,8 @@ class AdaptiveGain:
     def __call__(self, x) -> float:
         """Gain [1/s] at a scalar, or at the infinity norm of a vector (as ViSP)."""
         x = np.asarray(x, dtype=float)
-        return float(self.value(np.abs(x).max() if x.ndim else abs(float(x))))
+        norm = float(np.abs(x).max()) if x.ndim else abs(float(x))
+        return self._a * math.exp(-self._b * norm) + self.lambda_inf  # value(norm), on a float
 
     def __repr__(self) -> str:
         return f"AdaptiveGain(lambda0={self.lambda0}, lambda_inf={self.lambda_inf}, slope0={self.slope0})"
