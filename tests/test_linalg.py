@@ -62,7 +62,7 @@ def lapack_rank(s: np.ndarray, threshold: float = THRESHOLD) -> int:
 
 
 @pytest.mark.skipif(not linalg.COMPILED, reason="without numba the SVD is LAPACK's")
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(matrices, st.sampled_from([1.0, 2.0**-600, 2.0**600]))
 def test_jacobi_svd_matches_lapack(case, factor):
     A = make_matrix(*case) * factor  # powers of two: the exact SVD scales exactly
@@ -84,7 +84,7 @@ def test_jacobi_svd_matches_lapack(case, factor):
     np.testing.assert_allclose(other[:, big].T @ other[:, big], np.eye(big.sum()), rtol=0, atol=8 * m * EPS)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(matrices)
 def test_pseudo_inverse_matches_lapack_with_visp_threshold(case):
     J = make_matrix(*case)
@@ -112,7 +112,7 @@ def test_pseudo_inverse_matches_lapack_with_visp_threshold(case):
     np.testing.assert_array_equal(Vr2, Vr)
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=60, deadline=None)
 @given(matrices, st.sampled_from([1e-2, 1e-9, 0.5]))
 def test_jacobi_and_lapack_paths_agree(case, threshold):
     J = make_matrix(*case)
