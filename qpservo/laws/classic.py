@@ -104,7 +104,8 @@ class ClassicLaw:
             eJe = linalg.kernel_array(as_finite("eJe", eJe, shape=(6, None)))
         L = np.asarray(task.interaction_matrix(), dtype=float)
         if L.ndim == 2 and L.shape[1] == 6:
-            J = linalg.chain_product(linalg.kernel_array(L), cVe, eJe)
+            # read-only is fine here (the kernel only reads L; a feature's cached matrix is read-only)
+            J = linalg.chain_product(L if L.flags.c_contiguous else np.ascontiguousarray(L), cVe, eJe)
         else:  # numpy's own error for a malformed matrix
             J = L @ (cVe @ eJe)
         return self.velocity(J, task.error(), desired_rate, target_motion, secondary, projector)
