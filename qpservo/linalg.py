@@ -376,10 +376,9 @@ def first_nonfinite(A, B):
 
 
 @compiled
-def chain_product(A, B, C):
-    """``A @ (B @ C)`` for 2-D A (k, l), B (l, m), C (m, n), by loops (no BLAS call per product:
-    cheaper at a step's sizes, e.g. L cVe eJe with k = 8, l = m = 6, n = 7)."""
-    k, l = A.shape
+def _chain_product_into(A, B, C, out):
+    """``out += A @ (B @ C)`` by loops (see :func:`chain_product`)."""
+    l = A.shape[1]
     m, n = C.shape
     BC = np.zeros((l, n))
     for i in range(l):
@@ -387,12 +386,19 @@ def chain_product(A, B, C):
             b = B[i, j]
             for c in range(n):
                 BC[i, c] += b * C[j, c]
-    out = np.zeros((k, n))
-    for i in range(k):
+    for i in range(A.shape[0]):
         for j in range(l):
             a = A[i, j]
             for c in range(n):
                 out[i, c] += a * BC[j, c]
+
+
+def chain_product(A, B, C):
+    """``A @ (B @ C)`` for 2-D A (k, l), B (l, m), C (m, n), by compiled loops (no BLAS call per
+    product: cheaper at a step's sizes, e.g. L cVe eJe with k = 8, l = m = 6, n = 7). The result is
+    made here and filled by the kernel (an array returned by a kernel costs more)."""
+    out = np.zeros((A.shape[0], C.shape[1]))
+    _chain_product_into(A, B, C, out)
     return out
 
 
