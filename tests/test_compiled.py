@@ -12,7 +12,7 @@ import pytest
 
 from qpservo._compiled import COMPILED
 from qpservo._validation import _finite_entries
-from qpservo.features.points import _POINT_L, point_interaction_matrix
+from qpservo.features.points import fill_point_interaction_matrix
 from qpservo.qp.assembly import intersect_boxes
 from qpservo.qp.context import _within
 from qpservo.qp.fallback import _clip_into
@@ -32,7 +32,8 @@ def outputs(kernel, *args):
 
 
 CASES = {
-    "point_interaction_matrix": (point_interaction_matrix, lambda: (RNG.normal(size=10), RNG.uniform(0.3, 2, 5), _POINT_L)),
+    "fill_point_interaction_matrix": (fill_point_interaction_matrix, lambda: (RNG.normal(size=10), RNG.uniform(0.3, 2, 5),
+                                                                          np.zeros((10, 6)))),
     "add_least_squares": (add_least_squares, lambda: (RNG.normal(size=(8, 7)), RNG.uniform(0, 2, 8), RNG.normal(size=8),
                                                       RNG.normal(size=(7, 7)), RNG.normal(size=7))),
     "add_diagonal": (add_diagonal, lambda: (RNG.normal(size=(7, 7)), RNG.uniform(size=7))),

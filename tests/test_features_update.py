@@ -11,10 +11,8 @@ import pytest
 
 import qpservo as qs
 from qpservo.features.points import (
-    _POINT_L,
     fill_point_interaction_matrix,
     image_points,
-    point_interaction_matrix,
     project_points,
 )
 
@@ -44,10 +42,9 @@ def test_from_points_is_the_division_and_the_formula(n):
     np.testing.assert_array_equal(p.Z, cP[:, 2])
     L = p.interaction_matrix()
     np.testing.assert_array_equal(L, formula(p.x, p.y, p.Z))
-    # the constructor's matrix, the monomial form and the kernel run as plain numpy: the same floats
+    # the constructor's matrix and the kernel run as plain numpy: the same floats
     q = qs.ImagePoint(p.x, p.y, p.Z)
     np.testing.assert_array_equal(q.interaction_matrix(), L)
-    np.testing.assert_array_equal(point_interaction_matrix(np.array(p.value), np.array(p.Z), _POINT_L), L)
     out = np.full((2 * n, 6), np.nan)
     fill_point_interaction_matrix.py_func(p.value, p.Z, out)
     np.testing.assert_array_equal(out, L)

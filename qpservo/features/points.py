@@ -23,52 +23,11 @@ def _same_length(**arrays) -> int:
     return next(iter(sizes.values()))
 
 
-def _point_interaction_coefficients() -> np.ndarray:
-    """Constant (12, 12) matrix taking a point's monomials ``(x, y, 1)^T (x, y, 1, 1/Z)`` (flattened,
-    index ``4 i + j``) to its two interaction-matrix rows (flattened, index ``6 r + c``)."""
-    x, y, one, iZ = 0, 1, 2, 3  # monomial factors: rows i of (x, y, 1), columns j of (x, y, 1, 1/Z)
-    rows = (
-        # row x: [-1/Z, 0, x/Z, x y, -(1 + x^2), y]
-        {0: [(-1.0, one, iZ)], 2: [(1.0, x, iZ)], 3: [(1.0, x, y)],
-         4: [(-1.0, one, one), (-1.0, x, x)], 5: [(1.0, one, y)]},
-        # row y: [0, -1/Z, y/Z, 1 + y^2, -x y, -x]
-        {1: [(-1.0, one, iZ)], 2: [(1.0, y, iZ)], 3: [(1.0, one, one), (1.0, y, y)],
-         4: [(-1.0, y, x)], 5: [(-1.0, one, x)]},
-    )
-    C = np.zeros((12, 12))
-    for r, row in enumerate(rows):
-        for c, terms in row.items():
-            for coef, i, j in terms:
-                C[4 * i + j, 6 * r + c] = coef
-    C.setflags(write=False)
-    return C
-
-
-_POINT_L = _point_interaction_coefficients()
-
 #: Largest |x| or |y| [-] that ``ImagePoint(x, y, Z)`` accepts: 10 is 84.3 deg off the optical axis,
 #: far beyond any pinhole image (the default 640 x 480 camera with px = 600 sees |x| <= 0.53), while
 #: pixel coordinates passed by mistake are tens to thousands. Convert pixels with
 #: ``PinholeCamera.pixel_to_normalized(u, v)``.
 MAX_NORMALIZED = 10.0
-
-
-@compiled
-def point_interaction_matrix(s, Z, C):
-    """(2N, 6) interaction matrix of N points ``s = (x1, y1, ...)`` (2N,) with depths Z (N,) [m]:
-    the (N, 12) monomials of :math:`(x, y, 1)^T (x, y, 1, 1/Z)` times the constant C (12, 12).
-
-    The monomial form of :func:`fill_point_interaction_matrix` (the same floats, tested); the
-    features use that one, which writes the entries straight into the matrix."""
-    n = Z.shape[0]
-    w = np.empty((n, 4))  # per point (x, y, 1, 1/Z)
-    w[:, :2] = s.reshape(n, 2)
-    w[:, 2] = 1.0
-    w[:, 3] = 1.0 / Z
-    monomials = np.empty((n, 3, 4))
-    for i in range(3):  # (x, y, 1) x (x, y, 1, 1/Z)
-        monomials[:, i, :] = w[:, i : i + 1] * w
-    return np.dot(monomials.reshape(n, 12), C).reshape(2 * n, 6)
 
 
 @compiled
