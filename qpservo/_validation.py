@@ -22,8 +22,6 @@ from .errors import (
 
 #: float64, the dtype of every array a step checks (compiled path of :func:`all_finite`)
 _FLOAT = np.dtype(float)
-#: above this many entries :func:`all_finite` takes one BLAS dot product instead of the compiled loop
-_DOT_ABOVE = 2000
 
 
 @compiled
@@ -39,15 +37,12 @@ def _finite_entries(arr) -> bool:
 def all_finite(arr: np.ndarray) -> bool:
     """True when every entry of the array ``arr`` (any shape) is finite.
 
-    With numba, float64 arrays up to :data:`_DOT_ABOVE` entries go through one compiled pass (~0.4 us
-    for a step's arrays instead of ~2 us for a numpy reduction), larger ones through one BLAS dot
-    product ``arr . arr``; other dtypes through numpy's ``isfinite``.
+    With numba, float64 arrays go through one compiled pass (~0.4 us for a step's arrays instead of
+    ~2 us for a numpy reduction; ~6 us for the 14,000 entries of a 1024-point QP). Not a BLAS dot
+    product: above ~10,000 entries OpenBLAS may wake its threads, which cost milliseconds on a loaded
+    machine. Without numba, and for other dtypes, numpy's ``isfinite``.
     """
-    if arr.ndim and arr.dtype == _FLOAT:  # (==: arrays made by numba carry an equal, other dtype object)
-        if arr.size > _DOT_ABOVE or not COMPILED:
-            # a sum of squares is NaN or inf as soon as one entry is (BLAS: faster on large arrays);
-            # only when it is not finite (a bad entry, or entries above ~1e154) are entries checked
-            return math.isfinite(np.vdot(arr, arr)) or bool(np.isfinite(arr).all())
+    if COMPILED and arr.ndim and arr.dtype == _FLOAT:  # (==: arrays made by numba carry an equal dtype)
         return _finite_entries(arr)
     return bool(np.isfinite(arr).all())
 
