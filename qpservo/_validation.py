@@ -86,12 +86,24 @@ def as_vector(name: str, value) -> np.ndarray:
     return arr.astype(float, copy=True)
 
 
+@compiled
+def _pose_defects(M) -> tuple[float, float]:
+    """``(max |R R^T - I|, max |M[3] - (0, 0, 0, 1)|)`` of a finite (4, 4) matrix M (rotation block R)."""
+    rotation = 0.0
+    for i in range(3):
+        for j in range(3):
+            dot = M[i, 0] * M[j, 0] + M[i, 1] * M[j, 1] + M[i, 2] * M[j, 2]
+            rotation = max(rotation, abs(dot - (1.0 if i == j else 0.0)))
+    row = max(abs(M[3, 0]), abs(M[3, 1]), abs(M[3, 2]), abs(M[3, 3] - 1.0))
+    return rotation, row
+
+
 def as_pose(name: str, M) -> np.ndarray:
     """Return ``M`` as a finite (4, 4) homogeneous matrix: orthonormal rotation block (to 1e-5) and
-    last row (0, 0, 0, 1) (to 1e-8). Cheap enough for a control step (no ``allclose``)."""
+    last row (0, 0, 0, 1) (to 1e-8). Cheap enough for a control step (one compiled pass)."""
     M = as_finite(name, M, shape=(4, 4))
-    R = M[:3, :3]
-    if np.abs(R @ R.T - np.eye(3)).max() > 1e-5 or np.abs(M[3] - (0.0, 0.0, 0.0, 1.0)).max() > 1e-8:
+    rotation_defect, row_defect = _pose_defects(M) if COMPILED else _pose_defects.py_func(M)
+    if rotation_defect > 1e-5 or row_defect > 1e-8:
         raise InvalidShapeError(
             f"{name} must be a homogeneous transform (orthonormal rotation block, last row "
             f"0 0 0 1), got {M.tolist()}"

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from qpservo._compiled import COMPILED
-from qpservo._validation import _finite_entries
+from qpservo._validation import _finite_entries, _pose_defects
 from qpservo.features.points import fill_point_interaction_matrix
 from qpservo.qp.assembly import intersect_boxes
 from qpservo.qp.context import _within
@@ -59,6 +59,8 @@ CASES = {
     "finite entries": (_finite_entries, lambda: (RNG.normal(size=(8, 7)),)),
     "finite entries, a NaN": (_finite_entries, lambda: (np.r_[RNG.normal(size=5), np.nan],)),
     "finite entries, an infinity in a view": (_finite_entries, lambda: (np.c_[RNG.normal(size=(3, 2)), [1, np.inf, 2]][:, 1:],)),
+    "pose defects": (_pose_defects, lambda: (np.r_[np.c_[np.linalg.qr(RNG.normal(size=(3, 3)))[0], RNG.normal(size=3)],
+                                               [[1e-3, 0.0, 0.0, 1.0]]],)),
     "within": (_within, lambda: (RNG.uniform(-1, 1, 7), np.full(7, -1.0), np.full(7, 1.0))),
     "within, a NaN": (_within, lambda: (np.r_[RNG.uniform(-1, 1, 6), np.nan], np.full(7, -1.0), np.full(7, 1.0))),
 }
