@@ -31,12 +31,17 @@ BOX, HARD, SOFT = 0, 1, 2
 
 @compiled
 def intersect_boxes(lowers, uppers, lb, ub):
-    """``lb = max_i lowers[i]``, ``ub = min_i uppers[i]`` (n,) of the boxes (n_box, n), in place."""
-    lb[:] = lowers[0]
-    ub[:] = uppers[0]
-    for i in range(1, lowers.shape[0]):
-        lb[:] = np.maximum(lb, lowers[i])
-        ub[:] = np.minimum(ub, uppers[i])
+    """``lb = max_i lowers[i]``, ``ub = min_i uppers[i]`` (n,) of the boxes (n_box, n), in place
+    (index loops: a fraction of the compile time of array expressions)."""
+    for j in range(lb.shape[0]):
+        low, up = lowers[0, j], uppers[0, j]
+        for i in range(1, lowers.shape[0]):
+            x, y = lowers[i, j], uppers[i, j]
+            if x > low or x != x:  # NaN propagates, as np.maximum
+                low = x
+            if y < up or y != y:
+                up = y
+        lb[j], ub[j] = low, up
 
 
 class Layout:
