@@ -18,6 +18,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from .. import linalg
 from .problem import QPProblem
 
 #: Level-1 null-space weight, relative to the largest squared singular value of J.
@@ -37,11 +38,20 @@ def row_space(J: np.ndarray, threshold: float = 1e-6) -> tuple[np.ndarray, np.nd
 
 
 def regularize_level1(problem: QPProblem, J: np.ndarray, threshold: float) -> np.ndarray:
-    """Add the null-space term to ``problem.H`` in place; return the row-space basis V_r (n, r)."""
-    V, N, s_max = row_space(J, threshold)
-    if N.shape[1]:
-        n = problem.nv
-        problem.H[:n, :n] += LEVEL1_NULL_WEIGHT * max(s_max * s_max, 1e-12) * (N @ N.T)
+    """Add the null-space term to ``problem.H`` in place; return the row-space basis V_r (n, r).
+
+    One thin SVD of J (:func:`qpservo.linalg.svd`: the compiled small-matrix kernel at a step's
+    sizes), and :math:`N N^T = I - V_r V_r^T` (the null-space projector; no basis of it needed)."""
+    n = J.shape[1]
+    if J.size == 0:
+        V, s_max = np.zeros((n, 0)), 0.0
+    else:
+        _, s, Vt = linalg.svd(J)
+        s_max = float(s[0])
+        V = Vt[: int(np.sum(s > threshold * max(s_max, 1e-300)))].T
+    if V.shape[1] < n:
+        nv = problem.nv
+        problem.H[:nv, :nv] += LEVEL1_NULL_WEIGHT * max(s_max * s_max, 1e-12) * (np.eye(n) - V @ V.T)
     return V
 
 
