@@ -17,7 +17,7 @@ from qpservo.qp.assembly import intersect_boxes
 from qpservo.qp.context import _within
 from qpservo.qp.fallback import _clip_into
 from qpservo.qp.limits.barrier import damped_bounds, damped_rows
-from qpservo.qp.limits.field_of_view import pixel_barrier, pixel_rows
+from qpservo.qp.limits.field_of_view import pixel_barrier
 from qpservo.qp.objectives.base import add_diagonal, add_least_squares
 from qpservo.qp.objectives.visual import add_tracking
 
@@ -43,9 +43,6 @@ CASES = {
                                               np.zeros(7), np.zeros(7))),
     "pixel_barrier": (pixel_barrier, lambda: (RNG.normal(size=(4, 2)), RNG.normal(size=(8, 7)), np.full(8, 600.0),
                                               np.tile([320.0, 240.0], 4), np.zeros(8), np.zeros((8, 7)))),
-    "pixel_rows": (pixel_rows, lambda: (RNG.normal(size=(4, 2)), RNG.normal(size=(8, 7)), np.full(8, 600.0),
-                                        np.tile([320.0, 240.0], 4), 0.01, RNG.normal(size=8), RNG.normal(size=8), 0.5,
-                                        np.zeros((8, 7)), np.zeros(8), np.zeros(8))),
     "intersect_boxes": (intersect_boxes, lambda: (RNG.normal(size=(3, 7)), RNG.normal(size=(3, 7)) + 3, np.zeros(7),
                                                   np.zeros(7))),
     "add_tracking": (add_tracking, lambda: (RNG.normal(size=(8, 7)), RNG.uniform(0, 2, 8), RNG.normal(size=8), 0.5,

@@ -34,7 +34,7 @@ from ..prediction import (
     twist_bound,
     widened_uncertainty,
 )
-from .barrier import Barrier, damped_bounds
+from .barrier import Barrier
 
 
 @compiled
@@ -44,15 +44,6 @@ def pixel_barrier(xy, J, scale, center, y, dy_dq):
     np.multiply(scale, xy.ravel(), y)
     y += center
     np.multiply(scale.reshape(-1, 1), J, dy_dq)
-
-
-@compiled
-def pixel_rows(xy, J, scale, center, dt, k_min, k_max, k, G, lower, upper):
-    """The field-of-view rows straight from the points (one pass over J instead of :func:`pixel_barrier`
-    then :func:`~qpservo.qp.limits.barrier.damped_rows`): ``G = dt scale J`` (2N, n) and the sides
-    ``k_min - k y``, ``k_max - k y`` (2N,) of the pixels ``y = center + scale xy``, in place."""
-    np.multiply(J, (dt * scale).reshape(-1, 1), G)
-    damped_bounds(center + scale * xy.ravel(), k_min, k_max, k, lower, upper)
 
 
 def twist_rows(context, gain: float, y, dy_dq, lower, upper):
@@ -200,21 +191,9 @@ class FieldOfViewLimit(Barrier):
             bound = bound + U.rate_bound_from(terms, xi)
         return bound
 
-    def fill_rows(self, context, dt: float, G: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
-        if self._uncertainty is None and G.shape[0]:  # the plain rows: one kernel from the points
-            points = context.tracked_points
-            y_min, y_max, scale, center = self._constants(points.n)
-            k = self._gain
-            pixel_rows(points.xy, points.jacobian, scale, center, dt, *self._damped(y_min, y_max, k), k, G,
-                       lower, upper)
-        else:
-            super().fill_rows(context, dt, G, lower, upper)
-
     def barrier_rows(self, context):
-        points = context.tracked_points
-        y_min, y_max, scale, center = self._constants(points.n)
-        y, dy_dq = self._work(2 * points.n, context.nv)
-        pixel_barrier(points.xy, points.jacobian, scale, center, y, dy_dq)
+        y, dy_dq = self.barrier(context)
+        y_min, y_max = self.interval(context)
         b = None if self._uncertainty is None else self.tightening(context)
         if b is None:
             return y, dy_dq, y_min, y_max
