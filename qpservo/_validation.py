@@ -102,7 +102,7 @@ def as_pose(name: str, M) -> np.ndarray:
     """Return ``M`` as a finite (4, 4) homogeneous matrix: orthonormal rotation block (to 1e-5) and
     last row (0, 0, 0, 1) (to 1e-8). Cheap enough for a control step (one compiled pass)."""
     M = as_finite(name, M, shape=(4, 4))
-    rotation_defect, row_defect = _pose_defects(M) if COMPILED else _pose_defects.py_func(M)
+    rotation_defect, row_defect = _pose_defects(M)
     if rotation_defect > 1e-5 or row_defect > 1e-8:
         raise InvalidShapeError(
             f"{name} must be a homogeneous transform (orthonormal rotation block, last row "
