@@ -57,3 +57,21 @@ def test_report_files_and_machine(report):
     assert rep["quick"] is True and rep["problem"]["loop"]["scenario"] == "panda_ibvs"
     md = (out / "step.md").read_text()
     assert "| case |" in md and "## Step" in md and "## In the loop" in md
+
+
+def test_visp_row_and_targets_or_the_reason(report):
+    """With ViSP installed, its C++ step is a row and step.md states every target as a multiple of it;
+    without it (CI), the report and step.md say what is missing."""
+    from qpservo.bench.step import TARGETS, VISP_CASE
+    from qpservo.bench.visp import visp_unavailable_reason
+
+    out, rep = report
+    md = (out / "step.md").read_text()
+    visp = [r for r in rep["rows"] if r["case"] == VISP_CASE]
+    reason = visp_unavailable_reason()
+    if reason is None:
+        assert len(visp) == 1 and visp[0]["median_us"] > 0 and visp[0]["max_diff_vs_classic"] < 1e-9
+        assert rep["visp_unavailable"] is None and "## Targets" in md
+        assert all(f"| {case} |" in md.split("## Targets")[1] for case in TARGETS)
+    else:
+        assert not visp and rep["visp_unavailable"] == reason and reason in md
