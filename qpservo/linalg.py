@@ -27,6 +27,7 @@ import math
 import numpy as np
 
 from ._compiled import COMPILED, compiled
+from ._validation import _finite_entries, all_finite
 
 #: Largest smaller side m = min(k, n) solved by the Jacobi kernel, and largest p m^2 (p = max(k, n),
 #: the QR's work): LAPACK above (measured: Jacobi 8 x 7 ~9 us vs LAPACK ~35; even at 2048 x 7 and
@@ -39,16 +40,6 @@ JACOBI_MAX_WORK = 65536
 MAX_SWEEPS = 60
 
 _EPS = float(np.finfo(float).eps)
-
-
-@compiled
-def _all_finite(A):
-    """Whether every entry of the 2-D array A is finite (no NaN, no infinity)."""
-    for r in range(A.shape[0]):
-        for c in range(A.shape[1]):
-            if not math.isfinite(A[r, c]):
-                return False
-    return True
 
 
 @compiled
@@ -293,11 +284,8 @@ def jacobi_solve(J, e, threshold, X, W, vectors, index, scale, out):
     ``vpMatrix::pseudoInverse``): :math:`J^+ e = \sum_{i < r} v_i\, (u_i^\top e) / \sigma_i`.
     """
     k, n = J.shape
-    if not _all_finite(J):
+    if not (_finite_entries(J) and _finite_entries(e)):
         return -1
-    for c in range(k):
-        if not math.isfinite(e[c]):
-            return -1
     _jacobi_factor(J, X, W, vectors, index, scale)
     m = W.shape[0]
     sigma, perm, order = vectors[0], index[0], index[1]
@@ -370,9 +358,9 @@ def jacobi_pinv(X, W, vectors, index, scale, rank, k, n):
 def first_nonfinite(A, B):
     """0 when every entry of the 2-D arrays A and B is finite, else 1 (A holds a NaN or an
     infinity) or 2 (only B does): one call instead of a check per array."""
-    if not _all_finite(A):
+    if not _finite_entries(A):
         return 1
-    return 0 if _all_finite(B) else 2
+    return 0 if _finite_entries(B) else 2
 
 
 @compiled
@@ -459,7 +447,7 @@ class PseudoInverse:
             if rank < 0:
                 return None
         else:
-            if not (math.isfinite(np.vdot(J, J) + np.vdot(e, e)) or (np.isfinite(J).all() and np.isfinite(e).all())):
+            if not (all_finite(J) and all_finite(e)):  # (not a BLAS dot: OpenBLAS threads on large J)
                 return None
             U, s, Vt = np.linalg.svd(J, full_matrices=False)
             sv = s.tolist()  # decreasing: the rank is the number of values above the cut

@@ -45,13 +45,13 @@ class AdaptiveGain:
 
     def value(self, x: float) -> float:
         r"""Gain [1/s] at a scalar x >= 0 (units of the error): :math:`a e^{-b x} + \lambda_\infty`."""
-        return self._a * np.exp(-self._b * x) + self.lambda_inf
+        return self._a * math.exp(-self._b * x) + self.lambda_inf
 
     def __call__(self, x) -> float:
         """Gain [1/s] at a scalar, or at the infinity norm of a vector (as ViSP)."""
         x = np.asarray(x, dtype=float)
         norm = float(np.abs(x).max()) if x.ndim else abs(float(x))
-        return self._a * math.exp(-self._b * norm) + self.lambda_inf  # value(norm), on a float
+        return self.value(norm)
 
     def __repr__(self) -> str:
         return f"AdaptiveGain(lambda0={self.lambda0}, lambda_inf={self.lambda_inf}, slope0={self.slope0})"
