@@ -69,10 +69,10 @@ def check_joint_range(robot, q: np.ndarray) -> bool:
             return False
         cache[:] = q_min, q_max, lo, hi, bool(np.isfinite(lo).all() and np.isfinite(hi).all())
     lo, hi = cache[2], cache[3]
-    if lo.shape == q.shape and _within(q, lo, hi):
-        return cache[4]
     if lo.shape != q.shape:
         return False
+    if _within(q, lo, hi):
+        return cache[4]
     if not all_finite(q):
         raise NonFiniteError(f"q must be finite [rad], got {q}")
     bad = np.flatnonzero((q < lo) | (q > hi))

@@ -35,13 +35,6 @@ class VisualObjective(Objective):
 
     _rows = None  # (weight, k, W (k,), W is all ones)
 
-    def target(self, context) -> np.ndarray:
-        """Desired task rate ``b = -lambda e + ff`` (k,)."""
-        b = -context.gain * context.error
-        if context.feedforward is not None:
-            b += context.feedforward
-        return b
-
     def fill(self, context, dt: float, H: np.ndarray, c: np.ndarray) -> None:
         """``H += J^T W J``, ``c -= J^T W b`` with ``b = -lambda e + ff``."""
         J = context.task_jacobian
