@@ -209,6 +209,24 @@ def test_step_problem_is_a_snapshot(robot):
     assert np.abs(second.problem.c - c_first).max() > 1e-6
 
 
+def test_step_problem_read_after_later_steps_is_its_own(robot):
+    """The snapshot is copied when the next build would overwrite it: a problem first read after two
+    more steps still holds its own step's values (equal to a step with a fresh law)."""
+    q, task, _ = state(robot, 1)
+
+    def law():
+        return qs.QPLaw(gain=2.0, dt=DT, limits=[qs.JointPositionLimit(robot), qs.FieldOfViewLimit(CAMERA)])
+
+    stepping = law()
+    first = stepping.step(task, robot, q)
+    stepping.step(task, robot, q + 0.05)
+    stepping.step(task, robot, q - 0.05)
+    reference = law().step(task, robot, q).problem
+    np.testing.assert_array_equal(first.problem.c, reference.c)
+    np.testing.assert_array_equal(first.problem.G, reference.G)
+    np.testing.assert_array_equal(first.problem.h, reference.h)
+
+
 def test_eye_to_hand_assembly_uses_the_fixed_camera_jacobian(robot):
     q = robot.q_home
     fMe = robot.fMe(q)

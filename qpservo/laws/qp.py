@@ -27,7 +27,7 @@ from time import perf_counter
 
 import numpy as np
 
-from .._validation import all_finite, as_pose, positive_number
+from .._validation import as_pose, positive_number
 from ..errors import InvalidValueError, ModelError, UnknownOptionError
 from ..qp.assembly import QPAssembly
 from ..qp.context import StepContext, feedforward_term
@@ -394,15 +394,15 @@ class QPLaw:
             slack = x[n:]
             if slack.shape[0] and used_slack(slack):
                 status = "relaxed"
-            q_dot = clip_to_box(x[:n], lb, ub, consistent=status == "optimal")
+            q_dot, finite = clip_to_box(x[:n], lb, ub, consistent=status == "optimal")
+            if not finite:  # defensive (an infinite bound): never hand out a NaN or an infinity
+                q_dot, status = np.zeros(n), "safe_stop"
         else:
             x, slack, solved = None, _NO_SLACK, problem
-            q_dot = safe_command(self.q_dot_prev, self._safe_decay, lb, ub)
+            q_dot = safe_command(self.q_dot_prev, self._safe_decay, lb, ub)  # finite by construction
             status = "safe_stop"
-        if not all_finite(q_dot):  # defensive: never hand out a NaN
-            q_dot, status = np.zeros(n), "safe_stop"
         self.q_dot_prev = q_dot.copy()
-        snapshot = assembly.snapshot()  # the (level-1) problem of the last attempt, one copy
+        snapshot = assembly.snapshot()  # the (level-1) problem of the last attempt, copied when needed
         build_time = perf_counter() - t0 - solve_time
         return QPStep(q_dot, status, slack, solve_time, build_time, x, ctx, results,
                       None if solved is problem else solved, snapshot)

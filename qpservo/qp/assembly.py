@@ -11,11 +11,15 @@ Sizes are fixed once per *layout*: each limit states its kind (box, hard rows, s
 (:meth:`~qpservo.qp.limits.base.Limit.num_rows`); ``H``, ``c``, ``G``, the bounds and the rows' sides
 are then views of one preallocated buffer, and every step lets each term fill its own slice. A new
 layout is made only when a count or a kind changes (the number of tracked points, a limit made soft).
-One buffer also makes a snapshot of the step's problem one copy (:meth:`QPAssembly.snapshot`).
+One buffer also makes a snapshot of the step's problem one copy (:meth:`QPAssembly.snapshot`), and
+that copy is made only when needed: a :class:`Snapshot` shares the buffer until the next build is about
+to overwrite it (or until someone reads it), so a loop that drops each step's result copies nothing
+(at 1024 tracked points the copy is ~115 kB per step).
 """
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Sequence
 
 import numpy as np
@@ -104,6 +108,34 @@ class Layout:
                          box_parts=box_parts, stacked=(upper, lower))
 
 
+class Snapshot:
+    """The problem of one :meth:`QPAssembly.build`, kept: ``layout`` and ``buffer``.
+
+    It shares the assembly's buffer until the assembly is about to overwrite it (the next build) or
+    until :attr:`buffer` is read, and takes its own copy then; either way the values are the build's.
+    """
+
+    __slots__ = ("layout", "_buffer", "_shared", "__weakref__")
+
+    def __init__(self, layout: Layout, buffer: np.ndarray):
+        self.layout, self._buffer, self._shared = layout, buffer, True
+
+    def detach(self) -> None:
+        """Take the copy now (the assembly calls this before it overwrites the buffer)."""
+        if self._shared:
+            self._buffer, self._shared = self._buffer.copy(), False
+
+    @property
+    def buffer(self) -> np.ndarray:
+        """The build's buffer (this snapshot's own copy)."""
+        self.detach()
+        return self._buffer
+
+    def problem(self) -> QPProblem:
+        """The :class:`QPProblem` of the build (views of :attr:`buffer`)."""
+        return self.layout.problem(self.buffer)
+
+
 class QPAssembly:
     """Assemble the QP of objectives and limits in place, step after step.
 
@@ -121,6 +153,7 @@ class QPAssembly:
         self._boxes = tuple(isinstance(limit, BoxLimit) for limit in self.limits)
         self._key = None
         self.layout: Layout | None = None
+        self._pending = None  # weak reference to the last snapshot that shares the buffer
 
     def _layout_key(self, context) -> tuple:
         """``(n, kind_1, count_1, kind_2, count_2, ...)`` of this step: each limit's kind (a soft
@@ -175,6 +208,12 @@ class QPAssembly:
         """The QP of this step (arrays are views of the assembly's buffer, overwritten by the next
         :meth:`build`: take :meth:`snapshot` to keep it)."""
         key = self._layout_key(context)
+        pending = self._pending
+        if pending is not None:  # the last snapshot still shares the buffer: it takes its copy first
+            self._pending = None
+            snapshot = pending()
+            if snapshot is not None:
+                snapshot.detach()
         if key != self._key:
             self._configure(key)
         dt = context.dt
@@ -198,7 +237,9 @@ class QPAssembly:
         are checked when copied)."""
         return all_finite(self._finite_part)
 
-    def snapshot(self):
-        """``(layout, buffer copy)``: the problem of the last :meth:`build`, kept (one copy);
-        ``layout.problem(copy)`` makes it a :class:`QPProblem`."""
-        return self.layout, self.buffer.copy()
+    def snapshot(self) -> Snapshot:
+        """The problem of the last :meth:`build`, kept (:class:`Snapshot`: copied when the next build
+        would overwrite it, never before)."""
+        snapshot = Snapshot(self.layout, self.buffer)
+        self._pending = weakref.ref(snapshot)
+        return snapshot

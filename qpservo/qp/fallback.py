@@ -19,20 +19,25 @@ SLACK_TOLERANCE = 1e-6
 
 
 @compiled
-def _clip_into(x, lb, ub, consistent, out):
-    """``out = min(max(x, lb), ub)`` (n,), ``x`` kept where ``lb > ub`` unless ``consistent``."""
+def _clip_into(x, lb, ub, consistent, out) -> bool:
+    """``out = min(max(x, lb), ub)`` (n,), ``x`` kept where ``lb > ub`` unless ``consistent``; returns
+    whether every entry of ``out`` is finite."""
+    finite = True
     for i in range(x.shape[0]):
         lo, up = lb[i], ub[i]
-        out[i] = x[i] if (not consistent and lo > up) else min(max(x[i], lo), up)
+        v = x[i] if (not consistent and lo > up) else min(max(x[i], lo), up)
+        out[i] = v
+        if not (abs(v) < np.inf):  # also False at NaN
+            finite = False
+    return finite
 
 
-def clip_to_box(x: np.ndarray, lb: np.ndarray, ub: np.ndarray, consistent: bool = False) -> np.ndarray:
-    """``x`` (n,) clipped to ``[lb, ub]`` (n,) where ``lb <= ub`` (a new array); ``consistent``: the
-    caller knows ``lb <= ub`` everywhere (the hard problem was solved). The array is made here, not
-    in the compiled kernel (a kernel's new array costs an unpickled dtype per call)."""
+def clip_to_box(x: np.ndarray, lb: np.ndarray, ub: np.ndarray, consistent: bool = False) -> tuple[np.ndarray, bool]:
+    """``(x clipped to [lb, ub] where lb <= ub, whether it is finite)``: x, lb, ub (n,), the array a new
+    one; ``consistent``: the caller knows ``lb <= ub`` everywhere (the hard problem was solved). The array
+    is made here, not in the compiled kernel (a kernel's new array costs an unpickled dtype per call)."""
     out = np.empty(x.shape[0])
-    _clip_into(x, lb, ub, consistent, out)
-    return out
+    return out, _clip_into(x, lb, ub, consistent, out)
 
 
 def used_slack(slack: np.ndarray) -> bool:

@@ -115,8 +115,7 @@ class QPStep:
         rows and bounds as the solver saw them. Equal to :attr:`problem` except with strict
         priorities, whose command comes from the second level."""
         if self._level1 is None and self._snapshot is not None:
-            layout, buffer = self._snapshot
-            self._level1 = layout.problem(buffer)
+            self._level1 = self._snapshot.problem()
         return self._level1
 
     @property
