@@ -218,6 +218,14 @@ def test_non_positive_depth_raises(make):
         make()
 
 
+@pytest.mark.parametrize("cP", [[[1e300, 0.0, 1e-300]], [[1e200, 0.0, 1e-10]], [[0.1, 0.1, 1e-200]]])
+def test_from_points_refuses_a_projection_that_overflows(cP):
+    """Finite points whose X/Z (or whose 1/Z in the interaction matrix) overflows are refused, never
+    returned as infinite features."""
+    with pytest.raises(InvalidValueError, match="beyond"):
+        ImagePoint.from_points(cP)
+
+
 def test_polar_point_rho_zero_raises():
     with pytest.raises(InvalidValueError, match="rho"):
         PolarPoint([0.1, 0.0], [0.2, 0.3], 1.0)

@@ -29,6 +29,10 @@ def _same_length(**arrays) -> int:
 #: ``PinholeCamera.pixel_to_normalized(u, v)``.
 MAX_NORMALIZED = 10.0
 
+#: Largest |x|, |y| and 1/Z that :meth:`ImagePoint.from_points` accepts from 3D points (their
+#: squares and products in the interaction matrix stay finite): only absurd inputs reach it.
+MAX_PROJECTED = 1e150
+
 
 @compiled
 def fill_point_interaction_matrix(s, Z, L):
@@ -67,8 +71,10 @@ def project_points(cP, buffer):
     ``(Z1, ..., ZN)`` [m], then the (2N, 6) matrix row after row
     (:func:`fill_point_interaction_matrix`).
 
-    Returns False, before any division, unless every coordinate is finite and every Z > 0: the
-    check, the projection and the matrix in one pass (the caller words the error)."""
+    Returns False, before any division, unless every coordinate is finite and every Z > 0, and
+    False after it when x, y or 1/Z exceed :data:`MAX_PROJECTED` in magnitude (a division that
+    overflows, or products in L that would): the check, the projection and the matrix in one pass
+    (the caller words the error)."""
     n = cP.shape[0]
     s = buffer[: 2 * n]
     Z = buffer[2 * n : 3 * n]
@@ -78,6 +84,8 @@ def project_points(cP, buffer):
     xy = s.reshape(n, 2)
     xy[:, 0] = cP[:, 0] / Z
     xy[:, 1] = cP[:, 1] / Z
+    if not (np.abs(s).max() < MAX_PROJECTED and Z.min() > 1.0 / MAX_PROJECTED):  # also False at inf
+        return False
     fill_point_interaction_matrix(s, Z, buffer[3 * n :].reshape(2 * n, 6))
     return True
 
@@ -207,6 +215,10 @@ class ImagePoint(Feature):
         buffer = np.empty(15 * n)  # s (2N), Z (N), L (2N x 6)
         if not project_points(cP, buffer):  # checked before dividing: no warning for a bad Z
             as_finite("cP", cP), positive_depth("Z", cP[:, 2])  # raise the precise error
+            raise InvalidValueError(
+                f"cP projects to image coordinates x = X/Z, y = Y/Z or inverse depths 1/Z beyond "
+                f"{MAX_PROJECTED:g} in magnitude (the interaction matrix would not be finite): "
+                f"depths Z from {cP[:, 2].min():.3g} m, coordinates up to {np.abs(cP[:, :2]).max():.3g} m")
         point = cls.__new__(cls)
         point._set(buffer, n)
         return point
