@@ -128,12 +128,12 @@ class ClassicLaw:
             fVe: twist transform (6, 6) from the end-effector to the base frame.
             eJe: end-effector Jacobian (6, n) in the end-effector frame.
             secondary, projector, desired_rate, target_motion: as in :meth:`joint_velocity`.
+
+        The eye-in-hand step with :math:`-{}^cV_f\,{}^fV_e` in place of :math:`{}^cV_e` (one path).
         """
         cVf = as_finite("cVf", cVf, shape=(6, 6))
         fVe = as_finite("fVe", fVe, shape=(6, 6))
-        eJe = as_finite("eJe", eJe, shape=(6, None))
-        J = -task.interaction_matrix() @ (cVf @ fVe @ eJe)
-        return self.velocity(J, task.error(), desired_rate, target_motion, secondary, projector)
+        return self.joint_velocity(task, -(cVf @ fVe), eJe, secondary, projector, desired_rate, target_motion)
 
     def step(self, context, secondary=None, projector: str = "classic") -> np.ndarray:
         r"""Joint velocity (n,) [rad/s] of one step from a :class:`~qpservo.qp.context.StepContext`.
