@@ -22,19 +22,24 @@ from .base import Limit, check_gain
 
 @compiled
 def damped_rows(y, dy_dq, dt, k_min, k_max, k, G, lower, upper):
-    """``G = dt dy/dq`` (m, n), ``lower = k_min - k y``, ``upper = k_max - k y`` (m,), in place."""
-    np.multiply(dy_dq, dt, G)
-    ky = k * y
-    lower[:] = k_min - ky
-    upper[:] = k_max - ky
+    """``G = dt dy/dq`` (m, n), ``lower = k_min - k y``, ``upper = k_max - k y`` (m,), in place (one
+    pass, no temporary)."""
+    m, n = dy_dq.shape
+    for r in range(m):
+        for j in range(n):
+            G[r, j] = dt * dy_dq[r, j]
+        ky = k * y[r]
+        lower[r] = k_min[r] - ky
+        upper[r] = k_max[r] - ky
 
 
 @compiled
 def damped_bounds(y, k_min, k_max, k, lower, upper):
     """``lower = k_min - k y``, ``upper = k_max - k y`` (m,), in place."""
-    ky = k * y
-    lower[:] = k_min - ky
-    upper[:] = k_max - ky
+    for r in range(y.shape[0]):
+        ky = k * y[r]
+        lower[r] = k_min[r] - ky
+        upper[r] = k_max[r] - ky
 
 
 class DampedInterval:
