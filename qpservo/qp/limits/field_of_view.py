@@ -40,10 +40,14 @@ from .barrier import Barrier
 @compiled
 def pixel_barrier(xy, J, scale, center, y, dy_dq):
     """Pixels ``y = center + scale xy`` (2N,) [px] of the normalized points xy (N, 2) and their
-    Jacobian ``dy/dq = scale J`` (2N, n) [px per rad] from the points' Jacobian J (2N, n), in place."""
-    np.multiply(scale, xy.ravel(), y)
-    y += center
-    np.multiply(scale.reshape(-1, 1), J, dy_dq)
+    Jacobian ``dy/dq = scale J`` (2N, n) [px per rad] from the points' Jacobian J (2N, n), in place
+    (one pass)."""
+    m, n = J.shape
+    for r in range(m):
+        a = scale[r]
+        y[r] = center[r] + a * xy[r // 2, r % 2]
+        for j in range(n):
+            dy_dq[r, j] = a * J[r, j]
 
 
 def twist_rows(context, gain: float, y, dy_dq, lower, upper):
