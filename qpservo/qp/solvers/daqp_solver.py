@@ -1,18 +1,40 @@
-"""DAQP called directly through its Python API (dual active set, Arnstrom et al. 2022).
+"""DAQP (dual active set, Arnstrom et al. 2022) called through its C API, on the caller's arrays.
 
-``daqp.solve`` takes the two-sided rows and the bounds as one ``upper`` and one ``lower`` array, which
-the assembly builds contiguously (:attr:`QPProblem.stacked`), so a step passes its arrays as they are.
-``daqp.solve`` on dense arrays is faster than a persistent ``daqp.Model`` update for problems this
-small (measured: ~9 vs ~11 us at n = 7, m = 16); the working set left in ``sense`` warm-starts the
-next solve of the same structure.
+DAQP takes the two-sided rows and the bounds as one ``upper`` and one ``lower`` array, which the
+assembly builds contiguously (:attr:`QPProblem.stacked`) in one preallocated buffer, so a step passes
+the same array objects every time. The adapter calls ``daqp_quadprog(result, problem, settings)`` of
+the installed extension module through :mod:`ctypes` with C structs built once per set of arrays: the
+structs point at the caller's arrays (and at the adapter's ``sense`` and output buffer), so a solve
+reads the values of the moment and its only array allocation is the copy of its answer (x and the
+multipliers, which the caller may keep). ``daqp.solve``, the Python wrapper, spends most of a small
+solve outside DAQP (memoryviews, output arrays, the info dict: ~25k of ~34k instructions at n = 7,
+m = 8; the ctypes call measured 2.6 us against 6.3-10 us for ``daqp.solve``, the same results bit for
+bit). Measured on the benchmark step's QP (nx = 7, m = 8): :meth:`DaqpSolver.solve` ~5.5 us with the C
+API against ~9.3 us through ``daqp.solve``, of which ~1.3 us is DAQP itself.
+
+The struct layouts are those of daqp 0.11 (``DAQPProblem`` 80 bytes, ``DAQPSettings`` 136,
+``DAQPResult`` 64). The C API is used only when the installed daqp is a 0.11 release, exports both
+symbols, and ``daqp_default_settings`` fills exactly the settings struct with the defaults that
+``daqp.solve`` declares for its keywords; otherwise the adapter calls ``daqp.solve`` (the
+:attr:`DaqpSolver.binding` says which).
+
+DAQP reads a starting working set from the active flags of ``sense``, but daqp 0.11 copies ``sense``
+into its workspace and never writes its working set back: every solve starts from the equality flags
+alone (cold), with either binding. The array is kept while the structure (nx, m, p) is unchanged and
+made again after a failure, so that no failed working set could ever be read from it.
 """
 
 from __future__ import annotations
+
+import ctypes
+import importlib.metadata
+import inspect
 
 import daqp
 import numpy as np
 
 from ..._validation import all_finite
+from ...errors import InvalidShapeError, InvalidValueError, SolverError, UnknownOptionError
 from ..problem import QPProblem
 from .base import SOLVER_FAILURES, Solver, SolverResult, exception_result
 
@@ -22,42 +44,183 @@ _EXIT = {1: ("optimal", "optimal"), 2: ("optimal", "soft optimal"), -1: ("infeas
          -4: ("iteration_limit", "iteration limit"), -5: ("numerical_error", "nonconvex"),
          -6: ("numerical_error", "overdetermined initial active set")}
 
+#: ``sense`` flag of an equality row.
+_EQUALITY = 5
+
+#: The daqp releases whose struct layouts below were checked against the library's debug info.
+_VERIFIED_RELEASE = "0.11."
+
+BINDINGS = ("c_api", "python")
+
+_double, _int, _pointer = ctypes.c_double, ctypes.c_int, ctypes.c_void_p
+
+
+class _Problem(ctypes.Structure):
+    """``DAQPProblem``: n variables, m constraints of which the first ms are simple bounds."""
+
+    _fields_ = [("n", _int), ("m", _int), ("ms", _int), ("H", _pointer), ("f", _pointer), ("A", _pointer),
+                ("bupper", _pointer), ("blower", _pointer), ("sense", _pointer), ("break_points", _pointer),
+                ("nh", _int), ("problem_type", _int)]
+
+
+class _Settings(ctypes.Structure):
+    """``DAQPSettings``; its field names are the setting keywords of ``daqp.solve``."""
+
+    _fields_ = [("primal_tol", _double), ("dual_tol", _double), ("zero_tol", _double),
+                ("pivot_tol", _double), ("progress_tol", _double), ("cycle_tol", _int),
+                ("iter_limit", _int), ("fval_bound", _double), ("eps_prox", _double),
+                ("eta_prox", _double), ("rho_soft", _double), ("rel_subopt", _double),
+                ("abs_subopt", _double), ("sing_tol", _double), ("refactor_tol", _double),
+                ("time_limit", _double), ("w_soft", _double), ("eq_reduction", _int), ("presolve", _int)]
+
+
+class _Result(ctypes.Structure):
+    """``DAQPResult``: DAQP writes x (n,) and lam (m,) where the pointers say."""
+
+    _fields_ = [("x", _pointer), ("lam", _pointer), ("fval", _double), ("soft_slack", _double),
+                ("exitflag", _int), ("iter", _int), ("nodes", _int), ("solve_time", _double),
+                ("setup_time", _double)]
+
+
+#: The setting names a :class:`DaqpSolver` accepts.
+SETTINGS = tuple(name for name, _ in _Settings._fields_)
+
+
+def _daqp_version() -> str:
+    try:
+        return importlib.metadata.version("daqp")
+    except importlib.metadata.PackageNotFoundError:
+        return "(not installed)"
+
+
+def _load_c_api():
+    """``(daqp_quadprog, daqp_default_settings)`` of the installed daqp, or ``None`` when its struct
+    layout is not known to be the one above."""
+    version = _daqp_version()
+    try:
+        lib = ctypes.CDLL(daqp.__file__)  # the extension module already loaded: the same library
+        quadprog, default_settings = lib.daqp_quadprog, lib.daqp_default_settings
+        keywords = inspect.signature(daqp.solve).parameters
+    except (OSError, AttributeError, ValueError, TypeError):
+        return None
+    if not version.startswith(_VERIFIED_RELEASE) or (ctypes.sizeof(_Problem), ctypes.sizeof(_Settings),
+                                                     ctypes.sizeof(_Result)) != (80, 136, 64):
+        return None
+    # The defaults must land in the fields named here and nowhere past them (a scratch buffer larger
+    # than the struct, filled with a marker), and be the ones daqp.solve uses.
+    size = ctypes.sizeof(_Settings)
+    scratch = ctypes.create_string_buffer(b"\x5a" * 4 * size, 4 * size)
+    default_settings(scratch)
+    filled = _Settings.from_buffer_copy(scratch.raw[:size])
+    if scratch.raw[size:] != b"\x5a" * 3 * size:
+        return None
+    for name in SETTINGS:
+        keyword = keywords.get(name)
+        if keyword is None or keyword.default != getattr(filled, name):
+            return None
+    quadprog.restype = default_settings.restype = None
+    return quadprog, default_settings
+
+
+_C_API = _load_c_api()
+
+
+def _settings_struct(settings: dict) -> _Settings:
+    """DAQP's defaults with the named ``settings`` set; raises on an unknown name or a bad value."""
+    struct = _Settings()
+    if _C_API is not None:
+        _C_API[1](ctypes.byref(struct))
+    for name, value in settings.items():
+        if name not in SETTINGS:
+            raise UnknownOptionError("DAQP setting", name, SETTINGS)
+        integer = dict(_Settings._fields_)[name] is _int
+        try:
+            setattr(struct, name, value)
+        except (TypeError, OverflowError):
+            pass
+        else:
+            if not integer or getattr(struct, name) == value:  # (ctypes wraps an int out of range)
+                continue
+        kind = "a 32-bit integer" if integer else "a float"
+        raise InvalidValueError(f"DAQP setting {name} must be {kind}, got {value!r}")
+    return struct
+
+
+def _c_array(a: np.ndarray) -> np.ndarray:
+    """``a`` itself when DAQP can read it in place (C-contiguous, aligned, writeable float64), else a
+    converted copy."""
+    if a.dtype == np.float64 and a.flags.carray:
+        return a
+    return np.require(a, np.float64, "CAW")
+
 
 class DaqpSolver(Solver):
     """DAQP backend. Rows are ``[G; A_eq]`` (equalities as rows with equal sides); the first nx
     bounds are the variable bounds.
 
     Args:
-        **settings: DAQP settings (``primal_tol``, ``iter_limit``, ...).
+        binding: ``"c_api"`` (the default where available, see the module docstring) or ``"python"``
+            (``daqp.solve``).
+        **settings: DAQP settings by name (:data:`SETTINGS`: ``primal_tol``, ``iter_limit``, ...).
+
+    A failed solve returns x and the multipliers as ``None`` (DAQP does not write them then). One
+    instance solves one problem at a time: its structs and output buffer are its own (use one
+    instance per thread).
+
+    Raises:
+        UnknownOptionError: an unknown setting name or binding.
+        InvalidValueError: a setting value of the wrong type.
+        SolverError: ``binding="c_api"`` where the C API is not usable.
     """
 
     name = "daqp"
 
-    def __init__(self, **settings):
+    def __init__(self, binding: str | None = None, **settings):
+        if binding is None:
+            binding = "c_api" if _C_API is not None else "python"
+        if binding not in BINDINGS:
+            raise UnknownOptionError("DAQP binding", binding, BINDINGS)
+        if binding == "c_api" and _C_API is None:
+            raise SolverError(f"DAQP's C API is not usable with daqp {_daqp_version()}: the struct layout "
+                              f"is verified for {_VERIFIED_RELEASE}x and checked against the library at "
+                              "import; use binding='python'")
         self.settings = settings
-        self._structure = None
+        self._settings = _settings_struct(settings)
+        self._binding = binding
+        self._call = self._call_c if binding == "c_api" else self._call_python
+        self._quadprog = _C_API[0] if binding == "c_api" else None
+        self._problem, self._result = _Problem(), _Result()
+        self._refs = (ctypes.byref(self._result), ctypes.byref(self._problem), ctypes.byref(self._settings))
+        self._kept = None  # every array the structs point at, until they point elsewhere
+        self.reset()
+
+    @property
+    def binding(self) -> str:
+        """``"c_api"`` (ctypes on ``daqp_quadprog``) or ``"python"`` (``daqp.solve``)."""
+        return self._binding
 
     def reset(self) -> None:
         self._structure = None
+        self._bound = None  # the arrays (and sense) of the last bind, None: bind again
 
     def solve(self, problem: QPProblem) -> SolverResult:
         nx, m, p = structure = (problem.c.shape[0], problem.G.shape[0], problem.A.shape[0])
         if self._structure != structure:
             self._structure = structure
-            self._sense = np.zeros(nx + m + p, dtype=np.int32)
-            self._sense[nx + m :] = 5  # equality rows
+            self._sense = np.zeros(nx + m + p, dtype=np.intc)
+            self._sense[nx + m :] = _EQUALITY
+        H, c, A = problem.H, problem.c, problem.G
         upper, lower = problem.stacked_bounds()
-        A = problem.G
         if p:
-            A = np.vstack([problem.G, problem.A])
+            A = np.vstack([A, problem.A])
             upper = np.concatenate([upper, problem.b])
             lower = np.concatenate([lower, problem.b])
         try:
-            if self.settings:
-                x, _, exitflag, info = daqp.solve(problem.H, problem.c, A, upper, lower, self._sense,
-                                                  **self.settings)
-            else:  # no keyword unpacking on the common path
-                x, _, exitflag, info = daqp.solve(problem.H, problem.c, A, upper, lower, self._sense)
+            bound = self._bound
+            if (bound is None or bound[0] is not H or bound[1] is not c or bound[2] is not A
+                    or bound[3] is not upper or bound[4] is not lower or bound[5] is not self._sense):
+                self._bind(H, c, A, upper, lower)
+            exitflag, iterations, x, lam = self._call()
         except SOLVER_FAILURES as exc:
             self.reset()
             return exception_result(exc)
@@ -66,7 +229,45 @@ class DaqpSolver(Solver):
         if found and not all_finite(x):
             found, status, raw = False, "non_finite", f"{raw} (non-finite solution)"
         if not found:
-            self.reset()  # no warm start from a failed working set
-        lam = info["lam"]
-        return SolverResult(x if found else None, found, status, z=lam[nx : nx + m], y=lam[nx + m :],
-                            z_box=lam[:nx], iterations=int(info.get("iterations", -1)), raw_status=raw)
+            self.reset()  # nothing of a failed solve is kept
+            # DAQP leaves x and lam unwritten when it finds no solution
+            return SolverResult(None, False, status, iterations=iterations, raw_status=raw)
+        return SolverResult(x, True, status, z=lam[nx : nx + m], y=lam[nx + m :], z_box=lam[:nx],
+                            iterations=iterations, raw_status=raw)
+
+    def _bind(self, H, c, A, upper, lower) -> None:
+        """Check the shapes, take contiguous float64 copies of the arrays DAQP cannot read in place, and
+        point the C structs at the arrays to read."""
+        nx, rows = c.shape[0], A.shape[0]
+        for name, arr, shape in (("H", H, (nx, nx)), ("c", c, (nx,)), ("rows", A, (rows, nx)),
+                                 ("upper", upper, (nx + rows,)), ("lower", lower, (nx + rows,))):
+            if arr.shape != shape:  # DAQP would read out of bounds
+                raise InvalidShapeError(f"DAQP {name} must have shape {shape}, got {arr.shape}")
+        given = (H, c, A, upper, lower)
+        self._arrays = arrays = tuple(_c_array(a) for a in given)
+        sense = self._sense
+        out = np.empty(2 * nx + rows)  # x (nx,) then lam (nx + rows,)
+        problem, result = self._problem, self._result
+        problem.n, problem.m, problem.ms = nx, nx + rows, nx
+        problem.H, problem.f, problem.bupper, problem.blower = (a.ctypes.data for a in arrays[:2] + arrays[3:])
+        problem.A = arrays[2].ctypes.data if rows else None
+        problem.sense, problem.break_points, problem.nh, problem.problem_type = sense.ctypes.data, None, 0, 0
+        result.x, result.lam = out.ctypes.data, out.ctypes.data + nx * out.itemsize
+        self._kept, self._out = (arrays, sense, out), out
+        # A converted copy holds the values of this call only: bind again next time.
+        reusable = all(a is b for a, b in zip(arrays, given))
+        self._bound = given + (sense,) if reusable else None
+
+    def _call_python(self):
+        """``(exitflag, iterations, x, lam)`` of ``daqp.solve`` on the bound arrays."""
+        x, _, exitflag, info = daqp.solve(*self._arrays, self._sense, **self.settings)
+        return exitflag, info["iterations"], x, info["lam"]
+
+    def _call_c(self):
+        """``(exitflag, iterations, x, lam)`` of ``daqp_quadprog`` on the bound structs."""
+        result = self._result
+        result.iter = 0  # not written when DAQP's setup fails
+        self._quadprog(*self._refs)
+        out = self._out.copy()  # the caller may keep x and lam past the next solve
+        nx = self._problem.n
+        return result.exitflag, result.iter, out[:nx], out[nx:]
