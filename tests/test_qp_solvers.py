@@ -8,6 +8,7 @@ import pytest
 from qpservo.errors import UnknownOptionError
 from qpservo.qp import QPProblem, available_solvers, make_solver
 from qpservo.qp.solvers import valid_solver_names
+from qpservo.qp.solvers.base import SolverResult, checked_result
 
 SOLVERS = list(available_solvers()) + [f"qpsolvers:{n}" for n in ("daqp", "proxqp", "osqp")]
 
@@ -115,3 +116,25 @@ def test_a_backend_that_could_run_unbounded_has_a_time_limit(name):
     assert np.allclose(make_solver(name).solve(P).x, x_expected, atol=1e-6)
     late = QpsolversSolver(name, time_limit=1e-9).solve(P)
     assert not late.found and late.x is None
+
+
+@pytest.mark.parametrize("factory", FACTORIES, ids=lambda f: f.__name__)
+def test_a_solution_that_violates_its_constraints_is_refused(factory):
+    """An "optimal" answer whose bounds, rows or equalities are violated beyond the tolerance (as some
+    backends return) becomes a failed result that says by how much; the true optimum passes."""
+    P, x_star = factory()
+    assert checked_result(SolverResult(x_star.copy(), True, "optimal"), P).found
+    x_bad = x_star + 0.1 * np.sign(x_star + 0.5)  # pushes an active side past its limit, or the equality
+    if factory is unconstrained:
+        x_bad = np.full(5, 2e3)  # the 1e3 box
+    result = checked_result(SolverResult(x_bad, True, "optimal", raw_status="optimal"), P)
+    assert not result.found and result.x is None and result.status == "numerical_error"
+    assert "violates the constraints" in result.raw_status
+
+
+def test_a_nonfinite_solution_is_refused():
+    P, x_star = box_active()
+    x = x_star.copy()
+    x[1] = np.nan
+    result = checked_result(SolverResult(x, True, "optimal"), P)
+    assert not result.found and result.status == "non_finite"

@@ -18,6 +18,8 @@ Multipliers follow qpsolvers' convention: ``z >= 0`` for ``G x <= h``, ``y`` for
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..._validation import all_finite
 from ..problem import QPProblem
 
@@ -73,13 +75,49 @@ class Solver:
         return f"{type(self).__name__}({self.name!r})"
 
 
-def finite_result(result: SolverResult, nx: int) -> SolverResult:
-    """Mark a result as failed (status ``"non_finite"``) when its x is missing, mis-shaped or
-    non-finite."""
+#: A solution whose bounds, rows or equalities are violated by more than this, relative to
+#: ``1 + |side|``, is not a solution (:func:`checked_result`): some backends report "optimal" with
+#: constraints violated (HiGHS's QP solver was seen doing so on random states of the property tests).
+PRIMAL_TOLERANCE = 1e-6
+
+
+def _excess(value: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:
+    """Largest violation of ``lower <= value <= upper`` relative to ``1 + |side|`` (<= 0 when it holds;
+    infinite sides never count)."""
+    worst = -np.inf
+    for side, excess in ((upper, value - upper), (lower, lower - value)):
+        finite = np.isfinite(side)
+        if finite.any():
+            worst = max(worst, float(np.max(excess[finite] / (1.0 + np.abs(side[finite])))))
+    return worst
+
+
+def primal_violation(problem: QPProblem, x: np.ndarray) -> float:
+    """Largest relative violation (see :data:`PRIMAL_TOLERANCE`) of x's bounds, the two-sided rows
+    ``h_lower <= G x <= h`` and the equalities ``A x = b`` (<= 0 when all hold)."""
+    worst = _excess(x, problem.lb, problem.ub)
+    if problem.G.shape[0]:
+        worst = max(worst, _excess(problem.G @ x, problem.h_lower, problem.h))
+    if problem.A.shape[0]:
+        worst = max(worst, _excess(problem.A @ x, problem.b, problem.b))
+    return worst
+
+
+def checked_result(result: SolverResult, problem: QPProblem) -> SolverResult:
+    """Mark a result as failed when its x is missing, mis-shaped or non-finite (status
+    ``"non_finite"``), or violates the problem's constraints beyond :data:`PRIMAL_TOLERANCE` (status
+    ``"numerical_error"``, the violation in ``raw_status``)."""
     x = result.x
-    if result.found and (x is None or x.shape != (nx,) or not all_finite(x)):
+    if not result.found:
+        return result
+    if x is None or x.shape != (problem.nx,) or not all_finite(x):
         result.found, result.x, result.status = False, None, "non_finite"
         result.raw_status += " (non-finite solution)"
+        return result
+    violation = primal_violation(problem, x)
+    if violation > PRIMAL_TOLERANCE:
+        result.found, result.x, result.status = False, None, "numerical_error"
+        result.raw_status += f" (but its solution violates the constraints by {violation:.3g}, relative)"
     return result
 
 

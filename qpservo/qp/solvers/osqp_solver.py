@@ -9,7 +9,7 @@ import osqp
 import scipy.sparse as sp
 
 from ..problem import QPProblem
-from .base import SOLVER_FAILURES, Solver, SolverResult, exception_result, finite_result
+from .base import SOLVER_FAILURES, Solver, SolverResult, checked_result, exception_result
 
 #: OSQP raises its own exception on data it refuses (e.g. a lower bound above its upper bound).
 _FAILURES = (*SOLVER_FAILURES, getattr(osqp, "OSQPException", RuntimeError))
@@ -89,4 +89,4 @@ class OsqpSolver(Solver):
             iterations=int(res.info.iter),
             raw_status=str(res.info.status),
         )
-        return finite_result(result, nx)
+        return checked_result(result, problem)

@@ -7,7 +7,7 @@ import numpy as np
 import proxsuite
 
 from ..problem import QPProblem
-from .base import BIG, SOLVER_FAILURES, Solver, SolverResult, exception_result, finite_result
+from .base import BIG, SOLVER_FAILURES, Solver, SolverResult, checked_result, exception_result
 
 _dense = proxsuite.proxqp.dense
 _OUT = proxsuite.proxqp.QPSolverOutput
@@ -82,4 +82,4 @@ class ProxqpSolver(Solver):
             iterations=int(r.info.iter),
             raw_status=str(r.info.status),
         )
-        return finite_result(result, nx)
+        return checked_result(result, problem)

@@ -7,7 +7,7 @@ import qpsolvers
 import scipy.sparse as sp
 
 from ..problem import QPProblem
-from .base import SOLVER_FAILURES, Solver, SolverResult, exception_result, finite_result
+from .base import SOLVER_FAILURES, Solver, SolverResult, checked_result, exception_result
 
 #: Tolerances tight enough for the 1e-8 equivalence with the classic law.
 #: Wall-clock limit [s] of the backends that have one and could otherwise run unbounded on a hard
@@ -62,7 +62,7 @@ class QpsolversSolver(Solver):
         # qpsolvers' Solution says whether a solution was found, not why not
         result = SolverResult(x, found, "optimal" if found else "failed", self._signed(problem, sol.z),
                               sol.y, sol.z_box, raw_status=f"{self.name}: {'found' if found else 'not found'}")
-        return finite_result(result, problem.nx)
+        return checked_result(result, problem)
 
     @staticmethod
     def _signed(problem: QPProblem, z) -> np.ndarray | None:
