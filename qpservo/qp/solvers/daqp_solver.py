@@ -33,6 +33,7 @@ import inspect
 import daqp
 import numpy as np
 
+from ..._compiled import compiled
 from ..._validation import all_finite
 from ...errors import InvalidShapeError, InvalidValueError, SolverError, UnknownOptionError
 from ..problem import QPProblem
@@ -146,6 +147,13 @@ def _settings_struct(settings: dict) -> _Settings:
     return struct
 
 
+@compiled
+def _addresses(H, c, A, upper, lower, sense, out):
+    """The data addresses of the arrays a solve points DAQP's structs at."""
+    return (H.ctypes.data, c.ctypes.data, A.ctypes.data, upper.ctypes.data, lower.ctypes.data,
+            sense.ctypes.data, out.ctypes.data)
+
+
 def _c_array(a: np.ndarray) -> np.ndarray:
     """``a`` itself when DAQP can read it in place (C-contiguous, aligned, writeable float64), else a
     converted copy."""
@@ -247,12 +255,14 @@ class DaqpSolver(Solver):
         self._arrays = arrays = tuple(_c_array(a) for a in given)
         sense = self._sense
         out = np.empty(2 * nx + rows)  # x (nx,) then lam (nx + rows,)
-        problem, result = self._problem, self._result
-        problem.n, problem.m, problem.ms = nx, nx + rows, nx
-        problem.H, problem.f, problem.bupper, problem.blower = (a.ctypes.data for a in arrays[:2] + arrays[3:])
-        problem.A = arrays[2].ctypes.data if rows else None
-        problem.sense, problem.break_points, problem.nh, problem.problem_type = sense.ctypes.data, None, 0, 0
-        result.x, result.lam = out.ctypes.data, out.ctypes.data + nx * out.itemsize
+        if self._binding == "c_api":
+            problem, result = self._problem, self._result
+            pH, pf, pA, pu, pl, ps, po = _addresses(*arrays, sense, out)  # one call (numpy's .ctypes: ~2 us each)
+            problem.n, problem.m, problem.ms = nx, nx + rows, nx
+            problem.H, problem.f, problem.bupper, problem.blower = pH, pf, pu, pl
+            problem.A = pA if rows else None
+            problem.sense, problem.break_points, problem.nh, problem.problem_type = ps, None, 0, 0
+            result.x, result.lam = po, po + nx * out.itemsize
         self._kept, self._out = (arrays, sense, out), out
         # A converted copy holds the values of this call only: bind again next time.
         reusable = all(a is b for a, b in zip(arrays, given))
