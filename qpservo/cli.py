@@ -169,14 +169,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _print_version() -> int:
+    from . import __version__
+
+    print(__version__)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv == ["--version"]:  # without building the parser, which imports the demo and the benchmarks
+        return _print_version()
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.version:
-        from . import __version__
-
-        print(__version__)
-        return 0
+        return _print_version()
     if args.command is None:
         parser.print_help()
         return 0
