@@ -133,6 +133,7 @@ class QPLaw:
         self._limits: tuple[Limit, ...] = ()
         self._objectives: tuple[Objective, ...] = ()
         self._priorities = "weighted"
+        self._strict = False
         self._assemblies = None
         self.limits = limits
         self.objectives = objectives
@@ -212,7 +213,8 @@ class QPLaw:
         mu = positive_number("damping", value, allow_zero=True)
         strict_before = self.strict
         self._damping_term.weight = mu
-        if self.strict != strict_before:  # mu = 0 switches to two levels: other objectives per level
+        self._strict = self._priorities == "strict" or mu == 0.0
+        if self._strict != strict_before:  # mu = 0 switches to two levels: other objectives per level
             self._assemblies = None
 
     @property
@@ -234,6 +236,7 @@ class QPLaw:
         if value not in PRIORITIES:
             raise UnknownOptionError("priorities", value, PRIORITIES)
         self._priorities = value
+        self._strict = value == "strict" or self._damping_term.weight == 0.0
         self._assemblies = None
 
     @property
@@ -250,8 +253,8 @@ class QPLaw:
 
     @property
     def strict(self) -> bool:
-        """Whether the step solves two lexicographic levels."""
-        return self._priorities == "strict" or self._damping_term.weight == 0.0
+        """Whether the step solves two lexicographic levels (``priorities="strict"`` or ``damping=0``)."""
+        return self._strict
 
     def _level1_objectives(self) -> tuple[Objective, ...]:
         if self.strict:
@@ -381,7 +384,7 @@ class QPLaw:
         if stop is not None:
             return self._stopped(ctx, t0, stop)
         assembly, problem, result, solved, solve_time = self._attempt(ctx, soften=False)
-        lb, ub = problem.lb[:n], problem.ub[:n]  # the hard box: the command respects it
+        lb, ub = assembly.hard_box  # the command respects it
         results, status = ((_HARD, result),), "optimal"
         if not result.found and self.relax:  # the relaxed problem has its own buffer: lb, ub stay
             assembly, problem, result, solved, relaxed_time = self._attempt(ctx, soften=True)
@@ -430,10 +433,9 @@ class QPLaw:
     def _stopped(self, ctx: StepContext, t0: float, reason: str) -> QPStep:
         """The safe stop of a step that must not servo: the last command decayed and clipped to the
         hard box of this state (built, not solved)."""
-        n = ctx.nv
         assembly = self._assembly(False)
-        problem = assembly.build(ctx)
-        q_dot = safe_command(self.q_dot_prev, self._safe_decay, problem.lb[:n], problem.ub[:n])
+        assembly.build(ctx)  # the hard box of this state
+        q_dot = safe_command(self.q_dot_prev, self._safe_decay, *assembly.hard_box)
         self.q_dot_prev = q_dot.copy()
         result = SolverResult(None, False, "failed", raw_status=f"not solved: {reason}")
         return QPStep(q_dot, "safe_stop", _NO_SLACK, 0.0, perf_counter() - t0, None, ctx,
@@ -461,7 +463,7 @@ class QPLaw:
         problem, result, solved problem, solve time [s])``."""
         assembly = self._assembly(soften)
         problem = assembly.build(ctx)
-        V = regularize_level1(problem, ctx.task_jacobian, self.pinv_threshold) if self.strict else None
+        V = regularize_level1(problem, ctx.task_jacobian, self.pinv_threshold) if self._strict else None
         t = perf_counter()
         result, solved = self._solve(assembly, problem, ctx, V)
         return assembly, problem, result, solved, perf_counter() - t

@@ -183,6 +183,8 @@ class QPAssembly:
         nx = layout.nx
         upper, lower = v["upper"], v["lower"]
         self._lb, self._ub = lower[:n], upper[:n]
+        #: ``(lb, ub)`` (n,) of the joint velocities: the hard box of this layout (views of the buffer)
+        self.hard_box = (self._lb, self._ub)
         lower[n:nx] = -np.inf  # slacks are free
         upper[n:nx] = np.inf
         self._box_lower, self._box_upper = v["box"][0], v["box"][1]

@@ -44,15 +44,39 @@ class SolverResult:
         raw_status: the backend's own status text (or the exception it raised).
         z, y, z_box: multipliers (see module docstring), ``None`` when the backend gives none.
         iterations: iterations reported by the backend (-1 if unknown).
+
+    An adapter that has the multipliers as one array ``(z_box, z, y)`` (DAQP's order) passes it as
+    ``stacked`` with the row count m: ``z``, ``y`` and ``z_box`` are then its views, taken when read.
     """
 
-    __slots__ = ("x", "found", "status", "raw_status", "z", "y", "z_box", "iterations")
+    __slots__ = ("x", "found", "status", "raw_status", "_z", "_y", "_z_box", "iterations", "_stacked")
 
-    def __init__(self, x, found, status="", z=None, y=None, z_box=None, iterations=-1, raw_status=None):
+    def __init__(self, x, found, status="", z=None, y=None, z_box=None, iterations=-1, raw_status=None,
+                 stacked: tuple | None = None):
         self.x, self.found = x, found
         self.status = status or ("optimal" if found else "failed")
         self.raw_status = self.status if raw_status is None else raw_status
-        self.z, self.y, self.z_box, self.iterations = z, y, z_box, iterations
+        self._z, self._y, self._z_box, self.iterations = z, y, z_box, iterations
+        self._stacked = stacked  # (lam (nx + m + p,), nx, m) or None
+
+    def _multipliers(self) -> tuple:
+        """``(z, y, z_box)``, views of the stacked array taken on first read."""
+        if self._stacked is not None:
+            lam, nx, m = self._stacked
+            self._z_box, self._z, self._y, self._stacked = lam[:nx], lam[nx : nx + m], lam[nx + m :], None
+        return self._z, self._y, self._z_box
+
+    @property
+    def z(self):
+        return self._multipliers()[0]
+
+    @property
+    def y(self):
+        return self._multipliers()[1]
+
+    @property
+    def z_box(self):
+        return self._multipliers()[2]
 
     def __repr__(self) -> str:
         raw = f", raw_status={self.raw_status!r}" if self.raw_status != self.status else ""

@@ -240,8 +240,7 @@ class DaqpSolver(Solver):
             self.reset()  # nothing of a failed solve is kept
             # DAQP leaves x and lam unwritten when it finds no solution
             return SolverResult(None, False, status, iterations=iterations, raw_status=raw)
-        return SolverResult(x, True, status, z=lam[nx : nx + m], y=lam[nx + m :], z_box=lam[:nx],
-                            iterations=iterations, raw_status=raw)
+        return SolverResult(x, True, status, iterations=iterations, raw_status=raw, stacked=(lam, nx, m))
 
     def _bind(self, H, c, A, upper, lower) -> None:
         """Check the shapes, take contiguous float64 copies of the arrays DAQP cannot read in place, and
