@@ -67,7 +67,7 @@ def project_points(cP, buffer):
     n = cP.shape[0]
     for i in range(n):
         X, Y, Z = cP[i, 0], cP[i, 1], cP[i, 2]
-        if not (abs(X) < np.inf and abs(Y) < np.inf and 0.0 < Z < np.inf):  # also False at NaN
+        if not (abs(X) < np.inf and abs(Y) < np.inf and 0.0 < Z < np.inf):  # a NaN fails the comparisons
             return False
     for i in range(n):
         Z = cP[i, 2]
@@ -92,7 +92,7 @@ def image_points(x, y, Z, buffer):
     for i in range(n):  # every value written first: the caller words the error from the buffer
         xi, yi, Zi = x[i], y[i], Z[0] if shared else Z[i]
         buffer[2 * i], buffer[2 * i + 1], buffer[2 * n + i] = xi, yi, Zi
-        if not (abs(xi) < np.inf and abs(yi) < np.inf and 0.0 < Zi < np.inf):  # also True at NaN
+        if not (abs(xi) < np.inf and abs(yi) < np.inf and 0.0 < Zi < np.inf):  # a NaN fails the comparisons
             bad = True
         elif abs(xi) > MAX_NORMALIZED or abs(yi) > MAX_NORMALIZED:
             far = True

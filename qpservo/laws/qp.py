@@ -213,7 +213,7 @@ class QPLaw:
         mu = positive_number("damping", value, allow_zero=True)
         strict_before = self.strict
         self._damping_term.weight = mu
-        self._strict = self._priorities == "strict" or mu == 0.0
+        self._update_strict()
         if self._strict != strict_before:  # mu = 0 switches to two levels: other objectives per level
             self._assemblies = None
 
@@ -236,7 +236,7 @@ class QPLaw:
         if value not in PRIORITIES:
             raise UnknownOptionError("priorities", value, PRIORITIES)
         self._priorities = value
-        self._strict = value == "strict" or self._damping_term.weight == 0.0
+        self._update_strict()
         self._assemblies = None
 
     @property
@@ -250,6 +250,9 @@ class QPLaw:
         if decay > 1.0:
             raise InvalidValueError(f"safe_decay must be in [0, 1], got {value!r}")
         self._safe_decay = decay
+
+    def _update_strict(self) -> None:
+        self._strict = self._priorities == "strict" or self._damping_term.weight == 0.0
 
     @property
     def strict(self) -> bool:

@@ -27,7 +27,7 @@ def _clip_into(x, lb, ub, consistent, out) -> bool:
         lo, up = lb[i], ub[i]
         v = x[i] if (not consistent and lo > up) else min(max(x[i], lo), up)
         out[i] = v
-        if not (abs(v) < np.inf):  # also False at NaN
+        if not (abs(v) < np.inf):  # a NaN fails the comparison
             finite = False
     return finite
 
