@@ -82,6 +82,10 @@ def info() -> dict:
         dist = providers.get(name, name)
         solvers[name] = {"distribution": dist, "version": _version(dist), "available": name in available,
                          "direct_adapter": name in DIRECT_SOLVERS}
+    if "daqp" in available:  # which of DAQP's bindings the adapter calls (its C API where verified)
+        from .qp.solvers.daqp_solver import default_binding
+
+        solvers["daqp"]["binding"] = default_binding()
     gl = MUJOCO_GL_AT_START
     return {
         "qpservo": {"version": __version__, "path": str(Path(__file__).resolve().parent)},
@@ -110,7 +114,8 @@ def format_info(report: dict) -> str:
     for name, s in report["solvers"].items():
         state = "available" if s["available"] else "not available"
         star = "*" if s["direct_adapter"] else " "
-        lines.append(f"  {name + star:<12} {s['version'] or 'not installed':<12} [{s['distribution']}] {state}")
+        binding = {"c_api": " (C API)", "python": " (daqp.solve)"}.get(s.get("binding"), "")
+        lines.append(f"  {name + star:<12} {s['version'] or 'not installed':<12} [{s['distribution']}] {state}{binding}")
     lines.append(f"available solvers: {', '.join(report['available_solvers']) or 'none'}")
     gl = report["gl_backend"]
     lines += ["", f"GL backend: {gl['backend']} ({'MUJOCO_GL=' + gl['MUJOCO_GL'] if gl['MUJOCO_GL'] else gl['note']})"]

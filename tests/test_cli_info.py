@@ -12,6 +12,7 @@ from pathlib import Path
 
 import qpservo as qs
 from qpservo import cli
+from qpservo.qp.solvers.daqp_solver import DaqpSolver
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -42,10 +43,15 @@ def test_info_reports_the_installed_versions_and_solvers(capsys):
     assert f"available solvers: {', '.join(available)}" in lines
     for name in available:  # every solver with the version of the distribution that provides it
         (row,) = [line for line in lines if line.strip().startswith((name + " ", name + "*"))]
-        assert row.split()[-1] == "available"
+        assert row.split("]")[1].split()[0] == "available", row
         dist = row.split("[")[1].split("]")[0]
         assert row.split()[1] == metadata.version(dist), row
     assert "daqp*" in text  # qpservo's direct adapter
+    if "daqp" in available:  # and the binding it calls, as the adapter reports it
+        (row,) = [line for line in lines if line.strip().startswith("daqp*")]
+        binding = DaqpSolver().binding
+        assert row.endswith("(C API)" if binding == "c_api" else "(daqp.solve)"), row
+        assert cli.info()["solvers"]["daqp"]["binding"] == binding
     assert f"models: {len(qs.models.names())} in {qs.models.MODELS_DIR}" in lines
     assert "GL backend: " in text
 

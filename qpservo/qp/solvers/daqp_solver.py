@@ -126,6 +126,11 @@ def _load_c_api():
 _C_API = _load_c_api()
 
 
+def default_binding() -> str:
+    """The binding a :class:`DaqpSolver` uses by default here: ``"c_api"`` or ``"python"``."""
+    return "c_api" if _C_API is not None else "python"
+
+
 def _settings_struct(settings: dict) -> _Settings:
     """DAQP's defaults with the named ``settings`` set; raises on an unknown name or a bad value."""
     struct = _Settings()
@@ -185,7 +190,7 @@ class DaqpSolver(Solver):
 
     def __init__(self, binding: str | None = None, **settings):
         if binding is None:
-            binding = "c_api" if _C_API is not None else "python"
+            binding = default_binding()
         if binding not in BINDINGS:
             raise UnknownOptionError("DAQP binding", binding, BINDINGS)
         if binding == "c_api" and _C_API is None:
