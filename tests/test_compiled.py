@@ -16,6 +16,7 @@ from qpservo.features.points import fill_point_interaction_matrix
 from qpservo.qp.assembly import intersect_boxes
 from qpservo.qp.context import _within
 from qpservo.qp.fallback import _clip_into
+from qpservo.qp.lexicographic import add_null_space_projector
 from qpservo.qp.limits.barrier import damped_bounds, damped_rows
 from qpservo.qp.limits.field_of_view import pixel_barrier
 from qpservo.qp.objectives.base import add_diagonal, add_least_squares
@@ -58,6 +59,8 @@ CASES = {
     "finite entries, an infinity in a view": (_finite_entries, lambda: (np.c_[RNG.normal(size=(3, 2)), [1, np.inf, 2]][:, 1:],)),
     "pose defects": (_pose_defects, lambda: (np.r_[np.c_[np.linalg.qr(RNG.normal(size=(3, 3)))[0], RNG.normal(size=3)],
                                                [[1e-3, 0.0, 0.0, 1.0]]],)),
+    "null-space projector": (add_null_space_projector, lambda: (RNG.normal(size=(9, 9)),
+                                                                np.linalg.qr(RNG.normal(size=(7, 4)))[0], 1e-6)),
     "within": (_within, lambda: (RNG.uniform(-1, 1, 7), np.full(7, -1.0), np.full(7, 1.0))),
     "within, a NaN": (_within, lambda: (np.r_[RNG.uniform(-1, 1, 6), np.nan], np.full(7, -1.0), np.full(7, 1.0))),
 }
@@ -106,3 +109,13 @@ def test_the_step_is_the_same_without_numba():
     assert runs[1]["compiled"] is False
     np.testing.assert_allclose(runs[0]["q_dot"], runs[1]["q_dot"], rtol=0, atol=1e-12)
     assert runs[0]["active"] == runs[1]["active"] and runs[0]["active"]  # limits bind: same active set
+
+
+def test_null_space_projector_is_i_minus_v_vt():
+    """``add_null_space_projector`` adds w (I - V V^T) to the leading block of H (and nothing else)."""
+    V = np.linalg.qr(RNG.normal(size=(7, 3)))[0]
+    H = RNG.normal(size=(9, 9))
+    expected = H.copy()
+    expected[:7, :7] += 0.25 * (np.eye(7) - V @ V.T)
+    add_null_space_projector(H, V, 0.25)
+    np.testing.assert_allclose(H, expected, rtol=1e-14, atol=1e-14)

@@ -19,6 +19,7 @@ from dataclasses import replace
 import numpy as np
 
 from .. import linalg
+from .._compiled import compiled
 from .problem import QPProblem
 
 #: Level-1 null-space weight, relative to the largest squared singular value of J.
@@ -37,21 +38,35 @@ def row_space(J: np.ndarray, threshold: float = 1e-6) -> tuple[np.ndarray, np.nd
     return Vt[:r].T, Vt[r:].T, s_max
 
 
+@compiled
+def add_null_space_projector(H, V, weight):
+    """``H[:n, :n] += weight (I - V V^T)`` in place, for V (n, r) with orthonormal columns (the
+    null-space projector of the row space V spans; no basis of the null space needed)."""
+    n, r = V.shape
+    for i in range(n):
+        for j in range(n):
+            p = 1.0 if i == j else 0.0
+            for k in range(r):
+                p -= V[i, k] * V[j, k]
+            H[i, j] += weight * p
+
+
 def regularize_level1(problem: QPProblem, J: np.ndarray, threshold: float) -> np.ndarray:
     """Add the null-space term to ``problem.H`` in place; return the row-space basis V_r (n, r).
 
     One thin SVD of J (:func:`qpservo.linalg.svd`: the compiled small-matrix kernel at a step's
-    sizes), and :math:`N N^T = I - V_r V_r^T` (the null-space projector; no basis of it needed)."""
+    sizes), and :math:`N N^T = I - V_r V_r^T` (:func:`add_null_space_projector`)."""
     n = J.shape[1]
     if J.size == 0:
         V, s_max = np.zeros((n, 0)), 0.0
     else:
         _, s, Vt = linalg.svd(J)
-        s_max = float(s[0])
-        V = Vt[: int(np.sum(s > threshold * max(s_max, 1e-300)))].T
+        sv = s.tolist()  # decreasing: the rank is the number of values above the cut
+        s_max = sv[0]
+        cut = threshold * max(s_max, 1e-300)
+        V = Vt[: sum(1 for v in sv if v > cut)].T
     if V.shape[1] < n:
-        nv = problem.nv
-        problem.H[:nv, :nv] += LEVEL1_NULL_WEIGHT * max(s_max * s_max, 1e-12) * (np.eye(n) - V @ V.T)
+        add_null_space_projector(problem.H, np.ascontiguousarray(V), LEVEL1_NULL_WEIGHT * max(s_max * s_max, 1e-12))
     return V
 
 
