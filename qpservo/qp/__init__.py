@@ -3,7 +3,7 @@ one in-place assembly, the fallback policy, the strict-priority strategy and the
 
 from .assembly import QPAssembly
 from .context import StepContext, TrackedPoints
-from .lexicographic import row_space, second_level
+from .lexicographic import second_level
 from .limits import (
     Barrier,
     BoxLimit,
@@ -35,7 +35,6 @@ __all__ = [
     "QPAssembly",
     "StepContext",
     "TrackedPoints",
-    "row_space",
     "second_level",
     "Limit",
     "BoxLimit",

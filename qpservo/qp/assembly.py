@@ -182,9 +182,8 @@ class QPAssembly:
         self._n_w, self._n_box = layout.n_w, layout.n_box
         nx = layout.nx
         upper, lower = v["upper"], v["lower"]
-        self._lb, self._ub = lower[:n], upper[:n]
         #: ``(lb, ub)`` (n,) of the joint velocities: the hard box of this layout (views of the buffer)
-        self.hard_box = (self._lb, self._ub)
+        self.hard_box = lb, ub = lower[:n], upper[:n]
         lower[n:nx] = -np.inf  # slacks are free
         upper[n:nx] = np.inf
         self._box_lower, self._box_upper = v["box"][0], v["box"][1]
@@ -203,8 +202,8 @@ class QPAssembly:
                 w += rows
             r += rows
         if layout.n_box == 0:
-            self._lb.fill(-np.inf)
-            self._ub.fill(np.inf)
+            lb.fill(-np.inf)
+            ub.fill(np.inf)
 
     def build(self, context) -> QPProblem:
         """The QP of this step (arrays are views of the assembly's buffer, overwritten by the next
@@ -230,7 +229,7 @@ class QPAssembly:
         for fill, views in self._fills:
             fill(context, dt, *views)
         if self._n_box:
-            intersect_boxes(self._box_lower, self._box_upper, self._lb, self._ub)
+            intersect_boxes(self._box_lower, self._box_upper, *self.hard_box)
         return self.problem
 
     def is_finite(self) -> bool:

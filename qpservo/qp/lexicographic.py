@@ -7,7 +7,8 @@ equality :math:`V_r^T \dot q = V_r^T \dot q_1`, where :math:`V_r` (n, r) spans t
 J (SVD, rank r), and minimizes the secondary terms in the remaining freedom (the null space of J).
 
 Level 1 alone is not strictly convex when J is rank deficient (a 4-point task on a 7-dof arm), so it
-gets :math:`\tfrac12 \epsilon \|N^T \dot q\|^2` with N (n, n - r) a basis of the null space and
+gets :math:`\tfrac12 \epsilon \|N^T \dot q\|^2` with N (n, n - r) a basis of the null space (added as
+the projector :math:`N N^T = I - V_r V_r^T`, no basis computed) and
 :math:`\epsilon = 10^{-6} \sigma_{max}^2`: this leaves the task rows untouched (without active limits
 the level-1 task part is exact) and keeps :math:`H` well conditioned for every backend.
 """
@@ -24,18 +25,6 @@ from .problem import QPProblem
 
 #: Level-1 null-space weight, relative to the largest squared singular value of J.
 LEVEL1_NULL_WEIGHT = 1e-6
-
-
-def row_space(J: np.ndarray, threshold: float = 1e-6) -> tuple[np.ndarray, np.ndarray, float]:
-    """Orthonormal bases ``(V_r (n, r), N (n, n - r))`` of the row space and null space of J, and the
-    largest singular value; singular values not above ``threshold * s_max`` count as zero."""
-    n = J.shape[1]
-    if J.size == 0:
-        return np.zeros((n, 0)), np.eye(n), 0.0
-    _, s, Vt = np.linalg.svd(J, full_matrices=True)
-    s_max = float(s[0])
-    r = int(np.sum(s > threshold * max(s_max, 1e-300)))
-    return Vt[:r].T, Vt[r:].T, s_max
 
 
 @compiled
@@ -66,14 +55,14 @@ def regularize_level1(problem: QPProblem, J: np.ndarray, threshold: float) -> np
         cut = threshold * max(s_max, 1e-300)
         V = Vt[: sum(1 for v in sv if v > cut)].T
     if V.shape[1] < n:
-        add_null_space_projector(problem.H, np.ascontiguousarray(V), LEVEL1_NULL_WEIGHT * max(s_max * s_max, 1e-12))
+        add_null_space_projector(problem.H, V, LEVEL1_NULL_WEIGHT * max(s_max * s_max, 1e-12))
     return V
 
 
 def second_level(problem: QPProblem, x1: np.ndarray, V: np.ndarray, H2: np.ndarray,
                  c2: np.ndarray) -> QPProblem | None:
     """Level-2 problem (its own arrays): the same limits (and slack penalties), cost ``(H2, c2)`` over
-    q_dot, and the level-1 task residual fixed through ``V`` (n, r) (:func:`row_space`). ``None`` when
+    q_dot, and the level-1 task residual fixed through ``V`` (n, r) (the row-space basis :func:`regularize_level1` returns). ``None`` when
     r = n (no freedom left)."""
     n = problem.nv
     r = V.shape[1]

@@ -204,7 +204,6 @@ class DaqpSolver(Solver):
         self._quadprog = _C_API[0] if binding == "c_api" else None
         self._problem, self._result = _Problem(), _Result()
         self._refs = (ctypes.byref(self._result), ctypes.byref(self._problem), ctypes.byref(self._settings))
-        self._kept = None  # every array the structs point at, until they point elsewhere
         self.reset()
 
     @property
@@ -267,7 +266,7 @@ class DaqpSolver(Solver):
             problem.A = pA if rows else None
             problem.sense, problem.break_points, problem.nh, problem.problem_type = ps, None, 0, 0
             result.x, result.lam = po, po + nx * out.itemsize
-        self._kept, self._out = (arrays, sense, out), out
+        self._out = out  # with self._arrays and self._sense: every array the structs point at
         # A converted copy holds the values of this call only: bind again next time.
         reusable = all(a is b for a, b in zip(arrays, given))
         self._bound = given + (sense,) if reusable else None
