@@ -13,7 +13,10 @@ from qpservo.qp import QPProblem
 from qpservo.qp.solvers import daqp_solver
 from qpservo.qp.solvers.daqp_solver import DaqpSolver
 
-pytestmark = pytest.mark.skipif(daqp_solver._C_API is None, reason="DAQP's C API layout not verified here")
+#: The C API where the installed daqp's layout is the verified one; the Python binding everywhere.
+C_API = daqp_solver.default_binding() == "c_api"
+needs_c_api = pytest.mark.skipif(not C_API, reason="the installed daqp is not the release whose C layout is verified")
+HERE = tuple(b for b in daqp_solver.BINDINGS if b == "python" or C_API)
 
 KINDS = ("mixed", "bounds_only", "rows_only", "equality", "infinite_sides", "infeasible")
 
@@ -85,6 +88,7 @@ def assert_same(a, b):
             np.testing.assert_array_equal(u, v, err_msg=name)
 
 
+@needs_c_api
 def test_the_c_api_is_the_default_on_a_verified_release():
     assert importlib.metadata.version("daqp").startswith("0.11.")
     assert DaqpSolver().binding == "c_api"
@@ -102,6 +106,7 @@ def test_an_unverified_release_falls_back_to_the_python_api(monkeypatch):
         DaqpSolver(binding="c_api")
 
 
+@needs_c_api
 @pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("seed", range(25))
 def test_both_bindings_agree_on_random_problems(seed, kind):
@@ -118,6 +123,7 @@ def test_both_bindings_agree_on_random_problems(seed, kind):
         assert kkt["primal"] < 1e-6 and kkt["dual"] < 1e-6, kkt
 
 
+@needs_c_api
 @pytest.mark.parametrize("kind", ("mixed", "equality", "rows_only", "bounds_only"))
 @pytest.mark.parametrize("seed", range(8))
 def test_sequence_of_solves_on_arrays_changed_in_place(seed, kind, monkeypatch):
@@ -147,6 +153,7 @@ def test_sequence_of_solves_on_arrays_changed_in_place(seed, kind, monkeypatch):
     assert len(builds) == (1 if kind != "equality" else 12)  # equality rows are stacked per call
 
 
+@needs_c_api
 def test_failures_agree_and_leave_nothing_behind():
     """A nonconvex H (DAQP's setup fails: no iteration, x and lam unwritten), NaN in H, crossed
     bounds, then the original values: both bindings give the same results, and nothing of the failures
@@ -180,7 +187,7 @@ def test_failures_agree_and_leave_nothing_behind():
     assert_same(again, cold)
 
 
-@pytest.mark.parametrize("binding", daqp_solver.BINDINGS)
+@pytest.mark.parametrize("binding", HERE)
 def test_a_wrong_shape_is_a_failed_result_not_a_read_out_of_bounds(binding):
     q, _ = random_case(2, "mixed")
     problem = q.problem()
@@ -190,7 +197,7 @@ def test_a_wrong_shape_is_a_failed_result_not_a_read_out_of_bounds(binding):
     assert "InvalidShapeError" in result.raw_status and f"({q.nx}, {q.nx})" in result.raw_status
 
 
-@pytest.mark.parametrize("binding", daqp_solver.BINDINGS)
+@pytest.mark.parametrize("binding", HERE)
 def test_a_kept_result_is_unchanged_by_the_next_solve(binding):
     q, rng = random_case(7, "mixed")
     solver = DaqpSolver(binding=binding)
@@ -205,7 +212,7 @@ def test_a_kept_result_is_unchanged_by_the_next_solve(binding):
         np.testing.assert_array_equal(getattr(first, name), value, err_msg=name)
 
 
-@pytest.mark.parametrize("binding", daqp_solver.BINDINGS)
+@pytest.mark.parametrize("binding", HERE)
 def test_settings_by_name_reach_the_solver(binding):
     q, _ = random_case(3, "mixed")
     cold = DaqpSolver(binding=binding).solve(q.problem())
@@ -229,7 +236,7 @@ def test_setting_names_and_values_are_checked_at_construction():
         DaqpSolver(binding="cython")
 
 
-@pytest.mark.parametrize("binding", daqp_solver.BINDINGS)
+@pytest.mark.parametrize("binding", HERE)
 def test_non_contiguous_and_float32_inputs(binding):
     """Arrays DAQP cannot read in place are converted, and their values are read again at every
     solve."""
@@ -253,6 +260,7 @@ def test_non_contiguous_and_float32_inputs(binding):
         upper32[:], lower32[:] = q.upper, q.lower
 
 
+@needs_c_api
 def test_the_closed_loop_gives_the_same_commands_with_both_bindings():
     """The benchmark's scene servoed for 30 steps (q += q_dot dt): the same commands, bit for bit."""
     import qpservo as qs
