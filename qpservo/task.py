@@ -46,6 +46,10 @@ class VisualTask:
         interaction: which interaction matrix the laws use: ``"current"``, ``"desired"`` or ``"mean"``.
     """
 
+    #: The task's own joint Jacobian (k, n) in place of :math:`L J_c`, or ``None`` (an estimated
+    #: task, :class:`~qpservo.estimation.EstimatedTask`, has one)
+    joint_jacobian = None
+
     def __init__(self, interaction: str = "current"):
         if interaction not in INTERACTION_KINDS:
             raise UnknownOptionError("interaction matrix kind", interaction, INTERACTION_KINDS)

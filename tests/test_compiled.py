@@ -18,8 +18,11 @@ from qpservo.qp.context import _within
 from qpservo.qp.fallback import _clip_into
 from qpservo.qp.lexicographic import add_null_space_projector
 from qpservo.qp.limits.barrier import damped_bounds, damped_rows
-from qpservo.qp.limits.field_of_view import pixel_barrier
-from qpservo.qp.objectives.base import add_diagonal, add_least_squares
+from qpservo.qp.limits.base import copy_bounds, identity_rows
+from qpservo.qp.limits.field_of_view import pixel_barrier, pixel_rows
+from qpservo.qp.limits.joint_acceleration import acceleration_bounds
+from qpservo.qp.objectives.base import add_diagonal, add_least_squares, diagonal_kernel
+from qpservo.qp.objectives.posture import add_posture
 from qpservo.qp.objectives.visual import add_tracking
 
 RNG = np.random.default_rng(11)
@@ -38,19 +41,31 @@ CASES = {
     "add_least_squares": (add_least_squares, lambda: (RNG.normal(size=(8, 7)), RNG.uniform(0, 2, 8), RNG.normal(size=8),
                                                       RNG.normal(size=(7, 7)), RNG.normal(size=7))),
     "add_diagonal": (add_diagonal, lambda: (RNG.normal(size=(7, 7)), RNG.uniform(size=7))),
-    "damped_rows": (damped_rows, lambda: (RNG.normal(size=8), RNG.normal(size=(8, 7)), 0.01, RNG.normal(size=8),
-                                          RNG.normal(size=8), 0.5, np.zeros((8, 7)), np.zeros(8), np.zeros(8))),
-    "damped_bounds": (damped_bounds, lambda: (RNG.normal(size=7), RNG.normal(size=7), RNG.normal(size=7), 50.0,
-                                              np.zeros(7), np.zeros(7))),
+    "damped_rows": (damped_rows, lambda: (np.zeros((8, 7)), np.zeros(8), np.zeros(8), RNG.normal(size=8),
+                                          RNG.normal(size=(8, 7)), 0.01, RNG.normal(size=8), RNG.normal(size=8), 0.5)),
+    "damped_bounds": (damped_bounds, lambda: (np.zeros(7), np.zeros(7), RNG.normal(size=7), RNG.normal(size=7),
+                                              RNG.normal(size=7), 50.0)),
     "pixel_barrier": (pixel_barrier, lambda: (RNG.normal(size=(4, 2)), RNG.normal(size=(8, 7)), np.full(8, 600.0),
                                               np.tile([320.0, 240.0], 4), np.zeros(8), np.zeros((8, 7)))),
+    "pixel_rows": (pixel_rows, lambda: (np.zeros((8, 7)), np.zeros(8), np.zeros(8), RNG.normal(size=(4, 2)),
+                                        RNG.normal(size=(8, 7)), np.full(8, 600.0), np.tile([320.0, 240.0], 4),
+                                        0.01, RNG.normal(size=8), RNG.normal(size=8), 0.5)),
+    "identity_rows": (identity_rows, lambda: (RNG.normal(size=(7, 7)),)),
+    "copy_bounds": (copy_bounds, lambda: (np.zeros(7), np.zeros(7), -RNG.uniform(size=7), RNG.uniform(size=7))),
+    "acceleration_bounds": (acceleration_bounds, lambda: (np.zeros(7), np.zeros(7), RNG.normal(size=7), True,
+                                                          RNG.uniform(size=7))),
+    "acceleration_bounds, first step": (acceleration_bounds, lambda: (np.zeros(7), np.zeros(7), np.zeros(7), False,
+                                                                      RNG.uniform(size=7))),
+    "diagonal_kernel": (diagonal_kernel, lambda: (RNG.normal(size=(7, 7)), RNG.normal(size=7), RNG.uniform(size=7))),
+    "add_posture": (add_posture, lambda: (RNG.normal(size=(7, 7)), RNG.normal(size=7), RNG.uniform(size=7),
+                                          RNG.uniform(size=7), RNG.normal(size=7), RNG.normal(size=7))),
     "intersect_boxes": (intersect_boxes, lambda: (RNG.normal(size=(3, 7)), RNG.normal(size=(3, 7)) + 3, np.zeros(7),
                                                   np.zeros(7))),
-    "add_tracking": (add_tracking, lambda: (RNG.normal(size=(8, 7)), RNG.uniform(0, 2, 8), RNG.normal(size=8), 0.5,
-                                            RNG.normal(size=8), RNG.normal(size=(7, 7)), RNG.normal(size=7))),
-    "add_tracking without feedforward": (add_tracking, lambda: (RNG.normal(size=(8, 7)), np.ones(8), RNG.normal(size=8),
-                                                                0.5, None, RNG.normal(size=(7, 7)), RNG.normal(size=7),
-                                                                True)),
+    "add_tracking": (add_tracking, lambda: (RNG.normal(size=(7, 7)), RNG.normal(size=7), RNG.normal(size=(8, 7)),
+                                            RNG.uniform(0, 2, 8), RNG.normal(size=8), 0.5, RNG.normal(size=8), False)),
+    "add_tracking without feedforward": (add_tracking, lambda: (RNG.normal(size=(7, 7)), RNG.normal(size=7),
+                                                                RNG.normal(size=(8, 7)), np.ones(8), RNG.normal(size=8),
+                                                                0.5, None, True)),
     "clip": (_clip_into, lambda: (RNG.normal(size=7), -RNG.uniform(size=7), RNG.uniform(size=7), True, np.zeros(7))),
     "clip, a box past a limit": (_clip_into, lambda: (RNG.normal(size=7), np.r_[0.5, -RNG.uniform(size=6)],
                                                       np.r_[0.2, RNG.uniform(size=6)], False, np.zeros(7))),
@@ -119,3 +134,17 @@ def test_null_space_projector_is_i_minus_v_vt():
     expected[:7, :7] += 0.25 * (np.eye(7) - V @ V.T)
     add_null_space_projector(H, V, 0.25)
     np.testing.assert_allclose(H, expected, rtol=1e-14, atol=1e-14)
+
+
+def test_pixel_rows_is_the_pixel_barrier_then_its_damped_rows_exactly():
+    xy, J = RNG.normal(size=(5, 2)), RNG.normal(size=(10, 7))
+    scale, center = np.tile([600.0, 610.0], 5), np.tile([320.0, 240.0], 5)
+    k_min, k_max = RNG.normal(size=10), RNG.normal(size=10) + 5
+    y, dy = np.zeros(10), np.zeros((10, 7))
+    pixel_barrier(xy, J, scale, center, y, dy)
+    want = np.zeros((10, 7)), np.zeros(10), np.zeros(10)
+    damped_rows(*want, y, dy, 0.01, k_min, k_max, 0.5)
+    got = np.zeros((10, 7)), np.zeros(10), np.zeros(10)
+    pixel_rows(*got, xy, J, scale, center, 0.01, k_min, k_max, 0.5)
+    for a, b in zip(got, want):
+        np.testing.assert_array_equal(a, b)

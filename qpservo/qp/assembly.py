@@ -11,7 +11,9 @@ Sizes are fixed once per *layout*: each limit states its kind (box, hard rows, s
 (:meth:`~qpservo.qp.limits.base.Limit.num_rows`); ``H``, ``c``, ``G``, the bounds and the rows' sides
 are then views of one preallocated buffer, and every step lets each term fill its own slice. A new
 layout is made only when a count or a kind changes (the number of tracked points, a limit made soft).
-One buffer also makes a snapshot of the step's problem one copy (:meth:`QPAssembly.snapshot`), and
+Once a layout has been built :data:`~qpservo.qp.composed.COMPOSE_AFTER` times, the terms' compiled
+kernels run inside one compiled call per step (:mod:`qpservo.qp.composed`), bit for bit the same
+problem as the kernels called one by one. One buffer also makes a snapshot of the step's problem one copy (:meth:`QPAssembly.snapshot`), and
 that copy is made only when needed: a :class:`Snapshot` shares the buffer until the next build is about
 to overwrite it (or until someone reads it), so a loop that drops each step's result copies nothing
 (at 1024 tracked points the copy is ~115 kB per step).
@@ -26,6 +28,7 @@ import numpy as np
 
 from .._compiled import compiled
 from .._validation import all_finite
+from . import composed
 from .limits.base import BoxLimit, Limit
 from .objectives.base import Objective
 from .problem import QPProblem, RowBlock
@@ -151,28 +154,43 @@ class QPAssembly:
         self.limits = tuple(limits)
         self.soften = bool(soften)
         self._boxes = tuple(isinstance(limit, BoxLimit) for limit in self.limits)
+        # which terms fill with their kernel (the library's fill methods, not a user's own)
+        self._kernel_objectives = tuple(type(o).fill is Objective.fill for o in self.objectives)
+        self._kernel_limits = tuple(
+            (type(limit).fill_bounds is BoxLimit.fill_bounds and type(limit).fill_rows is BoxLimit.fill_rows)
+            if box else type(limit).fill_rows is Limit.fill_rows
+            for limit, box in zip(self.limits, self._boxes))
         self._key = None
         self.layout: Layout | None = None
         self._pending = None  # weak reference to the last snapshot that shares the buffer
+        self._composed = None  # (function, offsets, Python fills, kernel-argument methods) once composed
+        self._finite = None  # the composed call's finiteness check of this build
 
     def _layout_key(self, context) -> tuple:
         """``(n, kind_1, count_1, kind_2, count_2, ...)`` of this step: each limit's kind (a soft
         flag may change between steps) and row count (the number of tracked points may)."""
         soften = self.soften
         key = [context.nv]
-        for limit, box in zip(self.limits, self._boxes):
+        for limit, box, kernel in zip(self.limits, self._boxes, self._kernel_limits):
             if limit.soft or (soften and limit.relaxable):
                 key += (SOFT, limit.num_rows(context))
             elif box:
                 key += (BOX, context.nv)
             else:
                 key += (HARD, limit.num_rows(context))
+            if kernel:  # a kernel may depend on the term's parameters (a field of view's uncertainty)
+                key.append(limit.bounds_kernel if box else limit.row_kernel)
         return tuple(key)
 
     def _configure(self, key: tuple) -> None:
-        n, kinds, counts = key[0], key[1::2], key[2::2]
+        n, kinds, counts, i = key[0], [], [], 1
+        for kernel in self._kernel_limits:
+            kinds.append(key[i])
+            counts.append(key[i + 1])
+            i += 3 if kernel else 2
         layout = self.layout = Layout(n, self.limits, kinds, counts)
         self._key = key
+        self._builds, self._composed = 0, None
         self.buffer = np.zeros(layout.size)
         self._finite_part = self.buffer[: layout.finite_end]
         v = layout.views(self.buffer)
@@ -218,6 +236,72 @@ class QPAssembly:
         if key != self._key:
             self._configure(key)
         dt = context.dt
+        found = self._composed
+        if found is None:
+            self._builds += 1
+            if self._builds == composed.COMPOSE_AFTER:
+                found = self._compose()
+        if found is not None:
+            function, offsets, python_fills, methods = found
+            for fill, views in python_fills:
+                fill(context, dt, *views)
+            args = [self.buffer, offsets]
+            for method in methods:
+                args += method(context, dt)
+            self._finite = function(*args)
+            return self.problem
+        self._finite = None
+        self._python_objectives(context, dt)
+        for fill, views in self._fills:
+            fill(context, dt, *views)
+        if self._n_box:
+            intersect_boxes(self._box_lower, self._box_upper, *self.hard_box)
+        return self.problem
+
+    def _compose(self):
+        """Compose the kernels of this layout into one compiled call (:mod:`qpservo.qp.composed`):
+        from this build on, terms without a kernel fill in Python first, then one call runs every
+        kernel, the box intersection and the finiteness check. Returns what :meth:`build` calls, or
+        ``None`` without numba."""
+        layout = self.layout
+        python_fills, entries, kernels, methods, slots = [], [], [], [], []
+        objectives_composed = all(self._kernel_objectives) and all(o.kernel is not None for o in self.objectives)
+        if objectives_composed:
+            for objective in self.objectives:
+                entries.append((composed.OBJECTIVE, composed.arity(objective.kernel, 2)))
+                kernels.append(objective.kernel)
+                methods.append(objective.kernel_args)
+        else:  # in Python, in order (the sum's order is the kernels' one by one)
+            python_fills.append((self._python_objectives, ()))
+        fill_index, r, b = 0, 0, 0
+        for limit, kind, rows, box, has_kernel in zip(self.limits, layout.kinds, layout.counts, self._boxes,
+                                                      self._kernel_limits):
+            fill = self._fills[fill_index]
+            fill_index += 1
+            kernel = (limit.bounds_kernel if box else limit.row_kernel) if has_kernel else None
+            if kind == BOX:
+                slot, role, views = (b, 0), composed.BOX, 2
+                b += 1
+            else:
+                slot, role = (r, r + rows), composed.BOX_ROWS if box else composed.ROWS
+                views = 2 if box else 3
+                r += rows
+            if kernel is None:
+                python_fills.append(fill)
+            elif rows:  # a limit without rows at this layout has nothing to fill
+                entries.append((role, composed.arity(kernel, views)))
+                kernels.append(kernel)
+                methods.append(limit.bounds_kernel_args if box else limit.row_kernel_args)
+                slots.append(slot)
+        function = composed.compose(entries, kernels, objectives_composed, bool(layout.n_w) and objectives_composed,
+                                    bool(layout.n_box))
+        if function is not None:
+            self._composed = (function, composed.offsets(layout, slots), tuple(python_fills), tuple(methods))
+        return self._composed
+
+    def _python_objectives(self, context, dt) -> None:
+        """The objectives filled one by one (a user objective among them), then H and c of the
+        slack-extended problem."""
         Hq, cq = self._Hq, self._cq
         self._Hq_cq.fill(0.0)
         for objective in self.objectives:
@@ -226,16 +310,18 @@ class QPAssembly:
             n = context.nv
             self._H[:n, :n] = Hq
             self._c[:n] = cq
-        for fill, views in self._fills:
-            fill(context, dt, *views)
-        if self._n_box:
-            intersect_boxes(self._box_lower, self._box_upper, *self.hard_box)
-        return self.problem
+
+    @property
+    def composed(self) -> bool:
+        """Whether builds of the current layout run as one compiled call (:mod:`qpservo.qp.composed`)."""
+        return self._composed is not None
 
     def is_finite(self) -> bool:
         """No NaN or infinity in H, c and G (one compiled pass; a bad term never reaches a solver). The
         bounds and sides may be infinite; terms never make them NaN from finite inputs (user rows
         are checked when copied)."""
+        if self._finite is not None:
+            return self._finite
         return all_finite(self._finite_part)
 
     def snapshot(self) -> Snapshot:

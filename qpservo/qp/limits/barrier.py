@@ -21,9 +21,9 @@ from .base import Limit, check_gain
 
 
 @compiled
-def damped_rows(y, dy_dq, dt, k_min, k_max, k, G, lower, upper):
+def damped_rows(G, lower, upper, y, dy_dq, dt, k_min, k_max, k):
     """``G = dt dy/dq`` (m, n), ``lower = k_min - k y``, ``upper = k_max - k y`` (m,), in place (one
-    pass, no temporary)."""
+    pass, no temporary): the row kernel of every :class:`Barrier`."""
     m, n = dy_dq.shape
     for r in range(m):
         for j in range(n):
@@ -34,7 +34,7 @@ def damped_rows(y, dy_dq, dt, k_min, k_max, k, G, lower, upper):
 
 
 @compiled
-def damped_bounds(y, k_min, k_max, k, lower, upper):
+def damped_bounds(lower, upper, y, k_min, k_max, k):
     """``lower = k_min - k y``, ``upper = k_max - k y`` (m,), in place."""
     for r in range(y.shape[0]):
         ky = k * y[r]
@@ -71,6 +71,8 @@ class Barrier(Limit):
         soft, slack_weight: see :class:`~qpservo.qp.limits.base.Limit`.
     """
 
+    row_kernel = staticmethod(damped_rows)
+
     def __init__(self, gain: float = 0.5, soft: bool = False, slack_weight: float = 1e4):
         super().__init__(soft, slack_weight)
         self.gain = gain
@@ -103,9 +105,8 @@ class Barrier(Limit):
         y, dy_dq = self.barrier(context)
         return (y, dy_dq, *self.interval(context))
 
-    def fill_rows(self, context, dt: float, G: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
-        if G.shape[0] == 0:  # nothing tracked: no rows (a term need not compute an empty barrier)
-            return
+    def row_kernel_args(self, context, dt: float) -> tuple:
+        """``(y, dy/dq, dt, k y_min, k y_max, k)`` of :func:`damped_rows` (:meth:`barrier_rows`)."""
         y, dy_dq, y_min, y_max = self.barrier_rows(context)
         k = self._gain
-        damped_rows(y, dy_dq, dt, *self._damped(y_min, y_max, k), k, G, lower, upper)
+        return (y, dy_dq, dt, *self._damped(y_min, y_max, k), k)

@@ -9,8 +9,10 @@ so the QP stays feasible and :math:`w` is the signed amount by which a row had t
 The assembly (:mod:`qpservo.qp.assembly`) asks each limit for its row count (:meth:`Limit.num_rows`)
 when the law is configured or the count changes, then at every step lets it fill its own preallocated
 slice (:meth:`Limit.fill_rows`). A user limit only implements :meth:`Limit.compute_qp_inequalities`,
-returning a :class:`Constraint`; built-in limits fill in place from constants prepared in their
-constructors.
+returning a :class:`Constraint`; built-in limits fill in place with a compiled *kernel*
+(:attr:`Limit.row_kernel`, :attr:`BoxLimit.bounds_kernel`) from constants prepared in their
+constructors, which the assembly also runs, with every other kernel of the step, inside one compiled
+call (:mod:`qpservo.qp.composed`).
 
 **User terms are checked at the boundary.** A class defined outside the ``qpservo`` package gets its
 own methods checked where their values enter the QP, so a mistake raises a
@@ -40,8 +42,25 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..._compiled import compiled
 from ..._validation import positive_number
 from ...errors import InvalidShapeError, InvalidValueError, NonFiniteError, TermDefinitionError
+
+
+@compiled
+def identity_rows(G):
+    """``G = I`` (n, n) in place: a box as rows (soft use)."""
+    for r in range(G.shape[0]):
+        for j in range(G.shape[1]):
+            G[r, j] = 1.0 if r == j else 0.0
+
+
+@compiled
+def copy_bounds(lower, upper, lo, up):
+    """``lower = lo``, ``upper = up`` (n,) in place: the kernel of a constant box."""
+    for j in range(lower.shape[0]):
+        lower[j] = lo[j]
+        upper[j] = up[j]
 
 
 def is_user_class(cls: type) -> bool:
@@ -268,11 +287,16 @@ class Limit:
     #: the :class:`~qpservo.uncertainty.Uncertainty` the rows are tightened for (visibility limits), or
     #: ``None``; with one, ``QPLaw`` predicts and monitors (``QPStep.prediction``)
     uncertainty = None
+    #: A compiled ``row_kernel(G, lower, upper, *args)`` that writes this step's rows into the views
+    #: ``G`` (m, n), ``lower`` and ``upper`` (m,) in place, with ``args = self.row_kernel_args(context,
+    #: dt)`` (a tuple of the same length and types at every step), or ``None``. Nothing checks a
+    #: kernel's writes: it must accept exactly those arguments.
+    row_kernel = None
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
         if (cls.compute_qp_inequalities is Limit.compute_qp_inequalities
-                and cls.fill_rows is Limit.fill_rows):
+                and cls.fill_rows is Limit.fill_rows and cls.row_kernel is None):
             raise TypeError(f"{cls.__name__} must implement compute_qp_inequalities(context, dt) -> "
                             "Constraint (or num_rows and fill_rows)")
         if is_user_class(cls):  # boundary checks of the user's own methods (module docstring)
@@ -299,9 +323,19 @@ class Limit:
         ``context.memo`` for :meth:`fill_rows`)."""
         return self._computed(context)[0].shape[0]
 
+    def row_kernel_args(self, context, dt: float) -> tuple:
+        """The arguments of :attr:`row_kernel` at this step (after the views ``G``, ``lower``,
+        ``upper``)."""
+        raise NotImplementedError(f"{type(self).__name__} has a row kernel but no row_kernel_args")
+
     def fill_rows(self, context, dt: float, G: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
         """Write this step's rows into the preallocated views ``G`` (m, n), ``lower`` and ``upper``
-        (m,) (the default copies :meth:`compute_qp_inequalities`)."""
+        (m,): the :attr:`row_kernel`, else a copy of :meth:`compute_qp_inequalities`."""
+        kernel = self.row_kernel
+        if kernel is not None:
+            if G.shape[0]:  # nothing tracked: no rows (a term need not compute an empty barrier)
+                kernel(G, lower, upper, *self.row_kernel_args(context, dt))
+            return
         Gc, h, lo = self._computed(context)
         G[:] = Gc
         upper[:] = h
@@ -347,12 +381,19 @@ class BoxLimit(Limit):
     """A limit ``lower <= q_dot <= upper`` (n,) [rad/s]: merged into the QP's variable bounds when hard,
     identity rows when soft.
 
-    Subclasses implement :meth:`fill_bounds` (in place) or :meth:`compute_bounds`.
+    Subclasses implement :meth:`fill_bounds` (in place), :meth:`compute_bounds`, or a compiled
+    :attr:`bounds_kernel` with its :meth:`bounds_kernel_args` (the library's boxes).
     """
+
+    #: A compiled ``bounds_kernel(lower, upper, *args)`` that writes this step's bounds into the views
+    #: ``lower``, ``upper`` (n,) [rad/s] in place, with ``args = self.bounds_kernel_args(context, dt)``,
+    #: or ``None`` (as :attr:`Limit.row_kernel`).
+    bounds_kernel = None
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
-        if cls.compute_bounds is BoxLimit.compute_bounds and cls.fill_bounds is BoxLimit.fill_bounds:
+        if (cls.compute_bounds is BoxLimit.compute_bounds and cls.fill_bounds is BoxLimit.fill_bounds
+                and cls.bounds_kernel is None):
             raise TypeError(f"{cls.__name__} must implement compute_bounds(context, dt) -> "
                             "(lower (n,), upper (n,)) or fill_bounds")
 
@@ -362,8 +403,17 @@ class BoxLimit(Limit):
         self.fill_bounds(context, dt, lower, upper)
         return lower, upper
 
+    def bounds_kernel_args(self, context, dt: float) -> tuple:
+        """The arguments of :attr:`bounds_kernel` at this step (after the views ``lower``, ``upper``)."""
+        raise NotImplementedError(f"{type(self).__name__} has a bounds kernel but no bounds_kernel_args")
+
     def fill_bounds(self, context, dt: float, lower: np.ndarray, upper: np.ndarray) -> None:
-        """Write this step's bounds into the preallocated ``lower``, ``upper`` (n,) [rad/s]."""
+        """Write this step's bounds into the preallocated ``lower``, ``upper`` (n,) [rad/s]: the
+        :attr:`bounds_kernel`, else a copy of :meth:`compute_bounds`."""
+        kernel = self.bounds_kernel
+        if kernel is not None:
+            kernel(lower, upper, *self.bounds_kernel_args(context, dt))
+            return
         lo, up = self.compute_bounds(context, dt)
         lower[:] = lo
         upper[:] = up
@@ -374,8 +424,7 @@ class BoxLimit(Limit):
 
     def fill_rows(self, context, dt: float, G: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
         """The box as rows ``lower <= I q_dot <= upper`` (soft use)."""
-        G[:] = 0.0
-        np.fill_diagonal(G, 1.0)
+        identity_rows(G)
         self.fill_bounds(context, dt, lower, upper)
 
     def compute_qp_inequalities(self, context, dt: float) -> Constraint:

@@ -34,7 +34,7 @@ from ..prediction import (
     twist_bound,
     widened_uncertainty,
 )
-from .barrier import Barrier
+from .barrier import Barrier, damped_rows
 
 
 @compiled
@@ -48,6 +48,22 @@ def pixel_barrier(xy, J, scale, center, y, dy_dq):
         y[r] = center[r] + a * xy[r // 2, r % 2]
         for j in range(n):
             dy_dq[r, j] = a * J[r, j]
+
+
+@compiled
+def pixel_rows(G, lower, upper, xy, J, scale, center, dt, k_min, k_max, k):
+    """The damped rows of the pixels of the points xy (N, 2) with Jacobian J (2N, n), in one pass (the
+    row kernel of :class:`FieldOfViewLimit` without uncertainty): the pixel ``y`` and the rows of
+    :func:`~qpservo.qp.limits.barrier.damped_rows` for ``y`` and ``dy/dq`` of :func:`pixel_barrier`,
+    without writing either."""
+    m, n = J.shape
+    for r in range(m):
+        a = scale[r]
+        for j in range(n):
+            G[r, j] = dt * (a * J[r, j])
+        ky = k * (center[r] + a * xy[r // 2, r % 2])
+        lower[r] = k_min[r] - ky
+        upper[r] = k_max[r] - ky
 
 
 def twist_rows(context, gain: float, y, dy_dq, lower, upper):
@@ -194,6 +210,20 @@ class FieldOfViewLimit(Barrier):
         if xi is not None:
             bound = bound + U.rate_bound_from(terms, xi)
         return bound
+
+    @property
+    def row_kernel(self):
+        """:func:`pixel_rows` (without uncertainty: the pixels and the rows in one pass), else the
+        barrier's :func:`~qpservo.qp.limits.barrier.damped_rows` of the tightened rows."""
+        return pixel_rows if self._uncertainty is None else damped_rows
+
+    def row_kernel_args(self, context, dt: float) -> tuple:
+        if self._uncertainty is not None:
+            return super().row_kernel_args(context, dt)
+        points = context.tracked_points
+        y_min, y_max, scale, center = self._constants(points.n)
+        k = self._gain
+        return (points.xy, points.jacobian, scale, center, dt, *self._damped(y_min, y_max, k), k)
 
     def barrier_rows(self, context):
         y, dy_dq = self.barrier(context)

@@ -9,9 +9,23 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..._compiled import compiled
 from ..._validation import as_finite
-from ...errors import InvalidValueError
+from ...errors import InvalidShapeError, InvalidValueError
 from .base import BoxLimit
+
+
+@compiled
+def acceleration_bounds(lower, upper, q_dot_prev, has_prev, step):
+    """``q_dot_prev -/+ step`` (n,) [rad/s] in place, or no bound (``-inf``, ``inf``) without a
+    previous command (``has_prev`` False)."""
+    for j in range(lower.shape[0]):
+        if has_prev:
+            lower[j] = q_dot_prev[j] - step[j]
+            upper[j] = q_dot_prev[j] + step[j]
+        else:
+            lower[j] = -np.inf
+            upper[j] = np.inf
 
 
 class JointAccelerationLimit(BoxLimit):
@@ -40,12 +54,21 @@ class JointAccelerationLimit(BoxLimit):
             raise InvalidValueError(f"JointAccelerationLimit a_max must be > 0 [rad/s^2], got {value}")
         self._a_max = a
 
-    def fill_bounds(self, context, dt: float, lower: np.ndarray, upper: np.ndarray) -> None:
+    bounds_kernel = staticmethod(acceleration_bounds)
+    _step = None  # (a_max, dt, n, a_max dt (n,))
+
+    def bounds_kernel_args(self, context, dt: float) -> tuple:
+        """``(q_dot_prev (n,), whether there is one, a_max dt (n,))``."""
+        n = context.nv
+        found = self._step
+        if found is None or found[0] is not self._a_max or found[1] != dt or found[2] != n:
+            step = self._a_max * dt
+            if step.ndim == 0:
+                step = np.full(n, float(step))
+            elif step.shape != (n,):
+                raise InvalidShapeError(f"JointAccelerationLimit a_max must be a scalar or ({n},), got {step.shape}")
+            found = self._step = (self._a_max, dt, n, step)
         prev = context.q_dot_prev
         if prev is None:
-            lower.fill(-np.inf)
-            upper.fill(np.inf)
-            return
-        step = self._a_max * dt
-        np.subtract(prev, step, out=lower)
-        np.add(prev, step, out=upper)
+            return found[3], False, found[3]
+        return prev, True, found[3]

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..._validation import ordered_bounds
-from ...errors import InvalidValueError
+from ...errors import InvalidShapeError, InvalidValueError
 from .barrier import Barrier, damped_bounds
 from .base import BoxLimit
 
@@ -63,6 +63,13 @@ class JointPositionLimit(BoxLimit, Barrier):
     def interval(self, context):
         return self._bounds
 
-    def fill_bounds(self, context, dt: float, lower: np.ndarray, upper: np.ndarray) -> None:
+    bounds_kernel = staticmethod(damped_bounds)
+
+    def bounds_kernel_args(self, context, dt: float) -> tuple:
+        """``(q, k q_min, k q_max, k)`` with ``k = gain / dt``: the damped bounds
+        ``k (q_min - q) <= q_dot <= k (q_max - q)`` [rad/s]."""
+        q = context.q
+        if q.shape != self._bounds[0].shape:
+            raise InvalidShapeError(f"JointPositionLimit has {self._bounds[0].shape[0]} joints, q {q.shape[0]}")
         k = self._gain / dt
-        damped_bounds(context.q, *self._damped(*self._bounds, k), k, lower, upper)
+        return (q, *self._damped(*self._bounds, k), k)

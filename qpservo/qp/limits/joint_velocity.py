@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..._validation import positive_limits
-from ...errors import InvalidValueError
-from .base import BoxLimit
+from ...errors import InvalidShapeError, InvalidValueError
+from .base import BoxLimit, copy_bounds
 
 
 class JointVelocityLimit(BoxLimit):
@@ -40,6 +40,10 @@ class JointVelocityLimit(BoxLimit):
         v = positive_limits("JointVelocityLimit v_max [rad/s]", value)
         self._v_max, self._minus_v_max = v, -v
 
-    def fill_bounds(self, context, dt: float, lower: np.ndarray, upper: np.ndarray) -> None:
-        lower[:] = self._minus_v_max
-        upper[:] = self._v_max
+    bounds_kernel = staticmethod(copy_bounds)
+
+    def bounds_kernel_args(self, context, dt: float) -> tuple:
+        """``(-v_max, v_max)`` (n,) [rad/s]."""
+        if self._v_max.shape[0] != context.nv:
+            raise InvalidShapeError(f"JointVelocityLimit v_max has {self._v_max.shape[0]} joints, q {context.nv}")
+        return self._minus_v_max, self._v_max

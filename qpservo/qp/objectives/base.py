@@ -7,8 +7,10 @@ An objective with residual :math:`r(\dot q) = J \dot q - b` and weight :math:`W`
 to the cost, i.e. ``H = J^T W J`` and ``c = -J^T W b`` over the joint velocities (n,).
 
 A user objective implements :meth:`Objective.compute_qp_objective`, returning an
-:class:`ObjectiveTerms`; built-in objectives add their terms in place (:meth:`Objective.fill`) into
-the assembly's preallocated ``H`` and ``c``.
+:class:`ObjectiveTerms`; built-in objectives add their terms in place into the assembly's
+preallocated ``H`` and ``c`` with a compiled *kernel* (:attr:`Objective.kernel`, called as
+``kernel(H, c, *kernel_args(context, dt))``), which the assembly also runs, with every other kernel of
+the step, inside one compiled call (:mod:`qpservo.qp.composed`).
 
 User terms (classes defined outside qpservo) are checked at the boundary, as user limits
 (:mod:`qpservo.qp.limits.base`): ``compute_qp_objective`` must return ``H`` (n, n) and ``c`` (n,),
@@ -52,6 +54,12 @@ def add_diagonal(H, w):
         H[i, i] += w[i]
 
 
+@compiled
+def diagonal_kernel(H, c, w):
+    """The kernel of a diagonal cost ``H += diag(w)`` (w (n,)); c is unchanged."""
+    add_diagonal(H, w)
+
+
 def _checked_fill(cls, method):
     """A user ``fill``: a wrong shape becomes :class:`InvalidShapeError`, a NaN :class:`NonFiniteError`."""
     def fill(self, context, dt, H, c):
@@ -92,7 +100,8 @@ def as_weight(name: str, weight) -> float | np.ndarray:
 class Objective:
     """A term of the QP cost over the joint velocities ``q_dot`` (n,) [rad/s].
 
-    Subclasses implement :meth:`compute_qp_objective` (a user term) or :meth:`fill` (in place).
+    Subclasses implement :meth:`compute_qp_objective` (a user term), :meth:`fill` (in place), or a
+    compiled :attr:`kernel` with its :meth:`kernel_args` (the library's terms).
 
     Args:
         weight: scalar (or per-row vector) weight >= 0 of the term; may be reassigned between steps.
@@ -100,6 +109,10 @@ class Objective:
 
     #: default, so a subclass that skips ``super().__init__()`` has unit weight
     _weight: float | np.ndarray = 1.0
+    #: A compiled ``kernel(H, c, *args)`` that adds this term into ``H`` (n, n) and ``c`` (n,) in place,
+    #: with ``args = self.kernel_args(context, dt)`` (a tuple of the same length and types at every
+    #: step), or ``None``. Nothing checks a kernel's writes: it must accept exactly those arguments.
+    kernel = None
 
     def __init__(self, weight=1.0):
         self.weight = weight
@@ -107,7 +120,8 @@ class Objective:
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
-        if cls.compute_qp_objective is Objective.compute_qp_objective and cls.fill is Objective.fill:
+        if (cls.compute_qp_objective is Objective.compute_qp_objective and cls.fill is Objective.fill
+                and cls.kernel is None):
             raise TypeError(f"{cls.__name__} must implement compute_qp_objective(context, dt) -> "
                             "ObjectiveTerms(H (n, n), c (n,)) (or fill)")
         if is_user_class(cls):  # boundary checks of the user's own methods (module docstring)
@@ -136,9 +150,17 @@ class Objective:
         self.fill(context, dt, H, c)
         return ObjectiveTerms(H, c)
 
+    def kernel_args(self, context, dt: float) -> tuple:
+        """The arguments of :attr:`kernel` at this step (after the views ``H``, ``c``)."""
+        raise NotImplementedError(f"{type(self).__name__} has a kernel but no kernel_args")
+
     def fill(self, context, dt: float, H: np.ndarray, c: np.ndarray) -> None:
-        """Add this term into the preallocated ``H`` (n, n) and ``c`` (n,) (the default adds
-        :meth:`compute_qp_objective`, checked)."""
+        """Add this term into the preallocated ``H`` (n, n) and ``c`` (n,): its :attr:`kernel`, else
+        :meth:`compute_qp_objective` (checked)."""
+        kernel = self.kernel
+        if kernel is not None:
+            kernel(H, c, *self.kernel_args(context, dt))
+            return
         n = context.nv
         where = f"{type(self).__name__}.compute_qp_objective"
         terms = self.compute_qp_objective(context, dt)

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Objective, add_diagonal
+from ...errors import InvalidShapeError
+from .base import Objective, diagonal_kernel
 
 
 class DampingObjective(Objective):
@@ -12,13 +13,16 @@ class DampingObjective(Objective):
     (scalar or per joint (n,))."""
 
     _diagonal = None
+    kernel = staticmethod(diagonal_kernel)
 
-    def fill(self, context, dt: float, H: np.ndarray, c: np.ndarray) -> None:
-        """Add ``mu`` to the diagonal of H (n, n)."""
+    def kernel_args(self, context, dt: float) -> tuple:
+        """``(mu (n,),)``: ``mu`` added to the diagonal of H (n, n)."""
         w = self._weight
         if w.__class__ is float:  # the scalar as a (n,) vector, kept while n and mu are unchanged
             diag = self._diagonal
-            if diag is None or diag.shape[0] != H.shape[0] or diag[0] != w:
-                diag = self._diagonal = np.full(H.shape[0], w)
+            if diag is None or diag.shape[0] != context.nv or diag[0] != w:
+                diag = self._diagonal = np.full(context.nv, w)
             w = diag
-        add_diagonal(H, w)
+        elif w.shape != (context.nv,):
+            raise InvalidShapeError(f"DampingObjective weight must be a scalar or ({context.nv},), got {w.shape}")
+        return (w,)

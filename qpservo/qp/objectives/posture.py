@@ -11,8 +11,19 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..._compiled import compiled
 from ..._validation import as_finite, positive_number
+from ...errors import InvalidShapeError
 from .base import Objective, add_diagonal
+
+
+@compiled
+def add_posture(H, c, w, wk, q_ref, q):
+    """``H += diag(w)``, ``c -= wk (q_ref - q)`` (all (n,); ``wk = w k``): the kernel of
+    :class:`PostureObjective`."""
+    add_diagonal(H, w)
+    for i in range(c.shape[0]):
+        c[i] -= wk[i] * (q_ref[i] - q[i])
 
 
 class PostureObjective(Objective):
@@ -53,11 +64,29 @@ class PostureObjective(Objective):
         """``q_ref`` (n,) [rad], or the middle of the robot's joint range."""
         if self._q_ref is not None:
             return self._q_ref
-        return 0.5 * (np.asarray(context.robot.q_min) + np.asarray(context.robot.q_max))
+        robot = context.robot
+        found = self._middle  # kept while the robot's limit arrays are the same objects
+        if found is None or found[0] is not robot.q_min or found[1] is not robot.q_max:
+            middle = 0.5 * (np.asarray(robot.q_min, dtype=float) + np.asarray(robot.q_max, dtype=float))
+            found = self._middle = (robot.q_min, robot.q_max, middle)
+        return found[2]
 
-    def fill(self, context, dt: float, H: np.ndarray, c: np.ndarray) -> None:
-        """``H += W``, ``c -= W k (q_ref - q)`` (W = w, diagonal)."""
-        w = self._weight
-        w = np.full(H.shape[0], w) if w.__class__ is float else w
-        add_diagonal(H, w)
-        c -= (w * self._rate) * (self.reference(context) - context.q)
+    kernel = staticmethod(add_posture)
+    _products = None  # (weight, rate, n, w (n,), w k (n,))
+    _middle = None  # (q_min, q_max, their middle)
+
+    def kernel_args(self, context, dt: float) -> tuple:
+        """``(w (n,), w k (n,), q_ref (n,), q (n,))``: ``H += W``, ``c -= W k (q_ref - q)`` (W = w,
+        diagonal)."""
+        n = context.nv
+        found = self._products
+        if found is None or found[0] is not self._weight or found[1] != self._rate or found[2] != n:
+            w = self._weight
+            w = np.full(n, w) if w.__class__ is float else w
+            if w.shape != (n,):
+                raise InvalidShapeError(f"PostureObjective weight must be a scalar or ({n},), got {w.shape}")
+            found = self._products = (self._weight, self._rate, n, w, w * self._rate)
+        q_ref = self.reference(context)
+        if q_ref.shape != (n,):
+            raise InvalidShapeError(f"PostureObjective q_ref must have shape ({n},), got {q_ref.shape}")
+        return found[3], found[4], q_ref, context.q

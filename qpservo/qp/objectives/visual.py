@@ -17,9 +17,9 @@ from .base import Objective, add_least_squares
 
 
 @compiled
-def add_tracking(J, W, e, gain, ff, H, c, unit_weight=False):
+def add_tracking(H, c, J, W, e, gain, ff, unit_weight):
     r"""``H += J^T W J``, ``c -= J^T W b`` with ``b = -gain e (+ ff)``: the visual term for J (k, n), W
-    (k,), e (k,) and ff (k,) or ``None`` (one call for the step's target and its least squares)."""
+    (k,), e (k,) and ff (k,) or ``None`` (the kernel of :class:`VisualObjective`)."""
     b = -gain * e
     if ff is not None:
         b = b + ff
@@ -34,9 +34,11 @@ class VisualObjective(Objective):
     """
 
     _rows = None  # (weight, k, W (k,), W is all ones)
+    kernel = staticmethod(add_tracking)
 
-    def fill(self, context, dt: float, H: np.ndarray, c: np.ndarray) -> None:
-        """``H += J^T W J``, ``c -= J^T W b`` with ``b = -lambda e + ff``."""
+    def kernel_args(self, context, dt: float) -> tuple:
+        """``(J, W, e, lambda, ff, W is all ones)``: ``H += J^T W J``, ``c -= J^T W b`` with
+        ``b = -lambda e + ff``."""
         J = context.task_jacobian
         k = J.shape[0]
         rows = self._rows
@@ -44,4 +46,4 @@ class VisualObjective(Objective):
             # the weight as a (k,) vector, kept while neither k nor the weight object changes
             W = self.row_weights(self._weight, k)
             rows = self._rows = (self._weight, k, W, bool(np.all(W == 1.0)))
-        add_tracking(J, rows[2], context.error, context.gain, context.feedforward, H, c, rows[3])
+        return J, rows[2], context.error, context.gain, context.feedforward, rows[3]

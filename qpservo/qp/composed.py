@@ -1,0 +1,207 @@
+r"""One compiled call for every kernel of a step's QP.
+
+Each library term writes its slice of the QP with a compiled kernel
+(:attr:`~qpservo.qp.objectives.base.Objective.kernel`, :attr:`~qpservo.qp.limits.base.Limit.row_kernel`,
+:attr:`~qpservo.qp.limits.base.BoxLimit.bounds_kernel`). Called one after the other from Python, each
+call pays numba's dispatch (the type of every argument checked, every array unboxed) and the
+interpreter's glue around it; at 4 tracked points that is most of the build. So once an assembly has
+built the same layout :data:`COMPOSE_AFTER` times, it asks this module for one function that calls,
+in the layout's order, every kernel on its views of the buffer, then intersects the boxes and checks
+that H, c and G are finite: one dispatch per step. It is the same kernels, in the same order, on the
+same arrays, so the problem is bit for bit the one of the kernels called one by one (tested); terms
+without a kernel (user terms) are filled in Python before the call.
+
+The function's source depends only on the sequence of kernels and on the layout's kinds, not on its
+sizes (read from an offsets array at each call), so a change in the number of tracked points reuses
+it. The source is written to a module file in the cache directory (``$QPSERVO_CACHE``, else
+``$XDG_CACHE_HOME/qpservo``, else ``~/.cache/qpservo``), named by a hash of the source, of the
+kernels' names and of the sources of qpservo (and of any other module that defines one of the
+kernels), so that numba's disk cache keeps its machine code across processes (a new process loads it
+in milliseconds instead of compiling it for 1-2 s) and a change in any kernel gives a new file. Where
+that directory cannot be written, the function is compiled in memory, once per process.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import inspect
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .._compiled import COMPILED
+
+#: Builds of one layout after which the assembly composes its kernels into one compiled call (the
+#: first builds, and short runs, call the kernels one by one: no compile time for a layout that is
+#: used a few times, as most of a test suite's).
+COMPOSE_AFTER = 32
+
+#: Roles of a composed entry: an objective ``(H, c)``, a box ``(lower, upper)`` of the box buffer,
+#: rows ``(G, lower, upper)``, a box used as rows (soft): identity rows, then its bounds kernel on
+#: the rows' sides.
+OBJECTIVE, BOX, ROWS, BOX_ROWS = "objective", "box", "rows", "box_rows"
+
+_SOFT_COPY = ["buf[o[4]:o[4] + nx * nx].reshape((nx, nx))[:n, :n] = Hq", "buf[o[5]:o[5] + n] = cq"]
+_HEADER = "from numba import njit\n\n\n@njit(cache=True, nogil=True)\n"
+_FUNCTIONS: dict = {}  # (source, kernel names) -> compiled function (this process)
+_SOURCE_HASHES: dict = {}  # module file -> hash of its source
+
+
+def offsets(layout, slots) -> np.ndarray:
+    """The int64 offsets a composed function reads (see :func:`source`): sizes and starts of the
+    layout's parts, then two entries per composed limit (``slots``: (row start, row end) or (box
+    index, 0))."""
+    o = layout.offsets
+    head = [layout.n, layout.nx, layout.m, o["Hq"][0], o["H"][0], o["c"][0], o["G"][0], o["upper"][0],
+            o["lower"][0], o["box"][0], layout.n_box, layout.finite_end]
+    return np.array(head + [v for slot in slots for v in slot], dtype=np.int64)
+
+
+def source(entries, zero_objectives: bool, soft: bool, boxes: bool) -> str:
+    """The source of ``composed(buf, o, *args)`` for the entries ``(role, arity)`` (kernel i is the
+    global ``k<i>``; its arguments follow its views, in order). ``zero_objectives``: zero H and c
+    first (False when objectives were filled in Python); ``soft``: copy H and c of the joint
+    velocities into the slack-extended ones after the objectives (True only where the objectives are
+    composed: the entries list them first); ``boxes``: intersect the boxes into the bounds."""
+    n_args = sum(arity for _, arity in entries)
+    params = ", ".join(["buf", "o"] + [f"a{i}" for i in range(n_args)])
+    body = ["n, nx, m = o[0], o[1], o[2]",
+            "Hq = buf[o[3]:o[3] + n * n].reshape((n, n))",
+            "cq = buf[o[3] + n * n:o[3] + n * n + n]"]
+    if zero_objectives:
+        body.append("buf[o[3]:o[3] + n * n + n] = 0.0")
+    body += ["G = buf[o[6]:o[6] + m * nx].reshape((m, nx))",
+             "upper = buf[o[7]:o[7] + nx + m]",
+             "lower = buf[o[8]:o[8] + nx + m]",
+             "box = buf[o[9]:o[9] + 2 * o[10] * n].reshape((2, o[10], n))"]
+    a, s, copied = 0, 12, not soft
+    for i, (role, arity) in enumerate(entries):
+        args = "".join(f", a{a + j}" for j in range(arity))
+        a += arity
+        if role == OBJECTIVE:
+            body.append(f"k{i}(Hq, cq{args})")
+            continue
+        if not copied:  # the objectives are in: H and c of the slack-extended problem
+            body += _SOFT_COPY
+            copied = True
+        if role == BOX:
+            body.append(f"k{i}(box[0, o[{s}]], box[1, o[{s}]]{args})")
+        else:
+            rows = f"nx + o[{s}]:nx + o[{s + 1}]"
+            if role == ROWS:
+                body.append(f"k{i}(G[o[{s}]:o[{s + 1}], :n], lower[{rows}], upper[{rows}]{args})")
+            else:
+                body.append(f"identity_rows(G[o[{s}]:o[{s + 1}], :n])")
+                body.append(f"k{i}(lower[{rows}], upper[{rows}]{args})")
+        s += 2
+    if not copied:
+        body += _SOFT_COPY
+    if boxes:
+        body.append("intersect_boxes(box[0], box[1], lower[:n], upper[:n])")
+    body.append("return finite_entries(buf[:o[11]])")
+    return f"def composed({params}):\n" + "".join(f"    {line}\n" for line in body)
+
+
+def arity(kernel, views: int) -> int:
+    """Number of arguments of ``kernel`` after its ``views``."""
+    function = getattr(kernel, "py_func", kernel)
+    return len(inspect.signature(function).parameters) - views
+
+
+def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool):
+    """The compiled ``composed(buf, o, *args)`` of the entries ``(role, arity)`` and their kernels
+    (module docstring), or ``None`` without numba."""
+    if not COMPILED:
+        return None
+    src = source(entries, zero_objectives, soft, boxes)
+    names = tuple(_name(k) for k in kernels)
+    key = (src, names)
+    function = _FUNCTIONS.get(key)
+    if function is None:
+        function = _FUNCTIONS[key] = _load(src, kernels, names)
+    return function
+
+
+def cache_dir() -> Path:
+    """Where the composed modules are written (module docstring)."""
+    if os.environ.get("QPSERVO_CACHE"):
+        return Path(os.environ["QPSERVO_CACHE"]) / "composed"
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "qpservo" / "composed"
+
+
+def _globals(kernels) -> dict:
+    from .._validation import _finite_entries
+    from .assembly import intersect_boxes
+    from .limits.base import identity_rows
+
+    found = {f"k{i}": k for i, k in enumerate(kernels)}
+    found.update(identity_rows=identity_rows, intersect_boxes=intersect_boxes, finite_entries=_finite_entries)
+    return found
+
+
+def _load(src: str, kernels, names: tuple):
+    """Compile ``src`` with the kernels as globals: from a module file (numba's disk cache), or in
+    memory when no file can be written or a kernel's source is unknown."""
+    digest = _digest(src, kernels, names)
+    if digest is not None:
+        name = f"qpservo_composed_{digest}"
+        path = cache_dir() / f"{name}.py"
+        try:
+            if not path.exists():
+                path.parent.mkdir(parents=True, exist_ok=True)
+                tmp = path.with_suffix(f".{os.getpid()}.tmp")
+                tmp.write_text(_HEADER + src)
+                os.replace(tmp, path)  # atomic: another process may write the same file
+            spec = importlib.util.spec_from_file_location(name, path)
+            module = importlib.util.module_from_spec(spec)
+            module.__dict__.update(_globals(kernels))
+            spec.loader.exec_module(module)
+            sys.modules[name] = module
+            return module.composed
+        except OSError:
+            pass
+    from numba import njit
+
+    namespace = _globals(kernels)
+    exec(compile(src, "<qpservo composed>", "exec"), namespace)
+    return njit(nogil=True)(namespace["composed"])
+
+
+def _name(kernel) -> str:
+    function = getattr(kernel, "py_func", kernel)
+    return f"{function.__module__}.{function.__qualname__}"
+
+
+def _digest(src: str, kernels, names: tuple) -> str | None:
+    """Hash of the source, the kernels' names and the sources they are compiled from (qpservo's and
+    each other kernel module's), or ``None`` when a kernel's source file is unknown."""
+    h = hashlib.sha256(src.encode())
+    h.update(repr(names).encode())
+    package = Path(__file__).resolve().parent.parent
+    files = {package}
+    for kernel in kernels:
+        try:
+            path = Path(inspect.getsourcefile(getattr(kernel, "py_func", kernel))).resolve()
+        except (TypeError, OSError):
+            return None
+        if package not in path.parents:
+            files.add(path)
+    for path in sorted(files):
+        h.update(_source_hash(path).encode())
+    return h.hexdigest()[:20]
+
+
+def _source_hash(path: Path) -> str:
+    """Hash of a file's source, or of every ``.py`` file under a directory (cached per process)."""
+    found = _SOURCE_HASHES.get(path)
+    if found is None:
+        h = hashlib.sha256()
+        for file in sorted(path.rglob("*.py")) if path.is_dir() else [path]:
+            h.update(str(file.relative_to(path) if path.is_dir() else file.name).encode())
+            h.update(file.read_bytes())
+        found = _SOURCE_HASHES[path] = h.hexdigest()
+    return found

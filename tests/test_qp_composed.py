@@ -1,0 +1,222 @@
+"""The composed build (every kernel of a step in one compiled call) gives the problem of the kernels
+called one by one, bit for bit, for the shipped terms alone and mixed with user terms; it follows
+parameter changes, new point counts and new kernels, and its module is cached on disk under a name
+that changes with the kernels' sources."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+import qpservo as qs
+from qpservo.qp import QPAssembly, StepContext, composed
+
+pytestmark = pytest.mark.skipif(not qs._compiled.COMPILED, reason="composition needs numba")
+
+CAMERA = qs.PinholeCamera(width=640, height=480, px=600, py=600, u0=320, v0=240)
+DT = 0.01
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return qs.Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
+
+
+class Band(qs.Limit):
+    """A user limit (rows from compute_qp_inequalities: filled in Python before the composed call)."""
+
+    def compute_qp_inequalities(self, context, dt):
+        G = np.zeros((1, context.nv))
+        G[0, 0] = 1.0
+        return qs.qp.Constraint(G, np.array([0.05]), np.array([-0.05]))
+
+
+def setup_terms(robot, name):
+    """Limits and objectives of a named setup."""
+    fov = qs.FieldOfViewLimit(CAMERA, margin=20.0, gain=0.6)
+    base = [qs.JointPositionLimit(robot, gain=0.8), qs.JointVelocityLimit(robot), fov]
+    if name == "default":
+        return base, []
+    if name == "posture and acceleration":
+        return base + [qs.JointAccelerationLimit(a_max=5.0)], [qs.PostureObjective(rate=2.0, weight=0.05)]
+    if name == "soft":
+        return ([qs.JointPositionLimit(robot, soft=True), qs.JointVelocityLimit(robot),
+                 qs.FieldOfViewLimit(CAMERA, soft=True, slack_weight=50.0), qs.JointAccelerationLimit(3.0, soft=True)],
+                [qs.PostureObjective()])
+    if name == "user terms":
+        J = np.zeros((2, robot.nq))
+        J[0, 0] = J[1, 6] = 1.0
+        return base + [Band()], [qs.LinearObjective(J, [0.2, -0.1], weight=0.3)]
+    if name == "uncertainty":
+        fov.uncertainty = qs.Uncertainty(focal=0.02, depth=0.1)
+        return base, []
+    raise KeyError(name)
+
+
+def states(robot, steps, seed=0):
+    """Seeded (q, task) pairs near the joint limits and the image border."""
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        q = robot.q_home + rng.uniform(-0.3, 0.3, robot.nq)
+        q[::2] = np.where(rng.random(4) < 0.5, robot.q_max[::2] - 0.003, q[::2])
+        xy = np.array([[-0.4, -0.3], [0.42, -0.3], [0.42, 0.32], [-0.4, 0.32]]) + rng.normal(0, 0.02, (4, 2))
+        task = qs.VisualTask()
+        task.add(qs.ImagePoint(xy[:, 0], xy[:, 1], rng.uniform(0.4, 0.7, 4)),
+                 qs.ImagePoint(1.5 * xy[:, 0] + 0.05, 1.5 * xy[:, 1], np.full(4, 0.5)))
+        yield q, task
+
+
+def run(robot, name, monkeypatch, compose_after):
+    """Commands and problem buffers of a law over seeded steps, with a parameter change halfway; and
+    whether its assembly composed."""
+    monkeypatch.setattr(composed, "COMPOSE_AFTER", compose_after)
+    limits, objectives = setup_terms(robot, name)
+    law = qs.QPLaw(gain=20.0, dt=DT, limits=limits, objectives=objectives, damping=1e-3,
+                   weight=np.linspace(0.5, 1.5, 8))
+    out = []
+    for i, (q, task) in enumerate(states(robot, 6)):
+        if i == 3:  # the terms' parameters change after the composition: the next step reads them
+            law.limits[0].gain = 0.3
+            law.limits[2].margin = 35.0
+            law.weight = 2.0
+            for objective in law.objectives:
+                objective.weight = 0.2
+        step = law.step(task, robot, q)
+        P = step.problem
+        out.append((step.q_dot, step.status, [P.H, P.c, P.G, P.h_lower, P.h, P.lb, P.ub]))
+    return out
+
+
+@pytest.mark.parametrize("name", ["default", "posture and acceleration", "soft", "user terms", "uncertainty"])
+def test_composed_build_is_the_kernels_one_by_one_bit_for_bit(robot, name, monkeypatch):
+    made = []
+    compose = composed.compose
+
+    def spy(*args):
+        made.append(compose(*args))
+        return made[-1]
+
+    monkeypatch.setattr(composed, "compose", spy)
+    one_by_one = run(robot, name, monkeypatch, compose_after=10**9)
+    assert not made
+    together = run(robot, name, monkeypatch, compose_after=1)
+    assert made and all(f is not None for f in made)  # the law's assemblies composed at their first build
+    changed = False
+    for (q1, s1, arrays1), (q2, s2, arrays2) in zip(one_by_one, together):
+        assert s1 == s2
+        np.testing.assert_array_equal(q1, q2)
+        for a, b in zip(arrays1, arrays2):
+            np.testing.assert_array_equal(a, b)
+        assert np.all(np.isfinite(q2))
+    for (_, _, before), (_, _, after) in zip(together[2:3], together[3:4]):
+        changed = not np.array_equal(before[4], after[4])
+    assert changed  # the parameter change reached the composed rows
+
+
+def test_composition_follows_the_point_count_and_reuses_its_function(robot, monkeypatch):
+    monkeypatch.setattr(composed, "COMPOSE_AFTER", 2)
+    (q, task), = states(robot, 1)
+    assembly = QPAssembly([qs.qp.VisualObjective(), qs.qp.DampingObjective(1e-3)],
+                          [qs.JointVelocityLimit(robot), qs.FieldOfViewLimit(CAMERA)])
+    ctx = StepContext(robot, q, task, dt=DT, gain=1.0)
+    assembly.build(ctx)
+    assert not assembly.composed  # one build: kernels one by one
+    four = assembly.build(ctx).G.copy()
+    assert assembly.composed
+    p = task.pairs[0][0]
+    three = qs.VisualTask()
+    three.add(qs.ImagePoint(p.x[:3], p.y[:3], p.Z[:3]), qs.ImagePoint(p.x[:3], p.y[:3], p.Z[:3]))
+    ctx3 = StepContext(robot, q, three, dt=DT, gain=1.0)
+    assert assembly.build(ctx3).G.shape == (6, robot.nq)
+    assert not assembly.composed  # a new layout starts one by one again
+    G3 = assembly.build(ctx3).G
+    assert assembly.composed
+    np.testing.assert_array_equal(G3, four[:6])  # the same first three points' rows
+    reference = QPAssembly(assembly.objectives, assembly.limits)
+    monkeypatch.setattr(composed, "COMPOSE_AFTER", 10**9)
+    np.testing.assert_array_equal(reference.build(ctx3).G, G3)
+
+
+def test_a_new_kernel_takes_effect_after_composition(robot, monkeypatch):
+    """Giving the field of view an uncertainty switches its kernel: the layout is composed again."""
+    monkeypatch.setattr(composed, "COMPOSE_AFTER", 1)
+    (q, task), = states(robot, 1)
+    fov = qs.FieldOfViewLimit(CAMERA)
+    assembly = QPAssembly([qs.qp.VisualObjective()], [fov])
+    ctx = StepContext(robot, q, task, dt=DT, gain=1.0)
+    rows = assembly.build(ctx).G.shape[0]
+    fov.uncertainty = qs.Uncertainty(focal=0.05)
+    ctx = StepContext(robot, q, task, dt=DT, gain=1.0)
+    problem = assembly.build(ctx)
+    assert assembly.composed and problem.G.shape[0] == rows + 6  # the twist rows of the tightening
+
+
+KERNEL_MODULE = '''
+import numpy as np
+from numba import njit
+import qpservo as qs
+
+
+@njit(cache=True)
+def scaled_rows(G, lower, upper, scale):
+    for r in range(G.shape[0]):
+        for j in range(G.shape[1]):
+            G[r, j] = scale if r == j else 0.0
+        lower[r] = -{bound}
+        upper[r] = {bound}
+
+
+class Scaled(qs.Limit):
+    row_kernel = staticmethod(scaled_rows)
+
+    def num_rows(self, context):
+        return 2
+
+    def row_kernel_args(self, context, dt):
+        return (2.0,)
+'''
+
+SCRIPT = '''
+import json, sys
+import numpy as np
+import qpservo as qs
+from qpservo.qp import QPAssembly, StepContext, composed
+from user_kernel import Scaled
+composed.COMPOSE_AFTER = 1
+robot = qs.Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
+assembly = QPAssembly([qs.qp.DampingObjective(1.0)], [Scaled()])
+problem = assembly.build(StepContext(robot, robot.q_home, dt=0.01))
+print(json.dumps({"composed": assembly.composed, "h": problem.h.tolist()}))
+'''
+
+
+def test_composed_module_is_cached_and_named_by_the_kernels_sources(tmp_path):
+    """A fresh process writes the composed module (and numba its machine code) into the cache; a
+    change in a kernel's source gives a new module, never the old machine code."""
+    (tmp_path / "script.py").write_text(SCRIPT)
+    env = dict(os.environ, QPSERVO_CACHE=str(tmp_path / "cache"), PYTHONPATH=os.pathsep.join(
+        [str(tmp_path), os.environ.get("PYTHONPATH", "")] + sys.path))
+
+    def run(bound):
+        (tmp_path / "user_kernel.py").write_text(textwrap.dedent(KERNEL_MODULE.format(bound=bound)))
+        out = subprocess.run([sys.executable, str(tmp_path / "script.py")], env=env, capture_output=True,
+                             text=True, timeout=300, check=True)
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    first = run(0.5)
+    assert first == {"composed": True, "h": [0.5, 0.5]}
+    folder = tmp_path / "cache" / "composed"
+    modules = sorted(p.name for p in folder.glob("qpservo_composed_*.py"))
+    assert len(modules) == 1
+    assert list(folder.rglob("*.nbi")), "numba's cache index of the composed function"
+    assert run(0.5) == first
+    assert sorted(p.name for p in folder.glob("qpservo_composed_*.py")) == modules  # loaded, not new
+    second = run(0.75)
+    assert second == {"composed": True, "h": [0.75, 0.75]}  # the new kernel, not the cached one
+    assert len(list(folder.glob("qpservo_composed_*.py"))) == 2
