@@ -50,6 +50,13 @@ def _within(q, lo, hi) -> bool:
     return bool(np.all((q >= lo) & (q <= hi)))
 
 
+@compiled
+def product(A, B):
+    """``A @ B`` in one compiled call (BLAS, as numpy; at a step's sizes numpy's own matmul dispatch
+    costs more than the product)."""
+    return A @ B
+
+
 def check_joint_range(robot, q: np.ndarray) -> bool:
     """Raise :class:`~qpservo.errors.InvalidValueError` when a joint of ``q`` (n,) [rad] lies more than
     :data:`Q_RANGE_TOLERANCE` outside ``[robot.q_min, robot.q_max]`` (n,) [rad], and
@@ -193,7 +200,7 @@ class StepContext:
         if self._J is None:
             J = getattr(self.task, "joint_jacobian", None)
             if J is None:
-                self._J = self.interaction_matrix @ self.camera_jacobian
+                self._J = product(self.interaction_matrix, self.camera_jacobian)
             else:
                 if J.shape != (self.error.shape[0], self.nv):
                     raise InvalidShapeError(f"the task's joint_jacobian must have shape "
@@ -222,7 +229,7 @@ class StepContext:
         if self.keep_visible is None and task is not None and len(task.pairs) == 1:
             p = task.pairs[0][0]  # the common case: one ImagePoint feature, its own rows reused
             if p.__class__ is ImagePoint:
-                J = self.task_jacobian if task.interaction == "current" else p.interaction_matrix() @ self.camera_jacobian
+                J = self.task_jacobian if task.interaction == "current" else product(p.interaction_matrix(), self.camera_jacobian)
                 return TrackedPoints(p.value.reshape(p.n, 2), p.Z, J, p.n)
         if self.keep_visible is not None:
             kv = self.keep_visible
@@ -251,7 +258,7 @@ class StepContext:
         else:
             L = points[0].interaction_matrix() if len(points) == 1 else np.vstack(
                 [p.interaction_matrix() for p in points])
-            J = L @ self.camera_jacobian
+            J = product(L, self.camera_jacobian)
         return TrackedPoints(xy, Z, J, xy.shape[0])
 
 
