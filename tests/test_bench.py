@@ -73,5 +73,7 @@ def test_visp_row_and_targets_or_the_reason(report):
         assert len(visp) == 1 and visp[0]["median_us"] > 0 and visp[0]["max_diff_vs_classic"] < 1e-9
         assert rep["visp_unavailable"] is None and "## Targets" in md
         assert all(f"| {case} |" in md.split("## Targets")[1] for case in TARGETS)
+        grid = next(r for r in rep["rows"] if r["case"] == "QP step, 1024 points, 3 limits")
+        assert grid["visp_median_us"] > 0  # the ViSP rounds alternated with the 1024-point step
     else:
         assert not visp and rep["visp_unavailable"] == reason and reason in md

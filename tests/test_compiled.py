@@ -14,7 +14,7 @@ from qpservo._compiled import COMPILED
 from qpservo._validation import _finite_entries, _pose_defects
 from qpservo.features.points import fill_point_interaction_matrix
 from qpservo.qp.assembly import intersect_boxes
-from qpservo.qp.context import _within
+from qpservo.qp.context import _within, product
 from qpservo.qp.fallback import _clip_into
 from qpservo.qp.lexicographic import add_null_space_projector
 from qpservo.qp.limits.barrier import damped_bounds, damped_rows
@@ -50,6 +50,7 @@ CASES = {
     "pixel_rows": (pixel_rows, lambda: (np.zeros((8, 7)), np.zeros(8), np.zeros(8), RNG.normal(size=(4, 2)),
                                         RNG.normal(size=(8, 7)), np.full(8, 600.0), np.tile([320.0, 240.0], 4),
                                         0.01, RNG.normal(size=8), RNG.normal(size=8), 0.5)),
+    "product": (product, lambda: (RNG.normal(size=(8, 6)), np.asfortranarray(RNG.normal(size=(6, 7))))),
     "identity_rows": (identity_rows, lambda: (RNG.normal(size=(7, 7)),)),
     "copy_bounds": (copy_bounds, lambda: (np.zeros(7), np.zeros(7), -RNG.uniform(size=7), RNG.uniform(size=7))),
     "acceleration_bounds": (acceleration_bounds, lambda: (np.zeros(7), np.zeros(7), RNG.normal(size=7), True,

@@ -8,7 +8,8 @@ qpbenchmark; the machine, versions, load and date recorded with them):
     ``QP step, 4 points, 3 limits`` (feature update + ``QPLaw.step``, DAQP; joint position dampers,
     joint velocity box, field of view with a 20 px margin), the same with a ``PostureObjective`` and a
     ``JointAccelerationLimit`` (``QP step, 4 points, 4 limits + posture``), ``QP step, 1024 points,
-    3 limits`` (a 32 x 32 grid, 2048 field-of-view rows) and ``feature update only``.
+    3 limits`` (a 32 x 32 grid, 2048 field-of-view rows; in its own rounds alternated with ViSP's step,
+    which its target ratio divides by) and ``feature update only``.
 ``in-loop``
     the QP law inside a short MuJoCo closed loop (``panda_ibvs``, ``mode="geometric"``, no video): the
     recorded ``solve_time + build_time`` per step beside the micro-benchmark's same quantity (blocks of
@@ -41,7 +42,7 @@ import warnings
 
 import numpy as np
 
-from .common import _load, output_path, report, summary, timings, write_outputs
+from .common import _load, output_path, report, summary, write_outputs
 from .visp import interleaved_with_visp, visp_unavailable_reason
 
 #: Franka Panda joint acceleration limits [rad/s^2] (datasheet) for the acceleration-limit row.
@@ -385,13 +386,17 @@ class Suite:
         return task, cP
 
     def row_1024(self):
+        """The 1024-point step in rounds alternated with ViSP's step, as the 4-point rows: its target
+        ratio divides by the ViSP median of these rounds (``visp_median_us``), not by one measured
+        minutes apart (the machine's speed drifts by up to 2x)."""
         task, cP = self._grid(1024)
         law = self.qp_law("daqp")
         step = self.qp_step(law, task, cP)
         s = step()
-        self.add("step", "QP step, 1024 points, 3 limits", "daqp",
-                 timings(step, self.repeats, warmup=10, budget_s=2.0 if self.quick else 10.0),
-                 points=1024, status=s.status, rows=int(s.problem.G.shape[0]))
+        t, visp = interleaved_with_visp({"1024": step}, self.repeats, rounds=5, quick=self.quick)
+        extra = {} if visp is None else {"visp_median_us": float(np.median(visp["times_us"]))}
+        self.add("step", "QP step, 1024 points, 3 limits", "daqp", t["1024"], points=1024, status=s.status,
+                 rows=int(s.problem.G.shape[0]), **extra)
 
     # in the loop
     def _loop_row(self, case, data, **extra):
@@ -515,18 +520,20 @@ def targets_table(rows, visp_unavailable: str | None) -> list[str]:
     if visp is None:
         return ["", f"ViSP's C++ step was not measured ({visp_unavailable}): no target ratios."]
     lines = ["", f"## Targets (ViSP {visp.get('visp_version', '')} C++ step in this run: "
-                 f"{visp['median_us']:.1f} us median)", "",
-             "| case | median [us] | / ViSP | target / ViSP | met |", "|---|---:|---:|---:|---|"]
+                 f"{visp['median_us']:.1f} us median beside the 4-point rows)", "",
+             "| case | median [us] | ViSP beside it [us] | / ViSP | target / ViSP | met |",
+             "|---|---:|---:|---:|---:|---|"]
     for case, target in TARGETS.items():
         r = _find(rows, case)
         if r is not None:
-            ratio = r["median_us"] / visp["median_us"]
-            lines.append(f"| {case} | {r['median_us']:.1f} | {ratio:.2f} | {target:.2f} | "
+            beside = r.get("visp_median_us", visp["median_us"])  # the ViSP rounds alternated with this row
+            ratio = r["median_us"] / beside
+            lines.append(f"| {case} | {r['median_us']:.1f} | {beside:.1f} | {ratio:.2f} | {target:.2f} | "
                          f"{'yes' if ratio <= target else 'no'} |")
     extra = _find(rows, "QP step, 4 points, 4 limits + posture")
     if extra:
         ratio = extra["ratio_to_3_limits"]
-        lines.append(f"| posture + acceleration limit / 3-limit step | {extra['median_us']:.1f} | "
+        lines.append(f"| posture + acceleration limit / 3-limit step | {extra['median_us']:.1f} | - | "
                      f"{ratio:.2f} (of the 3-limit step) | {EXTRA_TARGET:.2f} | {'yes' if ratio <= EXTRA_TARGET else 'no'} |")
     return lines
 
