@@ -103,7 +103,7 @@ def test_composed_build_is_the_kernels_one_by_one_bit_for_bit(robot, name, monke
         return made[-1]
 
     monkeypatch.setattr(composed, "compose", spy)
-    one_by_one = run(robot, name, monkeypatch, compose_after=10**9)
+    one_by_one = run(robot, name, monkeypatch, compose_after=None)
     assert not made
     together = run(robot, name, monkeypatch, compose_after=1)
     assert made and all(f is not None for f in made)  # the law's assemblies composed at their first build
@@ -120,27 +120,40 @@ def test_composed_build_is_the_kernels_one_by_one_bit_for_bit(robot, name, monke
 
 
 def test_composition_follows_the_point_count_and_reuses_its_function(robot, monkeypatch):
+    made = []
+    compose = composed.compose
+
+    def spy(*args):
+        made.append(compose(*args))
+        return made[-1]
+
+    monkeypatch.setattr(composed, "compose", spy)
     monkeypatch.setattr(composed, "COMPOSE_AFTER", 2)
     (q, task), = states(robot, 1)
-    assembly = QPAssembly([qs.qp.VisualObjective(), qs.qp.DampingObjective(1e-3)],
-                          [qs.JointVelocityLimit(robot), qs.FieldOfViewLimit(CAMERA)])
+    terms = ([qs.qp.VisualObjective(), qs.qp.DampingObjective(1e-3)],
+             [qs.JointVelocityLimit(robot), qs.FieldOfViewLimit(CAMERA)])
+    assembly = QPAssembly(*terms)
     ctx = StepContext(robot, q, task, dt=DT, gain=1.0)
     assembly.build(ctx)
-    assert not assembly.composed  # one build: kernels one by one
     four = assembly.build(ctx).G.copy()
-    assert assembly.composed
+    assert assembly.composed  # by the second build
+    function = made[-1]
     p = task.pairs[0][0]
     three = qs.VisualTask()
     three.add(qs.ImagePoint(p.x[:3], p.y[:3], p.Z[:3]), qs.ImagePoint(p.x[:3], p.y[:3], p.Z[:3]))
     ctx3 = StepContext(robot, q, three, dt=DT, gain=1.0)
-    assert assembly.build(ctx3).G.shape == (6, robot.nq)
-    assert not assembly.composed  # a new layout starts one by one again
     G3 = assembly.build(ctx3).G
-    assert assembly.composed
+    assert G3.shape == (6, robot.nq)
+    assert assembly.composed and made[-1] is function  # a new layout, the same function, at once
     np.testing.assert_array_equal(G3, four[:6])  # the same first three points' rows
-    reference = QPAssembly(assembly.objectives, assembly.limits)
     monkeypatch.setattr(composed, "COMPOSE_AFTER", 10**9)
+    again = QPAssembly(*terms)
+    np.testing.assert_array_equal(again.build(ctx3).G, G3)
+    assert again.composed  # a function at hand is used from the first build on
+    monkeypatch.setattr(composed, "COMPOSE_AFTER", None)
+    reference = QPAssembly(*terms)
     np.testing.assert_array_equal(reference.build(ctx3).G, G3)
+    assert not reference.composed
 
 
 def test_a_new_kernel_takes_effect_after_composition(robot, monkeypatch):
@@ -188,7 +201,7 @@ import numpy as np
 import qpservo as qs
 from qpservo.qp import QPAssembly, StepContext, composed
 from user_kernel import Scaled
-composed.COMPOSE_AFTER = 1
+composed.COMPOSE_AFTER = int(sys.argv[1])
 robot = qs.Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
 assembly = QPAssembly([qs.qp.DampingObjective(1.0)], [Scaled()])
 problem = assembly.build(StepContext(robot, robot.q_home, dt=0.01))
@@ -203,10 +216,10 @@ def test_composed_module_is_cached_and_named_by_the_kernels_sources(tmp_path):
     env = dict(os.environ, QPSERVO_CACHE=str(tmp_path / "cache"), PYTHONPATH=os.pathsep.join(
         [str(tmp_path), os.environ.get("PYTHONPATH", "")] + sys.path))
 
-    def run(bound):
+    def run(bound, compose_after=1):
         (tmp_path / "user_kernel.py").write_text(textwrap.dedent(KERNEL_MODULE.format(bound=bound)))
-        out = subprocess.run([sys.executable, str(tmp_path / "script.py")], env=env, capture_output=True,
-                             text=True, timeout=300, check=True)
+        out = subprocess.run([sys.executable, str(tmp_path / "script.py"), str(compose_after)], env=env,
+                             capture_output=True, text=True, timeout=300, check=True)
         return json.loads(out.stdout.strip().splitlines()[-1])
 
     first = run(0.5)
@@ -215,8 +228,9 @@ def test_composed_module_is_cached_and_named_by_the_kernels_sources(tmp_path):
     modules = sorted(p.name for p in folder.glob("qpservo_composed_*.py"))
     assert len(modules) == 1
     assert list(folder.rglob("*.nbi")), "numba's cache index of the composed function"
-    assert run(0.5) == first
+    assert run(0.5, compose_after=32) == first  # cached: composed at the first build, not the 32nd
     assert sorted(p.name for p in folder.glob("qpservo_composed_*.py")) == modules  # loaded, not new
+    assert run(0.75, compose_after=32) == {"composed": False, "h": [0.75, 0.75]}  # a new kernel: one by one
     second = run(0.75)
     assert second == {"composed": True, "h": [0.75, 0.75]}  # the new kernel, not the cached one
     assert len(list(folder.glob("qpservo_composed_*.py"))) == 2

@@ -11,8 +11,8 @@ Sizes are fixed once per *layout*: each limit states its kind (box, hard rows, s
 (:meth:`~qpservo.qp.limits.base.Limit.num_rows`); ``H``, ``c``, ``G``, the bounds and the rows' sides
 are then views of one preallocated buffer, and every step lets each term fill its own slice. A new
 layout is made only when a count or a kind changes (the number of tracked points, a limit made soft).
-Once a layout has been built :data:`~qpservo.qp.composed.COMPOSE_AFTER` times, the terms' compiled
-kernels run inside one compiled call per step (:mod:`qpservo.qp.composed`), bit for bit the same
+Once a layout has been built :data:`~qpservo.qp.composed.COMPOSE_AFTER` times (at once when its
+function is already compiled or cached), the terms' compiled kernels run inside one compiled call per step (:mod:`qpservo.qp.composed`), bit for bit the same
 problem as the kernels called one by one. One buffer also makes a snapshot of the step's problem one copy (:meth:`QPAssembly.snapshot`), and
 that copy is made only when needed: a :class:`Snapshot` shares the buffer until the next build is about
 to overwrite it (or until someone reads it), so a loop that drops each step's result copies nothing
@@ -239,8 +239,9 @@ class QPAssembly:
         found = self._composed
         if found is None:
             self._builds += 1
-            if self._builds == composed.COMPOSE_AFTER:
-                found = self._compose()
+            after = composed.COMPOSE_AFTER
+            if after is not None and (self._builds == 1 or self._builds == after):
+                found = self._compose(compile=self._builds >= after)
         if found is not None:
             function, offsets, python_fills, methods = found
             for fill, views in python_fills:
@@ -258,11 +259,12 @@ class QPAssembly:
             intersect_boxes(self._box_lower, self._box_upper, *self.hard_box)
         return self.problem
 
-    def _compose(self):
+    def _compose(self, compile: bool = True):
         """Compose the kernels of this layout into one compiled call (:mod:`qpservo.qp.composed`):
         from this build on, terms without a kernel fill in Python first, then one call runs every
         kernel, the box intersection and the finiteness check. Returns what :meth:`build` calls, or
-        ``None`` without numba."""
+        ``None`` without numba (or, with ``compile=False``, when the function would have to be
+        compiled)."""
         layout = self.layout
         python_fills, entries, kernels, methods, slots = [], [], [], [], []
         objectives_composed = all(self._kernel_objectives) and all(o.kernel is not None for o in self.objectives)
@@ -294,7 +296,7 @@ class QPAssembly:
                 methods.append(limit.bounds_kernel_args if box else limit.row_kernel_args)
                 slots.append(slot)
         function = composed.compose(entries, kernels, objectives_composed, bool(layout.n_w) and objectives_composed,
-                                    bool(layout.n_box))
+                                    bool(layout.n_box), compile)
         if function is not None:
             self._composed = (function, composed.offsets(layout, slots), tuple(python_fills), tuple(methods))
         return self._composed

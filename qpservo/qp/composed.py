@@ -34,10 +34,13 @@ import numpy as np
 
 from .._compiled import COMPILED
 
-#: Builds of one layout after which the assembly composes its kernels into one compiled call (the
-#: first builds, and short runs, call the kernels one by one: no compile time for a layout that is
-#: used a few times, as most of a test suite's).
-COMPOSE_AFTER = 32
+#: Builds of one layout after which the assembly composes its kernels into one compiled call,
+#: compiling it if needed; ``None``: never. A layout whose function is already at hand (compiled in
+#: this process, or its module in the cache directory) is composed at its first build instead, so a
+#: loop pays the load (~50 ms) at its first step, with the kernels' own loading. The first builds of
+#: a layout never composed on this machine call the kernels one by one: no compile time for a layout
+#: used a few times (most of a test suite's), 1-4 s once at the 32nd build of one that runs longer.
+COMPOSE_AFTER: int | None = 32
 
 #: Roles of a composed entry: an objective ``(H, c)``, a box ``(lower, upper)`` of the box buffer,
 #: rows ``(G, lower, upper)``, a box used as rows (soft): identity rows, then its bounds kernel on
@@ -111,9 +114,10 @@ def arity(kernel, views: int) -> int:
     return len(inspect.signature(function).parameters) - views
 
 
-def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool):
+def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool, compile: bool = True):
     """The compiled ``composed(buf, o, *args)`` of the entries ``(role, arity)`` and their kernels
-    (module docstring), or ``None`` without numba."""
+    (module docstring); ``None`` without numba, or with ``compile=False`` when the function is neither
+    compiled in this process nor written in the cache directory."""
     if not COMPILED:
         return None
     src = source(entries, zero_objectives, soft, boxes)
@@ -121,8 +125,15 @@ def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool):
     key = (src, names)
     function = _FUNCTIONS.get(key)
     if function is None:
-        function = _FUNCTIONS[key] = _load(src, kernels, names)
+        digest = _digest(src, kernels, names)
+        if not compile and (digest is None or not _module_path(digest).exists()):
+            return None
+        function = _FUNCTIONS[key] = _load(src, kernels, digest)
     return function
+
+
+def _module_path(digest: str) -> Path:
+    return cache_dir() / f"qpservo_composed_{digest}.py"
 
 
 def cache_dir() -> Path:
@@ -143,13 +154,12 @@ def _globals(kernels) -> dict:
     return found
 
 
-def _load(src: str, kernels, names: tuple):
+def _load(src: str, kernels, digest: str | None):
     """Compile ``src`` with the kernels as globals: from a module file (numba's disk cache), or in
-    memory when no file can be written or a kernel's source is unknown."""
-    digest = _digest(src, kernels, names)
+    memory when no file can be written or a kernel's source is unknown (``digest`` None)."""
     if digest is not None:
-        name = f"qpservo_composed_{digest}"
-        path = cache_dir() / f"{name}.py"
+        path = _module_path(digest)
+        name = path.stem
         try:
             if not path.exists():
                 path.parent.mkdir(parents=True, exist_ok=True)
