@@ -11,6 +11,7 @@ import subprocess
 import sys
 import textwrap
 
+import numba
 import numpy as np
 import pytest
 
@@ -209,6 +210,47 @@ print(json.dumps({"composed": assembly.composed, "h": problem.h.tolist()}))
 '''
 
 
+@numba.njit(cache=True)
+def _unit_rows(G, lower, upper, bound):
+    for r in range(G.shape[0]):
+        for j in range(G.shape[1]):
+            G[r, j] = 1.0 if r == j else 0.0
+        lower[r], upper[r] = -bound, bound
+
+
+class UnitRows(qs.Limit):
+    """A user limit with its own row kernel (a function no other test composes)."""
+
+    row_kernel = staticmethod(_unit_rows)
+
+    def num_rows(self, context):
+        return 1
+
+    def row_kernel_args(self, context, dt):
+        return (0.3,)
+
+
+def test_old_versions_leave_the_cache(robot, tmp_path, monkeypatch):
+    """Writing a composed module for a new version of the sources removes all but the newest other
+    version folders of the cache."""
+    monkeypatch.setenv("QPSERVO_CACHE", str(tmp_path))
+    monkeypatch.setattr(composed, "COMPOSE_AFTER", 1)
+    root = tmp_path / "composed"
+    for i in range(6):
+        old = root / f"{i:016x}"
+        (old / "__pycache__").mkdir(parents=True)
+        (old / "qpservo_composed_x.py").write_text("")
+        os.utime(old, (1000 + i, 1000 + i))
+    (root / "not-a-version").mkdir()
+    assembly = QPAssembly([qs.qp.DampingObjective(1.0)], [UnitRows()])
+    problem = assembly.build(StepContext(robot, robot.q_home, dt=DT))
+    assert assembly.composed and problem.h.tolist() == [0.3]
+    new = [d for d in root.iterdir() if d.name not in {f"{i:016x}" for i in range(6)} | {"not-a-version"}]
+    assert len(new) == 1 and list(new[0].glob("qpservo_composed_*.py"))
+    kept = sorted(d.name for d in root.iterdir() if d not in new)
+    assert kept == [f"{i:016x}" for i in (3, 4, 5)] + ["not-a-version"]  # KEEP_VERSIONS = 4 with the new one
+
+
 def test_composed_module_is_cached_and_named_by_the_kernels_sources(tmp_path):
     """A fresh process writes the composed module (and numba its machine code) into the cache; a
     change in a kernel's source gives a new module, never the old machine code."""
@@ -225,12 +267,12 @@ def test_composed_module_is_cached_and_named_by_the_kernels_sources(tmp_path):
     first = run(0.5)
     assert first == {"composed": True, "h": [0.5, 0.5]}
     folder = tmp_path / "cache" / "composed"
-    modules = sorted(p.name for p in folder.glob("qpservo_composed_*.py"))
+    modules = sorted(p.name for p in folder.rglob("qpservo_composed_*.py"))
     assert len(modules) == 1
     assert list(folder.rglob("*.nbi")), "numba's cache index of the composed function"
     assert run(0.5, compose_after=32) == first  # cached: composed at the first build, not the 32nd
-    assert sorted(p.name for p in folder.glob("qpservo_composed_*.py")) == modules  # loaded, not new
+    assert sorted(p.name for p in folder.rglob("qpservo_composed_*.py")) == modules  # loaded, not new
     assert run(0.75, compose_after=32) == {"composed": False, "h": [0.75, 0.75]}  # a new kernel: one by one
     second = run(0.75)
     assert second == {"composed": True, "h": [0.75, 0.75]}  # the new kernel, not the cached one
-    assert len(list(folder.glob("qpservo_composed_*.py"))) == 2
+    assert len(list(folder.rglob("qpservo_composed_*.py"))) == 2

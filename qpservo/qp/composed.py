@@ -13,12 +13,13 @@ without a kernel (user terms) are filled in Python before the call.
 
 The function's source depends only on the sequence of kernels and on the layout's kinds, not on its
 sizes (read from an offsets array at each call), so a change in the number of tracked points reuses
-it. The source is written to a module file in the cache directory (``$QPSERVO_CACHE``, else
-``$XDG_CACHE_HOME/qpservo``, else ``~/.cache/qpservo``), named by a hash of the source, of the
+it. The source is written to a module file in the cache directory (``$QPSERVO_CACHE/composed``, else
+``$XDG_CACHE_HOME/qpservo/composed``, else ``~/.cache/qpservo/composed``), in a folder per version of
+qpservo's sources (the :data:`KEEP_VERSIONS` newest are kept), named by a hash of the source, of the
 kernels' names and of the sources of qpservo (and of any other module that defines one of the
 kernels), so that numba's disk cache keeps its machine code across processes (a new process loads it
-in milliseconds instead of compiling it for 1-2 s) and a change in any kernel gives a new file. Where
-that directory cannot be written, the function is compiled in memory, once per process.
+in ~50 ms instead of compiling it for 1-4 s) and a change in any kernel gives a new file. Where that
+directory cannot be written, the function is compiled in memory, once per process.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import hashlib
 import importlib.util
 import inspect
 import os
+import shutil
 import sys
 from pathlib import Path
 
@@ -132,8 +134,30 @@ def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool, co
     return function
 
 
+#: Package versions (folders of the cache directory) kept: older ones are removed when a new one is
+#: made (another installed version that still uses one recompiles its functions, 1-4 s each).
+KEEP_VERSIONS = 4
+
+
 def _module_path(digest: str) -> Path:
-    return cache_dir() / f"qpservo_composed_{digest}.py"
+    return _version_dir() / f"qpservo_composed_{digest}.py"
+
+
+def _version_dir() -> Path:
+    """This version's folder: named by the hash of qpservo's sources, each function ~0.5 MB with its
+    machine code (~16 for the test suite)."""
+    return cache_dir() / _source_hash(Path(__file__).resolve().parent.parent)[:16]
+
+
+def _made_version_dir(folder: Path) -> None:
+    """Create this version's folder, marked as the newest, and remove all but the
+    :data:`KEEP_VERSIONS` newest version folders."""
+    folder.mkdir(parents=True, exist_ok=True)
+    os.utime(folder)
+    siblings = [d for d in folder.parent.iterdir() if d.is_dir() and d != folder and len(d.name) == 16]
+    siblings.sort(key=lambda d: d.stat().st_mtime, reverse=True)
+    for old in siblings[KEEP_VERSIONS - 1:]:
+        shutil.rmtree(old, ignore_errors=True)
 
 
 def cache_dir() -> Path:
@@ -162,7 +186,8 @@ def _load(src: str, kernels, digest: str | None):
         name = path.stem
         try:
             if not path.exists():
-                path.parent.mkdir(parents=True, exist_ok=True)
+                if not path.parent.is_dir():
+                    _made_version_dir(path.parent)
                 tmp = path.with_suffix(f".{os.getpid()}.tmp")
                 tmp.write_text(_HEADER + src)
                 os.replace(tmp, path)  # atomic: another process may write the same file
