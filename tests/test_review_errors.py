@@ -254,3 +254,27 @@ def test_robot_with_a_ball_joint_is_refused(tmp_path):
     )
     with pytest.raises(qs.ModelError, match="nq=4 nv=3"):
         Robot.from_mjcf(path, camera_frame="camera")
+
+
+@pytest.mark.parametrize(("make", "match"), [
+    (lambda r: ([qs.JointVelocityLimit(v_max=np.ones(r.nq - 1))], []), "JointVelocityLimit v_max"),
+    (lambda r: ([qs.JointAccelerationLimit(a_max=np.ones(r.nq + 1))], []), "JointAccelerationLimit a_max"),
+    (lambda r: ([qs.JointPositionLimit(q_min=-np.ones(r.nq - 1), q_max=np.ones(r.nq - 1))], []),
+     "JointPositionLimit has"),
+    (lambda r: ([], [qs.PostureObjective(weight=np.ones(r.nq - 1))]), "PostureObjective weight"),
+    (lambda r: ([], [qs.PostureObjective(q_ref=np.zeros(r.nq + 2))]), "PostureObjective q_ref"),
+    (lambda r: ([], [qs.qp.DampingObjective(np.ones(3))]), "DampingObjective weight"),
+])
+def test_terms_sized_for_another_robot_are_refused_by_the_step(make, match):
+    """A term's vectors of the wrong length raise at the step, naming the term, before any compiled
+    kernel could read past them."""
+    robot = qs.Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
+    limits, objectives = make(robot)
+    law = qs.QPLaw(limits=limits, objectives=objectives)
+    task = qs.VisualTask()
+    cP = np.array([[-0.1, -0.1, 0.5], [0.1, -0.1, 0.5], [0.1, 0.1, 0.5], [-0.1, 0.1, 0.5]])
+    task.add(qs.ImagePoint.from_points(cP), qs.ImagePoint.from_points(cP + [0.02, 0.0, 0.0]))
+    law.q_dot_prev = np.zeros(robot.nq)
+    with pytest.raises(InvalidShapeError, match=match):
+        law.step(task, robot, robot.q_home)
+

@@ -12,8 +12,9 @@ Sizes are fixed once per *layout*: each limit states its kind (box, hard rows, s
 are then views of one preallocated buffer, and every step lets each term fill its own slice. A new
 layout is made only when a count or a kind changes (the number of tracked points, a limit made soft).
 Once a layout has been built :data:`~qpservo.qp.composed.COMPOSE_AFTER` times (at once when its
-function is already compiled or cached), the terms' compiled kernels run inside one compiled call per step (:mod:`qpservo.qp.composed`), bit for bit the same
-problem as the kernels called one by one. One buffer also makes a snapshot of the step's problem one copy (:meth:`QPAssembly.snapshot`), and
+function is already compiled or cached), the terms' compiled kernels run inside one compiled call per
+step (:mod:`qpservo.qp.composed`), bit for bit the same problem as the kernels called one by one.
+One buffer also makes a snapshot of the step's problem one copy (:meth:`QPAssembly.snapshot`), and
 that copy is made only when needed: a :class:`Snapshot` shares the buffer until the next build is about
 to overwrite it (or until someone reads it), so a loop that drops each step's result copies nothing
 (at 1024 tracked points the copy is ~115 kB per step).
