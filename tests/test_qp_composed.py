@@ -29,6 +29,20 @@ def robot():
     return qs.Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
 
 
+@pytest.fixture
+def made(monkeypatch):
+    """The functions :func:`composed.compose` returns during the test, in order."""
+    out = []
+    compose = composed.compose
+
+    def spy(*args):
+        out.append(compose(*args))
+        return out[-1]
+
+    monkeypatch.setattr(composed, "compose", spy)
+    return out
+
+
 class Band(qs.Limit):
     """A user limit (rows from compute_qp_inequalities: filled in Python before the composed call)."""
 
@@ -95,40 +109,21 @@ def run(robot, name, monkeypatch, compose_after):
 
 
 @pytest.mark.parametrize("name", ["default", "posture and acceleration", "soft", "user terms", "uncertainty"])
-def test_composed_build_is_the_kernels_one_by_one_bit_for_bit(robot, name, monkeypatch):
-    made = []
-    compose = composed.compose
-
-    def spy(*args):
-        made.append(compose(*args))
-        return made[-1]
-
-    monkeypatch.setattr(composed, "compose", spy)
+def test_composed_build_is_the_kernels_one_by_one_bit_for_bit(robot, name, made, monkeypatch):
     one_by_one = run(robot, name, monkeypatch, compose_after=None)
     assert not made
     together = run(robot, name, monkeypatch, compose_after=1)
     assert made and all(f is not None for f in made)  # the law's assemblies composed at their first build
-    changed = False
     for (q1, s1, arrays1), (q2, s2, arrays2) in zip(one_by_one, together):
         assert s1 == s2
         np.testing.assert_array_equal(q1, q2)
         for a, b in zip(arrays1, arrays2):
             np.testing.assert_array_equal(a, b)
         assert np.all(np.isfinite(q2))
-    for (_, _, before), (_, _, after) in zip(together[2:3], together[3:4]):
-        changed = not np.array_equal(before[4], after[4])
-    assert changed  # the parameter change reached the composed rows
+    assert not np.array_equal(together[2][2][4], together[3][2][4])  # the parameter change reached the rows
 
 
-def test_composition_follows_the_point_count_and_reuses_its_function(robot, monkeypatch):
-    made = []
-    compose = composed.compose
-
-    def spy(*args):
-        made.append(compose(*args))
-        return made[-1]
-
-    monkeypatch.setattr(composed, "compose", spy)
+def test_composition_follows_the_point_count_and_reuses_its_function(robot, made, monkeypatch):
     monkeypatch.setattr(composed, "COMPOSE_AFTER", 2)
     (q, task), = states(robot, 1)
     terms = ([qs.qp.VisualObjective(), qs.qp.DampingObjective(1e-3)],
