@@ -276,11 +276,9 @@ class QPAssembly:
                 methods.append(objective.kernel_args)
         else:  # in Python, in order (the sum's order is the kernels' one by one)
             python_fills.append((self._python_objectives, ()))
-        fill_index, r, b = 0, 0, 0
-        for limit, kind, rows, box, has_kernel in zip(self.limits, layout.kinds, layout.counts, self._boxes,
-                                                      self._kernel_limits):
-            fill = self._fills[fill_index]
-            fill_index += 1
+        r, b = 0, 0
+        for limit, kind, rows, box, has_kernel, fill in zip(self.limits, layout.kinds, layout.counts, self._boxes,
+                                                            self._kernel_limits, self._fills):
             kernel = (limit.bounds_kernel if box else limit.row_kernel) if has_kernel else None
             if kind == BOX:
                 slot, role, views = (b, 0), composed.BOX, 2

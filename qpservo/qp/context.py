@@ -52,8 +52,8 @@ def _within(q, lo, hi) -> bool:
 
 @compiled
 def product(A, B):
-    """``A @ B`` in one compiled call (BLAS, as numpy; at a step's sizes numpy's own matmul dispatch
-    costs more than the product)."""
+    """``A @ B`` (k, m) @ (m, n) -> (k, n) in one compiled call (BLAS, as numpy; at a step's sizes
+    numpy's own matmul dispatch costs more than the product)."""
     return A @ B
 
 
