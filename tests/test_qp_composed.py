@@ -271,3 +271,27 @@ def test_composed_module_is_cached_and_named_by_the_kernels_sources(tmp_path):
     second = run(0.75)
     assert second == {"composed": True, "h": [0.75, 0.75]}  # the new kernel, not the cached one
     assert len(list(folder.rglob("qpservo_composed_*.py"))) == 2
+
+
+@numba.njit(cache=True)
+def _half_rows(G, lower, upper, bound):
+    for r in range(G.shape[0]):
+        for j in range(G.shape[1]):
+            G[r, j] = 0.5 if r == j else 0.0
+        lower[r], upper[r] = -bound, bound
+
+
+class HalfRows(UnitRows):
+    row_kernel = staticmethod(_half_rows)
+
+
+def test_an_unwritable_cache_compiles_in_memory(robot, tmp_path, monkeypatch):
+    """A cache directory that cannot be made (here a file is in its way) costs the disk cache, not
+    the composition."""
+    blocked = tmp_path / "file"
+    blocked.write_text("")
+    monkeypatch.setenv("QPSERVO_CACHE", str(blocked))
+    monkeypatch.setattr(composed, "COMPOSE_AFTER", 1)
+    assembly = QPAssembly([qs.qp.DampingObjective(1.0)], [HalfRows()])
+    problem = assembly.build(StepContext(robot, robot.q_home, dt=DT))
+    assert assembly.composed and problem.G[0, 0] == 0.5 and problem.h.tolist() == [0.3]

@@ -30,6 +30,7 @@ import inspect
 import os
 import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -164,7 +165,12 @@ def cache_dir() -> Path:
     """Where the composed modules are written (module docstring)."""
     if os.environ.get("QPSERVO_CACHE"):
         return Path(os.environ["QPSERVO_CACHE"]) / "composed"
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    base = os.environ.get("XDG_CACHE_HOME")
+    if not base:
+        try:
+            base = Path.home() / ".cache"
+        except (RuntimeError, KeyError):  # no home directory (a service account): the temporary one
+            base = Path(tempfile.gettempdir())
     return Path(base) / "qpservo" / "composed"
 
 
