@@ -206,23 +206,27 @@ print(json.dumps({"composed": assembly.composed, "h": problem.h.tolist()}))
 
 
 @numba.njit(cache=True)
-def _unit_rows(G, lower, upper, bound):
+def _diagonal_rows(G, lower, upper, diagonal, bound):
     for r in range(G.shape[0]):
         for j in range(G.shape[1]):
-            G[r, j] = 1.0 if r == j else 0.0
+            G[r, j] = diagonal if r == j else 0.0
         lower[r], upper[r] = -bound, bound
 
 
-class UnitRows(qs.Limit):
+class DiagonalRows(qs.Limit):
     """A user limit with its own row kernel (a function no other test composes)."""
 
-    row_kernel = staticmethod(_unit_rows)
+    row_kernel = staticmethod(_diagonal_rows)
+
+    def __init__(self, diagonal: float = 1.0):
+        super().__init__()
+        self.diagonal = diagonal
 
     def num_rows(self, context):
         return 1
 
     def row_kernel_args(self, context, dt):
-        return (0.3,)
+        return (self.diagonal, 0.3)
 
 
 def test_old_versions_leave_the_cache(robot, tmp_path, monkeypatch):
@@ -237,7 +241,7 @@ def test_old_versions_leave_the_cache(robot, tmp_path, monkeypatch):
         (old / "qpservo_composed_x.py").write_text("")
         os.utime(old, (1000 + i, 1000 + i))
     (root / "not-a-version").mkdir()
-    assembly = QPAssembly([qs.qp.DampingObjective(1.0)], [UnitRows()])
+    assembly = QPAssembly([qs.qp.DampingObjective(1.0)], [DiagonalRows()])
     problem = assembly.build(StepContext(robot, robot.q_home, dt=DT))
     assert assembly.composed and problem.h.tolist() == [0.3]
     new = [d for d in root.iterdir() if d.name not in {f"{i:016x}" for i in range(6)} | {"not-a-version"}]
@@ -273,18 +277,6 @@ def test_composed_module_is_cached_and_named_by_the_kernels_sources(tmp_path):
     assert len(list(folder.rglob("qpservo_composed_*.py"))) == 2
 
 
-@numba.njit(cache=True)
-def _half_rows(G, lower, upper, bound):
-    for r in range(G.shape[0]):
-        for j in range(G.shape[1]):
-            G[r, j] = 0.5 if r == j else 0.0
-        lower[r], upper[r] = -bound, bound
-
-
-class HalfRows(UnitRows):
-    row_kernel = staticmethod(_half_rows)
-
-
 def test_an_unwritable_cache_compiles_in_memory(robot, tmp_path, monkeypatch):
     """A cache directory that cannot be made (here a file is in its way) costs the disk cache, not
     the composition."""
@@ -292,6 +284,7 @@ def test_an_unwritable_cache_compiles_in_memory(robot, tmp_path, monkeypatch):
     blocked.write_text("")
     monkeypatch.setenv("QPSERVO_CACHE", str(blocked))
     monkeypatch.setattr(composed, "COMPOSE_AFTER", 1)
-    assembly = QPAssembly([qs.qp.DampingObjective(1.0)], [HalfRows()])
+    # two of the limits: a layout no other test composes, so its function is compiled here
+    assembly = QPAssembly([qs.qp.DampingObjective(1.0)], [DiagonalRows(0.5), DiagonalRows(0.5)])
     problem = assembly.build(StepContext(robot, robot.q_home, dt=DT))
-    assert assembly.composed and problem.G[0, 0] == 0.5 and problem.h.tolist() == [0.3]
+    assert assembly.composed and problem.G[:, 0].tolist() == [0.5, 0.5] and problem.h.tolist() == [0.3, 0.3]
