@@ -257,22 +257,22 @@ def test_composed_module_is_cached_and_named_by_the_kernels_sources(tmp_path):
     env = dict(os.environ, QPSERVO_CACHE=str(tmp_path / "cache"), PYTHONPATH=os.pathsep.join(
         [str(tmp_path), os.environ.get("PYTHONPATH", "")] + sys.path))
 
-    def run(bound, compose_after=1):
+    def run_script(bound, compose_after=1):
         (tmp_path / "user_kernel.py").write_text(textwrap.dedent(KERNEL_MODULE.format(bound=bound)))
         out = subprocess.run([sys.executable, str(tmp_path / "script.py"), str(compose_after)], env=env,
                              capture_output=True, text=True, timeout=300, check=True)
         return json.loads(out.stdout.strip().splitlines()[-1])
 
-    first = run(0.5)
+    first = run_script(0.5)
     assert first == {"composed": True, "h": [0.5, 0.5]}
     folder = tmp_path / "cache" / "composed"
     modules = sorted(p.name for p in folder.rglob("qpservo_composed_*.py"))
     assert len(modules) == 1
     assert list(folder.rglob("*.nbi")), "numba's cache index of the composed function"
-    assert run(0.5, compose_after=32) == first  # cached: composed at the first build, not the 32nd
+    assert run_script(0.5, compose_after=32) == first  # cached: composed at the first build, not the 32nd
     assert sorted(p.name for p in folder.rglob("qpservo_composed_*.py")) == modules  # loaded, not new
-    assert run(0.75, compose_after=32) == {"composed": False, "h": [0.75, 0.75]}  # a new kernel: one by one
-    second = run(0.75)
+    assert run_script(0.75, compose_after=32) == {"composed": False, "h": [0.75, 0.75]}  # a new kernel: one by one
+    second = run_script(0.75)
     assert second == {"composed": True, "h": [0.75, 0.75]}  # the new kernel, not the cached one
     assert len(list(folder.rglob("qpservo_composed_*.py"))) == 2
 

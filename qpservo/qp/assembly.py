@@ -242,7 +242,7 @@ class QPAssembly:
             self._builds += 1
             after = composed.COMPOSE_AFTER
             if after is not None and (self._builds == 1 or self._builds == after):
-                found = self._compose(compile=self._builds >= after)
+                found = self._compose(compile_new=self._builds >= after)
         if found is not None:
             function, offsets, python_fills, methods = found
             for fill, views in python_fills:
@@ -260,11 +260,11 @@ class QPAssembly:
             intersect_boxes(self._box_lower, self._box_upper, *self.hard_box)
         return self.problem
 
-    def _compose(self, compile: bool = True):
+    def _compose(self, compile_new: bool = True):
         """Compose the kernels of this layout into one compiled call (:mod:`qpservo.qp.composed`):
         from this build on, terms without a kernel fill in Python first, then one call runs every
         kernel, the box intersection and the finiteness check. Returns what :meth:`build` calls, or
-        ``None`` without numba (or, with ``compile=False``, when the function would have to be
+        ``None`` without numba (or, with ``compile_new=False``, when the function would have to be
         compiled)."""
         layout = self.layout
         python_fills, entries, kernels, methods, slots = [], [], [], [], []
@@ -295,7 +295,7 @@ class QPAssembly:
                 methods.append(limit.bounds_kernel_args if box else limit.row_kernel_args)
                 slots.append(slot)
         function = composed.compose(entries, kernels, objectives_composed, bool(layout.n_w) and objectives_composed,
-                                    bool(layout.n_box), compile)
+                                    bool(layout.n_box), compile_new)
         if function is not None:
             self._composed = (function, composed.offsets(layout, slots), tuple(python_fills), tuple(methods))
         return self._composed

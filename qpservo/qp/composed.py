@@ -117,10 +117,10 @@ def arity(kernel, views: int) -> int:
     return len(inspect.signature(function).parameters) - views
 
 
-def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool, compile: bool = True):
+def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool, compile_new: bool = True):
     """The compiled ``composed(buf, o, *args)`` of the entries ``(role, arity)`` and their kernels
-    (module docstring); ``None`` without numba, or with ``compile=False`` when the function is neither
-    compiled in this process nor written in the cache directory."""
+    (module docstring); ``None`` without numba, or with ``compile_new=False`` when the function is
+    neither compiled in this process nor written in the cache directory."""
     if not COMPILED:
         return None
     src = source(entries, zero_objectives, soft, boxes)
@@ -129,7 +129,7 @@ def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool, co
     function = _FUNCTIONS.get(key)
     if function is None:
         digest = _digest(src, kernels, names)
-        if not compile and (digest is None or not _module_path(digest).exists()):
+        if not compile_new and (digest is None or not _module_path(digest).exists()):
             return None
         function = _FUNCTIONS[key] = _load(src, kernels, digest)
     return function
@@ -150,12 +150,17 @@ def _version_dir() -> Path:
     return cache_dir() / _source_hash(Path(__file__).resolve().parent.parent)[:16]
 
 
+def _is_version(name: str) -> bool:
+    """Whether a folder name is a version folder's (16 hexadecimal digits)."""
+    return len(name) == 16 and all(ch in "0123456789abcdef" for ch in name)
+
+
 def _made_version_dir(folder: Path) -> None:
     """Create this version's folder, marked as the newest, and remove all but the
     :data:`KEEP_VERSIONS` newest version folders."""
     folder.mkdir(parents=True, exist_ok=True)
     os.utime(folder)
-    siblings = [d for d in folder.parent.iterdir() if d.is_dir() and d != folder and len(d.name) == 16]
+    siblings = [d for d in folder.parent.iterdir() if d.is_dir() and d != folder and _is_version(d.name)]
     siblings.sort(key=lambda d: d.stat().st_mtime, reverse=True)
     for old in siblings[KEEP_VERSIONS - 1:]:
         shutil.rmtree(old, ignore_errors=True)

@@ -70,5 +70,5 @@ class JointAccelerationLimit(BoxLimit):
             found = self._step = (self._a_max, dt, n, step)
         prev = context.q_dot_prev
         if prev is None:
-            return found[3], False, found[3]
+            return found[3], False, found[3]  # (any array of the shape: not read)
         return prev, True, found[3]
