@@ -28,6 +28,7 @@ import numpy as np
 
 from ._compiled import COMPILED, compiled
 from ._validation import _finite_entries, all_finite
+from .errors import InvalidShapeError
 
 #: Largest smaller side m = min(k, n) solved by the Jacobi kernel, and largest p m^2 (p = max(k, n),
 #: the QR's work): LAPACK above (measured: Jacobi 8 x 7 ~9 us vs LAPACK ~35; even at 2048 x 7 and
@@ -361,6 +362,55 @@ def first_nonfinite(A, B):
     if not _finite_entries(A):
         return 1
     return 0 if _finite_entries(B) else 2
+
+
+@compiled
+def _difference_into(a, b, out):
+    """``out = a - b`` (see :func:`difference`)."""
+    for i in range(a.shape[0]):
+        out[i] = a[i] - b[i]
+
+
+def difference(a, b):
+    """``a - b`` for 1-D float arrays of one shape (k,), the result a new array: one compiled pass.
+    At a step's sizes numpy's subtraction is dominated by its ufunc machinery, which in a control
+    step cost ~4-10 us in sequence against a fraction of that for this loop (measured at 4 points:
+    the task error)."""
+    if a.shape != b.shape or a.ndim != 1:
+        raise InvalidShapeError(f"difference of arrays of shapes {a.shape} and {b.shape}: (k,) and (k,) expected")
+    out = np.empty(a.shape[0])
+    _difference_into(a, b, out)
+    return out
+
+
+#: Rows of A up to which :func:`product` multiplies by loops (BLAS beyond: measured faster from
+#: ~16-32 rows of 6 columns).
+PRODUCT_LOOP_ROWS = 16
+
+
+@compiled
+def _product_into(A, B, out):
+    """``out = A @ B`` (see :func:`product`)."""
+    k, m = A.shape
+    if k > PRODUCT_LOOP_ROWS:
+        np.dot(A, B, out)
+        return
+    for r in range(k):
+        for c in range(B.shape[1]):
+            s = 0.0
+            for i in range(m):
+                s += A[r, i] * B[i, c]
+            out[r, c] = s
+
+
+def product(A, B):
+    """``A @ B`` for 2-D float64 A (k, m), B (m, n): one compiled call, by loops up to
+    :data:`PRODUCT_LOOP_ROWS` rows and BLAS beyond (e.g. the task Jacobian :math:`L J_c`, k = 2N).
+    The result is made here and filled by the kernel: an array returned by a kernel is boxed at
+    each call, which cost ~5 us per step in sequence, more than the product (measured at 4 points)."""
+    out = np.empty((A.shape[0], B.shape[1]))
+    _product_into(A, B, out)
+    return out
 
 
 @compiled

@@ -14,7 +14,8 @@ from qpservo._compiled import COMPILED
 from qpservo._validation import _finite_entries, _pose_defects
 from qpservo.features.points import fill_point_interaction_matrix
 from qpservo.qp.assembly import intersect_boxes
-from qpservo.qp.context import _within, product
+from qpservo.linalg import _product_into
+from qpservo.qp.context import _within
 from qpservo.qp.fallback import _clip_into
 from qpservo.qp.lexicographic import add_null_space_projector
 from qpservo.qp.limits.barrier import damped_bounds, damped_rows
@@ -48,9 +49,11 @@ CASES = {
     "pixel_barrier": (pixel_barrier, lambda: (RNG.normal(size=(4, 2)), RNG.normal(size=(8, 7)), np.full(8, 600.0),
                                               np.tile([320.0, 240.0], 4), np.zeros(8), np.zeros((8, 7)))),
     "pixel_rows": (pixel_rows, lambda: (np.zeros((8, 7)), np.zeros(8), np.zeros(8), RNG.normal(size=(4, 2)),
-                                        RNG.normal(size=(8, 7)), np.full(8, 600.0), np.tile([320.0, 240.0], 4),
-                                        0.01, RNG.normal(size=8), RNG.normal(size=8), 0.5)),
-    "product": (product, lambda: (RNG.normal(size=(8, 6)), np.asfortranarray(RNG.normal(size=(6, 7))))),
+                                        RNG.normal(size=(8, 7)), RNG.normal(size=8), RNG.normal(size=8),
+                                        np.full(8, 600.0), np.tile([320.0, 240.0], 4), 0.01, 0.5)),
+    "product, by loops": (_product_into, lambda: (RNG.normal(size=(8, 6)), np.asfortranarray(RNG.normal(size=(6, 7))),
+                                                  np.zeros((8, 7)))),
+    "product, by BLAS": (_product_into, lambda: (RNG.normal(size=(40, 6)), RNG.normal(size=(6, 7)), np.zeros((40, 7)))),
     "identity_rows": (identity_rows, lambda: (RNG.normal(size=(7, 7)),)),
     "copy_bounds": (copy_bounds, lambda: (np.zeros(7), np.zeros(7), -RNG.uniform(size=7), RNG.uniform(size=7))),
     "acceleration_bounds": (acceleration_bounds, lambda: (np.zeros(7), np.zeros(7), RNG.normal(size=7), True,
@@ -140,12 +143,12 @@ def test_null_space_projector_is_i_minus_v_vt():
 def test_pixel_rows_is_the_pixel_barrier_then_its_damped_rows_exactly():
     xy, J = RNG.normal(size=(5, 2)), RNG.normal(size=(10, 7))
     scale, center = np.tile([600.0, 610.0], 5), np.tile([320.0, 240.0], 5)
-    k_min, k_max = RNG.normal(size=10), RNG.normal(size=10) + 5
+    y_min, y_max = RNG.normal(size=10), RNG.normal(size=10) + 5
     y, dy = np.zeros(10), np.zeros((10, 7))
     pixel_barrier(xy, J, scale, center, y, dy)
     want = np.zeros((10, 7)), np.zeros(10), np.zeros(10)
-    damped_rows(*want, y, dy, 0.01, k_min, k_max, 0.5)
+    damped_rows(*want, y, dy, 0.01, y_min, y_max, 0.5)
     got = np.zeros((10, 7)), np.zeros(10), np.zeros(10)
-    pixel_rows(*got, xy, J, scale, center, 0.01, k_min, k_max, 0.5)
+    pixel_rows(*got, xy, J, y_min, y_max, scale, center, 0.01, 0.5)
     for a, b in zip(got, want):
         np.testing.assert_array_equal(a, b)

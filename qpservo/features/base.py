@@ -10,6 +10,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import InvalidShapeError, QpServoError
+from ..linalg import difference
 
 
 def wrap_angle(a):
@@ -84,7 +85,7 @@ class Feature:
         if desired is None:
             desired = self.zero_desired()
         s, sd = self._values_with(desired)
-        e = s - sd
+        e = difference(s, sd)
         if self.angle_indices:
             mask = self.angle_mask()
             e[mask] = wrap_angle(e[mask])

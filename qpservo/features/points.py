@@ -13,6 +13,7 @@ import numpy as np
 from .._compiled import compiled
 from .._validation import as_finite, as_vector, positive_depth
 from ..errors import InvalidShapeError, InvalidValueError
+from ..linalg import difference
 from .base import Feature
 
 
@@ -236,7 +237,7 @@ class ImagePoint(Feature):
         :meth:`Feature.error`, which raises for any other ``desired``)."""
         if type(desired) is not type(self) or desired._n != self._n:
             return super().error(desired)
-        return self._s - desired._s
+        return difference(self._s, desired._s)
 
     def pixels(self, camera) -> np.ndarray:
         """Pixel coordinates (N, 2) [px] through a :class:`~qpservo.camera.PinholeCamera`."""

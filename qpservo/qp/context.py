@@ -29,6 +29,7 @@ from .._compiled import compiled
 from .._validation import all_finite, as_finite
 from ..errors import InvalidShapeError, InvalidValueError, NonFiniteError
 from ..features.points import ImagePoint
+from ..linalg import product
 
 _EYE6 = np.eye(6)
 _EYE6.flags.writeable = False
@@ -48,13 +49,6 @@ _RANGE: list = [None, None, None, None, False]
 def _within(q, lo, hi) -> bool:
     """``lo <= q <= hi`` entry by entry (False at a NaN of q)."""
     return bool(np.all((q >= lo) & (q <= hi)))
-
-
-@compiled
-def product(A, B):
-    """``A @ B`` (k, m) @ (m, n) -> (k, n) in one compiled call (BLAS, as numpy; at a step's sizes
-    numpy's own matmul dispatch costs more than the product)."""
-    return A @ B
 
 
 def check_joint_range(robot, q: np.ndarray) -> bool:

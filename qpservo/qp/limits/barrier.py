@@ -21,43 +21,23 @@ from .base import Limit, check_gain
 
 
 @compiled
-def damped_rows(G, lower, upper, y, dy_dq, dt, k_min, k_max, k):
-    """``G = dt dy/dq`` (m, n), ``lower = k_min - k y``, ``upper = k_max - k y`` (m,), in place (one
-    pass, no temporary): the row kernel of every :class:`Barrier`."""
+def damped_rows(G, lower, upper, y, dy_dq, dt, y_min, y_max, k):
+    """``G = dt dy/dq`` (m, n), ``lower = k (y_min - y)``, ``upper = k (y_max - y)`` (m,), in place
+    (one pass, no temporary): the row kernel of every :class:`Barrier`."""
     m, n = dy_dq.shape
     for r in range(m):
         for j in range(n):
             G[r, j] = dt * dy_dq[r, j]
-        ky = k * y[r]
-        lower[r] = k_min[r] - ky
-        upper[r] = k_max[r] - ky
+        lower[r] = k * (y_min[r] - y[r])
+        upper[r] = k * (y_max[r] - y[r])
 
 
 @compiled
-def damped_bounds(lower, upper, y, k_min, k_max, k):
-    """``lower = k_min - k y``, ``upper = k_max - k y`` (m,), in place."""
+def damped_bounds(lower, upper, y, y_min, y_max, k):
+    """``lower = k (y_min - y)``, ``upper = k (y_max - y)`` (m,), in place."""
     for r in range(y.shape[0]):
-        ky = k * y[r]
-        lower[r] = k_min[r] - ky
-        upper[r] = k_max[r] - ky
-
-
-class DampedInterval:
-    r"""The products ``k y_min`` and ``k y_max`` of a barrier's interval and damper factor k, kept
-    while the interval arrays and k are unchanged (so a step computes only ``k y``)."""
-
-    __slots__ = ("_key", "_k_min", "_k_max")
-
-    def __init__(self):
-        self._key = None
-
-    def __call__(self, y_min, y_max, k: float) -> tuple[np.ndarray, np.ndarray]:
-        """``(k y_min, k y_max)``."""
-        key = self._key
-        if key is None or key[0] is not y_min or key[1] is not y_max or key[2] != k:
-            self._key = (y_min, y_max, k)
-            self._k_min, self._k_max = k * y_min, k * y_max
-        return self._k_min, self._k_max
+        lower[r] = k * (y_min[r] - y[r])
+        upper[r] = k * (y_max[r] - y[r])
 
 
 class Barrier(Limit):
@@ -76,7 +56,6 @@ class Barrier(Limit):
     def __init__(self, gain: float = 0.5, soft: bool = False, slack_weight: float = 1e4):
         super().__init__(soft, slack_weight)
         self.gain = gain
-        self._damped = DampedInterval()
 
     @property
     def gain(self) -> float:
@@ -92,8 +71,7 @@ class Barrier(Limit):
         raise NotImplementedError
 
     def interval(self, context) -> tuple[np.ndarray, np.ndarray]:
-        """``(y_min (m,), y_max (m,))`` (``-inf`` / ``inf`` for a missing side); return the same
-        array objects while they are unchanged (their products with the gain are kept)."""
+        """``(y_min (m,), y_max (m,))`` (``-inf`` / ``inf`` for a missing side)."""
         raise NotImplementedError
 
     def num_rows(self, context) -> int:
@@ -106,7 +84,6 @@ class Barrier(Limit):
         return (y, dy_dq, *self.interval(context))
 
     def row_kernel_args(self, context, dt: float) -> tuple:
-        """``(y, dy/dq, dt, k y_min, k y_max, k)`` of :func:`damped_rows` (:meth:`barrier_rows`)."""
+        """``(y, dy/dq, dt, y_min, y_max, gain)`` of :func:`damped_rows` (:meth:`barrier_rows`)."""
         y, dy_dq, y_min, y_max = self.barrier_rows(context)
-        k = self._gain
-        return (y, dy_dq, dt, *self._damped(y_min, y_max, k), k)
+        return (y, dy_dq, dt, y_min, y_max, self._gain)

@@ -51,7 +51,7 @@ def pixel_barrier(xy, J, scale, center, y, dy_dq):
 
 
 @compiled
-def pixel_rows(G, lower, upper, xy, J, scale, center, dt, k_min, k_max, k):
+def pixel_rows(G, lower, upper, xy, J, y_min, y_max, scale, center, dt, k):
     """The damped rows of the pixels of the points xy (N, 2) with Jacobian J (2N, n), in one pass (the
     row kernel of :class:`FieldOfViewLimit` without uncertainty): the pixel ``y`` and the rows of
     :func:`~qpservo.qp.limits.barrier.damped_rows` for ``y`` and ``dy/dq`` of :func:`pixel_barrier`,
@@ -61,9 +61,9 @@ def pixel_rows(G, lower, upper, xy, J, scale, center, dt, k_min, k_max, k):
         a = scale[r]
         for j in range(n):
             G[r, j] = dt * (a * J[r, j])
-        ky = k * (center[r] + a * xy[r // 2, r % 2])
-        lower[r] = k_min[r] - ky
-        upper[r] = k_max[r] - ky
+        y = center[r] + a * xy[r // 2, r % 2]
+        lower[r] = k * (y_min[r] - y)
+        upper[r] = k * (y_max[r] - y)
 
 
 def twist_rows(context, gain: float, y, dy_dq, lower, upper):
@@ -221,9 +221,7 @@ class FieldOfViewLimit(Barrier):
         if self._uncertainty is not None:
             return super().row_kernel_args(context, dt)
         points = context.tracked_points
-        y_min, y_max, scale, center = self._constants(points.n)
-        k = self._gain
-        return (points.xy, points.jacobian, scale, center, dt, *self._damped(y_min, y_max, k), k)
+        return (points.xy, points.jacobian, *self._constants(points.n), dt, self._gain)
 
     def barrier_rows(self, context):
         y, dy_dq = self.barrier(context)

@@ -66,10 +66,9 @@ class JointPositionLimit(BoxLimit, Barrier):
     bounds_kernel = staticmethod(damped_bounds)
 
     def bounds_kernel_args(self, context, dt: float) -> tuple:
-        """``(q, k q_min, k q_max, k)`` with ``k = gain / dt``: the damped bounds
+        """``(q, q_min, q_max, k)`` with ``k = gain / dt``: the damped bounds
         ``k (q_min - q) <= q_dot <= k (q_max - q)`` [rad/s]."""
-        q = context.q
-        if q.shape != self._bounds[0].shape:
-            raise InvalidShapeError(f"JointPositionLimit has {self._bounds[0].shape[0]} joints, q {q.shape[0]}")
-        k = self._gain / dt
-        return (q, *self._damped(*self._bounds, k), k)
+        q, (q_min, q_max) = context.q, self._bounds
+        if q.shape != q_min.shape:
+            raise InvalidShapeError(f"JointPositionLimit has {q_min.shape[0]} joints, q {q.shape[0]}")
+        return (q, q_min, q_max, self._gain / dt)

@@ -159,6 +159,18 @@ def _addresses(H, c, A, upper, lower, sense, out):
             sense.ctypes.data, out.ctypes.data)
 
 
+@compiled
+def _copy_finite(source, out, n) -> bool:
+    """``out[:] = source`` (one pass) and whether ``source[:n]`` (x) is finite."""
+    finite = True
+    for i in range(source.shape[0]):
+        v = source[i]
+        out[i] = v
+        if i < n and not (abs(v) < np.inf):  # a NaN fails the comparison
+            finite = False
+    return finite
+
+
 def _c_array(a: np.ndarray) -> np.ndarray:
     """``a`` itself when DAQP can read it in place (C-contiguous, aligned, writeable float64), else a
     converted copy."""
@@ -216,35 +228,39 @@ class DaqpSolver(Solver):
         self._bound = None  # the arrays (and sense) of the last bind, None: bind again
 
     def solve(self, problem: QPProblem) -> SolverResult:
-        nx, m, p = structure = (problem.c.shape[0], problem.G.shape[0], problem.A.shape[0])
-        if self._structure != structure:
-            self._structure = structure
-            self._sense = np.zeros(nx + m + p, dtype=np.intc)
-            self._sense[nx + m :] = _EQUALITY
         H, c, A = problem.H, problem.c, problem.G
-        upper, lower = problem.stacked_bounds()
-        if p:
-            A = np.vstack([A, problem.A])
-            upper = np.concatenate([upper, problem.b])
-            lower = np.concatenate([lower, problem.b])
+        upper, lower = problem.stacked or problem.stacked_bounds()
         try:
             bound = self._bound
             if (bound is None or bound[0] is not H or bound[1] is not c or bound[2] is not A
-                    or bound[3] is not upper or bound[4] is not lower or bound[5] is not self._sense):
-                self._bind(H, c, A, upper, lower)
-            exitflag, iterations, x, lam = self._call()
+                    or bound[3] is not upper or bound[4] is not lower or problem.A.shape[0]):
+                self._bind_problem(problem, H, c, A, upper, lower)
+            exitflag, iterations, x, lam, finite = self._call()
         except SOLVER_FAILURES as exc:
             self.reset()
             return exception_result(exc)
         status, raw = _EXIT.get(exitflag) or ("numerical_error", f"exitflag {exitflag}")
-        found = exitflag >= 1
-        if found and not all_finite(x):
-            found, status, raw = False, "non_finite", f"{raw} (non-finite solution)"
-        if not found:
+        if exitflag < 1 or not finite:
+            if exitflag >= 1:
+                status, raw = "non_finite", f"{raw} (non-finite solution)"
             self.reset()  # nothing of a failed solve is kept
             # DAQP leaves x and lam unwritten when it finds no solution
             return SolverResult(None, False, status, iterations=iterations, raw_status=raw)
-        return SolverResult(x, True, status, iterations=iterations, raw_status=raw, stacked=(lam, nx, m))
+        return SolverResult(x, True, status, iterations=iterations, raw_status=raw, stacked=(lam, self._nx, A.shape[0]))
+
+    def _bind_problem(self, problem: QPProblem, H, c, A, upper, lower) -> None:
+        """Bind a problem whose arrays are not the bound ones: its equalities appended as rows, and
+        ``sense`` made again when the structure (nx, m, p) changed."""
+        nx, m, p = structure = (c.shape[0], A.shape[0], problem.A.shape[0])
+        if self._structure != structure:
+            self._structure = structure
+            self._sense = np.zeros(nx + m + p, dtype=np.intc)
+            self._sense[nx + m :] = _EQUALITY
+        if p:
+            A = np.vstack([A, problem.A])
+            upper = np.concatenate([upper, problem.b])
+            lower = np.concatenate([lower, problem.b])
+        self._bind(H, c, A, upper, lower)
 
     def _bind(self, H, c, A, upper, lower) -> None:
         """Check the shapes, take contiguous float64 copies of the arrays DAQP cannot read in place, and
@@ -266,21 +282,21 @@ class DaqpSolver(Solver):
             problem.A = pA if rows else None
             problem.sense, problem.break_points, problem.nh, problem.problem_type = ps, None, 0, 0
             result.x, result.lam = po, po + nx * out.itemsize
-        self._out = out  # with self._arrays and self._sense: every array the structs point at
+        self._out, self._nx = out, nx  # with self._arrays and self._sense: every array the structs point at
         # A converted copy holds the values of this call only: bind again next time.
         reusable = all(a is b for a, b in zip(arrays, given))
-        self._bound = given + (sense,) if reusable else None
+        self._bound = given if reusable else None
 
     def _call_python(self):
-        """``(exitflag, iterations, x, lam)`` of ``daqp.solve`` on the bound arrays."""
+        """``(exitflag, iterations, x, lam, x is finite)`` of ``daqp.solve`` on the bound arrays."""
         x, _, exitflag, info = daqp.solve(*self._arrays, self._sense, **self.settings)
-        return exitflag, info["iterations"], x, info["lam"]
+        return exitflag, info["iterations"], x, info["lam"], exitflag < 1 or all_finite(x)
 
     def _call_c(self):
-        """``(exitflag, iterations, x, lam)`` of ``daqp_quadprog`` on the bound structs."""
+        """``(exitflag, iterations, x, lam, x is finite)`` of ``daqp_quadprog`` on the bound structs."""
         result = self._result
         result.iter = 0  # not written when DAQP's setup fails
         self._quadprog(*self._refs)
-        out = self._out.copy()  # the caller may keep x and lam past the next solve
-        nx = self._problem.n
-        return result.exitflag, result.iter, out[:nx], out[nx:]
+        nx, out = self._nx, np.empty(self._out.shape[0])  # the caller may keep x and lam past the next solve
+        finite = _copy_finite(self._out, out, nx)
+        return result.exitflag, result.iter, out[:nx], out[nx:], finite
