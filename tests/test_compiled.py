@@ -13,8 +13,8 @@ import pytest
 from qpservo._compiled import COMPILED
 from qpservo._validation import _finite_entries, _pose_defects
 from qpservo.features.points import fill_point_interaction_matrix
-from qpservo.qp.assembly import intersect_boxes
 from qpservo.linalg import _product_into
+from qpservo.qp.assembly import intersect_boxes
 from qpservo.qp.context import _within
 from qpservo.qp.fallback import _clip_into
 from qpservo.qp.lexicographic import add_null_space_projector
