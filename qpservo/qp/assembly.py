@@ -161,34 +161,28 @@ class QPAssembly:
             (type(limit).fill_bounds is BoxLimit.fill_bounds and type(limit).fill_rows is BoxLimit.fill_rows)
             if box else type(limit).fill_rows is Limit.fill_rows
             for limit, box in zip(self.limits, self._boxes))
+        self._probes = tuple(zip(self.limits, self._boxes, self._kernel_limits))
         self._key = None
         self.layout: Layout | None = None
         self._pending = None  # weak reference to the last snapshot that shares the buffer
-        self._composed = None  # (function, offsets, Python fills, kernel-argument methods) once composed
+        self._composed = None  # (caller, function, offsets, Python fills, kernel-argument methods) once composed
         self._finite = None  # the composed call's finiteness check of this build
 
     def _layout_key(self, context) -> tuple:
-        """``(n, kind_1, count_1, kind_2, count_2, ...)`` of this step: each limit's kind (a soft
-        flag may change between steps) and row count (the number of tracked points may)."""
-        soften = self.soften
-        key = [context.nv]
-        for limit, box, kernel in zip(self.limits, self._boxes, self._kernel_limits):
-            if limit.soft or (soften and limit.relaxable):
-                key += (SOFT, limit.num_rows(context))
-            elif box:
-                key += (BOX, context.nv)
-            else:
-                key += (HARD, limit.num_rows(context))
-            if kernel:  # a kernel may depend on the term's parameters (a field of view's uncertainty)
-                key.append(limit.bounds_kernel if box else limit.row_kernel)
+        """``(n, kind_1, count_1, kernel_1, kind_2, ...)`` of this step: each limit's kind (a soft flag
+        may change between steps), row count (the number of tracked points may) and kernel (``None``
+        for a term filled in Python; a kernel may depend on the term's parameters, as a field of
+        view's on its uncertainty)."""
+        soften, n = self.soften, context.nv
+        key = [n]
+        for limit, box, kernel in self._probes:
+            soft = limit.soft or (soften and limit.relaxable)
+            key += (SOFT if soft else BOX if box else HARD, n if box and not soft else limit.num_rows(context),
+                    (limit.bounds_kernel if box else limit.row_kernel) if kernel else None)
         return tuple(key)
 
     def _configure(self, key: tuple) -> None:
-        n, kinds, counts, i = key[0], [], [], 1
-        for kernel in self._kernel_limits:
-            kinds.append(key[i])
-            counts.append(key[i + 1])
-            i += 3 if kernel else 2
+        n, kinds, counts = key[0], key[1::3], key[2::3]
         layout = self.layout = Layout(n, self.limits, kinds, counts)
         self._key = key
         self._builds, self._composed = 0, None
@@ -244,13 +238,10 @@ class QPAssembly:
             if after is not None and (self._builds == 1 or self._builds == after):
                 found = self._compose(compile_new=self._builds >= after)
         if found is not None:
-            function, offsets, python_fills, methods = found
+            call, function, offsets, python_fills, methods = found
             for fill, views in python_fills:
                 fill(context, dt, *views)
-            args = [self.buffer, offsets]
-            for method in methods:
-                args += method(context, dt)
-            self._finite = function(*args)
+            self._finite = call(function, self.buffer, offsets, methods, context, dt)
             return self.problem
         self._finite = None
         self._python_objectives(context, dt)
@@ -297,7 +288,8 @@ class QPAssembly:
         function = composed.compose(entries, kernels, objectives_composed, bool(layout.n_w) and objectives_composed,
                                     bool(layout.n_box), compile_new)
         if function is not None:
-            self._composed = (function, composed.offsets(layout, slots), tuple(python_fills), tuple(methods))
+            self._composed = (composed.caller(len(methods)), function, composed.offsets(layout, slots),
+                              tuple(python_fills), tuple(methods))
         return self._composed
 
     def _python_objectives(self, context, dt) -> None:

@@ -54,6 +54,7 @@ _SOFT_COPY = ["buf[o[4]:o[4] + nx * nx].reshape((nx, nx))[:n, :n] = Hq", "buf[o[
 _HEADER = "from numba import njit\n\n\n@njit(cache=True, nogil=True)\n"
 _FUNCTIONS: dict = {}  # (source, kernel names) -> compiled function (this process)
 _SOURCE_HASHES: dict = {}  # module file -> hash of its source
+_CALLERS: dict = {}  # number of kernel-argument methods -> caller
 
 
 def offsets(layout, slots) -> np.ndarray:
@@ -109,6 +110,22 @@ def source(entries, zero_objectives: bool, soft: bool, boxes: bool) -> str:
         body.append("intersect_boxes(box[0], box[1], lower[:n], upper[:n])")
     body.append("return finite_entries(buf[:o[11]])")
     return f"def composed({params}):\n" + "".join(f"    {line}\n" for line in body)
+
+
+def caller(count: int):
+    """``call(function, buffer, offsets, methods, context, dt)``: the composed ``function`` called
+    with the arguments the ``count`` kernel-argument ``methods`` return for this step, in one
+    expression (a Python function generated once per count: no list built argument by argument)."""
+    found = _CALLERS.get(count)
+    if found is None:
+        names = [f"m{i}" for i in range(count)]
+        unpack = f"    {', '.join(names)}{',' if count == 1 else ''} = methods\n" if count else ""
+        args = "".join(f", *{name}(context, dt)" for name in names)
+        namespace: dict = {}
+        exec(f"def call(function, buffer, offsets, methods, context, dt):\n{unpack}"  # noqa: S102 - our own source
+             f"    return function(buffer, offsets{args})\n", namespace)
+        found = _CALLERS[count] = namespace["call"]
+    return found
 
 
 def arity(kernel, views: int) -> int:
