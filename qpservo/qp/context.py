@@ -31,6 +31,7 @@ from ..errors import InvalidShapeError, InvalidValueError, NonFiniteError
 from ..features.points import ImagePoint
 from ..linalg import product
 
+_FLOAT = np.dtype(float)
 _EYE6 = np.eye(6)
 _EYE6.flags.writeable = False
 
@@ -123,7 +124,7 @@ class StepContext:
     """
 
     __slots__ = ("robot", "q", "nv", "task", "dt", "fMc", "keep_visible", "feedforward", "q_dot_prev",
-                 "memo", "_gain", "_gain_value", "_Jc", "_e", "_L", "_J", "_points", "_poses", "_jacobians")
+                 "memo", "_gain", "_gain_value", "_Jc", "_e", "_L", "_J", "_points", "_links")
 
     def __init__(self, robot, q, task=None, dt: float = 0.01, gain=0.0, fMc=None, keep_visible=None,
                  feedforward=None, q_dot_prev=None):
@@ -139,8 +140,7 @@ class StepContext:
         self.feedforward = feedforward
         self._gain, self._gain_value = gain, None
         self._Jc = self._e = self._L = self._J = self._points = None
-        self._poses: dict = {}
-        self._jacobians: dict = {}
+        self._links: dict | None = None  # link poses and Jacobians, made at the first query
         #: per-step scratch space for terms (keyed by the term), e.g. a user limit's computed rows
         self.memo: dict = {}
 
@@ -153,23 +153,27 @@ class StepContext:
                 Jc = self.robot.camera_jacobian(self.q)
             else:
                 Jc = self.robot.eye_to_hand_jacobian(_EYE6, self.q, self.fMc)
-            self._Jc = np.asarray(Jc, dtype=float).reshape(6, self.nv)
+            if Jc.__class__ is not np.ndarray or Jc.dtype != _FLOAT or Jc.shape != (6, self.nv):
+                Jc = np.asarray(Jc, dtype=float).reshape(6, self.nv)
+            self._Jc = Jc
         return self._Jc
 
     def frame_pose(self, frame: str) -> np.ndarray:
         """Pose ``fMx`` (4, 4) [m] of a robot frame (body or site) in the base frame (cached)."""
-        pose = self._poses.get(frame)
-        if pose is None:
-            pose = self._poses[frame] = np.asarray(self.robot.frame_pose(self.q, frame))
-        return pose
+        return self._link(("pose", frame), self.robot.frame_pose, frame)
 
     def frame_jacobian(self, frame: str, reference: str = "local") -> np.ndarray:
         """Jacobian (6, n) of a robot frame, pinocchio ``reference`` convention (cached)."""
-        key = (frame, reference)
-        J = self._jacobians.get(key)
-        if J is None:
-            J = self._jacobians[key] = np.asarray(self.robot.frame_jacobian(self.q, frame, reference))
-        return J
+        return self._link(("jacobian", frame, reference), self.robot.frame_jacobian, frame, reference)
+
+    def _link(self, key: tuple, query, *args) -> np.ndarray:
+        links = self._links
+        if links is None:
+            links = self._links = {}
+        found = links.get(key)
+        if found is None:
+            found = links[key] = np.asarray(query(self.q, *args))
+        return found
 
     # -- the task ----------------------------------------------------------------------------
     @property
