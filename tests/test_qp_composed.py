@@ -68,6 +68,15 @@ def setup_terms(robot, name):
         J = np.zeros((2, robot.nq))
         J[0, 0] = J[1, 6] = 1.0
         return base + [Band()], [qs.LinearObjective(J, [0.2, -0.1], weight=0.3)]
+    if name == "wheel rows, forward speed, callable linear task":  # every other shipped term's kernel
+        def J(context):
+            return context.camera_jacobian[:2]
+
+        def b(context):
+            return -0.5 * context.error[:2]
+
+        return (base + [qs.WheelSpeedLimit(wheel_radius=0.1, track=0.4, wheel_speed_max=40.0)],
+                [qs.LinearObjective(J, b, weight=0.3), qs.ForwardSpeedObjective(0.05, weight=0.5)])
     if name == "uncertainty":
         fov.uncertainty = qs.Uncertainty(focal=0.02, depth=0.1)
         return base, []
@@ -108,7 +117,8 @@ def run(robot, name, monkeypatch, compose_after):
     return out
 
 
-@pytest.mark.parametrize("name", ["default", "posture and acceleration", "soft", "user terms", "uncertainty"])
+@pytest.mark.parametrize("name", ["default", "posture and acceleration", "soft", "user terms", "uncertainty",
+                                  "wheel rows, forward speed, callable linear task"])
 def test_composed_build_is_the_kernels_one_by_one_bit_for_bit(robot, name, made, monkeypatch):
     one_by_one = run(robot, name, monkeypatch, compose_after=None)
     assert not made

@@ -155,6 +155,19 @@ def test_changing_an_objective_after_the_first_step_changes_the_command(robot, n
     assert np.abs(a.q_dot - b.q_dot).max() > 1e-5
 
 
+@pytest.mark.parametrize("attr", ["track", "wheel_radius"])
+def test_a_changed_wheel_geometry_reaches_the_rows(robot, attr):
+    limit = qs.WheelSpeedLimit(wheel_radius=0.05, track=0.26, wheel_speed_max=10.0)
+    law = law_with(robot, [limit])
+    task = task_at()
+    before = law.step(task, robot, robot.q_home).problem.G[:, :2].copy()
+    setattr(limit, attr, 2.0 * getattr(limit, attr))
+    after = law.step(task, robot, robot.q_home).problem.G[:, :2]
+    r, b = limit.wheel_radius, limit.track
+    np.testing.assert_allclose(after, np.array([[1.0, -b / 2], [1.0, b / 2]]) / r)
+    assert not np.allclose(before, after)
+
+
 @pytest.mark.parametrize(("make", "attr", "bad"), [
     (lambda r: qs.JointPositionLimit(r), "q_max", None),
     (lambda r: qs.JointVelocityLimit(r), "v_max", -1.0),
@@ -166,6 +179,8 @@ def test_changing_an_objective_after_the_first_step_changes_the_command(robot, n
     (lambda r: qs.PostureObjective(), "rate", -1.0),
     (lambda r: qs.PostureObjective(), "weight", np.nan),
     (lambda r: qs.LinearObjective(np.eye(7), np.zeros(7)), "b", [np.inf] * 7),
+    (lambda r: qs.WheelSpeedLimit(wheel_radius=0.05, track=0.26, wheel_speed_max=10.0), "track", -0.1),
+    (lambda r: qs.WheelSpeedLimit(wheel_radius=0.05, track=0.26, wheel_speed_max=10.0), "wheel_radius", 0.0),
 ])
 def test_a_bad_change_is_refused(robot, make, attr, bad):
     term = make(robot)

@@ -15,9 +15,21 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..._compiled import compiled
 from ..._validation import positive_number
 from ...errors import InvalidValueError
 from .base import Limit
+
+
+@compiled
+def wheel_rows(G, lower, upper, rows, w_max):
+    """``G = [rows, 0]`` (2, n), ``-w_max <= G q_dot <= w_max``: the row kernel of
+    :class:`WheelSpeedLimit` (``rows`` (2, 2): the wheels' speeds per (v, omega))."""
+    for r in range(G.shape[0]):
+        for j in range(G.shape[1]):
+            G[r, j] = rows[r, j] if j < 2 else 0.0
+        lower[r] = -w_max
+        upper[r] = w_max
 
 
 class WheelSpeedLimit(Limit):
@@ -30,8 +42,8 @@ class WheelSpeedLimit(Limit):
         wheel_speed_max: [rad/s], > 0.
         soft, slack_weight: see :class:`~qpservo.qp.limits.base.Limit` (rows in [rad/s]).
 
-    Not relaxable (actuator bounds, as the joint velocity box). ``wheel_speed_max`` may be reassigned
-    between steps (checked again).
+    Not relaxable (actuator bounds, as the joint velocity box). ``wheel_radius``, ``track`` and
+    ``wheel_speed_max`` may be reassigned between steps (checked again; the rows follow).
     """
 
     relaxable = False
@@ -43,12 +55,30 @@ class WheelSpeedLimit(Limit):
         if robot is None and None in (wheel_radius, track, wheel_speed_max):
             raise InvalidValueError("WheelSpeedLimit needs a robot or wheel_radius [m], track [m] and "
                                     "wheel_speed_max [rad/s]")
-        r = robot.wheel_radius if wheel_radius is None else wheel_radius
-        b = robot.track if track is None else track
-        self.wheel_radius = positive_number("WheelSpeedLimit wheel_radius [m]", r)
-        self.track = positive_number("WheelSpeedLimit track [m]", b)
+        self._rows = None
+        self.wheel_radius = robot.wheel_radius if wheel_radius is None else wheel_radius
+        self.track = robot.track if track is None else track
         self.wheel_speed_max = robot.wheel_speed_max if wheel_speed_max is None else wheel_speed_max
-        self._rows = np.array([[1.0, -0.5 * self.track], [1.0, 0.5 * self.track]]) / self.wheel_radius
+
+    @property
+    def wheel_radius(self) -> float:
+        """Wheel radius r [m], > 0."""
+        return self._radius
+
+    @wheel_radius.setter
+    def wheel_radius(self, value) -> None:
+        self._radius = positive_number("WheelSpeedLimit wheel_radius [m]", value)
+        self._rows = None  # the rows follow the geometry
+
+    @property
+    def track(self) -> float:
+        """Distance b [m] between the wheels, > 0."""
+        return self._track
+
+    @track.setter
+    def track(self, value) -> None:
+        self._track = positive_number("WheelSpeedLimit track [m]", value)
+        self._rows = None
 
     @property
     def wheel_speed_max(self) -> float:
@@ -62,13 +92,17 @@ class WheelSpeedLimit(Limit):
     def num_rows(self, context) -> int:
         return 2
 
-    def fill_rows(self, context, dt: float, G: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
+    row_kernel = staticmethod(wheel_rows)
+
+    def row_kernel_args(self, context, dt: float) -> tuple:
+        """``(rows (2, 2), wheel_speed_max)``: the wheels' speeds [rad/s] per (v [m/s], omega [rad/s])."""
         if context.nv < 2:
             raise InvalidValueError(f"WheelSpeedLimit needs the inputs (v, omega, ...), got {context.nv} columns")
-        G[:] = 0.0
-        G[:, :2] = self._rows
-        lower[:] = -self._w_max
-        upper[:] = self._w_max
+        rows = self._rows
+        if rows is None:
+            half = 0.5 * self._track
+            rows = self._rows = np.array([[1.0, -half], [1.0, half]]) / self._radius
+        return rows, self._w_max
 
     def row_label(self, row: int, context=None, side: str = "upper") -> str:
         return f"{self.name}[{('left', 'right')[row]} wheel {'max' if side == 'upper' else 'min'}]"

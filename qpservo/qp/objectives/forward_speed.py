@@ -7,11 +7,17 @@ odometry to move at a constant velocity) as a QP term: ``H[0, 0] += w``, ``c[0] 
 
 from __future__ import annotations
 
-import numpy as np
-
+from ..._compiled import compiled
 from ..._validation import as_finite
 from ...errors import InvalidValueError
 from .base import Objective, as_weight
+
+
+@compiled
+def add_forward_speed(H, c, w, speed):
+    """``H[0, 0] += w``, ``c[0] -= w speed``: the kernel of :class:`ForwardSpeedObjective`."""
+    H[0, 0] += w
+    c[0] -= w * speed
 
 
 class ForwardSpeedObjective(Objective):
@@ -51,8 +57,8 @@ class ForwardSpeedObjective(Objective):
     def speed(self, value: float) -> None:
         self._speed = float(as_finite("ForwardSpeedObjective speed [m/s]", value, shape=()))
 
-    def fill(self, context, dt: float, H: np.ndarray, c: np.ndarray) -> None:
-        """``H[0, 0] += w``, ``c[0] -= w v*``."""
-        w = self._weight
-        H[0, 0] += w
-        c[0] -= w * self._speed
+    kernel = staticmethod(add_forward_speed)
+
+    def kernel_args(self, context, dt: float) -> tuple:
+        """``(w, v*)``: ``H[0, 0] += w``, ``c[0] -= w v*``."""
+        return self._weight, self._speed

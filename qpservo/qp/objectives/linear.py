@@ -7,8 +7,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..._compiled import compiled
 from ..._validation import as_finite
-from .base import Objective, ObjectiveTerms
+from ...errors import InvalidShapeError
+from .base import Objective, add_least_squares
+
+
+@compiled
+def add_linear(H, c, J, W, b, unit_weight):
+    """``H += J^T W J``, ``c -= J^T W b``: the kernel of :class:`LinearObjective`."""
+    add_least_squares(J, W, b, H, c, unit_weight)
 
 
 class LinearObjective(Objective):
@@ -19,6 +27,8 @@ class LinearObjective(Objective):
         b: (r,) target rate, or a callable ``b(context) -> (r,)``.
         weight: scalar or (r,) weights.
     """
+
+    _rows = None  # (weight, r, W (r,), W is all ones)
 
     def __init__(self, J, b, weight=1.0):
         super().__init__(weight)
@@ -42,7 +52,21 @@ class LinearObjective(Objective):
     def b(self, value) -> None:
         self._b = value if callable(value) else as_finite("b", value, ndim=1)
 
-    def compute_qp_objective(self, context, dt: float) -> ObjectiveTerms:
-        J = self._J(context) if callable(self._J) else self._J
-        b = self._b(context) if callable(self._b) else self._b
-        return self.least_squares(np.asarray(J, dtype=float), np.asarray(b, dtype=float), self._weight)
+    kernel = staticmethod(add_linear)
+
+    def kernel_args(self, context, dt: float) -> tuple:
+        """``(J (r, n), W (r,), b (r,), W is all ones)`` of this step (a callable's J and b checked)."""
+        J, b = self._J, self._b
+        if callable(J):
+            J = as_finite("LinearObjective J(context)", J(context), ndim=2)
+        if callable(b):
+            b = as_finite("LinearObjective b(context)", b(context), ndim=1)
+        r, n = J.shape[0], context.nv
+        if J.shape[1] != n or b.shape != (r,):
+            raise InvalidShapeError(f"LinearObjective needs J ({r}, {n}) and b ({r},) for {n} joint velocities, "
+                                    f"got J {J.shape} and b {b.shape}")
+        rows = self._rows
+        if rows is None or rows[0] is not self._weight or rows[1] != r:  # kept while the weight object is
+            W = self.row_weights(self._weight, r)
+            rows = self._rows = (self._weight, r, W, bool(np.all(W == 1.0)))
+        return (np.ascontiguousarray(J, dtype=float), rows[2], np.ascontiguousarray(b, dtype=float), rows[3])
