@@ -25,7 +25,7 @@ def test_every_row_is_there(report):
     cases = _cases(rep)
     expected = [("classic law step", "-", 4), ("QP step, 4 points, 3 limits", "daqp", 4),
                 ("QP step, 4 points, 4 limits + posture", "daqp", 4), ("QP step, 1024 points, 3 limits", "daqp", 1024),
-                ("feature update only", "-", 4)]
+                ("QP step, 4 points, 3 limits, camera Jacobian given", "daqp", 4), ("feature update only", "-", 4)]
     loop = ["in-loop: recorded solve + build", "micro: recorded solve + build",
             "in-loop: controller call, first after physics", "in-loop: controller call, again at once",
             "in-loop: recorded, image mode", "in-loop, image mode: controller call, first after render",
@@ -39,6 +39,8 @@ def test_every_row_is_there(report):
     for r in rep["rows"]:
         assert r["calls"] >= 1 and r["median_us"] > 0 and r["p90_us"] >= r["min_us"]
     assert cases[("QP step, 4 points, 4 limits + posture", "daqp", 4)]["ratio_to_3_limits"] > 0
+    # the given Jacobian is the one the law computes: the same command
+    assert cases[("QP step, 4 points, 3 limits, camera Jacobian given", "daqp", 4)]["max_diff_vs_daqp"] == 0.0
 
 
 def test_qp_rows_are_optimal(report):

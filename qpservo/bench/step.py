@@ -7,7 +7,9 @@ qpbenchmark; the machine, versions, load and date recorded with them):
     ``classic law step`` (feature update + ``ClassicLaw.joint_velocity(task, cVe, eJe(q))``),
     ``QP step, 4 points, 3 limits`` (feature update + ``QPLaw.step``, DAQP; joint position dampers,
     joint velocity box, field of view with a 20 px margin), the same with a ``PostureObjective`` and a
-    ``JointAccelerationLimit`` (``QP step, 4 points, 4 limits + posture``), ``QP step, 1024 points,
+    ``JointAccelerationLimit`` (``QP step, 4 points, 4 limits + posture``), the 3-limit step with the
+    camera Jacobian given (``QP step, 4 points, 3 limits, camera Jacobian given``: like for like with
+    ViSP's step, which is given eJe; :class:`GivenJacobian`), ``QP step, 1024 points,
     3 limits`` (a 32 x 32 grid, 2048 field-of-view rows; in its own rounds alternated with ViSP's step,
     which its target ratio divides by) and ``feature update only``.
 ``in-loop``
@@ -49,6 +51,8 @@ from .visp import interleaved_with_visp, visp_unavailable_reason
 PANDA_A_MAX = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
 LOOP_SCENARIO = "panda_ibvs"
 VISP_CASE = "ViSP C++ law step (vpServo)"
+#: The 4-point QP step given the camera Jacobian, as ViSP's step is given eJe (:class:`GivenJacobian`).
+GIVEN_CASE = "QP step, 4 points, 3 limits, camera Jacobian given"
 #: The speed targets as multiples of ViSP's C++ step measured in the same run (ViSP took 8 us where
 #: the targets were set: 4-point QP step 25 us, classic step 40 us, 1024-point QP step 150 us), and
 #: the posture + acceleration-limit step as a multiple of the 3-limit step.
@@ -134,6 +138,22 @@ def qp_step_fn(law, task, robot, q, cP):
         return law.step(task, robot, q)
 
     return step
+
+
+class GivenJacobian:
+    """``robot`` with its camera Jacobian at ``q`` computed once and handed back (``camera_jacobian``),
+    as ViSP's timed step is given ``eJe`` (``set_eJe``): the like-for-like row of the step suite. The
+    other attributes the law and the limits read are the robot's."""
+
+    def __init__(self, robot, q):
+        self.robot = robot
+        self.nq, self.q_min, self.q_max, self.v_max = robot.nq, robot.q_min, robot.q_max, robot.v_max
+        self.camera_fixed, self.camera_frame, self.joint_names = robot.camera_fixed, robot.camera_frame, robot.joint_names
+        self._Jc = robot.camera_jacobian(q)
+        self._Jc.flags.writeable = False
+
+    def camera_jacobian(self, q):
+        return self._Jc
 
 
 def classic_step_fn(classic, task, robot, q, cP):
@@ -364,8 +384,9 @@ class Suite:
     def rows_step(self):
         extra_law = self.qp_law("daqp", extra=True)
         task, cP, ImagePoint = self.task, self.cP, self.qs.ImagePoint
+        given = qp_step_fn(self.qp_law("daqp"), self.task, GivenJacobian(self.robot, self.q), self.q, cP)
         fns = {"classic": self.classic_step(), "qp": self.qp_step(self.law), "extra": self.qp_step(extra_law),
-               "features": lambda: task.update(0, ImagePoint.from_points(cP))}
+               "given": given, "features": lambda: task.update(0, ImagePoint.from_points(cP))}
         t, visp = interleaved_with_visp(fns, self.repeats, rounds=5, quick=self.quick)
         self.visp_reason = visp_unavailable_reason()
         if visp is not None:
@@ -377,6 +398,7 @@ class Suite:
                  rows=int(self.problem.G.shape[0]))
         self.add("step", "QP step, 4 points, 4 limits + posture", "daqp", t["extra"], status=fns["extra"]().status,
                  ratio_to_3_limits=float(np.median(t["extra"]) / np.median(t["qp"])))
+        self.add("step", GIVEN_CASE, "daqp", t["given"], status=given().status, max_diff_vs_daqp=self.diff(given().q_dot))
         self.add("step", "feature update only", "-", t["features"])
 
     def _grid(self, points):
@@ -530,6 +552,10 @@ def targets_table(rows, visp_unavailable: str | None) -> list[str]:
             ratio = r["median_us"] / beside
             lines.append(f"| {case} | {r['median_us']:.1f} | {beside:.1f} | {ratio:.2f} | {target:.2f} | "
                          f"{'yes' if ratio <= target else 'no'} |")
+    given = _find(rows, GIVEN_CASE)
+    if given is not None:
+        lines.append(f"| {GIVEN_CASE} (like for like: ViSP's step is given eJe) | {given['median_us']:.1f} | "
+                     f"{visp['median_us']:.1f} | {given['median_us'] / visp['median_us']:.2f} | - | - |")
     extra = _find(rows, "QP step, 4 points, 4 limits + posture")
     if extra:
         ratio = extra["ratio_to_3_limits"]
