@@ -135,6 +135,7 @@ def test_composed_build_is_the_kernels_one_by_one_bit_for_bit(robot, name, made,
 
 def test_composition_follows_the_point_count_and_reuses_its_function(robot, made, monkeypatch):
     monkeypatch.setattr(composed, "COMPOSE_AFTER", 2)
+    monkeypatch.setattr(composed, "COMPOSE_IN_BACKGROUND", False)  # composed by the second build itself
     (q, task), = states(robot, 1)
     terms = ([qs.qp.VisualObjective(), qs.qp.DampingObjective(1e-3)],
              [qs.JointVelocityLimit(robot), qs.FieldOfViewLimit(CAMERA)])
@@ -298,3 +299,48 @@ def test_an_unwritable_cache_compiles_in_memory(robot, tmp_path, monkeypatch):
     assembly = QPAssembly([qs.qp.DampingObjective(1.0)], [DiagonalRows(0.5), DiagonalRows(0.5)])
     problem = assembly.build(StepContext(robot, robot.q_home, dt=DT))
     assert assembly.composed and problem.G[:, 0].tolist() == [0.5, 0.5] and problem.h.tolist() == [0.3, 0.3]
+
+
+@numba.njit(cache=True)
+def _background_rows(G, lower, upper, bound):
+    for r in range(G.shape[0]):
+        for j in range(G.shape[1]):
+            G[r, j] = 1.0 if j == r + 1 else 0.0
+        lower[r], upper[r] = -bound, bound
+
+
+class BackgroundRows(qs.Limit):
+    """A user limit whose composed function only the background test asks for."""
+
+    row_kernel = staticmethod(_background_rows)
+
+    def num_rows(self, context):
+        return 3
+
+    def row_kernel_args(self, context, dt):
+        return (0.25,)
+
+
+def test_a_new_function_compiles_in_the_background_while_the_builds_go_on(robot, tmp_path, monkeypatch):
+    monkeypatch.setenv("QPSERVO_CACHE", str(tmp_path))
+    monkeypatch.setattr(composed, "COMPOSE_AFTER", 2)
+    monkeypatch.setattr(composed, "COMPOSE_IN_BACKGROUND", True)
+    (q, task), = states(robot, 1)
+    ctx = StepContext(robot, q, task, dt=DT, gain=1.0)
+    assembly = QPAssembly([qs.qp.VisualObjective(), qs.qp.DampingObjective(1e-3)],
+                          [qs.JointVelocityLimit(robot), BackgroundRows()])
+    first = [a.copy() for a in _arrays(assembly.build(ctx))]  # one by one (nothing to load)
+    second = _arrays(assembly.build(ctx))  # asks for the compile: in a thread, this build one by one
+    assert not assembly.composed
+    for a, b in zip(first, second):
+        np.testing.assert_array_equal(a, b)
+    composed.wait_for_compiles()
+    third = _arrays(assembly.build(ctx))
+    assert assembly.composed  # the next build after the compile uses the function
+    for a, b in zip(first, third):
+        np.testing.assert_array_equal(a, b)
+    assert list(tmp_path.rglob("qpservo_composed_*.py"))  # its module is in the cache for the next process
+
+
+def _arrays(problem):
+    return [problem.H, problem.c, problem.G, problem.h_lower, problem.h, problem.lb, problem.ub]

@@ -185,7 +185,7 @@ class QPAssembly:
         n, kinds, counts = key[0], key[1::3], key[2::3]
         layout = self.layout = Layout(n, self.limits, kinds, counts)
         self._key = key
-        self._builds, self._composed = 0, None
+        self._builds, self._composed, self._pending_compose = 0, None, None
         self.buffer = np.zeros(layout.size)
         self._finite_part = self.buffer[: layout.finite_end]
         v = layout.views(self.buffer)
@@ -234,9 +234,9 @@ class QPAssembly:
         found = self._composed
         if found is None:
             self._builds += 1
-            after = composed.COMPOSE_AFTER
-            if after is not None and (self._builds == 1 or self._builds == after):
-                found = self._compose(compile_new=self._builds >= after)
+            after, builds, pending = composed.COMPOSE_AFTER, self._builds, self._pending_compose
+            if after is not None and (builds == 1 or builds == after or (pending is not None and pending.done)):
+                found = self._compose(context, compile_new=builds >= after)
         if found is not None:
             call, function, offsets, python_fills, methods = found
             for fill, views in python_fills:
@@ -251,12 +251,12 @@ class QPAssembly:
             intersect_boxes(self._box_lower, self._box_upper, *self.hard_box)
         return self.problem
 
-    def _compose(self, compile_new: bool = True):
+    def _compose(self, context, compile_new: bool = True):
         """Compose the kernels of this layout into one compiled call (:mod:`qpservo.qp.composed`):
         from this build on, terms without a kernel fill in Python first, then one call runs every
         kernel, the box intersection and the finiteness check. Returns what :meth:`build` calls, or
         ``None`` without numba (or, with ``compile_new=False``, when the function would have to be
-        compiled)."""
+        compiled; or while it compiles in the background, from this build's arguments)."""
         layout = self.layout
         python_fills, entries, kernels, methods, slots = [], [], [], [], []
         objectives_composed = all(self._kernel_objectives) and all(o.kernel is not None for o in self.objectives)
@@ -285,11 +285,16 @@ class QPAssembly:
                 kernels.append(kernel)
                 methods.append(limit.bounds_kernel_args if box else limit.row_kernel_args)
                 slots.append(slot)
+        offsets = composed.offsets(layout, slots)
+        example = None
+        if compile_new and self._builds > 1:  # a compile asked for by COMPOSE_AFTER: may go to the background
+            dt = context.dt
+            example = (self.buffer.copy(), offsets, *(a for method in methods for a in method(context, dt)))
         function = composed.compose(entries, kernels, objectives_composed, bool(layout.n_w) and objectives_composed,
-                                    bool(layout.n_box), compile_new)
-        if function is not None:
-            self._composed = (composed.caller(len(methods)), function, composed.offsets(layout, slots),
-                              tuple(python_fills), tuple(methods))
+                                    bool(layout.n_box), compile_new, example)
+        self._pending_compose = function if isinstance(function, composed.Pending) else None
+        if function is not None and self._pending_compose is None:
+            self._composed = (composed.caller(len(methods)), function, offsets, tuple(python_fills), tuple(methods))
         return self._composed
 
     def _python_objectives(self, context, dt) -> None:

@@ -19,11 +19,15 @@ qpservo's sources (the :data:`KEEP_VERSIONS` newest are kept), named by a hash o
 kernels' names and of the sources of qpservo (and of any other module that defines one of the
 kernels), so that numba's disk cache keeps its machine code across processes (a new process loads it
 in ~50 ms instead of compiling it for 1-4 s) and a change in any kernel gives a new file. Where that
-directory cannot be written, the function is compiled in memory, once per process.
+directory cannot be written, the function is compiled in memory, once per process. A compile that
+:data:`COMPOSE_AFTER` asks for after a layout's first build runs in a background thread
+(:data:`COMPOSE_IN_BACKGROUND`): the builds go on one by one meanwhile, so a loop never waits for it
+(the process waits for running compiles at exit and before a fork: :func:`wait_for_compiles`).
 """
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import importlib.util
 import inspect
@@ -31,6 +35,7 @@ import os
 import shutil
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +50,13 @@ from .._compiled import COMPILED
 #: used a few times (most of a test suite's), 1-4 s once at the 32nd build of one that runs longer.
 COMPOSE_AFTER: int | None = 32
 
+#: Compile a layout's new function (the compile that :data:`COMPOSE_AFTER` asks for at a layout's
+#: build, after its first) in a background thread: the builds go on calling the kernels one by one
+#: until it is ready, then use it (the same problem, bit for bit), so a running loop never stalls
+#: for the 1-4 s of a compile. ``False``: compile in the build that asks for it. With
+#: ``COMPOSE_AFTER = 1`` the compile is always in the first build.
+COMPOSE_IN_BACKGROUND = True
+
 #: Roles of a composed entry: an objective ``(H, c)``, a box ``(lower, upper)`` of the box buffer,
 #: rows ``(G, lower, upper)``, a box used as rows (soft): identity rows, then its bounds kernel on
 #: the rows' sides.
@@ -55,6 +67,8 @@ _HEADER = "from numba import njit\n\n\n@njit(cache=True, nogil=True)\n"
 _FUNCTIONS: dict = {}  # (source, kernel names) -> compiled function (this process)
 _SOURCE_HASHES: dict = {}  # module file -> hash of its source
 _CALLERS: dict = {}  # number of kernel-argument methods -> caller
+_PENDING: dict = {}  # (source, kernel names) -> Pending (compiling in the background)
+_FAILED: dict = {}  # (source, kernel names) -> the error of its background compile
 
 
 def offsets(layout, slots) -> np.ndarray:
@@ -134,10 +148,24 @@ def arity(kernel, views: int) -> int:
     return len(inspect.signature(function).parameters) - views
 
 
-def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool, compile_new: bool = True):
+class Pending:
+    """A function being compiled in a background thread (:data:`COMPOSE_IN_BACKGROUND`): ``done``
+    once it is compiled (or failed: :func:`compose` then raises the error)."""
+
+    __slots__ = ("done", "thread")
+
+    def __init__(self):
+        self.done, self.thread = False, None
+
+
+def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool, compile_new: bool = True,
+            example: tuple | None = None):
     """The compiled ``composed(buf, o, *args)`` of the entries ``(role, arity)`` and their kernels
     (module docstring); ``None`` without numba, or with ``compile_new=False`` when the function is
-    neither compiled in this process nor written in the cache directory."""
+    neither compiled in this process nor written in the cache directory. With ``example`` (the
+    arguments of one call, on a copy of the buffer) and :data:`COMPOSE_IN_BACKGROUND`, a function
+    to compile is compiled in a background thread on that call: a :class:`Pending` is returned, and
+    the function once it is ``done``."""
     if not COMPILED:
         return None
     src = source(entries, zero_objectives, soft, boxes)
@@ -145,11 +173,53 @@ def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool, co
     key = (src, names)
     function = _FUNCTIONS.get(key)
     if function is None:
+        pending = _PENDING.get(key)
+        if pending is not None:
+            if not pending.done:
+                return pending
+            del _PENDING[key]
+            if key in _FAILED:
+                raise _FAILED.pop(key)
+            return _FUNCTIONS[key]
         digest = _digest(src, kernels, names)
         if not compile_new and (digest is None or not _module_path(digest).exists()):
             return None
+        if example is not None and COMPOSE_IN_BACKGROUND:
+            return _in_background(key, src, kernels, digest, example)
         function = _FUNCTIONS[key] = _load(src, kernels, digest)
     return function
+
+
+def _in_background(key, src, kernels, digest, example) -> Pending:
+    """Compile the function of ``key`` by one call on ``example`` in a daemon thread."""
+    pending = _PENDING[key] = Pending()
+
+    def work():
+        try:
+            function = _load(src, kernels, digest)
+            function(*example)  # numba compiles (or loads) it for these argument types
+            _FUNCTIONS[key] = function
+        except Exception as exc:  # raised in the caller's thread by the next compose  # noqa: BLE001
+            _FAILED[key] = exc
+        finally:
+            pending.done = True
+
+    pending.thread = threading.Thread(target=work, name="qpservo composed compile", daemon=True)
+    pending.thread.start()
+    return pending
+
+
+def wait_for_compiles(timeout: float | None = None) -> None:
+    """Wait for the background compiles (run at exit and before a fork, so that no process ends or
+    forks in the middle of one)."""
+    for pending in list(_PENDING.values()):
+        if pending.thread is not None:
+            pending.thread.join(timeout)
+
+
+atexit.register(wait_for_compiles)
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(before=wait_for_compiles)
 
 
 #: Package versions (folders of the cache directory) kept: older ones are removed when a new one is
