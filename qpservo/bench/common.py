@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..qp import composed
+
 PACKAGES = ("numpy", "scipy", "numba", "pin", "qpsolvers", "daqp", "proxsuite", "osqp", "clarabel", "piqp",
             "highspy", "quadprog", "mujoco", "matplotlib")
 # -- measurement helpers ----------------------------------------------------------------------
@@ -56,12 +58,25 @@ def machine() -> dict:
     }
 
 
+def warm_up(fns, calls: int) -> None:
+    """``calls`` untimed calls of each function; when they started a background compile of a composed
+    step (:mod:`qpservo.qp.composed`, from a layout's 32nd build), wait for it and warm up again, so
+    that the timed calls are the composed steps and share no core with the compiler."""
+    for fn in fns:
+        for _ in range(calls):
+            fn()
+    if calls and composed.compiling():
+        composed.wait_for_compiles()
+        for fn in fns:
+            for _ in range(calls):
+                fn()
+
+
 def timings(fn, repeats: int, warmup: int = 50, budget_s: float | None = None) -> np.ndarray:
     """Per-call wall times [us] of ``fn()`` after ``warmup`` untimed calls. With ``budget_s`` the
     number of timed calls is cut so that the row takes about that long (at least 20 calls)."""
     t0 = time.perf_counter()
-    for _ in range(warmup):
-        fn()
+    warm_up((fn,), warmup)
     if budget_s is not None and warmup:
         per_call = (time.perf_counter() - t0) / warmup
         repeats = max(min(repeats, int(budget_s / max(per_call, 1e-9))), min(repeats, 20))
@@ -80,9 +95,7 @@ def interleaved(fns: dict, repeats: int, blocks: int = 10, warmup: int = 50,
     all; with ``budget_s``, fewer so that all take about that long, at least 20 each):
     ``{name: times [us]}``."""
     t0 = time.perf_counter()
-    for fn in fns.values():
-        for _ in range(warmup):
-            fn()
+    warm_up(fns.values(), warmup)
     if budget_s is not None and warmup:
         per_round = (time.perf_counter() - t0) / warmup
         repeats = max(min(repeats, int(budget_s / max(per_round, 1e-9))), min(repeats, 20))

@@ -209,6 +209,11 @@ def _in_background(key, src, kernels, digest, example) -> Pending:
     return pending
 
 
+def compiling() -> bool:
+    """Whether a background compile is running."""
+    return any(not pending.done for pending in list(_PENDING.values()))
+
+
 def wait_for_compiles(timeout: float | None = None) -> None:
     """Wait for the background compiles (run at exit and before a fork, so that no process ends or
     forks in the middle of one)."""
