@@ -10,6 +10,7 @@ import os
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -279,7 +280,8 @@ def test_composed_module_is_cached_and_named_by_the_kernels_sources(tmp_path):
     folder = tmp_path / "cache" / "composed"
     modules = sorted(p.name for p in folder.rglob("qpservo_composed_*.py"))
     assert len(modules) == 1
-    assert list(folder.rglob("*.nbi")), "numba's cache index of the composed function"
+    index_folder = Path(numba.config.CACHE_DIR) if numba.config.CACHE_DIR else folder  # NUMBA_CACHE_DIR: there
+    assert list(index_folder.rglob("qpservo_composed_*.nbi")), "numba's cache index of the composed function"
     assert run_script(0.5, compose_after=32) == first  # cached: composed at the first build, not the 32nd
     assert sorted(p.name for p in folder.rglob("qpservo_composed_*.py")) == modules  # loaded, not new
     assert run_script(0.75, compose_after=32) == {"composed": False, "h": [0.75, 0.75]}  # a new kernel: one by one
