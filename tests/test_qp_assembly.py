@@ -227,6 +227,27 @@ def test_step_problem_read_after_later_steps_is_its_own(robot):
     np.testing.assert_array_equal(first.problem.h, reference.h)
 
 
+def test_strict_step_problem_read_after_later_steps_is_its_own(robot):
+    """With strict priorities the command's problem is the second level's, kept in place step after
+    step: a step's problem read after two more steps still holds its own values (those of a fresh law),
+    and the solver sees the same arrays at every step."""
+    q, task, _ = state(robot, 1)
+
+    def law():
+        return qs.QPLaw(gain=2.0, dt=DT, damping=0.0, limits=[qs.JointPositionLimit(robot), qs.FieldOfViewLimit(CAMERA)])
+
+    stepping = law()
+    first = stepping.step(task, robot, q)
+    assert first.problem.A.shape[0] > 0  # the second level: the task residual fixed by equalities
+    second = stepping.step(task, robot, q + 0.05)
+    stepping.step(task, robot, q - 0.05)
+    reference = law().step(task, robot, q).problem
+    for name in ("H", "c", "G", "h", "h_lower", "A", "b", "lb", "ub"):
+        np.testing.assert_array_equal(getattr(first.problem, name), getattr(reference, name), err_msg=name)
+    assert np.abs(second.problem.b - first.problem.b).max() > 1e-9
+    np.testing.assert_array_equal(first.q_dot, law().step(task, robot, q).q_dot)
+
+
 def test_eye_to_hand_assembly_uses_the_fixed_camera_jacobian(robot):
     q = robot.q_home
     fMe = robot.fMe(q)

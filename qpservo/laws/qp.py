@@ -32,7 +32,7 @@ from ..errors import InvalidValueError, ModelError, UnknownOptionError
 from ..qp.assembly import QPAssembly
 from ..qp.context import StepContext, feedforward_term
 from ..qp.fallback import clip_to_box, safe_command, used_slack
-from ..qp.lexicographic import regularize_level1, second_level
+from ..qp.lexicographic import SecondLevel, regularize_level1
 from ..qp.limits.base import Limit
 from ..qp.objectives.base import Objective, as_weight
 from ..qp.objectives.damping import DampingObjective
@@ -135,6 +135,7 @@ class QPLaw:
         self._priorities = "weighted"
         self._strict = False
         self._assemblies = None
+        self._level2 = SecondLevel()  # the strict mode's second level, in place step after step
         self.limits = limits
         self.objectives = objectives
         self.damping = damping
@@ -410,8 +411,8 @@ class QPLaw:
         self.q_dot_prev = q_dot.copy()
         snapshot = assembly.snapshot()  # the (level-1) problem of the last attempt, copied when needed
         build_time = perf_counter() - t0 - solve_time
-        return QPStep(q_dot, status, slack, solve_time, build_time, x, ctx, results,
-                      None if solved is problem else solved, snapshot)
+        level2 = None if solved is problem else self._level2.snapshot()  # the second level's, kept
+        return QPStep(q_dot, status, slack, solve_time, build_time, x, ctx, results, level2, snapshot)
 
     def _certify(self, ctx: StepContext, report: PredictionReport, result: SolverResult) -> None:
         """``report.certified``: the command's camera twist is within the bound the uncertain rows were
@@ -490,7 +491,7 @@ class QPLaw:
         H2.flat[:: n + 1] = mu if mu > 0 else 1.0
         for objective in self._objectives:
             objective.fill(ctx, self._dt, H2, c2)
-        return second_level(problem, x1, V, H2, c2)
+        return self._level2.problem(problem, x1, V, H2, c2)
 
 
 _NO_SLACK = np.zeros(0)

@@ -15,7 +15,7 @@ the level-1 task part is exact) and keeps :math:`H` well conditioned for every b
 
 from __future__ import annotations
 
-from dataclasses import replace
+import weakref
 
 import numpy as np
 
@@ -59,20 +59,102 @@ def regularize_level1(problem: QPProblem, J: np.ndarray, threshold: float) -> np
     return V
 
 
+@compiled
+def fill_second_level(H, c, rows, upper, lower, H1, c1, upper1, lower1, G1, H2, c2, V, x1):
+    """The level-2 arrays in place (one pass, see :class:`SecondLevel`): ``H``, ``c`` those of level 1
+    with ``(H2, c2)`` over the n joint velocities; ``rows = [G1; V^T 0]``; ``upper``, ``lower`` level 1's
+    then ``b = V^T x1`` (r,) in both (the equalities)."""
+    nx, n, m, r = H.shape[0], H2.shape[0], G1.shape[0], V.shape[1]
+    for i in range(nx):
+        for j in range(nx):
+            H[i, j] = H2[i, j] if i < n and j < n else H1[i, j]
+        c[i] = c2[i] if i < n else c1[i]
+    for i in range(m):
+        for j in range(nx):
+            rows[i, j] = G1[i, j]
+    for i in range(nx + m):
+        upper[i], lower[i] = upper1[i], lower1[i]
+    for k in range(r):
+        b = 0.0
+        for j in range(nx):
+            v = V[j, k] if j < n else 0.0
+            rows[m + k, j] = v
+            if j < n:
+                b += v * x1[j]
+        upper[nx + m + k] = lower[nx + m + k] = b
+
+
+class SecondLevel:
+    """The level-2 problem of a level-1 problem, in one buffer kept while the level-1 problem object
+    and its sizes (and the rank r) are unchanged: each step writes its values in place
+    (:func:`fill_second_level`), so a solver adapter sees the same arrays step after step (DAQP binds
+    them once). :meth:`snapshot` keeps a step's problem as the assembly's snapshots do (copied only
+    when the next step would overwrite it)."""
+
+    def __init__(self):
+        self._key = self._problem = self._pending = None
+
+    def problem(self, problem: QPProblem, x1: np.ndarray, V: np.ndarray, H2: np.ndarray,
+                c2: np.ndarray) -> QPProblem | None:
+        """Level-2 problem: the same limits (and slack penalties), cost ``(H2, c2)`` over q_dot, and
+        the level-1 task residual fixed through ``V`` (n, r) (the row-space basis
+        :func:`regularize_level1` returns). ``None`` when r = n (no freedom left)."""
+        n, r = problem.nv, V.shape[1]
+        if r >= n:
+            return None
+        nx, m = problem.nx, problem.G.shape[0]
+        key = (problem, nx, m, r)
+        found = self._key
+        if found is None or found[0] is not problem or found[1:] != key[1:]:
+            self._key, self.layout = key, _Level2Layout(problem, r)
+            self.buffer = np.zeros(self.layout.size)
+            self._problem = self.layout.problem(self.buffer)
+        pending = self._pending
+        if pending is not None:  # a kept snapshot of the last step takes its copy first
+            self._pending = None
+            snapshot = pending()
+            if snapshot is not None:
+                snapshot.detach()
+        p2 = self._problem
+        upper1, lower1 = problem.stacked_arrays()[:2]
+        upper, lower, rows = p2.stacked
+        fill_second_level(p2.H, p2.c, rows, upper, lower, problem.H, problem.c, upper1, lower1, problem.G,
+                          H2, c2, np.ascontiguousarray(V), np.ascontiguousarray(x1, dtype=float))
+        return p2
+
+    def snapshot(self):
+        """The last :meth:`problem`, kept (:class:`~qpservo.qp.assembly.Snapshot`)."""
+        from .assembly import Snapshot
+
+        snapshot = Snapshot(self.layout, self.buffer)
+        self._pending = weakref.ref(snapshot)
+        return snapshot
+
+
+class _Level2Layout:
+    """Offsets of a level-2 problem in a flat buffer: H (nx, nx), c, rows (m + r, nx), upper, lower."""
+
+    def __init__(self, problem: QPProblem, r: int):
+        self.nv, self.nx, self.m, self.r = problem.nv, problem.nx, problem.G.shape[0], r
+        self.rows, self.box_parts = problem.rows, problem.box_parts
+        nx, k = self.nx, self.m + r
+        self.sizes = (nx * nx, nx, k * nx, nx + k, nx + k)
+        self.size = sum(self.sizes)
+
+    def problem(self, buffer: np.ndarray) -> QPProblem:
+        nx, m, k = self.nx, self.m, self.m + self.r
+        parts, o = [], 0
+        for size in self.sizes:
+            parts.append(buffer[o : o + size])
+            o += size
+        H, c, rows, upper, lower = parts[0].reshape(nx, nx), parts[1], parts[2].reshape(k, nx), parts[3], parts[4]
+        return QPProblem(H=H, c=c, G=rows[:m], h=upper[nx : nx + m], A=rows[m:], b=upper[nx + m :],
+                         lb=lower[:nx], ub=upper[:nx], h_lower=lower[nx : nx + m], nv=self.nv, rows=self.rows,
+                         box_parts=self.box_parts, stacked=(upper, lower, rows))
+
+
 def second_level(problem: QPProblem, x1: np.ndarray, V: np.ndarray, H2: np.ndarray,
                  c2: np.ndarray) -> QPProblem | None:
-    """Level-2 problem (its own arrays): the same limits (and slack penalties), cost ``(H2, c2)`` over
-    q_dot, and the level-1 task residual fixed through ``V`` (n, r) (the row-space basis :func:`regularize_level1` returns). ``None`` when
-    r = n (no freedom left)."""
-    n = problem.nv
-    r = V.shape[1]
-    if r >= n:
-        return None
-    H = problem.H.copy()
-    H[:n, :n] = H2
-    c = problem.c.copy()
-    c[:n] = c2
-    A = np.zeros((r, problem.nx))
-    A[:, :n] = V.T
-    return replace(problem, H=H, c=c, G=problem.G.copy(), h=problem.h.copy(), h_lower=problem.h_lower.copy(),
-                   lb=problem.lb.copy(), ub=problem.ub.copy(), A=A, b=V.T @ x1[:n], stacked=None)
+    """Level-2 problem (its own arrays) of :meth:`SecondLevel.problem`; ``None`` when r = n (no freedom
+    left)."""
+    return SecondLevel().problem(problem, x1, V, H2, c2)

@@ -56,8 +56,10 @@ class QPProblem:
     nv: int = 0
     rows: list = field(default_factory=list)
     box_parts: list = field(default_factory=list)
-    #: ``(upper (nx + m,), lower (nx + m,))``: the bounds then the rows' sides in one array each, when
-    #: the assembly built them so (DAQP takes them as they are); ``None`` otherwise.
+    #: The bounds and the rows' sides in one array each, when the problem's owner built them so (views
+    #: of its buffer: DAQP takes them as they are): ``(upper (nx + m,), lower (nx + m,))`` (the
+    #: equalities appended per solve), or ``(upper, lower, rows)`` with the equalities' b at the end of
+    #: both sides (nx + m + p,) and ``rows = [G; A]`` (m + p, nx); ``None`` otherwise.
     stacked: tuple | None = None
 
     def __post_init__(self):
@@ -78,11 +80,16 @@ class QPProblem:
         """``(nx, m, p)``: persistent solvers re-use their setup while it is unchanged."""
         return (self.nx, self.G.shape[0], self.A.shape[0])
 
-    def stacked_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(upper, lower)`` (nx + m,): ``(ub, h)`` and ``(lb, h_lower)`` concatenated."""
-        if self.stacked is not None:
-            return self.stacked
-        return np.concatenate([self.ub, self.h]), np.concatenate([self.lb, self.h_lower])
+    def stacked_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(upper (nx + m + p,), lower (nx + m + p,), rows (m + p, nx))``: ``(ub, h, b)``, ``(lb,
+        h_lower, b)`` and ``[G; A]`` (:attr:`stacked`'s arrays themselves where it holds them)."""
+        stacked = self.stacked
+        if stacked is not None and len(stacked) == 3:
+            return stacked
+        upper, lower = stacked or (np.concatenate([self.ub, self.h]), np.concatenate([self.lb, self.h_lower]))
+        if self.A.shape[0]:
+            return (np.concatenate([upper, self.b]), np.concatenate([lower, self.b]), np.vstack([self.G, self.A]))
+        return upper, lower, self.G
 
     def one_sided(self) -> tuple[np.ndarray, np.ndarray]:
         """``(G1, h1)`` with ``G1 x <= h1``: the upper sides, then ``-G x <= -h_lower`` for the rows

@@ -100,11 +100,11 @@ class QPStep:
                  "prediction")
 
     def __init__(self, q_dot, status, slack, solve_time, build_time, x=None, context=None, results=(),
-                 problem: QPProblem | None = None, snapshot=None):
+                 level2=None, snapshot=None):
         self.q_dot, self.status, self.slack = q_dot, status, slack
         self.solve_time, self.build_time = solve_time, build_time
         self.x, self.context, self.results = x, context, results
-        self._level2, self._snapshot = problem, snapshot
+        self._level2, self._snapshot = level2, snapshot
         self._problem = self._level1 = self._active = self._violated = self._blocked = self._message = None
         self.prediction = None
 
@@ -125,8 +125,8 @@ class QPStep:
         if self._level2 is None:
             return self.level1_problem
         if self._problem is None:  # the second level's box parts are the assembly's: take the copy's
-            level1 = self.level1_problem
-            self._problem = self._level2 if level1 is None else replace(self._level2, box_parts=level1.box_parts)
+            level1, level2 = self.level1_problem, self._level2.problem()
+            self._problem = level2 if level1 is None else replace(level2, box_parts=level1.box_parts)
         return self._problem
 
     # -- the solver's word ----------------------------------------------------------------------

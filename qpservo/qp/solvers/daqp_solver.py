@@ -228,12 +228,12 @@ class DaqpSolver(Solver):
         self._bound = None  # the arrays (and sense) of the last bind, None: bind again
 
     def solve(self, problem: QPProblem) -> SolverResult:
-        H, c, A = problem.H, problem.c, problem.G
-        upper, lower = problem.stacked or problem.stacked_bounds()
+        H, c = problem.H, problem.c
+        upper, lower, A = problem.stacked_arrays()  # A: the rows [G; A_eq]
         try:
             bound = self._bound
             if (bound is None or bound[0] is not H or bound[1] is not c or bound[2] is not A
-                    or bound[3] is not upper or bound[4] is not lower or problem.A.shape[0]):
+                    or bound[3] is not upper or bound[4] is not lower):
                 self._bind_problem(problem, H, c, A, upper, lower)
             exitflag, iterations, x, lam, finite = self._call()
         except SOLVER_FAILURES as exc:
@@ -246,20 +246,17 @@ class DaqpSolver(Solver):
             self.reset()  # nothing of a failed solve is kept
             # DAQP leaves x and lam unwritten when it finds no solution
             return SolverResult(None, False, status, iterations=iterations, raw_status=raw)
-        return SolverResult(x, True, status, iterations=iterations, raw_status=raw, stacked=(lam, self._nx, A.shape[0]))
+        return SolverResult(x, True, status, iterations=iterations, raw_status=raw,
+                            stacked=(lam, self._nx, self._structure[1]))
 
     def _bind_problem(self, problem: QPProblem, H, c, A, upper, lower) -> None:
-        """Bind a problem whose arrays are not the bound ones: its equalities appended as rows, and
+        """Bind a problem whose arrays are not the bound ones (``A``: its rows then its equalities),
         ``sense`` made again when the structure (nx, m, p) changed."""
-        nx, m, p = structure = (c.shape[0], A.shape[0], problem.A.shape[0])
+        nx, m, p = structure = (c.shape[0], problem.G.shape[0], problem.A.shape[0])
         if self._structure != structure:
             self._structure = structure
             self._sense = np.zeros(nx + m + p, dtype=np.intc)
             self._sense[nx + m :] = _EQUALITY
-        if p:
-            A = np.vstack([A, problem.A])
-            upper = np.concatenate([upper, problem.b])
-            lower = np.concatenate([lower, problem.b])
         self._bind(H, c, A, upper, lower)
 
     def _bind(self, H, c, A, upper, lower) -> None:
