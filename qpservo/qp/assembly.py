@@ -140,7 +140,30 @@ class Snapshot:
         return self.layout.problem(self.buffer)
 
 
-class QPAssembly:
+class SnapshotSource:
+    """A ``buffer`` rewritten in place at every fill, whose fills a :class:`Snapshot` may keep: the
+    owner calls :meth:`_detach_snapshot` before it overwrites the buffer; its ``layout`` makes the
+    problem of a buffer."""
+
+    _pending = None  # weak reference to the last snapshot that shares the buffer
+
+    def snapshot(self) -> Snapshot:
+        """The problem of the last fill, kept (:class:`Snapshot`: copied when the next fill would
+        overwrite it, never before)."""
+        snapshot = Snapshot(self.layout, self.buffer)
+        self._pending = weakref.ref(snapshot)
+        return snapshot
+
+    def _detach_snapshot(self) -> None:
+        pending = self._pending
+        if pending is not None:  # the last snapshot still shares the buffer: it takes its copy first
+            self._pending = None
+            snapshot = pending()
+            if snapshot is not None:
+                snapshot.detach()
+
+
+class QPAssembly(SnapshotSource):
     """Assemble the QP of objectives and limits in place, step after step.
 
     Args:
@@ -164,7 +187,6 @@ class QPAssembly:
         self._probes = tuple(zip(self.limits, self._boxes, self._kernel_limits))
         self._key = None
         self.layout: Layout | None = None
-        self._pending = None  # weak reference to the last snapshot that shares the buffer
         self._composed = None  # (caller, function, offsets, Python fills, kernel-argument methods) once composed
         self._finite = None  # the composed call's finiteness check of this build
 
@@ -222,12 +244,7 @@ class QPAssembly:
         """The QP of this step (arrays are views of the assembly's buffer, overwritten by the next
         :meth:`build`: take :meth:`snapshot` to keep it)."""
         key = self._layout_key(context)
-        pending = self._pending
-        if pending is not None:  # the last snapshot still shares the buffer: it takes its copy first
-            self._pending = None
-            snapshot = pending()
-            if snapshot is not None:
-                snapshot.detach()
+        self._detach_snapshot()
         if key != self._key:
             self._configure(key)
         dt = context.dt
@@ -322,9 +339,3 @@ class QPAssembly:
             return self._finite
         return all_finite(self._finite_part)
 
-    def snapshot(self) -> Snapshot:
-        """The problem of the last :meth:`build`, kept (:class:`Snapshot`: copied when the next build
-        would overwrite it, never before)."""
-        snapshot = Snapshot(self.layout, self.buffer)
-        self._pending = weakref.ref(snapshot)
-        return snapshot

@@ -15,12 +15,11 @@ the level-1 task part is exact) and keeps :math:`H` well conditioned for every b
 
 from __future__ import annotations
 
-import weakref
-
 import numpy as np
 
 from .. import linalg
 from .._compiled import compiled
+from .assembly import SnapshotSource
 from .problem import QPProblem
 
 #: Level-1 null-space weight, relative to the largest squared singular value of J.
@@ -84,7 +83,7 @@ def fill_second_level(H, c, rows, upper, lower, H1, c1, upper1, lower1, G1, H2, 
         upper[nx + m + k] = lower[nx + m + k] = b
 
 
-class SecondLevel:
+class SecondLevel(SnapshotSource):
     """The level-2 problem of a level-1 problem, in one buffer kept while the level-1 problem object
     and its sizes (and the rank r) are unchanged: each step writes its values in place
     (:func:`fill_second_level`), so a solver adapter sees the same arrays step after step (DAQP binds
@@ -92,7 +91,7 @@ class SecondLevel:
     when the next step would overwrite it)."""
 
     def __init__(self):
-        self._key = self._problem = self._pending = None
+        self._key = self._problem = None
 
     def problem(self, problem: QPProblem, x1: np.ndarray, V: np.ndarray, H2: np.ndarray,
                 c2: np.ndarray) -> QPProblem | None:
@@ -109,26 +108,13 @@ class SecondLevel:
             self._key, self.layout = key, _Level2Layout(problem, r)
             self.buffer = np.zeros(self.layout.size)
             self._problem = self.layout.problem(self.buffer)
-        pending = self._pending
-        if pending is not None:  # a kept snapshot of the last step takes its copy first
-            self._pending = None
-            snapshot = pending()
-            if snapshot is not None:
-                snapshot.detach()
+        self._detach_snapshot()
         p2 = self._problem
         upper1, lower1 = problem.stacked_arrays()[:2]
         upper, lower, rows = p2.stacked
         fill_second_level(p2.H, p2.c, rows, upper, lower, problem.H, problem.c, upper1, lower1, problem.G,
                           H2, c2, np.ascontiguousarray(V), np.ascontiguousarray(x1, dtype=float))
         return p2
-
-    def snapshot(self):
-        """The last :meth:`problem`, kept (:class:`~qpservo.qp.assembly.Snapshot`)."""
-        from .assembly import Snapshot
-
-        snapshot = Snapshot(self.layout, self.buffer)
-        self._pending = weakref.ref(snapshot)
-        return snapshot
 
 
 class _Level2Layout:
