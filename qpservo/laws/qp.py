@@ -384,9 +384,10 @@ class QPLaw:
         if seen is None or seen[0] is not robot or seen[1] is not self.fMc:  # once per robot and camera
             self._check_robot(robot, ctx)
         n = ctx.nv
-        stop = self._stop_reason(task, measurement_age)
-        if stop is not None:
-            return self._stopped(ctx, t0, stop)
+        if measurement_age is not None or not getattr(task, "complete", True):  # else nothing to stop for
+            stop = self._stop_reason(task, measurement_age)
+            if stop is not None:
+                return self._stopped(ctx, t0, stop)
         assembly, problem, result, solved, solve_time = self._attempt(ctx, soften=False)
         lb, ub = assembly.hard_box  # the command respects it
         results, status = ((_HARD, result),), "optimal"
@@ -398,10 +399,14 @@ class QPLaw:
             self._certify(ctx, report, result)
         if result.found:
             x = result.x
-            slack = x[n:]
-            if slack.shape[0] and used_slack(slack):
-                status = "relaxed"
-            q_dot, finite = clip_to_box(x[:n], lb, ub, consistent=status == "optimal")
+            if x.shape[0] > n:  # soft rows: their slacks follow the joint velocities
+                slack = x[n:]
+                if used_slack(slack):
+                    status = "relaxed"
+                q_dot, finite = clip_to_box(x[:n], lb, ub, consistent=status == "optimal")
+            else:
+                slack = _NO_SLACK
+                q_dot, finite = clip_to_box(x, lb, ub, consistent=status == "optimal")
             if not finite:  # defensive (an infinite bound): never hand out a NaN or an infinity
                 q_dot, status = np.zeros(n), "safe_stop"
         else:
@@ -465,7 +470,10 @@ class QPLaw:
     def _attempt(self, ctx: StepContext, soften: bool):
         """Build and solve the step's QP (relaxable limits soft when ``soften``): ``(assembly,
         problem, result, solved problem, solve time [s])``."""
-        assembly = self._assembly(soften)
+        assemblies = self._assemblies
+        assembly = assemblies.get(soften) if assemblies is not None else None
+        if assembly is None:
+            assembly = self._assembly(soften)
         problem = assembly.build(ctx)
         V = regularize_level1(problem, ctx.task_jacobian, self.pinv_threshold) if self._strict else None
         t = perf_counter()
