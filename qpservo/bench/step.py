@@ -141,8 +141,9 @@ def qp_step_fn(law, task, robot, q, cP):
 
 
 class GivenJacobian:
-    """``robot`` with its camera Jacobian at ``q`` computed once and handed back (``camera_jacobian``),
-    as ViSP's timed step is given ``eJe`` (``set_eJe``): the like-for-like row of the step suite. The
+    """``robot`` with its camera Jacobian ``J_c`` (6, n) [m/s, rad/s per rad/s] at ``q`` (n,) [rad]
+    computed once and handed back by ``camera_jacobian`` whatever q it is given, as ViSP's timed step
+    is given ``eJe`` (``set_eJe``): the like-for-like row of the step suite (one fixed state). The
     other attributes the law and the limits read are the robot's."""
 
     def __init__(self, robot, q):

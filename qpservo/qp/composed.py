@@ -215,8 +215,9 @@ def compiling() -> bool:
 
 
 def wait_for_compiles(timeout: float | None = None) -> None:
-    """Wait for the background compiles (run at exit and before a fork, so that no process ends or
-    forks in the middle of one)."""
+    """Wait for the background compiles, each at most ``timeout`` [s] (``None``: until done). Run at
+    exit and before a fork, so that no process ends or forks in the middle of one; call it after a
+    warm-up to have the composed step from the next build on."""
     for pending in list(_PENDING.values()):
         if pending.thread is not None:
             pending.thread.join(timeout)
