@@ -240,21 +240,14 @@ def _left_vector(X, W, vectors, i, out):
 
 
 @compiled
-def jacobi_svd(A):
-    """Thin SVD ``(U (k, m), s (m,), Vt (m, n))`` of a finite A (k, n), m = min(k, n), by
-    QR-preconditioned one-sided Jacobi (:func:`_jacobi_factor`), ``s`` in decreasing order (as
-    ``np.linalg.svd(A, full_matrices=False)``). The left singular vectors of the tall side (U for
-    k >= n, V for k < n) are orthonormal; on the other side, those of singular values at most eps
-    times the largest are not orthogonalized (rounding noise, zero for an exact zero)."""
+def _jacobi_svd_into(A, U, s, Vt):
+    """The thin SVD of :func:`jacobi_svd` into U (k, m) and Vt (m, n), zeroed, and s (m,)."""
     k, n = A.shape
     m, p = min(k, n), max(k, n)
     X, W = np.empty((p, m)), np.empty((m, 2 * m))
     vectors, index, scale = np.empty((2, m)), np.empty((2, m), dtype=np.int64), np.empty(2)
     _jacobi_factor(A, X, W, vectors, index, scale)
     sigma, perm, order = vectors[0], index[0], index[1]
-    s = np.empty(m)
-    U = np.zeros((k, m))
-    Vt = np.zeros((m, n))
     a = np.empty(p)
     for o in range(m):
         i = order[o]
@@ -272,6 +265,19 @@ def jacobi_svd(A):
                 Vt[o, r] = a[r]
             else:
                 U[r, o] = a[r]
+
+
+def jacobi_svd(A):
+    """Thin SVD ``(U (k, m), s (m,), Vt (m, n))`` of a finite A (k, n), m = min(k, n), by
+    QR-preconditioned one-sided Jacobi (:func:`_jacobi_factor`), ``s`` in decreasing order (as
+    ``np.linalg.svd(A, full_matrices=False)``). The left singular vectors of the tall side (U for
+    k >= n, V for k < n) are orthonormal; on the other side, those of singular values at most eps
+    times the largest are not orthogonalized (rounding noise, zero for an exact zero). One compiled
+    pass into arrays made here (an array a kernel returns is boxed at every call)."""
+    k, n = A.shape
+    m = min(k, n)
+    U, s, Vt = np.zeros((k, m)), np.empty(m), np.zeros((m, n))
+    _jacobi_svd_into(A, U, s, Vt)
     return U, s, Vt
 
 
