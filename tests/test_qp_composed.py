@@ -346,3 +346,56 @@ def test_a_new_function_compiles_in_the_background_while_the_builds_go_on(robot,
 
 def _arrays(problem):
     return [problem.H, problem.c, problem.G, problem.h_lower, problem.h, problem.lb, problem.ub]
+
+
+def _python_rows(G, lower, upper, bound):  # a plain Python kernel: it fills in Python, never composed
+    G[:] = 0.0
+    G[0, 0] = 1.0
+    lower[:], upper[:] = -bound, bound
+
+
+class PythonKernelRows(qs.Limit):
+    row_kernel = staticmethod(_python_rows)
+
+    def num_rows(self, context):
+        return 1
+
+    def row_kernel_args(self, context, dt):
+        return (0.3,)
+
+
+def test_a_plain_python_kernel_fills_in_python_beside_the_composed_call(robot, made, monkeypatch):
+    one_by_one, together = [], []
+    for out, after in ((one_by_one, None), (together, 1)):
+        monkeypatch.setattr(composed, "COMPOSE_AFTER", after)
+        law = qs.QPLaw(gain=20.0, dt=DT, limits=[qs.JointVelocityLimit(robot), PythonKernelRows()])
+        for q, task in states(robot, 3):
+            step = law.step(task, robot, q)
+            out.append((step.q_dot, step.problem.G.copy(), step.problem.h.copy()))
+    assert made and all(f is not None for f in made)  # the other terms composed around it
+    for a, b in zip(one_by_one, together):
+        for x, y in zip(a, b):
+            np.testing.assert_array_equal(x, y)
+    assert together[0][2][0] == 0.3
+
+
+def test_a_failed_background_compile_warns_and_the_builds_go_on(robot, tmp_path, monkeypatch):
+    monkeypatch.setenv("QPSERVO_CACHE", str(tmp_path))
+    monkeypatch.setattr(composed, "COMPOSE_AFTER", 2)
+    monkeypatch.setattr(composed, "COMPOSE_IN_BACKGROUND", True)
+
+    def broken(*args):
+        raise RuntimeError("no compiler here")
+
+    monkeypatch.setattr(composed, "_load", broken)
+    (q, task), = states(robot, 1)
+    ctx = StepContext(robot, q, task, dt=DT, gain=1.0)
+    assembly = QPAssembly([qs.qp.VisualObjective()], [qs.JointVelocityLimit(robot), BackgroundRows(), Band()])
+    first = assembly.build(ctx).G.copy()
+    assembly.build(ctx)  # asks for the compile, which fails in its thread
+    composed.wait_for_compiles()
+    with pytest.warns(RuntimeWarning, match="no compiler here"):
+        G = assembly.build(ctx).G
+    np.testing.assert_array_equal(G, first)
+    assert not assembly.composed
+    np.testing.assert_array_equal(assembly.build(ctx).G, first)  # and on, one by one, without a warning

@@ -276,7 +276,7 @@ class QPAssembly(SnapshotSource):
         compiled; or while it compiles in the background, from this build's arguments)."""
         layout = self.layout
         python_fills, entries, kernels, methods, slots = [], [], [], [], []
-        objectives_composed = all(self._kernel_objectives) and all(o.kernel is not None for o in self.objectives)
+        objectives_composed = all(self._kernel_objectives) and all(composed.composable(o.kernel) for o in self.objectives)
         if objectives_composed:
             for objective in self.objectives:
                 entries.append((composed.OBJECTIVE, composed.arity(objective.kernel, 2)))
@@ -295,7 +295,7 @@ class QPAssembly(SnapshotSource):
                 slot, role = (r, r + rows), composed.BOX_ROWS if box else composed.ROWS
                 views = 2 if box else 3
                 r += rows
-            if kernel is None:
+            if not composed.composable(kernel):  # no kernel, or a plain Python one: filled before the call
                 python_fills.append(fill)
             elif rows:  # a limit without rows at this layout has nothing to fill
                 entries.append((role, composed.arity(kernel, views)))

@@ -36,6 +36,7 @@ import shutil
 import sys
 import tempfile
 import threading
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -142,6 +143,12 @@ def caller(count: int):
     return found
 
 
+def composable(kernel) -> bool:
+    """Whether ``kernel`` can run inside a composed function: a numba-compiled one (a term whose
+    kernel is a plain Python function, or ``None``, fills in Python before the call)."""
+    return kernel is not None and hasattr(kernel, "signatures") and hasattr(kernel, "py_func")
+
+
 def arity(kernel, views: int) -> int:
     """Number of arguments of ``kernel`` after its ``views``."""
     function = getattr(kernel, "py_func", kernel)
@@ -150,7 +157,7 @@ def arity(kernel, views: int) -> int:
 
 class Pending:
     """A function being compiled in a background thread (:data:`COMPOSE_IN_BACKGROUND`): ``done``
-    once it is compiled (or failed: :func:`compose` then raises the error)."""
+    once it is compiled (or failed: :func:`compose` then warns and returns ``None``)."""
 
     __slots__ = ("done", "thread")
 
@@ -178,8 +185,12 @@ def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool, co
             if not pending.done:
                 return pending
             del _PENDING[key]
-            if key in _FAILED:
-                raise _FAILED.pop(key)
+            if key in _FAILED:  # the kernels one by one go on: the step works, only slower
+                exc = _FAILED.pop(key)
+                warnings.warn(f"qpservo could not compose this QP's kernels into one compiled call ({type(exc).__name__}: "
+                              f"{str(exc).splitlines()[0] if str(exc) else ''}); its terms fill one by one",
+                              RuntimeWarning, stacklevel=4)
+                return None
             return _FUNCTIONS[key]
         digest = _digest(src, kernels, names)
         if not compile_new and (digest is None or not _module_path(digest).exists()):
@@ -199,7 +210,7 @@ def _in_background(key, src, kernels, digest, example) -> Pending:
             function = _load(src, kernels, digest)
             function(*example)  # numba compiles (or loads) it for these argument types
             _FUNCTIONS[key] = function
-        except Exception as exc:  # raised in the caller's thread by the next compose  # noqa: BLE001
+        except Exception as exc:  # the next compose warns of it in the caller's thread  # noqa: BLE001
             _FAILED[key] = exc
         finally:
             pending.done = True

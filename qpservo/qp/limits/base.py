@@ -290,7 +290,9 @@ class Limit:
     #: A compiled ``row_kernel(G, lower, upper, *args)`` that writes this step's rows into the views
     #: ``G`` (m, n), ``lower`` and ``upper`` (m,) in place, with ``args = self.row_kernel_args(context,
     #: dt)`` (a tuple of the same length and types at every step), or ``None``. Nothing checks a
-    #: kernel's writes: it must accept exactly those arguments.
+    #: kernel's writes: it must accept exactly those arguments. A numba-compiled kernel runs inside
+    #: the step's one composed call (:mod:`qpservo.qp.composed`); a plain Python one is called on its
+    #: own before it.
     row_kernel = None
 
     def __init_subclass__(cls, **kwargs):

@@ -112,6 +112,8 @@ class Objective:
     #: A compiled ``kernel(H, c, *args)`` that adds this term into ``H`` (n, n) and ``c`` (n,) in place,
     #: with ``args = self.kernel_args(context, dt)`` (a tuple of the same length and types at every
     #: step), or ``None``. Nothing checks a kernel's writes: it must accept exactly those arguments.
+    #: Numba-compiled kernels run inside the step's one composed call (:mod:`qpservo.qp.composed`);
+    #: with a plain Python one the objectives are filled one by one before it.
     kernel = None
 
     def __init__(self, weight=1.0):
