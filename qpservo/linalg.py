@@ -414,6 +414,8 @@ def product(A, B):
     :data:`PRODUCT_LOOP_ROWS` rows and BLAS beyond (e.g. the task Jacobian :math:`L J_c`, k = 2N).
     The result is made here and filled by the kernel: an array returned by a kernel is boxed at
     each call, which cost ~5 us per step in sequence, more than the product (measured at 4 points)."""
+    if A.ndim != 2 or B.ndim != 2 or A.shape[1] != B.shape[0]:  # the loops do not check their indices
+        raise InvalidShapeError(f"product of arrays of shapes {A.shape} and {B.shape}: (k, m) and (m, n) expected")
     out = np.empty((A.shape[0], B.shape[1]))
     _product_into(A, B, out)
     return out

@@ -13,18 +13,22 @@ import pytest
 from qpservo._compiled import COMPILED
 from qpservo._validation import _finite_entries, _pose_defects
 from qpservo.features.points import fill_point_interaction_matrix
-from qpservo.linalg import _product_into
+from qpservo.linalg import _difference_into, _jacobi_svd_into, _product_into
 from qpservo.qp.assembly import intersect_boxes
 from qpservo.qp.context import _within
 from qpservo.qp.fallback import _clip_into
-from qpservo.qp.lexicographic import add_null_space_projector
+from qpservo.qp.lexicographic import add_null_space_projector, fill_second_level
 from qpservo.qp.limits.barrier import damped_bounds, damped_rows
 from qpservo.qp.limits.base import copy_bounds, identity_rows
 from qpservo.qp.limits.field_of_view import pixel_barrier, pixel_rows
 from qpservo.qp.limits.joint_acceleration import acceleration_bounds
+from qpservo.qp.limits.wheel_speed import wheel_rows
 from qpservo.qp.objectives.base import add_diagonal, add_least_squares, diagonal_kernel
+from qpservo.qp.objectives.forward_speed import add_forward_speed
+from qpservo.qp.objectives.linear import add_linear
 from qpservo.qp.objectives.posture import add_posture
 from qpservo.qp.objectives.visual import add_tracking
+from qpservo.qp.solvers.daqp_solver import _copy_finite
 
 RNG = np.random.default_rng(11)
 
@@ -80,6 +84,19 @@ CASES = {
                                                [[1e-3, 0.0, 0.0, 1.0]]],)),
     "null-space projector": (add_null_space_projector, lambda: (RNG.normal(size=(9, 9)),
                                                                 np.linalg.qr(RNG.normal(size=(7, 4)))[0], 1e-6)),
+    "difference": (_difference_into, lambda: (RNG.normal(size=8), RNG.normal(size=8), np.zeros(8))),
+    "jacobi svd": (_jacobi_svd_into, lambda: (RNG.normal(size=(8, 7)), np.zeros((8, 7)), np.zeros(7), np.zeros((7, 7)))),
+    "add_linear": (add_linear, lambda: (RNG.normal(size=(7, 7)), RNG.normal(size=7), RNG.normal(size=(2, 7)),
+                                        RNG.uniform(0, 2, 2), RNG.normal(size=2), False)),
+    "add_forward_speed": (add_forward_speed, lambda: (RNG.normal(size=(3, 3)), RNG.normal(size=3), 0.5, 0.2)),
+    "wheel_rows": (wheel_rows, lambda: (RNG.normal(size=(2, 3)), np.zeros(2), np.zeros(2), RNG.normal(size=(2, 2)), 10.0)),
+    "copy and check DAQP's answer": (_copy_finite, lambda: (np.r_[RNG.normal(size=7), np.inf], np.zeros(8), 7)),
+    "copy and check, a NaN in x": (_copy_finite, lambda: (np.r_[RNG.normal(size=6), np.nan, 1.0], np.zeros(8), 7)),
+    "fill_second_level": (fill_second_level, lambda: (np.zeros((9, 9)), np.zeros(9), np.zeros((6, 9)), np.zeros(15),
+                                                      np.zeros(15), RNG.normal(size=(9, 9)), RNG.normal(size=9),
+                                                      RNG.normal(size=13), RNG.normal(size=13), RNG.normal(size=(4, 9)),
+                                                      RNG.normal(size=(7, 7)), RNG.normal(size=7),
+                                                      np.linalg.qr(RNG.normal(size=(7, 2)))[0], RNG.normal(size=9))),
     "within": (_within, lambda: (RNG.uniform(-1, 1, 7), np.full(7, -1.0), np.full(7, 1.0))),
     "within, a NaN": (_within, lambda: (np.r_[RNG.uniform(-1, 1, 6), np.nan], np.full(7, -1.0), np.full(7, 1.0))),
 }

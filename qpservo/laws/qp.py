@@ -399,14 +399,12 @@ class QPLaw:
             self._certify(ctx, report, result)
         if result.found:
             x = result.x
+            q_dot, slack = x, _NO_SLACK
             if x.shape[0] > n:  # soft rows: their slacks follow the joint velocities
-                slack = x[n:]
+                q_dot, slack = x[:n], x[n:]
                 if used_slack(slack):
                     status = "relaxed"
-                q_dot, finite = clip_to_box(x[:n], lb, ub, consistent=status == "optimal")
-            else:
-                slack = _NO_SLACK
-                q_dot, finite = clip_to_box(x, lb, ub, consistent=status == "optimal")
+            q_dot, finite = clip_to_box(q_dot, lb, ub, consistent=status == "optimal")
             if not finite:  # defensive (an infinite bound): never hand out a NaN or an infinity
                 q_dot, status = np.zeros(n), "safe_stop"
         else:

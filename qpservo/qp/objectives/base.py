@@ -191,6 +191,17 @@ class Objective:
         """``W J`` (r, n) for a scalar or per-row (r,) weight."""
         return J * Objective.row_weights(weight, J.shape[0])[:, None]
 
+    _row_weights = None  # (weight object, rows, W (rows,), W is all ones) of :meth:`_kernel_weights`
+
+    def _kernel_weights(self, rows: int) -> tuple[np.ndarray, bool]:
+        """``(W (rows,), W is all ones)`` of this term's weight for a kernel, kept while neither the
+        row count nor the weight object changes (a reassigned weight is a new object)."""
+        found = self._row_weights
+        if found is None or found[0] is not self._weight or found[1] != rows:
+            W = self.row_weights(self._weight, rows)
+            found = self._row_weights = (self._weight, rows, W, bool(np.all(W == 1.0)))
+        return found[2], found[3]
+
     @staticmethod
     def row_weights(weight, rows: int) -> np.ndarray:
         """The weight as a vector (rows,): a scalar repeated, or a per-row vector checked."""

@@ -28,8 +28,6 @@ class LinearObjective(Objective):
         weight: scalar or (r,) weights.
     """
 
-    _rows = None  # (weight, r, W (r,), W is all ones)
-
     def __init__(self, J, b, weight=1.0):
         super().__init__(weight)
         self.J, self.b = J, b
@@ -41,7 +39,7 @@ class LinearObjective(Objective):
 
     @J.setter
     def J(self, value) -> None:
-        self._J = value if callable(value) else as_finite("J", value, ndim=2)
+        self._J = value if callable(value) else np.ascontiguousarray(as_finite("J", value, ndim=2))
 
     @property
     def b(self):
@@ -50,7 +48,7 @@ class LinearObjective(Objective):
 
     @b.setter
     def b(self, value) -> None:
-        self._b = value if callable(value) else as_finite("b", value, ndim=1)
+        self._b = value if callable(value) else np.ascontiguousarray(as_finite("b", value, ndim=1))
 
     kernel = staticmethod(add_linear)
 
@@ -58,15 +56,12 @@ class LinearObjective(Objective):
         """``(J (r, n), W (r,), b (r,), W is all ones)`` of this step (a callable's J and b checked)."""
         J, b = self._J, self._b
         if callable(J):
-            J = as_finite("LinearObjective J(context)", J(context), ndim=2)
+            J = np.ascontiguousarray(as_finite("LinearObjective J(context)", J(context), ndim=2))
         if callable(b):
-            b = as_finite("LinearObjective b(context)", b(context), ndim=1)
+            b = np.ascontiguousarray(as_finite("LinearObjective b(context)", b(context), ndim=1))
         r, n = J.shape[0], context.nv
         if J.shape[1] != n or b.shape != (r,):
             raise InvalidShapeError(f"LinearObjective needs J ({r}, {n}) and b ({r},) for {n} joint velocities, "
                                     f"got J {J.shape} and b {b.shape}")
-        rows = self._rows
-        if rows is None or rows[0] is not self._weight or rows[1] != r:  # kept while the weight object is
-            W = self.row_weights(self._weight, r)
-            rows = self._rows = (self._weight, r, W, bool(np.all(W == 1.0)))
-        return (np.ascontiguousarray(J, dtype=float), rows[2], np.ascontiguousarray(b, dtype=float), rows[3])
+        W, unit = self._kernel_weights(r)
+        return J, W, b, unit

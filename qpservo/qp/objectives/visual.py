@@ -10,8 +10,6 @@ minimum-norm minimizer is the classic law :math:`\dot q = -\lambda J_s^+ e + J_s
 
 from __future__ import annotations
 
-import numpy as np
-
 from ..._compiled import compiled
 from .base import Objective, add_least_squares
 
@@ -33,17 +31,11 @@ class VisualObjective(Objective):
         weight: scalar or (k,) per-row weights W of the error rows.
     """
 
-    _rows = None  # (weight, k, W (k,), W is all ones)
     kernel = staticmethod(add_tracking)
 
     def kernel_args(self, context, dt: float) -> tuple:
         """``(J, W, e, lambda, ff, W is all ones)``: ``H += J^T W J``, ``c -= J^T W b`` with
         ``b = -lambda e + ff``."""
         J = context.task_jacobian
-        k = J.shape[0]
-        rows = self._rows
-        if rows is None or rows[0] is not self._weight or rows[1] != k:
-            # the weight as a (k,) vector, kept while neither k nor the weight object changes
-            W = self.row_weights(self._weight, k)
-            rows = self._rows = (self._weight, k, W, bool(np.all(W == 1.0)))
-        return J, rows[2], context.error, context.gain, context.feedforward, rows[3]
+        W, unit = self._kernel_weights(J.shape[0])
+        return J, W, context.error, context.gain, context.feedforward, unit
