@@ -52,6 +52,24 @@ def intersect_boxes(lowers, uppers, lb, ub):
         lb[j], ub[j] = low, up
 
 
+def layout_key(limits: Sequence[Limit], boxes: Sequence[bool], kernels: Sequence[bool], soften: bool):
+    """``key(context)``: the layout key of a step, ``(n, kind_1, count_1, kernel_1, kind_2, ...)``: each
+    limit's kind (a soft flag may change between steps), row count (the number of tracked points may)
+    and kernel (``None`` for a term filled in Python; a kernel may depend on the term's parameters, as
+    a field of view's on its uncertainty). One expression generated for these limits (this runs at
+    every step: no loop, no list grown entry by entry)."""
+    entries = []
+    for i, (box, kernel) in enumerate(zip(boxes, kernels)):
+        soft = f"(l{i}.soft or l{i}.relaxable)" if soften else f"l{i}.soft"
+        rows = f"l{i}.num_rows(context)"
+        kind = f"*((SOFT, {rows}) if {soft} else (BOX, n))" if box else f"SOFT if {soft} else HARD, {rows}"
+        entries.append(f"{kind}, l{i}.{'bounds_kernel' if box else 'row_kernel'}" if kernel else f"{kind}, None")
+    namespace = {"SOFT": SOFT, "BOX": BOX, "HARD": HARD, **{f"l{i}": limit for i, limit in enumerate(limits)}}
+    exec(f"def key(context):\n    n = context.nv\n    return (n, {''.join(e + ', ' for e in entries)})\n",  # noqa: S102
+         namespace)
+    return namespace["key"]
+
+
 class Layout:
     """Sizes and offsets of one QP structure in a flat buffer (see the module docstring).
 
@@ -184,24 +202,11 @@ class QPAssembly(SnapshotSource):
             (type(limit).fill_bounds is BoxLimit.fill_bounds and type(limit).fill_rows is BoxLimit.fill_rows)
             if box else type(limit).fill_rows is Limit.fill_rows
             for limit, box in zip(self.limits, self._boxes))
-        self._probes = tuple(zip(self.limits, self._boxes, self._kernel_limits))
+        self._layout_key = layout_key(self.limits, self._boxes, self._kernel_limits, self.soften)
         self._key = None
         self.layout: Layout | None = None
         self._composed = None  # (caller, function, offsets, Python fills, kernel-argument methods) once composed
         self._finite = None  # the composed call's finiteness check of this build
-
-    def _layout_key(self, context) -> tuple:
-        """``(n, kind_1, count_1, kernel_1, kind_2, ...)`` of this step: each limit's kind (a soft flag
-        may change between steps), row count (the number of tracked points may) and kernel (``None``
-        for a term filled in Python; a kernel may depend on the term's parameters, as a field of
-        view's on its uncertainty)."""
-        soften, n = self.soften, context.nv
-        key = [n]
-        for limit, box, kernel in self._probes:
-            soft = limit.soft or (soften and limit.relaxable)
-            key += (SOFT if soft else BOX if box else HARD, n if box and not soft else limit.num_rows(context),
-                    (limit.bounds_kernel if box else limit.row_kernel) if kernel else None)
-        return tuple(key)
 
     def _configure(self, key: tuple) -> None:
         n, kinds, counts = key[0], key[1::3], key[2::3]
