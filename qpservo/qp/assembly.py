@@ -311,7 +311,7 @@ class QPAssembly(SnapshotSource):
         example = None
         if compile_new and self._builds > 1:  # a compile asked for by COMPOSE_AFTER: may go to the background
             dt = context.dt
-            example = (self.buffer.copy(), offsets, *(a for method in methods for a in method(context, dt)))
+            example = (self.buffer, offsets, *(a for method in methods for a in method(context, dt)))
         function = composed.compose(entries, kernels, objectives_composed, bool(layout.n_w) and objectives_composed,
                                     bool(layout.n_box), compile_new, example)
         self._pending_compose = function if isinstance(function, composed.Pending) else None

@@ -170,9 +170,9 @@ def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool, co
     """The compiled ``composed(buf, o, *args)`` of the entries ``(role, arity)`` and their kernels
     (module docstring); ``None`` without numba, or with ``compile_new=False`` when the function is
     neither compiled in this process nor written in the cache directory. With ``example`` (the
-    arguments of one call, on a copy of the buffer) and :data:`COMPOSE_IN_BACKGROUND`, a function
-    to compile is compiled in a background thread on that call: a :class:`Pending` is returned, and
-    the function once it is ``done``."""
+    arguments of one call) and :data:`COMPOSE_IN_BACKGROUND`, a function to compile is compiled in a
+    background thread for those arguments' types (read here: the thread reads no array the caller
+    may rewrite meanwhile): a :class:`Pending` is returned, and the function once it is ``done``."""
     if not COMPILED:
         return None
     src = source(entries, zero_objectives, soft, boxes)
@@ -196,19 +196,22 @@ def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool, co
         if not compile_new and (digest is None or not _module_path(digest).exists()):
             return None
         if example is not None and COMPOSE_IN_BACKGROUND:
-            return _in_background(key, src, kernels, digest, example)
+            from numba import typeof
+
+            return _in_background(key, src, kernels, digest, tuple(typeof(a) for a in example))
         function = _FUNCTIONS[key] = _load(src, kernels, digest)
     return function
 
 
-def _in_background(key, src, kernels, digest, example) -> Pending:
-    """Compile the function of ``key`` by one call on ``example`` in a daemon thread."""
+def _in_background(key, src, kernels, digest, signature: tuple) -> Pending:
+    """Compile (or load from numba's cache) the function of ``key`` for the argument types
+    ``signature`` in a daemon thread."""
     pending = _PENDING[key] = Pending()
 
     def work():
         try:
             function = _load(src, kernels, digest)
-            function(*example)  # numba compiles (or loads) it for these argument types
+            function.compile(signature)
             _FUNCTIONS[key] = function
         except Exception as exc:  # the next compose warns of it in the caller's thread  # noqa: BLE001
             _FAILED[key] = exc

@@ -327,7 +327,8 @@ class Limit:
 
     def row_kernel_args(self, context, dt: float) -> tuple:
         """The arguments of :attr:`row_kernel` at this step (after the views ``G``, ``lower``,
-        ``upper``)."""
+        ``upper``). May be called twice in a step (the build that starts a composed compile reads
+        the arguments' types): return them, with no side effect."""
         raise NotImplementedError(f"{type(self).__name__} has a row kernel but no row_kernel_args")
 
     def fill_rows(self, context, dt: float, G: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
@@ -406,7 +407,9 @@ class BoxLimit(Limit):
         return lower, upper
 
     def bounds_kernel_args(self, context, dt: float) -> tuple:
-        """The arguments of :attr:`bounds_kernel` at this step (after the views ``lower``, ``upper``)."""
+        """The arguments of :attr:`bounds_kernel` at this step (after the views ``lower``,
+        ``upper``). May be called twice in a step (the build that starts a composed compile reads
+        the arguments' types): return them, with no side effect."""
         raise NotImplementedError(f"{type(self).__name__} has a bounds kernel but no bounds_kernel_args")
 
     def fill_bounds(self, context, dt: float, lower: np.ndarray, upper: np.ndarray) -> None:

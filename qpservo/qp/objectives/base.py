@@ -153,7 +153,9 @@ class Objective:
         return ObjectiveTerms(H, c)
 
     def kernel_args(self, context, dt: float) -> tuple:
-        """The arguments of :attr:`kernel` at this step (after the views ``H``, ``c``)."""
+        """The arguments of :attr:`kernel` at this step (after the views ``H``, ``c``). May be called
+        twice in a step (the build that starts a composed compile reads the arguments' types):
+        return them, with no side effect."""
         raise NotImplementedError(f"{type(self).__name__} has a kernel but no kernel_args")
 
     def fill(self, context, dt: float, H: np.ndarray, c: np.ndarray) -> None:
