@@ -432,7 +432,14 @@ class Suite:
 
     def rows_loop(self):
         """The loop's runs alternated with blocks of the micro-benchmark's step (same definition: the
-        recorded ``solve_time + build_time``), so that both share the machine's state."""
+        recorded ``solve_time + build_time``), so that both share the machine's state. A first short
+        loop, untimed, composes the loop's layout (and waits for its compile: a loop measured right
+        after a change of the sources would otherwise fill term by term for its first steps)."""
+        from ..qp import composed
+
+        if composed.COMPOSE_AFTER is not None:
+            loop_recorded_times(composed.COMPOSE_AFTER + 1)
+            composed.wait_for_compiles()
         step = self.qp_step(self.law)
         for _ in range(50):
             step()
