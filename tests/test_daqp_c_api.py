@@ -39,7 +39,7 @@ class BufferProblem:
         nx = self.nx
         return QPProblem(H=self.H, c=self.c, G=self.G, h=self.upper[nx:], A=self.A, b=self.b,
                          lb=self.lower[:nx], ub=self.upper[:nx], h_lower=self.lower[nx:], nv=nx,
-                         stacked=(self.upper, self.lower))
+                         stacked=None if self.A.shape[0] else (self.upper, self.lower, self.G))
 
 
 def fill(q: BufferProblem, rng, kind: str) -> None:
@@ -247,7 +247,8 @@ def test_non_contiguous_and_float32_inputs(binding):
     G_fortran = np.asfortranarray(q.G)
     upper32, lower32 = q.upper.astype(np.float32), q.lower.astype(np.float32)
     odd = QPProblem(H=wide_H[:, ::2], c=wide_c[::2], G=G_fortran, h=upper32[nx:], A=q.A, b=q.b,
-                    lb=lower32[:nx], ub=upper32[:nx], h_lower=lower32[nx:], nv=nx, stacked=(upper32, lower32))
+                    lb=lower32[:nx], ub=upper32[:nx], h_lower=lower32[nx:], nv=nx,
+                    stacked=None if q.A.shape[0] else (upper32, lower32, G_fortran))
     solver = DaqpSolver(binding=binding)
     for _ in range(3):
         wide_H[:, ::2], wide_c[::2], G_fortran[:] = q.H, q.c, q.G

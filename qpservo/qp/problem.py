@@ -57,9 +57,8 @@ class QPProblem:
     rows: list = field(default_factory=list)
     box_parts: list = field(default_factory=list)
     #: The bounds and the rows' sides in one array each, when the problem's owner built them so (views
-    #: of its buffer: DAQP takes them as they are): ``(upper (nx + m,), lower (nx + m,))`` (the
-    #: equalities appended per solve), or ``(upper, lower, rows)`` with the equalities' b at the end of
-    #: both sides (nx + m + p,) and ``rows = [G; A]`` (m + p, nx); ``None`` otherwise.
+    #: of its buffer: DAQP takes them as they are): ``(upper, lower, rows)``, the sides ``(ub, h, b)``
+    #: and ``(lb, h_lower, b)`` (nx + m + p,) and ``rows = [G; A]`` (m + p, nx); ``None`` otherwise.
     stacked: tuple | None = None
 
     def __post_init__(self):
@@ -83,13 +82,12 @@ class QPProblem:
     def stacked_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(upper (nx + m + p,), lower (nx + m + p,), rows (m + p, nx))``: ``(ub, h, b)``, ``(lb,
         h_lower, b)`` and ``[G; A]`` (:attr:`stacked`'s arrays themselves where it holds them)."""
-        stacked = self.stacked
-        if stacked is not None and len(stacked) == 3:
-            return stacked
-        upper, lower = stacked or (np.concatenate([self.ub, self.h]), np.concatenate([self.lb, self.h_lower]))
+        if self.stacked is not None:
+            return self.stacked
         if self.A.shape[0]:
-            return (np.concatenate([upper, self.b]), np.concatenate([lower, self.b]), np.vstack([self.G, self.A]))
-        return upper, lower, self.G
+            return (np.concatenate([self.ub, self.h, self.b]), np.concatenate([self.lb, self.h_lower, self.b]),
+                    np.vstack([self.G, self.A]))
+        return np.concatenate([self.ub, self.h]), np.concatenate([self.lb, self.h_lower]), self.G
 
     def one_sided(self) -> tuple[np.ndarray, np.ndarray]:
         """``(G1, h1)`` with ``G1 x <= h1``: the upper sides, then ``-G x <= -h_lower`` for the rows
