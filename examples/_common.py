@@ -8,9 +8,14 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 
 
-def parser(description: str, mode: str = "geometric") -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=description)
+def parser(description: str, mode: str = "geometric", steps: int | None = None,
+           mode_help: str = "measurements", raw_description: bool = False) -> argparse.ArgumentParser:
+    """The examples' parser; ``steps``: the example's own default (else the scenario's), ``mode_help``:
+    what --mode does in the example, ``raw_description``: print the description as written."""
+    p = argparse.ArgumentParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter
+                                if raw_description else argparse.HelpFormatter)
     p.add_argument("--out", default=str(HERE / "out"), help="output folder (default: examples/out)")
-    p.add_argument("--steps", type=int, default=None, help="control steps (default: the scenario's)")
-    p.add_argument("--mode", default=mode, choices=["geometric", "image"], help="measurements")
+    p.add_argument("--steps", type=int, default=steps,
+                   help="control steps (default: the scenario's)" if steps is None else f"control steps (default {steps})")
+    p.add_argument("--mode", default=mode, choices=["geometric", "image"], help=f"{mode_help} (default: {mode})")
     return p

@@ -1,6 +1,7 @@
 """Every example runs briefly (few steps) headless and reports sensible metrics."""
 
 import importlib.util
+import json
 from pathlib import Path
 
 import numpy as np
@@ -59,25 +60,52 @@ def test_compare_examples_reduce_the_error(tmp_path, name, steps):
         assert np.isfinite(m.final_error_px)
 
 
-def test_08_eye_to_hand_plain_loop_converges_in_view():
-    result = _load("08_eye_to_hand_qp_loop").main(["--mode", "geometric"])
+def _read_outputs(out, name):
+    """The example's plot (a non-empty PNG) and its metrics JSON, read back."""
+    png = out / f"{name}.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    return json.loads((out / f"{name}_metrics.json").read_text())
+
+
+def test_08_eye_to_hand_plain_loop_converges_in_view(tmp_path):
+    result = _load("08_eye_to_hand_qp_loop").main(["--mode", "geometric", "--out", str(tmp_path)])
     assert result["error_px"] < 0.5 and result["statuses"] == {"optimal": 300}
     assert result["worst_margin_px"] >= 20.0  # the field-of-view limit's margin
+    written = _read_outputs(tmp_path, "08_eye_to_hand_qp_loop")
+    assert written["mode"] == "geometric" and written["steps"] == 300 and written["statuses"] == {"optimal": 300}
+    assert written["error_px"] == pytest.approx(result["error_px"]) and written["worst_joint_margin_rad"] > 0.0
 
 
-def test_08_eye_to_hand_plain_loop_image_mode_briefly():
-    result = _load("08_eye_to_hand_qp_loop").main(["--steps", "8"])
+def test_08_eye_to_hand_plain_loop_image_mode_briefly(tmp_path):
+    result = _load("08_eye_to_hand_qp_loop").main(["--steps", "8", "--out", str(tmp_path)])
     assert result["statuses"] == {"optimal": 8}  # every disc found in every rendered frame
     assert 0.0 < result["error_px"] < 92.0  # from about 92 px at the start, decreasing
+    written = _read_outputs(tmp_path, "08_eye_to_hand_qp_loop")
+    assert written["mode"] == "image" and written["steps"] == 8
+    assert written["worst_margin_px"] == pytest.approx(result["worst_margin_px"]) and result["worst_margin_px"] >= 20.0
 
 
-def test_09_custom_limit_holds_and_says_the_task_is_blocked():
-    free, table = _load("09_custom_limit").main([])
+def test_09_custom_limit_holds_and_says_the_task_is_blocked(tmp_path):
+    free, table = _load("09_custom_limit").main(["--out", str(tmp_path)])
     assert free["error_px"] < 1.0 and free["lowest_above_table_m"] == pytest.approx(0.20, abs=2e-3)
     assert table["lowest_above_table_m"] >= 0.25 - 1e-6
     assert table["status"] == "optimal" and table["blocked"] and table["error_px"] > 10.0
     assert "the task is blocked" in table["message"] and "CameraAboveTable[camera 0.25 m above the table]" in \
         table["message"]
+    written = _read_outputs(tmp_path, "09_custom_limit")
+    assert [w["name"] for w in written] == [free["name"], table["name"]] and written[1]["mode"] == "geometric"
+    assert written[1]["lowest_above_table_m"] == pytest.approx(table["lowest_above_table_m"])
+    assert written[1]["blocked"] and written[1]["statuses"] == {"optimal": 300}
+
+
+def test_09_custom_limit_image_mode_briefly(tmp_path):
+    """The rendered discs are found in every frame and their centroids give the geometric run's error."""
+    free, table = _load("09_custom_limit").main(["--mode", "image", "--steps", "5", "--out", str(tmp_path)])
+    geometric, _ = _load("09_custom_limit").main(["--steps", "5", "--out", str(tmp_path / "geometric")])
+    for r in (free, table):
+        assert r["statuses"] == {"optimal": 5}
+    assert free["error_px"] == pytest.approx(geometric["error_px"], abs=0.5)
+    assert _read_outputs(tmp_path, "09_custom_limit")[0]["mode"] == "image"
 
 
 def test_examples_do_not_use_the_private_compare_module():
