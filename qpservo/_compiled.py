@@ -16,8 +16,12 @@ from __future__ import annotations
 
 try:  # pragma: no cover - depends on the environment
     from numba import njit as _njit
+    from numba.core.errors import NumbaError
 except ImportError:  # pragma: no cover
     _njit = None
+
+    class NumbaError(Exception):
+        """numba's error base class (never raised without numba)."""
 
 #: Whether kernels are compiled (numba importable).
 COMPILED = _njit is not None

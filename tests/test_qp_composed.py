@@ -399,3 +399,90 @@ def test_a_failed_background_compile_warns_and_the_builds_go_on(robot, tmp_path,
     np.testing.assert_array_equal(G, first)
     assert not assembly.composed
     np.testing.assert_array_equal(assembly.build(ctx).G, first)  # and on, one by one, without a warning
+
+
+def _band_factory(bound):
+    @numba.njit
+    def band_rows(G, lower, upper, unused):  # one name for every bound: a factory's kernels
+        for r in range(G.shape[0]):
+            for j in range(G.shape[1]):
+                G[r, j] = 1.0 if j == 0 else 0.0
+            lower[r], upper[r] = -bound, bound
+
+    class FactoryBand(qs.Limit):
+        row_kernel = staticmethod(band_rows)
+
+        def num_rows(self, context):
+            return 1
+
+        def row_kernel_args(self, context, dt):
+            return (0.0,)
+
+    return FactoryBand()
+
+
+def test_kernels_of_one_name_from_a_factory_each_compose_their_own(robot, tmp_path, monkeypatch):
+    monkeypatch.setenv("QPSERVO_CACHE", str(tmp_path))
+    monkeypatch.setattr(composed, "COMPOSE_AFTER", 1)
+    (q, task), = states(robot, 1)
+    for bound in (1e-3, 5e-2):
+        law = qs.QPLaw(gain=20.0, dt=DT, limits=[_band_factory(bound)])
+        step = law.step(task, robot, q)
+        assert law.build(step.context) is not None and step.problem.h.tolist() == [bound]
+        assert abs(step.q_dot[0]) <= bound + 1e-12
+    assert not list(tmp_path.rglob("qpservo_composed_*.py"))  # not cached by name: compiled in memory
+
+
+@numba.njit(cache=True)
+def _offset_rows(G, lower, upper, bound, offset=0.0):  # a defaulted parameter
+    for r in range(G.shape[0]):
+        for j in range(G.shape[1]):
+            G[r, j] = 1.0 if j == r else 0.0
+        lower[r], upper[r] = offset - bound, offset + bound
+
+
+class OffsetRows(qs.Limit):
+    """Rows whose kernel has a defaulted parameter; ``more`` makes its arguments one longer."""
+
+    row_kernel = staticmethod(_offset_rows)
+    more = False
+
+    def num_rows(self, context):
+        return 2
+
+    def row_kernel_args(self, context, dt):
+        return (0.02, 0.01) if self.more else (0.02,)
+
+
+def test_a_kernel_with_a_defaulted_parameter_composes(robot, made, monkeypatch):
+    (q, task), = states(robot, 1)
+    problems = []
+    for after in (None, 1):
+        monkeypatch.setattr(composed, "COMPOSE_AFTER", after)
+        law = qs.QPLaw(gain=20.0, dt=DT, limits=[qs.JointVelocityLimit(robot), OffsetRows()])
+        problems.append([a.copy() for a in _arrays(law.step(task, robot, q).problem)])
+    assert made[-1] is not None  # composed: the kernel called with the one argument it is given
+    for a, b in zip(*problems):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_a_composed_call_that_fails_warns_and_the_terms_fill_one_by_one(robot, tmp_path, monkeypatch):
+    monkeypatch.setenv("QPSERVO_CACHE", str(tmp_path))
+    monkeypatch.setattr(composed, "COMPOSE_AFTER", 1)
+    for name in ("_FUNCTIONS", "_BROKEN"):  # this process's state of the other tests, restored after
+        monkeypatch.setattr(composed, name, type(getattr(composed, name))(getattr(composed, name)))
+    (q, task), = states(robot, 1)
+    limit = OffsetRows()
+    law = qs.QPLaw(gain=20.0, dt=DT, limits=[qs.JointVelocityLimit(robot), limit])
+    law.step(task, robot, q)
+    assert law.build(law.context(task, robot, q)) is not None
+    limit.more = True  # one argument more than the composed function takes
+    with pytest.warns(RuntimeWarning, match="fill one by one"):
+        step = law.step(task, robot, q)
+    np.testing.assert_allclose(step.problem.h_lower[-2:], [-0.01, -0.01])  # this step's arguments
+    np.testing.assert_allclose(step.problem.h[-2:], [0.03, 0.03])
+    assert step.status == "optimal" and np.all(np.isfinite(step.q_dot))
+    # its module is replaced by a marker: a new law (or process) with these terms does not try it again
+    assert list(tmp_path.rglob("qpservo_composed_*.failed")) and not list(tmp_path.rglob("qpservo_composed_*.py"))
+    fresh = qs.QPLaw(gain=20.0, dt=DT, limits=[qs.JointVelocityLimit(robot), OffsetRows()])
+    np.testing.assert_allclose(fresh.step(task, robot, q).problem.h[-2:], [0.02, 0.02])

@@ -29,6 +29,23 @@ def task_at(offset=0.05, a=0.1, Z=0.5):
     return task
 
 
+def line_task(offset=0.05):
+    """Two image lines (a task of the line field of view) on the plane Z = 0.5 m; the first crosses the
+    rows near the right border (u ~ 560 px)."""
+    plane = np.array([0.0, 0.0, 1.0, -0.5])
+    task = qs.VisualTask()
+    task.add(qs.Line([0.4, -0.1], [0.05, 1.5], plane), qs.Line([0.4 - offset, -0.1 + offset], [0.1, 1.45], plane))
+    return task
+
+
+#: The task of a limit that needs one of its own (else the 4-point task_at)
+TASKS = {"LineFieldOfViewLimit": line_task}
+
+
+def task_for(name, offset=0.05):
+    return TASKS.get(name, task_at)(offset=offset)
+
+
 def limit_classes():
     return sorted({cls for name in qp.limits.__all__ if isinstance(cls := getattr(qp.limits, name), type)
                    and issubclass(cls, qp.Limit) and cls not in (qp.Limit, qp.BoxLimit, qp.Barrier)},
@@ -50,6 +67,8 @@ LIMITS = {
                                lambda lim, q: setattr(lim, "a_max", 0.1)),
     "FieldOfViewLimit": (lambda r: qs.FieldOfViewLimit(CAMERA, margin=20.0),
                          lambda lim, q: setattr(lim, "margin", 150.0)),
+    "LineFieldOfViewLimit": (lambda r: qs.LineFieldOfViewLimit(CAMERA, margin=20.0),
+                             lambda lim, q: setattr(lim, "margin", 150.0)),
     # a ball 0.25 m in front of the home camera, near the points' images
     "OcclusionLimit": (lambda r: qs.OcclusionLimit(CAMERA, [qs.SphereOccluder(
         r.fMc(r.q_home)[:3, :3] @ [0.09, 0.0, 0.25] + r.fMc(r.q_home)[:3, 3], 0.01)], margin=5.0),
@@ -75,16 +94,16 @@ def test_every_shipped_term_is_covered():
     assert {c.__name__ for c in objective_classes()} == set(OBJECTIVES)
 
 
-def context(robot, q=None, prev=True):
+def context(robot, q=None, prev=True, name=None):
     q = robot.q_home if q is None else q
-    return StepContext(robot, q, task_at(), dt=DT, gain=0.5,
+    return StepContext(robot, q, task_for(name), dt=DT, gain=0.5,
                        q_dot_prev=np.full(robot.nq, 0.1) if prev else None)
 
 
 @pytest.mark.parametrize("name", sorted(LIMITS))
 def test_limit_rows_shapes_finite_and_fill_equals_compute(robot, name):
     limit = LIMITS[name][0](robot)
-    ctx = context(robot)
+    ctx = context(robot, name=name)
     G, h, lower = limit.compute_qp_inequalities(ctx, DT)
     m = limit.num_rows(ctx)
     assert G.shape == (m, robot.nq) and h.shape == (m,) and lower.shape == (m,) and m > 0
@@ -129,11 +148,11 @@ def test_changing_a_limit_after_the_first_step_changes_the_command(robot, name):
     make, change = LIMITS[name]
     q0, q1 = robot.q_home, robot.q_home + 0.02
     changed, same = law_with(robot, [make(robot)]), law_with(robot, [make(robot)])
-    task = task_at()
+    task = task_for(name)
     for law in (changed, same):
         law.step(task, robot, q0)
     change(changed.limits[0], q1)
-    task = task_at(offset=-0.05)  # a new error: the acceleration limit binds too
+    task = task_for(name, offset=-0.05)  # a new error: the acceleration limit binds too
     a, b = changed.step(task, robot, q1), same.step(task, robot, q1)
     assert np.abs(a.q_dot - b.q_dot).max() > 1e-4
 
@@ -233,6 +252,95 @@ def test_law_parameters_bad_change_is_refused(attr, value):
     law = qs.QPLaw()
     with pytest.raises(QpServoError):
         setattr(law, attr, value)
+
+
+def test_the_solver_can_be_changed_between_steps(robot):
+    task = task_at()
+    law = law_with(robot, [qs.JointVelocityLimit(robot)])
+    first = law.step(task, robot, robot.q_home)
+    law.solver = "quadprog"
+    assert law.solver_name == "quadprog" and "quadprog" in repr(law.solver)
+    second = law.step(task, robot, robot.q_home)
+    assert "quadprog" in second.solver_raw_status
+    np.testing.assert_allclose(second.q_dot, first.q_dot, atol=1e-7)  # the same problem, another solver
+    law.solver_name = "clarabel"
+    assert "clarabel" in repr(law.solver)
+    with pytest.raises(QpServoError, match="unknown QP solver"):
+        law.solver = "osqpp"
+    with pytest.raises(QpServoError, match="unknown QP solver"):
+        law.solver_name = 3
+
+
+@pytest.mark.parametrize("soft_before", [True, False])
+def test_a_changed_soft_flag_or_slack_weight_reaches_the_next_step(robot, soft_before):
+    task = task_at()
+    tight = np.full(robot.nq, 1e-3)
+    limit = qs.JointVelocityLimit(v_max=tight, soft=soft_before, slack_weight=1e4)
+    law = law_with(robot, [limit])
+    law.step(task, robot, robot.q_home)
+    limit.soft, limit.slack_weight = True, 1e-2  # a weak penalty: the task pulls well past the box
+    got = law.step(task, robot, robot.q_home)
+    fresh = law_with(robot, [qs.JointVelocityLimit(v_max=tight, soft=True, slack_weight=1e-2)]).step(
+        task, robot, robot.q_home)
+    np.testing.assert_array_equal(got.problem.H, fresh.problem.H)
+    np.testing.assert_allclose(got.q_dot, fresh.q_dot, atol=1e-10)
+    assert np.abs(got.q_dot).max() > 10 * tight[0]
+    with pytest.raises(QpServoError, match="slack_weight"):
+        limit.slack_weight = 0.0
+
+
+def test_limit_arrays_are_read_only_and_reassignment_takes_effect(robot):
+    """An array a limit keeps is read-only (in place, a derived constant would go stale): assigning a
+    new one is the way, and it reaches the next step on both sides."""
+    task = task_at()
+    velocity, acceleration = qs.JointVelocityLimit(robot), qs.JointAccelerationLimit(a_max=np.full(robot.nq, 50.0))
+    fov = qs.FieldOfViewLimit(CAMERA, margin=20.0)
+    for array in (velocity.v_max, acceleration.a_max, fov.lower, fov.upper):
+        with pytest.raises(ValueError, match="read-only"):
+            array[0] = 0.1
+    law = law_with(robot, [velocity])
+    law.step(task, robot, robot.q_home)
+    velocity.v_max = np.full(robot.nq, 1e-3)
+    step = law.step(task, robot, robot.q_home)
+    np.testing.assert_array_equal(step.problem.lb[: robot.nq], -1e-3)
+    np.testing.assert_array_equal(step.problem.ub[: robot.nq], 1e-3)
+
+
+@pytest.mark.parametrize("name", ["FieldOfViewLimit", "LineFieldOfViewLimit", "OcclusionLimit"])
+def test_a_reassigned_camera_or_geometry_equals_a_fresh_limit(robot, name):
+    """The constants a visibility limit derives from its camera (and rows, occluders) follow a
+    reassignment: the next step's problem is the one of a limit made with the new values."""
+    other = qs.PinholeCamera(width=640, height=480, px=450, py=470, u0=300, v0=250)
+    ball = [qs.SphereOccluder(robot.fMc(robot.q_home)[:3, :3] @ [0.09, 0.0, 0.25] + robot.fMc(robot.q_home)[:3, 3], 0.01)]
+    moved = [qs.SphereOccluder(ball[0].p0 + [0.0, 0.02, 0.0], 0.015)]
+    if name == "FieldOfViewLimit":
+        make, changes = (lambda cam: qs.FieldOfViewLimit(cam, margin=30.0)), {}
+    elif name == "LineFieldOfViewLimit":
+        make, changes = (lambda cam, rows=(120.0, 380.0): qs.LineFieldOfViewLimit(cam, rows, margin=30.0)), {
+            "rows_px": (100.0, 200.0, 300.0)}
+    else:
+        make, changes = (lambda cam, occ=ball: qs.OcclusionLimit(cam, occ, margin=5.0)), {"occluders": moved}
+    task = task_for(name)
+    limit = make(CAMERA)
+    law = law_with(robot, [limit])
+    law.step(task, robot, robot.q_home)
+    limit.camera = other
+    for attr, value in changes.items():
+        setattr(limit, attr, value)
+    fresh = make(other, *changes.values())
+    got = law.step(task, robot, robot.q_home).problem
+    want = law_with(robot, [fresh]).step(task, robot, robot.q_home).problem
+    assert got.G.shape == want.G.shape and got.G.shape[0] > 0
+    for x, y in ((got.G, want.G), (got.h, want.h), (got.h_lower, want.h_lower)):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_occluders_are_immutable():
+    ball = qs.SphereOccluder([0.0, 0.0, 1.0], 0.1)
+    with pytest.raises(QpServoError, match="immutable"):
+        ball.radius = 0.2
+    with pytest.raises(ValueError, match="read-only"):
+        ball.p0[0] = 1.0
 
 
 # -- user terms: validated where they enter the QP --------------------------------------------------

@@ -48,7 +48,7 @@ from ..qp.prediction import (
     twist_bound,
 )
 from ..qp.result import QPStep, active_constraints
-from ..qp.solvers import SolverResult, make_solver
+from ..qp.solvers import Solver, SolverResult, make_solver
 from ..spatial import log6
 from .gain import AdaptiveGain, as_gain
 
@@ -126,8 +126,7 @@ class QPLaw:
         self.gain = gain
         self.dt = dt
         self.solver_options = dict(solver_options or {})
-        self.solver = make_solver(solver, **self.solver_options)
-        self.solver_name = solver
+        self.solver = solver
         self.visual = VisualObjective(weight)
         self._damping_term = DampingObjective(0.0)
         self._limits: tuple[Limit, ...] = ()
@@ -165,6 +164,28 @@ class QPLaw:
     @gain.setter
     def gain(self, value) -> None:
         self._gain = as_gain(value)
+
+    @property
+    def solver(self) -> Solver:
+        """The solver adapter. Assign a name of ``qpservo.qp.available_solvers()`` (or
+        ``"qpsolvers:<name>"``; made with ``solver_options``) or a :class:`~qpservo.qp.solvers.Solver`."""
+        return self._solver
+
+    @solver.setter
+    def solver(self, value) -> None:
+        if isinstance(value, Solver):
+            self._solver, self._solver_name = value, value.name
+        else:
+            self._solver, self._solver_name = make_solver(value, **self.solver_options), value
+
+    @property
+    def solver_name(self) -> str:
+        """The solver's name (assigning one sets :attr:`solver`)."""
+        return self._solver_name
+
+    @solver_name.setter
+    def solver_name(self, value: str) -> None:
+        self.solver = value
 
     @property
     def dt(self) -> float:
@@ -481,11 +502,11 @@ class QPLaw:
     def _solve(self, assembly: QPAssembly, problem, ctx: StepContext, V) -> tuple[SolverResult, object]:
         if not assembly.is_finite():  # a NaN from a user limit or objective never reaches a backend
             return SolverResult(None, False, "non_finite", raw_status="non-finite problem data (H, c or G)"), problem
-        result = self.solver.solve(problem)
+        result = self._solver.solve(problem)
         if result.found and V is not None:
             level2 = self._second_level(problem, result.x, ctx, V)
             if level2 is not None:
-                result2 = self.solver.solve(level2)
+                result2 = self._solver.solve(level2)
                 if result2.found:
                     return result2, level2
         return result, problem

@@ -27,7 +27,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .._compiled import compiled
+from .._compiled import NumbaError, compiled
 from .._validation import all_finite
 from . import composed
 from .limits.base import BoxLimit, Limit
@@ -228,6 +228,8 @@ class QPAssembly(SnapshotSource):
         upper[n:nx] = np.inf
         self._box_lower, self._box_upper = v["box"][0], v["box"][1]
         self._fills = []  # (bound method, (views...)) per limit, in order
+        self._slack_weights = []  # (soft limit, the diagonal of its slacks in H), written at every build
+        H_flat = self._H.reshape(-1)
         G, r, w, b = v["G"], 0, n, 0
         for limit, kind, rows in zip(self.limits, kinds, counts):
             if kind == BOX:
@@ -238,7 +240,7 @@ class QPAssembly(SnapshotSource):
                                                   upper[nx + r : nx + r + rows])))
             if kind == SOFT:
                 G[r : r + rows, w : w + rows] = -np.eye(rows)
-                np.fill_diagonal(self._H[w : w + rows, w : w + rows], limit.slack_weight)
+                self._slack_weights.append((limit, H_flat[w * (nx + 1) : (w + rows) * (nx + 1) : nx + 1]))
                 w += rows
             r += rows
         if layout.n_box == 0:
@@ -252,6 +254,8 @@ class QPAssembly(SnapshotSource):
         self._detach_snapshot()
         if key != self._key:
             self._configure(key)
+        for limit, diagonal in self._slack_weights:
+            diagonal.fill(limit.slack_weight)
         dt = context.dt
         found = self._composed
         if found is None:
@@ -263,8 +267,12 @@ class QPAssembly(SnapshotSource):
             call, function, offsets, python_fills, methods = found
             for fill, views in python_fills:
                 fill(context, dt, *views)
-            self._finite = call(function, self.buffer, offsets, methods, context, dt)
-            return self.problem
+            try:
+                self._finite = call(function, self.buffer, offsets, methods, context, dt)
+                return self.problem
+            except (TypeError, NumbaError) as exc:  # it does not compile, or not for these arguments
+                self._composed = None
+                composed.discard(function, exc)  # warns; this step and the next fill term by term
         self._finite = None
         self._python_objectives(context, dt)
         for fill, views in self._fills:
@@ -280,13 +288,16 @@ class QPAssembly(SnapshotSource):
         ``None`` without numba (or, with ``compile_new=False``, when the function would have to be
         compiled; or while it compiles in the background, from this build's arguments)."""
         layout = self.layout
-        python_fills, entries, kernels, methods, slots = [], [], [], [], []
+        dt = context.dt
+        python_fills, entries, kernels, methods, slots, example = [], [], [], [], [], [self.buffer, None]
         objectives_composed = all(self._kernel_objectives) and all(composed.composable(o.kernel) for o in self.objectives)
         if objectives_composed:
             for objective in self.objectives:
-                entries.append((composed.OBJECTIVE, composed.arity(objective.kernel, 2)))
+                args = objective.kernel_args(context, dt)
+                entries.append((composed.OBJECTIVE, len(args)))
                 kernels.append(objective.kernel)
                 methods.append(objective.kernel_args)
+                example += args
         else:  # in Python, in order (the sum's order is the kernels' one by one)
             python_fills.append((self._python_objectives, ()))
         r, b = 0, 0
@@ -294,26 +305,25 @@ class QPAssembly(SnapshotSource):
                                                             self._kernel_limits, self._fills):
             kernel = (limit.bounds_kernel if box else limit.row_kernel) if has_kernel else None
             if kind == BOX:
-                slot, role, views = (b, 0), composed.BOX, 2
+                slot, role = (b, 0), composed.BOX
                 b += 1
             else:
                 slot, role = (r, r + rows), composed.BOX_ROWS if box else composed.ROWS
-                views = 2 if box else 3
                 r += rows
             if not composed.composable(kernel):  # no kernel, or a plain Python one: filled before the call
                 python_fills.append(fill)
             elif rows:  # a limit without rows at this layout has nothing to fill
-                entries.append((role, composed.arity(kernel, views)))
+                method = limit.bounds_kernel_args if box else limit.row_kernel_args
+                args = method(context, dt)  # as many as this step's: a kernel's defaulted parameters may be left out
+                entries.append((role, len(args)))
                 kernels.append(kernel)
-                methods.append(limit.bounds_kernel_args if box else limit.row_kernel_args)
+                methods.append(method)
                 slots.append(slot)
-        offsets = composed.offsets(layout, slots)
-        example = None
-        if compile_new and self._builds > 1:  # a compile asked for by COMPOSE_AFTER: may go to the background
-            dt = context.dt
-            example = (self.buffer, offsets, *(a for method in methods for a in method(context, dt)))
+                example += args
+        example[1] = offsets = composed.offsets(layout, slots)
+        background = compile_new and self._builds > 1  # a compile asked for by COMPOSE_AFTER: may go to the background
         function = composed.compose(entries, kernels, objectives_composed, bool(layout.n_w) and objectives_composed,
-                                    bool(layout.n_box), compile_new, example)
+                                    bool(layout.n_box), compile_new, tuple(example) if background else None)
         self._pending_compose = function if isinstance(function, composed.Pending) else None
         if function is not None and self._pending_compose is None:
             self._composed = (composed.caller(len(methods)), function, offsets, tuple(python_fills), tuple(methods))

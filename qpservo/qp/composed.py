@@ -23,6 +23,10 @@ directory cannot be written, the function is compiled in memory, once per proces
 :data:`COMPOSE_AFTER` asks for after a layout's first build runs in a background thread
 (:data:`COMPOSE_IN_BACKGROUND`): the builds go on one by one meanwhile, so a loop never waits for it
 (the process waits for running compiles at exit and before a fork: :func:`wait_for_compiles`).
+A function that fails to compile, or to run on the terms' arguments, is given up with a warning
+(:func:`discard`): its layouts fill term by term, and a marker in place of its module keeps later
+processes from trying it again. Kernels are told apart by identity, not by name (two kernels of a
+factory share one); only kernels that their module's name reaches are cached on disk.
 """
 
 from __future__ import annotations
@@ -65,11 +69,13 @@ OBJECTIVE, BOX, ROWS, BOX_ROWS = "objective", "box", "rows", "box_rows"
 
 _SOFT_COPY = ["buf[o[4]:o[4] + nx * nx].reshape((nx, nx))[:n, :n] = Hq", "buf[o[5]:o[5] + n] = cq"]
 _HEADER = "from numba import njit\n\n\n@njit(cache=True, nogil=True)\n"
-_FUNCTIONS: dict = {}  # (source, kernel names) -> compiled function (this process)
+_FUNCTIONS: dict = {}  # (source, kernels) -> compiled function (this process)
+_ORIGINS: dict = {}  # id(compiled function) -> (key, digest)
+_BROKEN: set = set()  # keys whose function failed to compile or to run: their terms fill one by one
 _SOURCE_HASHES: dict = {}  # module file -> hash of its source
 _CALLERS: dict = {}  # number of kernel-argument methods -> caller
-_PENDING: dict = {}  # (source, kernel names) -> Pending (compiling in the background)
-_FAILED: dict = {}  # (source, kernel names) -> the error of its background compile
+_PENDING: dict = {}  # (source, kernels) -> Pending (compiling in the background)
+_FAILED: dict = {}  # (source, kernels) -> the error of its background compile
 
 
 def offsets(layout, slots) -> np.ndarray:
@@ -149,12 +155,6 @@ def composable(kernel) -> bool:
     return kernel is not None and hasattr(kernel, "signatures") and hasattr(kernel, "py_func")
 
 
-def arity(kernel, views: int) -> int:
-    """Number of arguments of ``kernel`` after its ``views``."""
-    function = getattr(kernel, "py_func", kernel)
-    return len(inspect.signature(function).parameters) - views
-
-
 class Pending:
     """A function being compiled in a background thread (:data:`COMPOSE_IN_BACKGROUND`): ``done``
     once it is compiled (or failed: :func:`compose` then warns and returns ``None``)."""
@@ -176,8 +176,9 @@ def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool, co
     if not COMPILED:
         return None
     src = source(entries, zero_objectives, soft, boxes)
-    names = tuple(_name(k) for k in kernels)
-    key = (src, names)
+    key = (src, tuple(kernels))  # the kernels themselves: two kernels may share a name (a factory's)
+    if key in _BROKEN:
+        return None
     function = _FUNCTIONS.get(key)
     if function is None:
         pending = _PENDING.get(key)
@@ -186,13 +187,13 @@ def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool, co
                 return pending
             del _PENDING[key]
             if key in _FAILED:  # the kernels one by one go on: the step works, only slower
-                exc = _FAILED.pop(key)
-                warnings.warn(f"qpservo could not compose this QP's kernels into one compiled call ({type(exc).__name__}: "
-                              f"{str(exc).splitlines()[0] if str(exc) else ''}); its terms fill one by one",
-                              RuntimeWarning, stacklevel=4)
+                _broken(key, _FAILED.pop(key), stacklevel=5)
                 return None
             return _FUNCTIONS[key]
-        digest = _digest(src, kernels, names)
+        digest = _digest(src, kernels, tuple(_name(k) for k in kernels))
+        if digest is not None and _failed_path(digest).exists():  # failed in an earlier process
+            _BROKEN.add(key)
+            return None
         if not compile_new and (digest is None or not _module_path(digest).exists()):
             return None
         if example is not None and COMPOSE_IN_BACKGROUND:
@@ -200,7 +201,35 @@ def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool, co
 
             return _in_background(key, src, kernels, digest, tuple(typeof(a) for a in example))
         function = _FUNCTIONS[key] = _load(src, kernels, digest)
+        _ORIGINS[id(function)] = key, digest
     return function
+
+
+def discard(function, exc: Exception) -> None:
+    """Give up a composed ``function`` whose call failed with ``exc`` (a compile error, or arguments
+    its source does not take): warn once, and the layouts that use it fill term by term from then
+    on, in this process and the next ones (its cached module is replaced by a marker)."""
+    key, _ = _ORIGINS.get(id(function), (None, None))
+    _FUNCTIONS.pop(key, None)
+    _broken(key, exc, stacklevel=4)
+
+
+def _broken(key, exc: Exception, stacklevel: int) -> None:
+    if key is not None:
+        _BROKEN.add(key)
+        digest = _digest(key[0], key[1], tuple(_name(k) for k in key[1]))
+        if digest is not None:
+            try:
+                marker = _failed_path(digest)
+                if not marker.parent.is_dir():
+                    _made_version_dir(marker.parent)
+                marker.write_text(f"{type(exc).__name__}: {exc}\n")
+                _module_path(digest).unlink(missing_ok=True)
+            except OSError:
+                pass
+    first = str(exc).splitlines()[0] if str(exc) else ""
+    warnings.warn(f"qpservo could not compose this QP's kernels into one compiled call ({type(exc).__name__}: "
+                  f"{first}); its terms fill one by one", RuntimeWarning, stacklevel=stacklevel)
 
 
 def _in_background(key, src, kernels, digest, signature: tuple) -> Pending:
@@ -213,6 +242,7 @@ def _in_background(key, src, kernels, digest, signature: tuple) -> Pending:
             function = _load(src, kernels, digest)
             function.compile(signature)
             _FUNCTIONS[key] = function
+            _ORIGINS[id(function)] = key, digest
         except Exception as exc:  # the next compose warns of it in the caller's thread  # noqa: BLE001
             _FAILED[key] = exc
         finally:
@@ -249,6 +279,11 @@ KEEP_VERSIONS = 4
 
 def _module_path(digest: str) -> Path:
     return _version_dir() / f"qpservo_composed_{digest}.py"
+
+
+def _failed_path(digest: str) -> Path:
+    """The marker of a function that failed (:func:`discard`): its error, in place of its module."""
+    return _version_dir() / f"qpservo_composed_{digest}.failed"
 
 
 def _version_dir() -> Path:
@@ -329,6 +364,16 @@ def _name(kernel) -> str:
     return f"{function.__module__}.{function.__qualname__}"
 
 
+def _by_name(kernel) -> bool:
+    """Whether ``kernel`` is what its module and qualified name refer to (a cached module finds its
+    kernels by these names: a kernel made by a factory, or redefined, is not)."""
+    function = getattr(kernel, "py_func", kernel)
+    found = sys.modules.get(function.__module__)
+    for part in function.__qualname__.split("."):
+        found = getattr(found, part, None)
+    return found is kernel
+
+
 def _digest(src: str, kernels, names: tuple) -> str | None:
     """Hash of the source, the kernels' names and the sources they are compiled from (qpservo's and
     each other kernel module's), or ``None`` when a kernel's source file is unknown."""
@@ -337,6 +382,8 @@ def _digest(src: str, kernels, names: tuple) -> str | None:
     package = Path(__file__).resolve().parent.parent
     files = {package}
     for kernel in kernels:
+        if not _by_name(kernel):  # a factory's kernel, or one redefined since: compiled in memory only
+            return None
         try:
             path = Path(inspect.getsourcefile(getattr(kernel, "py_func", kernel))).resolve()
         except (TypeError, OSError):

@@ -6,6 +6,7 @@ from .field_of_view import FieldOfViewLimit
 from .joint_acceleration import JointAccelerationLimit
 from .joint_position import JointPositionLimit
 from .joint_velocity import JointVelocityLimit
+from .line_field_of_view import LineFieldOfViewLimit
 from .occlusion import CapsuleOccluder, OcclusionLimit, SphereOccluder
 from .wheel_speed import WheelSpeedLimit
 
@@ -18,6 +19,7 @@ __all__ = [
     "JointVelocityLimit",
     "JointAccelerationLimit",
     "FieldOfViewLimit",
+    "LineFieldOfViewLimit",
     "OcclusionLimit",
     "SphereOccluder",
     "CapsuleOccluder",

@@ -276,12 +276,22 @@ class Limit:
 
     def __init__(self, soft: bool = False, slack_weight: float = 1e4):
         self.soft = bool(soft)
-        self.slack_weight = positive_number(f"{type(self).__name__} slack_weight", slack_weight)
+        self.slack_weight = slack_weight
         self._base_initialized = True
 
     #: defaults, so a subclass that skips ``super().__init__()`` is a hard limit
     soft: bool = False
-    slack_weight: float = 1e4
+    _slack_weight: float = 1e4
+
+    @property
+    def slack_weight(self) -> float:
+        """Penalty rho > 0 of the squared slacks of soft rows (checked; a change takes effect at the
+        next step)."""
+        return self._slack_weight
+
+    @slack_weight.setter
+    def slack_weight(self, value: float) -> None:
+        self._slack_weight = positive_number(f"{type(self).__name__} slack_weight", value)
     #: unit of the limit's quantity (a barrier's y, e.g. "m" or "px") in ``QPStep.message``; "" unknown
     unit: str = ""
     #: the :class:`~qpservo.uncertainty.Uncertainty` the rows are tightened for (visibility limits), or
@@ -327,8 +337,8 @@ class Limit:
 
     def row_kernel_args(self, context, dt: float) -> tuple:
         """The arguments of :attr:`row_kernel` at this step (after the views ``G``, ``lower``,
-        ``upper``). May be called twice in a step (the build that starts a composed compile reads
-        the arguments' types): return them, with no side effect."""
+        ``upper``). May be called twice in a step (the build that composes a layout reads their number
+        and types): return them, with no side effect."""
         raise NotImplementedError(f"{type(self).__name__} has a row kernel but no row_kernel_args")
 
     def fill_rows(self, context, dt: float, G: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
@@ -408,8 +418,8 @@ class BoxLimit(Limit):
 
     def bounds_kernel_args(self, context, dt: float) -> tuple:
         """The arguments of :attr:`bounds_kernel` at this step (after the views ``lower``,
-        ``upper``). May be called twice in a step (the build that starts a composed compile reads
-        the arguments' types): return them, with no side effect."""
+        ``upper``). May be called twice in a step (the build that composes a layout reads their number
+        and types): return them, with no side effect."""
         raise NotImplementedError(f"{type(self).__name__} has a bounds kernel but no bounds_kernel_args")
 
     def fill_bounds(self, context, dt: float, lower: np.ndarray, upper: np.ndarray) -> None:

@@ -105,7 +105,7 @@ class FieldOfViewLimit(Barrier):
             (or camera-extrinsics) transform: every row is tightened so that the true projection stays
             inside (module docstring); ``None``: the rows hold for the belief.
 
-    ``margin``, ``gain`` and ``uncertainty`` may be reassigned between steps (checked again).
+    ``camera``, ``margin``, ``gain`` and ``uncertainty`` may be reassigned between steps (checked again).
     """
 
     unit = "px"
@@ -113,11 +113,27 @@ class FieldOfViewLimit(Barrier):
     def __init__(self, camera, margin: float = 20.0, gain: float = 0.5, soft=False, slack_weight=1e4,
                  uncertainty: Uncertainty | None = None):
         super().__init__(gain, soft, slack_weight)
-        self.camera = camera
         self.uncertainty = uncertainty
+        self._set_image(camera, margin)
+
+    def _set_image(self, camera, margin) -> None:
+        lower, upper = camera.bounds(margin)  # raises InvalidValueError on a bad margin
+        lower.setflags(write=False)
+        upper.setflags(write=False)
+        self._camera, self._lower, self._upper, self._margin = camera, lower, upper, float(margin)
         self._scale = np.array([camera.px, camera.py], dtype=float)  # [px]
         self._center = np.array([camera.u0, camera.v0], dtype=float)  # [px]
-        self.margin = margin
+        self._tiled = {}  # N -> constants of N points
+        self._work_arrays = None
+
+    @property
+    def camera(self):
+        """The :class:`~qpservo.camera.PinholeCamera` (may be reassigned: the margin is checked again)."""
+        return self._camera
+
+    @camera.setter
+    def camera(self, value) -> None:
+        self._set_image(value, self._margin)
 
     @property
     def margin(self) -> float:
@@ -126,10 +142,17 @@ class FieldOfViewLimit(Barrier):
 
     @margin.setter
     def margin(self, value: float) -> None:
-        self.lower, self.upper = self.camera.bounds(value)  # raises InvalidValueError on a bad margin
-        self._margin = float(value)
-        self._tiled = {}  # N -> constants of N points
-        self._work_arrays = None
+        self._set_image(self._camera, value)
+
+    @property
+    def lower(self) -> np.ndarray:
+        """``(u_min, v_min)`` (2,) [px] of the image shrunk by the margin (read-only)."""
+        return self._lower
+
+    @property
+    def upper(self) -> np.ndarray:
+        """``(u_max, v_max)`` (2,) [px] of the image shrunk by the margin (read-only)."""
+        return self._upper
 
     @property
     def uncertainty(self) -> Uncertainty | None:

@@ -44,7 +44,7 @@ class JointAccelerationLimit(BoxLimit):
 
     @property
     def a_max(self) -> np.ndarray:
-        """Acceleration limits, scalar or (n,) [rad/s^2]."""
+        """Acceleration limits, scalar or (n,) [rad/s^2] (read-only: assign a new value to change them)."""
         return self._a_max
 
     @a_max.setter
@@ -52,6 +52,8 @@ class JointAccelerationLimit(BoxLimit):
         a = as_finite("a_max", value)
         if a.ndim > 1 or np.any(a <= 0):
             raise InvalidValueError(f"JointAccelerationLimit a_max must be > 0 [rad/s^2], got {value}")
+        a = np.array(a)  # a read-only copy: a_max dt is kept beside it
+        a.setflags(write=False)
         self._a_max = a
 
     bounds_kernel = staticmethod(acceleration_bounds)

@@ -32,13 +32,16 @@ class JointVelocityLimit(BoxLimit):
 
     @property
     def v_max(self) -> np.ndarray:
-        """Velocity limits (n,) [rad/s]."""
+        """Velocity limits (n,) [rad/s] (read-only: assign a new value to change them)."""
         return self._v_max
 
     @v_max.setter
     def v_max(self, value) -> None:
-        v = positive_limits("JointVelocityLimit v_max [rad/s]", value)
-        self._v_max, self._minus_v_max = v, -v
+        v = positive_limits("JointVelocityLimit v_max [rad/s]", value)  # a copy
+        minus = -v
+        v.setflags(write=False)  # reassign to change it: -v_max is kept beside it
+        minus.setflags(write=False)
+        self._v_max, self._minus_v_max = v, minus
 
     bounds_kernel = staticmethod(copy_bounds)
 

@@ -38,7 +38,8 @@ class LineFieldOfViewLimit(Barrier):
         margin: border margin m [px], >= 0; gain: damper gain gamma in (0, 1].
         soft, slack_weight: see :class:`~qpservo.qp.limits.base.Limit` (rows in [px]).
 
-    Rows: line after line, row after row (M per line). ``margin`` may be reassigned between steps.
+    Rows: line after line, row after row (M per line). ``camera``, ``rows_px`` and ``margin`` may be
+    reassigned between steps (checked again).
     """
 
     unit = "px"
@@ -46,13 +47,36 @@ class LineFieldOfViewLimit(Barrier):
     def __init__(self, camera, rows_px=(120.0, 380.0), margin: float = 20.0, gain: float = 0.5, soft=False,
                  slack_weight=1e4):
         super().__init__(gain, soft, slack_weight)
-        self.camera = camera
-        rows = np.atleast_1d(np.asarray(rows_px, dtype=float))
+        self._set_image(camera, rows_px, margin)
+
+    def _set_image(self, camera, rows_px, margin) -> None:
+        rows = np.array(np.atleast_1d(np.asarray(rows_px, dtype=float)))
         if rows.ndim != 1 or rows.size == 0 or not np.all((rows >= 0) & (rows <= camera.height)):
             raise InvalidValueError(f"rows_px must be image rows in [0, {camera.height}] px, got {rows_px!r}")
-        self.rows_px = rows
+        lower, upper = camera.bounds(margin)  # raises InvalidValueError on a bad margin
+        rows.setflags(write=False)
+        self._camera, self._rows_px, self._margin = camera, rows, float(margin)
         self._y = (rows - camera.v0) / camera.py  # normalized ordinates of the rows
-        self.margin = margin
+        self._u_bounds = (float(lower[0]), float(upper[0]))
+        self._intervals = {}
+
+    @property
+    def camera(self):
+        """The :class:`~qpservo.camera.PinholeCamera` (may be reassigned; rows and margin checked again)."""
+        return self._camera
+
+    @camera.setter
+    def camera(self, value) -> None:
+        self._set_image(value, self._rows_px, self._margin)
+
+    @property
+    def rows_px(self) -> np.ndarray:
+        """Image rows (M,) [px] where each line is kept in view (read-only; may be reassigned)."""
+        return self._rows_px
+
+    @rows_px.setter
+    def rows_px(self, value) -> None:
+        self._set_image(self._camera, value, self._margin)
 
     @property
     def margin(self) -> float:
@@ -61,10 +85,7 @@ class LineFieldOfViewLimit(Barrier):
 
     @margin.setter
     def margin(self, value: float) -> None:
-        lower, upper = self.camera.bounds(value)  # raises InvalidValueError on a bad margin
-        self._u_bounds = (float(lower[0]), float(upper[0]))
-        self._margin = float(value)
-        self._intervals = {}
+        self._set_image(self._camera, self._rows_px, value)
 
     @staticmethod
     def lines(context) -> list[Line]:

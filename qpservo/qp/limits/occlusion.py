@@ -66,29 +66,41 @@ def _skew(v: np.ndarray) -> np.ndarray:
     return S
 
 
-class SphereOccluder:
+class _Occluder:
+    """Immutable once made (an :class:`OcclusionLimit` prepares its constants from its occluders: to
+    move one, assign a new list to ``OcclusionLimit.occluders``)."""
+
+    def _freeze(self, p0, p1, radius: float, frame: str) -> None:
+        p0.setflags(write=False)
+        p1.setflags(write=False)
+        for name, value in (("p0", p0), ("p1", p1), ("radius", radius), ("frame", str(frame))):
+            object.__setattr__(self, name, value)
+
+    def __setattr__(self, name, value):
+        raise InvalidValueError(f"{type(self).__name__} is immutable: make a new one and assign the list to "
+                                "OcclusionLimit.occluders")
+
+
+class SphereOccluder(_Occluder):
     """A ball of radius ``radius`` [m] centred at ``center`` (3,) [m], given in ``frame`` ("world" = the
-    robot base frame of the MJCF, or the name of a robot body/site that carries it)."""
+    robot base frame of the MJCF, or the name of a robot body/site that carries it). Immutable."""
 
     def __init__(self, center, radius: float, frame: str = WORLD):
-        self.p0 = as_finite("SphereOccluder center [m]", center, shape=(3,)).copy()
-        self.p1 = self.p0
-        self.radius = positive_number("SphereOccluder radius [m]", radius)
-        self.frame = str(frame)
+        p0 = as_finite("SphereOccluder center [m]", center, shape=(3,)).copy()
+        self._freeze(p0, p0, positive_number("SphereOccluder radius [m]", radius), frame)
 
     def __repr__(self) -> str:
         return f"SphereOccluder(center={self.p0.tolist()}, radius={self.radius}, frame={self.frame!r})"
 
 
-class CapsuleOccluder:
+class CapsuleOccluder(_Occluder):
     """A capsule: the segment ``p0``-``p1`` (3,) [m] swept by a ball of radius ``radius`` [m], given in
-    ``frame`` ("world" or a robot body/site name)."""
+    ``frame`` ("world" or a robot body/site name). Immutable."""
 
     def __init__(self, p0, p1, radius: float, frame: str = WORLD):
-        self.p0 = as_finite("CapsuleOccluder p0 [m]", p0, shape=(3,)).copy()
-        self.p1 = as_finite("CapsuleOccluder p1 [m]", p1, shape=(3,)).copy()
-        self.radius = positive_number("CapsuleOccluder radius [m]", radius)
-        self.frame = str(frame)
+        self._freeze(as_finite("CapsuleOccluder p0 [m]", p0, shape=(3,)).copy(),
+                     as_finite("CapsuleOccluder p1 [m]", p1, shape=(3,)).copy(),
+                     positive_number("CapsuleOccluder radius [m]", radius), frame)
 
     def __repr__(self) -> str:
         return (f"CapsuleOccluder(p0={self.p0.tolist()}, p1={self.p1.tolist()}, radius={self.radius}, "
@@ -124,20 +136,37 @@ class OcclusionLimit(Barrier):
             raise InvalidValueError(f"uncertainty must be a qpservo.Uncertainty or None, got {type(uncertainty).__name__}")
         self.uncertainty = uncertainty
         self.camera = camera
+        self.occluders = occluders
+        self.margin = margin
+
+    @property
+    def camera(self):
+        """The :class:`~qpservo.camera.PinholeCamera` (may be reassigned)."""
+        return self._cam
+
+    @camera.setter
+    def camera(self, camera) -> None:
+        D = np.array([camera.px, camera.py], dtype=float)
+        self._cam, self._D, self._f = camera, D, float(D.max())
+
+    @property
+    def occluders(self) -> tuple:
+        """The occluders, a tuple (may be reassigned: the rows' count follows)."""
+        return self._occluders
+
+    @occluders.setter
+    def occluders(self, occluders: Sequence) -> None:
         occluders = tuple(occluders)
         if not occluders or not all(isinstance(o, OCCLUDERS) for o in occluders):
             raise InvalidValueError(f"OcclusionLimit needs SphereOccluder / CapsuleOccluder objects, got "
                                     f"{[type(o).__name__ for o in occluders]}")
-        self.occluders = occluders
+        groups = {}
+        for j, o in enumerate(occluders):
+            groups.setdefault(o.frame, []).append(j)
+        self._occluders = occluders
         self._ends = np.array([[o.p0, o.p1] for o in occluders])  # (M, 2, 3) [m], in their frames
         self._radii = np.array([o.radius for o in occluders])  # (M,) [m]
-        self._groups = {}
-        for j, o in enumerate(occluders):
-            self._groups.setdefault(o.frame, []).append(j)
-        self._groups = {frame: np.array(idx) for frame, idx in self._groups.items()}
-        self.margin = margin
-        self._D = np.array([camera.px, camera.py], dtype=float)
-        self._f = float(max(camera.px, camera.py))
+        self._groups = {frame: np.array(idx) for frame, idx in groups.items()}
 
     @property
     def margin(self) -> float:

@@ -154,8 +154,8 @@ class Objective:
 
     def kernel_args(self, context, dt: float) -> tuple:
         """The arguments of :attr:`kernel` at this step (after the views ``H``, ``c``). May be called
-        twice in a step (the build that starts a composed compile reads the arguments' types):
-        return them, with no side effect."""
+        twice in a step (the build that composes a layout reads their number and types): return
+        them, with no side effect."""
         raise NotImplementedError(f"{type(self).__name__} has a kernel but no kernel_args")
 
     def fill(self, context, dt: float, H: np.ndarray, c: np.ndarray) -> None:
