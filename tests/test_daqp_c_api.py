@@ -287,3 +287,27 @@ def test_the_closed_loop_gives_the_same_commands_with_both_bindings():
         commands[binding] = np.array(steps)
     np.testing.assert_array_equal(commands["c_api"], commands["python"])
     assert np.linalg.norm(commands["c_api"][-1]) > 0  # the loop moved: the comparison compared something
+
+
+@pytest.mark.parametrize("binding", HERE)
+def test_a_copy_with_new_bounds_or_a_reassigned_bound_is_solved_with_them(binding):
+    """``stacked`` (the buffer DAQP reads) holds only while it is made of the problem's own arrays:
+    ``dataclasses.replace`` with new bounds, or a bound assigned later, is solved with those."""
+    import dataclasses
+
+    q, rng = random_case(5, "mixed")
+    fill(q, rng, "mixed")
+    problem = q.problem()
+    assert problem.stacked is not None
+    solver = DaqpSolver(binding=binding)
+    assert solver.solve(problem).found
+    tight, m = np.full(q.nx, 1e-3), q.G.shape[0]
+    free = {"h": np.full(m, np.inf), "h_lower": np.full(m, -np.inf), "A": np.zeros((0, q.nx)), "b": np.zeros(0)}
+    copied = dataclasses.replace(problem, lb=-tight, ub=tight, **free)
+    for name, value in {"ub": tight.copy(), "lb": -tight, **free}.items():
+        setattr(problem, name, value)
+    for p in (copied, problem):
+        assert p.stacked is None
+        result = solver.solve(p)
+        assert result.found and np.abs(result.x).max() <= 1e-3 + 1e-9
+    assert dataclasses.replace(q.problem(), c=np.ones(q.nx)).stacked is not None  # the cost is not stacked

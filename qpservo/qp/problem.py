@@ -64,6 +64,13 @@ class QPProblem:
     def __post_init__(self):
         if self.h_lower is None:
             self.h_lower = np.full(self.h.shape[0], -np.inf)
+        if self.stacked is not None and not _holds(self):  # e.g. dataclasses.replace with new bounds
+            self.stacked = None
+
+    def __setattr__(self, name, value):
+        object.__setattr__(self, name, value)
+        if name in _STACKED_FIELDS and self.__dict__.get("stacked") is not None:
+            object.__setattr__(self, "stacked", None)  # a new bound or row: the stacked arrays no longer hold it
 
     @property
     def nx(self) -> int:
@@ -145,3 +152,36 @@ class QPProblem:
             "complementarity": float(max(comp)),
             "dual_sign": float(max(sign)),
         }
+
+
+#: The fields :attr:`QPProblem.stacked` holds (assigning one drops it).
+_STACKED_FIELDS = frozenset(("G", "h", "A", "b", "lb", "ub", "h_lower"))
+
+
+def _address(a: np.ndarray) -> int:
+    return a.__array_interface__["data"][0]
+
+
+def _holds(problem: QPProblem) -> bool:
+    """Whether ``problem.stacked`` is made of the problem's own arrays: ``ub``, ``h``, ``b`` the
+    consecutive parts of ``upper``, ``lb``, ``h_lower`` of ``lower`` and ``G``, ``A`` of ``rows``."""
+    try:
+        upper, lower, rows = problem.stacked
+    except (TypeError, ValueError):
+        return False
+    nx, m, item = problem.c.shape[0], problem.G.shape[0], upper.itemsize
+    parts = ((upper, (problem.ub, problem.h, problem.b)), (lower, (problem.lb, problem.h_lower)))
+    for whole, pieces in parts:
+        if whole.ndim != 1 or not whole.flags.c_contiguous:
+            return False
+        start = _address(whole)
+        for piece, offset in zip(pieces, (0, nx, nx + m)):
+            if piece.shape[0] and (not piece.flags.c_contiguous or piece.dtype != whole.dtype
+                                   or _address(piece) != start + offset * item):
+                return False
+    row_bytes = nx * rows.itemsize
+    return (rows.ndim == 2 and rows.flags.c_contiguous
+            and all(not part.shape[0] or (part.flags.c_contiguous and part.dtype == rows.dtype
+                                          and _address(part) == _address(rows) + offset * row_bytes)
+                    for part, offset in ((problem.G, 0), (problem.A, m))))
+
