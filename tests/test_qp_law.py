@@ -387,3 +387,21 @@ def test_slack_by_limit_and_reset(robot):
     assert law.q_dot_prev is not None
     law.reset()
     assert law.q_dot_prev is None
+
+
+def test_soft_rows_keep_a_problem_feasible_for_daqp_too(robot):
+    """A soft field of view far from holding (a 200 px margin): the slacks' penalty (1e4) dwarfs the
+    joints' damping (1e-6), which DAQP's dual alone called infeasible; the step is solved (relaxed),
+    with the command of quadprog."""
+    from qpservo.bench.step import scene
+
+    _, camera, q, cP, desired = scene(4)
+    task = VisualTask()
+    task.add(qs.ImagePoint.from_points(cP), desired)
+    steps = {}
+    for solver in ("daqp", "quadprog"):
+        limits = [JointPositionLimit(robot), JointVelocityLimit(v_max=np.full(7, 0.05)),
+                  FieldOfViewLimit(camera, margin=200.0, soft=True)]
+        steps[solver] = QPLaw(solver=solver, limits=limits).step(task, robot, q)
+    assert steps["daqp"].status == "relaxed" and steps["daqp"].results[0][1].found
+    np.testing.assert_allclose(steps["daqp"].q_dot, steps["quadprog"].q_dot, atol=1e-6)

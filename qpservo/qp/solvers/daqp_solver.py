@@ -45,6 +45,12 @@ _EXIT = {1: ("optimal", "optimal"), 2: ("optimal", "soft optimal"), -1: ("infeas
          -4: ("iteration_limit", "iteration limit"), -5: ("numerical_error", "nonconvex"),
          -6: ("numerical_error", "overdetermined initial active set")}
 
+#: ``eps_prox`` of the one retry of an infeasible answer on a problem with slack variables (soft rows):
+#: with the slacks' penalty (1e4) far above the joints' damping (1e-6), DAQP's dual can call such a
+#: problem infeasible although its soft rows keep it feasible; its proximal-point iterations (which
+#: converge to the same solution) solve it.
+SOFT_RETRY_EPS_PROX = 1e-3
+
 #: ``sense`` flag of an equality row.
 _EQUALITY = 5
 
@@ -236,6 +242,8 @@ class DaqpSolver(Solver):
                     or bound[3] is not upper or bound[4] is not lower):
                 self._bind_problem(problem, H, c, A, upper, lower)
             exitflag, iterations, x, lam, finite = self._call()
+            if exitflag == -1 and problem.nx > problem.nv and "eps_prox" not in self.settings:
+                exitflag, iterations, x, lam, finite = self._retry_with_prox()
         except SOLVER_FAILURES as exc:
             self.reset()
             return exception_result(exc)
@@ -284,13 +292,24 @@ class DaqpSolver(Solver):
         reusable = all(a is b for a, b in zip(arrays, given))
         self._bound = given if reusable else None
 
-    def _call_python(self):
+    def _retry_with_prox(self):
+        """The bound problem solved again with ``eps_prox = SOFT_RETRY_EPS_PROX`` (then DAQP's default
+        again; only where the caller did not set ``eps_prox``)."""
+        settings = self._settings
+        default, settings.eps_prox = settings.eps_prox, SOFT_RETRY_EPS_PROX
+        try:
+            return self._call(eps_prox=SOFT_RETRY_EPS_PROX)
+        finally:
+            settings.eps_prox = default
+
+    def _call_python(self, **extra):
         """``(exitflag, iterations, x, lam, x is finite)`` of ``daqp.solve`` on the bound arrays."""
-        x, _, exitflag, info = daqp.solve(*self._arrays, self._sense, **self.settings)
+        x, _, exitflag, info = daqp.solve(*self._arrays, self._sense, **{**self.settings, **extra})
         return exitflag, info["iterations"], x, info["lam"], exitflag < 1 or all_finite(x)
 
-    def _call_c(self):
-        """``(exitflag, iterations, x, lam, x is finite)`` of ``daqp_quadprog`` on the bound structs."""
+    def _call_c(self, **_):
+        """``(exitflag, iterations, x, lam, x is finite)`` of ``daqp_quadprog`` on the bound structs
+        (their settings struct as it is: a retry sets its field)."""
         result = self._result
         result.iter = 0  # not written when DAQP's setup fails
         self._quadprog(*self._refs)
