@@ -65,10 +65,15 @@ def _check_shape(name: str, arr: np.ndarray, shape: tuple) -> None:
 def as_finite(name: str, value, shape: tuple | None = None, ndim: int | None = None) -> np.ndarray:
     """Return ``value`` as a float array, checking its shape and finiteness.
 
-    ``shape`` may hold ``None`` entries for free dimensions. Raises :class:`InvalidShapeError`
-    or :class:`NonFiniteError` naming ``name``.
+    ``shape`` may hold ``None`` entries for free dimensions. Raises :class:`InvalidShapeError`,
+    :class:`NonFiniteError` or (not numbers at all, e.g. a robot object) :class:`InvalidValueError`
+    naming ``name``.
     """
-    arr = np.asarray(value, dtype=float)
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidValueError(f"{name} must be an array of numbers{'' if shape is None else f' of shape {shape}'}, "
+                                f"got {type(value).__name__} ({exc})") from None
     if ndim is not None and arr.ndim != ndim:
         raise InvalidShapeError(f"{name} must have {ndim} dimension(s), got shape {arr.shape}")
     if shape is not None:

@@ -278,3 +278,35 @@ def test_terms_sized_for_another_robot_are_refused_by_the_step(make, match):
     with pytest.raises(InvalidShapeError, match=match):
         law.step(task, robot, robot.q_home)
 
+
+
+def test_first_hour_mistakes_get_errors_that_name_them():
+    """Mistakes a new user made, each refused with what was expected (not a TypeError or an
+    AttributeError from inside)."""
+    robot = Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
+    with pytest.raises(InvalidValueError, match=r"wrap the JointVelocityLimit in a list"):
+        qs.QPLaw(limits=qs.JointVelocityLimit(robot))
+    with pytest.raises(InvalidValueError, match=r"wrap the PostureObjective in a list"):
+        qs.QPLaw(objectives=qs.PostureObjective())
+    with pytest.raises(InvalidValueError, match="needs a VisualTask"):
+        qs.QPLaw().step(None, robot, robot.q_home)
+    cP = np.array([[-0.1, -0.1, 0.5], [0.1, -0.1, 0.5], [0.1, 0.1, 0.5], [-0.1, 0.1, 0.5]])
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint.from_points(cP), qs.ImagePoint.from_points(cP * [1.1, 1.1, 1.0]))
+    with pytest.raises(InvalidValueError, match=r"cVe must be an array of numbers.*got Robot"):
+        qs.ClassicLaw(gain=1.0).joint_velocity(task, robot, robot.q_home)  # QPLaw.step's arguments
+
+
+class Concave(qs.Objective):
+    def compute_qp_objective(self, context, dt):
+        return qs.ObjectiveTerms(-10.0 * np.eye(context.nv), np.zeros(context.nv))
+
+
+def test_a_nonconvex_user_objective_is_named_in_the_message():
+    robot = Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
+    cP = np.array([[-0.1, -0.1, 0.5], [0.1, -0.1, 0.5], [0.1, 0.1, 0.5], [-0.1, 0.1, 0.5]])
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint.from_points(cP), qs.ImagePoint.from_points(cP * [1.1, 1.1, 1.0]))
+    step = qs.QPLaw(objectives=[Concave()], limits=[qs.JointVelocityLimit(robot)]).step(task, robot, robot.q_home)
+    assert step.status == "safe_stop" and "nonconvex" in step.message and "user objective" in step.message
+    assert np.all(np.isfinite(step.q_dot)) and np.all(np.abs(step.q_dot) <= robot.v_max)

@@ -85,6 +85,7 @@ def test_the_law_stops_when_the_measured_rows_lose_rank_or_the_measurement_is_st
     task.update(0, qs.ImagePoint(current.x[two], current.y[two], current.Z[two]), visible=two)
     step = law.step(task, robot, robot.q_home)
     assert step.status == "safe_stop" and "lost measurements" in step.message and "rank 4 < 6" in step.message
+    assert step.message.startswith("safe_stop: lost measurements") and "solver said" not in step.message
     np.testing.assert_allclose(step.q_dot, 0.5 * moving)  # the last command, decayed
     task.update(0, current)
     assert law.step(task, robot, robot.q_home, measurement_age=0.05).status == "optimal"

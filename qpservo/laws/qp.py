@@ -203,6 +203,9 @@ class QPLaw:
 
     @limits.setter
     def limits(self, value: Sequence[Limit]) -> None:
+        if isinstance(value, Limit):
+            raise InvalidValueError(f"limits must be a sequence of Limit objects: wrap the {type(value).__name__} "
+                                    "in a list, limits=[...]")
         value = tuple(value)
         for limit in value:
             if not isinstance(limit, Limit):
@@ -217,6 +220,9 @@ class QPLaw:
 
     @objectives.setter
     def objectives(self, value: Sequence[Objective]) -> None:
+        if isinstance(value, Objective):
+            raise InvalidValueError(f"objectives must be a sequence of Objective objects: wrap the "
+                                    f"{type(value).__name__} in a list, objectives=[...]")
         value = tuple(value)
         for objective in value:
             if not isinstance(objective, Objective):
@@ -356,6 +362,8 @@ class QPLaw:
             ModelError: at the first step with a robot, a camera frame that no joint moves used
                 eye-in-hand (pass ``eye_to_hand_fMc`` for a fixed camera).
         """
+        if task is None:
+            raise InvalidValueError("step needs a VisualTask (the features and their desired values), got None")
         if not self.tracks_predictions:
             return self._step(task, robot, q, keep_visible, desired_rate, target_motion, measurement_age)
         return self._predicted_step(task, robot, q, keep_visible, desired_rate, target_motion, measurement_age)

@@ -399,6 +399,12 @@ def explain(step: QPStep) -> str:
         if hard is not None and hard.status == "non_finite" and "problem data" in hard.raw_status:
             head = ("safe_stop: the QP data hold NaN or infinity (a user limit or objective, or a NaN "
                     "feature?); the command is the last valid one, decayed and clipped")
+        elif step.results and step.results[0][0] == "stopped":  # refused before any solve
+            head = (f"safe_stop: {hard.raw_status.removeprefix('not solved: ')} (not solved); the command is "
+                    "the last valid one, decayed and clipped to the velocity box")
+        elif hard is not None and hard.raw_status == "nonconvex":
+            head = ("safe_stop: the solver found the cost nonconvex (H not positive semidefinite: a user "
+                    "objective's H?); the command is the last valid one, decayed and clipped to the velocity box")
         else:
             tried = "; ".join(f"{stage}: {r.status}{_raw(r)}" for stage, r in step.results)
             head = (f"safe_stop: no solution ({tried}); the command is the last valid one, decayed and "
