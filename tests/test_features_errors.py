@@ -211,6 +211,12 @@ def test_error_against_other_feature_type_raises():
         lambda: project_polygon(pose(t=[0.0, 0.0, 0.05]), POLYGON * 1.0 + [0, 0, -0.1]),
         lambda: project_circle(pose(t=[0.0, 0.0, 0.02]), [0, 0, 0], [1, 0, 0.2], 0.1),
         lambda: ImageMoments.from_points(pose(t=[0, 0, -1.0]), POLYGON),
+        # a line entirely behind the camera, parallel to the image plane, and one crossing Z = 0
+        lambda: Line.from_pose(np.eye(4), [-0.1, 0.05, -1.0], [0.1, 0.05, -1.0]),
+        lambda: Line.from_pose(np.eye(4), [-0.1, 0.05, -1.0], [0.1, 0.05, 1.0]),
+        lambda: Line.from_pose(pose(t=[0, 0, -1.0]), [-0.1, 0.0, 0.0], [0.1, 0.0, 0.0], PLANE),
+        lambda: Line.from_pose(np.eye(4), [-0.1, 0.05, 0.0], [0.1, 0.05, 1.0]),
+        lambda: Line.from_segments(pose(t=[0, 0, 0.05]), SQUARE, SQUARE + [0, 0, -0.1]),
     ],
 )
 def test_non_positive_depth_raises(make):
@@ -355,6 +361,84 @@ def test_unknown_kind_lists_valid_options(make, what, valid):
 def test_invalid_value_raises(make, match):
     with pytest.raises(InvalidValueError, match=match):
         make()
+
+
+def _turned(phi_deg, t=(0.02, 0.01, 1.0)):
+    return pose(pin.exp3(np.array([0.0, 0.0, np.radians(phi_deg)])), np.array(t))
+
+
+_A = np.linspace(0, 2 * PI, 64, endpoint=False)
+DISC = np.column_stack([0.1 * np.cos(_A), 0.1 * np.sin(_A), np.zeros(64)])
+
+
+@pytest.mark.parametrize("phi", [0.0, 10.0, 20.0, 30.0])
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda cMo: MomentAlpha(ImageMoments.from_polygon(cMo, SQUARE * 2.0)),
+        lambda cMo: MomentAlpha(ImageMoments.from_polygon(cMo, DISC)),
+        lambda cMo: MomentAlpha(ImageMoments.from_points(cMo, SQUARE)),
+        lambda cMo: MomentAlpha(
+            ImageMoments.from_polygon(cMo, POLYGON), ImageMoments.from_polygon(cMo, SQUARE)
+        ),
+        lambda cMo: MomentCommon(ImageMoments.from_polygon(cMo, SQUARE), 0.04, 1.0, "pxpy"),
+        lambda cMo: MomentCommon.pair(
+            ImageMoments.from_polygon(CMO, POLYGON),
+            ImageMoments.from_polygon(cMo, SQUARE),
+            1.0,
+            "pxpy",
+        ),
+    ],
+)
+def test_moment_alpha_of_an_isotropic_object_raises(make, phi):
+    """A square or a disc has mu20 = mu02 and mu11 = 0: its orientation is 0.5 atan2(0, 0), noise
+    (it read -16, 0 with a NaN row, 80, 77 degrees for a square turned by 0, 10, 20, 30 degrees)."""
+    with pytest.raises(InvalidValueError, match=r"orientation alpha .* undefined.*isotropic"):
+        make(_turned(phi))
+
+
+@pytest.mark.parametrize("shape", [POLYGON, SQUARE * [1.0, 1.01, 0.0]])
+def test_moment_alpha_of_an_elongated_object_is_unchanged(shape):
+    """A real elongated object, even a square stretched by 1 %, keeps its
+    alpha = 0.5 atan2(2 mu11, mu20 - mu02)."""
+    for phi in (0.0, 10.0, 20.0, 30.0):
+        m = ImageMoments.from_polygon(_turned(phi), shape)
+        mu = m.centered_jets()
+        expected = 0.5 * np.arctan2(2 * mu[(1, 1)].value, mu[(2, 0)].value - mu[(0, 2)].value)
+        a = MomentAlpha(m)
+        assert a.value[0] == expected
+        assert np.isfinite(a.interaction_matrix()).all()
+        assert np.isfinite(MomentCommon(m, m.area, 1.0, "pxpy").interaction_matrix()).all()
+
+
+@pytest.mark.parametrize("kind", ["polygon", "points"])
+def test_moments_of_an_object_behind_the_camera_raise(kind):
+    """1/Z = A x + B y + C <= 0 is an object behind the camera (or at infinity), refused as Ellipse does."""
+    x, y = [0.0, 0.1, 0.1, 0.0], [0.0, 0.0, 0.1, 0.1]
+    for plane in ((0.0, 0.0, -1.0), (0.0, 0.0, 0.0), (-20.0, 0.0, 1.0)):
+        with pytest.raises(InvalidValueError, match="in front of the camera"):
+            ImageMoments(x, y, plane, kind)
+    ImageMoments(x, y, (-5.0, 0.0, 1.0), kind)  # 1/Z = 0.5 at x = 0.1: in front
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda m: MomentArea(m, 0.1, 1.0).value,
+        lambda m: MomentCenter(m, 0.1, 1.0).value,
+        lambda m: MomentCommon(m, 0.1, 1.0, "pxpy").value,
+        lambda m: MomentInvariants(m, "pxpy").value,
+        lambda m: MomentInvariants(m, "sxsy").value,
+        lambda m: MomentAlpha(m).value,
+    ],
+)
+def test_point_moments_of_one_point_raise(make):
+    """The area mu20 + mu02 of one point (or of coincident points) is 0: MomentArea divided by it."""
+    with pytest.raises(InvalidShapeError, match="at least 2 distinct points, got 1"):
+        make(ImageMoments([0.1], [0.1], (0, 0, 1), "points"))
+    with pytest.raises(InvalidValueError, match="at least 2 distinct points: the 3 points coincide"):
+        make(ImageMoments([0.1] * 3, [0.2] * 3, (0, 0, 1), "points"))
+    ImageMoments([0.1], [0.1], (0, 0, 1), "points").interaction_matrix()  # raw moments stay defined
 
 
 def test_square_invariants_fall_back_to_pxpy():

@@ -8,10 +8,26 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validation import as_finite, as_vector
-from ..errors import InvalidShapeError, InvalidValueError
+from .._validation import as_finite, as_pose, as_vector
+from ..errors import InvalidDepthError, InvalidShapeError, InvalidValueError
 from .base import Feature
 from .geometry import project_line
+
+
+def _check_in_front(cMo, oP1, oP2) -> None:
+    """Refuse line points (3,) or (N, 3) [m] that are not in front of the camera seen from ``cMo``."""
+    cMo = as_pose("cMo", cMo)
+    oP1 = np.atleast_2d(as_finite("oP1", oP1))
+    oP2 = np.atleast_2d(as_finite("oP2", oP2))
+    if oP1.shape[-1] != 3 or oP2.shape[-1] != 3:
+        return  # project_line names the bad shape
+    Z1 = oP1 @ cMo[2, :3] + cMo[2, 3]
+    Z2 = oP2 @ cMo[2, :3] + cMo[2, 3]
+    if np.any(Z1 <= 0.0) or np.any(Z2 <= 0.0):
+        raise InvalidDepthError(
+            f"line points must be in front of the camera (camera-frame Z > 0), got depths "
+            f"Z1 = {Z1 if Z1.size > 1 else Z1[0]}, Z2 = {Z2 if Z2.size > 1 else Z2[0]} [m]"
+        )
 
 
 class Line(Feature):
@@ -63,15 +79,19 @@ class Line(Feature):
     @classmethod
     def from_pose(cls, cMo, oP1, oP2, plane=None) -> Line:
         """Line through object points ``oP1``, ``oP2`` (3,) [m] seen from ``cMo`` (4, 4); optional object-frame
-        ``plane`` (4,) holding it. Lists of point pairs give a stacked feature (see ``from_segments``)."""
+        ``plane`` (4,) holding it. Both points must be in front of the camera (camera-frame Z > 0,
+        :class:`InvalidDepthError`). For several lines use :meth:`from_segments`."""
+        _check_in_front(cMo, oP1, oP2)
         rho, theta, plane_c = project_line(cMo, oP1, oP2, plane)
         return cls(rho, theta, plane_c)
 
     @classmethod
     def from_segments(cls, cMo, oP1, oP2) -> Line:
-        """Stacked lines through the rows of ``oP1``, ``oP2`` (N, 3) [m] (e.g. the edges of a square)."""
+        """Stacked lines through the rows of ``oP1``, ``oP2`` (N, 3) [m] (e.g. the edges of a square);
+        every point in front of the camera (camera-frame Z > 0, :class:`InvalidDepthError`)."""
         oP1 = as_finite("oP1", np.atleast_2d(oP1), shape=(None, 3))
         oP2 = as_finite("oP2", np.atleast_2d(oP2), shape=(oP1.shape[0], 3))
+        _check_in_front(cMo, oP1, oP2)
         rows = [project_line(cMo, a, b) for a, b in zip(oP1, oP2)]
         return cls([r[0] for r in rows], [r[1] for r in rows], np.array([r[2] for r in rows]))
 

@@ -151,7 +151,8 @@ class ImageMoments(Feature):
     Args:
         x, y: normalized image coordinates (N,) of the polygon vertices (``kind="polygon"``, N >= 3,
             in order around the contour, either direction) or of the points (``kind="points"``).
-        plane: ``(A, B, C)`` [1/m] of the object's plane :math:`1/Z = Ax + By + C`.
+        plane: ``(A, B, C)`` [1/m] of the object's plane :math:`1/Z = Ax + By + C`; the object must
+            be in front of the camera, 1/Z > 0 at every vertex or point (:class:`InvalidValueError`).
         kind: ``"polygon"`` (dense region, ViSP ``DENSE_POLYGON``) or ``"points"`` (``DISCRETE``).
         order: highest moment order exposed (>= 3 for the invariants; one more is computed for L).
     """
@@ -178,6 +179,13 @@ class ImageMoments(Feature):
         self.m = compute(self.x, self.y, self.order + 1)
         if kind == "polygon" and self.m[0, 0] <= 0.0:
             raise InvalidValueError("polygon has zero area (degenerate or self-overlapping)")
+        inv_z = self.plane[0] * self.x + self.plane[1] * self.y + self.plane[2]
+        if np.any(inv_z <= 0.0):
+            what = "vertices" if kind == "polygon" else "points"
+            raise InvalidValueError(
+                f"the object must be in front of the camera: 1/Z = A x + B y + C must be > 0 at "
+                f"every one of its {what}, got {inv_z} for plane (A, B, C) = {self.plane}"
+            )
         self._L = self._moment_rates()
         self._mu: dict[tuple[int, int], _Jet] | None = None
 
@@ -286,6 +294,42 @@ def _check_moments(moments, need: int) -> ImageMoments:
     return moments
 
 
+_ISOTROPY_TOL = 1e-12  # relative: I1 <= tol * I3^2 means isotropic second-order moments
+_SPREAD_TOL = 1e-12  # relative: mu20 + mu02 <= tol * (m20 + m02) means coincident points
+
+
+def _check_spread(moments: ImageMoments, what: str) -> None:
+    """Refuse discrete moments of fewer than 2 distinct points: their area mu20 + mu02 is 0 and the
+    normalized area, center, orientation and invariants divide by it."""
+    if moments.kind != "points":
+        return  # a polygon of positive area (checked by ImageMoments) has mu20 + mu02 > 0
+    n = moments.x.shape[0]
+    if n < 2:
+        raise InvalidShapeError(
+            f"{what} of kind='points' moments needs at least 2 distinct points, got {n} point"
+        )
+    spread = moments.m[2, 0] + moments.m[0, 2]
+    if moments.area <= _SPREAD_TOL * spread:
+        raise InvalidValueError(
+            f"{what} of kind='points' moments needs at least 2 distinct points: the {n} points "
+            f"coincide (area mu20 + mu02 = {moments.area:.3g})"
+        )
+
+
+def _check_oriented(moments: ImageMoments, what: str) -> None:
+    r"""Refuse an isotropic object (:math:`\mu_{20} = \mu_{02}`, :math:`\mu_{11} = 0`: a disc, a
+    square, a regular polygon), whose orientation alpha is undefined."""
+    mu = moments.centered_jets()
+    I1 = (mu[(2, 0)].value - mu[(0, 2)].value) ** 2 + 4.0 * mu[(1, 1)].value ** 2
+    I3 = mu[(2, 0)].value + mu[(0, 2)].value
+    if I1 <= _ISOTROPY_TOL * I3**2:
+        raise InvalidValueError(
+            f"the orientation alpha of {what} is undefined: its second-order moments are isotropic "
+            f"(mu20 = mu02 and mu11 = 0, I1 = (mu20 - mu02)^2 + 4 mu11^2 = {I1:.3g}, as for a disc "
+            f"or a square); control the rotation about the optical axis with another feature"
+        )
+
+
 def _positive(name: str, value: float) -> float:
     value = float(as_finite(name, value, shape=()))
     if value <= 0.0:
@@ -332,6 +376,7 @@ class MomentArea(_JetFeature):
         self.moments = _check_moments(moments, 0)
         if moments.kind == "points":
             _check_moments(moments, 2)
+            _check_spread(moments, type(self).__name__)
         self.area_desired = _positive("area_desired", area_desired)
         self.depth_desired = _positive("depth_desired", depth_desired)
 
@@ -363,6 +408,12 @@ class MomentAlpha(_JetFeature):
     on a sign change (for non-symmetric objects). Unlike ViSP's absolute 1e-6, ``threshold`` is
     applied to :math:`\mu_3 / a^{5/2}`, which does not depend on the object's image size.
     Wrapped to [-pi, pi) in the error.
+
+    Alpha is undefined for an isotropic object (:math:`\mu_{20} = \mu_{02}` and
+    :math:`\mu_{11} = 0` within a relative 1e-12, :math:`I_1 \le 10^{-12} I_3^2` as in
+    :class:`MomentInvariants`: a disc, a square) and for discrete moments of fewer than 2 distinct
+    points, current or reference: :class:`InvalidValueError` (:class:`InvalidShapeError` for a
+    single point).
     """
 
     angle_indices = (0,)
@@ -373,6 +424,11 @@ class MomentAlpha(_JetFeature):
         self.moments = _check_moments(moments, 3 if reference is not None else 2)
         self.reference = None if reference is None else _check_moments(reference, 3)
         self.threshold = float(threshold)
+        _check_spread(self.moments, "MomentAlpha")
+        _check_oriented(self.moments, "the object")
+        if self.reference is not None:
+            _check_spread(self.reference, "the MomentAlpha reference")
+            _check_oriented(self.reference, "the reference object")
 
     @staticmethod
     def _alpha(mu) -> _Jet:
@@ -448,7 +504,8 @@ class MomentInvariants(_JetFeature):
     :math:`s_x, s_y, p_y` depend on the depth.
 
     ``sxsy`` is undefined for an object with :math:`I_1 = 0` (isotropic second-order moments, a disc
-    or a square): :class:`InvalidValueError`.
+    or a square): :class:`InvalidValueError`. Both need discrete moments of at least 2 distinct
+    points (:math:`I_3 > 0`).
     """
 
     KINDS: ClassVar[tuple[str, ...]] = ("sxsy", "pxpy")
@@ -458,11 +515,12 @@ class MomentInvariants(_JetFeature):
             raise UnknownOptionError("moment invariant kind", kind, self.KINDS)
         self.moments = _check_moments(moments, 3)
         self.kind = kind
+        _check_spread(moments, "MomentInvariants")
         if kind == "sxsy":
             mu = moments.centered_jets()
             I1 = (mu[(2, 0)].value - mu[(0, 2)].value) ** 2 + 4.0 * mu[(1, 1)].value ** 2
             I3 = mu[(2, 0)].value + mu[(0, 2)].value
-            if I1 <= 1e-12 * I3**2:
+            if I1 <= _ISOTROPY_TOL * I3**2:
                 raise InvalidValueError(
                     f"sx, sy are undefined for isotropic second-order moments (I1 = {I1:.3g}); use kind='pxpy'"
                 )
@@ -491,7 +549,8 @@ class MomentCommon(_JetFeature):
     ``servoMomentPolygon.cpp``: the normalized center and area control the translation, the two
     invariants (``"sxsy"`` or ``"pxpy"``) the out-of-plane rotations and alpha the rotation about
     the optical axis. Build the desired with the same ``area_desired``/``depth_desired`` (see
-    :meth:`pair`).
+    :meth:`pair`). Undefined, as alpha, for an isotropic object (a disc, a square):
+    :class:`InvalidValueError` with either invariants.
     """
 
     angle_indices = (5,)
