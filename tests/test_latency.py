@@ -127,6 +127,47 @@ def test_the_innovation_monitor_widens_the_margins_when_the_truth_leaves_the_sta
     assert finite and all(r.prediction_error_px <= r.allowed_px for r in finite)
 
 
+def test_the_innovation_monitor_is_nominal_for_an_exact_model_without_compensation():
+    """Delayed images, no compensation, an exact model: the monitor compares each image with the
+    prediction made for that image's time (it once compared it with the prediction for the step's own
+    time, and widened the margins of an exact model)."""
+    fov = qs.FieldOfViewLimit(CAMERA, uncertainty=qs.Uncertainty(depth=0.01))
+    law = qs.QPLaw(gain=2.0, dt=DT, limits=[qs.JointVelocityLimit(_Camera6()), fov])
+    reports = [step.prediction for step, _ in _kinematic_loop(law, 30, latency=3)]
+    assert all(not r.compensated and r.widening == 1.0 and r.status == "nominal" for r in reports)
+    errors = [r.prediction_error_px for r in reports if np.isfinite(r.prediction_error_px)]
+    assert len(errors) > 20 and max(errors) < 0.2  # the linearisation's second order only
+
+
+def test_compensation_keeps_an_estimated_interaction_matrix():
+    from qpservo.estimation import EstimatedInteraction
+
+    robot = _Camera6()
+    task = qs.VisualTask()
+    cMo = pose_from_theta_u([0.02, -0.03, 0.6], [0.1, -0.2, 0.05])
+    task.add(_points(cMo), _points(pose_from_theta_u([0.0, 0.0, 0.6], [0.0, 0.0, 0.0])))
+    L_hat = 2.0 * task.interaction_matrix()
+    law = qs.QPLaw(gain=2.0, dt=DT, limits=[qs.JointVelocityLimit(robot)], compensate_latency=True)
+    for k in range(3):  # some motion on record
+        step = law.step(EstimatedInteraction(task, L_hat), robot, np.full(6, 0.01 * k), measurement_age=2 * DT)
+    assert step.prediction.compensated and np.abs(step.prediction.displacement).max() > 0
+    np.testing.assert_array_equal(step.context.interaction_matrix, L_hat)
+
+
+def test_a_measurement_older_than_the_latency_horizon_is_not_compensated():
+    fov = qs.FieldOfViewLimit(CAMERA)
+    runs = {}
+    for horizon in (0.03, 1.0):
+        law = qs.QPLaw(gain=2.0, dt=DT, limits=[qs.JointVelocityLimit(_Camera6()), fov], compensate_latency=True,
+                       latency_horizon=horizon)
+        runs[horizon] = [step.prediction for step, _ in _kinematic_loop(law, 12, latency=4)]  # 0.08 s old
+    assert all(r.compensated for r in runs[1.0][1:])
+    late = runs[0.03][6:]  # once the history has dropped the steps needed for 0.08 s
+    assert all(not r.compensated and "latency_horizon of 0.03 s" in r.status for r in late)
+    with pytest.raises(qs.InvalidValueError, match="latency_horizon"):
+        qs.QPLaw(latency_horizon=0.0)
+
+
 def test_delayed_pbvs_loop_keeps_the_marker_in_the_image_with_compensation():
     """panda_pbvs (MuJoCo, geometric) with the image 6 frames late: the uncompensated QP law lets the
     marker corners leave the image; predicting over the age keeps them inside."""

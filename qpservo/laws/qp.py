@@ -86,6 +86,8 @@ class QPLaw:
         compensate_latency: predict the features and the tracked points from the time the measurement
             was taken (``step(..., measurement_age=)``) to the step, from the joint motion recorded at
             the law's steps since then (:mod:`qpservo.qp.prediction`).
+        latency_horizon: how far back [s] the law keeps that record, > 0: an older measurement is not
+            compensated (the report's ``status`` says so).
         innovation_noise_px: innovation [px] the monitor always allows (pixel noise), >= 0.
 
     With ``compensate_latency`` or a limit given an ``uncertainty``, every step carries a
@@ -121,6 +123,7 @@ class QPLaw:
         pinv_threshold: float = 1e-6,
         measurement_timeout: float | None = None,
         compensate_latency: bool = False,
+        latency_horizon: float = 1.0,
         innovation_noise_px: float = 1.0,
     ):
         self.gain = gain
@@ -148,10 +151,12 @@ class QPLaw:
         self.measurement_timeout = (None if measurement_timeout is None
                                     else positive_number("measurement_timeout [s]", measurement_timeout))
         self.compensate_latency = bool(compensate_latency)
-        self.predictor = LatencyPredictor()
+        self.predictor = LatencyPredictor(positive_number("latency_horizon [s]", latency_horizon))
         self.monitor = InnovationMonitor(positive_number("innovation_noise_px", innovation_noise_px, allow_zero=True))
         self._clock = 0.0  # the law's time [s]: dt per step (the steps' and predictions' timestamps)
-        self._previous = None  # the last step's context (the innovation monitor's prediction)
+        # the last step's context and the time [s] its tracked points show (the step's own time when it
+        # compensated the latency, else its image's): the innovation monitor's prediction starts there
+        self._previous, self._previous_time = None, 0.0
         self.q_dot_prev: np.ndarray | None = None
         self._seen = None  # (robot, fMc) of the last robot check (:meth:`_check_robot`)
 
@@ -379,15 +384,24 @@ class QPLaw:
         if previous is not None and fov is not None and previous.tracked_points is not None:
             # the pixels of the last step moved by the joint motion measured since: tests the model
             # (intrinsics, depths, calibration), not how closely the actuators followed the command
-            rate = (np.asarray(q, dtype=float) - previous.q) / dt
-            self.monitor.expect(now, fov.predicted_pixels(previous, rate), fov.prediction_bound(previous, rate),
-                                uncertain=fov.uncertainty is not None)
+            q = np.asarray(q, dtype=float)
+            start, end = self._previous_time, self._previous_time + dt  # the motion the image saw next
+            q_start, q_end = self.predictor.joints_at(start), q if end >= now - 1e-9 else self.predictor.joints_at(end)
+            if q_start is None or q_end is None:
+                q_start, q_end = previous.q, q  # beyond the history: the last step's motion stands for it
+            rate = (q_end - q_start) / dt
+            self.monitor.expect(self._previous_time + dt, fov.predicted_pixels(previous, rate),
+                                fov.prediction_bound(previous, rate), uncertain=fov.uncertainty is not None)
         xy = tracked_xy(task, keep_visible)
         if fov is not None and xy is not None:
             report.prediction_error_px, report.allowed_px, report.status = self.monitor.compare(
                 now - age, fov.to_pixels(xy), dt)
         memo = {WIDENING: self.monitor.widening}
-        if self.compensate_latency and age > 0 and self._stop_reason(task, measurement_age) is None:
+        if self.compensate_latency and age > 0 and not self.predictor.covers(now, age):
+            why = (f"not compensated: the measurement is {age:.3g} s old, more than the latency_horizon of "
+                   f"{self.predictor.horizon:g} s of history kept")
+            report.status = why if report.status == "nominal" else f"{report.status}; {why}"
+        elif self.compensate_latency and age > 0 and self._stop_reason(task, measurement_age) is None:
             task, keep_visible, mMn = self.predictor.predict(task, keep_visible, now, age, np.asarray(q, dtype=float))
             report.compensated, report.displacement = True, log6(mMn)
             memo[DISPLACEMENT] = np.abs(report.displacement)
@@ -398,7 +412,7 @@ class QPLaw:
         step = self._step(task, robot, q, keep_visible, desired_rate, target_motion, measurement_age, memo, report)
         ctx = step.context
         self.predictor.record(now, ctx.camera_jacobian, ctx.q)
-        self._previous = ctx
+        self._previous, self._previous_time = ctx, now if report.compensated else now - age
         self._clock = now + dt
         step.prediction = report
         return step

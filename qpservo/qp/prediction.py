@@ -19,8 +19,9 @@ The tracked points of the visibility limits are predicted likewise. The step's
 :class:`PredictionReport` holds the displacement and, once the measurement of the time a prediction
 was made for arrives, the prediction error.
 
-**Innovation monitor.** After each step the law predicts the tracked pixels at :math:`t + dt` from the
-command (:math:`u + dt\,\partial u/\partial q\,\dot q`) together with the error the stated
+**Innovation monitor.** At each step the law moves the last step's tracked pixels by one step of
+measured joint motion (:math:`u + \partial u/\partial q\,\Delta q`), the prediction for one step after
+the time they show (the last step's time when it compensated, else its image's), together with the error the stated
 :class:`~qpservo.uncertainty.Uncertainty` allows for that command (the field-of-view limit's
 :meth:`~qpservo.qp.limits.field_of_view.FieldOfViewLimit.prediction_bound`). When the measurement of that
 time arrives, the innovation :math:`\max_i |u_i^{meas} - u_i^{pred}|` [px] is compared with the allowed
@@ -35,6 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..estimation import EstimatedInteraction
 from ..features.base import Feature, wrap_angle
 from ..features.points import ImagePoint
 from ..features.pose import ThetaU, Translation
@@ -135,17 +137,44 @@ class PredictionReport:
 
 class LatencyPredictor:
     """History of the law's steps (time, joint positions, believed camera Jacobian) and the prediction
-    of features over a measurement age (module docstring). ``horizon``: how many steps are kept."""
+    of features over a measurement age (module docstring).
 
-    def __init__(self, horizon: int = 50):
-        self.history: deque = deque(maxlen=int(horizon))  # (t_k [s], q_k (n,), J_c,k (6, n))
+    Args:
+        horizon: how far back the history goes [s], > 0: a measurement older than that cannot be
+            predicted (:meth:`covers`).
+    """
+
+    def __init__(self, horizon: float = 1.0):
+        self.horizon = float(horizon)
+        self.history: deque = deque()  # (t_k [s], q_k (n,), J_c,k (6, n))
+        self._dropped = False  # a step left the history (else it starts at the run's first step)
 
     def reset(self) -> None:
         self.history.clear()
+        self._dropped = False
 
     def record(self, t: float, camera_jacobian: np.ndarray, q: np.ndarray) -> None:
-        """Remember the step at time ``t`` [s]: its joint positions (n,) [rad] and camera Jacobian (6, n)."""
-        self.history.append((float(t), np.array(q, dtype=float), np.array(camera_jacobian, dtype=float)))
+        """Remember the step at time ``t`` [s]: its joint positions (n,) [rad] and camera Jacobian (6, n);
+        steps older than ``t - horizon`` are forgotten."""
+        history = self.history
+        history.append((float(t), np.array(q, dtype=float), np.array(camera_jacobian, dtype=float)))
+        while len(history) > 1 and history[1][0] <= t - self.horizon:  # the oldest kept starts the horizon
+            history.popleft()
+            self._dropped = True
+
+    def covers(self, t: float, age: float) -> bool:
+        """Whether the history reaches back to ``t - age`` [s] (or to the run's start: the robot is taken
+        at rest before its first step)."""
+        return not self._dropped or (bool(self.history) and self.history[0][0] <= t - age + 1e-9)
+
+    def joints_at(self, t: float) -> np.ndarray | None:
+        """The joint positions (n,) [rad] recorded at the step of time ``t`` [s], or ``None``."""
+        for t_k, q_k, _ in reversed(self.history):
+            if abs(t_k - t) < 1e-9:
+                return q_k
+            if t_k < t:
+                return None
+        return None
 
     def displacement(self, t: float, age: float, q: np.ndarray) -> np.ndarray:
         r"""``mMn`` (4, 4): the believed camera motion from ``t - age`` to ``t`` [s], when the joints are
@@ -191,8 +220,10 @@ class LatencyPredictor:
         for feature, desired in task.pairs:
             predicted.add(self.predict_feature(feature, mMn, nMm, xi), desired)
         jacobian = getattr(task, "joint_jacobian", None)
-        if jacobian is not None:
+        if jacobian is not None:  # an EstimatedTask: its Jacobian stands
             predicted.joint_jacobian = jacobian
+        elif isinstance(task, EstimatedInteraction):  # its estimated L stands (the measured rows)
+            predicted = EstimatedInteraction(predicted, task.interaction_matrix())
         if keep_visible is not None:
             keep_visible = (self.predict_points(keep_visible, nMm) if isinstance(keep_visible, ImagePoint)
                             else [self.predict_points(p, nMm) for p in keep_visible])
