@@ -405,3 +405,22 @@ def test_soft_rows_keep_a_problem_feasible_for_daqp_too(robot):
         steps[solver] = QPLaw(solver=solver, limits=limits).step(task, robot, q)
     assert steps["daqp"].status == "relaxed" and steps["daqp"].results[0][1].found
     np.testing.assert_allclose(steps["daqp"].q_dot, steps["quadprog"].q_dot, atol=1e-6)
+
+
+def test_a_relaxed_command_clipped_back_to_the_joint_limits_says_so(robot):
+    """Joints boxed to +-1 mrad around q and a field of view far from holding: the relaxed solution
+    moves the joints, the command keeps every joint within its damper's bounds, and the message says
+    it was clipped back (the slack the solution used is not what the command does)."""
+    from qpservo.bench.step import scene
+
+    _, camera, q, cP, desired = scene(4)
+    task = VisualTask()
+    task.add(qs.ImagePoint.from_points(cP), desired)
+    q_min, q_max = np.maximum(q - 1e-3, robot.q_min), np.minimum(q + 1e-3, robot.q_max)
+    position = JointPositionLimit(robot, q_min=q_min, q_max=q_max)
+    law = QPLaw(limits=[position, JointVelocityLimit(robot), FieldOfViewLimit(camera, margin=200.0)])
+    step = law.step(task, robot, q)
+    assert step.status == "relaxed" and "clipped back to the hard box" in step.message
+    lo, up = position.compute_bounds(step.context, law.dt)
+    assert np.all(step.q_dot >= lo - 1e-12) and np.all(step.q_dot <= up + 1e-12)
+    assert np.abs(step.x[: robot.nq] - step.q_dot).max() > 1e-3

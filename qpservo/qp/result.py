@@ -418,6 +418,13 @@ def explain(step: QPStep) -> str:
     else:
         head = step.status
     parts = [head, *_gave_way(step)]
+    if step.status == "relaxed" and step.x is not None:
+        n = step.q_dot.shape[0]
+        clipped = float(np.max(np.abs(step.x[:n] - step.q_dot), initial=0.0))
+        if clipped > 1e-9:  # the relaxed solution left the hard box where it is consistent
+            parts.append(f"the command was clipped back to the hard box by up to {clipped:.3g} rad/s (the "
+                         "joint limits' velocity bounds bind the command, relaxed or not, on every joint "
+                         "not already past them)")
     violated = _violations(step)
     if violated:
         parts.append(violated)
