@@ -7,7 +7,9 @@ backend's own text beside it (``SolverResult.raw_status``: ``'QPSolverOutput.PRO
 - ``"optimal"``: a solution (DAQP's soft optimum and OSQP's "solved inaccurate" included);
 - ``"infeasible"``: the backend proved the constraints inconsistent (primal infeasible);
 - ``"iteration_limit"``: stopped by its iteration or time limit;
-- ``"numerical_error"``: cycling, dual infeasible (unbounded), non-convex, a backend exception;
+- ``"numerical_error"``: cycling, dual infeasible (unbounded), non-convex, a backend exception, or a
+  reported solution that fails its check (its constraints, or for the qpsolvers adapter its scaled KKT
+  residuals: ``"inaccurate"`` in ``raw_status``);
 - ``"non_finite"``: NaN or infinity in the problem data or in the returned solution;
 - ``"failed"``: no solution and the backend did not say why (qpsolvers' generic path).
 
