@@ -45,7 +45,7 @@ from qpservo.spatial import inverse  # noqa: E402
 from qpservo.vision import colour_blobs  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import parser  # noqa: E402  (--out, --steps, --mode)
+from _common import parser, save_figure  # noqa: E402  (--out, --steps, --mode)
 
 MARKERS = ("marker0", "marker1", "marker2", "marker3")  # red, green, blue, yellow: colour_blobs' order
 START = np.array([0.25, 0.15, -0.2, 0.2, 0.2, -0.2, 0.4])  # offset from home [rad]
@@ -172,14 +172,7 @@ def plot(series, camera, uv_desired, path: Path, mode: str) -> Path:
     axes[1, 1].plot(t, series["joint_margin_rad"])
     axes[1, 1].axhline(0.0, color="tab:red", ls="--", lw=1)
     axes[1, 1].set(xlabel="t [s]", ylabel="smallest joint-to-limit distance [rad]", title="joint limits")
-    for a in axes.flat:
-        a.grid(alpha=0.3)
-    fig.suptitle(f"08: eye-to-hand QP loop ({mode})")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, f"08: eye-to-hand QP loop ({mode})")
 
 
 if __name__ == "__main__":

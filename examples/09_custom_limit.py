@@ -44,7 +44,7 @@ import qpservo as qs  # noqa: E402
 from qpservo.spatial import inverse  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import parser  # noqa: E402  (--out, --steps, --mode)
+from _common import parser, save_figure  # noqa: E402  (--out, --steps, --mode)
 
 Z_TABLE = 0.10  # table top height in the base frame [m]
 CLEARANCE, GOAL = 0.25, 0.20  # the limit's clearance and the goal's height above the table [m]
@@ -187,14 +187,8 @@ def plot(results, path: Path, mode: str) -> Path:
     ax_h.set(xlabel="t [s]", ylabel="camera above the table [m]", title="the custom limit")
     ax_e.set(xlabel="t [s]", ylabel="feature error, px max |e| [px]", title="pixel error")
     for ax in (ax_h, ax_e):
-        ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(f"09: a Barrier keeps the camera above the table ({mode})")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, f"09: a Barrier keeps the camera above the table ({mode})")
 
 
 def main(argv=None) -> list[dict]:

@@ -19,3 +19,17 @@ def parser(description: str, mode: str = "geometric", steps: int | None = None,
                    help="control steps (default: the scenario's)" if steps is None else f"control steps (default {steps})")
     p.add_argument("--mode", default=mode, choices=["geometric", "image"], help=f"{mode_help} (default: {mode})")
     return p
+
+
+def save_figure(fig, path: Path, title: str, dpi: int = 90) -> Path:
+    """Grid every axis of ``fig``, title it, write it to ``path`` (its folder made) and close it."""
+    import matplotlib.pyplot as plt
+
+    for ax in fig.axes:
+        ax.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
