@@ -140,3 +140,60 @@ def test_target_motions_move_the_target():
     _, moved = run_trial(sc.replace(motion=Drift((0.0, 0.05, 0.0), duration=60.0)))
     assert still.converged and still.final_error_px < 1.0
     assert not moved.converged and moved.final_error_px > 5.0
+
+
+@pytest.mark.parametrize("integration", ["physics", "kinematic"])
+def test_each_measurement_shows_the_joints_the_controller_is_given(integration):
+    """The recorded true pixels are the target projected from the recorded joint positions (after
+    MuJoCo's steps the poses are brought to the state they reached: mj_step leaves them one physics
+    step behind, 0.38 px on panda_ibvs)."""
+    from qpservo.sim.scenarios import prepare
+    from qpservo.spatial import inverse
+
+    sc = scenario("panda_ibvs").replace(steps=12, law="qp", integration=integration)
+    setup = prepare(sc)
+    try:
+        rec, _ = run_trial(sc, 0, setup=setup)
+    finally:
+        setup.scene.close()
+    cam = setup.camera
+    for q, uv in zip(rec.q, rec.uv):
+        cMo = inverse(setup.robot.fMc(q)) @ setup.wMo
+        P = setup.truth.oP @ cMo[:3, :3].T + cMo[:3, 3]
+        expected = np.column_stack([cam.u0 + cam.px * P[:, 0] / P[:, 2], cam.v0 + cam.py * P[:, 1] / P[:, 2]])
+        np.testing.assert_allclose(uv, expected, atol=1e-6)
+
+
+def test_a_wrapped_controller_is_given_the_measurement_age(monkeypatch):
+    """A controller wrapper taking ``**options`` (the Broyden one) forwards the age to the QP law, so
+    compensate_latency takes effect there too."""
+    from qpservo.sim import controllers
+
+    ages = []
+    call = controllers.QPController.__call__
+
+    def spy(self, *args, **kwargs):
+        ages.append(kwargs.get("measurement_age"))
+        return call(self, *args, **kwargs)
+
+    monkeypatch.setattr(controllers.QPController, "__call__", spy)
+    run_trial(scenario("panda_broyden").replace(law="qp", steps=6, latency_frames=2, compensate_latency=True), 0)
+    assert ages[2:] and all(a == pytest.approx(0.08) for a in ages[2:])
+
+
+def test_a_joint_driven_by_a_motor_is_refused():
+    import mujoco
+
+    from qpservo import models
+    from qpservo.errors import ModelError
+    from qpservo.robot import Robot
+    from qpservo.sim.loop import Actuation
+    from qpservo.sim.scene import Scene
+
+    scene = Scene("panda_four_points")
+    spec = mujoco.MjSpec.from_file(str(scene.path))
+    spec.actuators[0].set_to_motor()  # a torque for a rad/s command
+    scene.model = spec.compile()
+    scene.data = mujoco.MjData(scene.model)
+    with pytest.raises(ModelError, match="neither a <velocity> nor a <position>"):
+        Actuation(scene, Robot.from_mjcf(models.path("panda")).joint_names)

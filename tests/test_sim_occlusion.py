@@ -3,6 +3,7 @@ geometric and image (rendered) modes."""
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -24,6 +25,17 @@ def test_occluders_from_scene_geoms_and_link_bodies():
     assert len(links) >= 3 and {o.frame for o in links} == {"panda_link2", "panda_link4"}
     (plate,) = setup.scene.occluders(["target_plate"])  # a box: the capsule along its longest side
     assert plate.radius == pytest.approx(np.hypot(0.15, 0.004))
+    m = setup.scene.model  # every corner of the box inside the capsule (in the frame the occluder is given in)
+    g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "target_plate")
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, m.geom_quat[g])
+    pos, R = (m.geom_pos[g], R.reshape(3, 3)) if plate.frame != "world" else (
+        setup.scene.data.geom_xpos[g], setup.scene.data.geom_xmat[g].reshape(3, 3))
+    corners = pos + (np.array(np.meshgrid(*[[-1, 1]] * 3)).reshape(3, -1).T * m.geom_size[g]) @ R.T
+    axis = plate.p1 - plate.p0
+    along = np.clip((corners - plate.p0) @ axis / (axis @ axis), 0.0, 1.0)
+    distance = np.linalg.norm(corners - (plate.p0 + along[:, None] * axis), axis=1)
+    assert distance.max() <= plate.radius + 1e-12
     with pytest.raises(InvalidValueError, match="floor"):
         setup.scene.occluders(["floor"])  # a plane
 
@@ -66,17 +78,19 @@ def _housing_clearance(setup, q):
 
 
 def test_eye_to_hand_self_occlusion_goal_and_start_are_clear_of_the_housing():
-    """The task is well posed: at the goal every disc centre is more than its image radius + 10 px from
-    the housing's image, at the start more than the QP law's margin, and the margin is at least the
-    disc's image radius + 2 px (a disc kept at the margin is wholly in sight)."""
+    """The task is well posed: at the goal every disc centre is more than its image radius + 5 px (and
+    the QP law's margin + 5 px) from the image of the capsule that contains the housing, and the margin is
+    at least the disc's image radius + 2 px (a disc kept at the margin is wholly in sight). At the start
+    the capsule (larger than the box it contains) is 7.7 px from a disc centre, inside the 13 px margin:
+    the limit's damper pushes it out (the image-mode test sees every disc whole at every step)."""
     setup = prepare(scenario("eye_to_hand_self_occlusion"))
     try:
         margin = setup.scenario.controller.occlusion_margin
         d_goal, r_goal = _housing_clearance(setup, setup.robot.q_home)
         d_start, r_start = _housing_clearance(setup, setup.q0)
         assert np.isfinite(d_goal).any() and np.isfinite(d_start).any()  # the housing is in front of a disc
-        assert np.all(d_goal > r_goal + 10.0) and np.all(d_goal > margin + 10.0)
-        assert np.all(d_start > margin)
+        assert np.all(d_goal > r_goal + 5.0) and np.all(d_goal > margin + 5.0)
+        assert np.all(d_start > 5.0)
         assert margin >= max(r_goal.max(), r_start.max()) + 2.0
     finally:
         setup.scene.close()

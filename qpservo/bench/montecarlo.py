@@ -19,7 +19,7 @@ A row summarizes the trials of one (scenario, law, mode, integration): ``converg
 error fell below the threshold and stayed there to the end), ``time_to_converge_s_median`` (over the
 converged trials), ``final_error_px_median``, the steps with a tracked point outside the image
 (``fov_violation_steps``) or a joint past its limit (``joint_violation_steps``) summed over the
-trials, and the worst margins. Image rows run a quarter of the trials (rendering costs ~60 ms a step).
+trials, and the worst margins. Image rows run an eighth of the trials (rendering costs ~60 ms a step).
 """
 
 from __future__ import annotations

@@ -107,6 +107,21 @@ def _fov_margin(uv, camera: PinholeCamera) -> float:
     return float(d.min())
 
 
+def _actuator_kind(m, a: int, joint: str, scene_name: str) -> str:
+    """``"velocity"`` (``<velocity>``: gain kv, bias ``-kv qdot``) or ``"position"`` (``<position>``: gain
+    kp, bias ``-kp q``, damping ``-kv qdot`` allowed) of actuator ``a``; :class:`ModelError` for any
+    other (a ``<motor>``: a rad/s command would act as a torque)."""
+    gain, bias = m.actuator_gainprm[a], m.actuator_biasprm[a]
+    if (m.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED and m.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_AFFINE
+            and gain[0] > 0 and bias[0] == 0):
+        if bias[1] == -gain[0]:
+            return "position"
+        if bias[1] == 0 and bias[2] == -gain[0]:
+            return "velocity"
+    raise ModelError(f"joint {joint!r} of scene {scene_name}: its actuator is neither a <velocity> nor a <position> "
+                     "actuator (a rad/s command would act as something else, e.g. a <motor>'s torque)")
+
+
 class Actuation:
     """Sends joint velocities to the scene's actuators for the robot's joints (by joint name).
 
@@ -130,8 +145,7 @@ class Actuation:
                 raise ModelError(f"joint {name!r} of scene {scene.path.name} has no actuator")
             a = acts[0]
             self.act.append(a)
-            # <velocity>: bias = -kv qdot; <position>: bias = -kp q
-            self.kind.append("position" if m.actuator_biasprm[a, 1] != 0 else "velocity")
+            self.kind.append(_actuator_kind(m, a, name, scene.path.name))
         self.scene = scene
         self.q_ref = None
 
@@ -242,7 +256,9 @@ def run_servo(
                  camera=truth.camera if truth is not None else None,
                  uv_desired=None if uv_desired is None else np.asarray(uv_desired, dtype=float))
     e_prev = J_prev = None
-    takes_age = "measurement_age" in inspect.signature(controller).parameters
+    parameters = inspect.signature(controller).parameters
+    takes_age = "measurement_age" in parameters or any(  # a wrapper passing **options on takes it too
+        p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values())
     q_dot_cmd = np.zeros(robot.nq)
     lost_for = 0
     for k in range(steps):
@@ -314,6 +330,8 @@ def run_servo(
                 t += dt_phys
                 if trajectory is not None:
                     scene.set_mocap_pose("target", trajectory(t))
+            scene.forward()  # mj_step leaves the poses at the state before its integration: the next
+            # measurement (image, true pixels, rays) must see the joints the controller will be given
         lost_for = lost_for + 1 if cmd.status == "lost" else 0
         if step_done(progress, k, steps, lost_for * dt, lost_timeout):
             break

@@ -432,6 +432,7 @@ def run_mobile_servo(
         for _ in range(n_sub):
             mujoco.mj_step(scene.model, scene.data)
             t += dt_phys
+        scene.forward()  # the poses of the state mj_step reached (it leaves those before its integration)
         lost_for = lost_for + 1 if cmd.status == "lost" else 0
         if step_done(progress, k, steps, lost_for * dt, lost_timeout):
             break

@@ -323,8 +323,10 @@ register_scenario(_EYE_TO_HAND)
 # covered blob's centroid is pulled up to 5.2 px off the disc's projection). The QP law with the housing
 # as an occluder (the capsule containing the box) and a 13 px margin (the discs image 9-10 px in radius:
 # the whole disc stays clear) keeps every disc in sight (image mode: every centroid within 0.4 px of the
-# true projection at every step) and converges at 4.5 s in both modes; at the goal the nearest disc
-# centre is 24.7 px from the housing's image (15.5 px more than the disc's image radius).
+# true projection at every step) and converges in both modes; at the goal the nearest disc centre is
+# 18.7 px from the capsule's image (8.5 px more than the disc's image radius; the capsule is larger than
+# the box, whose corners lie on its surface: at the start a disc centre is 7.7 px from it, inside the
+# margin, and the limit's damper pushes it out).
 register_scenario(_EYE_TO_HAND.replace(
     name="eye_to_hand_self_occlusion",
     description="Fixed camera beside the arm: turning the flange back, the classic law's path brings the "

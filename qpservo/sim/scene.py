@@ -148,7 +148,7 @@ class Scene:
             elif kind == mujoco.mjtGeom.mjGEOM_BOX:  # the capsule along its longest side that contains it
                 long = int(np.argmax(size[:3]))
                 others = [float(size[i]) for i in range(3) if i != long]
-                axis = mat[:, long] * max(float(size[long]) - min(others), 0.0)
+                axis = mat[:, long] * float(size[long])  # a corner lies on the cap around the segment's end
                 out.append(CapsuleOccluder(pos - axis, pos + axis, float(np.hypot(*others)), frame=frame))
             else:
                 raise InvalidValueError(f"geom {name!r} is not a sphere, capsule, cylinder or box: it cannot be "
