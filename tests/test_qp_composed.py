@@ -486,3 +486,18 @@ def test_a_composed_call_that_fails_warns_and_the_terms_fill_one_by_one(robot, t
     assert list(tmp_path.rglob("qpservo_composed_*.failed")) and not list(tmp_path.rglob("qpservo_composed_*.py"))
     fresh = qs.QPLaw(gain=20.0, dt=DT, limits=[qs.JointVelocityLimit(robot), OffsetRows()])
     np.testing.assert_allclose(fresh.step(task, robot, q).problem.h[-2:], [0.02, 0.02])
+
+
+def test_a_loop_that_starts_passing_a_feedforward_keeps_its_compiled_step(robot, made, monkeypatch):
+    """Without a feed-forward the visual term is given zeros, not None: the arguments' types stay, so
+    the composed function is not compiled again (a stall of seconds) when desired_rate appears."""
+    monkeypatch.setattr(composed, "COMPOSE_AFTER", 1)
+    (q, task), = states(robot, 1)
+    law = qs.QPLaw(gain=20.0, dt=DT, limits=[qs.JointVelocityLimit(robot), qs.FieldOfViewLimit(CAMERA)])
+    plain = law.step(task, robot, q).q_dot
+    function = made[-1]
+    assert function is not None and len(function.signatures) == 1
+    rate = np.full(task.dim, 0.01)
+    fed = law.step(task, robot, q, desired_rate=rate).q_dot
+    assert len(function.signatures) == 1 and np.abs(fed - plain).max() > 1e-6
+    np.testing.assert_array_equal(law.step(task, robot, q, desired_rate=np.zeros(task.dim)).q_dot, plain)
