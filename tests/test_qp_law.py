@@ -424,3 +424,19 @@ def test_a_relaxed_command_clipped_back_to_the_joint_limits_says_so(robot):
     lo, up = position.compute_bounds(step.context, law.dt)
     assert np.all(step.q_dot >= lo - 1e-12) and np.all(step.q_dot <= up + 1e-12)
     assert np.abs(step.x[: robot.nq] - step.q_dot).max() > 1e-3
+
+
+def test_strict_priorities_without_damping_follow_the_secondary_objective(robot):
+    """damping = 0: level 2 is the posture objective with a tie-breaking weight 1e-6 of its curvature
+    (a weight of 1 made its null-space motion 1000x too small); without objectives, the minimum norm."""
+    q = robot.q_home.copy()
+    q[6] += 0.3
+    task = square_task(robot, q)
+    q_ref = robot.q_home + 0.3
+    step = QPLaw(gain=1.5, dt=0.01, damping=0.0, objectives=[PostureObjective(q_ref, rate=1.0)]).step(task, robot, q)
+    J = step.context.task_jacobian
+    N = np.eye(robot.nq) - np.linalg.pinv(J) @ J
+    target = N @ (1.0 * (q_ref - q))  # the posture rate (rate 1/s) projected on the null space
+    np.testing.assert_allclose(N @ step.q_dot, target, rtol=1e-3, atol=1e-6)
+    plain = QPLaw(gain=1.5, dt=0.01, damping=0.0).step(task, robot, q)
+    np.testing.assert_allclose(plain.q_dot, -1.5 * np.linalg.pinv(J) @ task.error(), atol=1e-9)

@@ -536,12 +536,20 @@ class QPLaw:
     def _second_level(self, problem, x1: np.ndarray, ctx: StepContext, V):
         n = problem.nv
         H2, c2 = np.zeros((n, n)), np.zeros(n)
-        mu = self.damping
-        H2.flat[:: n + 1] = mu if mu > 0 else 1.0
         for objective in self._objectives:
             objective.fill(ctx, self._dt, H2, c2)
+        mu = self.damping
+        if mu == 0.0:  # strictly convex still: the minimum norm without objectives, a tie-breaker with them
+            curvature = float(np.abs(np.diagonal(H2)).max(initial=0.0))
+            mu = STRICT_TIE_BREAK * curvature if curvature > 0 else 1.0
+        H2.flat[:: n + 1] += mu
         return self._level2.problem(problem, x1, V, H2, c2)
 
+
+#: With ``damping = 0`` (strict priorities), the weight on every joint velocity at level 2 relative to
+#: the secondary objectives' largest curvature: it breaks ties (minimum norm) without competing with
+#: them (a weight of 1 swamped a posture objective of weight 1e-3).
+STRICT_TIE_BREAK = 1e-6
 
 _NO_SLACK = np.zeros(0)
 _NO_SLACK.flags.writeable = False
