@@ -383,7 +383,7 @@ def test_slack_by_limit_and_reset(robot):
     slacks = step.slack_by_limit
     assert list(slacks) == ["FieldOfViewLimit"] and slacks["FieldOfViewLimit"].shape == (8,)
     assert step.status == "relaxed" and slacks["FieldOfViewLimit"].max() > 1e-6
-    np.testing.assert_array_equal(slacks["FieldOfViewLimit"], step.slack)
+    np.testing.assert_allclose(slacks["FieldOfViewLimit"], step.slack, atol=1e-8)  # the command's = the solver's
     assert law.q_dot_prev is not None
     law.reset()
     assert law.q_dot_prev is None
@@ -424,6 +424,15 @@ def test_a_relaxed_command_clipped_back_to_the_joint_limits_says_so(robot):
     lo, up = position.compute_bounds(step.context, law.dt)
     assert np.all(step.q_dot >= lo - 1e-12) and np.all(step.q_dot <= up + 1e-12)
     assert np.abs(step.x[: robot.nq] - step.q_dot).max() > 1e-3
+    problem, n = step.problem, robot.nq  # the reported slacks and active rows are the command's
+    (block,) = [b for b in problem.rows if b.limit.name == "FieldOfViewLimit"]
+    g = problem.G[block.start : block.stop, :n] @ step.q_dot
+    outside = np.maximum(g - problem.h[block.start : block.stop], 0.0) + np.minimum(
+        g - problem.h_lower[block.start : block.stop], 0.0)
+    np.testing.assert_allclose(step.slack_by_limit["FieldOfViewLimit"], outside, atol=1e-12)
+    assert np.abs(outside).max() > 1.0
+    assert np.abs(step.slack_by_limit["JointPositionLimit"]).max() <= 1e-9  # clipped into its rows
+    assert not any(part.startswith("JointPositionLimit[") and "gave way" in part for part in step.message.split("; "))
 
 
 def test_strict_priorities_without_damping_follow_the_secondary_objective(robot):

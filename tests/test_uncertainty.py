@@ -217,3 +217,23 @@ def test_uncertain_occlusion_rows_are_tightened_and_enforce_the_twist_bound():
     assert np.all(lower1[:2][active] <= np.maximum(y0[active], lower0[active]) + 1e-9)
     vbar = ctx.memo["uncertainty.twist_bound"]
     np.testing.assert_allclose(upper1[2:], vbar * 0.04 / tight.gain)  # the 6 twist rows
+
+
+def test_a_point_in_the_uncertainty_band_is_not_said_to_be_outside_the_image():
+    """3 px inside the margin, within the band a stated uncertainty keeps from it: the tightened row
+    excludes q_dot = 0, and the message says why instead of "points outside the image?"."""
+    robot = qs.Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
+    camera = PinholeCamera()
+    U = qs.Uncertainty(focal=0.2, principal_point=10.0, depth=0.3)
+    uv = np.array([[camera.width - 1 - 20.0 - 3.0, 240.0], [300.0, 250.0]])
+    x = (uv - [camera.u0, camera.v0]) / [camera.px, camera.py]
+    cP = np.array([[-0.05, -0.05, 0.5], [0.05, -0.05, 0.5], [0.05, 0.05, 0.5], [-0.05, 0.05, 0.5]])
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint.from_points(cP), qs.ImagePoint.from_points(cP * [1.2, 1.2, 1.0]))
+    fov = qs.FieldOfViewLimit(camera, margin=20.0, uncertainty=U)
+    law = qs.QPLaw(gain=2.0, dt=0.01, limits=[fov, qs.JointVelocityLimit(robot)])
+    step = law.step(task, robot, robot.q_home, keep_visible=qs.ImagePoint(x[:, 0], x[:, 1], np.array([0.5, 0.55])))
+    assert "FieldOfViewLimit[point 0 u max]" in step.violated_at_start
+    assert "within the band the stated uncertainty keeps" in step.message
+    plain = qs.QPLaw(gain=2.0, dt=0.01, limits=[qs.FieldOfViewLimit(camera, margin=20.0), qs.JointVelocityLimit(robot)])
+    assert not plain.step(task, robot, robot.q_home, keep_visible=qs.ImagePoint(x[:, 0], x[:, 1], np.array([0.5, 0.55]))).violated_at_start

@@ -149,20 +149,41 @@ class QPStep:
     # -- which rows ------------------------------------------------------------------------------
     @property
     def active(self) -> list[str]:
-        """Labels of the limits active at ``q_dot`` (bounds reached or rows at a side, tolerance 1e-7)."""
+        """Labels of the limits active at ``q_dot`` (bounds reached or rows at a side, tolerance 1e-7;
+        a soft row with its slack, :attr:`command_x`)."""
         if self._active is None:
-            self._active = active_constraints(self.problem, self.x, self.context)
+            self._active = active_constraints(self.problem, self.command_x, self.context)
         return self._active
 
     @property
+    def command_x(self) -> np.ndarray | None:
+        """The problem's variables for the command: ``q_dot`` then each soft row's signed slack at
+        ``q_dot`` (``G q_dot - h`` above a row, ``G q_dot - h_lower`` below it, 0 inside). It is the
+        solver's ``x`` unless the command was clipped (a relaxed step); ``None`` without a solution."""
+        if self.x is None or self.problem is None:
+            return None
+        x, n = np.array(self.x), self.q_dot.shape[0]
+        x[:n] = self.q_dot
+        problem = self.problem
+        for block in problem.rows:
+            if block.slack >= 0:
+                rows = slice(block.start, block.stop)
+                g = problem.G[rows, :n] @ self.q_dot
+                x[block.slack : block.slack + block.stop - block.start] = (
+                    np.maximum(g - problem.h[rows], 0.0) + np.minimum(g - problem.h_lower[rows], 0.0))
+        return x
+
+    @property
     def slack_by_limit(self) -> dict[str, np.ndarray]:
-        """Signed slack values per soft limit name."""
+        """Signed slack values per soft limit name: how far the command lies outside each row (in
+        the row's units; :attr:`command_x`)."""
         out = {}
-        if self.problem is None or self.x is None:
+        x = self.command_x
+        if x is None:
             return out
         for block in self.problem.rows:
             if block.slack >= 0:
-                out[block.limit.name] = self.x[block.slack : block.slack + block.stop - block.start]
+                out[block.limit.name] = x[block.slack : block.slack + block.stop - block.start]
         return out
 
     @property
@@ -176,7 +197,8 @@ class QPStep:
         :math:`[y_{min}, y_{max}]`; the amount is the excluded side divided by :math:`\\gamma` (and
         times dt for the joint position box, whose bounds are in rad/s). Other limits (velocity and
         acceleration boxes, user rows that are not barriers) have no state to violate and are not
-        listed."""
+        listed, nor are amounts below :data:`START_VIOLATION_FLOOR`. With an uncertainty, the interval
+        is the tightened one: a point within the band it keeps from the margin is listed."""
         if self._violated is None:
             self._violated = start_violations(self.level1_problem, self.context)
         return self._violated
@@ -263,6 +285,10 @@ def _barriers(problem: QPProblem) -> set:
     return {lim for lim in limits if isinstance(lim, Barrier)}
 
 
+#: Amounts [units of y: rad, px] below which a barrier row is not listed as violated at the start.
+START_VIOLATION_FLOOR = 1e-5
+
+
 def start_violations(problem: QPProblem | None, context=None) -> dict[str, float]:
     """``{label: amount [units of y]}`` of the barrier rows that exclude q_dot = 0 (see
     :attr:`QPStep.violated_at_start`)."""
@@ -278,7 +304,9 @@ def start_violations(problem: QPProblem | None, context=None) -> dict[str, float
     for label, limit, excess, box in crossed_rows(problem, np.zeros(problem.nv), context, limits=barriers):
         gain = getattr(limit, "gain", 1.0) or 1.0
         # a box barrier's bounds and rows are q_dot [rad/s], gamma (y_side - y) / dt; others gamma (y_side - y)
-        out[label] = excess * (dt if box or isinstance(limit, BoxLimit) else 1.0) / gain
+        amount = excess * (dt if box or isinstance(limit, BoxLimit) else 1.0) / gain
+        if amount > START_VIOLATION_FLOOR:  # (a row held at its side ends a linearisation's residue past it)
+            out[label] = amount
     return out
 
 
@@ -339,6 +367,9 @@ def _hint(limit) -> str:
     if isinstance(limit, JointPositionLimit):
         return " (q outside its range?)"
     if isinstance(limit, FieldOfViewLimit):
+        if limit.uncertainty is not None and not limit.uncertainty.is_zero:
+            return (" (points within the band the stated uncertainty keeps from the margin, or outside the "
+                    "image, at the start?)")
         return " (points outside the image at the start?)"
     return ""
 
@@ -350,7 +381,7 @@ def _listed(items: list[str]) -> str:
 
 def _gave_way(step: QPStep) -> list[str]:
     """``"<label> gave way by <amount> <unit>"`` for the largest slack of each soft limit."""
-    problem, x = step.problem, step.x
+    problem, x = step.problem, step.command_x
     if problem is None or x is None:
         return []
     from .fallback import SLACK_TOLERANCE  # noqa: PLC0415
