@@ -2,19 +2,19 @@ r"""Occlusion limit: keep every tracked image point away from the image of every
 
 Occluders are spheres and capsules (a segment :math:`P_0 P_1` swept by a ball of radius R), fixed in
 the world or carried by a robot link (self-occlusion, moving obstacles). Their image is approximated by
-the segment between the projections :math:`a, b` of the (clipped) end points, swept by a disc whose
-radius is the ball's image radius at the depth of the segment's point seen at the closest image point,
+the union of the discs of the segment's points: the point seen at image parameter t along the
+projections :math:`a, b` of the (clipped) end points, with the ball's image radius at its depth,
 
-.. math:: d_{ij} = \| u_i - (a + t^* (b - a)) \| - \rho(t^*), \quad
-    \rho(t) = f_{max} \frac{R}{Z(t) - R}, \quad \frac{1}{Z(t)} = \frac{1 - t}{A_z} + \frac{t}{B_z},
-    \quad t^* = \mathrm{clamp}\Big(\frac{(u_i - a) \cdot (b - a)}{\|b - a\|^2}, 0, 1\Big)
+.. math:: d_{ij} = \min_{t \in [0, 1]} \| u_i - (a + t (b - a)) \| - \rho(t), \quad
+    \rho(t) = f_{max} \frac{R}{Z(t) - R}, \quad \frac{1}{Z(t)} = \frac{1 - t}{A_z} + \frac{t}{B_z}
 
-(:math:`f_{max} = \max(p_x, p_y)`; :math:`1/Z` interpolates linearly in the image; the disc
-contains the silhouette of a ball of radius R at depth Z near the optical axis): for point i at pixel
+(:math:`f_{max} = \max(p_x, p_y)`; :math:`1/Z` interpolates linearly in the image; each disc
+contains the silhouette of a ball of radius R at depth Z near the optical axis; the minimizer
+:math:`t^*` is found by sampling and Newton's method): for point i at pixel
 :math:`u_i` this distance [px] is kept above ``margin`` by the damper of :mod:`~qpservo.qp.limits.barrier`:
 :math:`dt\, \dot d_{ij} \ge -\gamma (d_{ij} - m)`. Its Jacobian is
 :math:`n^T D (J_{p,i} - (1 - t^*) J_a - t^* J_b) - \partial\rho/\partial q` (the distance term by the
-envelope theorem, :math:`\rho` through the end depths and :math:`t^*`) with
+envelope theorem at :math:`t^*`, :math:`\rho` through the end depths) with
 :math:`n` the unit vector from the closest point to :math:`u_i`, :math:`D = \mathrm{diag}(p_x, p_y)`,
 :math:`J_{p,i}` the point's normalized-image Jacobian and :math:`J_a` that of the end point's
 projection, from :math:`\dot A_c = [-I_3\ [A_c]_\times] v_c + {}^cR_f \dot A_f` (the camera's twist
@@ -64,6 +64,43 @@ def _skew(v: np.ndarray) -> np.ndarray:
     S[..., 0, 1], S[..., 0, 2], S[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
     S[..., 1, 0], S[..., 2, 0], S[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
     return S
+
+
+def _nearest_disc(ua, ab, fR, r, wa, wb, samples: int = 33, iterations: int = 50) -> np.ndarray:
+    """``t`` (N, M) in [0, 1] minimizing ``y(t) = |ua - t ab| - fR / (1 / w(t) - r)``: the distance [px]
+    from a point (``ua`` its offset from the segment's image start, ``ab`` the segment's image) to the
+    disc of the occluder's point seen at image parameter t, ``w = 1/Z`` linear in t from ``wa`` to
+    ``wb`` (M,), ``fR = f R`` and ``r = R`` (M,) [m]. Its minimum is the distance to the union of the
+    discs, the occluder's image. The best of ``samples`` values of t uniform in the image and as many
+    uniform along the 3-D segment (denser where the image moves slowly), then Newton's method on
+    ``y'(t) = 0`` safeguarded by bisection inside that sample's bracket (y is smooth there: Z > R)."""
+    L2 = np.einsum("mk,mk->m", ab, ab)[None]  # (1, M)
+    s = np.einsum("imk,mk->im", ua, ab)  # (N, M)
+    q0 = np.einsum("imk,imk->im", ua, ua)
+    k = (wb - wa)[None]
+
+    def y_of(t):
+        d = np.sqrt(np.maximum(q0 - 2.0 * t * s + t * t * L2, 1e-300))
+        return d - fR * (wa + t * k) / (1.0 - r * (wa + t * k))
+
+    tau = np.linspace(0.0, 1.0, samples)[:, None]
+    along = tau * wa / (tau * wa + (1.0 - tau) * wb)  # the image parameter of the 3-D point tau (samples, M)
+    grid = np.sort(np.concatenate([np.broadcast_to(tau, along.shape), along]), axis=0)  # (2 samples, M)
+    y = y_of(grid[:, None, :])  # (2 samples, N, M)
+    t = grid[np.argmin(y, axis=0), np.arange(grid.shape[1])[None, :]]
+    h = 1.0 / (samples - 1)  # the uniform samples' spacing: the best sample's neighbours lie within it
+    lo, hi = np.maximum(t - h, 0.0), np.minimum(t + h, 1.0)
+    for _ in range(iterations):
+        d = np.sqrt(np.maximum(q0 - 2.0 * t * s + t * t * L2, 1e-300))
+        g = 1.0 - r * (wa + t * k)  # (Z - R) / Z > 0
+        d1 = (t * L2 - s) / d
+        y1 = d1 - fR * k / (g * g)  # y' and y''
+        y2 = (L2 - d1 * d1) / d - 2.0 * fR * k * k * r / (g * g * g)
+        lo, hi = np.where(y1 < 0.0, t, lo), np.where(y1 > 0.0, t, hi)
+        newton = t - y1 / np.where(y2 > 0.0, y2, 1.0)
+        ok = (y2 > 0.0) & (newton > lo) & (newton < hi)
+        t = np.where(ok, newton, 0.5 * (lo + hi))
+    return t
 
 
 class _Occluder:
@@ -243,26 +280,18 @@ class OcclusionLimit(Barrier):
         a, b = A[:, :2] / Az[:, None] * D, B[:, :2] / Bz[:, None] * D  # (M, 2) [px]
         Ja = (JA[:, :2] - (A[:, :2] / Az[:, None])[:, :, None] * JA[:, 2:3]) / Az[:, None, None] * D[:, None]
         Jb = (JB[:, :2] - (B[:, :2] / Bz[:, None])[:, :, None] * JB[:, 2:3]) / Bz[:, None, None] * D[:, None]
-        ab, Jab = b - a, Jb - Ja  # (M, 2), (M, 2, n)
-        length2 = np.einsum("mk,mk->m", ab, ab)
-        segment = length2 > 1e-18
+        ab = b - a  # (M, 2)
         ua = u[:, None, :] - a[None]  # (N, M, 2)
-        t_raw = np.where(segment, np.einsum("imk,mk->im", ua, ab) / np.where(segment, length2, 1.0), 0.0)
-        t = np.clip(t_raw, 0.0, 1.0)
-        inside = (t_raw > 0.0) & (t_raw < 1.0) & segment
+        t = _nearest_disc(ua, ab, f * R, R, 1.0 / Az, 1.0 / Bz)  # (N, M): where the union of discs is nearest
         delta = ua - t[:, :, None] * ab[None]
         dist = np.linalg.norm(delta, axis=2)
         normal = np.where(dist[:, :, None] > 1e-12, delta / np.maximum(dist, 1e-12)[:, :, None], [1.0, 0.0])
         J_closest = (1 - t)[:, :, None, None] * Ja[None] + t[:, :, None, None] * Jb[None]  # (N, M, 2, n)
-        # radius at the closest point's depth: 1/Z(t) = (1 - t)/A_z + t/B_z (perspective)
+        # the disc at t: radius f R / (Z - R), 1/Z(t) = (1 - t)/A_z + t/B_z (perspective)
         Z = 1.0 / ((1 - t) / Az + t / Bz)
         rho = f * R / (Z - R)
-        # t* moves with u, a and b inside the segment
-        J_t = (np.einsum("mk,imkn->imn", ab, Ju[:, None] - Ja[None]) + np.einsum("imk,mkn->imn", ua, Jab)
-               - 2.0 * t[:, :, None] * np.einsum("mk,mkn->mn", ab, Jab)[None]) / np.where(segment, length2, 1.0)[:, None]
-        J_t = np.where(inside[:, :, None], J_t, 0.0)
-        J_Z = Z[:, :, None] ** 2 * (((1 - t) / Az ** 2)[:, :, None] * JA[None, :, 2] + (t / Bz ** 2)[:, :, None] * JB[None, :, 2]
-                                    + (1.0 / Az - 1.0 / Bz)[None, :, None] * J_t)
+        # t minimizes y over the segment: its motion does not enter dy/dq (envelope theorem)
+        J_Z = Z[:, :, None] ** 2 * (((1 - t) / Az ** 2)[:, :, None] * JA[None, :, 2] + (t / Bz ** 2)[:, :, None] * JB[None, :, 2])
         J_rho = (-f * R / (Z - R) ** 2)[:, :, None] * J_Z
         y = dist - rho
         dy = np.einsum("imk,imkn->imn", normal, Ju[:, None] - J_closest) - J_rho
