@@ -185,9 +185,10 @@ _PBVS_START = (0.581, 1.005, -0.351, 1.164, -0.057, -0.649, -2.319)
 # other limit is active then: FoV margin 130-140 px, joint 4 0.37 rad from its limit). mu = 3e-4 bounds
 # that step by 0.078 / (2 sqrt(mu)) = 2.25 rad/s, about v_max (1.9 rad/s on the same states): the elbow
 # slows down smoothly instead (command total variation 270 -> 16 rad/s, largest step-to-step jump
-# 4.35 -> 0.25 rad/s, convergence 6.64 -> 6.68 s). In image mode mu from 2e-4 to 5e-4 works; from 7e-4
-# the arm's slower stretch brings the shoulder in front of a target point near t = 1.2 s and the blob
-# detector loses it (without self-occlusion rows: panda_self_occlusion adds them).
+# 4.35 -> 0.24 rad/s, convergence 6.64 -> 6.68 s). In image mode mu from 2e-4 to 1e-3 works (converged,
+# no frame lost); the larger mu, the slower the arm's stretch and the longer the shoulder hides a target
+# point near t = 1.2 s (2 steps at 2e-4, 7 at 1e-3; without self-occlusion rows: panda_self_occlusion
+# adds them).
 #: panda_ibvs (comment above); panda_self_occlusion is it with the arm's links as occluders
 _PANDA_IBVS = Scenario(
     name="panda_ibvs",
@@ -212,8 +213,8 @@ _PANDA_PBVS = Scenario(
     scene=SceneConfig("panda_aruco", "panda"),
     target=TargetConfig("aruco", cdMo=_facing(0.45)),
     # the start saturates joint 4 at v_max towards the image border; with the damper gain 0.5 the
-    # corners' bound halves the remaining distance every step and the command drops 0.92 rad/s in one
-    # step at t = 0.06 s; gain 0.2 spreads it (largest jump 0.26 rad/s, same convergence at 6.5 s)
+    # corners' bound halves the remaining distance every step and the command drops 0.84 rad/s in one
+    # step at t = 0.06 s; gain 0.2 spreads it (largest jump 0.25 rad/s, same convergence at 6.5 s)
     controller=ControllerConfig(tasks.PoseTask, gain=1.0, fov_gain=0.2),
     q_start=_PBVS_START,
     steps=400,
@@ -289,7 +290,7 @@ register_scenario(Scenario(
 # panda_occlusion: a start (base turned 0.3 rad, shoulder 0.2, elbow 0.2, flange 0.8) from which
 # the classic law converges in 5 s; a 3 cm pole fixed 0.2 m in front of the camera crosses the
 # image path of the yellow point about 0.8 s in. The QP law with the pole as an occluder keeps
-# every point 10 px clear of its image.
+# every point about its 25 px margin clear of its image (24.8 px at the closest).
 register_scenario(Scenario(
     name="panda_occlusion",
     description="Panda 4-point IBVS with a pole between the camera and the target across the "
@@ -304,7 +305,7 @@ register_scenario(Scenario(
     steps=200,
 ))
 # panda_ibvs with the robot's own links as occluders: in panda_ibvs the QP law's path brings the
-# shoulder (link 2) in front of a target point for 4 steps near t = 1.2 s (3 in image mode); the
+# shoulder (link 2) in front of a target point for 3 steps near t = 1.2 s (in both modes); the
 # links' capsules as occluders keep every disc 25 px clear of them.
 register_scenario(_PANDA_IBVS.replace(
     name="panda_self_occlusion",
@@ -320,7 +321,7 @@ register_scenario(_EYE_TO_HAND)
 # the arm a little), so that the camera looks across the housing, whose image lies between the red and
 # the yellow disc; turning it back, the classic law's path sweeps the housing over the red disc, whose
 # centre is hidden for 21 steps (0.36-0.76 s; geometric and image mode alike; in image mode the partly
-# covered blob's centroid is pulled up to 5.2 px off the disc's projection). The QP law with the housing
+# covered blob's centroid is pulled up to 5.1 px off the disc's projection). The QP law with the housing
 # as an occluder (the capsule containing the box) and a 13 px margin (the discs image 9-10 px in radius:
 # the whole disc stays clear) keeps every disc in sight (image mode: every centroid within 0.4 px of the
 # true projection at every step) and converges in both modes; at the goal the nearest disc centre is
@@ -355,7 +356,7 @@ register_scenario(Scenario(
 # sense. The minimum-norm classic law puts most of it on joint 7, runs it into its limit (MuJoCo
 # stops it there) and stalls 6 px from the goal; the redundancy law (ViSP's joint-limit avoidance,
 # large projector) acts from the start (joint 7 is within 10 % of its range from the limit) and
-# converges with joint 7 0.07 rad from the limit; the QP law keeps the joint inside its damper and its
+# converges with joint 7 0.11 rad from the limit; the QP law keeps the joint inside its damper and its
 # posture (joint-centering) objective, strictly below the visual task, converges 0.21 rad from it.
 register_scenario(Scenario(
     name="panda_secondary",
