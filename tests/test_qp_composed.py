@@ -496,8 +496,9 @@ def test_a_loop_that_starts_passing_a_feedforward_keeps_its_compiled_step(robot,
     law = qs.QPLaw(gain=20.0, dt=DT, limits=[qs.JointVelocityLimit(robot), qs.FieldOfViewLimit(CAMERA)])
     plain = law.step(task, robot, q).q_dot
     function = made[-1]
-    assert function is not None and len(function.signatures) == 1
+    assert function is not None
+    compiled = len(function.signatures)  # (other tests of this process may have compiled others)
     rate = np.full(task.dim, 0.01)
     fed = law.step(task, robot, q, desired_rate=rate).q_dot
-    assert len(function.signatures) == 1 and np.abs(fed - plain).max() > 1e-6
+    assert len(function.signatures) == compiled and np.abs(fed - plain).max() > 1e-6
     np.testing.assert_array_equal(law.step(task, robot, q, desired_rate=np.zeros(task.dim)).q_dot, plain)
