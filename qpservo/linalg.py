@@ -409,6 +409,9 @@ def _product_into(A, B, out):
             out[r, c] = s
 
 
+_FLOAT64 = np.dtype(float)
+
+
 def product(A, B):
     """``A @ B`` for 2-D float64 A (k, m), B (m, n): one compiled call, by loops up to
     :data:`PRODUCT_LOOP_ROWS` rows and BLAS beyond (e.g. the task Jacobian :math:`L J_c`, k = 2N).
@@ -416,6 +419,8 @@ def product(A, B):
     each call, which cost ~5 us per step in sequence, more than the product (measured at 4 points)."""
     if A.ndim != 2 or B.ndim != 2 or A.shape[1] != B.shape[0]:  # the loops do not check their indices
         raise InvalidShapeError(f"product of arrays of shapes {A.shape} and {B.shape}: (k, m) and (m, n) expected")
+    if A.dtype != _FLOAT64 or B.dtype != _FLOAT64:  # (integer or float32 inputs: converted)
+        A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
     out = np.empty((A.shape[0], B.shape[1]))
     _product_into(A, B, out)
     return out

@@ -239,3 +239,12 @@ print(json.dumps({"q_dot": law.velocity(J, e).tolist(), "rank": law.rank}))
     law = qs.ClassicLaw(0.5)
     np.testing.assert_allclose(result["q_dot"], law.velocity(J, e), rtol=1e-12, atol=1e-15)
     assert result["rank"] == law.rank == 7
+
+
+@pytest.mark.parametrize("dtype", [np.int64, np.float32])
+def test_product_converts_other_dtypes_and_refuses_mismatched_shapes(dtype):
+    rng = np.random.default_rng(2)
+    A, B = (rng.standard_normal((9, 6)) * 10).astype(dtype), rng.standard_normal((6, 7))
+    np.testing.assert_allclose(linalg.product(A, B), A.astype(float) @ B, rtol=1e-12, atol=1e-12)
+    with pytest.raises(qs.InvalidShapeError, match=r"\(9, 6\) and \(7, 7\)"):
+        linalg.product(A, rng.standard_normal((7, 7)))
