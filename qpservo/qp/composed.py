@@ -70,7 +70,7 @@ OBJECTIVE, BOX, ROWS, BOX_ROWS = "objective", "box", "rows", "box_rows"
 _SOFT_COPY = ["buf[o[4]:o[4] + nx * nx].reshape((nx, nx))[:n, :n] = Hq", "buf[o[5]:o[5] + n] = cq"]
 _HEADER = "from numba import njit\n\n\n@njit(cache=True, nogil=True)\n"
 _FUNCTIONS: dict = {}  # (source, kernels) -> compiled function (this process)
-_ORIGINS: dict = {}  # id(compiled function) -> (key, digest)
+_ORIGINS: dict = {}  # id(compiled function) -> its key
 _BROKEN: set = set()  # keys whose function failed to compile or to run: their terms fill one by one
 _SOURCE_HASHES: dict = {}  # module file -> hash of its source
 _CALLERS: dict = {}  # number of kernel-argument methods -> caller
@@ -190,7 +190,7 @@ def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool, co
                 _broken(key, _FAILED.pop(key), stacklevel=5)
                 return None
             return _FUNCTIONS[key]
-        digest = _digest(src, kernels, tuple(_name(k) for k in kernels))
+        digest = _digest(src, kernels)
         if digest is not None and _failed_path(digest).exists():  # failed in an earlier process
             _BROKEN.add(key)
             return None
@@ -201,7 +201,7 @@ def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool, co
 
             return _in_background(key, src, kernels, digest, tuple(typeof(a) for a in example))
         function = _FUNCTIONS[key] = _load(src, kernels, digest)
-        _ORIGINS[id(function)] = key, digest
+        _ORIGINS[id(function)] = key
     return function
 
 
@@ -209,7 +209,7 @@ def discard(function, exc: Exception) -> None:
     """Give up a composed ``function`` whose call failed with ``exc`` (a compile error, or arguments
     its source does not take): warn once, and the layouts that use it fill term by term from then
     on, in this process and the next ones (its cached module is replaced by a marker)."""
-    key, _ = _ORIGINS.get(id(function), (None, None))
+    key = _ORIGINS.get(id(function))
     _FUNCTIONS.pop(key, None)
     _broken(key, exc, stacklevel=4)
 
@@ -217,7 +217,7 @@ def discard(function, exc: Exception) -> None:
 def _broken(key, exc: Exception, stacklevel: int) -> None:
     if key is not None:
         _BROKEN.add(key)
-        digest = _digest(key[0], key[1], tuple(_name(k) for k in key[1]))
+        digest = _digest(*key)
         if digest is not None:
             try:
                 marker = _failed_path(digest)
@@ -242,7 +242,7 @@ def _in_background(key, src, kernels, digest, signature: tuple) -> Pending:
             function = _load(src, kernels, digest)
             function.compile(signature)
             _FUNCTIONS[key] = function
-            _ORIGINS[id(function)] = key, digest
+            _ORIGINS[id(function)] = key
         except Exception as exc:  # the next compose warns of it in the caller's thread  # noqa: BLE001
             _FAILED[key] = exc
         finally:
@@ -374,9 +374,11 @@ def _by_name(kernel) -> bool:
     return found is kernel
 
 
-def _digest(src: str, kernels, names: tuple) -> str | None:
+def _digest(src: str, kernels) -> str | None:
     """Hash of the source, the kernels' names and the sources they are compiled from (qpservo's and
-    each other kernel module's), or ``None`` when a kernel's source file is unknown."""
+    each other kernel module's), or ``None`` when a kernel's source file is unknown or a kernel is
+    not what its name refers to (a factory's)."""
+    names = tuple(_name(k) for k in kernels)
     h = hashlib.sha256(src.encode())
     h.update(repr(names).encode())
     package = Path(__file__).resolve().parent.parent
