@@ -66,7 +66,7 @@ def _skew(v: np.ndarray) -> np.ndarray:
     return S
 
 
-def _nearest_disc(ua, ab, fR, r, wa, wb, samples: int = 33, iterations: int = 50) -> np.ndarray:
+def _nearest_disc(ua, ab, fR, r, wa, wb, samples: int = 33, iterations: int = 60) -> np.ndarray:
     """``t`` (N, M) in [0, 1] minimizing ``y(t) = |ua - t ab| - fR / (1 / w(t) - r)``: the distance [px]
     from a point (``ua`` its offset from the segment's image start, ``ab`` the segment's image) to the
     disc of the occluder's point seen at image parameter t, ``w = 1/Z`` linear in t from ``wa`` to
@@ -99,7 +99,10 @@ def _nearest_disc(ua, ab, fR, r, wa, wb, samples: int = 33, iterations: int = 50
         lo, hi = np.where(y1 < 0.0, t, lo), np.where(y1 > 0.0, t, hi)
         newton = t - y1 / np.where(y2 > 0.0, y2, 1.0)
         ok = (y2 > 0.0) & (newton > lo) & (newton < hi)
-        t = np.where(ok, newton, 0.5 * (lo + hi))
+        t_next = np.where(ok, newton, 0.5 * (lo + hi))
+        if np.max(np.abs(t_next - t), initial=0.0) < 1e-13:  # converged (Newton's steps are quadratic)
+            return t_next
+        t = t_next
     return t
 
 
