@@ -138,3 +138,29 @@ def test_bad_inputs_raise():
     with pytest.raises(InvalidValueError, match="empty"):
         vision.ellipse_moments(np.zeros((cam.height, cam.width), bool), cam)
     assert vision.detect_marker(np.full((64, 64, 3), 255, np.uint8)) is None
+
+
+@pytest.mark.parametrize("kind", ["square", "disc"])
+def test_a_region_cut_by_the_image_border_is_not_measured(kind):
+    """The square's left edge (the disc's rim) at u = 10, 0, -10, -30 px: inside, the image measurement
+    agrees with the geometric one; once the border cuts the region it is not measured (its corners
+    there were the border's, at u = 0; the disc's n20 was 31 % off)."""
+    scene = Scene(f"free_camera_{kind}")
+    try:
+        camera = scene.camera_intrinsics()
+        geometric = GeometricMeasurement(scene, kind, camera)
+        scene.set_mocap_pose("camera", np.eye(4))
+        half, Z = (0.08 if kind == "square" else 0.06), 0.5
+        for left in (10.0, 0.0, -10.0, -30.0):
+            cMo = np.eye(4)
+            cMo[:3, 3] = [(left - camera.u0) / camera.px * Z + half, 0.0, Z]
+            scene.set_mocap_pose("target", cMo)
+            scene.forward()
+            seen = ImageMeasurement(scene, kind, camera).measure()  # (a new one: no corner order kept)
+            truth = geometric.measure()
+            measured = seen.found.any() if kind == "square" else seen.ellipse is not None
+            assert measured == (left > 0.0)
+            if measured and kind == "square":
+                np.testing.assert_allclose(seen.uv, truth.uv, atol=1.0)
+    finally:
+        scene.close()

@@ -159,7 +159,7 @@ class ImageMeasurement(GeometricMeasurement):
             uv = c + 0.5
         elif self.kind == "disc":
             mask = vision.dark_region_mask(img)
-            if mask.sum() >= 20:
+            if mask.sum() >= 20 and not vision.touches_border(mask):  # a cut disc's moments are not its own
                 ellipse = vision.ellipse_moments(mask, self._cv_camera)
         elif self.kind == "square":
             c = vision.square_corners(img)

@@ -13,13 +13,14 @@ from .blobs import COLOURS, colour_blobs
 from .line import floor_line, line_parameters
 from .lines import lines_from_corners, match_cyclic_order, square_corners
 from .markers import detect_marker, marker_pose
-from .regions import dark_region_mask, ellipse_moments, region_moments
+from .regions import dark_region_mask, ellipse_moments, region_moments, touches_border
 
 __all__ = [
     "COLOURS",
     "colour_blobs",
     "dark_region_mask",
     "region_moments",
+    "touches_border",
     "ellipse_moments",
     "square_corners",
     "lines_from_corners",

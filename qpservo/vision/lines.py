@@ -14,14 +14,18 @@ import numpy as np
 
 from .._validation import as_finite
 from ..errors import InvalidShapeError
-from .regions import dark_region_mask
+from .regions import dark_region_mask, touches_border
 
 
 def square_corners(image, threshold: int = 50) -> np.ndarray | None:
     """Four corners (4, 2) [px] of the largest dark quadrilateral, clockwise in the image
     (counter-clockwise seen with y up), starting from the corner nearest the image's top-left;
-    ``None`` when no quadrilateral is found."""
-    mask = dark_region_mask(image, threshold).astype(np.uint8)
+    ``None`` when no quadrilateral is found, or when the image's border cuts it (its corners there
+    would be the border's)."""
+    region = dark_region_mask(image, threshold)
+    if touches_border(region):
+        return None
+    mask = region.astype(np.uint8)
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not contours:
         return None

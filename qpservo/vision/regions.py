@@ -20,6 +20,12 @@ from ..errors import InvalidValueError
 from ._image import as_rgb
 
 
+def touches_border(mask: np.ndarray) -> bool:
+    """Whether a region's mask (H, W) reaches the image's border: the image cuts it, and its shape,
+    moments and corners there are the border's, not the object's."""
+    return bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
+
+
 def dark_region_mask(image, threshold: int = 50) -> np.ndarray:
     """Boolean mask (H, W) of the largest connected region darker than ``threshold`` (0-255 gray)."""
     img = as_rgb(image)
