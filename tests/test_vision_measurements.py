@@ -164,3 +164,25 @@ def test_a_region_cut_by_the_image_border_is_not_measured(kind):
                 np.testing.assert_allclose(seen.uv, truth.uv, atol=1.0)
     finally:
         scene.close()
+
+
+def test_a_disc_cut_by_the_image_border_gives_its_centre_or_is_missing():
+    """The red disc's centre at u = 10 ... 0.5 px: the border cuts it, and the circle fitted to its
+    outline gives the centre within 0.5 px (its centroid was up to 7 px off); centre outside the image:
+    missing, as in the geometric measurement."""
+    scene = Scene("free_camera_four_points")
+    try:
+        camera = scene.camera_intrinsics()
+        image, geometric = ImageMeasurement(scene, "four_points", camera), GeometricMeasurement(scene, "four_points", camera)
+        scene.set_mocap_pose("camera", np.eye(4))
+        for u_red in (10.0, 5.0, 2.0, 0.5, -3.0, -10.0):
+            cMo = np.eye(4)
+            cMo[:3, 3] = [(u_red - camera.u0) / camera.px * 0.5 + 0.1, 0.0, 0.5]
+            scene.set_mocap_pose("target", cMo)
+            scene.forward()
+            seen, truth = image.measure(), geometric.measure()
+            assert seen.found[0] == truth.found[0] == (u_red > 0)
+            if u_red > 0:
+                np.testing.assert_allclose(seen.uv[0], truth.uv[0], atol=0.5)
+    finally:
+        scene.close()

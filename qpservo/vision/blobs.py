@@ -37,7 +37,9 @@ def colour_blobs(
         min_area: blobs with fewer pixels count as not found.
 
     Returns:
-        ``(uv (N, 2) [px], found (N,) bool)``; rows of missing blobs are NaN.
+        ``(uv (N, 2) [px], found (N,) bool)``; rows of missing blobs are NaN. A blob the image's border
+        cuts gives the centre of the circle fitted to its outline off the border (its centroid is
+        pulled inwards), and is missing when that centre lies outside the image.
     """
     img = as_rgb(image)
     for name in colours:
@@ -60,6 +62,29 @@ def colour_blobs(
         best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
         if stats[best, cv2.CC_STAT_AREA] < min_area:
             continue
-        uv[i] = centroids[best]
+        x, y, w, h = stats[best, :4]
+        if x == 0 or y == 0 or x + w == mask.shape[1] or y + h == mask.shape[0]:  # cut by the border
+            centre = _centre_of_cut_disc(labels == best)
+            if centre is None or not (-0.5 <= centre[0] <= mask.shape[1] - 0.5 and -0.5 <= centre[1] <= mask.shape[0] - 0.5):
+                continue  # (a centre outside the image is not seen: as the geometric measurement says)
+            uv[i] = centre
+        else:
+            uv[i] = centroids[best]
         found[i] = True
     return uv, found
+
+
+def _centre_of_cut_disc(blob: np.ndarray, min_points: int = 8) -> np.ndarray | None:
+    """Centre (2,) [px] of a disc's blob (H, W) that the image border cuts: the circle fitted (least
+    squares, Kasa) to its outline off the border (the centroid of the visible part is pulled inwards,
+    up to 13 px at a third of a disc); ``None`` with fewer than ``min_points`` such outline pixels."""
+    contours, _ = cv2.findContours(blob.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    pts = np.concatenate([c.reshape(-1, 2) for c in contours]).astype(float)
+    H, W = blob.shape
+    off = (pts[:, 0] > 0) & (pts[:, 1] > 0) & (pts[:, 0] < W - 1) & (pts[:, 1] < H - 1)
+    pts = pts[off]
+    if pts.shape[0] < min_points:
+        return None
+    A = np.column_stack([pts, np.ones(pts.shape[0])])
+    D, E, _ = np.linalg.lstsq(A, -(pts ** 2).sum(axis=1), rcond=None)[0]
+    return np.array([-D / 2.0, -E / 2.0])
