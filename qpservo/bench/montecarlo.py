@@ -15,7 +15,7 @@ no physics, no joint stops, no dynamics) and image measurements (rendered images
 physics. Robots: the Panda with the four-point target (IBVS) and the UR5e with the disc (ellipse
 moments). The trials of a row share their seeds with the other rows: every law sees the same starts.
 Trial i of a run with seed s draws from seed s + i (runs whose seeds differ by less than the trial
-count share starts: step the seed by the trial count for disjoint sets).
+count share starts: for disjoint sets, step it by the trial count).
 
 A row summarizes the trials of one (scenario, law, mode, integration): ``converged`` (trials whose
 error fell below the threshold and stayed there to the end), ``time_to_converge_s_median`` (over the
