@@ -59,7 +59,9 @@ image only are collinear).
    previous image's choice afterwards (:class:`~qpservo.sim.tasks_homography.HomographyTwoHalfDTask`).
    When the two normals are close the two rotations are too (less than half the normals' angle apart):
    with the prior (0, 0, 1) and a target tilted 13 to 30 deg, a few percent of random views pick the
-   other solution; within about 10 deg of the prior, none did (tests/test_homography.py).
+   other solution; within 10 deg of the prior, 7 of 4479 random views did (camera rotations of
+   0.4 rad and offsets of 0.1 m rms; their rotations 0.4-3.6 deg off), none of the test's
+   (tests/test_homography.py).
 
 **Noise.** Four points determine H exactly, so nothing averages their noise out, and the rotation
 absorbs the error of the normal, which comes from the perspective distortion of a small target alone:
