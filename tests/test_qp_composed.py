@@ -421,14 +421,14 @@ def _band_factory(bound):
     return FactoryBand()
 
 
-def test_kernels_of_one_name_from_a_factory_each_compose_their_own(robot, tmp_path, monkeypatch):
+def test_kernels_of_one_name_from_a_factory_each_compose_their_own(robot, made, tmp_path, monkeypatch):
     monkeypatch.setenv("QPSERVO_CACHE", str(tmp_path))
     monkeypatch.setattr(composed, "COMPOSE_AFTER", 1)
     (q, task), = states(robot, 1)
     for bound in (1e-3, 5e-2):
         law = qs.QPLaw(gain=20.0, dt=DT, limits=[_band_factory(bound)])
         step = law.step(task, robot, q)
-        assert law.build(step.context) is not None and step.problem.h.tolist() == [bound]
+        assert made[-1] is not None and step.problem.h.tolist() == [bound]  # composed, with its own kernel
         assert abs(step.q_dot[0]) <= bound + 1e-12
     assert not list(tmp_path.rglob("qpservo_composed_*.py"))  # not cached by name: compiled in memory
 
@@ -466,7 +466,7 @@ def test_a_kernel_with_a_defaulted_parameter_composes(robot, made, monkeypatch):
         np.testing.assert_array_equal(a, b)
 
 
-def test_a_composed_call_that_fails_warns_and_the_terms_fill_one_by_one(robot, tmp_path, monkeypatch):
+def test_a_composed_call_that_fails_warns_and_the_terms_fill_one_by_one(robot, made, tmp_path, monkeypatch):
     monkeypatch.setenv("QPSERVO_CACHE", str(tmp_path))
     monkeypatch.setattr(composed, "COMPOSE_AFTER", 1)
     for name in ("_FUNCTIONS", "_BROKEN"):  # this process's state of the other tests, restored after
@@ -475,7 +475,7 @@ def test_a_composed_call_that_fails_warns_and_the_terms_fill_one_by_one(robot, t
     limit = OffsetRows()
     law = qs.QPLaw(gain=20.0, dt=DT, limits=[qs.JointVelocityLimit(robot), limit])
     law.step(task, robot, q)
-    assert law.build(law.context(task, robot, q)) is not None
+    assert made[-1] is not None  # composed
     limit.more = True  # one argument more than the composed function takes
     with pytest.warns(RuntimeWarning, match="fill one by one"):
         step = law.step(task, robot, q)

@@ -97,7 +97,7 @@ class QPStep:
 
     __slots__ = ("q_dot", "status", "slack", "solve_time", "build_time", "x", "context", "results",
                  "_problem", "_snapshot", "_level1", "_level2", "_active", "_violated", "_blocked", "_message",
-                 "prediction")
+                 "_command", "prediction")
 
     def __init__(self, q_dot, status, slack, solve_time, build_time, x=None, context=None, results=(),
                  level2=None, snapshot=None):
@@ -106,7 +106,7 @@ class QPStep:
         self.x, self.context, self.results = x, context, results
         self._level2, self._snapshot = level2, snapshot
         self._problem = self._level1 = self._active = self._violated = self._blocked = self._message = None
-        self.prediction = None
+        self._command = self.prediction = None
 
     # -- the problem ----------------------------------------------------------------------------
     @property
@@ -157,9 +157,15 @@ class QPStep:
 
     @property
     def command_x(self) -> np.ndarray | None:
-        """The problem's variables for the command: ``q_dot`` then each soft row's signed slack at
-        ``q_dot`` (``G q_dot - h`` above a row, ``G q_dot - h_lower`` below it, 0 inside). It is the
-        solver's ``x`` unless the command was clipped (a relaxed step); ``None`` without a solution."""
+        """The problem's variables for the command (nx,): ``q_dot`` [rad/s], then each soft row's signed
+        slack at ``q_dot`` [the row's units] (``G q_dot - h`` above a row, ``G q_dot - h_lower`` below
+        it, 0 inside). It is the solver's ``x`` unless the command was clipped (a relaxed step);
+        ``None`` without a solution."""
+        if self._command is None:
+            self._command = (self._command_x(),)  # (computed once: a tuple, as it may be None)
+        return self._command[0]
+
+    def _command_x(self) -> np.ndarray | None:
         if self.x is None or self.problem is None:
             return None
         x, n = np.array(self.x), self.q_dot.shape[0]

@@ -118,8 +118,11 @@ def _actuator_kind(m, a: int, joint: str, scene_name: str) -> str:
             return "position"
         if bias[1] == 0 and bias[2] == -gain[0]:
             return "velocity"
-    raise ModelError(f"joint {joint!r} of scene {scene_name}: its actuator is neither a <velocity> nor a <position> "
-                     "actuator (a rad/s command would act as something else, e.g. a <motor>'s torque)")
+    name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"#{a}"
+    raise ModelError(f"joint {joint!r} of scene {scene_name}: its actuator {name!r} is neither a <velocity> nor a "
+                     f"<position> actuator (gaintype {int(m.actuator_gaintype[a])}, biastype {int(m.actuator_biastype[a])}, "
+                     f"gainprm[0] {gain[0]:g}, biasprm[:3] {bias[:3].tolist()}): a rad/s command would act as "
+                     "something else, e.g. a <motor>'s torque")
 
 
 class Actuation:

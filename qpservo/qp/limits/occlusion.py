@@ -117,8 +117,8 @@ class _Occluder:
             object.__setattr__(self, name, value)
 
     def __setattr__(self, name, value):
-        raise InvalidValueError(f"{type(self).__name__} is immutable: make a new one and assign the list to "
-                                "OcclusionLimit.occluders")
+        raise InvalidValueError(f"{type(self).__name__} is immutable (setting {name} = {value!r}): make a new one "
+                                "and assign the list to OcclusionLimit.occluders")
 
 
 class SphereOccluder(_Occluder):
