@@ -185,3 +185,38 @@ def test_compensated_loops_hold_every_constraint_under_short_latency(frames):
         _, m = run_trial(scenario(name).replace(steps=100, latency_frames=frames, compensate_latency=True))
         assert m.fov_violations == 0 and m.joint_violations == 0
         assert m.final_error_px < 0.2 * 432.0  # the error decreases (panda_ibvs starts 432 px off)
+
+
+def test_a_delayed_observation_reaches_the_law_with_the_depths_of_its_own_frame():
+    """With 3 frames of latency the task's depths are the true depths of the frame its pixels come
+    from, not of the current pose (a real depth estimate is as old as the pixels)."""
+    from qpservo.sim.loop import run_servo
+    from qpservo.sim.measurement import Sensor, make_measurement
+    from qpservo.sim.scenarios import law_camera, make_controller, prepare
+
+    latency = 3
+    sc = scenario("panda_ibvs").replace(steps=12, latency_frames=latency)
+    setup = prepare(sc)
+    try:
+        ctrl, sens = sc.controller, sc.sensor
+        builder = ctrl.task(law_camera(setup.camera, sens), **ctrl.task_options, depth=sens.depth,
+                            depth_scale=sens.depth_scale, true_camera=setup.camera)
+        builder.set_desired(setup.cdMo, setup.truth.oP)
+        measurement = make_measurement(sens.mode, setup.scene, sc.kind, setup.camera)
+        sensor = Sensor(measurement, latency_frames=latency, period=1.0 / sc.control_rate)
+        law = make_controller(sc, setup)
+        seen, truth = [], []
+
+        def controller(task, robot, q, **options):
+            seen.append(task.pairs[0][0].Z.copy())
+            truth.append(setup.truth.project(setup.truth.true_pose())[1])  # the current true depths
+            return law(task, robot, q, **options)
+
+        run_servo(setup.scene, setup.robot, controller, sensor, builder, setup.q0, sc.steps, sc.control_rate,
+                  truth=setup.truth)
+    finally:
+        setup.scene.close()
+    moved = max(np.abs(truth[k] - truth[k - latency]).max() for k in range(latency, len(truth)))
+    assert moved > 1e-3  # [m]: the depths change over 3 frames, so the test can tell them apart
+    for k in range(latency, len(seen)):
+        np.testing.assert_allclose(seen[k], truth[k - latency], atol=1e-12)

@@ -268,7 +268,8 @@ def run_servo(
         obs = sensor.read()
         q, q_dot_meas = act.q(), act.q_dot()
         cMo_true = truth.true_pose() if truth is not None else None
-        built = builder.build(obs, cMo_true)
+        # the depths of a delayed observation are those of its own frame
+        built = builder.build(obs, cMo_true if obs.true_cMo is None else obs.true_cMo)
         if built is None:
             cmd = Command(np.zeros(robot.nq), "lost")
             e = None

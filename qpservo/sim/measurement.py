@@ -51,6 +51,9 @@ class Observation:
         frame: index of the camera frame the measurement comes from.
         time: when that frame was taken [s] (its index times the sensor's period); the controller's
             ``measurement_age`` is the time of the step minus this.
+        true_cMo: the true target pose (4, 4) in the camera frame when the frame was taken: the task
+            builders' depths (``depth="true"``) come from it, so that a delayed observation's depths
+            are those of its own pixels, not of the current pose; ``None`` when not known.
     """
 
     uv: np.ndarray
@@ -61,6 +64,7 @@ class Observation:
     stale: bool = False
     frame: int = 0
     time: float = 0.0
+    true_cMo: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def all_found(self) -> bool:
@@ -128,7 +132,7 @@ class GeometricMeasurement:
                 ellipse = None
         found = inside & ~self.hidden()  # a site behind another geom is not seen, as in an image
         uv = np.where(found[:, None], uv, np.nan)
-        return Observation(uv=uv, found=found, cMo=cMo, ellipse=ellipse, frame=frame)
+        return Observation(uv=uv, found=found, cMo=cMo, ellipse=ellipse, frame=frame, true_cMo=cMo)
 
 
 class ImageMeasurement(GeometricMeasurement):
@@ -149,6 +153,7 @@ class ImageMeasurement(GeometricMeasurement):
         self._previous_corners: np.ndarray | None = None
 
     def measure(self, frame: int = 0) -> Observation:
+        true_cMo = self.true_pose()
         img = self.scene.render(self.camera_name, self.camera.width, self.camera.height)
         n = self.oP.shape[0]
         uv = np.full((n, 2), np.nan)
@@ -165,7 +170,7 @@ class ImageMeasurement(GeometricMeasurement):
             c = vision.square_corners(img)
             if c is not None:
                 if self._previous_corners is None:  # initialise the order from the true projection
-                    ref, _, _ = self.project(self.true_pose())
+                    ref, _, _ = self.project(true_cMo)
                     if np.all(np.isfinite(ref)):
                         c = vision.match_cyclic_order(c, ref - 0.5)
                 else:
@@ -177,7 +182,8 @@ class ImageMeasurement(GeometricMeasurement):
             if c is not None:
                 uv, found = c + 0.5, np.ones(n, dtype=bool)
                 cMo = vision.marker_pose(c, self.oP, self._cv_camera)
-        return Observation(uv=uv, found=found, cMo=cMo, ellipse=ellipse, image=img, frame=frame)
+        return Observation(uv=uv, found=found, cMo=cMo, ellipse=ellipse, image=img, frame=frame,
+                           true_cMo=true_cMo)
 
 
 def make_measurement(mode: str, scene: Scene, kind: str, camera: PinholeCamera,
