@@ -6,6 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+import qpservo as qs
 from qpservo.errors import (
     InvalidDepthError,
     InvalidShapeError,
@@ -451,3 +452,46 @@ def test_square_invariants_fall_back_to_pxpy():
 
 def test_point3d_accepts_any_depth_sign():
     np.testing.assert_allclose(Point3D(0.1, 0.2, -1.0).value, [0.1, 0.2, -1.0])
+
+
+RECTANGLE = np.array([[-0.12, -0.05, 0.0], [0.12, -0.05, 0.0], [0.12, 0.05, 0.0], [-0.12, 0.05, 0.0]])
+
+
+def _turned(alpha):
+    """A rectangle 0.5 m in front of the camera, its long side at ``alpha`` [rad] in the image."""
+    return pose(pin.exp3(np.array([0.0, 0.0, alpha])), np.array([0.0, 0.0, 0.5]))
+
+
+def test_symmetric_moment_alpha_takes_the_short_way_modulo_pi():
+    desired = ImageMoments.from_polygon(_turned(np.radians(85.0)), RECTANGLE)
+    current = ImageMoments.from_polygon(_turned(np.radians(92.0)), RECTANGLE)
+    a_star = MomentAlpha(desired)
+    assert np.degrees(MomentAlpha(current).value[0]) == pytest.approx(-88.0, abs=1e-6)  # alpha mod pi
+    # ViSP's wrap (the default): -173 deg, the long way round
+    np.testing.assert_allclose(np.degrees(MomentAlpha(current, desired).error(a_star)), [-173.0], atol=1e-6)
+    sym = MomentAlpha(current, desired, symmetric=True)
+    np.testing.assert_allclose(np.degrees(sym.error(MomentAlpha(desired, symmetric=True))), [7.0], atol=1e-6)
+    cur6, des6 = MomentCommon.pair(current, desired, 0.5, symmetric=True)
+    np.testing.assert_allclose(np.degrees(cur6.error(des6)[5]), 7.0, atol=1e-6)
+    assert abs(np.degrees(MomentCommon.pair(current, desired, 0.5)[0].error(des6)[5])) == pytest.approx(173.0)
+    # a prediction (latency compensation) wraps as the feature does
+    from qpservo.qp.prediction import ShiftedFeature
+    shifted = ShiftedFeature(sym, np.array([np.radians(-100.0)]))  # 7 - 100 = -93 deg: +87 modulo pi
+    np.testing.assert_allclose(np.degrees(shifted.error(a_star)), [87.0], atol=1e-6)
+
+
+def test_a_symmetric_alpha_loop_turns_the_camera_the_short_way():
+    """The classic law on alpha alone (a free camera turning about its optical axis): the symmetric
+    feature turns it by 7 deg to the goal, ViSP's by -173 deg."""
+    desired = ImageMoments.from_polygon(_turned(np.radians(85.0)), RECTANGLE)
+    for symmetric, turn in ((True, 7.0), (False, -173.0)):
+        total, cMo, law = 0.0, _turned(np.radians(92.0)), qs.ClassicLaw(gain=2.0)
+        for _ in range(600):
+            task = qs.VisualTask()
+            task.add(MomentAlpha(ImageMoments.from_polygon(cMo, RECTANGLE), desired, symmetric=symmetric),
+                     MomentAlpha(desired, symmetric=symmetric))
+            v = law.camera_velocity(task)
+            wz = np.clip(v[5], -1.0, 1.0)  # [rad/s]: the rotation about the optical axis only
+            cMo = pose(pin.exp3(np.array([0.0, 0.0, -wz * 0.01]))) @ cMo  # the camera turns by wz dt
+            total += wz * 0.01
+        assert np.degrees(total) == pytest.approx(turn, abs=0.5), symmetric

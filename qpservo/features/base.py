@@ -85,7 +85,11 @@ class Feature:
         if desired is None:
             desired = self.zero_desired()
         s, sd = self._values_with(desired)
-        e = difference(s, sd)
+        return self.wrap_error(difference(s, sd))
+
+    def wrap_error(self, e: np.ndarray) -> np.ndarray:
+        """``e`` (k,) with its angular components [rad] wrapped to [-pi, pi), in place (returned):
+        how this feature's errors are wrapped (an orientation defined modulo pi overrides it)."""
         if self.angle_indices:
             mask = self.angle_mask()
             e[mask] = wrap_angle(e[mask])

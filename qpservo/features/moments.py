@@ -399,6 +399,14 @@ class MomentCenter(MomentArea):
         return [an * self.moments.jet(1, 0) / m00, an * self.moments.jet(0, 1) / m00]
 
 
+def _half_turn(e: np.ndarray, index: int, symmetric: bool) -> np.ndarray:
+    """``e`` with its alpha component ``e[index]`` [rad] wrapped to [-pi/2, pi/2) when ``symmetric``
+    (an orientation defined modulo pi)."""
+    if symmetric:
+        e[index] = (e[index] + 0.5 * np.pi) % np.pi - 0.5 * np.pi
+    return e
+
+
 class MomentAlpha(_JetFeature):
     r"""Orientation :math:`\alpha = \tfrac12 \operatorname{atan2}(2\mu_{11}, \mu_{20} - \mu_{02})` (1,) [rad].
 
@@ -407,7 +415,13 @@ class MomentAlpha(_JetFeature):
     centered moments rotated by :math:`\alpha - \alpha_{ref}` with the reference ones and adding pi
     on a sign change (for non-symmetric objects). Unlike ViSP's absolute 1e-6, ``threshold`` is
     applied to :math:`\mu_3 / a^{5/2}`, which does not depend on the object's image size.
-    Wrapped to [-pi, pi) in the error.
+    Wrapped to [-pi, pi) in the error (ViSP).
+
+    ``symmetric=True`` is for a centrally symmetric object (a rectangle, an ellipse, a parallelogram):
+    its orientation is defined modulo pi only, so the error is wrapped to [-pi/2, pi/2) and the
+    reference's sign test is not applied (its third-order moments vanish: noise would decide it).
+    With the default, ViSP's, an object at alpha = -88 deg servoed to 85 deg reads an error of
+    -173 deg and turns the long way; with ``symmetric=True`` it reads +7 deg.
 
     Alpha is undefined for an isotropic object (:math:`\mu_{20} = \mu_{02}` and
     :math:`\mu_{11} = 0` within a relative 1e-12, :math:`I_1 \le 10^{-12} I_3^2` as in
@@ -419,8 +433,12 @@ class MomentAlpha(_JetFeature):
     angle_indices = (0,)
 
     def __init__(
-        self, moments: ImageMoments, reference: ImageMoments | None = None, threshold: float = 1e-6
+        self, moments: ImageMoments, reference: ImageMoments | None = None, threshold: float = 1e-6,
+        symmetric: bool = False,
     ):
+        self.symmetric = bool(symmetric)
+        if self.symmetric:
+            reference = None  # alpha modulo pi: nothing to extend
         self.moments = _check_moments(moments, 3 if reference is not None else 2)
         self.reference = None if reference is None else _check_moments(reference, 3)
         self.threshold = float(threshold)
@@ -429,6 +447,10 @@ class MomentAlpha(_JetFeature):
         if self.reference is not None:
             _check_spread(self.reference, "the MomentAlpha reference")
             _check_oriented(self.reference, "the reference object")
+
+    def wrap_error(self, e: np.ndarray) -> np.ndarray:
+        """``alpha - alpha*`` (1,) [rad] wrapped to [-pi, pi) (to [-pi/2, pi/2) when ``symmetric``)."""
+        return _half_turn(super().wrap_error(e), 0, self.symmetric)
 
     @staticmethod
     def _alpha(mu) -> _Jet:
@@ -562,10 +584,11 @@ class MomentCommon(_JetFeature):
         depth_desired: float,
         invariants: str = "sxsy",
         reference: ImageMoments | None = None,
+        symmetric: bool = False,
     ):
         self.center = MomentCenter(moments, area_desired, depth_desired)
         self.invariants = MomentInvariants(moments, invariants)
-        self.alpha = MomentAlpha(moments, reference)
+        self.alpha = MomentAlpha(moments, reference, symmetric=symmetric)
 
     @classmethod
     def pair(
@@ -574,11 +597,17 @@ class MomentCommon(_JetFeature):
         desired: ImageMoments,
         depth_desired: float,
         invariants: str = "sxsy",
+        symmetric: bool = False,
     ) -> tuple[MomentCommon, MomentCommon]:
-        """Current and desired features; the desired moments give a* and the alpha reference."""
-        cur = cls(moments, desired.area, depth_desired, invariants, reference=desired)
-        des = cls(desired, desired.area, depth_desired, invariants, reference=None)
+        """Current and desired features; the desired moments give a* and the alpha reference
+        (``symmetric``: see :class:`MomentAlpha`)."""
+        cur = cls(moments, desired.area, depth_desired, invariants, reference=desired, symmetric=symmetric)
+        des = cls(desired, desired.area, depth_desired, invariants, reference=None, symmetric=symmetric)
         return cur, des
+
+    def wrap_error(self, e: np.ndarray) -> np.ndarray:
+        """An error (6,) with alpha wrapped as :class:`MomentAlpha`'s."""
+        return _half_turn(super().wrap_error(e), 5, self.alpha.symmetric)
 
     def _jets(self) -> list[_Jet]:
         (an,) = MomentArea._jets(self.center)  # computed once for xn, yn and an

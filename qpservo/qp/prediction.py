@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..estimation import EstimatedInteraction
-from ..features.base import Feature, wrap_angle
+from ..features.base import Feature
 from ..features.points import ImagePoint
 from ..features.pose import ThetaU, Translation
 from ..spatial import exp6, inverse, log6
@@ -255,11 +255,7 @@ class ShiftedFeature(Feature):
         self.feature.check_desired(desired)
 
     def error(self, desired=None) -> np.ndarray:
-        e = self.feature.error(desired) + self.delta
-        if self.feature.angle_indices:
-            mask = self.feature.angle_mask()
-            e[mask] = wrap_angle(e[mask])
-        return e
+        return self.feature.wrap_error(self.feature.error(desired) + self.delta)
 
 
 class InnovationMonitor:
