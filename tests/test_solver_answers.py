@@ -3,6 +3,8 @@ solution whose KKT residuals say it is not optimal), and the OSQP adapter polish
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import qpsolvers
@@ -13,11 +15,7 @@ from qpservo.features.projection import transform_points
 from qpservo.qp import QPProblem, available_solvers, make_solver
 from qpservo.qp.solvers import qpsolvers_solver as adapter
 from qpservo.qp.solvers.osqp_solver import OsqpSolver, _has_active_set
-from qpservo.qp.solvers.qpsolvers_solver import (
-    OPTIMALITY_TOLERANCE,
-    QpsolversSolver,
-    optimality_residuals,
-)
+from qpservo.qp.solvers.qpsolvers_solver import OPTIMALITY_TOLERANCE, QpsolversSolver
 from qpservo.spatial import inverse
 
 #: The state of the user's report: HiGHS (highspy 1.13) said "optimal" with every joint at its
@@ -142,15 +140,48 @@ def test_the_residuals_are_scaled_by_the_problems_units():
     1e4): the scaled residuals of the problem with its cost times 1e4 and times 1e6 agree, where
     qpsolvers' absolute ones are 100 times apart."""
     P = small_problem()
+    x, z, z_box = np.array([0.2, 0.0, 0.0]), np.zeros(1), np.zeros(3)
     values, absolute = [], []
     for k in (1e4, 1e6):
-        sol = qpsolvers.Solution(qpsolvers.Problem(k * P.H, k * P.c, P.G, P.h, None, None, P.lb, P.ub))
-        sol.found, sol.x, sol.z, sol.z_box = True, np.array([0.2, 0.0, 0.0]), np.zeros(1), np.zeros(3)
-        values.append(optimality_residuals(sol))
+        scaled = dataclasses.replace(P, H=k * P.H, c=k * P.c)
+        sol = qpsolvers.Solution(qpsolvers.Problem(scaled.H, scaled.c, P.G, P.h, None, None, P.lb, P.ub))
+        sol.found, sol.x, sol.z, sol.z_box = True, x, z, z_box
+        values.append(scaled.scaled_residuals(x, z, None, z_box))
         absolute.append(sol.dual_residual())
+        assert scaled.kkt_residuals(x, z, None, z_box)["dual"] == pytest.approx(sol.dual_residual(), rel=1e-12)
     assert absolute[1] == pytest.approx(100 * absolute[0])
     np.testing.assert_allclose(values[0], values[1], rtol=1e-3)
     assert values[0][1] == pytest.approx(2.8 / 3.0, rel=1e-3) and values[0][1] > OPTIMALITY_TOLERANCE
+
+
+def test_scaled_residuals_are_qpsolvers_measures_on_the_two_sided_rows():
+    """On a problem with rows bounded on both sides (one-sided for qpsolvers: twice as many rows), the
+    residuals of a point with its folded multipliers equal qpsolvers' on the one-sided form: primal,
+    dual and gap (scaled by the same terms' sizes, so compared unscaled through a zero-cost check)."""
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        M = rng.standard_normal((4, 4))
+        G = rng.standard_normal((3, 4))
+        P = QPProblem(H=M @ M.T + np.eye(4), c=rng.standard_normal(4), G=G, h=np.array([1.0, np.inf, 0.5]),
+                      h_lower=np.array([-1.0, -0.3, -np.inf]), A=np.zeros((0, 4)), b=np.zeros(0),
+                      lb=np.full(4, -2.0), ub=np.array([2.0, np.inf, 2.0, 2.0]), nv=4)
+        x, z, z_box = rng.standard_normal(4), rng.standard_normal(3), rng.standard_normal(4)
+        z[1], z[2] = -abs(z[1]), abs(z[2])  # rows with one side: a multiplier on that side
+        z_box[1] = -abs(z_box[1])
+        G1, h1 = P.one_sided()
+        up, low = np.isfinite(P.h), np.isfinite(P.h_lower)
+        z1 = np.concatenate([np.maximum(z, 0.0)[up], np.maximum(-z, 0.0)[low]])
+        sol = qpsolvers.Solution(qpsolvers.Problem(P.H, P.c, G1, h1, None, None, P.lb, P.ub))
+        sol.found, sol.x, sol.z, sol.z_box = True, x, z1, z_box
+        kkt = P.kkt_residuals(x, z, None, z_box)
+        assert kkt["primal"] == pytest.approx(sol.primal_residual(), rel=1e-12)
+        assert kkt["dual"] == pytest.approx(sol.dual_residual(), rel=1e-12)
+        primal, dual, gap = P.scaled_residuals(x, z, None, z_box)
+        Hx = P.H @ x
+        terms = [x @ Hx, P.c @ x, P.h[up] @ np.maximum(z, 0.0)[up], P.h_lower[low] @ np.minimum(z, 0.0)[low],
+                 P.ub[np.isfinite(P.ub)] @ np.maximum(z_box, 0.0)[np.isfinite(P.ub)], P.lb @ np.minimum(z_box, 0.0)]
+        assert gap * (1.0 + max(abs(t) for t in terms)) == pytest.approx(sol.duality_gap(), rel=1e-9, abs=1e-12)
+    assert np.isinf(P.scaled_residuals(x, None, None, z_box)[1])  # rows without multipliers: unchecked
 
 
 def law_states():
@@ -194,7 +225,9 @@ def test_good_backends_pass_the_check_on_the_laws_problems(name, monkeypatch):
             P = qs.QPLaw(gain=gain, dt=0.02, solver="daqp", limits=limits).step(task, robot, q).problem
             result = make_solver(name).solve(P)
             assert result.found, (name, soft, result)
-            assert max(optimality_residuals(captured[-1])) < 0.1 * OPTIMALITY_TOLERANCE
+            assert max(P.scaled_residuals(result.x, result.z, result.y, result.z_box)) < 0.1 * OPTIMALITY_TOLERANCE
+            kkt, sol = P.kkt_residuals(result.x, result.z, result.y, result.z_box), captured[-1]
+            assert kkt["dual"] == pytest.approx(sol.dual_residual(), rel=1e-6, abs=1e-12)  # qpsolvers' measure
             reference = make_solver("daqp").solve(P).x
             assert objective(P, result.x) == pytest.approx(objective(P, reference), rel=1e-7, abs=1e-9)
 

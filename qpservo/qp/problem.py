@@ -120,6 +120,14 @@ class QPProblem:
             r.append(np.max(np.abs(self.A @ x - self.b)))
         return float(max(r))
 
+    def _multipliers(self, x, z, y, z_box):
+        """x and the signed multipliers as float arrays (zeros where ``None``)."""
+        x = np.asarray(x, dtype=float)
+        z = np.zeros(self.G.shape[0]) if z is None else np.asarray(z, dtype=float)
+        y = np.zeros(self.A.shape[0]) if y is None else np.asarray(y, dtype=float)
+        z_box = np.zeros(self.nx) if z_box is None else np.asarray(z_box, dtype=float)
+        return x, z, y, z_box
+
     def kkt_residuals(self, x, z, y, z_box) -> dict[str, float]:
         r"""KKT residuals with signed multipliers (DAQP's, ProxQP's and OSQP's convention): ``z`` (m,)
         > 0 on an active upper side and < 0 on an active lower side of a row, ``z_box`` (nx,) the same
@@ -131,10 +139,7 @@ class QPProblem:
           for the bounds is 0,
         - dual_sign: a multiplier pushing on a side that does not exist (0 when dual feasible).
         """
-        x = np.asarray(x, dtype=float)
-        z = np.zeros(self.G.shape[0]) if z is None else np.asarray(z, dtype=float)
-        y = np.zeros(self.A.shape[0]) if y is None else np.asarray(y, dtype=float)
-        z_box = np.zeros(self.nx) if z_box is None else np.asarray(z_box, dtype=float)
+        x, z, y, z_box = self._multipliers(x, z, y, z_box)
         stationarity = self.H @ x + self.c + self.G.T @ z + self.A.T @ y + z_box
         comp, sign = [0.0], [0.0]
         for mult, value, upper, lower in ((z, self.G @ x, self.h, self.h_lower),
@@ -152,6 +157,47 @@ class QPProblem:
             "complementarity": float(max(comp)),
             "dual_sign": float(max(sign)),
         }
+
+    def scaled_residuals(self, x, z, y, z_box) -> tuple[float, float, float]:
+        r"""The primal residual, the dual residual and the duality gap of ``x`` with the signed
+        multipliers of :meth:`kkt_residuals`, each divided by ``1 +`` the largest (infinity-norm or
+        absolute) term it sums, so that they read the same whatever the problem's units (rows in
+        pixels, objectives of 1e-3 or 1e4):
+
+        - primal: :meth:`primal_residual` :math:`/ (1 + \max(|h|, |h_{lower}|, |b|, |lb|, |ub|))`
+          (finite sides),
+        - dual: :math:`\|H x + c + G^T z + A^T y + z_{box}\|_\infty / (1 + \max(|Hx|, |c|, |G^T z|,
+          |A^T y|, |z_{box}|))`,
+        - gap: :math:`|x^T H x + c^T x + h^T z^+ + h_{lower}^T z^- + b^T y + ub^T z_{box}^+ + lb^T
+          z_{box}^-|` over ``1 +`` the largest of its terms' magnitudes.
+
+        These are qpsolvers' measures (``Solution.primal_residual``, ``dual_residual``,
+        ``duality_gap``) on the two-sided rows: equal to them on the one-sided form whenever at most
+        one side of a row has a multiplier. ``None`` for ``z`` (with rows) or for ``y`` (with
+        equalities) makes the dual residual and the gap infinite: nothing certifies x then.
+        """
+        missing = (z is None and self.G.shape[0] > 0) or (y is None and self.A.shape[0] > 0)
+        x, z, y, z_box = self._multipliers(x, z, y, z_box)
+        Hx = self.H @ x
+        Gz, Ay = self.G.T @ z, self.A.T @ y
+        dual_terms = [_norm(Hx), _norm(self.c), _norm(Gz), _norm(Ay), _norm(z_box)]
+        gap_terms = [float(x @ Hx), float(self.c @ x), float(self.b @ y)]
+        sides = [_norm(self.b)]
+        for side, part in ((self.h, np.maximum(z, 0.0)), (self.h_lower, np.minimum(z, 0.0)),
+                           (self.ub, np.maximum(z_box, 0.0)), (self.lb, np.minimum(z_box, 0.0))):
+            finite = np.isfinite(side)
+            sides.append(_norm(side[finite]))
+            gap_terms.append(float(side[finite] @ part[finite]))
+        primal = self.primal_residual(x) / (1.0 + max(sides))
+        if missing:
+            return primal, np.inf, np.inf
+        dual = _norm(Hx + self.c + Gz + Ay + z_box) / (1.0 + max(dual_terms))
+        gap = abs(sum(gap_terms)) / (1.0 + max(abs(t) for t in gap_terms))
+        return primal, dual, gap
+
+
+def _norm(v) -> float:
+    return float(np.max(np.abs(v), initial=0.0))
 
 
 #: The fields :attr:`QPProblem.stacked` holds (assigning one drops it).

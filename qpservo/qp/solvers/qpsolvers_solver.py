@@ -1,9 +1,9 @@
 """Generic adapter over ``qpsolvers.solve_problem`` (any backend qpsolvers knows, chosen by name).
 
-A backend's "found" is not taken on trust: the adapter checks qpsolvers' own optimality measures of the
-returned :class:`qpsolvers.Solution` (:meth:`~qpsolvers.Solution.primal_residual`,
-:meth:`~qpsolvers.Solution.dual_residual`, :meth:`~qpsolvers.Solution.duality_gap`), each scaled by the
-size of the terms it sums (:func:`optimality_residuals`), against :data:`OPTIMALITY_TOLERANCE`. HiGHS's
+A backend's "found" is not taken on trust: the adapter checks the answer's primal residual, dual
+residual and duality gap (qpsolvers' measures), each scaled by the size of the terms it sums
+(:meth:`QPProblem.scaled_residuals <qpservo.qp.problem.QPProblem.scaled_residuals>`, on the multipliers
+folded back onto the two-sided rows), against :data:`OPTIMALITY_TOLERANCE`. HiGHS's
 QP solver (highspy 1.13) was seen reporting "optimal" with every joint at its velocity limit (objective
 21.98 where the optimum is -0.00057): its active-set iterations reach NaN (its log shows the objective
 ``-nan`` at the last iteration and a primal-dual objective error of 0.98) and it still returns
@@ -36,7 +36,7 @@ DEFAULT_OPTIONS: dict[str, dict] = {
     "daqp": {},
 }
 
-#: Largest scaled residual (:func:`optimality_residuals`) of a solution reported as found. On 2806
+#: Largest scaled residual (:meth:`~qpservo.qp.problem.QPProblem.scaled_residuals`) of a solution reported as found. On 2806
 #: problems of the law (the scenarios' closed loops and random states, hard and soft), every answer of
 #: clarabel, daqp, osqp, piqp, proxqp and quadprog stayed below 1.1e-8 (the worst: OSQP's), HiGHS's
 #: right answers below 8.4e-9, and HiGHS's 36 wrong "optimal" answers (objective 1.2e-3 to 22 above
@@ -45,49 +45,12 @@ DEFAULT_OPTIONS: dict[str, dict] = {
 OPTIMALITY_TOLERANCE = 1e-6
 
 
-def _norm(v) -> float:
-    return float(np.max(np.abs(v), initial=0.0))
-
-
-def optimality_residuals(sol: qpsolvers.Solution) -> tuple[float, float, float]:
-    r"""qpsolvers' primal residual, dual residual and duality gap of a found solution, each divided by
-    ``1 +`` the largest (infinity-norm or absolute) term it sums, so that they read the same whatever
-    the problem's units (rows in pixels, objectives of 1e-3 or 1e4):
-
-    - primal :math:`r_p / (1 + \max(|h|, |b|, |lb|, |ub|))` (finite sides),
-    - dual :math:`r_d / (1 + \max(|Px|, |q|, |G^T z|, |A^T y|, |z_{box}|))`,
-    - gap :math:`r_g / (1 + \max(|x^T P x|, |q^T x|, |h^T z|, |b^T y|, |lb^T z_{box}^-|,
-      |ub^T z_{box}^+|))`.
-
-    A missing multiplier makes its residual infinite (qpsolvers' convention: optimality unchecked).
-    """
-    P, q, G, h, A, b, lb, ub = sol.problem.unpack()
-    x = np.asarray(sol.x, dtype=float)
-    Px = P @ x
-    z_box = np.zeros(x.shape[0]) if sol.z_box is None else np.asarray(sol.z_box, dtype=float)
-    dual_terms, gap_terms, sides = [_norm(Px), _norm(q), _norm(z_box)], [abs(float(x @ Px)), abs(float(q @ x))], []
-    for M, side, mult in ((G, h, sol.z), (A, b, sol.y)):
-        if M is not None:
-            sides.append(_norm(side))
-            if mult is not None:
-                dual_terms.append(_norm(M.T @ mult))
-                gap_terms.append(abs(float(side @ mult)))
-    for side, part in ((lb, np.minimum(z_box, 0.0)), (ub, np.maximum(z_box, 0.0))):
-        if side is not None:
-            finite = np.isfinite(side)
-            sides.append(_norm(side[finite]))
-            gap_terms.append(abs(float(side[finite] @ part[finite])))
-    return (sol.primal_residual() / (1.0 + max(sides, default=0.0)),
-            sol.dual_residual() / (1.0 + max(dual_terms)),
-            sol.duality_gap() / (1.0 + max(gap_terms)))
-
-
 class QpsolversSolver(Solver):
     """Solve through qpsolvers (one Python conversion per call: the portable, slower path).
 
     A solution the backend reports as found comes back found (status ``"optimal"``) only when its
     constraints hold (:func:`~.base.checked_result`) and its scaled KKT residuals
-    (:func:`optimality_residuals`) are at most ``optimality_tolerance``; otherwise it comes back not
+    (:meth:`~qpservo.qp.problem.QPProblem.scaled_residuals`) are at most ``optimality_tolerance``; otherwise it comes back not
     found, status ``"numerical_error"``, with ``raw_status`` ``"<name>: inaccurate: ..."`` giving the
     three residuals, so that the law relaxes or stops safely. A backend that reports nothing found
     gives status ``"failed"`` (qpsolvers does not say why).
@@ -130,13 +93,13 @@ class QpsolversSolver(Solver):
                               sol.y, sol.z_box, raw_status=f"{self.name}: {'found' if found else 'not found'}")
         result = checked_result(result, problem)
         if result.found and self.optimality_tolerance is not None:
-            self._check_optimality(result, sol)
+            self._check_optimality(result, problem)
         return result
 
-    def _check_optimality(self, result: SolverResult, sol) -> None:
+    def _check_optimality(self, result: SolverResult, problem: QPProblem) -> None:
         """Turn a found result whose scaled KKT residuals exceed the tolerance into a failed one."""
         try:
-            residuals = optimality_residuals(sol)
+            residuals = problem.scaled_residuals(result.x, result.z, result.y, result.z_box)
         except SOLVER_FAILURES as exc:  # mis-shaped multipliers: nothing certifies x
             residuals, why = (np.inf,) * 3, f"its residuals could not be computed ({type(exc).__name__}: {exc})"
         else:
