@@ -74,8 +74,10 @@ class PinholeCamera:
     def bounds(self, margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """Pixel rectangle ``(lower (2,), upper (2,))`` [px] of the image shrunk by ``margin`` [px].
 
-        Pixel centers run from 0 to ``width - 1``; the rectangle is ``[margin, width - 1 - margin]`` by
-        ``[margin, height - 1 - margin]``.
+        The rectangle is ``[margin, width - 1 - margin]`` by ``[margin, height - 1 - margin]``: the
+        range of pixel indices 0 to ``width - 1``, as ViSP's. With the pixel convention (pixel i covers
+        ``[i, i + 1)``, docs/conventions.md) the image spans ``[0, width)``, so the right and bottom
+        sides are 1 px inside the image's edges: conservative by 1 px there.
         """
         margin = float(margin)
         if not np.isfinite(margin) or margin < 0 or 2 * margin >= min(self.width, self.height) - 1:
