@@ -62,6 +62,20 @@ def test_bad_adaptive_gain_raises(args):
         qs.AdaptiveGain(*args)
 
 
+@pytest.mark.parametrize("name, value", [("lambda0", 1.0), ("lambda_inf", 1.0), ("lambda_inf", -5.0),
+                                         ("slope0", 0.0)])
+def test_adaptive_gain_parameters_cannot_go_stale(name, value):
+    # value() uses constants derived from the parameters at construction: an assignment that took
+    # no effect (lambda0 = 1 and still value(0) = 4) or skipped the checks (lambda_inf = -5 and a
+    # +5000 command for e = (1000, 0)) is refused
+    gain = qs.AdaptiveGain(4.0, 0.4, 30.0)
+    with pytest.raises(AttributeError, match=f"{name} is read-only.*new AdaptiveGain"):
+        setattr(gain, name, value)
+    assert (gain.lambda0, gain.lambda_inf, gain.slope0) == (4.0, 0.4, 30.0)
+    assert gain.value(0.0) == gain.lambda0 and gain.value(1e9) == pytest.approx(gain.lambda_inf)
+    assert (gain.value(1e-7) - gain.value(0.0)) / 1e-7 == pytest.approx(-gain.slope0, rel=1e-5)
+
+
 def test_pseudo_inverse_threshold_as_visp():
     J = np.diag([1.0, 1e-3, 1e-7])
     J_pinv, rank, Vr = pseudo_inverse(J, 1e-6)

@@ -22,6 +22,9 @@ class AdaptiveGain:
         lambda0: gain at x = 0 [1/s], > 0.
         lambda_inf: gain as x -> infinity [1/s], in (0, lambda0].
         slope0: slope of the gain at x = 0 [1/s per unit of x], >= 0.
+
+    The three parameters are read-only (assigning one raises ``AttributeError``): build a new gain
+    to change them.
     """
 
     def __init__(self, lambda0: float, lambda_inf: float, slope0: float):
@@ -35,17 +38,47 @@ class AdaptiveGain:
             )
         if slope0 < 0:
             raise InvalidValueError(f"AdaptiveGain slope0 must be >= 0, got {slope0}")
-        self.lambda0, self.lambda_inf, self.slope0 = (
-            float(lambda0),
-            float(lambda_inf),
-            float(slope0),
+        self._lambda0, self._lambda_inf, self._slope0 = float(lambda0), float(lambda_inf), float(slope0)
+        # value()'s constants, derived once: the parameters are read-only so they cannot go stale
+        self._a = self._lambda0 - self._lambda_inf
+        self._b = self._slope0 / self._a if self._a > 0 else 0.0
+
+    def _read_only(self, name: str, value) -> None:
+        raise AttributeError(
+            f"AdaptiveGain.{name} is read-only (the gain's constants are derived from it at construction): "
+            f"build a new AdaptiveGain(lambda0, lambda_inf, slope0) instead of assigning {name} = {value!r}"
         )
-        self._a = self.lambda0 - self.lambda_inf
-        self._b = self.slope0 / self._a if self._a > 0 else 0.0
+
+    @property
+    def lambda0(self) -> float:
+        """Gain at x = 0 [1/s] (read-only)."""
+        return self._lambda0
+
+    @lambda0.setter
+    def lambda0(self, value) -> None:
+        self._read_only("lambda0", value)
+
+    @property
+    def lambda_inf(self) -> float:
+        """Gain as x -> infinity [1/s] (read-only)."""
+        return self._lambda_inf
+
+    @lambda_inf.setter
+    def lambda_inf(self, value) -> None:
+        self._read_only("lambda_inf", value)
+
+    @property
+    def slope0(self) -> float:
+        """Slope of the gain at x = 0 [1/s per unit of x] (read-only)."""
+        return self._slope0
+
+    @slope0.setter
+    def slope0(self, value) -> None:
+        self._read_only("slope0", value)
 
     def value(self, x: float) -> float:
         r"""Gain [1/s] at a scalar x >= 0 (units of the error): :math:`a e^{-b x} + \lambda_\infty`."""
-        return self._a * math.exp(-self._b * x) + self.lambda_inf
+        return self._a * math.exp(-self._b * x) + self._lambda_inf
 
     def __call__(self, x) -> float:
         """Gain [1/s] at a scalar, or at the infinity norm of a vector (as ViSP)."""
