@@ -51,9 +51,7 @@ class VisualTask:
     joint_jacobian = None
 
     def __init__(self, interaction: str = "current"):
-        if interaction not in INTERACTION_KINDS:
-            raise UnknownOptionError("interaction matrix kind", interaction, INTERACTION_KINDS)
-        self.interaction = interaction
+        self.interaction = interaction  # validated by the setter
         # [feature, full desired, visible (None: all; bool; or (N,) mask), the desired points that
         # mask selects (kept for an ImagePoint, immutable, while the desired and the mask stay)]
         self._entries: list[list] = []
@@ -149,6 +147,18 @@ class VisualTask:
         self.pairs[:] = pairs
 
     @property
+    def interaction(self) -> str:
+        """Which interaction matrix the laws use: ``"current"``, ``"desired"`` or ``"mean"``; assigning
+        another name raises :class:`~qpservo.errors.UnknownOptionError`."""
+        return self._interaction
+
+    @interaction.setter
+    def interaction(self, kind: str) -> None:
+        if not isinstance(kind, str) or kind not in INTERACTION_KINDS:
+            raise UnknownOptionError("interaction matrix kind", kind, INTERACTION_KINDS)
+        self._interaction = kind
+
+    @property
     def visible(self) -> list:
         """Per pair: ``None`` (all measured), ``False`` (dropped) or the (N,) mask of measured points."""
         return [entry[2] if entry[2] is not True else None for entry in self._entries]
@@ -205,21 +215,25 @@ class VisualTask:
         With one pair of the current or desired kind this is that feature's own matrix (which
         may be a read-only array shared with the feature: copy it before writing into it).
         """
-        pairs, kind = self.pairs, self.interaction
+        pairs, kind = self.pairs, self._interaction
         if len(pairs) == 1:
             feature, desired = pairs[0]
             if kind == "current":
                 return feature.interaction_matrix()
             if kind == "desired":
                 return desired.interaction_matrix()
-            return 0.5 * (feature.interaction_matrix() + desired.interaction_matrix())
+            if kind == "mean":
+                return 0.5 * (feature.interaction_matrix() + desired.interaction_matrix())
+            raise UnknownOptionError("interaction matrix kind", kind, INTERACTION_KINDS)
         self._require_features()
         if kind == "current":
             blocks = [f.interaction_matrix() for f, _ in pairs]
         elif kind == "desired":
             blocks = [d.interaction_matrix() for _, d in pairs]
-        else:
+        elif kind == "mean":
             blocks = [0.5 * (f.interaction_matrix() + d.interaction_matrix()) for f, d in pairs]
+        else:  # the setter refuses other names; a bypassed one is refused here, not read as "mean"
+            raise UnknownOptionError("interaction matrix kind", kind, INTERACTION_KINDS)
         return np.vstack(blocks)
 
     def features(self, kind: type[Feature]) -> list[Feature]:

@@ -18,6 +18,27 @@ def test_interaction_kinds():
         np.testing.assert_allclose(task.interaction_matrix(), expected)
 
 
+def test_interaction_kind_assigned_later_is_validated_and_takes_effect():
+    # the kind was validated only by the constructor: t.interaction = "Desired" (a wrong case) was
+    # accepted and interaction_matrix() gave the mean matrix
+    f, d = qs.ImagePoint([0.1, -0.1], [0.05, 0.1], [0.6, 0.7]), qs.ImagePoint([0.0, -0.05], [0.0, 0.05], 0.5)
+    g = qs.ImagePoint(0.2, 0.1, 0.9)  # a second pair: the stacked branch
+    for pairs in ([(f, d)], [(f, d), (g, g)]):
+        task = qs.VisualTask()
+        for pair in pairs:
+            task.add(*pair)
+        for bad in ("Desired", "average", None, 1):
+            with pytest.raises(qs.UnknownOptionError, match="interaction matrix kind.*current, desired, mean"):
+                task.interaction = bad
+            assert task.interaction == "current"  # a refused name leaves the kind unchanged
+        Lc = np.vstack([a.interaction_matrix() for a, _ in pairs])
+        Ld = np.vstack([b.interaction_matrix() for _, b in pairs])
+        for kind, expected in (("desired", Ld), ("mean", 0.5 * (Lc + Ld)), ("current", Lc)):
+            task.interaction = kind
+            assert task.interaction == kind
+            np.testing.assert_allclose(task.interaction_matrix(), expected)
+
+
 def test_stacking_and_update():
     task = qs.VisualTask()
     i = task.add(qs.ImagePoint(0.1, 0.2, 1.0), qs.ImagePoint(0.0, 0.0, 1.0))
