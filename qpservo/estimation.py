@@ -251,88 +251,91 @@ class BroydenJacobian:
 
 class EstimatedTask:
     r"""A :class:`~qpservo.task.VisualTask` whose task Jacobian is given, not composed from
-    :math:`L J_c`: ``joint_jacobian`` (k, n) is the given estimate restricted to the task's measured
-    rows, and the step's :class:`~qpservo.qp.context.StepContext` hands it to every term. Everything
-    else (error, interaction matrix, pairs, visibility, observability) is the wrapped task's.
+    :math:`L J_c`: ``joint_jacobian`` (k, n) is the given estimate restricted to the rows the task
+    measures at the time it is read (the visibility may change after wrapping), and the step's
+    :class:`~qpservo.qp.context.StepContext` hands it to every term. Everything else (error,
+    interaction matrix, pairs, visibility, observability) is the wrapped task's.
 
     Args:
         task: the visual task (its ``dim`` rows when every measurement is present).
-        J: the Jacobian (k, n) of the complete task, finite.
+        J: the Jacobian (k, n) of the complete task (every pair, every point), finite.
     """
 
     def __init__(self, task, J):
         J = as_finite("J (k, n)", J, ndim=2)
-        rows = _measured_rows(task, J.shape[0])
+        _measured_rows(task, J.shape[0])  # the shape is checked now, the rows selected at each read
         self.task = task
-        self.joint_jacobian = J if rows is None else J[rows]
+        self._J = J
+
+    @property
+    def joint_jacobian(self) -> np.ndarray:
+        """The estimate's rows (k_measured, n) of the task's current measurements."""
+        rows = _measured_rows(self.task, self._J.shape[0])
+        return self._J if rows is None else self._J[rows]
 
     def __getattr__(self, name):
-        return getattr(self.task, name)
+        return _delegated(self, name)
 
     def __repr__(self) -> str:
-        return f"EstimatedTask({self.task!r}, J of shape {self.joint_jacobian.shape})"
+        return f"EstimatedTask({self.task!r}, J of shape {self._J.shape})"
 
 
 class EstimatedInteraction:
     r"""A :class:`~qpservo.task.VisualTask` whose interaction matrix is given: ``interaction_matrix()``
-    returns the estimate :math:`\hat L` (k, 6) restricted to the task's measured rows, and the step's
-    :class:`~qpservo.qp.context.StepContext` composes the task Jacobian :math:`\hat L J_c` from it as
-    from the analytic one (eye-in-hand or eye-to-hand, through its robot object). The robot's
-    kinematics stay exact and only the interaction matrix is estimated (module docstring, "Joint or
-    camera space"). Everything else is the wrapped task's.
+    returns the estimate :math:`\hat L` (k, 6) restricted to the rows the task measures at the time
+    of the call, and the step's :class:`~qpservo.qp.context.StepContext` composes the task Jacobian
+    :math:`\hat L J_c` from it as from the analytic one (eye-in-hand or eye-to-hand, through its
+    robot object). The robot's kinematics stay exact and only the interaction matrix is estimated
+    (module docstring, "Joint or camera space"). Everything else is the wrapped task's.
 
     Args:
         task: the visual task (its ``dim`` rows when every measurement is present).
-        L: the interaction matrix (k, 6) of the complete task, finite.
+        L: the interaction matrix (k, 6) of the complete task (every pair, every point), finite.
     """
 
     def __init__(self, task, L):
         L = as_finite("L (k, 6)", L, shape=(None, 6))
-        rows = _measured_rows(task, L.shape[0])
+        _measured_rows(task, L.shape[0])  # the shape is checked now, the rows selected at each call
         self.task = task
-        self._L = L if rows is None else L[rows]
+        self._L = L
 
     def interaction_matrix(self) -> np.ndarray:
-        r""":math:`\hat L` (k, 6) of the measured rows."""
-        return self._L
+        r""":math:`\hat L` (k, 6) of the task's current measurements."""
+        rows = _measured_rows(self.task, self._L.shape[0])
+        return self._L if rows is None else self._L[rows]
 
     def __getattr__(self, name):
-        return getattr(self.task, name)
+        return _delegated(self, name)
 
     def __repr__(self) -> str:
         return f"EstimatedInteraction({self.task!r}, L of shape {self._L.shape})"
 
 
+def _delegated(wrapper, name: str):
+    """The wrapped task's attribute ``name`` (``__getattr__`` of the wrappers: called only for names
+    the wrapper lacks). ``task`` itself and dunder names are not delegated: before ``task`` is set
+    (copy and pickle build the object without ``__init__``) reading it would recurse."""
+    if name == "task" or (name.startswith("__") and name.endswith("__")):
+        raise AttributeError(f"{type(wrapper).__name__!s} object has no attribute {name!r}")
+    return getattr(wrapper.task, name)
+
+
 def _measured_rows(task, k: int) -> np.ndarray | None:
     """Indices of the measured rows among the k rows of the complete task (``None``: all of them),
-    from ``task.visible`` (per pair: ``None``, ``False`` or a per-point mask) and the measured pairs."""
+    from the task's :meth:`~qpservo.task.VisualTask.measured_rows`."""
     if getattr(task, "complete", True):
         if task.dim != k:
             raise InvalidShapeError(f"the Jacobian has {k} rows but the task has {task.dim}")
         return None
-    rows, start = [], 0
-    measured = iter(task.pairs)
-    for visible in task.visible:
-        if visible is False:
-            raise InvalidShapeError("a pair dropped whole (visible=False) has no known row count: pass the "
-                                    "Jacobian of the measured rows instead")
-        if visible is None:
-            dim = next(measured)[0].dim
-            rows.extend(range(start, start + dim))
-            start += dim
-            continue
-        mask = np.asarray(visible, dtype=bool)
-        if mask.any():
-            per_point = next(measured)[0].dim // int(mask.sum())
-        else:  # no point of this pair measured: its size is that of its desired feature
-            raise InvalidShapeError("a pair with no measured point has no known row count: pass the "
-                                    "Jacobian of the measured rows instead")
-        for i in np.flatnonzero(mask):
-            rows.extend(range(start + per_point * i, start + per_point * (i + 1)))
-        start += per_point * mask.shape[0]
-    if start != k:
-        raise InvalidShapeError(f"the Jacobian has {k} rows but the complete task has {start}")
-    return np.asarray(rows, dtype=int)
+    rows_of = getattr(task, "measured_rows", None)
+    if rows_of is None:
+        raise InvalidShapeError(f"{type(task).__name__} has lost measurements but no measured_rows(): "
+                                "wrap a VisualTask")
+    full = task.complete_dim
+    if full != k:
+        raise InvalidShapeError(f"the Jacobian has {k} rows but the complete task has {full} "
+                                f"({task.dim} of them measured)")
+    return rows_of()
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:

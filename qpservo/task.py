@@ -159,6 +159,31 @@ class VisualTask:
         self._interaction = kind
 
     @property
+    def complete_dim(self) -> int:
+        """Number of rows of the complete task: every pair with every point, measured or not (``dim``
+        when ``complete``)."""
+        return sum(entry[1].dim for entry in self._entries)
+
+    def measured_rows(self) -> np.ndarray | None:
+        """Indices (int array) of the measured rows, those of :meth:`error`, among the
+        :attr:`complete_dim` rows of the complete task, in order; ``None`` when every measurement is
+        present (all of them). A row count comes from the pair's desired feature, so a pair dropped
+        whole or with no measured point counts too."""
+        if self.complete:
+            return None
+        rows, start = [], 0
+        for _, desired, visible, _ in self._entries:
+            dim = desired.dim
+            if visible is None or visible is True:
+                rows.extend(range(start, start + dim))
+            elif visible is not False:  # a per-point mask (N,) over the desired points
+                per_point = dim // desired.n
+                for i in np.flatnonzero(visible):
+                    rows.extend(range(start + per_point * i, start + per_point * (i + 1)))
+            start += dim
+        return np.asarray(rows, dtype=int)
+
+    @property
     def visible(self) -> list:
         """Per pair: ``None`` (all measured), ``False`` (dropped) or the (N,) mask of measured points."""
         return [entry[2] if entry[2] is not True else None for entry in self._entries]

@@ -194,6 +194,26 @@ def test_bad_arguments_raise_qpservo_errors():
 
 # -- the estimate in the laws (through the step's context) --------------------------------------
 
+def _rank(J, tolerance=1e-9):
+    """Numerical rank of J: its singular values above ``tolerance`` times the largest."""
+    s = np.linalg.svd(J, compute_uv=False)
+    return int(np.sum(s > tolerance * s[0]))
+
+
+def test_the_rank_check_tells_a_rank_6_from_a_lower_rank_composition(panda):
+    # the closed loop's rank check: s[-1] < 1e-12 alone held for any (8, 6) @ (6, 7) product (its 7th
+    # singular value is structurally 0), a rank-1 estimate included; the rank must be exactly 6
+    q = panda.q_home
+    L = _points_task().interaction_matrix()
+    J = StepContext(panda, q, EstimatedInteraction(_points_task(), L)).task_jacobian
+    s = np.linalg.svd(J, compute_uv=False)
+    assert _rank(J) == 6 and s[-2] > 1e-9 * s[0]
+    for low in (np.outer(np.ones(K), np.r_[1.0, 0, 0, 0, 0, 0]), L[:, :3] @ np.ones((3, 6))):
+        J_low = StepContext(panda, q, EstimatedInteraction(_points_task(), low)).task_jacobian
+        assert np.linalg.svd(J_low, compute_uv=False)[-1] < 1e-12  # the old check passes it
+        assert _rank(J_low) < 6
+
+
 def _points_task(visible=None):
     xy = np.array([[-0.1, -0.1], [0.1, -0.12], [0.12, 0.1], [-0.1, 0.1]])
     desired = ImagePoint(0.8 * xy[:, 0], 0.8 * xy[:, 1], np.full(4, 0.5))
@@ -230,6 +250,73 @@ def test_lost_points_keep_their_rows_of_the_estimate(panda):
     np.testing.assert_array_equal(wrapped.joint_jacobian, J[[0, 1, 4, 5, 6, 7]])
     ctx = StepContext(panda, panda.q_home, wrapped)
     assert ctx.task_jacobian.shape == (6, N) and ctx.error.shape == (6,)
+
+
+def _rows_of(J, width):
+    """The row indices of an np.arange-filled (k, width) matrix's rows."""
+    return (np.asarray(J)[:, 0] / width).astype(int).tolist()
+
+
+def test_a_wrapped_estimate_follows_the_visibility_of_each_read(panda):
+    # the rows were selected once at wrap time: after a mask of the same size (another point lost) the
+    # estimate's rows no longer matched the error's, silently
+    J = np.arange(K * N, dtype=float).reshape(K, N)
+    L = np.arange(K * 6, dtype=float).reshape(K, 6)
+    xy = np.array([[-0.1, -0.1], [0.1, -0.12], [0.12, 0.1], [-0.1, 0.1]])
+    desired = ImagePoint(0.8 * xy[:, 0], 0.8 * xy[:, 1], 0.5)
+
+    def measured(mask):
+        m = np.asarray(mask)
+        return ImagePoint(xy[m, 0], xy[m, 1], 0.6)
+
+    task = VisualTask()
+    task.add(measured([True, False, True, True]), desired, visible=[True, False, True, True])
+    wrapped, wrapped_L = EstimatedTask(task, J), EstimatedInteraction(task, L)  # wrapped once
+    for mask, rows in (([True, False, True, True], [0, 1, 4, 5, 6, 7]),
+                       ([True, True, True, False], [0, 1, 2, 3, 4, 5]),
+                       ([False, True, False, False], [2, 3]),
+                       ([True] * 4, list(range(K)))):
+        task.update(0, measured(mask), visible=mask)
+        assert _rows_of(wrapped.joint_jacobian, N) == rows
+        assert _rows_of(wrapped_L.interaction_matrix(), 6) == rows
+        ctx = StepContext(panda, panda.q_home, wrapped)
+        assert _rows_of(ctx.task_jacobian, N) == rows and ctx.error.shape == (len(rows),)
+        ctx = StepContext(panda, panda.q_home, wrapped_L)
+        np.testing.assert_allclose(ctx.task_jacobian, L[rows] @ panda.camera_jacobian(panda.q_home))
+    # a pair dropped whole keeps its rows' place in the complete task
+    task.add(measured([True] * 4), desired)
+    wrapped = EstimatedTask(task, np.arange(2 * K * N, dtype=float).reshape(2 * K, N))
+    task.update(0, measured([True] * 4), visible=False)
+    assert task.complete_dim == 2 * K and _rows_of(wrapped.joint_jacobian, N) == list(range(K, 2 * K))
+    task.update(0, measured([True] * 4))
+    task.update(1, measured([False, True, True, True]), visible=[False, True, True, True])
+    assert _rows_of(wrapped.joint_jacobian, N) == list(range(K)) + list(range(K + 2, 2 * K))
+    task.update(1, measured([True] * 4), visible=False)
+    assert _rows_of(wrapped.joint_jacobian, N) == list(range(K))
+    # the complete task's row count is still checked, at wrap time and at each read
+    with pytest.raises(InvalidShapeError, match="complete task has 16"):
+        EstimatedTask(task, J)
+    task.add(measured([True] * 4), desired)
+    with pytest.raises(InvalidShapeError, match="complete task has 24"):
+        _ = wrapped.joint_jacobian
+
+
+@pytest.mark.parametrize("space", ["joint", "camera"])
+def test_a_wrapped_estimate_can_be_copied_and_pickled(space):
+    # __getattr__ read self.task before copy / pickle had set it: RecursionError
+    import copy
+    import pickle
+
+    J = np.arange(K * (N if space == "joint" else 6), dtype=float).reshape(K, -1)
+    task = _points_task([True, False, True, True])
+    wrapped = EstimatedTask(task, J) if space == "joint" else EstimatedInteraction(task, J)
+    read = (lambda w: w.joint_jacobian) if space == "joint" else (lambda w: w.interaction_matrix())
+    for clone in (copy.copy(wrapped), copy.deepcopy(wrapped), pickle.loads(pickle.dumps(wrapped))):
+        assert type(clone) is type(wrapped)
+        np.testing.assert_array_equal(read(clone), read(wrapped))
+        np.testing.assert_array_equal(clone.error(), task.error())  # still delegated
+    with pytest.raises(AttributeError, match="no_such_attribute"):
+        _ = wrapped.no_such_attribute
 
 
 def test_an_estimated_interaction_matrix_is_composed_with_the_kinematics(panda):
@@ -354,4 +441,4 @@ def test_closed_loop_with_the_estimate_converges(panda, law, space):
     # joint space the rank holds here only because q += q_dot dt moves exactly in the row space of the
     # estimate (with actuator dynamics, tests/test_sim_broyden.py, it does not)
     if space == "camera":
-        assert np.linalg.svd(StepContext(panda, q, est.task(task)).task_jacobian, compute_uv=False)[-1] < 1e-12
+        assert _rank(StepContext(panda, q, est.task(task)).task_jacobian) == 6
