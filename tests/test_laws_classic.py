@@ -145,6 +145,33 @@ def test_eye_to_hand_sign_and_transforms():
     np.testing.assert_allclose(-cVf @ fVe @ eJe @ q_dot, v, atol=1e-10)
 
 
+def test_joint_velocity_and_eye_to_hand_use_an_estimated_task_jacobian():
+    # both built J from task.interaction_matrix() and ignored an EstimatedTask's joint_jacobian
+    # (only step(context) used it)
+    task = point_task()
+    cVe, cVf, fVe = (twist_transform(random_pose(rng)) for _ in range(3))
+    eJe = rng.normal(size=(6, 7))
+    J_hat = rng.normal(size=(task.dim, 7))
+    wrapped = qs.EstimatedTask(task, J_hat)
+    e = task.error()
+    expected = -0.5 * np.linalg.pinv(J_hat) @ e
+    law = qs.ClassicLaw(0.5)
+    np.testing.assert_allclose(law.joint_velocity(wrapped, cVe, eJe), expected, atol=1e-10)
+    np.testing.assert_array_equal(law.J, J_hat)
+    np.testing.assert_allclose(law.eye_to_hand_velocity(wrapped, cVf, fVe, eJe), expected, atol=1e-10)
+    # the analytic Jacobians give another command: the estimate did change it
+    assert np.abs(qs.ClassicLaw(0.5).joint_velocity(task, cVe, eJe) - expected).max() > 1e-3
+    assert np.abs(qs.ClassicLaw(0.5).eye_to_hand_velocity(task, cVf, fVe, eJe) - expected).max() > 1e-3
+    # the secondary task is projected on the estimate's null space
+    e2 = rng.normal(size=7)
+    q_dot = law.joint_velocity(wrapped, cVe, eJe, secondary=e2)
+    np.testing.assert_allclose(J_hat @ (q_dot - expected), 0.0, atol=1e-10)
+    with pytest.raises(qs.InvalidShapeError, match=r"joint_jacobian must have shape \(8, 6\)"):
+        law.joint_velocity(wrapped, cVe, eJe[:, :6])
+    with pytest.raises(qs.InvalidShapeError, match=r"joint_jacobian must have shape \(8, 6\)"):
+        law.eye_to_hand_velocity(wrapped, cVf, fVe, eJe[:, :6])
+
+
 def test_secondary_task_is_projected_on_the_null_space():
     task = point_task(n_points=2)  # 4 rows on 7 dofs: 3-dimensional null space
     cVe, eJe = np.eye(6), rng.normal(size=(6, 7))

@@ -22,7 +22,7 @@ import numpy as np
 
 from .. import linalg
 from .._validation import as_finite
-from ..errors import InvalidValueError, UnknownOptionError
+from ..errors import InvalidShapeError, InvalidValueError, UnknownOptionError
 from ..task import VisualTask
 from .gain import AdaptiveGain, as_gain, gain_value
 from .redundancy import check_secondary, classic_projector, joint_limit_avoidance, large_projector
@@ -97,18 +97,30 @@ class ClassicLaw:
             secondary: secondary task :math:`\dot e_2` (n,) [rad/s], projected by ``projector``
                 (``"classic"`` or ``"large"``) and added (Chaumette 2014, eqs. 9-10).
             desired_rate, target_motion: as in :meth:`velocity`, (k,).
+
+        A task with its own ``joint_jacobian`` (k, n) (an estimate,
+        :class:`~qpservo.estimation.EstimatedTask`) uses it as J in place of :math:`L\,{}^cV_e\,{}^eJ_e`
+        (as :meth:`step` does); ``cVe`` and ``eJe`` are then only checked, and give n.
         """
         if not (_is_kernel_matrix(cVe, 6, 6) and _is_kernel_matrix(eJe, 6)
                 and linalg.first_nonfinite(cVe, eJe) == 0):  # as_finite words the error
             cVe = linalg.kernel_array(as_finite("cVe", cVe, shape=(6, 6)))
             eJe = linalg.kernel_array(as_finite("eJe", eJe, shape=(6, None)))
+        e = task.error()
+        J = getattr(task, "joint_jacobian", None)
+        if J is not None:  # an estimated task Jacobian (EstimatedTask) stands for L cVe eJe
+            J = np.asarray(J, dtype=float)
+            if J.shape != (e.shape[0], eJe.shape[1]):
+                raise InvalidShapeError(f"the task's joint_jacobian must have shape ({e.shape[0]}, "
+                                        f"{eJe.shape[1]}) (task rows, joints of eJe), got {J.shape}")
+            return self.velocity(J, e, desired_rate, target_motion, secondary, projector)
         L = np.asarray(task.interaction_matrix(), dtype=float)
         if L.ndim == 2 and L.shape[1] == 6:
             # read-only is fine here (the kernel only reads L; a feature's cached matrix is read-only)
             J = linalg.chain_product(L if L.flags.c_contiguous else np.ascontiguousarray(L), cVe, eJe)
         else:  # numpy's own error for a malformed matrix
             J = L @ (cVe @ eJe)
-        return self.velocity(J, task.error(), desired_rate, target_motion, secondary, projector)
+        return self.velocity(J, e, desired_rate, target_motion, secondary, projector)
 
     def eye_to_hand_velocity(
         self,
@@ -129,7 +141,9 @@ class ClassicLaw:
             eJe: end-effector Jacobian (6, n) in the end-effector frame.
             secondary, projector, desired_rate, target_motion: as in :meth:`joint_velocity`.
 
-        The eye-in-hand step with :math:`-{}^cV_f\,{}^fV_e` in place of :math:`{}^cV_e` (one path).
+        The eye-in-hand step with :math:`-{}^cV_f\,{}^fV_e` in place of :math:`{}^cV_e` (one path); a
+        task's own ``joint_jacobian`` (an estimate of :math:`\partial e/\partial q`, sign included) is
+        used as J, as in :meth:`joint_velocity`.
         """
         cVf = as_finite("cVf", cVf, shape=(6, 6))
         fVe = as_finite("fVe", fVe, shape=(6, 6))
