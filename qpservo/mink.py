@@ -40,6 +40,8 @@ in mink's one-sided form ``G dq <= h``: :math:`G = [\partial y/\partial q;\ -\pa
 cancels, as in mink's ``ConfigurationLimit`` (:math:`\Delta q \le \gamma (q_{max} - q)` [rad]); mink's
 ``VelocityLimit`` is :math:`|\Delta q| \le v_{max}\, dt` [rad]. Every qpservo limit converts the same
 way (:class:`QPServoLimit`): rows ``lower <= G q_dot <= upper`` become :math:`G/dt` with the same sides.
+A limit whose rows read the previous command (``JointAccelerationLimit``, a limit with an
+``uncertainty``) is told it by :meth:`QPServoLimit.commanded` after each solve.
 
 **Camera frames.** The interaction matrices expect the vision convention (+Z optical axis, X right, Y
 down). The shipped models carry a jointless ``camera`` body in that convention: pass it
@@ -319,6 +321,30 @@ class _ConfigurationRobot:
         return np.vstack([Jv, Jw])
 
 
+class _AdapterContext(StepContext):
+    """A :class:`~qpservo.qp.context.StepContext` that records whether a term read ``q_dot_prev``
+    (:attr:`read_previous`): :class:`QPServoLimit` asks for :meth:`~QPServoLimit.commanded` only from
+    limits that need the previous command."""
+
+    __slots__ = ("read_previous",)
+
+    def __init__(self, *args, **kwargs):
+        self.read_previous = False
+        super().__init__(*args, **kwargs)
+
+    @property
+    def q_dot_prev(self):
+        self.read_previous = True
+        return _PREVIOUS_SLOT.__get__(self)
+
+    @q_dot_prev.setter
+    def q_dot_prev(self, value) -> None:
+        _PREVIOUS_SLOT.__set__(self, value)
+
+
+_PREVIOUS_SLOT = StepContext.__dict__["q_dot_prev"]  # the base class's slot, under the property
+
+
 class QPServoLimit(mink.Limit):
     r"""Any (hard) qpservo :class:`~qpservo.qp.limits.base.Limit` as a ``mink.Limit``.
 
@@ -335,6 +361,27 @@ class QPServoLimit(mink.Limit):
     nq = nv, else a zero placeholder of size nv (such a model's terms must not read joint positions:
     use mink's ``ConfigurationLimit`` for joints).
 
+    **The previous command.** ``mink.solve_ik`` does not tell a limit what was commanded before, and some
+    limits' rows depend on it (``context.q_dot_prev``): ``JointAccelerationLimit``
+    (:math:`|\dot q - \dot q_{prev}| \le \ddot q_{max}\, dt`) and a visibility limit with an
+    ``uncertainty`` (its camera-twist bound grows from the previous command's twist). Give it with
+    :meth:`commanded` after each solve (``solve_ik``'s answer, the velocity [rad/s] the configuration is
+    integrated with); the next rows read it as ``QPLaw`` reads its previous command::
+
+        limit.commanded(np.zeros(model.nv))   # optional: the robot starts at rest
+        for ...:
+            v = mink.solve_ik(configuration, tasks, dt, "daqp", limits=[..., limit])
+            limit.commanded(v)
+            configuration.integrate_inplace(v, dt)
+
+    The first rows after construction (or :meth:`reset`) without a :meth:`commanded` are ``QPLaw``'s
+    first step, which has no previous command: no acceleration bound, the twist bound at
+    :data:`~qpservo.qp.prediction.TWIST_FLOOR`. Later rows of a limit that reads the previous command
+    raise :class:`~qpservo.errors.InvalidValueError` when no :meth:`commanded` came since the last
+    rows (the limit would otherwise stay at its first step, or bound the change from a stale command).
+    Limits that do not read it (joint position and velocity, field of view and occlusion without an
+    uncertainty) need no :meth:`commanded`.
+
     Args:
         limit: a hard qpservo limit (mink has no slack variables: ``soft=True`` is refused).
         frame_name, frame_type: the camera frame (see :class:`ImageFeatureTask`).
@@ -350,6 +397,27 @@ class QPServoLimit(mink.Limit):
         self.frame_name = str(frame_name)
         self.frame_type = _check_frame_type(frame_type)
         self._points: ImagePoint | tuple[ImagePoint, ...] | None = None
+        self._previous: np.ndarray | None = None  # the last commanded() velocity (nv,) [rad/s]
+        self._fresh = False  # commanded() since the last rows
+        self._started = False  # rows computed since construction or reset()
+
+    def commanded(self, q_dot) -> None:
+        """The command (nv,) [rad/s] sent since the last rows (``mink.solve_ik``'s answer): the previous
+        command ``context.q_dot_prev`` of the next rows (class docstring). Call it after every solve."""
+        v = np.array(as_finite("commanded q_dot [rad/s]", q_dot), dtype=float)
+        if v.ndim != 1:
+            raise InvalidShapeError(f"commanded() takes the velocity (nv,) [rad/s], got shape {v.shape}")
+        v.setflags(write=False)
+        self._previous, self._fresh = v, True
+
+    @property
+    def previous(self) -> np.ndarray | None:
+        """The last command given to :meth:`commanded` (nv,) [rad/s], or ``None``."""
+        return self._previous
+
+    def reset(self) -> None:
+        """Forget the previous command: the next rows are a first step (class docstring)."""
+        self._previous, self._fresh, self._started = None, False, False
 
     def track(self, points: ImagePoint | Sequence[ImagePoint] | None) -> None:
         """The image points (an :class:`~qpservo.features.points.ImagePoint` of N points, or a list of
@@ -373,11 +441,16 @@ class QPServoLimit(mink.Limit):
         return self._points
 
     def context(self, configuration: mink.Configuration, dt: float) -> StepContext:
-        """The qpservo step context the limit's rows are built from."""
+        """The qpservo step context the limit's rows are built from (its ``q_dot_prev``: the last
+        :meth:`commanded`, or ``None``)."""
         robot = _ConfigurationRobot(configuration, self.frame_name, self.frame_type)
         model = configuration.model
         q = configuration.q if model.nq == model.nv else np.zeros(model.nv)
-        return StepContext(robot, q, task=None, dt=dt, keep_visible=self._points)
+        prev = self._previous
+        if prev is not None and prev.shape != (model.nv,):
+            raise InvalidShapeError(f"commanded() gave a velocity of shape {prev.shape}, but the model has "
+                                    f"nv = {model.nv}")
+        return _AdapterContext(robot, q, task=None, dt=dt, keep_visible=self._points, q_dot_prev=prev)
 
     def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> mink.Constraint:
         r"""mink's rows ``G dq <= h`` (class docstring): G (m', nv) [row units per rad], h (m',) [row
@@ -392,6 +465,12 @@ class QPServoLimit(mink.Limit):
         if self.limit.num_rows(ctx) == 0:
             return mink.Constraint()
         G, upper, lower = self.limit.compute_qp_inequalities(ctx, float(dt))
+        if ctx.read_previous and self._started and not self._fresh:
+            raise InvalidValueError(
+                f"{self.limit.name} reads the previous command, but commanded() was not called since its "
+                f"last rows: call {type(self).__name__}.commanded(v) with mink.solve_ik's answer v after "
+                f"every solve (only the first rows after construction or reset() have none)")
+        self._started, self._fresh = True, False
         G = as_finite(f"{self.limit.name} rows", G, shape=(None, ctx.nv)) / dt
         upper = np.asarray(upper, dtype=float)
         lower = np.full(upper.shape, -np.inf) if lower is None else np.asarray(lower, dtype=float)

@@ -7,6 +7,8 @@
 - the same state through mink and through ``QPLaw`` gives the same joint velocity (alpha = lambda dt,
   the same damping, cost^2 = weight), free and with the field-of-view, joint position and velocity
   limits active;
+- a limit that reads the previous command (acceleration, an uncertain field of view) gets it from
+  ``QPServoLimit.commanded`` and refuses to run on without it;
 - a PBVS closed loop through ``mink.solve_ik`` leaves the image without the limit and converges with
   the points inside with it;
 - example 07 runs briefly; the README's mink block runs.
@@ -329,6 +331,104 @@ def test_occlusion_limit_through_mink_has_the_qp_laws_rows(panda):
     np.testing.assert_array_equal(lo.reshape(seen.n, 3), np.tile([True, False, True], (seen.n, 1)))
     np.testing.assert_allclose(Gm, np.vstack([G[up], -G[lo]]) / dt, atol=1e-9)
     np.testing.assert_allclose(hm, np.concatenate([h[up], -lower[lo]]), atol=1e-9)
+
+
+def test_acceleration_rows_bound_the_change_from_the_commanded_velocity(panda):
+    """After commanded(v), JointAccelerationLimit's rows through QPServoLimit are
+    |dq/dt - v| <= a_max dt in mink's displacement dq [rad]: G' = [I/dt; -I/dt], h' = [v + a dt; a dt - v]."""
+    model, robot = panda
+    cfg = _configuration(model, robot.q_home)
+    dt, a_max = 0.02, 1.0  # [s], [rad/s^2]
+    limit = QPServoLimit(qs.JointAccelerationLimit(a_max=a_max), "camera")
+    assert limit.compute_qp_inequalities(cfg, dt).inactive  # the first rows: no previous command (QPLaw's first step)
+    v = np.linspace(-1.0, 1.5, model.nv)  # [rad/s]
+    limit.commanded(v)
+    np.testing.assert_array_equal(limit.previous, v)
+    G, h = limit.compute_qp_inequalities(cfg, dt)
+    eye = np.eye(model.nv) / dt
+    np.testing.assert_allclose(G, np.vstack([eye, -eye]), rtol=1e-12)
+    np.testing.assert_allclose(h, np.concatenate([v + a_max * dt, a_max * dt - v]), rtol=1e-12)
+    rng = np.random.default_rng(5)
+    for _ in range(200):  # the rows hold exactly where |dq/dt - v| <= a_max dt
+        dq = (v + rng.uniform(-2.0, 2.0, model.nv) * a_max * dt) * dt
+        assert np.all(G @ dq <= h + 1e-12) == np.all(np.abs(dq / dt - v) <= a_max * dt + 1e-12)
+
+
+def test_uncertain_fov_twist_bound_grows_from_the_commanded_velocity_as_in_qplaw(panda):
+    """An uncertain FieldOfViewLimit's camera-twist bound through QPServoLimit is QPLaw's for the same
+    previous command (not TWIST_FLOOR forever)."""
+    from qpservo.qp.prediction import TWIST_FLOOR
+
+    model, robot = panda
+    cfg, _, seen = _state(model, robot, robot.q_home)
+    dt, U = 0.02, qs.Uncertainty(focal=0.02)
+    limit = QPServoLimit(qs.FieldOfViewLimit(CAMERA, uncertainty=U), "camera")
+    limit.track(seen)
+    G, h = limit.compute_qp_inequalities(cfg, dt)
+    twist = slice(G.shape[0] // 2 - 6, G.shape[0] // 2)  # the last 6 upper rows: J_c dq <= vbar dt
+    np.testing.assert_allclose(G[twist], robot.camera_jacobian(robot.q_home), atol=1e-12)
+    np.testing.assert_allclose(h[twist] / dt, TWIST_FLOOR, rtol=1e-12)  # first step: the floor
+    prev = np.r_[1.0, np.zeros(6)]  # [rad/s]
+    limit.commanded(prev)
+    G, h = limit.compute_qp_inequalities(cfg, dt)
+    ctx = qs.StepContext(robot, robot.q_home, dt=dt, keep_visible=seen, q_dot_prev=prev)
+    _, upper, _ = qs.FieldOfViewLimit(CAMERA, uncertainty=U).compute_qp_inequalities(ctx, dt)
+    np.testing.assert_allclose(h[twist], upper[-6:], rtol=1e-9)
+    assert h[twist][5] / dt == pytest.approx(2.0)  # 2 |omega_z| of the previous command, above the 0.5 floor
+
+
+def test_a_mink_loop_with_commanded_keeps_the_acceleration_limit(panda):
+    """10 solves of a posture task pulling 0.5 rad from home under JointAccelerationLimit (1 rad/s^2 at
+    50 Hz): with commanded() after each solve (from rest) no command changes by more than a_max dt."""
+    model, robot = panda
+    dt, a_max = 0.02, 1.0
+    cfg = _configuration(model, robot.q_home)
+    posture = mink.PostureTask(model, cost=1.0)
+    posture.set_target(robot.q_home + 0.5)
+    limit = QPServoLimit(qs.JointAccelerationLimit(a_max=a_max), "camera")
+    limit.commanded(np.zeros(model.nv))  # at rest
+    previous, commands = np.zeros(model.nv), []
+    for _ in range(10):
+        v = mink.solve_ik(cfg, [posture], dt, "daqp", damping=1e-6, limits=[limit])
+        limit.commanded(v)
+        commands.append(np.abs(v - previous).max())
+        previous = v
+        cfg.integrate_inplace(v, dt)
+    assert max(commands) <= a_max * dt + 1e-9
+    assert np.abs(previous).max() > 0.15  # it did accelerate (10 steps of 0.02 rad/s)
+
+
+def test_a_limit_that_reads_the_previous_command_refuses_to_run_without_it(panda):
+    model, robot = panda
+    cfg, _, seen = _state(model, robot, robot.q_home)
+    dt = 0.02
+    accel = QPServoLimit(qs.JointAccelerationLimit(a_max=1.0), "camera")
+    accel.compute_qp_inequalities(cfg, dt)  # the first rows: a first step
+    with pytest.raises(qs.InvalidValueError, match="commanded"):
+        accel.compute_qp_inequalities(cfg, dt)  # would stay inactive forever
+    accel.commanded(np.zeros(model.nv))
+    accel.compute_qp_inequalities(cfg, dt)
+    with pytest.raises(qs.InvalidValueError, match="commanded"):
+        accel.compute_qp_inequalities(cfg, dt)  # the same (stale) command again
+    accel.reset()
+    assert accel.previous is None and accel.compute_qp_inequalities(cfg, dt).inactive
+    fov = QPServoLimit(qs.FieldOfViewLimit(CAMERA, uncertainty=qs.Uncertainty(focal=0.02)), "camera")
+    fov.track(seen)
+    fov.compute_qp_inequalities(cfg, dt)
+    with pytest.raises(qs.InvalidValueError, match="FieldOfViewLimit reads the previous command"):
+        fov.compute_qp_inequalities(cfg, dt)
+    for plain in (QPServoLimit(qs.JointVelocityLimit(v_max=np.ones(7)), "camera"),
+                  FieldOfViewLimit(CAMERA, "camera")):  # limits that do not read it need no commanded()
+        plain.track(seen)
+        for _ in range(3):
+            assert plain.compute_qp_inequalities(cfg, dt).G.shape[1] == model.nv
+    accel.commanded(np.zeros(3))
+    with pytest.raises(qs.InvalidShapeError, match="nv = 7"):
+        accel.compute_qp_inequalities(cfg, dt)
+    with pytest.raises(qs.InvalidShapeError, match="shape"):
+        accel.commanded(np.zeros((7, 1)))
+    with pytest.raises(qs.QpServoError, match="commanded"):
+        accel.commanded(np.full(7, np.nan))
 
 
 # -- closed loop ---------------------------------------------------------------------------------
