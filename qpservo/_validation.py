@@ -92,26 +92,36 @@ def as_vector(name: str, value) -> np.ndarray:
 
 
 @compiled
-def _pose_defects(M) -> tuple[float, float]:
-    """``(max |R R^T - I|, max |M[3] - (0, 0, 0, 1)|)`` of a finite (4, 4) matrix M (rotation block R)."""
+def _pose_defects(M) -> tuple[float, float, float]:
+    """``(max |R R^T - I|, max |M[3] - (0, 0, 0, 1)|, det R)`` of a finite (4, 4) matrix M (rotation
+    block R)."""
     rotation = 0.0
     for i in range(3):
         for j in range(3):
             dot = M[i, 0] * M[j, 0] + M[i, 1] * M[j, 1] + M[i, 2] * M[j, 2]
             rotation = max(rotation, abs(dot - (1.0 if i == j else 0.0)))
     row = max(abs(M[3, 0]), abs(M[3, 1]), abs(M[3, 2]), abs(M[3, 3] - 1.0))
-    return rotation, row
+    det = (M[0, 0] * (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1])
+           - M[0, 1] * (M[1, 0] * M[2, 2] - M[1, 2] * M[2, 0])
+           + M[0, 2] * (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0]))
+    return rotation, row, det
 
 
 def as_pose(name: str, M) -> np.ndarray:
-    """Return ``M`` as a finite (4, 4) homogeneous matrix: orthonormal rotation block (to 1e-5) and
-    last row (0, 0, 0, 1) (to 1e-8). Cheap enough for a control step (one compiled pass)."""
+    """Return ``M`` as a finite (4, 4) homogeneous matrix: a rotation block (orthonormal to 1e-5,
+    determinant +1, so no reflection) and last row (0, 0, 0, 1) (to 1e-8). Cheap enough for a control
+    step (one compiled pass)."""
     M = as_finite(name, M, shape=(4, 4))
-    rotation_defect, row_defect = _pose_defects(M)
+    rotation_defect, row_defect, det = _pose_defects(M)
     if rotation_defect > 1e-5 or row_defect > 1e-8:
         raise InvalidShapeError(
             f"{name} must be a homogeneous transform (orthonormal rotation block, last row "
             f"0 0 0 1), got {M.tolist()}"
+        )
+    if det <= 0.0:  # orthonormal, so det R = +-1 (to 1e-5): -1 is a reflection, a mirrored frame
+        raise InvalidShapeError(
+            f"{name} must be a homogeneous transform whose rotation block has determinant +1, got "
+            f"determinant {det:.6g} (a reflection: a mirrored frame, not a rotation): {M.tolist()}"
         )
     return M
 

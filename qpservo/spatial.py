@@ -7,10 +7,13 @@ Symbols: ``aMb`` is the pose of frame b in frame a (4x4); a twist is ``v = (vx, 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
 from ._validation import as_finite, as_pose
+from .errors import InvalidValueError, NonFiniteError
 
 
 def skew(w) -> np.ndarray:
@@ -66,11 +69,24 @@ def log6(M) -> np.ndarray:
 def integrate_twist(wMc, v, dt: float) -> np.ndarray:
     r"""Advance a pose by a body twist held for ``dt`` seconds: :math:`{}^wM_c \exp(v\,dt)`.
 
-    ``v`` (6,) is expressed in the moving frame c [m/s, rad/s]. Same as ViSP's
-    ``vpExponentialMap::direct`` used by ``vpSimulatorCamera``.
+    ``v`` (6,) is expressed in the moving frame c [m/s, rad/s]; ``dt`` [s] is finite (a negative one
+    integrates backwards). Same as ViSP's ``vpExponentialMap::direct`` used by ``vpSimulatorCamera``.
+
+    Raises:
+        InvalidShapeError: ``wMc`` not a (4, 4) homogeneous transform (rotation block with det +1),
+            ``v`` not (6,).
+        NonFiniteError: ``wMc``, ``v`` or ``dt`` not finite.
+        InvalidValueError: ``dt`` not a number.
     """
+    wMc = as_pose("wMc", wMc)
     v = as_finite("v", v, shape=(6,))
-    return np.asarray(wMc) @ pin.exp6(v * dt).homogeneous
+    try:
+        step = float(dt)
+    except (TypeError, ValueError):
+        raise InvalidValueError(f"dt [s] must be a finite number, got {dt!r}") from None
+    if not math.isfinite(step):
+        raise NonFiniteError(f"dt [s] must be finite, got {dt!r}")
+    return wMc @ pin.exp6(v * step).homogeneous
 
 
 def theta_u(R) -> np.ndarray:

@@ -76,3 +76,58 @@ def test_transform_points_keeps_the_shape_of_one_point():
     assert one.shape == (3,) and many.shape == (2, 3)
     np.testing.assert_allclose(one, many[0])
     np.testing.assert_allclose(many[1], M[:3, 3])
+
+
+def _mirrored(R=None):
+    """A pose whose rotation block is orthonormal with determinant -1 (a reflection)."""
+    import pinocchio as pin
+
+    M = np.eye(4)
+    M[:3, :3] = (pin.exp3(np.array([0.0, 0.0, 0.5])) if R is None else R) @ np.diag([1.0, 1.0, -1.0])
+    M[:3, 3] = [0.1, 0.0, 0.2]
+    return M
+
+
+def test_a_mirrored_frame_is_not_a_pose():
+    # as_pose checked R R^T = I only: a reflection (det R = -1) passed twist_transform and a 4x4
+    # ThetaU, whose theta-u then did not reproduce R (the 3x3 path refused it)
+    M = _mirrored()
+    assert np.allclose(M[:3, :3] @ M[:3, :3].T, np.eye(3)) and np.linalg.det(M[:3, :3]) < 0
+    with pytest.raises(qs.InvalidShapeError, match=r"aMb .*determinant \+1, got determinant -1"):
+        spatial.twist_transform(M)
+    with pytest.raises(qs.InvalidShapeError, match="determinant -1"):
+        qs.ThetaU(M)
+    with pytest.raises(qs.InvalidShapeError, match="det"):
+        qs.ThetaU(M[:3, :3])
+    with pytest.raises(qs.InvalidShapeError, match=r"wMc .*determinant -1"):
+        spatial.integrate_twist(M, np.zeros(6), 0.1)
+    # a proper rotation, even a half turn, is accepted
+    for theta_u in ([0.0, 0.0, 0.5], [np.pi, 0.0, 0.0], [0.3, -1.2, 2.0]):
+        P = spatial.pose_from_theta_u([0.1, 0.0, 0.2], theta_u)
+        assert spatial.twist_transform(P).shape == (6, 6)
+        np.testing.assert_allclose(spatial.theta_u(qs.ThetaU(P).R), spatial.theta_u(P[:3, :3]))
+
+
+@pytest.mark.parametrize("bad, error, match", [
+    ({"dt": np.nan}, qs.NonFiniteError, "dt"),
+    ({"dt": np.inf}, qs.NonFiniteError, "dt"),
+    ({"dt": "fast"}, qs.InvalidValueError, "dt"),
+    ({"wMc": np.full((4, 4), np.nan)}, qs.NonFiniteError, "wMc"),
+    ({"wMc": np.eye(3)}, qs.InvalidShapeError, "wMc"),
+    ({"wMc": 2.0 * np.eye(4)}, qs.InvalidShapeError, "wMc"),
+    ({"v": [np.nan] * 6}, qs.NonFiniteError, "v"),
+])
+def test_integrate_twist_refuses_bad_input(bad, error, match):
+    # only v was checked: a NaN dt or pose gave a NaN pose silently
+    args = {"wMc": np.eye(4), "v": np.ones(6), "dt": 0.1, **bad}
+    with pytest.raises(error, match=match):
+        spatial.integrate_twist(**args)
+
+
+def test_integrate_twist_integrates_forwards_and_backwards():
+    rng = np.random.default_rng(3)
+    wMc = spatial.pose_from_theta_u(rng.normal(size=3), rng.normal(size=3))
+    v = rng.normal(size=6)
+    ahead = spatial.integrate_twist(wMc, v, 0.1)
+    np.testing.assert_allclose(ahead, wMc @ spatial.exp6(0.1 * v), atol=1e-12)
+    np.testing.assert_allclose(spatial.integrate_twist(ahead, v, -0.1), wMc, atol=1e-12)
