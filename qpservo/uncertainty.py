@@ -101,13 +101,24 @@ class Uncertainty:
 
     def widened(self, factor: float) -> Uncertainty:
         """Every bound times ``factor`` >= 1 (relative ones capped at :data:`MAX_RELATIVE`, the rotation
-        at pi): what the innovation monitor uses when the measurements disagree with the bounds."""
-        if not math.isfinite(factor) or factor < 1.0:
+        at pi): what the innovation monitor uses when the measurements disagree with the bounds.
+
+        A widening never narrows: a bound stated above its cap (a focal or depth error in
+        [0.9, 1)) keeps its stated value."""
+        try:
+            number = float(factor)
+        except (TypeError, ValueError):
+            number = float("nan")
+        if not math.isfinite(number) or number < 1.0:
             raise InvalidValueError(f"widening factor must be finite and >= 1, got {factor!r}")
-        return replace(self, focal=min(self.focal * factor, MAX_RELATIVE),
-                       principal_point=self.principal_point * factor,
-                       depth=min(self.depth * factor, MAX_RELATIVE),
-                       rotation=min(self.rotation * factor, math.pi), translation=self.translation * factor)
+
+        def wider(stated: float, cap: float) -> float:
+            return max(stated, min(stated * number, cap))
+
+        return replace(self, focal=wider(self.focal, MAX_RELATIVE),
+                       principal_point=self.principal_point * number,
+                       depth=wider(self.depth, MAX_RELATIVE),
+                       rotation=wider(self.rotation, math.pi), translation=self.translation * number)
 
     # -- the bounds ----------------------------------------------------------------------------
     def coefficient_intervals(self, camera, uv, Z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

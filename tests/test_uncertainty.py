@@ -47,6 +47,32 @@ def test_uncertainty_is_exported_and_validated_where_it_is_used():
         qs.OcclusionLimit(CAMERA, [qs.SphereOccluder([0, 0, 1], 0.05)], uncertainty={"focal": 0.2})
 
 
+@pytest.mark.parametrize("factor", [1.0, 1.05, 1.5, 2.0, 8.0, 1e3])
+def test_a_widening_never_narrows_a_stated_bound(factor):
+    # widened capped the relative bounds at 0.9 while the constructor allows up to < 1: a stated 0.95
+    # "widened" x1.5 became 0.9, and the pixel-rate bound of the tightened rows shrank
+    from qpservo.uncertainty import MAX_RELATIVE
+
+    uv, Z, vbar = np.array([[500.0, 400.0], [100.0, 60.0]]), np.array([0.6, 1.5]), np.full(6, 0.3)
+    xy = np.array([[0.3, 0.2], [-0.1, 0.05]])
+    for relative in (0.0, 0.1, 0.5, 0.85, 0.9, 0.95, 0.999):
+        for rotation in (0.0, 0.3, 2.0, math.pi):
+            u = Uncertainty(focal=relative, principal_point=5.0, depth=relative, rotation=rotation,
+                            translation=0.01)
+            w = u.widened(factor)
+            for name, cap in (("focal", MAX_RELATIVE), ("depth", MAX_RELATIVE), ("rotation", math.pi)):
+                stated, wide = getattr(u, name), getattr(w, name)
+                assert wide >= stated, (name, stated, factor, wide)
+                assert wide == (stated if stated >= cap else min(stated * factor, cap)), (name, stated, factor)
+            assert (w.principal_point, w.translation) == pytest.approx((5.0 * factor, 0.01 * factor))
+            # so the bounds the tightened rows use never shrink either
+            assert np.all(w.pixel_rate_bound(CAMERA, uv, Z, vbar) >= u.pixel_rate_bound(CAMERA, uv, Z, vbar))
+            assert np.all(w.occluder_image_bound(CAMERA, xy, Z) >= u.occluder_image_bound(CAMERA, xy, Z))
+            assert w.radius_factor() >= u.radius_factor()
+    with pytest.raises(InvalidValueError, match="widening"):
+        Uncertainty(focal=0.95).widened(float("nan"))
+
+
 def _rate_rows(px, py, u0, v0, uv, Z):
     """The pixel-rate coefficients (N, 2, 6) of points at pixels uv (N, 2) [px], depths Z (N,) [m]."""
     x, y = (uv[:, 0] - u0) / px, (uv[:, 1] - v0) / py
