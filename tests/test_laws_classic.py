@@ -219,6 +219,16 @@ def test_joint_limit_avoidance_pushes_away_from_limits():
     )
 
 
+def test_joint_limit_avoidance_departs_from_visp_carry_over():
+    # the docstring's example: ViSP adds joint 0's term again for joint 1 (past q_l0, b = 2 >= 1),
+    # giving (-0.68, 0, 0); here joint 1 contributes 0
+    q_min, q_max = -np.ones(3), np.ones(3)
+    term = joint_limit_avoidance([0.95, 0.95, 0.0], [0.2, 2.0, 0.0], q_min, q_max, np.eye(3))
+    np.testing.assert_allclose(term, [-(1 + 0.7) * 0.2, 0.0, 0.0], atol=1e-15)
+    alone = joint_limit_avoidance([0.95, 0.0, 0.0], [0.2, 2.0, 0.0], q_min, q_max, np.eye(3))
+    np.testing.assert_allclose(term, alone, atol=1e-15)  # joint 1 adds nothing
+
+
 def test_joint_limit_avoidance_bad_input():
     with pytest.raises(qs.InvalidBoundsError):
         joint_limit_avoidance(np.zeros(2), np.zeros(2), [1.0, 0.0], [0.0, 1.0], np.eye(2))

@@ -120,7 +120,12 @@ def joint_limit_avoidance(
     ``rho * rho1`` to the full-activation thresholds :math:`q_{l_1}`. Beyond :math:`q_{l_0}` the joint i
     contributes :math:`-\lambda_l (1 + \lambda_{tune})\, b_i\, P g_i` with :math:`g_i = \pm e_i`,
     :math:`b_i = |\dot q_i| / |(P g_i)_i|` (only when :math:`b_i < 1`) and :math:`\lambda_l` a sigmoid
-    reaching 1 at :math:`q_{l_1}`. Same as ViSP ``vpServo::secondaryTaskJointLimitAvoidance``.
+    reaching 1 at :math:`q_{l_1}`. This is ViSP's ``vpServo::secondaryTaskJointLimitAvoidance`` (3.5)
+    except in one case: for a joint i past :math:`q_{l_0}` with :math:`b_i \ge 1`, ViSP does not
+    assign its loop variable ``q2_i`` and adds it to the sum again as the preceding joints left it (a
+    second copy of the term of the nearest preceding joint that assigned it, or 0 when that joint is
+    inside its range or there is none); here joint i contributes 0, as the formula says. E.g. limits :math:`\pm 1`, :math:`q = (0.95, 0.95, 0)`,
+    :math:`\dot q = (0.2, 2, 0)`, P = I: here (-0.34, 0, 0), ViSP (-0.68, 0, 0).
 
     Args:
         q: joint positions (n,) [rad]; q_dot: current joint velocities (n,) [rad/s].
