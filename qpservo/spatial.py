@@ -13,7 +13,7 @@ import numpy as np
 import pinocchio as pin
 
 from ._validation import as_finite, as_pose
-from .errors import InvalidValueError, NonFiniteError
+from .errors import InvalidShapeError, InvalidValueError, NonFiniteError
 
 
 def skew(w) -> np.ndarray:
@@ -90,5 +90,16 @@ def integrate_twist(wMc, v, dt: float) -> np.ndarray:
 
 
 def theta_u(R) -> np.ndarray:
-    r"""Rotation vector :math:`\theta u` (3,) [rad] of a rotation matrix, theta in [0, pi] (pinocchio ``log3``)."""
-    return pin.log3(np.asarray(R, dtype=float))
+    r"""Rotation vector :math:`\theta u` (3,) [rad] of a rotation matrix, theta in [0, pi] (pinocchio ``log3``).
+
+    Raises:
+        InvalidShapeError: ``R`` not (3, 3), not orthonormal (to 1e-5) or a reflection (det -1).
+        NonFiniteError: ``R`` not finite.
+    """
+    R = as_finite("R", R, shape=(3, 3))
+    defect = float(np.abs(R @ R.T - np.eye(3)).max())
+    det = float(np.linalg.det(R))
+    if defect > 1e-5 or det <= 0.0:
+        raise InvalidShapeError(f"R must be a rotation matrix (orthonormal to 1e-5, determinant +1), got "
+                                f"max |R R^T - I| = {defect:.3g}, determinant {det:.6g}: {R.tolist()}")
+    return pin.log3(R)

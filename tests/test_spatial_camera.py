@@ -101,6 +101,12 @@ def test_a_mirrored_frame_is_not_a_pose():
         qs.ThetaU(M[:3, :3])
     with pytest.raises(qs.InvalidShapeError, match=r"wMc .*determinant -1"):
         spatial.integrate_twist(M, np.zeros(6), 0.1)
+    with pytest.raises(qs.InvalidShapeError, match="determinant -1"):
+        spatial.theta_u(M[:3, :3])  # gave (0, 0, 0) for diag(1, 1, -1)
+    with pytest.raises(qs.InvalidShapeError, match="orthonormal"):
+        spatial.theta_u(2.0 * np.eye(3))
+    with pytest.raises(qs.NonFiniteError):
+        spatial.theta_u(np.full((3, 3), np.nan))
     # a proper rotation, even a half turn, is accepted
     for theta_u in ([0.0, 0.0, 0.5], [np.pi, 0.0, 0.0], [0.3, -1.2, 2.0]):
         P = spatial.pose_from_theta_u([0.1, 0.0, 0.2], theta_u)
