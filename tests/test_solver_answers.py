@@ -245,13 +245,14 @@ def test_the_law_states_include_active_limits():
 # -- OSQP: polished, quietly -------------------------------------------------------------------------
 
 
-def test_osqp_law_steps_print_nothing(capfd):
-    """A few QPLaw steps with OSQP, with and without an active set, print nothing (OSQP 1.1's C polish
-    routine prints "Polishing not needed ..." whenever it polishes a solution with no active set;
-    captured at the file-descriptor level and through sys.stdout alike)."""
+@pytest.mark.parametrize("solver", ["osqp", "qpsolvers:osqp"])
+def test_osqp_law_steps_print_nothing(capfd, solver):
+    """A few QPLaw steps with OSQP (its adapter, or through qpsolvers), with and without an active set,
+    print nothing (OSQP 1.1's C polish routine prints "Polishing not needed ..." whenever it polishes a
+    solution with no active set; captured at the file-descriptor level and through sys.stdout alike)."""
     capfd.readouterr()
     for robot, camera, q, task, gain in law_states():
-        law = qs.QPLaw(gain=gain, dt=0.02, solver="osqp",
+        law = qs.QPLaw(gain=gain, dt=0.02, solver=solver,
                        limits=[qs.JointPositionLimit(robot), qs.JointVelocityLimit(robot),
                                qs.FieldOfViewLimit(camera, margin=20.0)])
         for _ in range(3):
@@ -267,9 +268,10 @@ def test_osqp_polishes_a_solution_with_an_active_set():
     P.H = np.diag([1.0, 2.0, 3.0])
     P.c = np.array([-3.0, 0.5, 0.3])
     P.h = np.array([0.5])  # x* = (1, -0.34, -0.16): x0's upper bound and the row active
-    result = OsqpSolver().solve(P)
-    assert result.found
-    np.testing.assert_allclose(result.x, [1.0, -0.34, -0.16], atol=1e-13, rtol=0)
+    for solver in (OsqpSolver(), QpsolversSolver("osqp")):
+        result = solver.solve(P)
+        assert result.found
+        np.testing.assert_allclose(result.x, [1.0, -0.34, -0.16], atol=1e-13, rtol=0)
     unpolished = OsqpSolver(polishing=False).solve(P)
     assert unpolished.found and np.abs(unpolished.x - [1.0, -0.34, -0.16]).max() > 1e-13
 

@@ -19,6 +19,7 @@ import scipy.sparse as sp
 
 from ..problem import QPProblem
 from .base import SOLVER_FAILURES, Solver, SolverResult, checked_result, exception_result
+from .osqp_solver import _has_active_set
 
 #: Wall-clock limit [s] of the backends that have one and could otherwise run unbounded on a hard
 #: problem (HiGHS's QP solver was seen running for minutes on one random state of the property tests):
@@ -83,7 +84,7 @@ class QpsolversSolver(Solver):
             problem.ub,
         )
         try:
-            sol = qpsolvers.solve_problem(p, solver=self.name, **self.options)
+            sol = self._solve_problem(p, problem)
         except (qpsolvers.QPError, *SOLVER_FAILURES) as exc:
             return exception_result(exc)
         found = bool(sol.found) and sol.x is not None
@@ -95,6 +96,30 @@ class QpsolversSolver(Solver):
         if result.found and self.optimality_tolerance is not None:
             self._check_optimality(result, problem)
         return result
+
+    def _solve_problem(self, p: qpsolvers.Problem, problem: QPProblem) -> qpsolvers.Solution:
+        """``qpsolvers.solve_problem``; OSQP with ``polishing`` polishes quietly, as its own adapter
+        (:mod:`~.osqp_solver`): a first solve without polishing, and only when its solution has an
+        active row by OSQP's rule a second one, warm-started at it, with polishing (OSQP prints
+        "Polishing not needed" on every polished solve without an active set)."""
+        options = self.options
+        if self.name != "osqp" or not options.get("polishing"):
+            return qpsolvers.solve_problem(p, solver=self.name, **options)
+        sol = qpsolvers.solve_problem(p, solver="osqp", **{**options, "polishing": False})
+        if not sol.found or sol.x is None:
+            return sol
+        z = self._signed(problem, sol.z)
+        n_box = problem.nx
+        y = np.concatenate([np.zeros(problem.G.shape[0]) if z is None else z,
+                            np.zeros(problem.A.shape[0]) if sol.y is None else sol.y,
+                            np.zeros(n_box) if sol.z_box is None else sol.z_box])
+        rows = np.vstack([problem.G, problem.A, np.eye(n_box)])
+        lower = np.concatenate([problem.h_lower, problem.b, problem.lb])
+        upper = np.concatenate([problem.h, problem.b, problem.ub])
+        if not _has_active_set(rows, lower, upper, np.asarray(sol.x, dtype=float), y):
+            return sol
+        polished = qpsolvers.solve_problem(p, solver="osqp", initvals=sol.x, **options)
+        return polished if polished.found and polished.x is not None else sol
 
     def _check_optimality(self, result: SolverResult, problem: QPProblem) -> None:
         """Turn a found result whose scaled KKT residuals exceed the tolerance into a failed one."""
