@@ -188,3 +188,42 @@ def test_wall_line_followed_at_its_offset(mode, steps):
         v = records[1].arrays("forward_speed")
         assert np.abs(v[np.asarray(records[1].t) >= 0.5] - SPEED).max() < 0.01
         assert qp.converged_at < metrics[0].converged_at and qp.mean_speed_mps > metrics[0].mean_speed_mps + 0.03
+
+
+@pytest.mark.parametrize("name, fault, bound", [
+    (WALL, dict(focal_scale=1.2), 1.0),
+    (NAME, dict(principal_point_offset=(10.0, 0.0)), 8.0),
+])
+def test_desired_line_is_taught_in_the_laws_intrinsics(name, fault, bound):
+    """The desired line is taught by showing: the true camera's crossings of the rows at the desired
+    pose, normalized with the law's intrinsics (as every measurement), so the QP law converges to the
+    taught image. Focal lengths 1.2 times the true ones on the wall line: 0.43 px off at the end (4.22 /
+    3.57 px at the rows 120 / 380 when the desired line was the true normalized one); the principal
+    point 10 px off on the centre line: 5.3 px (15.4 px), what remains being the steady state of the
+    believed Jacobian at the forward speed. The record's desired image is the taught one whatever the
+    law believes."""
+    sc = SCENARIOS[name].replace(law="qp")
+    rec, m = run_trial(sc.replace(**fault))
+    assert m.steps == 375 and m.final_error_px < bound
+    exact, _ = run_trial(sc.replace(steps=1))
+    np.testing.assert_allclose(rec.uv_desired, exact.uv_desired, atol=1e-9)  # the true taught pixels
+
+
+def test_run_mobile_servo_checks_the_desired_image():
+    from qpservo.sim.measurement import Sensor
+    from qpservo.sim.mobile_loop import FloorLine, LineMeasurement, run_mobile_servo
+    from qpservo.sim.scene import Scene
+
+    sc = SCENARIOS[NAME]
+    scene = Scene(sc.scene.scene)
+    try:
+        robot = sc.robot(scene)
+        camera = scene.camera_intrinsics(sc.camera_name)
+        sensor = Sensor(LineMeasurement(scene, FloorLine(scene, sc.target.body), camera, sc.camera_name,
+                                        "geometric", sc.rows_px))
+        controller = sc.make_controller(robot, camera, "redundancy")
+        with pytest.raises(InvalidValueError, match="uv_desired"):
+            run_mobile_servo(scene, robot, controller, sensor, (0.0, 0.3, -0.3, 0.0), 1, SPEED,
+                             uv_desired=np.zeros((3, 2)))
+    finally:
+        scene.close()

@@ -294,10 +294,10 @@ class LineMeasurement:
         lost = Observation(np.full((rows.size, 2), np.nan), np.zeros(rows.size, dtype=bool), frame=frame)
         if self.mode == "geometric":
             rho, theta = self.true_line()
-            u = _pixels_at_rows(rho, theta, cam, [0.0, cam.height])[:, 0]
+            u = pixels_at_rows(rho, theta, cam, [0.0, cam.height])[:, 0]
             if (u < 0).all() or (u > cam.width).all() or not np.isfinite(u).all():
                 return lost
-            uv = _pixels_at_rows(rho, theta, cam, rows)
+            uv = pixels_at_rows(rho, theta, cam, rows)
         else:
             self.image = self.scene.render(self.camera_name, cam.width, cam.height)
             ends = floor_line(self.image, self.threshold)
@@ -317,12 +317,16 @@ def line_from_crossings(uv, rows_px, camera: PinholeCamera) -> tuple[float, floa
     return line_parameters(uv[[0, -1]], camera)
 
 
-def _pixels_at_rows(rho: float, theta: float, camera: PinholeCamera, rows_px) -> np.ndarray:
-    """(M, 2) [px]: where the line crosses the image rows ``rows_px`` (M,) [px]."""
+def pixels_at_rows(rho: float, theta: float, camera: PinholeCamera, rows_px) -> np.ndarray:
+    """(M, 2) [px]: where the line ``(rho, theta)`` (normalized in ``camera``'s intrinsics) crosses the
+    image rows ``rows_px`` (M,) [px]; the inverse of :func:`line_from_crossings`."""
     y = (np.asarray(rows_px, dtype=float) - camera.v0) / camera.py
     c = np.cos(theta)
     x = (rho - y * np.sin(theta)) / c if abs(c) > 1e-9 else np.full_like(y, np.inf)
     return np.column_stack([camera.u0 + camera.px * x, rows_px])
+
+
+_pixels_at_rows = pixels_at_rows  # its former name
 
 
 def run_mobile_servo(
@@ -337,6 +341,7 @@ def run_mobile_servo(
     law_camera: PinholeCamera | None = None,
     desired=(0.0, 0.0),
     desired_q=None,
+    uv_desired=None,
     follow_offset: float = 0.0,
     video_every: int = 0,
     progress=None,
@@ -355,10 +360,14 @@ def run_mobile_servo(
         steps: control steps; speed: the set forward speed v* [m/s] (recorded; the controller holds it).
         control_rate: [Hz]; the physics timestep must divide the period.
         law_camera: the intrinsics the law converts the measured pixels with (default: the true ones).
-        desired: the desired line ``(rho*, theta*)`` [-, rad] ((0, 0): the image's middle column);
-            desired_q: the odometry state (nq,) it is seen from (its pan angle sets the desired line's
-            plane; default zeros); follow_offset: the desired distance [m] of the base to the line (> 0:
-            the line on its left), subtracted in the recorded lateral error.
+        desired: the desired line ``(rho*, theta*)`` [-, rad] in the law's normalized coordinates (those
+            of ``law_camera``; (0, 0): its middle column); desired_q: the odometry state (nq,) it is seen
+            from (its pan angle sets the desired line's plane; default zeros); uv_desired: the desired
+            image, the crossings (M, 2) [px] of the rows in the true image, against which the record's
+            pixel error is measured (default: ``desired``'s crossings in ``law_camera``'s intrinsics,
+            the image the law converges to; a line taught by showing passes its true pixels);
+            follow_offset: the desired distance [m] of the base to the line (> 0: the line on its left),
+            subtracted in the recorded lateral error.
         video_every: keep (camera image, external image) every this many steps (0: none).
         progress: optional ``progress(n)`` callable; lost_timeout: stop after the line has been lost
             this long [s] (None: never).
@@ -379,8 +388,14 @@ def run_mobile_servo(
     desired_line = Line(*desired, robot.floor_plane(np.zeros(robot.nq) if desired_q is None else desired_q))
     task = VisualTask()
     task.add(Line(*desired, robot.floor_plane(q)), desired_line)
+    if uv_desired is None:
+        uv_desired = pixels_at_rows(*desired, law_camera, rows_px)
+    uv_desired = np.asarray(uv_desired, dtype=float)
+    if uv_desired.shape != (rows_px.size, 2):
+        raise InvalidValueError(f"uv_desired must be the desired crossings ({rows_px.size}, 2) [px] of the rows "
+                                f"{tuple(rows_px)}, got shape {uv_desired.shape}")
     rec = MobileRecord(q_min=robot.q_min, q_max=robot.q_max, dt=dt, name=name, camera=camera,
-                       uv_desired=_pixels_at_rows(*desired, camera, rows_px), speed_set=float(speed),
+                       uv_desired=uv_desired, speed_set=float(speed),
                        wheel_speed_max=robot.wheel_speed_max, rows_px=tuple(rows_px),
                        follow_offset=float(follow_offset),
                        line=(measurement.line.point.copy(), measurement.line.direction.copy()))
@@ -399,7 +414,7 @@ def run_mobile_servo(
         u = np.nan_to_num(np.asarray(cmd.q_dot, dtype=float))
         wMb = base.pose()
         lateral, heading = measurement.line.offset(wMb)
-        uv = _pixels_at_rows(*measurement.true_line(), camera, rows_px)
+        uv = pixels_at_rows(*measurement.true_line(), camera, rows_px)
         rec.t.append(t)
         rec.q.append(q)
         rec.q_dot_cmd.append(u)

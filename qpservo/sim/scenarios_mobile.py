@@ -4,8 +4,10 @@ a floor line, its rotation servoed by vision, its translation by the odometry at
 
 The base (``models/mobile_base.xml``, real wheels on the floor, :class:`~qpservo.mobile.MobileRobot`)
 starts 0.3 m to the left of the line, turned 0.3 rad towards it, its camera on the pan head straight
-ahead; the desired image is the line on the image's middle column, :math:`(\rho^*, \theta^*) = (0, 0)`
-(the camera above the line, along it). Two laws, the same primary task (the line's
+ahead; the desired image is taught by showing: where the true line crosses the two rows seen with the
+base placed on the line, along it (the image's middle column, :math:`(\rho^*, \theta^*) \approx (0, 0)`
+in the true intrinsics), normalized with the law's intrinsics as every measurement, so the loop reaches
+that image whatever the intrinsics error. Two laws, the same primary task (the line's
 :math:`(\rho, \theta)`, :class:`~qpservo.features.lines.Line` on the floor plane), the same gain:
 
 - ``redundancy`` (``--law classic`` or ``redundancy``): Chaumette 2014, eqs. 9-10,
@@ -19,8 +21,8 @@ ahead; the desired image is the line on the image's middle column, :math:`(\rho^
 
 ``mobile_wall_following`` (``models/scenes/mobile_wall_line.xml``) follows the dark strip at the foot
 of the left wall 0.3 m from it (``follow_offset``), the camera panned 0.6 rad towards the wall
-(``desired_pan``); its desired line is taught by showing (the true line seen from the base placed
-there), so it is not the middle column.
+(``desired_pan``); its desired line is taught by showing in the same way, from the base placed
+there, so it is not the middle column.
 
 The sensor's pixel noise, latency and dropped frames act on the line's crossings of the two rows,
 and the law's intrinsics may be off (``focal_scale``, ``principal_point_offset``); depth and hand-eye
@@ -60,6 +62,8 @@ from .mobile_loop import (
     MobileRecord,
     RedundancyController,
     compute_mobile_metrics,
+    line_from_crossings,
+    pixels_at_rows,
     run_mobile_servo,
 )
 from .plots import plt
@@ -87,7 +91,8 @@ class MobileScenario(Scenario):
         rows_px: image rows [px] whose crossings by the line are kept in view (and recorded).
         follow_offset: the desired distance [m] of the base (the axle's middle) to the line, > 0 with
             the line on its left; desired_pan: the pan angle [rad] of the desired view. The desired line
-            is taught by showing: the true line seen with the base placed there, along the line.
+            is taught by showing: the true line's crossings of ``rows_px`` seen with the base placed there,
+            along the line (:meth:`taught_pixels`), normalized with the law's intrinsics.
     """
 
     start_xy: tuple = (0.0, 0.3)
@@ -161,23 +166,28 @@ class MobileScenario(Scenario):
                             period=1.0 / self.control_rate)
             desired_q = np.zeros(robot.nq)
             desired_q[2:] = self.desired_pan
-            desired = self.desired_line(scene, robot, measurement, desired_q)
             law, believed = self.controller.law, law_camera(camera, sens)
+            # taught by showing (as the arm scenarios' desired points): the true pixels at the desired
+            # pose, normalized with the law's intrinsics like every measurement
+            uv_desired = self.taught_pixels(scene, robot, measurement, desired_q)
+            desired = line_from_crossings(uv_desired, measurement.rows_px, believed)
             controller = self.make_controller(robot, believed, law)
             start = (*self.start_xy, *self.q_start[1:])
             label = name or ("redundancy" if law in ("classic", "redundancy") else law)
             rec = run_mobile_servo(scene, robot, controller, sensor, start, self.steps, self.speed,
                                    self.control_rate, law_camera=believed, desired=desired, desired_q=desired_q,
-                                   follow_offset=self.follow_offset, video_every=video_every,
+                                   uv_desired=uv_desired, follow_offset=self.follow_offset, video_every=video_every,
                                    progress=progress, name=label)
         finally:
             scene.close()
         return rec, compute_mobile_metrics(rec, self.threshold_px)
 
-    def desired_line(self, scene: Scene, robot: MobileRobot, measurement: LineMeasurement,
-                     desired_q) -> tuple[float, float]:
-        """``(rho*, theta*)``: the true line seen from the base placed ``follow_offset`` to the line's
-        right, along it, at the start's abscissa, with the pan at ``desired_q``."""
+    def taught_pixels(self, scene: Scene, robot: MobileRobot, measurement: LineMeasurement,
+                      desired_q) -> np.ndarray:
+        """The desired image (M, 2) [px]: where the true line crosses the rows ``rows_px``, seen by the
+        true camera with the base placed ``follow_offset`` to the line's right, along it, at the start's
+        abscissa, with the pan at ``desired_q`` (the law's desired line is these pixels normalized with
+        its own intrinsics, :func:`~.mobile_loop.line_from_crossings`)."""
         line = measurement.line
         left = np.cross([0.0, 0.0, 1.0], line.direction)
         s0 = float((np.array([*self.start_xy, 0.0]) - line.point) @ line.direction)
@@ -185,7 +195,7 @@ class MobileScenario(Scenario):
         yaw = float(np.arctan2(line.direction[1], line.direction[0]))
         MobileBase(scene, robot).place(at[0], at[1], yaw, *desired_q[2:], settle=50)
         scene.forward()
-        return measurement.true_line()
+        return pixels_at_rows(*measurement.true_line(), measurement.camera, measurement.rows_px)
 
     def plot_runs(self, records, path, fov_margin: float = 20.0, title: str = "", note: str = "") -> Path:
         """Write :func:`plot_mobile_runs` of the records to the PNG ``path``."""
