@@ -9,7 +9,7 @@ import pytest
 
 import qpservo as qs
 from qpservo import qp
-from qpservo.errors import QpServoError
+from qpservo.errors import InvalidValueError, QpServoError
 from qpservo.qp import StepContext
 
 CAMERA = qs.PinholeCamera(width=640, height=480, px=600, py=600, u0=320, v0=240)
@@ -271,22 +271,43 @@ def test_the_solver_can_be_changed_between_steps(robot):
         law.solver_name = 3
 
 
+class _RelaxableBox(qs.JointVelocityLimit):
+    """A velocity box that may give way (a user's box limit: not the actuators')."""
+
+    relaxable = True
+
+
 @pytest.mark.parametrize("soft_before", [True, False])
 def test_a_changed_soft_flag_or_slack_weight_reaches_the_next_step(robot, soft_before):
     task = task_at()
     tight = np.full(robot.nq, 1e-3)
-    limit = qs.JointVelocityLimit(v_max=tight, soft=soft_before, slack_weight=1e4)
+    limit = _RelaxableBox(v_max=tight, soft=soft_before, slack_weight=1e4)
     law = law_with(robot, [limit])
     law.step(task, robot, robot.q_home)
     limit.soft, limit.slack_weight = True, 1e-2  # a weak penalty: the task pulls well past the box
     got = law.step(task, robot, robot.q_home)
-    fresh = law_with(robot, [qs.JointVelocityLimit(v_max=tight, soft=True, slack_weight=1e-2)]).step(
+    fresh = law_with(robot, [_RelaxableBox(v_max=tight, soft=True, slack_weight=1e-2)]).step(
         task, robot, robot.q_home)
     np.testing.assert_array_equal(got.problem.H, fresh.problem.H)
     np.testing.assert_allclose(got.q_dot, fresh.q_dot, atol=1e-10)
     assert np.abs(got.q_dot).max() > 10 * tight[0]
     with pytest.raises(QpServoError, match="slack_weight"):
         limit.slack_weight = 0.0
+
+
+def test_the_actuator_bounds_cannot_be_soft(robot):
+    """The joint velocity box and the wheel speed limit bound the actuators: soft=True is refused at
+    construction, and assigned later it is refused at the next step (the command never leaves them)."""
+    for make in (lambda: qs.JointVelocityLimit(robot, soft=True),
+                 lambda: qs.WheelSpeedLimit(wheel_radius=0.05, track=0.3, wheel_speed_max=10.0, soft=True)):
+        with pytest.raises(InvalidValueError, match="cannot be soft"):
+            make()
+    limit = qs.JointVelocityLimit(robot)
+    law = law_with(robot, [limit])
+    law.step(task_at(), robot, robot.q_home)
+    limit.soft = True
+    with pytest.raises(InvalidValueError, match="JointVelocityLimit bounds the actuators"):
+        law.step(task_at(), robot, robot.q_home)
 
 
 def test_limit_arrays_are_read_only_and_reassignment_takes_effect(robot):

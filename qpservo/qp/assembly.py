@@ -29,8 +29,9 @@ import numpy as np
 
 from .._compiled import NumbaError, compiled
 from .._validation import all_finite
+from ..errors import InvalidValueError
 from . import composed
-from .limits.base import BoxLimit, Limit
+from .limits.base import BoxLimit, Limit, not_softenable
 from .objectives.base import Objective
 from .problem import QPProblem, RowBlock
 
@@ -210,6 +211,9 @@ class QPAssembly(SnapshotSource):
 
     def _configure(self, key: tuple) -> None:
         n, kinds, counts = key[0], key[1::3], key[2::3]
+        for limit, kind in zip(self.limits, kinds):
+            if kind == SOFT and not limit.relaxable:  # soft assigned after construction
+                raise InvalidValueError(not_softenable(limit))
         layout = self.layout = Layout(n, self.limits, kinds, counts)
         self._key = key
         self._builds, self._composed, self._pending_compose = 0, None, None

@@ -257,6 +257,12 @@ def check_gain(name: str, gain: float) -> float:
     return g
 
 
+def not_softenable(limit) -> str:
+    """Why a limit that is not relaxable (an actuator bound) cannot be soft."""
+    return (f"{type(limit).__name__} bounds the actuators (relaxable = False): it cannot be soft, since no "
+            "command may exceed it; soften the limits that may give way instead")
+
+
 class Limit:
     """Linear inequalities on the joint velocities ``q_dot`` (n,) [rad/s].
 
@@ -265,7 +271,8 @@ class Limit:
 
     ``relaxable`` (class attribute): whether ``QPLaw`` may soften this limit when the hard problem is
     infeasible. Physical actuator bounds (the joint velocity box) are not relaxable, so a relaxed
-    command still respects them.
+    command still respects them; nor can they be made soft (``soft=True`` is refused, at construction
+    or, assigned later, at the next step: :class:`~qpservo.errors.InvalidValueError`).
 
     Args:
         soft: if True every row gets a slack penalized by ``slack_weight`` (the QP stays feasible).
@@ -276,6 +283,8 @@ class Limit:
 
     def __init__(self, soft: bool = False, slack_weight: float = 1e4):
         self.soft = bool(soft)
+        if self.soft and not self.relaxable:
+            raise InvalidValueError(not_softenable(self))
         self.slack_weight = slack_weight
         self._base_initialized = True
 
