@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 import importlib.util
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -13,12 +14,17 @@ import pytest
 
 from qpservo.errors import InvalidValueError
 from qpservo.sim import demo
+from qpservo.sim.config import Drift
 from qpservo.sim.mobile_loop import MobileMetrics
 from qpservo.sim.scenarios import SCENARIOS, run_runs, run_trial
+from qpservo.sim.scenarios_broyden import Broyden
 from qpservo.sim.scenarios_mobile import NAME
 from qpservo.sim.sweep import run_trials
+from qpservo.sim.tasks import PointsTask
+from qpservo.uncertainty import Uncertainty
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+WALL = "mobile_wall_following"
 SPEED = 0.3  # v* [m/s] of the scenario
 WHEEL_MAX = 10.0  # [rad/s], models/mobile_base.xml
 
@@ -141,6 +147,40 @@ def test_unmodelled_faults_are_refused_not_ignored():
     assert SCENARIOS[NAME].replace(speed=0.2, law="qp").speed == 0.2  # its own fields route too
 
 
+UNUSED = {  # a setting the mobile loop does not apply -> the name its refusal gives
+    "compensate_latency": (dict(compensate_latency=True), "compensate_latency"),
+    "uncertainty": (dict(uncertainty=Uncertainty(focal=0.2)), "uncertainty"),
+    "integration": (dict(integration="kinematic"), "integration='kinematic'"),
+    "posture_weight": (dict(posture_weight=10.0), "posture_weight=10.0"),
+    "feedforward": (dict(feedforward=True), "feedforward"),
+    "jacobian": (dict(jacobian=Broyden()), "jacobian"),
+    "task_options": (dict(task_options=dict(kind="ee_markers")), "task_options"),
+    "task": (dict(task=PointsTask), "task=PointsTask"),
+    "motion": (dict(motion=Drift(velocity=(0.0, 0.2, 0.0), duration=2.0)), "target motion"),
+    "occluders": (dict(occluders=("pole",)), "occluders"),
+    "occlusion_margin": (dict(occlusion_margin=25.0), "occlusion_margin=25.0"),
+    "eye_to_hand": (dict(eye_to_hand=True), "eye_to_hand"),
+    "cdMo": (dict(cdMo=np.eye(4)), "cdMo"),
+    "threshold_feature": (dict(threshold_feature=0.01), "threshold_feature"),
+}
+
+
+@pytest.mark.parametrize("name", [NAME, WALL])
+@pytest.mark.parametrize("setting", sorted(UNUSED))
+def test_settings_the_loop_does_not_apply_are_refused(name, setting):
+    """Each of these left the commands unchanged (it ran as if unset): each is refused by name."""
+    changes, named = UNUSED[setting]
+    with pytest.raises(InvalidValueError, match=rf"does not apply .*{re.escape(named)}.*as if unset"):
+        run_trial(SCENARIOS[name].replace(law="qp", steps=2, **changes))
+
+
+def test_several_unused_settings_are_named_together():
+    with pytest.raises(InvalidValueError, match="compensate_latency .*feedforward .*target motion"):
+        run_trial(SCENARIOS[NAME].replace(compensate_latency=True, feedforward=True, steps=2,
+                                          motion=Drift(velocity=(0.0, 0.2, 0.0))))
+    assert SCENARIOS[NAME].unused_settings() == [] and SCENARIOS[WALL].unused_settings() == []
+
+
 def test_demo_writes_the_figure_and_the_metrics(tmp_path):
     args = argparse.Namespace(scenario=NAME, law="both", mode="geometric", out=str(tmp_path), steps=25,
                               video=False, solver="daqp")
@@ -163,7 +203,6 @@ def test_example_12_briefly(tmp_path):
     assert json.loads((tmp_path / f"{NAME}_metrics.json").read_text())[1]["name"] == "qp"
 
 
-WALL = "mobile_wall_following"
 
 
 @pytest.mark.parametrize("mode, steps", [("geometric", 375), ("image", 25)])

@@ -26,7 +26,14 @@ there, so it is not the middle column.
 
 The sensor's pixel noise, latency and dropped frames act on the line's crossings of the two rows,
 and the law's intrinsics may be off (``focal_scale``, ``principal_point_offset``); depth and hand-eye
-errors are refused (the line's plane is the robot model's floor).
+errors are refused (the line's plane is the robot model's floor). So is every other setting this loop
+does not apply (:meth:`MobileScenario.unused_settings`), rather than run as if unset: the controller's
+``uncertainty`` (the line's field-of-view rows have no uncertainty tightening), ``compensate_latency``
+(the latency prediction turns the line into a first-order shifted feature, which those rows do not
+see), ``posture_weight``, ``feedforward`` (the line does not move), ``jacobian``, ``task`` and
+``task_options`` (the loop builds the line's task), the occlusion settings, a kinematic
+``integration`` (the base drives on its wheels in MuJoCo physics), eye-to-hand, a target motion,
+``cdMo`` / ``q_desired`` and ``threshold_feature``.
 
 With the camera fixed on the chassis (``camera_name="base_camera"``, two inputs), the visual task
 leaves no freedom: the redundancy law cannot drive on (its projector is 0) and the QP law weighs the
@@ -147,12 +154,18 @@ class MobileScenario(Scenario):
 
         Raises:
             InvalidValueError: a sensor fault this loop does not model (depth source or scale, hand-eye
-                error): it would run as if unset.
+                error), or a setting it does not apply (:meth:`unused_settings`): it would run as if
+                unset.
         """
         sens = self.sensor
         if sens.depth != "true" or sens.depth_scale != 1.0 or sens.hand_eye_error is not None:
             raise InvalidValueError(f"scenario {self.name!r} models no depth or hand-eye error (the line's "
                                     f"plane is the robot model's floor), got {sens}")
+        unused = self.unused_settings()
+        if unused:
+            raise InvalidValueError(f"scenario {self.name!r} does not apply "
+                                    + "; ".join(f"{what} ({why})" for what, why in unused)
+                                    + ": it would run as if unset")
         scene = Scene(self.scene.scene)
         try:
             robot = self.robot(scene)
@@ -181,6 +194,40 @@ class MobileScenario(Scenario):
         finally:
             scene.close()
         return rec, compute_mobile_metrics(rec, self.threshold_px)
+
+    def unused_settings(self) -> list[tuple[str, str]]:
+        """``(setting, why)`` of every setting changed from its default that this loop does not apply
+        (:meth:`run_own_trial` refuses them rather than run as if they were unset)."""
+        ctrl, scene, target = self.controller, self.scene, self.target
+        checks = [
+            (ctrl.task is not Line, f"task={getattr(ctrl.task, '__name__', ctrl.task)}",
+             "the task is the line's (rho, theta), built by the loop"),
+            (bool(ctrl.task_options), f"task_options={ctrl.task_options!r}", "no task builder reads them"),
+            (ctrl.uncertainty is not None, "uncertainty",
+             "LineFieldOfViewLimit has no uncertainty tightening (that of FieldOfViewLimit and "
+             "OcclusionLimit is for image points)"),
+            (ctrl.compensate_latency, "compensate_latency",
+             "the latency prediction moves a Line to first order as a ShiftedFeature, which "
+             "LineFieldOfViewLimit does not see: its rows would vanish"),
+            (ctrl.posture_weight != 0.0, f"posture_weight={ctrl.posture_weight}",
+             "the inputs' freedom goes to the forward-speed objective; the distance and heading have no "
+             "posture to centre"),
+            (ctrl.feedforward, "feedforward", "the floor line does not move: there is no target motion to estimate"),
+            (ctrl.jacobian is not None, "jacobian", "the loop servoes on the analytic L J_c only"),
+            (ctrl.occlusion_margin != _default(ControllerConfig, "occlusion_margin"),
+             f"occlusion_margin={ctrl.occlusion_margin}", "the mobile QP has no occlusion limit"),
+            (scene.integration != "physics", f"integration={scene.integration!r}",
+             "the base moves on its wheels in MuJoCo physics, its odometry from the wheel encoders"),
+            (scene.eye_to_hand, "eye_to_hand", "the camera is on the base"),
+            (bool(scene.occluders or scene.occluder_bodies), "occluders / occluder_bodies",
+             "the mobile QP has no occlusion limit"),
+            (target.motion is not None, "target motion", "the floor line is fixed in the scene"),
+            (target.cdMo is not None or target.q_desired is not None, "cdMo / q_desired",
+             "the desired view is set by follow_offset and desired_pan"),
+            (self.threshold_feature is not None, "threshold_feature",
+             "convergence is on the line's pixel error (threshold_px)"),
+        ]
+        return [(what, why) for is_set, what, why in checks if is_set]
 
     def taught_pixels(self, scene: Scene, robot: MobileRobot, measurement: LineMeasurement,
                       desired_q) -> np.ndarray:
@@ -250,6 +297,11 @@ def plot_mobile_runs(records: list[MobileRecord], path, title: str = "") -> Path
     fig.savefig(path, dpi=80)
     plt.close(fig)
     return path
+
+
+def _default(cls, name: str):
+    """The default of the dataclass field ``name`` of ``cls``."""
+    return next(f.default for f in dataclasses.fields(cls) if f.name == name)
 
 
 _MOBILE_FIELDS = {f.name for f in dataclasses.fields(MobileScenario)} - {f.name for f in dataclasses.fields(Scenario)}
