@@ -16,7 +16,10 @@ Run qpbenchmark on it (results and its report in ``results/``)::
         --results-path benchmarks/qpbenchmark/results/qpservo_replay.csv run --author qpservo
 
 The time limit of every settings group is the control period of a 50 Hz servo loop
-(:data:`TIME_LIMIT`): a solve that does not fit in it is of no use to the loop.
+(:data:`TIME_LIMIT`): a solve that does not fit in it is of no use to the loop. qpbenchmark's report
+ranks the solvers by its shifted geometric means with its own shift, 10 on runtimes in seconds (10 s:
+far above these solves, so its runtime means are close to arithmetic ones); ``qpservo bench``'s
+summaries shift times in microseconds by 10 us.
 """
 
 from __future__ import annotations
@@ -37,8 +40,9 @@ TIME_LIMIT = 0.02
 
 
 class QpservoReplay(qpbenchmark.TestSet):
-    """The recorded control-step QPs of qpservo's closed loops (small and dense: 2 to 7 joint
-    velocities, 8 to 16 two-sided rows written one-sided)."""
+    """The recorded control-step QPs of qpservo's closed loops (small and dense: 2 joint velocities
+    (pan-tilt) or 7; 8 two-sided field-of-view rows, one per coordinate of the 4 tracked points, written
+    as 16 one-sided rows ``G x <= h``; the joint limits as bounds ``lb``, ``ub``; no equalities)."""
 
     @property
     def description(self) -> str:
