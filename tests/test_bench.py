@@ -37,10 +37,34 @@ def test_every_row_is_there(report):
     missing = [e for e in expected if e not in cases]
     assert not missing
     for r in rep["rows"]:
-        assert r["calls"] >= 1 and r["median_us"] > 0 and r["p90_us"] >= r["min_us"]
-    assert cases[("QP step, 4 points, 4 limits + posture", "daqp", 4)]["ratio_to_3_limits"] > 0
+        assert r["median_us"] > 0 and r["min_us"] <= r["shifted_geomean_us"] <= r["max_us"], r["case"]
+    extra, qp = cases[("QP step, 4 points, 4 limits + posture", "daqp", 4)], cases[("QP step, 4 points, 3 limits", "daqp", 4)]
+    assert extra["ratio_to_3_limits"] == pytest.approx(extra["median_us"] / qp["median_us"], rel=1e-12)
     # the given Jacobian is the one the law computes: the same command
     assert cases[("QP step, 4 points, 3 limits, camera Jacobian given", "daqp", 4)]["max_diff_vs_daqp"] == 0.0
+
+
+def test_every_row_has_the_calls_it_was_asked_for(report):
+    """The counts are the contract: the step rows the timed calls asked (--quick: 50), the loop rows its
+    steps times its runs, the replays its states times its cycles."""
+    _, rep = report
+    loop, repeats = rep["problem"]["loop"], rep["repeats"]
+    assert repeats == 50 and rep["trials"] is None and rep["seed"] == 0
+    steps, runs = loop["steps"], loop["runs"]
+    expected = {"micro: recorded solve + build": (repeats // runs) * runs,
+                "in-loop: recorded solve + build": steps * runs,
+                "in-loop: controller call, first after physics": steps,
+                "in-loop: controller call, again at once": steps,
+                "in-loop: recorded, image mode": loop["image_steps"],
+                "in-loop, image mode: controller call, first after render": loop["image_steps"],
+                "in-loop, image mode: controller call, again at once": loop["image_steps"],
+                "in-loop: recorded, fresh process": steps * runs,
+                "in-loop: recorded, fresh process, OPENBLAS_NUM_THREADS=1": steps * runs}
+    expected.update({f"replay: loop states, {label}" + ("" if key == "replay" else " between calls"):
+                     steps * loop["replay_cycles"] for label, key in REPLAYS.items()})
+    for r in rep["rows"]:
+        want = repeats if r["section"] == "step" else expected[r["case"]]
+        assert r["calls"] == want, (r["case"], r["calls"], want)
 
 
 def test_qp_rows_are_optimal(report):
@@ -79,3 +103,27 @@ def test_visp_row_and_targets_or_the_reason(report):
         assert grid["visp_median_us"] > 0  # the ViSP rounds alternated with the 1024-point step
     else:
         assert not visp and rep["visp_unavailable"] == reason and reason in md
+
+
+def test_the_seed_reaches_the_replays_and_trials_are_refused(tmp_path, monkeypatch):
+    """--seed orders the replays' kinds (probe_loop's one random draw): the seed the JSON records is
+    the one used; --trials, which the suite has none of, is refused with a pointer to --repeats."""
+    import qpservo.bench.step as step
+    from qpservo.errors import InvalidValueError
+
+    seeds = []
+    real = step.probe_loop
+
+    def spy(steps, cycles, mode="geometric", seed=0):
+        seeds.append(seed)
+        return real(5, min(cycles, 1), mode, seed)
+
+    monkeypatch.setattr(step, "probe_loop", spy)
+    monkeypatch.setattr(step.Suite, "plan", lambda self: [("probes", self.rows_probe)])
+    out = tmp_path / "step.json"
+    assert main(argparse.Namespace(quick=True, seed=5, out=str(out), progress=False)) == 0
+    assert seeds == [5] and json.loads(out.read_text())["seed"] == 5
+    with pytest.raises(InvalidValueError, match="--repeats"):
+        main(argparse.Namespace(quick=True, seed=0, trials=7, out=str(out), progress=False))
+    with pytest.raises(InvalidValueError, match="--seed"):
+        main(argparse.Namespace(quick=True, seed=-1, out=str(out), progress=False))

@@ -26,8 +26,8 @@ def test_the_json_follows_the_contract(result):
     assert [(r["pair"], r["package"]) for r in data["rows"]] == [
         (pair, package) for pair, *_, peer, _l, _f, _u in PAIRS for package in ("qpservo", peers.PEERS[peer][1])]
     for r in data["rows"]:
-        if r["status"] == "ok":
-            assert isinstance(r["calls"], int) and r["calls"] >= 1
+        if r["status"] == "ok":  # the calls asked for (20 fit in any budget: it cuts to no fewer than 20)
+            assert isinstance(r["calls"], int) and r["calls"] == data["trials"] == 20
             assert all(isinstance(r[k], float) and math.isfinite(r[k]) and r[k] > 0
                        for k in ("median_us", "p90_us", "p99_us", "shifted_geomean_us"))
         else:
@@ -48,13 +48,16 @@ def test_an_installed_peer_computes_the_same_command(result, peer, tolerance):
         return
     assert row["status"] == "ok" and row["version"]
     assert row["max_diff_vs_qpservo"] < tolerance  # the same twist / joint velocity [m/s, rad/s]
-    assert row["ratio_to_qpservo"] > 0
+    ours = next(r for r in data["rows"] if r["pair"] == row["pair"] and r["package"] == "qpservo")
+    # the ratio is of the two rows' own medians, measured alike (the same calls, alternated)
+    assert row["ratio_to_qpservo"] == pytest.approx(row["median_us"] / ours["median_us"], rel=1e-12)
+    assert row["calls"] == ours["calls"] == data["trials"]
 
 
 def test_a_missing_peer_is_a_row_that_says_so(monkeypatch):
     monkeypatch.setattr(peers, "installed", lambda peer: False)
     rows = peers.measure_pair(*PAIRS[0], calls=5, budget_s=0.05)
     ours, theirs = rows
-    assert ours["status"] == "ok" and ours["median_us"] > 0
+    assert ours["status"] == "ok" and ours["median_us"] > 0 and ours["calls"] == 5
     assert theirs["status"] == "not installed" and theirs["median_us"] is None and theirs["calls"] is None
     assert "peers" in theirs["note"]

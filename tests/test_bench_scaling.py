@@ -8,7 +8,15 @@ import math
 import numpy as np
 import pytest
 
-from qpservo.bench.scaling import LAWS, POINTS, ROBOTS, fit_growth, main
+from qpservo.bench.scaling import (
+    LAWS,
+    POINTS,
+    ROBOTS,
+    SweepFailedError,
+    fit_growth,
+    main,
+    run_sweep,
+)
 
 
 @pytest.fixture(scope="module")
@@ -27,10 +35,11 @@ def test_the_json_follows_the_contract(result):
     assert "NaN" not in out.read_text() and "Infinity" not in out.read_text()
     for r in data["rows"]:
         assert r["axis"] in ("points", "dof") and r["law"] in LAWS
-        assert isinstance(r["calls"], int) and r["calls"] >= 1
+        # the calls asked for: 20 fit in any budget (a budget cuts to no fewer than 20)
+        assert isinstance(r["calls"], int) and r["calls"] == data["trials"] == 20
         for key in ("median_us", "p90_us", "p99_us", "max_us", "shifted_geomean_us"):
             assert isinstance(r[key], float) and math.isfinite(r[key]) and r[key] > 0
-        assert r["min_us"] <= r["median_us"] <= r["max_us"]
+        assert r["min_us"] <= r["shifted_geomean_us"] <= r["max_us"]
         assert r["status"] == ("ok" if r["law"] == "classic" else "optimal")
 
 
@@ -78,3 +87,22 @@ def test_the_crossover_is_said_as_measured():
     assert crossover_sentence(rows([50, 55, 60, 80, 170], [35, 40, 45, 90, 230])).endswith("from 256 points on.")
     assert crossover_sentence(rows([50] * 5, [40] * 5)) == "the QP step is the dearer at every count."
     assert crossover_sentence(rows([30, 50, 50, 50, 50], [40] * 5)) == "the QP step is the cheaper at 4 points."
+
+
+def test_a_failed_sweep_says_why(monkeypatch):
+    """The sweep's process fails: the error is a QpServoError (the CLI prints it without a traceback)
+    quoting the end of the child's standard error, not a bare CalledProcessError."""
+    from qpservo.bench import scaling
+    from qpservo.errors import QpServoError
+
+    with pytest.raises(SweepFailedError, match="KeyError: 'no such sweep'") as exc:
+        run_sweep("no such sweep", 5, 0.1)
+    assert isinstance(exc.value, QpServoError) and "exit status 1" in str(exc.value)
+    real = scaling.subprocess.run
+
+    def run(cmd, **kwargs):  # the child's code replaced by one that prints no rows
+        return real([cmd[0], "-c", "import sys; print('half a line', file=sys.stderr)"], **kwargs)
+
+    monkeypatch.setattr(scaling.subprocess, "run", run)
+    with pytest.raises(SweepFailedError, match="(?s)printed no rows.*half a line"):
+        run_sweep("points", 5, 0.1)

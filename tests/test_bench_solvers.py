@@ -22,7 +22,7 @@ def result(tmp_path_factory):
     root = tmp_path_factory.mktemp("solvers")
     out = root / "solvers.json"
     args = argparse.Namespace(quick=True, trials=None, seed=1, out=str(out), progress=False,
-                              export=str(root / "export"), export_every=4)
+                              export=str(root / "export"), export_every=10)
     assert bench.main(args) == 0
     return root, json.loads(out.read_text())
 
@@ -96,15 +96,39 @@ def test_the_replayed_problems_are_solved_alike(result):
 
 
 def test_the_exported_problems_load_and_solve_to_the_recorded_command(result):
+    """Every exported file is the reference run's problem of its step: solved (DAQP through qpsolvers),
+    it gives the command the reference recorded at that step (the loop rerun: it is deterministic)."""
     root, data = result
     files = sorted((root / "export").glob("*.npz"))
-    per_scenario = math.ceil(bench.QUICK_STEPS / 4)
+    per_scenario = math.ceil(bench.QUICK_STEPS / 10)
     assert data["exported"] == len(files) == per_scenario * len(bench.SCENARIOS)
     assert {f.name.rsplit("_", 1)[0] for f in files} == set(bench.SCENARIOS)
-    problem = qpsolvers.Problem.load(str(files[0]))
-    x = qpsolvers.solve_problem(problem, solver="daqp").x
-    assert x is not None and problem.check_constraints is not None
-    assert np.all(problem.G @ x <= problem.h + 1e-9) and np.all(x <= problem.ub + 1e-9)
+    for sc in bench.SCENARIOS:
+        rec = bench.Recorded(sc, 0.0)
+        bench.closed_loop(sc, bench.REFERENCE, bench.QUICK_STEPS, data["seed"], rec)
+        for k in range(0, bench.QUICK_STEPS, 10):
+            problem = qpsolvers.Problem.load(str(root / "export" / f"{sc}_{k:04d}.npz"))
+            x = qpsolvers.solve_problem(problem, solver="daqp").x
+            assert x is not None and rec.x[k] is not None, (sc, k)
+            np.testing.assert_allclose(x, rec.x[k], rtol=0, atol=1e-9, err_msg=f"{sc} step {k}")
+            assert rec.problems[k].primal_residual(x) < 1e-9
+
+
+def test_the_committed_qpbenchmark_problems_are_the_ones_exported_now(result):
+    """benchmarks/qpbenchmark/data holds what `qpservo bench solvers --export ... --export-every 10`
+    writes with the code of today: its files of steps 0 and 10 equal the quick run's (a quick loop's
+    first 15 steps are the full loop's). Failing here: the loops' problems changed; re-export the test
+    set (benchmarks/qpbenchmark/README.md) and rerun qpbenchmark on it."""
+    from pathlib import Path
+
+    root, _ = result
+    committed = Path(__file__).resolve().parents[1] / "benchmarks" / "qpbenchmark" / "data"
+    assert len(list(committed.glob("*.npz"))) == 120
+    for path in sorted((root / "export").glob("*.npz")):
+        now, then = np.load(path), np.load(committed / path.name)
+        for key in ("P", "q", "G", "h", "lb", "ub"):
+            np.testing.assert_allclose(then[key], now[key], rtol=1e-9, atol=1e-9,
+                                       err_msg=f"{path.name} {key}: re-export benchmarks/qpbenchmark/data")
 
 
 def test_the_report_files(result):
@@ -179,3 +203,46 @@ def test_a_failed_hard_solve_is_no_success():
     assert bench.hard_solved(SimpleNamespace(results=(("hard", ok),), x=np.zeros(2)))
     assert not bench.hard_solved(SimpleNamespace(results=(("hard", failed), ("relaxed", ok)), x=np.zeros(2)))
     assert not bench.hard_solved(SimpleNamespace(results=(("hard", failed),), x=None))
+
+
+def _samples(limit_us, solve_us, success, fov=0, joint=0):
+    from types import SimpleNamespace
+
+    n = len(solve_us)
+    metrics = SimpleNamespace(final_error_px=1.0, converged=True, converged_at=1.0, fov_violations=fov,
+                              joint_violations=joint, worst_fov_margin_px=1.0, worst_joint_margin_rad=0.1,
+                              lost_steps=0, statuses={"optimal": n}, steps=n)
+    return bench.Samples(solve_us=list(solve_us), success=list(success), violation=[0.0] * n, late=[False] * n,
+                         limit_us=[limit_us] * n, metrics=[metrics])
+
+
+def test_a_pooled_row_counts_each_failure_at_its_own_time_limit():
+    """Pooling scenarios of 25 Hz and 100 Hz: a failure counts at its own scenario's period, so the pooled
+    shifted geometric mean is the scenario rows' pooled (the calls-weighted mean of log(g + shift))."""
+    a = _samples(40_000.0, [10.0, 12.0, 11.0, 9.0], [True, False, True, True])
+    b = _samples(10_000.0, [20.0, 25.0, 30.0], [False, True, True])
+    rows = [bench.summarize(sc, "daqp", "adapter", s, 1) for sc, s in (("a", a), ("b", b))]
+    pooled = bench.Samples()
+    pooled.extend(a)
+    pooled.extend(b)
+    row = bench.summarize(bench.POOLED, "daqp", "adapter", pooled, 1)
+    shift = bench.SHIFT_US
+    expect = math.exp(sum(r["calls"] * math.log(r["solve_us_shifted_geomean"] + shift) for r in rows)
+                      / sum(r["calls"] for r in rows)) - shift
+    assert row["solve_us_shifted_geomean"] == pytest.approx(expect, rel=1e-12)
+    assert row["time_limits_us"] == [10_000.0, 40_000.0] and row["time_limit_us"] is None
+    assert rows[0]["time_limits_us"] == [40_000.0] and rows[0]["time_limit_us"] == 40_000.0
+
+
+def test_violation_steps_are_summed_over_the_runs():
+    """fov_violation_steps / joint_violation_steps sum the runs (and the scenarios of a pooled row), as
+    montecarlo and faults sum them."""
+    from qpservo.bench import montecarlo
+
+    a, b = _samples(40_000.0, [1.0], [True], fov=3, joint=1), _samples(40_000.0, [1.0], [True], fov=5, joint=0)
+    pooled = bench.Samples()
+    pooled.extend(a)
+    pooled.extend(b)
+    row = bench.summarize(bench.POOLED, "daqp", "adapter", pooled, 1)
+    assert row["fov_violation_steps"] == 8 and row["joint_violation_steps"] == 1
+    assert montecarlo.summarize(pooled.metrics)["fov_violation_steps"] == row["fov_violation_steps"]

@@ -1,9 +1,11 @@
 """``qpservo bench <suite>``: the benchmark suites, each one module of this package with a
 ``main(args) -> int`` (and optionally ``add_arguments(parser)`` for its own options).
 
-Every suite takes ``--quick`` (under a minute), ``--seed``, ``--trials``, ``--out FILE.json`` (a
-Markdown table and PNG plots are written beside it), ``--workers N`` (process pool) and
-``--scheduler ADDRESS`` (a Dask cluster); the JSON follows the contract of :mod:`.common`.
+Every suite takes ``--quick`` (under a minute), ``--seed`` (an integer >= 0) and ``--out FILE.json``
+(a Markdown table and PNG plots are written beside it); every suite but ``step`` takes ``--trials``
+(an integer >= 1: trials, or timed calls, per row; ``step`` refuses it and takes ``--repeats``); the
+trial sweeps (``montecarlo``, ``faults``) take ``--workers N`` (process pool) and ``--scheduler
+ADDRESS`` (a Dask cluster). The JSON follows the contract of :mod:`.common`.
 """
 
 from __future__ import annotations
@@ -11,6 +13,8 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+
+from .common import non_negative_int, positive_int
 
 #: Suite names in the order ``qpservo bench --help`` lists them (a suite whose module is absent is
 #: not offered).
@@ -34,14 +38,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("suite", nargs="?", default=DEFAULT_SUITE, choices=SUITES,
                         help=f"which suite to run (default: {DEFAULT_SUITE})")
     parser.add_argument("--quick", action="store_true", help="a short run (under a minute)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the random trials")
-    parser.add_argument("--trials", type=int, default=None, help="trials per row (suite default if omitted)")
+    parser.add_argument("--seed", type=non_negative_int, default=0,
+                        help="seed of the random draws (an integer >= 0; default 0)")
+    parser.add_argument("--trials", type=positive_int, default=None,
+                        help="trials per row, an integer >= 1 (suite default if omitted; the step suite has none: "
+                             "its count is --repeats)")
     parser.add_argument("--out", default=None,
                         help=f"output JSON file (default {RESULTS}/<suite>.json; Markdown and PNG beside it)")
     parser.add_argument("--workers", type=int, default=None, help="processes of the local pool (default: cores)")
     parser.add_argument("--scheduler", default=None,
                         help="address of a Dask scheduler to run the trials on (extra 'cluster')")
-    parser.add_argument("--repeats", type=int, default=2000, help="step suite: timed control steps per row")
+    parser.add_argument("--repeats", type=positive_int, default=None,
+                        help="step suite: timed control steps per row, an integer >= 1 (default 2000; --quick 50)")
     for name in SUITES:  # each suite's own options (its module's add_arguments, when it has one)
         own = getattr(importlib.import_module(f"{__name__}.{name}"), "add_arguments", None)
         if own is not None:

@@ -1,7 +1,8 @@
 """What every benchmark suite shares: the machine and versions it ran on, wall-clock timing in
-alternating blocks, summaries (median, p90, p99, shifted geometric mean as qpbenchmark), and the
-output contract: ``{"suite", "machine", "date", "seed", "trials", "rows"}`` written as JSON that any
-parser reads (``null``, never ``NaN``), with a Markdown table beside it."""
+alternating blocks, summaries (median, p90, p99, shifted geometric mean: qpbenchmark's summary with
+a 10 us shift, :func:`shifted_geomean`), the checks of the integer options, and the output contract:
+``{"suite", "machine", "date", "seed", "trials", "rows"}`` written as JSON that any parser reads
+(``null``, never ``NaN``), with a Markdown table beside it."""
 
 from __future__ import annotations
 
@@ -58,66 +59,123 @@ def machine() -> dict:
     }
 
 
-def warm_up(fns, calls: int) -> None:
-    """``calls`` untimed calls of each function; when they started a background compile of a composed
-    step (:mod:`qpservo.qp.composed`, from a layout's 32nd build), wait for it and warm up again, so
-    that the timed calls are the composed steps and share no core with the compiler."""
-    for fn in fns:
-        for _ in range(calls):
-            fn()
-    if calls and composed.compiling():
-        composed.wait_for_compiles()
+#: The clock of the timed calls [ns] (a module name, so that a test can stand in for it).
+_clock = time.perf_counter_ns
+#: Most warm-up passes :func:`warm_up` makes while each of them sees a background compile.
+WARM_UP_PASSES = 4
+
+
+def first_warm_up_calls(calls: int) -> int:
+    """The calls of a first warm-up asked to make ``calls``: at least :data:`~qpservo.qp.composed.
+    COMPOSE_AFTER` + 1 when composing is on, so that the compile of every layout's composed step
+    (asked for at its 32nd build) starts in the warm-up, not in the timed calls."""
+    after = composed.COMPOSE_AFTER
+    return max(int(calls), after + 1) if after is not None else int(calls)
+
+
+def warm_up(fns, calls: int, first: bool = True) -> float:
+    """Untimed calls of each function, ``calls`` of each per pass; returns the wall time of one round
+    (one call of each) of the last pass [s] (0.0 without calls), the per-call cost a time budget is
+    cut by.
+
+    ``first`` (the functions' first warm-up): at least :func:`first_warm_up_calls` calls, so that the
+    background compile of a composed step (:mod:`qpservo.qp.composed`, asked for at a layout's 32nd
+    build, or the load of one cached at its first) starts here. A pass during which a compile ran
+    (:func:`~qpservo.qp.composed.compiling` after any of its calls) is followed by a wait for the
+    compiles and another pass (at most :data:`WARM_UP_PASSES` passes): the last pass, the one timed,
+    ran the composed steps with no compiler sharing the core, and so do the timed calls after it."""
+    fns = tuple(fns)
+    calls = first_warm_up_calls(calls) if first else int(calls)
+    if calls <= 0 or not fns:
+        return 0.0
+    compiling = composed.compiling
+    per_round = 0.0
+    for _ in range(WARM_UP_PASSES):
+        seen = False
+        t0 = time.perf_counter()
         for fn in fns:
             for _ in range(calls):
                 fn()
+                seen = seen or compiling()
+        per_round = (time.perf_counter() - t0) / calls
+        if not seen:
+            break
+        composed.wait_for_compiles()
+    return per_round
 
 
-def timings(fn, repeats: int, warmup: int = 50, budget_s: float | None = None) -> np.ndarray:
-    """Per-call wall times [us] of ``fn()`` after ``warmup`` untimed calls. With ``budget_s`` the
-    number of timed calls is cut so that the row takes about that long (at least 20 calls)."""
-    t0 = time.perf_counter()
-    warm_up((fn,), warmup)
-    if budget_s is not None and warmup:
-        per_call = (time.perf_counter() - t0) / warmup
-        repeats = max(min(repeats, int(budget_s / max(per_call, 1e-9))), min(repeats, 20))
+def _timed(fn, repeats: int, results: list | None) -> np.ndarray:
+    """``repeats`` timed calls of ``fn()`` [ns]; their return values appended to ``results``."""
     out = np.empty(repeats)
-    clock = time.perf_counter_ns
+    clock = _clock
     for i in range(repeats):
         t0 = clock()
-        fn()
+        value = fn()
         out[i] = clock() - t0
-    return out * 1e-3
+        if results is not None:
+            results.append(value)
+    return out
+
+
+def _budgeted(repeats: int, per_call_s: float, budget_s: float | None) -> int:
+    """The timed calls that fit in ``budget_s`` at ``per_call_s`` each (at most ``repeats``, at least
+    20 or ``repeats``)."""
+    if budget_s is None or per_call_s <= 0.0:
+        return repeats
+    return max(min(repeats, int(budget_s / max(per_call_s, 1e-9))), min(repeats, 20))
+
+
+def timings(fn, repeats: int, warmup: int = 50, budget_s: float | None = None, results: list | None = None,
+            first: bool = True) -> np.ndarray:
+    """Per-call wall times [us] of ``fn()`` after a :func:`warm_up` of ``warmup`` untimed calls (a
+    ``first`` warm-up: at least :func:`first_warm_up_calls`). With ``budget_s`` the number of timed
+    calls is cut so that they take about that long (at least 20 calls), at the per-call cost of the
+    warm-up's last pass (a compile's wait and the pass before it do not count). ``results``: a list
+    that receives the return values of the timed calls, in order (not those of the warm-up calls)."""
+    per_call = warm_up((fn,), warmup, first)
+    if composed.compiling():  # started by a call the warm-up did not make (warmup=0, first=False)
+        composed.wait_for_compiles()
+    return _timed(fn, _budgeted(repeats, per_call, budget_s), results) * 1e-3
 
 
 def interleaved(fns: dict, repeats: int, blocks: int = 10, warmup: int = 50,
-                budget_s: float | None = None) -> dict:
+                budget_s: float | None = None, results: dict | None = None, first: bool = True) -> dict:
     """:func:`timings` of several functions in ``blocks`` alternating blocks (``repeats`` calls each in
-    all; with ``budget_s``, fewer so that all take about that long, at least 20 each):
-    ``{name: times [us]}``."""
-    t0 = time.perf_counter()
-    warm_up(fns.values(), warmup)
-    if budget_s is not None and warmup:
-        per_round = (time.perf_counter() - t0) / warmup
-        repeats = max(min(repeats, int(budget_s / max(per_round, 1e-9))), min(repeats, 20))
+    all; with ``budget_s``, fewer so that all take about that long, at least 20 each, at the cost of
+    a round in the last pass of the first warm-up): ``{name: times [us]}``.
+
+    A :func:`warm_up` of ``warmup`` calls of each function comes first (``first``: at least
+    :func:`first_warm_up_calls`), then 2 untimed calls of each function at the start of each block.
+    ``results``: a dict whose list ``results[name]`` (made if missing) receives the return values of
+    the timed calls of ``fns[name]``, in order, and only those."""
+    per_round = warm_up(fns.values(), warmup, first)
+    repeats = _budgeted(repeats, per_round, budget_s)
     blocks = max(min(blocks, repeats), 1)
     sizes = [repeats // blocks + (1 if b < repeats % blocks else 0) for b in range(blocks)]
     out = {name: [] for name in fns}
+    kept = None if results is None else {name: results.setdefault(name, []) for name in fns}
     for size in sizes:
         for name, fn in fns.items():
-            out[name].append(timings(fn, size, warmup=2))
-    return {name: np.concatenate(parts) for name, parts in out.items()}
+            warm_up((fn,), 2, first=False)
+            if composed.compiling():  # a compile a block's call started: none runs beside timed calls
+                composed.wait_for_compiles()
+            out[name].append(_timed(fn, size, None if kept is None else kept[name]))
+    return {name: np.concatenate(parts) * 1e-3 for name, parts in out.items()}
 
 
 def shifted_geomean(t, shift: float = 10.0) -> float:
     r"""Shifted geometric mean :math:`\exp(\mathrm{mean}(\log(t + s))) - s` of times ``t`` [us] with
-    shift ``s`` [us] (qpbenchmark's summary: a few fast outliers do not dominate it)."""
+    shift ``s`` [us]: qpbenchmark's summary (``qpbenchmark.shgeom``), neither dominated by a few large
+    outliers (as a mean) nor by a few tiny ones (as a geometric mean). The shift is not qpbenchmark's:
+    qpbenchmark shifts runtimes in seconds by 10 (10 s, so far above a control step's solve that its
+    runtime mean is nearly the arithmetic one); here 10 us, of the order of the times summarized."""
     t = np.asarray(t, dtype=float)
     return float(np.exp(np.mean(np.log(t + shift))) - shift)
 
 
 def summary(t, shift: float = 10.0) -> dict:
-    """Median, shifted geometric mean (shift in us, as qpbenchmark), p90, p99, min and max of times
-    ``t`` [us]."""
+    """Median, shifted geometric mean (:func:`shifted_geomean`, ``shift`` [us]), p90, p99, min and max
+    of times ``t`` [us]."""
     t = np.asarray(t, dtype=float)
     return {
         "calls": int(t.size),
@@ -130,6 +188,47 @@ def summary(t, shift: float = 10.0) -> dict:
     }
 
 
+
+
+def _integer(text: str, minimum: int, what: str) -> int:
+    import argparse
+
+    try:
+        value = int(text)
+    except (TypeError, ValueError):
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"must be {what}, got {value}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """argparse ``type`` of a count option (``--trials``, ``--repeats``, ``--export-every``): an integer >= 1."""
+    return _integer(text, 1, "an integer >= 1")
+
+
+def non_negative_int(text: str) -> int:
+    """argparse ``type`` of ``--seed``: an integer >= 0 (numpy's generators take no negative seed)."""
+    return _integer(text, 0, "an integer >= 0")
+
+
+def int_option(args, name: str, default: int, minimum: int = 1) -> int:
+    """The integer option ``args.<name>``: ``default`` when absent or ``None`` (never in place of a
+    0 given); raises :class:`~qpservo.errors.InvalidValueError` (the CLI prints it without a
+    traceback) unless it is an integer >= ``minimum``."""
+    value = getattr(args, name, None)
+    if value is None:
+        return int(default)
+    try:
+        ok = not isinstance(value, bool) and int(value) == value and value >= minimum
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        from ..errors import InvalidValueError
+
+        flag = "--" + name.replace("_", "-")
+        raise InvalidValueError(f"{flag} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
 
 
 def finite_or_none(value):

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import output_path, report, write_outputs
+from .common import int_option, output_path, report, write_outputs
 from .montecarlo import COLUMNS, Sampler, markdown, summarize
 
 LAWS = ("classic", "qp", "qp+bounds")
@@ -238,7 +238,7 @@ def run(trials: int, seed: int = 0, quick: bool = False, workers=None, scheduler
 def main(args: argparse.Namespace) -> int:
     """Run the suite; write ``faults.json``, ``.md`` and ``.png`` (``args.out``); print the table."""
     quick = bool(getattr(args, "quick", False))
-    trials = getattr(args, "trials", None) or (1 if quick else 5)
-    data = run(trials, int(getattr(args, "seed", 0) or 0), quick, getattr(args, "workers", None),
+    trials = int_option(args, "trials", 1 if quick else 5)
+    data = run(trials, int_option(args, "seed", 0, minimum=0), quick, getattr(args, "workers", None),
                getattr(args, "scheduler", None), progress=bool(getattr(args, "progress", True)))
     return write_outputs(data, output_path(args, "faults"), table(data), plot)

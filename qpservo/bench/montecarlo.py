@@ -21,7 +21,12 @@ A row summarizes the trials of one (scenario, law, mode, integration): ``converg
 error fell below the threshold and stayed there to the end), ``time_to_converge_s_median`` (over the
 converged trials), ``final_error_px_median``, the steps with a tracked point outside the image
 (``fov_violation_steps``) or a joint past its limit (``joint_violation_steps``) summed over the
-trials, and the worst margins. Image rows run an eighth of the trials (rendering costs ~60 ms a step).
+trials, and the worst margins. ``final_error_px_median`` is over every trial with a final error: one
+whose last error is infinite (a tracked point behind the camera at the end) counts as infinite, and
+``final_error_px_infinite`` counts them (a median that is infinite is ``null`` in the JSON, ``-`` in
+the table, beside a nonzero count). Image rows run an eighth of the trials (rendering costs ~60 ms a
+step). ``--quick``: both robots, :data:`QUICK_TRIALS` trials each of :data:`QUICK_STEPS` steps
+(geometric) and :data:`QUICK_IMAGE_STEPS` (image): a smoke test of the suite, not a convergence test.
 """
 
 from __future__ import annotations
@@ -31,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import markdown_table, output_path, report, write_outputs
+from .common import int_option, markdown_table, output_path, report, write_outputs
 
 LAWS = ("classic", "redundancy", "qp")
 #: (measurement mode, integration) of the rows
@@ -39,6 +44,8 @@ CONDITIONS = (("geometric", "physics"), ("geometric", "kinematic"), ("image", "p
 ROBOTS = ("panda", "ur5e")
 #: steps of a trial in a --quick run (a smoke test of the suite, not a convergence test): geometric, image
 QUICK_STEPS, QUICK_IMAGE_STEPS = 100, 20
+#: trials per row: a full run's, a --quick run's (both robots in either)
+DEFAULT_TRIALS, QUICK_TRIALS = 20, 2
 #: what a reader of the rows should know
 NOTES = {
     "ur5e_random_disc": "the ellipse moments do not observe the disc's turn about its own axis: convergence is "
@@ -155,8 +162,8 @@ def summarize(metrics: list) -> dict:
     null medians and margins)."""
     done = [m for m in metrics if m.converged]
 
-    def median(values):
-        values = [v for v in values if v is not None and np.isfinite(v)]
+    def median(values):  # an infinite value counts (the JSON's null if it is the median); None, NaN do not
+        values = [float(v) for v in values if v is not None and not np.isnan(v)]
         return float(np.median(values)) if values else None
 
     hard = ("optimal", "ok", "lost")
@@ -166,6 +173,9 @@ def summarize(metrics: list) -> dict:
         "convergence_rate": len(done) / len(metrics) if metrics else None,
         "time_to_converge_s_median": median([m.converged_at for m in done]),
         "final_error_px_median": median([m.final_error_px for m in metrics]),
+        # trials whose last error is infinite (a tracked point behind the camera at the end)
+        "final_error_px_infinite": int(sum(m.final_error_px is not None and np.isinf(m.final_error_px)
+                                           for m in metrics)),
         "fov_violation_steps": int(sum(m.fov_violations for m in metrics)),
         "joint_violation_steps": int(sum(m.joint_violations for m in metrics)),
         "trials_with_fov_violation": int(sum(m.fov_violations > 0 for m in metrics)),
@@ -187,11 +197,10 @@ def image_trials(trials: int) -> int:
 
 def plan(trials: int, seed: int, quick: bool = False) -> list[tuple[dict, object, int]]:
     """``(row key, configuration, seed)`` of every trial: the same ``trials`` seeds (the first
-    :func:`image_trials` of them in image mode) for every law and condition. ``quick``: the Panda only,
-    trials of :data:`QUICK_STEPS` (geometric) and :data:`QUICK_IMAGE_STEPS` (image) steps."""
-    robots = ROBOTS[:1] if quick else ROBOTS
+    :func:`image_trials` of them in image mode) for every robot, law and condition. ``quick``: trials
+    of :data:`QUICK_STEPS` (geometric) and :data:`QUICK_IMAGE_STEPS` (image) steps."""
     out = []
-    for robot in robots:
+    for robot in ROBOTS:
         sampler = Sampler(robot)
         for i in range(trials):
             config = sampler(seed + i)
@@ -219,8 +228,8 @@ def rows(planned, metrics) -> list[dict]:
 
 
 COLUMNS = ["scenario", "law", "mode", "integration", "trials", "converged", "time_to_converge_s_median",
-           "final_error_px_median", "fov_violation_steps", "joint_violation_steps", "worst_fov_margin_px",
-           "worst_joint_margin_rad", "not_optimal_steps"]
+           "final_error_px_median", "final_error_px_infinite", "fov_violation_steps", "joint_violation_steps",
+           "worst_fov_margin_px", "worst_joint_margin_rad", "not_optimal_steps"]
 FORMATS = {"time_to_converge_s_median": ".2f", "final_error_px_median": ".3g", "worst_fov_margin_px": ".1f",
            "worst_joint_margin_rad": ".3f"}
 
@@ -294,7 +303,7 @@ def run(trials: int, seed: int = 0, quick: bool = False, workers=None, scheduler
 def main(args: argparse.Namespace) -> int:
     """Run the suite; write ``montecarlo.json``, ``.md`` and ``.png`` (``args.out``); print the table."""
     quick = bool(getattr(args, "quick", False))
-    trials = getattr(args, "trials", None) or (2 if quick else 20)
-    data = run(trials, int(getattr(args, "seed", 0) or 0), quick, getattr(args, "workers", None),
+    trials = int_option(args, "trials", QUICK_TRIALS if quick else DEFAULT_TRIALS)
+    data = run(trials, int_option(args, "seed", 0, minimum=0), quick, getattr(args, "workers", None),
                getattr(args, "scheduler", None), progress=bool(getattr(args, "progress", True)))
     return write_outputs(data, output_path(args, "montecarlo"), markdown(data), plot)

@@ -39,7 +39,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import _load, interleaved, markdown_table, output_path, report, summary, write_outputs
+from .common import (
+    _load,
+    int_option,
+    interleaved,
+    markdown_table,
+    output_path,
+    report,
+    summary,
+    write_outputs,
+)
 from .step import DT, GAIN, grid_points, scene
 
 #: Gain of the free-camera IBVS pair [1/s] with dt = 1 s, i.e. the fraction of the error removed per
@@ -303,7 +312,7 @@ def main(args: argparse.Namespace) -> int:
     """Run every pair; write ``args.out`` (JSON), ``peers.md`` and ``peers.png`` beside it."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     quick = bool(getattr(args, "quick", False))
-    trials = getattr(args, "trials", None) or (QUICK_TRIALS if quick else DEFAULT_TRIALS)
-    data = run(int(trials), quick, progress=bool(getattr(args, "progress", True)),
-               seed=int(getattr(args, "seed", 0) or 0))
+    trials = int_option(args, "trials", QUICK_TRIALS if quick else DEFAULT_TRIALS)
+    data = run(trials, quick, progress=bool(getattr(args, "progress", True)),
+               seed=int_option(args, "seed", 0, minimum=0))
     return write_outputs(data, output_path(args, "peers"), markdown(data), plot)

@@ -18,8 +18,12 @@ exponent :math:`\alpha` of :math:`t \approx c N^\alpha` (least squares in log-lo
 N >= 64 where the fixed cost matters less) and the line :math:`t \approx t_0 + b N` (fixed cost
 :math:`t_0` [us], cost per point b [us]). ``scaling.md`` states them; ``scaling.png`` plots both sweeps.
 
-``--trials``: timed calls per row (default 2000; ``--quick`` 40 and shorter time budgets). Times are
-per call in microseconds (median, p90, p99, max, shifted geometric mean with a 10 us shift). Each
+``--trials``: timed calls per row (default 2000; ``--quick`` 40 and shorter time budgets), after a
+first warm-up of at least :data:`~qpservo.qp.composed.COMPOSE_AFTER` + 1 calls of each row (the
+composed step's compile starts and ends there, not in the timed calls:
+:func:`~qpservo.bench.common.warm_up`). Times are per call in microseconds (median, p90, p99, max,
+shifted geometric mean with a 10 us shift). A sweep whose process fails raises
+:class:`SweepFailedError` with the end of its standard error. Each
 sweep runs in a fresh Python process with one BLAS thread (``OPENBLAS_NUM_THREADS=1``,
 :data:`BLAS_ENV`), as a control loop that shares its cores should run: with the default two threads on
 a loaded two-core machine the classic law's SVD of the 2048 x 7 Jacobian took 0.1 s instead of 0.2 ms
@@ -41,7 +45,17 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import _load, interleaved, markdown_table, output_path, report, summary, write_outputs
+from ..errors import QpServoError
+from .common import (
+    _load,
+    int_option,
+    interleaved,
+    markdown_table,
+    output_path,
+    report,
+    summary,
+    write_outputs,
+)
 from .step import GAIN, classic_step_fn, qp_law, qp_step_fn, scene
 
 POINTS = (4, 16, 64, 256, 1024)
@@ -139,15 +153,48 @@ def _sweep_child() -> None:  # pragma: no cover - run in a subprocess by run_swe
     print(json.dumps(SWEEPS[name](calls, budget)))
 
 
+class SweepFailedError(QpServoError, RuntimeError):
+    """A sweep's process failed: it exited with an error, timed out or printed no rows (the message
+    holds the tail of its standard error)."""
+
+
+#: Lines of a failed sweep's standard error its :class:`SweepFailedError` quotes.
+STDERR_TAIL_LINES = 15
+SWEEP_TIMEOUT_S = 1800.0
+
+
+def _tail(text: str | bytes | None) -> str:
+    if isinstance(text, bytes):
+        text = text.decode(errors="replace")
+    lines = (text or "").strip().splitlines()[-STDERR_TAIL_LINES:]
+    return "\n".join(lines) if lines else "(nothing on its standard error)"
+
+
 def run_sweep(name: str, calls: int, budget_s: float, env: dict | None = None) -> list[dict]:
     """Sweep ``name`` (``"points"`` or ``"dof"``) in a fresh Python process whose environment is this
-    one's updated with ``env`` (default :data:`BLAS_ENV`); returns its rows."""
+    one's updated with ``env`` (default :data:`BLAS_ENV`); returns its rows.
+
+    Raises:
+        SweepFailedError: the process exited with an error, took over :data:`SWEEP_TIMEOUT_S` or
+            printed no rows; the message quotes the end of its standard error (the child's traceback).
+    """
     child_env = {**os.environ, **(BLAS_ENV if env is None else env)}
     child_env.setdefault("MUJOCO_GL", "egl")
     code = "from qpservo.bench.scaling import _sweep_child; _sweep_child()"
-    out = subprocess.run([sys.executable, "-c", code, name, str(calls), str(budget_s)], env=child_env,
-                         check=True, capture_output=True, text=True, timeout=1800)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    try:
+        out = subprocess.run([sys.executable, "-c", code, name, str(calls), str(budget_s)], env=child_env,
+                             capture_output=True, text=True, timeout=SWEEP_TIMEOUT_S)
+    except subprocess.TimeoutExpired as exc:
+        raise SweepFailedError(f"the scaling sweep {name!r} took over {SWEEP_TIMEOUT_S:.0f} s in its process; "
+                               f"its standard error ended with:\n{_tail(exc.stderr)}") from None
+    if out.returncode != 0:
+        raise SweepFailedError(f"the scaling sweep {name!r} failed in its process (exit status {out.returncode}); "
+                               f"its standard error ended with:\n{_tail(out.stderr)}")
+    try:
+        return json.loads(out.stdout.strip().splitlines()[-1])
+    except (IndexError, json.JSONDecodeError):
+        raise SweepFailedError(f"the scaling sweep {name!r} printed no rows; its standard error ended "
+                               f"with:\n{_tail(out.stderr)}") from None
 
 
 def run(trials: int, quick: bool = False, progress: bool = True, seed: int = 0) -> dict:
@@ -298,7 +345,7 @@ def main(args: argparse.Namespace) -> int:
     """Run both sweeps; write ``args.out`` (JSON), ``scaling.md`` and ``scaling.png`` beside it."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     quick = bool(getattr(args, "quick", False))
-    trials = getattr(args, "trials", None) or (QUICK_TRIALS if quick else DEFAULT_TRIALS)
-    data = run(int(trials), quick, progress=bool(getattr(args, "progress", True)),
-               seed=int(getattr(args, "seed", 0) or 0))
+    trials = int_option(args, "trials", QUICK_TRIALS if quick else DEFAULT_TRIALS)
+    data = run(trials, quick, progress=bool(getattr(args, "progress", True)),
+               seed=int_option(args, "seed", 0, minimum=0))
     return write_outputs(data, output_path(args, "scaling"), markdown(data), plot)

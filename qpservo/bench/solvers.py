@@ -27,8 +27,11 @@ suite's Panda state, :func:`~qpservo.bench.step.scene`, the same step timed over
 ``all closed loops`` pools the four scenarios.
 
 Per row: median, p90, p99 and max of the solve and full-step times; the shifted geometric mean of the
-solve time (shift :data:`SHIFT_US`, as qpbenchmark) with every failure counted at the time limit, the
-control period (as qpbenchmark counts a failure at its time limit); ``success_rate`` in [0, 1], the
+solve time (qpbenchmark's summary, with a shift of :data:`SHIFT_US` = 10 us where qpbenchmark shifts
+runtimes in seconds by 10: :func:`~qpservo.bench.common.shifted_geomean`) with every failure counted
+at its time limit, the control period of its scenario (as qpbenchmark counts a failure at its time
+limit; ``time_limits_us`` lists a row's distinct limits, ``time_limit_us`` is the one limit of a
+scenario's row, ``null`` in a pooled row whose scenarios' periods differ); ``success_rate`` in [0, 1], the
 fraction of solves that found a solution with a primal residual at most :data:`PRIMAL_TOLERANCE`
 (closed loop: the step's hard problem was solved, :func:`hard_solved`: a ``"relaxed"`` step after a
 failed hard solve or a safe stop is a failure; replay and one step: and its cost within
@@ -39,9 +42,10 @@ solvers are given no time limit of their own); ``max_violation`` the largest pri
 residual of a found solution on its own problem [row units: rad/s, px]; ``max_objective_gap`` (replay
 and one step) the largest relative excess of the cost over the reference's on the same problem
 (:func:`objective_gap`); ``iterations_median`` / ``_max`` (replay via the adapter, where the backend
-counts them); ``final_error_px`` and
-``converged`` (closed loop, from the run's metrics), the steps with a point outside the image or a joint
-past its limit (``fov_violation_steps``, ``joint_violation_steps``); ``max_diff_vs_reference`` (replay)
+counts them); ``final_error_px`` (the largest over the runs) and
+``converged`` (closed loop, from the run's metrics: every run converged), the steps with a point outside
+the image or a joint past its limit (``fov_violation_steps``, ``joint_violation_steps``: summed over the
+runs, and over the scenarios in a pooled row, as montecarlo and faults sum them); ``max_diff_vs_reference`` (replay)
 the largest |q_dot - q_dot_daqp| [rad/s] over the replayed problems.
 
 ``--trials``: closed-loop runs per (scenario, solver, path), and replay passes (default 3; ``--quick`` 1
@@ -144,9 +148,10 @@ class Recorded:
 
 @dataclass
 class Samples:
-    """What one row summarizes (pooled over trials): per solve its time [us], the full step's time [us]
-    (empty on replay), success, its violation (``nan`` when no solution) and its difference to the
-    reference [rad/s]; the statuses, the runs' metrics and the time limit [us]."""
+    """What one row summarizes (pooled over trials, and over scenarios in the pooled rows): per solve
+    its time [us], the full step's time [us] (empty on replay), success, its violation (``nan`` when
+    no solution), its difference to the reference [rad/s] and its time limit [us] (its scenario's
+    control period: a pooled row's solves keep each their own); the statuses and the runs' metrics."""
 
     solve_us: list = field(default_factory=list)
     step_us: list = field(default_factory=list)
@@ -158,15 +163,15 @@ class Samples:
     iterations: list = field(default_factory=list)  # the backend's count, where it reports one
     statuses: dict = field(default_factory=dict)
     metrics: list = field(default_factory=list)
-    time_limit_us: float = np.inf
+    limit_us: list = field(default_factory=list)  # per solve: the time limit its failure counts at [us]
     wall_us: list = field(default_factory=list)  # one-step rows: the whole call (feature update included)
 
     def extend(self, other: Samples) -> None:
-        for key in ("solve_us", "step_us", "success", "violation", "diff", "gap", "late", "iterations", "metrics"):
+        for key in ("solve_us", "step_us", "success", "violation", "diff", "gap", "late", "iterations", "metrics",
+                    "limit_us"):
             getattr(self, key).extend(getattr(other, key))
         for k, v in other.statuses.items():
             self.statuses[k] = self.statuses.get(k, 0) + v
-        self.time_limit_us = min(self.time_limit_us, other.time_limit_us)
 
 
 def _count(statuses: dict, status: str) -> None:
@@ -201,10 +206,11 @@ def closed_loop(scenario: str, solver: str, steps: int | None, seed: int, record
     period = 1.0 / get_scenario(scenario).control_rate
     with observed_steps() as seen:
         _, metrics = run_scenario(scenario, "qp", "geometric", solver, steps=steps, seed=seed)
-    out = Samples(time_limit_us=period * 1e6)
+    out = Samples()
     for s in seen:
         found = s.status != "safe_stop" and s.x is not None
         out.solve_us.append(s.solve_time * 1e6)
+        out.limit_us.append(period * 1e6)
         out.step_us.append((s.solve_time + s.build_time) * 1e6)
         violation = _violation(s.problem, s.x) if found else float("nan")
         out.violation.append(violation)
@@ -238,7 +244,7 @@ def replay(recorded: list[Recorded], solvers, trials: int, seed: int, progress=N
             for k, P in enumerate(rec.problems):
                 rng.shuffle(keys)
                 for name, via in keys:
-                    samples = out.setdefault((rec.scenario, name, via), Samples(time_limit_us=limit_us))
+                    samples = out.setdefault((rec.scenario, name, via), Samples())
                     if via == "adapter":
                         t0 = clock()
                         result = adapters[name].solve(P)
@@ -260,6 +266,7 @@ def replay(recorded: list[Recorded], solvers, trials: int, seed: int, progress=N
                             x, status = None, "non_finite"
                     violation = _violation(P, x)
                     samples.solve_us.append(dt)
+                    samples.limit_us.append(limit_us)
                     samples.violation.append(violation)
                     ref = rec.x[k]
                     both = x is not None and ref is not None
@@ -277,7 +284,9 @@ def replay(recorded: list[Recorded], solvers, trials: int, seed: int, progress=N
 
 def one_step_samples(solvers, repeats: int, budget_s: float) -> dict:
     """The step suite's 4-point Panda step (:func:`~qpservo.bench.step.scene`) timed over and over for
-    every solver and path, all in one interleaved measurement: ``{(solver, path): Samples}``."""
+    every solver and path, all in one interleaved measurement: ``{(solver, path): Samples}``, each of
+    the steps the timed calls returned (:func:`~qpservo.bench.common.interleaved`'s ``results``; the
+    warm-up calls' steps, slower, are not kept)."""
     import qpservo as qs
 
     from .step import DT, qp_law, qp_step_fn, scene
@@ -291,23 +300,19 @@ def one_step_samples(solvers, repeats: int, budget_s: float) -> dict:
             law = qp_law(robot, camera, name if path == "adapter" else f"qpsolvers:{name}")
             fns[(name, path)], laws[(name, path)], tasks[(name, path)] = qp_step_fn(law, task, robot, q, cP), law, task
     reference = fns[(REFERENCE, "adapter")]()
-    steps: dict = {key: [] for key in fns}
-
-    def timed(key, fn):
-        def call():
-            steps[key].append(fn())
-        return call
-
-    wrapped = {key: timed(key, fn) for key, fn in fns.items()}
-    t = interleaved(wrapped, repeats, warmup=5, budget_s=budget_s)
+    steps: dict = {}  # (solver, path) -> the QPStep of every timed call, in order (no warm-up call's)
+    t = interleaved(fns, repeats, warmup=5, budget_s=budget_s, results=steps)
     out = {}
     for key, wall in t.items():
-        s = Samples(time_limit_us=DT * 1e6)
-        recorded = steps[key][-len(wall):]  # the timed calls' steps (the warm-up calls come first)
+        s = Samples()
+        recorded = steps[key]
+        if len(recorded) != len(wall):  # pragma: no cover - interleaved's contract
+            raise RuntimeError(f"{key}: {len(recorded)} steps kept for {len(wall)} timed calls")
         for st in recorded:
             found = st.status != "safe_stop" and st.x is not None
             violation = _violation(st.problem, st.x) if found else float("nan")
             s.solve_us.append(st.solve_time * 1e6)
+            s.limit_us.append(DT * 1e6)
             s.step_us.append((st.solve_time + st.build_time) * 1e6)
             s.violation.append(violation)
             gap = objective_gap(st.problem, st.x, reference.x) if found else float("nan")
@@ -337,7 +342,11 @@ def summarize(scenario: str, solver: str, path: str, s: Samples, trials: int, re
     """One row of the report (module docstring)."""
     solve = np.asarray(s.solve_us, dtype=float)
     success = np.asarray(s.success, dtype=bool)
-    counted = np.where(success, solve, s.time_limit_us)  # a failure counts at the time limit
+    limits = np.asarray(s.limit_us, dtype=float)
+    if limits.shape != solve.shape:  # pragma: no cover - every solve appends its limit
+        raise ValueError(f"{len(s.limit_us)} time limits for {solve.size} solves")
+    counted = np.where(success, solve, limits)  # a failure counts at its own time limit
+    distinct = sorted({float(v) for v in limits})
     violation = np.asarray(s.violation, dtype=float)
     found = np.isfinite(violation)
     diff, gap = np.asarray(s.diff, dtype=float), np.asarray(s.gap, dtype=float)
@@ -351,7 +360,8 @@ def summarize(scenario: str, solver: str, path: str, s: Samples, trials: int, re
         "success_rate": float(success.mean()) if success.size else None,
         "over_time_limit": float(np.mean(s.late)) if len(s.late) else None,
         "max_violation": float(violation[found].max()) if found.any() else None,
-        "time_limit_us": s.time_limit_us,
+        "time_limit_us": distinct[0] if len(distinct) == 1 else None,  # None: the pooled solves' differ
+        "time_limits_us": distinct,
         "statuses": dict(sorted(s.statuses.items())),
         "max_diff_vs_reference": float(np.nanmax(diff)) if diff.size and np.isfinite(diff).any() else None,
         "max_objective_gap": float(np.nanmax(gap)) if gap.size and np.isfinite(gap).any() else None,
@@ -362,8 +372,8 @@ def summarize(scenario: str, solver: str, path: str, s: Samples, trials: int, re
         row.update(
             final_error_px=float(max(m.final_error_px for m in metrics)),
             converged=bool(all(m.converged for m in metrics)),
-            fov_violation_steps=int(max(m.fov_violations for m in metrics)),
-            joint_violation_steps=int(max(m.joint_violations for m in metrics)),
+            fov_violation_steps=int(sum(m.fov_violations for m in metrics)),  # summed over the runs,
+            joint_violation_steps=int(sum(m.joint_violations for m in metrics)),  # as montecarlo's
         )
     else:
         row.update(final_error_px=None, converged=None, fov_violation_steps=None, joint_violation_steps=None)
@@ -490,7 +500,8 @@ def markdown(data: dict) -> str:
         "adapter, so their `adapter` and `qpsolvers` rows run the same code (the difference is noise)",
         "- times in microseconds: `solve_us` the solver (the law's `solve_time`; replay: the solve call), "
         "`step_us` the law's full step (`solve_time + build_time`); shifted geomean: shift "
-        f"{data['shift_us']:g} us, a failure counted at the time limit (the control period, `time_limit_us`)",
+        f"{data['shift_us']:g} us (qpbenchmark's shifts seconds by 10), a failure counted at its time limit "
+        "(its scenario's control period; `time_limits_us`: a pooled row's distinct periods)",
         f"- `success_rate`: solution found with primal residual <= {data['primal_tolerance']:g} (closed loop: "
         "of the step's hard problem; a `relaxed` step after a failed hard solve is a failure; replay and one "
         f"step: and a cost within {data['optimality_tolerance']:g} of DAQP's, relative); `over_time_limit`: fraction of solves longer than the control period (no solver "
@@ -577,15 +588,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The suite's own options: ``--export DIR`` and ``--export-every K``."""
     parser.add_argument("--export", default=None, metavar="DIR",
                         help="solvers suite: write the reference runs' QPs as qpsolvers Problem files into DIR")
-    parser.add_argument("--export-every", type=int, default=1, metavar="K",
-                        help="solvers suite: with --export, every K-th step's problem (default 1: all)")
+    from .common import positive_int
+
+    parser.add_argument("--export-every", type=positive_int, default=1, metavar="K",
+                        help="solvers suite: with --export, every K-th step's problem (an integer >= 1; default 1: all)")
 
 
 def main(args: argparse.Namespace) -> int:
     """Run the suite; write ``args.out`` (JSON), ``solvers.md`` and ``solvers.png`` beside it."""
+    from .common import int_option
+
     quick = bool(getattr(args, "quick", False))
-    trials = int(getattr(args, "trials", None) or (1 if quick else DEFAULT_TRIALS))
-    data = run(trials, quick, progress=bool(getattr(args, "progress", True)), seed=int(getattr(args, "seed", 0) or 0),
-               export_dir=getattr(args, "export", None), export_every=int(getattr(args, "export_every", 1) or 1))
+    trials = int_option(args, "trials", 1 if quick else DEFAULT_TRIALS)
+    seed = int_option(args, "seed", 0, minimum=0)
+    export_every = int_option(args, "export_every", 1)
+    data = run(trials, quick, progress=bool(getattr(args, "progress", True)), seed=seed,
+               export_dir=getattr(args, "export", None), export_every=export_every)
     return write_outputs(data, output_path(args, "solvers"), markdown(data), plot,
                          f"; {data['exported']} problems in {args.export}" if data["exported"] else "")

@@ -1,7 +1,8 @@
 """``qpservo bench``: time the QP law's step (the one assembly path) beside the classic law, in one run.
 
-Sections (every time in microseconds: median, p90 and shifted geometric mean with a 10 us shift, as
-qpbenchmark; the machine, versions, load and date recorded with them):
+Sections (every time in microseconds: median, p90 and shifted geometric mean, qpbenchmark's summary
+with a 10 us shift, :func:`~qpservo.bench.common.shifted_geomean`; the machine, versions, load and
+date recorded with them):
 
 ``step``
     ``classic law step`` (feature update + ``ClassicLaw.joint_velocity(task, cVe, eJe(q))``),
@@ -29,6 +30,9 @@ Rows compared with each other (the 4-point steps, the loop and the micro-benchma
 alternating blocks, so that a drift of the machine hits them alike. Benchmarks report; they are not
 timed tests. The JSON follows the suites' contract (:func:`qpservo.bench.common.report`: ``suite``,
 ``machine``, ``date``, ``seed``, ``trials``, ``rows``) with the problem's description beside the rows.
+``--repeats``: timed calls per row (default 2000, ``--quick`` at most 50); ``--seed``: the random
+order of the replays' kinds (:func:`probe_loop`); the suite has no trials (``trials`` is ``null``)
+and refuses ``--trials``.
 """
 
 from __future__ import annotations
@@ -332,12 +336,12 @@ def probe_loop(steps: int, cycles: int, mode: str = "geometric", seed: int = 0) 
 class Suite:
     """The rows of one run, planned up front (for the progress bar) and measured in order."""
 
-    def __init__(self, repeats: int, quick: bool = False):
+    def __init__(self, repeats: int, quick: bool = False, seed: int = 0):
         import qpservo as qs
 
         from ..laws.classic import ClassicLaw
 
-        self.repeats, self.quick = repeats, quick
+        self.repeats, self.quick, self.seed = repeats, quick, seed
         self.loop_steps = 100 if quick else 300
         self.loop_runs = 1 if quick else 5
         self.image_steps = 20 if quick else 100
@@ -468,7 +472,7 @@ class Suite:
                  recorded_median_us=float(np.median(p["again_recorded"])), **context)
 
     def rows_probe(self):
-        p = probe_loop(self.loop_steps, self.replay_cycles)
+        p = probe_loop(self.loop_steps, self.replay_cycles, seed=self.seed)
         self._probe_rows(p, "geometric", "in-loop: ", "first after physics")
         for label, key in REPLAYS.items():
             self.add("in-loop", f"replay: loop states, {label}" + ("" if key == "replay" else " between calls"),
@@ -510,11 +514,13 @@ class Suite:
 
 
 def run(repeats: int, quick: bool = False, progress: bool = True, seed: int = 0) -> dict:
-    """Measure every row; returns the report (the suites' contract, with the problem and settings)."""
+    """Measure every row; returns the report (the suites' contract, with the problem and settings).
+    ``seed``: the random order of the replays' kinds at each state (:func:`probe_loop`), the suite's
+    one random draw."""
     warnings.simplefilter("ignore")
     os.environ.setdefault("MUJOCO_GL", "egl")
     t0, load_start = time.perf_counter(), _load()
-    suite = Suite(repeats, quick)
+    suite = Suite(repeats, quick, seed)
     suite.run(progress)
     P = suite.problem
     problem = {
@@ -631,11 +637,19 @@ def markdown(report: dict) -> str:
 def main(args: argparse.Namespace) -> int:
     """Run the suite, print the tables, write ``step.json`` and ``step.md`` (``args.out``: a JSON file,
     the Markdown beside it, or a folder). ``args.quick`` (optional): a run under about a minute (at
-    most 50 calls per row, shorter loops)."""
+    most 50 calls per row, shorter loops); ``args.repeats``: timed calls per row (default 2000);
+    ``args.seed``: the replays' random order. ``args.trials`` is refused (the suite has no trials: its
+    count is ``--repeats``; the JSON's ``trials`` is ``null``)."""
+    from ..errors import InvalidValueError
+    from .common import int_option
+
+    if getattr(args, "trials", None) is not None:
+        raise InvalidValueError(f"qpservo bench step takes no --trials (got {args.trials!r}): its timed calls "
+                                "per row are --repeats (default 2000, --quick at most 50)")
     quick = bool(getattr(args, "quick", False))
-    repeats = int(getattr(args, "repeats", 2000) or 2000)
+    repeats = int_option(args, "repeats", 2000)
     if quick:
         repeats = min(repeats, 50)
     data = run(repeats, quick, progress=bool(getattr(args, "progress", True)),
-               seed=int(getattr(args, "seed", 0) or 0))
+               seed=int_option(args, "seed", 0, minimum=0))
     return write_outputs(data, output_path(args, "step"), markdown(data))

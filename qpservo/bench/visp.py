@@ -279,7 +279,8 @@ def interleaved_with_visp(fns: dict, repeats: int, rounds: int = 5, quick: bool 
     outs = []
     for r in range(rounds):
         size = repeats // rounds + (1 if r < repeats % rounds else 0)
-        for name, t in interleaved(fns, size, blocks=max(blocks // rounds, 1), warmup=50 if r == 0 else 2).items():
+        for name, t in interleaved(fns, size, blocks=max(blocks // rounds, 1), warmup=50 if r == 0 else 2,
+                                   first=r == 0).items():
             times[name].append(t)
         if available:
             outs.append(visp_law(p["cVe"], p["eJe"], p["cP"], p["cdP"], p["gain"], repeats=size,

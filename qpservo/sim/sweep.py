@@ -21,7 +21,8 @@ from .scenarios import trial_metrics
 
 
 class ClusterUnavailableError(QpServoError, ImportError):
-    """``scheduler=`` was given but ``dask.distributed`` is not installed (extra ``cluster``)."""
+    """``scheduler=`` was given but ``dask.distributed`` is not installed (extra ``cluster``), or the
+    scheduler at that address cannot be reached (the message names the address)."""
 
 
 def _client(scheduler: str):
@@ -31,7 +32,13 @@ def _client(scheduler: str):
         raise ClusterUnavailableError(
             "running trials on a Dask cluster needs dask.distributed: pip install 'qpservo[cluster]'"
         ) from exc
-    return Client(scheduler)
+    try:
+        return Client(scheduler)
+    except (OSError, ValueError) as exc:  # refused, unknown host, timed out (dask's connect timeout, 30 s by
+        raise ClusterUnavailableError(       # default), or not an address (no port, unknown scheme)
+            f"cannot reach the Dask scheduler at {scheduler!r} ({type(exc).__name__}: {exc}); is it running, "
+            "and is the address its own (tcp://host:8786)?"
+        ) from None
 
 
 def run_trials(configs_and_seeds: Iterable, fn: Callable = trial_metrics, executor: Executor | None = None,
@@ -44,8 +51,9 @@ def run_trials(configs_and_seeds: Iterable, fn: Callable = trial_metrics, execut
         fn: a module-level (picklable) function of ``(config, seed)``; default
             :func:`~.scenarios.trial_metrics` (the trial's :class:`~.metrics.Metrics`).
         executor: a :class:`concurrent.futures.Executor` to submit to (kept open); else
-        scheduler: address of a Dask scheduler (``tcp://host:8786``): the trials run on its workers;
-            else
+        scheduler: address of a Dask scheduler (``tcp://host:8786``): the trials run on its workers
+            (:class:`ClusterUnavailableError` when dask is not installed or the scheduler cannot be
+            reached within dask's connect timeout, ``distributed.comm.timeouts.connect``); else
         workers: processes of a local pool (default: the machine's cores; 1: no pool, the trials run
             one after the other in this process).
         progress: show a tqdm progress bar (one tick per finished trial); desc: its label.
