@@ -42,7 +42,7 @@ def test_dask_cluster_gives_the_process_pool_rows():
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
         dask = montecarlo.rows(planned, run_trials(pairs, scheduler=cluster.scheduler_address, progress=False))
-    assert len(pool) == 9 and pool == dask
+    assert len(pool) == 18 and pool == dask
     # the rows hold the trials' results: every trial ran its steps, the laws' results differ
     assert all(r["trials"] == 1 and r["steps"] > 0 and r["final_error_px_median"] is not None for r in pool)
     assert len({r["final_error_px_median"] for r in pool}) > 1
