@@ -173,14 +173,26 @@ class Scene:
         return out
 
     def camera_intrinsics(self, name: str = "camera") -> PinholeCamera:
-        r"""Intrinsics of MuJoCo camera ``name``: :math:`p_x = p_y = (h/2)/\tan(\mathrm{fovy}/2)`,
-        principal point at the image centre (W/2, H/2) in the pixel-corner convention (see
-        :mod:`qpservo.sim.measurement`). The resolution is the camera's ``resolution`` attribute."""
+        r"""Intrinsics of MuJoCo camera ``name`` in the pixel-corner convention (see
+        :mod:`qpservo.sim.measurement`), at the camera's ``resolution`` (W, H) (640 x 480 without one).
+
+        A camera with a sensor (``sensorsize``, with ``focal``/``focalpixel`` and
+        ``principal``/``principalpixel``; MuJoCo's ``cam_intrinsic`` = (fx, fy, cx, cy) and
+        ``cam_sensorsize`` = (sx, sy), lengths): :math:`p_x = f_x W / s_x`, :math:`p_y = f_y H / s_y`,
+        :math:`u_0 = W/2 - c_x W / s_x`, :math:`v_0 = H/2 - c_y H / s_y` (signs checked against MuJoCo's
+        renders: a positive principal offset moves the image towards smaller u and v). Otherwise :math:`p_x = p_y = (H/2)/\tan(\mathrm{fovy}/2)`
+        and the principal point at the image centre (W/2, H/2)."""
+        m = self.model
         i = self._id(mujoco.mjtObj.mjOBJ_CAMERA, name)
-        w, h = (int(r) for r in self.model.cam_resolution[i])
+        w, h = (int(r) for r in m.cam_resolution[i])
         if w <= 1 or h <= 1:
             w, h = 640, 480
-        f = 0.5 * h / np.tan(0.5 * np.radians(self.model.cam_fovy[i]))
+        sx, sy = (float(v) for v in m.cam_sensorsize[i])
+        if sx > 0.0 and sy > 0.0:
+            fx, fy, cx, cy = (float(v) for v in m.cam_intrinsic[i])
+            return PinholeCamera(width=w, height=h, px=fx / sx * w, py=fy / sy * h, u0=0.5 * w - cx / sx * w,
+                                 v0=0.5 * h - cy / sy * h)
+        f = 0.5 * h / np.tan(0.5 * np.radians(m.cam_fovy[i]))
         return PinholeCamera(width=w, height=h, px=f, py=f, u0=0.5 * w, v0=0.5 * h)
 
     def set_mocap_pose(self, body: str, wMb) -> None:
