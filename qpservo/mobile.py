@@ -55,21 +55,16 @@ from .errors import (
     NonFiniteError,
     UnknownOptionError,
 )
-from .robot import _build_pinocchio
+from .robot import _FLOAT, _actuated_joints, _build_pinocchio, _check_rotations, _real_array
 
 _E3 = np.array([0.0, 0.0, 1.0])
 
 
-def _actuator_ranges(root: ET.Element) -> dict[str, float]:
-    """``min(-lo, hi)`` of the ``ctrlrange`` of every ``<velocity>`` actuator, by joint [rad/s]."""
-    limits = {}
-    for section in root.findall("actuator"):
-        for act in section.findall("velocity"):
-            joint, ctrlrange = act.get("joint"), act.get("ctrlrange")
-            if joint and ctrlrange:
-                lo, hi = (float(v) for v in ctrlrange.split())
-                limits[joint] = min(-lo, hi)
-    return limits
+def _actuator_ranges(root: ET.Element, defaults: models.Defaults, file: Path) -> dict[str, float]:
+    """``min(-lo, hi)`` of the ``ctrlrange`` of every ``<velocity>`` actuator, by joint [rad/s], read as
+    :class:`~qpservo.robot.Robot` reads it (default classes, ``ctrllimited``; a gear other than 1
+    refused: the simulator sends the wheel speeds as ``ctrl``)."""
+    return _actuated_joints(root, defaults, file)[1]
 
 
 def _find_body(root: ET.Element, name: str) -> ET.Element:
@@ -96,7 +91,8 @@ class MobileRobot:
     Attributes:
         nq: 2 (camera on the chassis) or 3 (camera on the pan joint).
         joint_names: ``("distance", "heading")`` [+ ``("pan",)``], the coordinates of q.
-        q_min, q_max: (nq,) [m, rad, rad]: unbounded distance and heading, the pan joint's range.
+        q_min, q_max: (nq,) [m, rad, rad]: unbounded distance and heading, the pan joint's range (as
+            MuJoCo reads it: ``-inf``/``inf`` when the joint is not limited).
         v_max: (nq,) [m/s, rad/s, rad/s]: ``r w_max``, ``2 r w_max / b`` and the pan actuator's limit.
         wheel_radius r [m], track b [m], wheel_speed_max w_max [rad/s] (the wheel actuators' ctrlrange).
         camera_frame: the vision-convention camera body; camera_fixed: always False (the base moves it).
@@ -162,7 +158,10 @@ class MobileRobot:
         if not file.is_file():
             raise ModelError(f"MJCF file not found: {file}")
         root = models.load_mjcf(file)
-        limits = _actuator_ranges(root)
+        defaults, compiler = models.Defaults(root), models.compiler(root, file)
+        models.explicit_poses(root, defaults, compiler, file)  # <frame>, euler, axisangle as MuJoCo reads them
+        limits = _actuator_ranges(root, defaults, file)
+        joint_limits = models.joint_limits(root, defaults, compiler, file)
         base = _find_body(root, base_body)
         wheel_bodies = [_find_body(base, w) for w in wheels]
         radius = _wheel_radius(wheel_bodies[0], file)
@@ -185,6 +184,7 @@ class MobileRobot:
             full = _build_pinocchio(sub)
         except (RuntimeError, ValueError) as exc:
             raise ModelError(f"pinocchio cannot read the base {base_body!r} of {file}: {exc}") from None
+        _check_rotations(full, file)
         names = [full.names[i] for i in range(1, full.njoints)]
         for w in wheels:
             if w not in names:
@@ -206,13 +206,17 @@ class MobileRobot:
         keep = {pan_joint} if on_pan else set()
         locked = [full.getJointId(n) for n in names if n not in keep]
         model = pin.buildReducedModel(full, locked, pin.neutral(full))
+        if on_pan:  # MuJoCo's limits (pinocchio shifts them by -ref and ignores limited="false")
+            lo, hi = joint_limits.get(pan_joint, (-np.inf, np.inf))
+            model.lowerPositionLimit, model.upperPositionLimit = np.array([lo]), np.array([hi])
         return cls(model, camera_frame=camera_frame, wheel_radius=radius, track=track,
                    wheel_speed_max=min(limits[w] for w in wheels),
                    pan_rate_max=limits.get(pan_joint) if on_pan else None, path=file)
 
     # -- kinematics --------------------------------------------------------------------------
     def _pan(self, q) -> np.ndarray:
-        q = np.asarray(q, dtype=float)
+        if type(q) is not np.ndarray or q.dtype != _FLOAT:
+            q = _real_array(q)
         if q.shape != (self.nq,):
             raise InvalidShapeError(f"q must have shape ({self.nq},) {self.joint_names}, got {q.shape}")
         if not all_finite(q):

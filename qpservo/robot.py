@@ -31,6 +31,7 @@ from ._validation import all_finite, as_finite, as_pose, positive_limits
 from .errors import (
     InvalidFrameError,
     InvalidShapeError,
+    InvalidValueError,
     ModelError,
     NonFiniteError,
     UnknownOptionError,
@@ -43,6 +44,7 @@ _REFERENCES = {
     "local_world_aligned": pin.ReferenceFrame.LOCAL_WORLD_ALIGNED,
 }
 _QPOS_SIZE = {"free": 7, "ball": 4, "slide": 1, "hinge": 1}
+_FLOAT = np.dtype(float)
 
 
 @dataclass(frozen=True)
@@ -52,6 +54,7 @@ class _MjcfRobotData:
     joint_names: tuple[str, ...]  # actuated (robot) joints, MuJoCo order
     v_max: dict[str, float]  # [rad/s] from <velocity> actuator ctrlrange
     q_home: dict[str, float] | None  # [rad] from <key name="home">
+    limits: dict[str, tuple[float, float]]  # [rad or m] MuJoCo's jnt_range where limited, else +-inf
 
 
 def _float_list(text: str | None) -> list[float]:
@@ -90,17 +93,33 @@ def _mujoco_joints(root: ET.Element, defaults: models.Defaults):
 
 def _actuated_joints(root: ET.Element, defaults: models.Defaults, file: Path):
     """Joints driven by an actuator (XML order) and the velocity limits [rad/s] of the joints
-    driven by a ``<velocity>`` actuator: ``min(-lo, hi)`` of its ``ctrlrange``."""
+    driven by a ``<velocity>`` actuator: ``min(-lo, hi)`` of its ``ctrlrange``.
+
+    A ``<velocity>`` actuator's ``gear`` (own or from its default classes) must be 1: MuJoCo's joint
+    then tracks ``ctrl / gear``, while the simulator sends ``ctrl = q_dot`` and ``v_max`` reads the
+    ctrlrange as joint speeds (:class:`ModelError` naming the actuator otherwise)."""
     actuated: list[str] = []
     v_max: dict[str, float] = {}
+    index = 0
     for section in root.findall("actuator"):
         for act in section:
+            if act.tag in models.ACTUATOR_TAGS:
+                index += 1
             joint = act.get("joint") or act.get("jointinparent")
             if act.tag not in models.ACTUATOR_TAGS or joint is None:
                 continue
             actuated.append(joint)
             if act.tag != "velocity":
                 continue
+            gear = _float_list(defaults.get(act, "gear", tags=models.ACTUATOR_TAGS)) or [1.0]
+            if gear[0] != 1.0:
+                name = act.get("name")
+                label = repr(name) if name else f"#{index - 1} (unnamed)"
+                raise ModelError(
+                    f"velocity actuator {label} of joint {joint!r} in {file} has gear {gear[0]:g}: MuJoCo's "
+                    f"joint then moves at ctrl / gear, but qpservo sends ctrl = q_dot [rad/s] and reads the "
+                    f"ctrlrange as the joint's speed limit; use gear 1 (scale kv and the ctrlrange instead)"
+                )
             limited = defaults.get(act, "ctrllimited", tags=models.ACTUATOR_TAGS) or "auto"
             ctrlrange = _float_list(defaults.get(act, "ctrlrange", tags=models.ACTUATOR_TAGS))
             if limited == "false" or len(ctrlrange) != 2:
@@ -133,7 +152,8 @@ def _home_key(root: ET.Element, joints, wanted) -> dict[str, float] | None:
 
 
 def _reshape_for_pinocchio(root: ET.Element, free_bodies) -> None:
-    """Make ``root`` readable by pinocchio 4.1, in place.
+    """Make ``root`` readable by pinocchio 4.1, in place (poses already made explicit by
+    :func:`qpservo.models.explicit_poses`).
 
     Free-floating bodies (targets) and keyframes are dropped; compiler, option and default
     sections are merged and moved first (pinocchio reads in file order, MuJoCo in any order);
@@ -168,8 +188,12 @@ def _reshape_for_pinocchio(root: ET.Element, free_bodies) -> None:
 
 
 def _prepare_tree(root: ET.Element, file: Path) -> _MjcfRobotData:
-    """Read what pinocchio does not (joint order, velocity limits, home key), then reshape ``root``."""
+    """Read what pinocchio does not (joint order, joint and velocity limits, home key), then
+    reshape ``root``."""
     defaults = models.Defaults(root)
+    compiler = models.compiler(root, file)
+    models.explicit_poses(root, defaults, compiler, file)  # first: it flattens <frame>, joints included
+    limits = models.joint_limits(root, defaults, compiler, file)
     joints, free_bodies = _mujoco_joints(root, defaults)
     actuated, v_max = _actuated_joints(root, defaults, file)
     names = [name for name, kind in joints if kind != "free" and name]
@@ -179,7 +203,7 @@ def _prepare_tree(root: ET.Element, file: Path) -> _MjcfRobotData:
     joint_names = tuple(n for n in names if n in actuated) if actuated else tuple(names)
     q_home = _home_key(root, joints, joint_names)
     _reshape_for_pinocchio(root, free_bodies)
-    return _MjcfRobotData(joint_names, v_max, q_home)
+    return _MjcfRobotData(joint_names, v_max, q_home, limits)
 
 
 def _build_pinocchio(root: ET.Element) -> pin.Model:
@@ -192,6 +216,53 @@ def _build_pinocchio(root: ET.Element) -> pin.Model:
         os.unlink(tmp)
 
 
+def _check_rotations(model: pin.Model, file: Path) -> None:
+    """:class:`ModelError` unless every joint and frame placement pinocchio built is a rotation
+    (orthonormal to 1e-9, determinant +1): the last guard against an orientation it misread."""
+    placements = [(f"joint {model.names[i]!r}", model.jointPlacements[i]) for i in range(1, model.njoints)]
+    placements += [(f"frame {f.name!r}", f.placement) for f in model.frames]
+    for what, placement in placements:
+        R = np.asarray(placement.rotation)
+        defect = float(np.abs(R.T @ R - np.eye(3)).max())
+        if defect > 1e-9 or np.linalg.det(R) <= 0.0:
+            raise ModelError(
+                f"pinocchio read a placement of {what} in {file} whose rotation is not one (|R^T R - I| = "
+                f"{defect:.3g}, det {np.linalg.det(R):.3g}): an orientation of the MJCF that it misreads"
+            )
+
+
+def _real_array(value) -> np.ndarray:
+    """``value`` as a float array when it holds real numbers; :class:`InvalidValueError` for complex
+    numbers (their imaginary part would be dropped), strings and other non-numbers."""
+    try:
+        arr = np.asarray(value)
+        if arr.dtype == _FLOAT:  # a list of floats
+            return arr
+        if arr.dtype.kind == "O":
+            arr = arr.astype(float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidValueError(f"q must hold real numbers, got {type(value).__name__} ({exc})") from None
+    if arr.dtype.kind not in "biuf":
+        raise InvalidValueError(f"q must hold real numbers, got dtype {arr.dtype} ({value!r})")
+    return arr.astype(float, copy=False)
+
+
+def _read_only(name: str, doc: str) -> property:
+    """A property fixed at construction: assigning it raises an :class:`AttributeError` that says how
+    to get another one (the frame ids, hand-eye transform and ``camera_fixed`` derive from it)."""
+
+    def get(self):
+        return getattr(self, "_" + name)
+
+    def refuse(self, value):
+        raise AttributeError(
+            f"Robot.{name} is fixed at construction (the frame ids, the hand-eye transform eMc/cVe and "
+            f"camera_fixed derive from it): build another Robot, e.g. Robot.from_mjcf(path, {name}={value!r})"
+        )
+
+    return property(get, refuse, doc=doc)
+
+
 class Robot:
     r"""Serial robot kinematics from an MJCF file (pinocchio model, preallocated data).
 
@@ -199,12 +270,15 @@ class Robot:
         model, data: pinocchio ``Model`` and its ``Data`` (reused by every call).
         nq: number of robot joints (the actuated joints of the MJCF, MuJoCo order).
         joint_names: their names, tuple of length nq.
-        q_min, q_max: joint position limits (nq,) [rad] (MJCF ``range``).
+        q_min, q_max: joint position limits (nq,) [rad] (MJCF ``range`` as MuJoCo reads it:
+            ``jnt_range`` where ``limited``, by its ``limited``/``autolimits`` rules; ``-inf``/``inf``
+            for an unlimited joint).
         v_max: joint velocity limits (nq,) [rad/s] (``ctrlrange`` of the MJCF ``<velocity>``
             actuators; ``inf`` for a joint without one).
         q_home: home configuration (nq,) [rad] (MJCF ``<key name="home">``; zeros without one).
         frame_names: bodies and sites usable as frames, tuple of str.
-        camera_frame, end_effector_frame: names of the camera ``c`` and end-effector ``e`` frames.
+        camera_frame, end_effector_frame: names of the camera ``c`` and end-effector ``e`` frames
+            (read-only: build another Robot for other frames).
         camera_fixed: whether no joint moves the camera frame (it hangs from the world body, as the
             ``fixed_camera`` of an eye-to-hand scene): its eye-in-hand Jacobian is then zero, and the
             QP law refuses it eye-in-hand (pass ``eye_to_hand_fMc``).
@@ -221,6 +295,8 @@ class Robot:
         camera_frame: str | None = "camera",
         end_effector_frame: str = "flange",
         path: Path | None = None,
+        q_min=None,
+        q_max=None,
     ):
         self.model = model
         self.data = model.createData()
@@ -229,20 +305,26 @@ class Robot:
             raise ModelError(f"Robot supports revolute/prismatic joints only (nq = nv), got nq={model.nq} "
                              f"nv={model.nv}")
         self.joint_names = tuple(joint_names)
-        self.q_min = np.array(model.lowerPositionLimit, dtype=float)
-        self.q_max = np.array(model.upperPositionLimit, dtype=float)
+        # from_mjcf passes MuJoCo's limits; the model keeps the same (pinocchio's are shifted by -ref)
+        self.q_min = np.array(model.lowerPositionLimit if q_min is None else q_min, dtype=float)
+        self.q_max = np.array(model.upperPositionLimit if q_max is None else q_max, dtype=float)
+        if self.q_min.shape != (self.nq,) or self.q_max.shape != (self.nq,) or np.isnan(self.q_min).any() \
+                or np.isnan(self.q_max).any() or not np.all(self.q_min <= self.q_max):
+            raise ModelError(f"joint limits must be (nq,) = ({self.nq},) with q_min <= q_max, got {self.q_min} "
+                             f"and {self.q_max}")
+        model.lowerPositionLimit, model.upperPositionLimit = self.q_min.copy(), self.q_max.copy()
         self.v_max = positive_limits("v_max", v_max, shape=(self.nq,))
         self.q_home = as_finite("q_home", q_home, shape=(self.nq,)).copy()
         self.path = path
         self.frame_names = tuple(
             f.name for f in model.frames if f.type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME)
         )
-        self.end_effector_frame = end_effector_frame
+        self._end_effector_frame = end_effector_frame
         self._ee_id = self.frame_id(end_effector_frame)
-        self.camera_frame = camera_frame
+        self._camera_frame = camera_frame
         self._camera_id = None if camera_frame is None else self.frame_id(camera_frame)
         # parent joint 0 is pinocchio's universe: no joint moves the frame, its Jacobian is zero
-        self.camera_fixed = self._camera_id is not None and model.frames[self._camera_id].parentJoint == 0
+        self._camera_fixed = self._camera_id is not None and model.frames[self._camera_id].parentJoint == 0
         self._eMc = None
         if self._camera_id is not None:
             cam, ee = model.frames[self._camera_id], model.frames[self._ee_id]
@@ -251,6 +333,10 @@ class Robot:
                 self._cVe = twist_transform(inverse(self._eMc))
         for a in (self.q_min, self.q_max, self.v_max, self.q_home):
             a.setflags(write=False)
+
+    camera_frame = _read_only("camera_frame", "Camera frame ``c`` (body or site), or None (read-only).")
+    end_effector_frame = _read_only("end_effector_frame", "End-effector frame ``e`` (body or site) (read-only).")
+    camera_fixed = _read_only("camera_fixed", "Whether no joint moves the camera frame (read-only).")
 
     @classmethod
     def from_mjcf(
@@ -263,7 +349,9 @@ class Robot:
 
         The robot joints are the joints driven by an actuator (all joints if there is none);
         free-floating bodies are left out, other unactuated joints are locked at their MJCF
-        ``qpos0``. ``<include>`` is expanded as MuJoCo does.
+        ``qpos0``. ``<include>`` is expanded and ``<frame>`` elements are composed into their
+        children as MuJoCo does; poses and joint limits are read by MuJoCo's rules
+        (:func:`qpservo.models.explicit_poses`, :func:`qpservo.models.joint_limits`).
 
         Args:
             path: MJCF file (e.g. ``qpservo.models.path("panda")``).
@@ -271,7 +359,8 @@ class Robot:
             end_effector_frame: body or site of the end-effector ``e``.
 
         Raises:
-            ModelError: missing or invalid file (message names it), inconsistent model.
+            ModelError: missing or invalid file (message names it), inconsistent model, a
+                ``<velocity>`` actuator with a gear other than 1.
             InvalidFrameError: a frame is not in the model (message lists the valid frames).
         """
         file = Path(path).expanduser().resolve()
@@ -283,6 +372,7 @@ class Robot:
             full = _build_pinocchio(root)
         except (RuntimeError, ValueError) as exc:
             raise ModelError(f"pinocchio cannot read {file}: {exc}") from None
+        _check_rotations(full, file)
         full_names = [full.names[i] for i in range(1, full.njoints)]
         missing = [j for j in info.joint_names if j not in full_names]
         if missing:
@@ -300,8 +390,9 @@ class Robot:
             raise ModelError(f"joint order differs between pinocchio {names} and MuJoCo {info.joint_names}")
         q_home = [(info.q_home or {}).get(n, 0.0) for n in names]
         v_max = [info.v_max.get(n, np.inf) for n in names]
+        q_min, q_max = (np.array([info.limits.get(n, (-np.inf, np.inf))[k] for n in names]) for k in (0, 1))
         return cls(model, joint_names=names, q_home=q_home, v_max=v_max, camera_frame=camera_frame,
-                   end_effector_frame=end_effector_frame, path=file)
+                   end_effector_frame=end_effector_frame, path=file, q_min=q_min, q_max=q_max)
 
     # -- checks ---------------------------------------------------------------------------------
 
@@ -312,7 +403,8 @@ class Robot:
         return self.model.getFrameId(frame)
 
     def _q(self, q) -> np.ndarray:
-        q = np.asarray(q, dtype=float)
+        if type(q) is not np.ndarray or q.dtype != _FLOAT:  # the hot path passes float arrays
+            q = _real_array(q)
         if q.shape != (self.nq,):
             raise InvalidShapeError(f"q must have shape ({self.nq},) for joints {self.joint_names}, got {q.shape}")
         if not all_finite(q):

@@ -365,3 +365,218 @@ def test_rendered_eye_in_hand_camera_is_in_the_vision_convention(tmp_path):
     assert len(us) > 300  # the ball (radius ~15 px) is in view
     # its image centre is where the pinhole model projects it (not mirrored, not flipped)
     assert abs(us.mean() - u) < 1.5 and abs(vs.mean() - v) < 1.5
+
+
+# -- joint limits, orientations and <frame> as MuJoCo compiles them --------------------------------
+
+ARM = """<mujoco><compiler {compiler}/>{defaults}
+<worldbody>
+ <body name="l1" pos="0 0 0.1" {l1}><joint name="j1" {j1}/><geom type="capsule" size="0.02" fromto="0 0 0 0.3 0 0"/>
+  <body name="l2" pos="0.3 0 0"><joint name="j2" {j2}/><geom type="capsule" size="0.02" fromto="0 0 0 0.2 0 0"/>
+   <body name="flange" pos="0.2 0 0"><body name="camera" pos="0 0 0.03"/></body></body></body></worldbody>
+<actuator><velocity joint="j1" kv="10" ctrllimited="true" ctrlrange="-1 1"/>
+ <velocity joint="j2" kv="10" ctrllimited="true" ctrlrange="-1 1"/></actuator>
+</mujoco>"""
+
+LIMIT_CASES = {
+    "ref shifts nothing": dict(j1='axis="0 0 1" range="-1 1" ref="0.5"', j2='axis="0 1 0" range="-0.5 0.5" ref="-0.2"'),
+    "limited false, own and from a class": dict(
+        defaults='<default><default class="free_spin"><joint limited="false"/></default></default>',
+        j1='axis="0 0 1" range="-1 1" limited="false"', j2='class="free_spin" axis="0 1 0" range="-0.5 0.5"'),
+    "range and limited through the childclass chain": dict(
+        defaults='<default><default class="arm"><joint range="-2 2"/><default class="wide"><joint limited="false"/>'
+                 '</default></default></default>',
+        l1='childclass="arm"', j1='axis="0 0 1"', j2='class="wide" axis="0 1 0" range="-3 3"'),
+    "degrees: hinge converted, slide not, ref too": dict(
+        compiler='angle="degree"', j1='axis="0 0 1" range="-90 45" ref="10"', j2='type="slide" axis="1 0 0" range="-0.1 0.2"'),
+    "default compiler angle is degree": dict(compiler="", j1='axis="0 0 1" range="-30 60"', j2='axis="0 1 0" range="-45 45"'),
+    "autolimits false, limited explicit": dict(
+        compiler='angle="radian" autolimits="false"', j1='axis="0 0 1" range="-1 1" limited="true"',
+        j2='axis="0 1 0" range="-1 1" limited="false"'),
+    "limited true from the main class": dict(
+        compiler='angle="radian" autolimits="false"', defaults='<default><joint limited="true"/></default>',
+        j1='axis="0 0 1" range="-1 1"', j2='axis="0 1 0" range="-0.4 0.3"'),
+    "no range, empty range": dict(j1='axis="0 0 1"', j2='axis="0 1 0" range="0 0"'),
+}
+
+
+def arm_xml(compiler='angle="radian"', defaults="", l1="", j1="", j2=""):
+    return ARM.format(compiler=compiler, defaults=defaults, l1=l1, j1=j1, j2=j2)
+
+
+@pytest.mark.parametrize("case", list(LIMIT_CASES))
+def test_joint_limits_are_mujocos(tmp_path, case):
+    """q_min/q_max are MuJoCo's jnt_range where jnt_limited, +-inf elsewhere (pinocchio's limits are
+    shifted by -ref and ignore limited="false"); q is MuJoCo's qpos (same poses)."""
+    file = tmp_path / "arm.xml"
+    file.write_text(arm_xml(**LIMIT_CASES[case]))
+    m = mujoco.MjModel.from_xml_path(str(file))
+    d = mujoco.MjData(m)
+    robot = Robot.from_mjcf(file)
+    limited = m.jnt_limited.astype(bool)
+    np.testing.assert_allclose(robot.q_min, np.where(limited, m.jnt_range[:, 0], -np.inf), rtol=1e-15, atol=0)
+    np.testing.assert_allclose(robot.q_max, np.where(limited, m.jnt_range[:, 1], np.inf), rtol=1e-15, atol=0)
+    np.testing.assert_array_equal(robot.model.lowerPositionLimit, robot.q_min)  # the pinocchio model agrees
+    np.testing.assert_array_equal(robot.model.upperPositionLimit, robot.q_max)
+    for q in ([0.0, 0.0], [0.4, -0.05], [-1.2, 0.15]):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        np.testing.assert_allclose(robot.fMc(q)[:3, 3], d.xpos[m.body("camera").id], atol=1e-12)
+
+
+@pytest.mark.parametrize("joints, message", [
+    (dict(j1='axis="0 0 1" limited="true"'), "j1.*lo < hi"),
+    (dict(compiler='angle="radian" autolimits="false"', j1='axis="0 0 1" range="-1 1"'), "j1.*autolimits"),
+    (dict(j1='axis="0 0 1" range="-1 1" limited="yes"'), "j1.*limited='yes'"),
+])
+def test_joint_limits_mujoco_refuses_are_refused(tmp_path, joints, message):
+    file = tmp_path / "arm.xml"
+    file.write_text(arm_xml(**{"j2": 'axis="0 1 0"', **joints}))
+    with pytest.raises(ValueError):
+        mujoco.MjModel.from_xml_path(str(file))
+    with pytest.raises(ModelError, match=message):
+        Robot.from_mjcf(file)
+
+
+ORIENTED = """<mujoco><compiler {compiler}/>
+<default><default class="tool"><site pos="0.01 -0.02 0.005" {site_default}/></default></default>
+<worldbody>
+<body name="l1" pos="0.1 0.2 0.3" {spec}><joint name="j1" axis="0.3 0 1" pos="0.05 0 0" range="-1 1"/>
+ <geom type="sphere" size="0.02" {spec}/><inertial pos="0 0 0.01" mass="1" diaginertia="0.01 0.02 0.03" {spec}/>
+ <body name="flange" pos="0.3 0 0.1" {spec}><joint name="j2" type="slide" axis="1 1 0" range="-0.1 0.1"/>
+  <geom type="box" size="0.02 0.01 0.01" pos="0 0.01 0" {spec}/>
+  <site name="tip" pos="0.01 0.02 0.03" {spec}/><site name="tool" class="tool"/>
+  <site name="rod" type="capsule" size="0.005" fromto="0.01 0.02 0.03 0.05 -0.01 0.1"/>
+  <body name="camera" pos="0 0 0.03" {spec}/></body></body></worldbody>
+<actuator><velocity joint="j1" kv="1" ctrlrange="-1 1"/><velocity joint="j2" kv="1" ctrlrange="-1 1"/></actuator></mujoco>"""
+
+SPECS = ['quat="0.9 0.1 0.3 -0.2"', 'euler="0.3 -0.5 1.1"', 'axisangle="1 2 3 0.7"', 'xyaxes="1 1 0 -1 1 0.3"',
+         'zaxis="0.2 0.5 1"']
+COMPILERS = ['angle="radian"', 'angle="radian" eulerseq="zyx"', 'angle="degree"', 'angle="radian" eulerseq="XYZ"',
+             'angle="radian" eulerseq="zXy"']
+
+
+def mujoco_pose(d, kind, i):
+    xpos, xmat = (d.xpos, d.xmat) if kind == "body" else (d.site_xpos, d.site_xmat)
+    return qs.spatial.pose(xmat[i].reshape(3, 3), xpos[i])
+
+
+@pytest.mark.parametrize("compiler", COMPILERS)
+@pytest.mark.parametrize("spec", SPECS)
+def test_every_orientation_specifier_reads_as_mujoco(tmp_path, compiler, spec):
+    """Bodies and sites oriented by each MJCF specifier (on bodies, geoms, inertials and sites), with
+    each angle unit and euler sequence (intrinsic, extrinsic, mixed), a site posed by its default class
+    and a site given by fromto: frame_pose equals MuJoCo's xpos/xmat after mj_forward."""
+    if "degree" in compiler:
+        spec = spec.replace("0.3 -0.5 1.1", "17 -29 63").replace("1 2 3 0.7", "1 2 3 40")
+    site_default = spec.replace("0.9 0.1 0.3 -0.2", "0.2 -0.7 0.1 0.4")
+    file = tmp_path / "oriented.xml"
+    file.write_text(ORIENTED.format(compiler=compiler, spec=spec, site_default=site_default))
+    m = mujoco.MjModel.from_xml_path(str(file))
+    d = mujoco.MjData(m)
+    robot = Robot.from_mjcf(file)
+    for q in ([0.3, 0.05], [-0.8, -0.07]):
+        d.qpos[:] = q
+        mujoco.mj_forward(m, d)
+        for kind, names in (("body", ("l1", "flange", "camera")), ("site", ("tip", "tool", "rod"))):
+            for name in names:
+                i = mujoco.mj_name2id(m, getattr(mujoco.mjtObj, f"mjOBJ_{kind.upper()}"), name)
+                np.testing.assert_allclose(robot.frame_pose(q, name), mujoco_pose(d, kind, i), atol=1e-12,
+                                           err_msg=f"{name} ({spec}, {compiler})")
+
+
+def test_orientation_mujoco_refuses_is_refused(tmp_path):
+    for spec, message in (('axisangle="0 0 0 1"', "axisangle axis is too small"),
+                          ('quat="1 0 0 0" euler="0 0 1"', "multiple orientation specifiers")):
+        file = tmp_path / "bad.xml"
+        file.write_text(ORIENTED.format(compiler='angle="radian"', spec=spec, site_default=""))
+        with pytest.raises(ValueError):
+            mujoco.MjModel.from_xml_path(str(file))
+        with pytest.raises(ModelError, match=message):
+            Robot.from_mjcf(file)
+
+
+FRAMED = """<mujoco><compiler angle="radian"/>
+<default><default class="arm"><joint axis="1 0 0" range="-0.7 0.9"/><site pos="0 0 0.05"/></default></default>
+<worldbody>
+ <frame pos="0 0 0.1" euler="0 0 0.3">
+  <body name="l1"><geom type="sphere" size="0.02"/>
+   <frame pos="0 0.1 0" zaxis="1 0 0"><joint name="j1" pos="0 0 0.02" axis="0 1 1" range="-1 1"/></frame>
+   <frame pos="0.3 0 0.1" quat="0.8 0.6 0 0" childclass="arm">
+    <frame pos="0 0.05 0" axisangle="0 1 1 0.4">
+     <body name="l2"><joint name="j2"/><geom type="capsule" size="0.01" fromto="0 0 0 0.1 0 0"/><site name="s2"/>
+      <body name="flange" pos="0.1 0 0"><body name="camera" pos="0 0 0.03"/></body>
+     </body>
+    </frame>
+    <site name="s1" quat="0 0 0 1"/>
+   </frame>
+  </body>
+ </frame>
+</worldbody>
+<actuator><velocity joint="j1" kv="1" ctrlrange="-1 1"/><velocity joint="j2" kv="1" ctrlrange="-1 1"/></actuator>
+</mujoco>"""
+
+
+def test_frame_elements_are_composed_as_mujoco_does(tmp_path):
+    """<frame> (at the world and in bodies, nested, with a childclass, around a joint): pinocchio drops
+    what is inside; the reader composes each frame into its children. Joints (order, limits from the
+    frame's childclass) and every body and site pose equal MuJoCo's."""
+    file = tmp_path / "framed.xml"
+    file.write_text(FRAMED)
+    m = mujoco.MjModel.from_xml_path(str(file))
+    d = mujoco.MjData(m)
+    robot = Robot.from_mjcf(file)
+    assert robot.joint_names == tuple(m.joint(i).name for i in range(m.njnt))
+    np.testing.assert_array_equal(robot.q_min, m.jnt_range[:, 0])
+    np.testing.assert_array_equal(robot.q_max, m.jnt_range[:, 1])
+    bodies = [m.body(i).name for i in range(1, m.nbody)]
+    sites = [m.site(i).name for i in range(m.nsite)]
+    rng = np.random.default_rng(3)
+    for q in [np.zeros(2)] + [rng.uniform(robot.q_min, robot.q_max) for _ in range(4)]:
+        d.qpos[:] = q
+        mujoco.mj_forward(m, d)
+        for kind, names in (("body", bodies), ("site", sites)):
+            for i, name in enumerate(names, start=1 if kind == "body" else 0):
+                np.testing.assert_allclose(robot.frame_pose(q, name), mujoco_pose(d, kind, i), atol=1e-12,
+                                           err_msg=name)
+
+
+# -- the mobile base reads its actuators and pan limits as Robot does ---------------------------------
+
+
+def mobile_variant(tmp_path, *replacements):
+    text = models.path("mobile_base").read_text()
+    for old, new in replacements:
+        assert old in text
+        text = text.replace(old, new)
+    file = tmp_path / "mobile.xml"
+    file.write_text(text)
+    return file
+
+
+def test_mobile_base_actuators_and_pan_limits_as_mujoco_reads_them(tmp_path):
+    from qpservo.mobile import MobileRobot
+
+    wheels = ('<velocity name="left_wheel" joint="left_wheel" kv="2" ctrlrange="-10 10" forcerange="-4 4"/>\n'
+              '    <velocity name="right_wheel" joint="right_wheel" kv="2" ctrlrange="-10 10" forcerange="-4 4"/>')
+    classed = ('<velocity name="left_wheel" joint="left_wheel" class="wheel"/>\n'
+               '    <velocity name="right_wheel" joint="right_wheel" class="wheel"/>')
+    wheel_class = '<default class="wheel"><velocity kv="2" ctrlrange="-8 8" forcerange="-4 4"/></default>\n  </default>'
+    pan = '<joint name="pan" type="hinge" axis="0 0 1" range="-1.5 1.5" armature="0.01"/>'
+    # the wheels' ctrlrange from a default class (was: "need <velocity> actuators with a ctrlrange")
+    file = mobile_variant(tmp_path, (wheels, classed), ("</default>\n  </default>", "</default>\n  " + wheel_class))
+    robot = MobileRobot.from_mjcf(file)
+    assert robot.wheel_speed_max == 8.0
+    np.testing.assert_allclose(robot.v_max[:2], [8 * 0.05, 2 * 8 * 0.05 / 0.26])
+    # a wheel gear: MuJoCo's wheel turns at ctrl / 2, the loop sends the wheel speed as ctrl
+    file = mobile_variant(tmp_path, ('joint="right_wheel" kv="2"', 'joint="right_wheel" kv="2" gear="2"'))
+    with pytest.raises(ModelError, match="'right_wheel'.*gear 2"):
+        MobileRobot.from_mjcf(file)
+    # the pan range is MuJoCo's (pinocchio shifts it by -ref, ignores limited="false")
+    for joint in (pan.replace('range=', 'ref="0.4" range='), pan.replace('range=', 'limited="false" range=')):
+        file = mobile_variant(tmp_path, (pan, joint))
+        m = mujoco.MjModel.from_xml_path(str(file))
+        robot = MobileRobot.from_mjcf(file)
+        j = m.joint("pan").id
+        lo, hi = m.jnt_range[j] if m.jnt_limited[j] else (-np.inf, np.inf)
+        assert (robot.q_min[2], robot.q_max[2]) == (lo, hi)

@@ -1,5 +1,7 @@
 """Robot Jacobians against MuJoCo and finite differences; twist transforms; argument checks."""
 
+import warnings
+
 import mujoco
 import numpy as np
 import pytest
@@ -8,6 +10,7 @@ from qpservo import models
 from qpservo.errors import (
     InvalidFrameError,
     InvalidShapeError,
+    InvalidValueError,
     ModelError,
     NonFiniteError,
     UnknownOptionError,
@@ -261,3 +264,71 @@ def test_limits_are_read_only(robots):
     robot = robots["panda"]
     with pytest.raises(ValueError):
         robot.q_min[0] = 0.0
+
+
+def test_frames_are_fixed_at_construction(robots):
+    """camera_frame / end_effector_frame / camera_fixed cannot be reassigned: the frame ids, eMc/cVe and
+    camera_fixed derive from them (an assignment used to move fMc but leave camera_jacobian, eJe and
+    eMc on the old frames)."""
+    robot = robots["panda_eye_to_hand"]
+    q = robot.q_home
+    J, eMc = robot.camera_jacobian(q), robot.eMc
+    for attr, value in (("camera_frame", "fixed_camera"), ("end_effector_frame", "marker0"), ("camera_fixed", True)):
+        with pytest.raises(AttributeError, match=rf"from_mjcf\(path, {attr}={value!r}\)"):
+            setattr(robot, attr, value)
+    assert (robot.camera_frame, robot.end_effector_frame, robot.camera_fixed) == ("camera", "flange", False)
+    np.testing.assert_array_equal(robot.camera_jacobian(q), J)
+    np.testing.assert_array_equal(robot.eMc, eMc)
+    # the way to another camera: a new Robot, every derived quantity bound to it
+    fixed = Robot.from_mjcf(models.path("panda_eye_to_hand"), camera_frame="fixed_camera")
+    np.testing.assert_array_equal(fixed.camera_jacobian(q), fixed.frame_jacobian(q, "fixed_camera"))
+    assert fixed.camera_fixed
+
+
+def test_q_of_complex_numbers_or_strings_is_refused(robots):
+    robot = robots["panda"]
+    q = robot.q_home
+    for bad in (q + 0j, (q + 1e-3j).tolist(), ["a"] * 7, [str(v) for v in q], np.array([1j] * 7, dtype=object),
+                [[0.0]] * 6 + [[0.0, 1.0]]):
+        for method in (robot.camera_jacobian, robot.eJe, robot.fMe, lambda q_: robot.frame_pose(q_, "flange")):
+            with warnings.catch_warnings():
+                warnings.simplefilter("error")  # no ComplexWarning on the way
+                with pytest.raises(InvalidValueError, match="q must hold real numbers"):
+                    method(bad)
+    # real numbers of any numeric dtype are still accepted
+    for good in (q.tolist(), q.astype(np.float32), np.zeros(7, dtype=int), np.array(q, dtype=object)):
+        np.testing.assert_allclose(robot.fMe(good), robot.fMe(np.asarray(good, dtype=float)))
+
+
+@pytest.mark.parametrize("actuator, defaults", [
+    ('<velocity name="drive" joint="j1" kv="1" gear="2" ctrlrange="-2 2"/>', ""),
+    ('<velocity name="drive" joint="j1" kv="1" class="geared" ctrlrange="-2 2"/>',
+     '<default><default class="geared"><general gear="2"/></default></default>'),
+])
+def test_velocity_actuator_with_a_gear_is_refused(tmp_path, actuator, defaults):
+    """MuJoCo's joint tracks ctrl / gear (ctrl = 2 settles at 1 rad/s): v_max read from the ctrlrange
+    and the simulator's ctrl = q_dot would both be off by the gear."""
+    xml = BASE.format(actuator=actuator).replace("<worldbody>", defaults + "<worldbody>")
+    (tmp_path / "r.xml").write_text(xml)
+    m = mujoco.MjModel.from_xml_path(str(tmp_path / "r.xml"))
+    assert m.actuator_gear[0, 0] == 2.0
+    with pytest.raises(ModelError, match="velocity actuator 'drive' of joint 'j1'.*gear 2"):
+        Robot.from_mjcf(tmp_path / "r.xml")
+    (tmp_path / "r.xml").write_text(BASE.format(actuator=actuator.replace('gear="2"', 'gear="1"')
+                                                .replace(' class="geared"', "")))
+    assert Robot.from_mjcf(tmp_path / "r.xml").v_max.tolist() == [2.0]
+    (tmp_path / "r.xml").write_text(BASE.format(actuator='<motor joint="j1" gear="50"/>'))  # torque: no v_max
+    assert Robot.from_mjcf(tmp_path / "r.xml").v_max.tolist() == [np.inf]
+
+
+def test_a_rotation_pinocchio_misreads_is_refused(tmp_path, monkeypatch):
+    """The last guard: without the pose rewrite, pinocchio builds a non-rotation from an axisangle with a
+    non-unit axis (|R^T R - I| = 11.9); from_mjcf refuses it instead of returning wrong poses."""
+    xml = BASE.format(actuator="").replace('<body name="flange" pos="0 0 0.2">',
+                                           '<body name="flange" pos="0 0 0.2" axisangle="1 2 3 0.7">')
+    (tmp_path / "r.xml").write_text(xml)
+    R = Robot.from_mjcf(tmp_path / "r.xml").frame_pose([0.0], "flange")[:3, :3]
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-14)
+    monkeypatch.setattr(models, "explicit_poses", lambda *args, **kwargs: None)
+    with pytest.raises(ModelError, match="'flange.*not one.*11.9"):
+        Robot.from_mjcf(tmp_path / "r.xml")
