@@ -197,3 +197,24 @@ def test_a_joint_driven_by_a_motor_is_refused():
     scene.data = mujoco.MjData(scene.model)
     with pytest.raises(ModelError, match="neither a <velocity> nor a <position>"):
         Actuation(scene, Robot.from_mjcf(models.path("panda")).joint_names)
+
+
+@pytest.mark.parametrize("actuator", [0, 1])  # a <velocity> and, made so, a <position> actuator
+def test_a_geared_actuator_is_refused(actuator):
+    import mujoco
+
+    from qpservo import models
+    from qpservo.errors import ModelError
+    from qpservo.robot import Robot
+    from qpservo.sim.loop import Actuation
+    from qpservo.sim.scene import Scene
+
+    scene = Scene("panda_four_points")
+    spec = mujoco.MjSpec.from_file(str(scene.path))
+    if actuator:
+        spec.actuators[actuator].set_to_position(kp=100.0)
+    spec.actuators[actuator].gear[0] = 2.0  # the joint would follow half the command
+    scene.model = spec.compile()
+    scene.data = mujoco.MjData(scene.model)
+    with pytest.raises(ModelError, match="has gear 2"):
+        Actuation(scene, Robot.from_mjcf(models.path("panda")).joint_names)

@@ -112,6 +112,12 @@ def _actuator_kind(m, a: int, joint: str, scene_name: str) -> str:
     kp, bias ``-kp q``, damping ``-kv qdot`` allowed) of actuator ``a``; :class:`ModelError` for any
     other (a ``<motor>``: a rad/s command would act as a torque)."""
     gain, bias = m.actuator_gainprm[a], m.actuator_biasprm[a]
+    gear = float(m.actuator_gear[a, 0])
+    if gear != 1.0:  # the loop sends rad/s or rad to the actuator as they are
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"#{a}"
+        raise ModelError(f"joint {joint!r} of scene {scene_name}: its actuator {name!r} has gear {gear:g}; the "
+                         "simulator sends joint velocities [rad/s] and positions [rad] as they are (gear 1), "
+                         f"so the joint would follow the command divided by {gear:g}")
     if (m.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED and m.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_AFFINE
             and gain[0] > 0 and bias[0] == 0):
         if bias[1] == -gain[0]:
