@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._compiled import compiled
+
 
 @dataclass(frozen=True)
 class RowBlock:
@@ -178,26 +180,65 @@ class QPProblem:
         """
         missing = (z is None and self.G.shape[0] > 0) or (y is None and self.A.shape[0] > 0)
         x, z, y, z_box = self._multipliers(x, z, y, z_box)
-        Hx = self.H @ x
-        Gz, Ay = self.G.T @ z, self.A.T @ y
-        dual_terms = [_norm(Hx), _norm(self.c), _norm(Gz), _norm(Ay), _norm(z_box)]
-        gap_terms = [float(x @ Hx), float(self.c @ x), float(self.b @ y)]
-        sides = [_norm(self.b)]
-        for side, part in ((self.h, np.maximum(z, 0.0)), (self.h_lower, np.minimum(z, 0.0)),
-                           (self.ub, np.maximum(z_box, 0.0)), (self.lb, np.minimum(z_box, 0.0))):
-            finite = np.isfinite(side)
-            sides.append(_norm(side[finite]))
-            gap_terms.append(float(side[finite] @ part[finite]))
-        primal = self.primal_residual(x) / (1.0 + max(sides))
-        if missing:
-            return primal, np.inf, np.inf
-        dual = _norm(Hx + self.c + Gz + Ay + z_box) / (1.0 + max(dual_terms))
-        gap = abs(sum(gap_terms)) / (1.0 + max(abs(t) for t in gap_terms))
-        return primal, dual, gap
+        primal, dual, gap = _scaled_residuals(np.ascontiguousarray(self.H, dtype=float), self.c, self.G,
+                                              self.h, self.h_lower, self.A, self.b, self.lb, self.ub, x, z,
+                                              y, z_box)
+        return (primal, np.inf, np.inf) if missing else (primal, dual, gap)
 
 
-def _norm(v) -> float:
-    return float(np.max(np.abs(v), initial=0.0))
+@compiled
+def _scaled_residuals(H, c, G, h, h_lower, A, b, lb, ub, x, z, y, z_box):
+    """:meth:`QPProblem.scaled_residuals` in one pass over the data (float64 arrays)."""
+    nx, m, p = x.shape[0], G.shape[0], A.shape[0]
+    violation, sides = 0.0, 0.0
+    xHx = cx = by = gap_h = gap_hl = gap_ub = gap_lb = 0.0
+    r = np.empty(nx)  # H x + c + G^T z + A^T y + z_box
+    n_Hx = n_c = n_Gz = n_Ay = n_zb = 0.0
+    for i in range(nx):
+        hx = 0.0
+        for j in range(nx):
+            hx += H[i, j] * x[j]
+        xHx += x[i] * hx
+        cx += c[i] * x[i]
+        n_Hx, n_c, n_zb = max(n_Hx, abs(hx)), max(n_c, abs(c[i])), max(n_zb, abs(z_box[i]))
+        r[i] = hx + c[i] + z_box[i]
+        violation = max(violation, lb[i] - x[i], x[i] - ub[i])
+        if abs(ub[i]) < np.inf:
+            sides = max(sides, abs(ub[i]))
+            gap_ub += ub[i] * max(z_box[i], 0.0)
+        if abs(lb[i]) < np.inf:
+            sides = max(sides, abs(lb[i]))
+            gap_lb += lb[i] * min(z_box[i], 0.0)
+    Gz = np.zeros(nx)
+    for k in range(m):
+        gx = 0.0
+        for j in range(nx):
+            gx += G[k, j] * x[j]
+            Gz[j] += G[k, j] * z[k]
+        violation = max(violation, gx - h[k], h_lower[k] - gx)
+        if abs(h[k]) < np.inf:
+            sides = max(sides, abs(h[k]))
+            gap_h += h[k] * max(z[k], 0.0)
+        if abs(h_lower[k]) < np.inf:
+            sides = max(sides, abs(h_lower[k]))
+            gap_hl += h_lower[k] * min(z[k], 0.0)
+    Ay = np.zeros(nx)
+    for k in range(p):
+        ax = 0.0
+        for j in range(nx):
+            ax += A[k, j] * x[j]
+            Ay[j] += A[k, j] * y[k]
+        violation = max(violation, abs(ax - b[k]))
+        sides = max(sides, abs(b[k]))
+        by += b[k] * y[k]
+    stationarity = 0.0
+    for j in range(nx):
+        n_Gz, n_Ay = max(n_Gz, abs(Gz[j])), max(n_Ay, abs(Ay[j]))
+        stationarity = max(stationarity, abs(r[j] + Gz[j] + Ay[j]))
+    dual_scale = max(n_Hx, n_c, n_Gz, n_Ay, n_zb)
+    total = xHx + cx + by + gap_h + gap_hl + gap_ub + gap_lb
+    gap_scale = max(abs(xHx), abs(cx), abs(by), abs(gap_h), abs(gap_hl), abs(gap_ub), abs(gap_lb))
+    return violation / (1.0 + sides), stationarity / (1.0 + dual_scale), abs(total) / (1.0 + gap_scale)
 
 
 #: The fields :attr:`QPProblem.stacked` holds (assigning one drops it).
