@@ -92,19 +92,37 @@ def as_vector(name: str, value) -> np.ndarray:
 
 
 @compiled
-def _pose_defects(M) -> tuple[float, float, float]:
-    """``(max |R R^T - I|, max |M[3] - (0, 0, 0, 1)|, det R)`` of a finite (4, 4) matrix M (rotation
-    block R)."""
+def _rotation_defects(M) -> tuple[float, float]:
+    """``(max |R R^T - I|, det R)`` of the top-left (3, 3) block R of a finite matrix M."""
     rotation = 0.0
     for i in range(3):
         for j in range(3):
             dot = M[i, 0] * M[j, 0] + M[i, 1] * M[j, 1] + M[i, 2] * M[j, 2]
             rotation = max(rotation, abs(dot - (1.0 if i == j else 0.0)))
-    row = max(abs(M[3, 0]), abs(M[3, 1]), abs(M[3, 2]), abs(M[3, 3] - 1.0))
     det = (M[0, 0] * (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1])
            - M[0, 1] * (M[1, 0] * M[2, 2] - M[1, 2] * M[2, 0])
            + M[0, 2] * (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0]))
+    return rotation, det
+
+
+@compiled
+def _pose_defects(M) -> tuple[float, float, float]:
+    """``(max |R R^T - I|, max |M[3] - (0, 0, 0, 1)|, det R)`` of a finite (4, 4) matrix M (rotation
+    block R)."""
+    rotation, det = _rotation_defects(M)
+    row = max(abs(M[3, 0]), abs(M[3, 1]), abs(M[3, 2]), abs(M[3, 3] - 1.0))
     return rotation, row, det
+
+
+def as_rotation(name: str, R, tol: float = 1e-5) -> np.ndarray:
+    """Return ``R`` as a finite (3, 3) rotation matrix: orthonormal to ``tol`` and determinant +1 (no
+    reflection); :class:`~qpservo.errors.InvalidShapeError` naming the defects otherwise."""
+    R = as_finite(name, R, shape=(3, 3))
+    defect, det = _rotation_defects(R)
+    if defect > tol or det <= 0.0:
+        raise InvalidShapeError(f"{name} must be a rotation matrix (orthonormal to {tol:g}, determinant +1), got "
+                                f"max |R R^T - I| = {defect:.3g}, determinant {det:.6g}: {R.tolist()}")
+    return R
 
 
 def as_pose(name: str, M) -> np.ndarray:

@@ -60,13 +60,6 @@ from .robot import _FLOAT, _actuated_joints, _build_pinocchio, _check_rotations,
 _E3 = np.array([0.0, 0.0, 1.0])
 
 
-def _actuator_ranges(root: ET.Element, defaults: models.Defaults, file: Path) -> dict[str, float]:
-    """``min(-lo, hi)`` of the ``ctrlrange`` of every ``<velocity>`` actuator, by joint [rad/s], read as
-    :class:`~qpservo.robot.Robot` reads it (default classes, ``ctrllimited``; a gear other than 1
-    refused: the simulator sends the wheel speeds as ``ctrl``)."""
-    return _actuated_joints(root, defaults, file)[1]
-
-
 def _find_body(root: ET.Element, name: str) -> ET.Element:
     for body in root.iter("body"):
         if body.get("name") == name:
@@ -160,7 +153,7 @@ class MobileRobot:
         root = models.load_mjcf(file)
         defaults, compiler = models.Defaults(root), models.compiler(root, file)
         models.explicit_poses(root, defaults, compiler, file)  # <frame>, euler, axisangle as MuJoCo reads them
-        limits = _actuator_ranges(root, defaults, file)
+        limits = _actuated_joints(root, defaults, file)[1]  # v_max by joint [rad/s], as Robot reads it
         joint_limits = models.joint_limits(root, defaults, compiler, file)
         base = _find_body(root, base_body)
         wheel_bodies = [_find_body(base, w) for w in wheels]

@@ -210,7 +210,7 @@ def compiler(root: ET.Element, where: object = "the MJCF") -> Compiler:
 
 _ORIENTATIONS = ("quat", "axisangle", "euler", "xyaxes", "zaxis")
 _SIZES = {"quat": 4, "axisangle": 4, "euler": 3, "xyaxes": 6, "zaxis": 3, "pos": 3, "axis": 3, "dir": 3,
-          "fromto": 6, "fullinertia": 6}
+          "fromto": 6, "fullinertia": 6, "range": 2}
 _EPS = 1e-14  # MuJoCo's mjEPS: a shorter axis is refused
 
 
@@ -489,8 +489,8 @@ def joint_limits(root: ET.Element, defaults: Defaults | None = None, comp: Compi
             return
         limited = defaults.get(element, "limited", active) or "auto"
         text = defaults.get(element, "range", active)
-        values = [float(t) for t in text.split()] if text else [0.0, 0.0]
-        if limited not in ("true", "false", "auto") or len(values) != 2:
+        values = _numbers(element, "range", text, where) if text else np.zeros(2)
+        if limited not in ("true", "false", "auto"):
             raise ModelError(f"joint {name!r} in {where}: limited={limited!r} range={text!r} (MuJoCo takes "
                              'limited "true", "false" or "auto" and a range of 2 numbers)')
         if limited == "auto":

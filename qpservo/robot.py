@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import models
-from ._validation import all_finite, as_finite, as_pose, positive_limits
+from ._validation import all_finite, as_finite, as_pose, as_rotation, positive_limits
 from .errors import (
     InvalidFrameError,
     InvalidShapeError,
@@ -222,13 +222,11 @@ def _check_rotations(model: pin.Model, file: Path) -> None:
     placements = [(f"joint {model.names[i]!r}", model.jointPlacements[i]) for i in range(1, model.njoints)]
     placements += [(f"frame {f.name!r}", f.placement) for f in model.frames]
     for what, placement in placements:
-        R = np.asarray(placement.rotation)
-        defect = float(np.abs(R.T @ R - np.eye(3)).max())
-        if defect > 1e-9 or np.linalg.det(R) <= 0.0:
-            raise ModelError(
-                f"pinocchio read a placement of {what} in {file} whose rotation is not one (|R^T R - I| = "
-                f"{defect:.3g}, det {np.linalg.det(R):.3g}): an orientation of the MJCF that it misreads"
-            )
+        try:
+            as_rotation(f"the rotation of {what}", np.asarray(placement.rotation), tol=1e-9)
+        except InvalidShapeError as exc:
+            raise ModelError(f"pinocchio read a placement in {file} that is not a rigid motion, an orientation "
+                             f"of the MJCF that it misreads: {exc}") from None
 
 
 def _real_array(value) -> np.ndarray:
@@ -247,18 +245,16 @@ def _real_array(value) -> np.ndarray:
     return arr.astype(float, copy=False)
 
 
-def _read_only(name: str, doc: str) -> property:
-    """A property fixed at construction: assigning it raises an :class:`AttributeError` that says how
-    to get another one (the frame ids, hand-eye transform and ``camera_fixed`` derive from it)."""
+def _read_only(name: str, doc: str, remedy: str) -> property:
+    """A property fixed at construction: assigning it raises an :class:`AttributeError` that names the
+    value and says how to get another one (``remedy``, formatted with the assigned ``value``)."""
 
     def get(self):
         return getattr(self, "_" + name)
 
     def refuse(self, value):
-        raise AttributeError(
-            f"Robot.{name} is fixed at construction (the frame ids, the hand-eye transform eMc/cVe and "
-            f"camera_fixed derive from it): build another Robot, e.g. Robot.from_mjcf(path, {name}={value!r})"
-        )
+        raise AttributeError(f"Robot.{name} is fixed at construction (the frame ids, the hand-eye transform "
+                             f"eMc/cVe and camera_fixed derive from the frames), got {value!r}: {remedy.format(value=value)}")
 
     return property(get, refuse, doc=doc)
 
@@ -334,9 +330,12 @@ class Robot:
         for a in (self.q_min, self.q_max, self.v_max, self.q_home):
             a.setflags(write=False)
 
-    camera_frame = _read_only("camera_frame", "Camera frame ``c`` (body or site), or None (read-only).")
-    end_effector_frame = _read_only("end_effector_frame", "End-effector frame ``e`` (body or site) (read-only).")
-    camera_fixed = _read_only("camera_fixed", "Whether no joint moves the camera frame (read-only).")
+    camera_frame = _read_only("camera_frame", "Camera frame ``c`` (body or site), or None (read-only).",
+                              "build another Robot, e.g. Robot.from_mjcf(path, camera_frame={value!r})")
+    end_effector_frame = _read_only("end_effector_frame", "End-effector frame ``e`` (body or site) (read-only).",
+                                    "build another Robot, e.g. Robot.from_mjcf(path, end_effector_frame={value!r})")
+    camera_fixed = _read_only("camera_fixed", "Whether no joint moves the camera frame (read-only).",
+                              "it follows from camera_frame: build a Robot with another camera_frame")
 
     @classmethod
     def from_mjcf(

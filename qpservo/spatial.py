@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from ._validation import as_finite, as_pose
-from .errors import InvalidShapeError, InvalidValueError, NonFiniteError
+from ._validation import as_finite, as_pose, as_rotation
+from .errors import InvalidValueError, NonFiniteError
 
 
 def skew(w) -> np.ndarray:
@@ -96,10 +96,4 @@ def theta_u(R) -> np.ndarray:
         InvalidShapeError: ``R`` not (3, 3), not orthonormal (to 1e-5) or a reflection (det -1).
         NonFiniteError: ``R`` not finite.
     """
-    R = as_finite("R", R, shape=(3, 3))
-    defect = float(np.abs(R @ R.T - np.eye(3)).max())
-    det = float(np.linalg.det(R))
-    if defect > 1e-5 or det <= 0.0:
-        raise InvalidShapeError(f"R must be a rotation matrix (orthonormal to 1e-5, determinant +1), got "
-                                f"max |R R^T - I| = {defect:.3g}, determinant {det:.6g}: {R.tolist()}")
-    return pin.log3(R)
+    return pin.log3(as_rotation("R", R))

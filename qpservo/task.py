@@ -247,18 +247,14 @@ class VisualTask:
                 return feature.interaction_matrix()
             if kind == "desired":
                 return desired.interaction_matrix()
-            if kind == "mean":
-                return 0.5 * (feature.interaction_matrix() + desired.interaction_matrix())
-            raise UnknownOptionError("interaction matrix kind", kind, INTERACTION_KINDS)
+            return 0.5 * (feature.interaction_matrix() + desired.interaction_matrix())  # "mean" (the setter checks)
         self._require_features()
         if kind == "current":
             blocks = [f.interaction_matrix() for f, _ in pairs]
         elif kind == "desired":
             blocks = [d.interaction_matrix() for _, d in pairs]
-        elif kind == "mean":
+        else:  # "mean" (the setter refuses any other kind)
             blocks = [0.5 * (f.interaction_matrix() + d.interaction_matrix()) for f, d in pairs]
-        else:  # the setter refuses other names; a bypassed one is refused here, not read as "mean"
-            raise UnknownOptionError("interaction matrix kind", kind, INTERACTION_KINDS)
         return np.vstack(blocks)
 
     def features(self, kind: type[Feature]) -> list[Feature]:

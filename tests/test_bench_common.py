@@ -51,9 +51,6 @@ def test_interleaved_results_are_the_timed_calls_only(monkeypatch):
         # start of each of the 4 blocks) are not
         indices = [i for _, _, i in results[name]]
         assert indices == sorted(indices) and calls[name] == 23 + common.first_warm_up_calls(3) + 4 * 2
-    kept = []
-    t = common.timings(fn("a"), 7, warmup=2, results=kept)
-    assert len(t) == len(kept) == 7 and all(timed for _, timed, _ in kept)
 
 
 def test_the_one_step_rows_keep_the_timed_calls_steps(monkeypatch):
@@ -124,11 +121,6 @@ def test_the_first_warm_up_holds_the_compile(monkeypatch, warmup):
     assert state["started"] == 2 and state["waits"] >= 1
     assert len(t["f"]) == len(results["f"]) == 100 and not any(results["f"]) and not any(results["g"])
     assert nf[0] >= 33 + 100 and ng[0] >= 33 + 100
-    state, make = fake_compile(monkeypatch)
-    h, _ = make()
-    kept = []
-    common.timings(h, 50, warmup=warmup, results=kept)
-    assert state["started"] == 1 and len(kept) == 50 and not any(kept)
 
 
 def test_the_budget_is_cut_at_the_last_warm_up_pass(monkeypatch):
@@ -138,9 +130,6 @@ def test_the_budget_is_cut_at_the_last_warm_up_pass(monkeypatch):
     f, _ = make()
     t = common.interleaved({"f": f}, 2000, warmup=50, budget_s=1.0)["f"]
     assert len(t) == 2000
-    _, make = fake_compile(monkeypatch, wait_s=0.4)
-    g, _ = make()
-    assert len(common.timings(g, 2000, warmup=50, budget_s=1.0)) == 2000
 
 
 def test_no_timed_call_runs_while_a_composed_step_compiles(tmp_path):

@@ -428,6 +428,8 @@ def test_joint_limits_are_mujocos(tmp_path, case):
     (dict(j1='axis="0 0 1" limited="true"'), "j1.*lo < hi"),
     (dict(compiler='angle="radian" autolimits="false"', j1='axis="0 0 1" range="-1 1"'), "j1.*autolimits"),
     (dict(j1='axis="0 0 1" range="-1 1" limited="yes"'), "j1.*limited='yes'"),
+    (dict(j1='axis="0 0 1" range="-1 a"'), "j1.*range='-1 a' must be 2 numbers"),
+    (dict(j1='axis="0 0 1" range="0 1 2"'), "j1.*range='0 1 2' must be 2 numbers"),
 ])
 def test_joint_limits_mujoco_refuses_are_refused(tmp_path, joints, message):
     file = tmp_path / "arm.xml"

@@ -273,9 +273,11 @@ def test_frames_are_fixed_at_construction(robots):
     robot = robots["panda_eye_to_hand"]
     q = robot.q_home
     J, eMc = robot.camera_jacobian(q), robot.eMc
-    for attr, value in (("camera_frame", "fixed_camera"), ("end_effector_frame", "marker0"), ("camera_fixed", True)):
+    for attr, value in (("camera_frame", "fixed_camera"), ("end_effector_frame", "marker0")):
         with pytest.raises(AttributeError, match=rf"from_mjcf\(path, {attr}={value!r}\)"):
             setattr(robot, attr, value)
+    with pytest.raises(AttributeError, match="got True: it follows from camera_frame"):
+        robot.camera_fixed = True  # no from_mjcf argument sets it
     assert (robot.camera_frame, robot.end_effector_frame, robot.camera_fixed) == ("camera", "flange", False)
     np.testing.assert_array_equal(robot.camera_jacobian(q), J)
     np.testing.assert_array_equal(robot.eMc, eMc)
@@ -330,5 +332,5 @@ def test_a_rotation_pinocchio_misreads_is_refused(tmp_path, monkeypatch):
     R = Robot.from_mjcf(tmp_path / "r.xml").frame_pose([0.0], "flange")[:3, :3]
     np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-14)
     monkeypatch.setattr(models, "explicit_poses", lambda *args, **kwargs: None)
-    with pytest.raises(ModelError, match="'flange.*not one.*11.9"):
+    with pytest.raises(ModelError, match="not a rigid motion.*'flange.*11.9"):
         Robot.from_mjcf(tmp_path / "r.xml")

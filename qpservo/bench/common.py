@@ -125,24 +125,13 @@ def _budgeted(repeats: int, per_call_s: float, budget_s: float | None) -> int:
     return max(min(repeats, int(budget_s / max(per_call_s, 1e-9))), min(repeats, 20))
 
 
-def timings(fn, repeats: int, warmup: int = 50, budget_s: float | None = None, results: list | None = None,
-            first: bool = True) -> np.ndarray:
-    """Per-call wall times [us] of ``fn()`` after a :func:`warm_up` of ``warmup`` untimed calls (a
-    ``first`` warm-up: at least :func:`first_warm_up_calls`). With ``budget_s`` the number of timed
-    calls is cut so that they take about that long (at least 20 calls), at the per-call cost of the
-    warm-up's last pass (a compile's wait and the pass before it do not count). ``results``: a list
-    that receives the return values of the timed calls, in order (not those of the warm-up calls)."""
-    per_call = warm_up((fn,), warmup, first)
-    if composed.compiling():  # started by a call the warm-up did not make (warmup=0, first=False)
-        composed.wait_for_compiles()
-    return _timed(fn, _budgeted(repeats, per_call, budget_s), results) * 1e-3
-
-
 def interleaved(fns: dict, repeats: int, blocks: int = 10, warmup: int = 50,
                 budget_s: float | None = None, results: dict | None = None, first: bool = True) -> dict:
-    """:func:`timings` of several functions in ``blocks`` alternating blocks (``repeats`` calls each in
-    all; with ``budget_s``, fewer so that all take about that long, at least 20 each, at the cost of
-    a round in the last pass of the first warm-up): ``{name: times [us]}``.
+    """Per-call wall times [us] (``time.perf_counter_ns`` around each call) of several functions, timed
+    in ``blocks`` alternating blocks (``repeats`` calls each in all; with ``budget_s``, fewer so that
+    all take about that long, at least 20 each, at the cost of a round in the last pass of the first
+    warm-up: a compile's wait and the pass before it do not count): ``{name: times [us]}``. One
+    function is ``interleaved({"f": fn}, ...)["f"]``.
 
     A :func:`warm_up` of ``warmup`` calls of each function comes first (``first``: at least
     :func:`first_warm_up_calls`), then 2 untimed calls of each function at the start of each block.

@@ -35,7 +35,7 @@ import numpy as np
 
 from .._validation import as_finite, positive_depth
 from ..errors import InvalidShapeError, InvalidValueError, UnknownOptionError
-from .base import Feature
+from .base import Feature, wrap_angle
 from .geometry import inverse_depth_plane, polygon_plane, project_polygon
 from .projection import transform_points
 
@@ -401,9 +401,9 @@ class MomentCenter(MomentArea):
 
 def _half_turn(e: np.ndarray, index: int, symmetric: bool) -> np.ndarray:
     """``e`` with its alpha component ``e[index]`` [rad] wrapped to [-pi/2, pi/2) when ``symmetric``
-    (an orientation defined modulo pi)."""
+    (an orientation defined modulo pi: :func:`~qpservo.features.base.wrap_angle` of twice the angle)."""
     if symmetric:
-        e[index] = (e[index] + 0.5 * np.pi) % np.pi - 0.5 * np.pi
+        e[index] = 0.5 * wrap_angle(2.0 * e[index])
     return e
 
 

@@ -17,7 +17,7 @@ from typing import ClassVar
 import numpy as np
 import pinocchio as pin
 
-from .._validation import as_finite, as_pose
+from .._validation import as_finite, as_pose, as_rotation
 from ..errors import InvalidShapeError, QpServoError, UnknownOptionError
 from .base import Feature
 
@@ -28,9 +28,7 @@ def _rotation(name: str, M) -> np.ndarray:
     if arr.shape == (4, 4):
         return as_pose(name, arr)[:3, :3].copy()
     if arr.shape == (3, 3):
-        if not np.allclose(arr @ arr.T, np.eye(3), atol=1e-6) or np.linalg.det(arr) <= 0.0:
-            raise InvalidShapeError(f"{name} must be a rotation matrix (orthonormal, det +1)")
-        return arr.copy()
+        return as_rotation(name, arr).copy()
     raise InvalidShapeError(
         f"{name} must be a (4, 4) pose or a (3, 3) rotation, got shape {arr.shape}"
     )

@@ -326,9 +326,6 @@ def pixels_at_rows(rho: float, theta: float, camera: PinholeCamera, rows_px) -> 
     return np.column_stack([camera.u0 + camera.px * x, rows_px])
 
 
-_pixels_at_rows = pixels_at_rows  # its former name
-
-
 def run_mobile_servo(
     scene: Scene,
     robot: MobileRobot,
