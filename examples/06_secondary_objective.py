@@ -5,8 +5,8 @@ lambda = 1.0 [1/s], posture weight 1e-2, 50 Hz, geometric measurements by defaul
 The desired image needs joint 7 past its upper limit unless the arm's self-motion takes over the
 rotation about the optical axis; the start is 0.21 rad from that limit (see ``panda_secondary`` in
 qpservo/sim/scenarios.py). Prints the worst joint-limit margin [rad] of each law: the classic law runs
-joint 7 into its limit and stalls, the joint-limit avoidance comes within a few hundredths of a radian
-of it, the QP law keeps its start margin."""
+joint 7 into its limit and stalls, the joint-limit avoidance comes within 0.11 rad of it (half its
+0.21 rad start margin), the QP law keeps its start margin."""
 
 from __future__ import annotations
 

@@ -15,7 +15,7 @@ Every control step calls ``mink.solve_ik`` (DAQP, damping mu = 1e-4) with
 From the start of ``panda_pbvs`` (camera rotated 145 deg, marker off-centre) the straight PBVS path
 drives the marker corners out of the image (in image mode the detector loses the marker at 0.1 s and
 the run stops after 1 s without a measurement); with the field-of-view limit they stay 20 px inside
-the image (21.1 px at worst here) and the servo converges (below 1 px at 5.4 s, 0.23 px at 8 s). That
+the image (21.1 px at worst here) and the servo converges (below 1 px at 5.46 s, 0.23 px at 8 s). That
 detour brings the camera to the ball, and the collision limit holds it 1.9 cm away at the closest
 (the velocity actuators lag the command by a few mm; without the limit the housing hits the ball).
 Writes ``07_mink_fov.png`` (image trajectories, errors, camera twist, joints), ``07_mink_fov_obstacle.png``

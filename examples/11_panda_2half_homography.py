@@ -12,7 +12,7 @@ Runs: the model-based QP law; the homography's QP and classic laws; the same two
 half the true depth (700 steps). Writes the plot and the metrics JSON (converged, final error,
 violations) to --out. Measured in image mode (rendered frames, OpenCV's ArUco corners):
 
-- pose QP, homography QP and classic: converged at 5.98, 5.96 and 5.96 s, 0.25 px, no frame lost, no
+- pose QP, homography QP and classic: converged at 5.98 s, 0.25 px, no frame lost, no
   field-of-view or joint violation (the corners 67.5 px inside the image at worst);
 - Z* / 2: the translational columns of L are doubled, the camera translates too little while it turns;
   the classic law's corners reach the image border and the detector loses the marker 0.7 s in (the

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from qpservo._validation import positive_int
+
 HERE = Path(__file__).resolve().parent
 
 
@@ -15,7 +17,7 @@ def parser(description: str, mode: str = "geometric", steps: int | None = None,
     p = argparse.ArgumentParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter
                                 if raw_description else argparse.HelpFormatter)
     p.add_argument("--out", default=str(HERE / "out"), help="output folder (default: examples/out)")
-    p.add_argument("--steps", type=int, default=steps,
+    p.add_argument("--steps", type=positive_int, default=steps,
                    help="control steps (default: the scenario's)" if steps is None else f"control steps (default {steps})")
     p.add_argument("--mode", default=mode, choices=["geometric", "image"], help=f"{mode_help} (default: {mode})")
     return p

@@ -192,3 +192,26 @@ def ordered_bounds(name: str, lower, upper) -> tuple[np.ndarray, np.ndarray]:
             f"{np.atleast_1d(lower)[bad]} > {np.atleast_1d(upper)[bad]}"
         )
     return lower, upper
+
+
+def _integer_argument(text: str, minimum: int, what: str) -> int:
+    import argparse
+
+    try:
+        value = int(text)
+    except (TypeError, ValueError):
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"must be {what}, got {value}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """argparse ``type`` of a count option (``--steps``, ``--trials``, ``--repeats``, ...): an integer
+    >= 1 (argparse then prints the option and the bad value, without a traceback)."""
+    return _integer_argument(text, 1, "an integer >= 1")
+
+
+def non_negative_int(text: str) -> int:
+    """argparse ``type`` of ``--seed``: an integer >= 0 (numpy's generators take no negative seed)."""
+    return _integer_argument(text, 0, "an integer >= 0")

@@ -14,7 +14,7 @@ import argparse
 import importlib
 import importlib.util
 
-from .common import non_negative_int, positive_int
+from .._validation import non_negative_int, positive_int
 
 #: Suite names in the order ``qpservo bench --help`` lists them (a suite whose module is absent is
 #: not offered).

@@ -179,28 +179,6 @@ def summary(t, shift: float = 10.0) -> dict:
 
 
 
-def _integer(text: str, minimum: int, what: str) -> int:
-    import argparse
-
-    try:
-        value = int(text)
-    except (TypeError, ValueError):
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < minimum:
-        raise argparse.ArgumentTypeError(f"must be {what}, got {value}")
-    return value
-
-
-def positive_int(text: str) -> int:
-    """argparse ``type`` of a count option (``--trials``, ``--repeats``, ``--export-every``): an integer >= 1."""
-    return _integer(text, 1, "an integer >= 1")
-
-
-def non_negative_int(text: str) -> int:
-    """argparse ``type`` of ``--seed``: an integer >= 0 (numpy's generators take no negative seed)."""
-    return _integer(text, 0, "an integer >= 0")
-
-
 def int_option(args, name: str, default: int, minimum: int = 1) -> int:
     """The integer option ``args.<name>``: ``default`` when absent or ``None`` (never in place of a
     0 given); raises :class:`~qpservo.errors.InvalidValueError` (the CLI prints it without a

@@ -588,7 +588,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The suite's own options: ``--export DIR`` and ``--export-every K``."""
     parser.add_argument("--export", default=None, metavar="DIR",
                         help="solvers suite: write the reference runs' QPs as qpsolvers Problem files into DIR")
-    from .common import positive_int
+    from .._validation import positive_int
 
     parser.add_argument("--export-every", type=positive_int, default=1, metavar="K",
                         help="solvers suite: with --export, every K-th step's problem (an integer >= 1; default 1: all)")

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from .._validation import positive_int
 from ..bench.common import write_json
 from .metrics import format_table
 from .plots import KIND_NOTES, plot_runs
@@ -31,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mode", default=DEFAULTS["mode"], choices=["geometric", "image"],
                         help="measurements: rendered images + OpenCV, or true projection (default: image)")
     parser.add_argument("--out", default=DEFAULTS["out"], help="output folder (default: ./out)")
-    parser.add_argument("--steps", type=int, default=None, help="control steps (default: the scenario's)")
+    parser.add_argument("--steps", type=positive_int, default=None, help="control steps (default: the scenario's)")
     parser.add_argument("--no-video", dest="video", action="store_false", help="skip the video")
 
 
@@ -42,7 +43,7 @@ def main(args: argparse.Namespace | None = None) -> int:
         opts.update({k: v for k, v in vars(args).items() if k in DEFAULTS})
     sc = scenario(opts["scenario"])
     laws = list(BOTH) if opts["law"] == "both" else [opts["law"]]
-    steps = opts["steps"] or sc.steps
+    steps = sc.steps if opts["steps"] is None else opts["steps"]
     out = Path(opts["out"])
     out.mkdir(parents=True, exist_ok=True)
     print(f"scenario {sc.name}: {sc.description}")
