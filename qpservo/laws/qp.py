@@ -33,7 +33,7 @@ from ..qp.assembly import QPAssembly
 from ..qp.context import StepContext, feedforward_term
 from ..qp.fallback import clip_to_box, safe_command, used_slack
 from ..qp.lexicographic import SecondLevel, regularize_level1
-from ..qp.limits.base import Limit
+from ..qp.limits.base import BoxLimit, Limit
 from ..qp.objectives.base import Objective, as_weight
 from ..qp.objectives.damping import DampingObjective
 from ..qp.objectives.visual import VisualObjective
@@ -482,14 +482,25 @@ class QPLaw:
 
     def _stopped(self, ctx: StepContext, t0: float, reason: str) -> QPStep:
         """The safe stop of a step that must not servo: the last command decayed and clipped to the
-        hard box of this state (built, not solved)."""
-        assembly = self._assembly(False)
-        assembly.build(ctx)  # the hard box of this state
-        q_dot = safe_command(self.q_dot_prev, self._safe_decay, *assembly.hard_box)
+        hard box of this state (built, not solved; with nothing measured, when the objectives have no
+        rows to build, the hard box limits' own bounds, and no problem)."""
+        if getattr(ctx.task, "pairs", None) == []:  # every measurement lost
+            lb, ub = np.full(ctx.nv, -np.inf), np.full(ctx.nv, np.inf)
+            for limit in self._limits:
+                if isinstance(limit, BoxLimit) and not limit.soft:
+                    lo, up = limit.compute_bounds(ctx, self._dt)
+                    np.maximum(lb, lo, out=lb)
+                    np.minimum(ub, up, out=ub)
+            snapshot = None
+        else:
+            assembly = self._assembly(False)
+            assembly.build(ctx)  # the hard box of this state
+            (lb, ub), snapshot = assembly.hard_box, assembly.snapshot()
+        q_dot = safe_command(self.q_dot_prev, self._safe_decay, lb, ub)
         self.q_dot_prev = q_dot.copy()
         result = SolverResult(None, False, "failed", raw_status=f"not solved: {reason}")
         return QPStep(q_dot, "safe_stop", _NO_SLACK, 0.0, perf_counter() - t0, None, ctx,
-                      (("stopped", result),), None, assembly.snapshot())
+                      (("stopped", result),), None, snapshot)
 
     def _check_robot(self, robot, ctx: StepContext) -> None:
         """Refuse, at the first step with a robot, a camera that no joint moves used eye-in-hand

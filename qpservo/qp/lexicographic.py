@@ -5,6 +5,8 @@ Level 1 minimizes the visual term under the limits and returns :math:`\dot q_1`.
 :math:`J \dot q + \lambda e - ff` is then unique over all level-1 optima, so level 2 keeps it with the
 equality :math:`V_r^T \dot q = V_r^T \dot q_1`, where :math:`V_r` (n, r) spans the row space of
 J (SVD, rank r), and minimizes the secondary terms in the remaining freedom (the null space of J).
+The slacks of the limits that gave way at level 1 keep their level-1 values at level 2: a secondary
+objective never makes a limit give way further.
 
 Level 1 alone is not strictly convex when J is rank deficient (a 4-point task on a 7-dof arm), so it
 gets :math:`\tfrac12 \epsilon \|N^T \dot q\|^2` with N (n, n - r) a basis of the null space (added as
@@ -62,7 +64,8 @@ def regularize_level1(problem: QPProblem, J: np.ndarray, threshold: float) -> np
 def fill_second_level(H, c, rows, upper, lower, H1, c1, upper1, lower1, G1, H2, c2, V, x1):
     """The level-2 arrays in place (one pass, see :class:`SecondLevel`): ``H``, ``c`` those of level 1
     with ``(H2, c2)`` over the n joint velocities; ``rows = [G1; V^T 0]``; ``upper``, ``lower`` level 1's
-    then ``b = V^T x1`` (r,) in both (the equalities)."""
+    then ``b = V^T x1`` (r,) in both (the equalities), and the slacks' bounds fixed at their level-1
+    values ``x1[n:]`` (a secondary objective never makes a limit give way further)."""
     nx, n, m, r = H.shape[0], H2.shape[0], G1.shape[0], V.shape[1]
     for i in range(nx):
         for j in range(nx):
@@ -73,6 +76,8 @@ def fill_second_level(H, c, rows, upper, lower, H1, c1, upper1, lower1, G1, H2, 
             rows[i, j] = G1[i, j]
     for i in range(nx + m):
         upper[i], lower[i] = upper1[i], lower1[i]
+    for i in range(n, nx):  # the slacks held at level 1's: no limit gives way further for level 2
+        upper[i] = lower[i] = x1[i]
     for k in range(r):
         b = 0.0
         for j in range(nx):
@@ -95,9 +100,9 @@ class SecondLevel(SnapshotSource):
 
     def problem(self, problem: QPProblem, x1: np.ndarray, V: np.ndarray, H2: np.ndarray,
                 c2: np.ndarray) -> QPProblem | None:
-        """Level-2 problem: the same limits (and slack penalties), cost ``(H2, c2)`` over q_dot, and
-        the level-1 task residual fixed through ``V`` (n, r) (the row-space basis
-        :func:`regularize_level1` returns). ``None`` when r = n (no freedom left)."""
+        """Level-2 problem: the same limits with their slacks held at level 1's (``x1`` (nx,): level 1's
+        solution), cost ``(H2, c2)`` over q_dot, and the level-1 task residual fixed through ``V`` (n, r)
+        (the row-space basis :func:`regularize_level1` returns). ``None`` when r = n (no freedom left)."""
         n, r = problem.nv, V.shape[1]
         if r >= n:
             return None

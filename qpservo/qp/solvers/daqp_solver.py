@@ -50,6 +50,9 @@ _EXIT = {1: ("optimal", "optimal"), 2: ("optimal", "soft optimal"), -1: ("infeas
 #: problem infeasible although its soft rows keep it feasible; its proximal-point iterations (which
 #: converge to the same solution) solve it.
 SOFT_RETRY_EPS_PROX = 1e-3
+#: DAQP exit flags retried so on a problem with slacks: infeasible (-1) and cycling (-2; seen on 1 of
+#: 250 random relaxed states, a slack-penalized cost of 1e8, which the proximal iterations solve).
+_SOFT_RETRIED = (-1, -2)
 
 #: ``sense`` flag of an equality row.
 _EQUALITY = 5
@@ -242,7 +245,7 @@ class DaqpSolver(Solver):
                     or bound[3] is not upper or bound[4] is not lower):
                 self._bind_problem(problem, H, c, A, upper, lower)
             exitflag, iterations, x, lam, finite = self._call()
-            if exitflag == -1 and problem.nx > problem.nv and "eps_prox" not in self.settings:
+            if exitflag in _SOFT_RETRIED and problem.nx > problem.nv and "eps_prox" not in self.settings:
                 exitflag, iterations, x, lam, finite = self._retry_with_prox()
         except SOLVER_FAILURES as exc:
             self.reset()
