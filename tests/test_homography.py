@@ -290,3 +290,30 @@ def test_points_behind_a_camera_and_bad_reference_normal_are_refused():
     xy[1] = [-4.0, 3.0]
     with pytest.raises(InvalidValueError, match="in front of both cameras"):
         partial_pose(xy, xy_d)
+
+
+def test_a_facing_target_with_motions_in_coordinate_planes_is_decomposed():
+    """The target facing the desired camera (n* = e3 exactly, as the homography scenario's desired pose)
+    and the current camera turned about the optical axis and moved along it, or moved along y: OpenCV's
+    decomposition gives NaN on many of these views (square roots of -1e-18) and partial_pose refused
+    them; every one is now recovered."""
+    rng = np.random.default_rng(5)
+    cdMo = _pose(np.eye(3), [0.0, 0.0, 0.45])
+    motions = [_pose(pin.exp3(np.array([0.0, 0.0, rng.uniform(-2.0, 2.0)])), [0.0, 0.0, rng.uniform(-0.1, 0.1)])
+               for _ in range(60)]
+    motions += [_pose(np.eye(3), [0.0, s, 0.0]) for s in np.linspace(0.005, 0.1, 20)]
+    nan_views = 0
+    for cMcd in motions:
+        xy, _ = _project(cMcd @ cdMo, SQUARE)
+        xy_d, _ = _project(cdMo, SQUARE)
+        H = estimate_homography(xy, xy_d)
+        _, Rs, _, _ = cv2.decomposeHomographyMat(H, np.eye(3))
+        nan_views += any(np.isnan(R).any() for R in Rs)
+        assert all(np.isfinite(R).all() and np.isfinite(t).all() for R, t, _ in decompose_homography(H))
+        est = partial_pose(xy, xy_d)
+        R, t, n, _ = _truth(cdMo, cMcd, SQUARE)
+        assert _angle_deg(est.cRcd, R) < 1e-4
+        if not est.rotation_only:
+            np.testing.assert_allclose(est.t_over_d, t, atol=1e-6)
+            np.testing.assert_allclose(est.normal, n, atol=1e-6)
+    assert nan_views >= 10  # the case the test is about (OpenCV 4.x)

@@ -194,7 +194,8 @@ def _rotation_about_plane(H: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray
 
 def decompose_homography(H, reference_normal=None) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     r"""All solutions ``(cRcd (3, 3), ctcd / d* (3,), n* (3,))`` of :math:`H = R + t n^{*T}` (OpenCV's
-    ``decomposeHomographyMat``, Malis & Vargas 2007): four, or one for a nearly pure rotation, which
+    ``decomposeHomographyMat``, Malis & Vargas 2007, or, where its round-off gives NaN, the SVD
+    method :func:`_decompose_svd`): four, or one for a nearly pure rotation, which
     is completed with ``reference_normal`` (3,) when given (the nearest rotation to H, t = n = 0,
     otherwise; see the module docstring)."""
     H = as_finite("H", H, shape=(3, 3))
@@ -208,13 +209,46 @@ def decompose_homography(H, reference_normal=None) -> list[tuple[np.ndarray, np.
 def _decompose(H: np.ndarray, reference_normal: np.ndarray | None) -> list:
     """:func:`decompose_homography` of a checked H."""
     _, Rs, ts, ns = cv2.decomposeHomographyMat(H, np.eye(3))
-    if len(Rs) > 1:  # OpenCV's rotations are orthonormal to round-off: the decomposition is exact
-        return [(R, t.ravel(), n.ravel()) for R, t, n in zip(Rs, ts, ns)]
+    if len(Rs) > 1:
+        solutions = [(R, t.ravel(), n.ravel()) for R, t, n in zip(Rs, ts, ns)]
+        if all(np.isfinite(R).all() and np.isfinite(t).all() and np.isfinite(n).all() for R, t, n in solutions):
+            return solutions  # orthonormal to round-off: the decomposition is exact
+        # OpenCV takes square roots of quantities that are >= 0 exactly but can be -1e-18 after
+        # round-off (a normal along the optical axis with the translation in a coordinate plane, as
+        # the homography scenario's facing desired pose gives): all its solutions are NaN then
+        return _decompose_svd(H)
     if reference_normal is None:
         return [(_nearest_rotation(H), np.zeros(3), np.zeros(3))]
     n = reference_normal / np.linalg.norm(reference_normal)
     R, t = _rotation_about_plane(H, n)
     return [(R, t, n)]
+
+
+def _decompose_svd(H: np.ndarray) -> list:
+    r"""The four solutions ``(R, t, n)`` of :math:`H = R + t n^T` by the SVD of :math:`H^T H` (Ma,
+    Soatto, Kosecka & Sastry, *An Invitation to 3-D Vision*, 2004, Algorithm 5.2): with H scaled to a
+    middle singular value 1, :math:`H^T H = V \operatorname{diag}(\sigma_1^2, 1, \sigma_3^2) V^T`,
+    :math:`u_\pm = (\sqrt{1 - \sigma_3^2}\, v_1 \pm \sqrt{\sigma_1^2 - 1}\, v_3) /
+    \sqrt{\sigma_1^2 - \sigma_3^2}`, :math:`R = [H v_2, H u, H v_2 \times H u]\,[v_2, u, v_2 \times
+    u]^T`, :math:`n = v_2 \times u`, :math:`t = (H - R) n`, and each with :math:`(t, n) \to (-t, -n)`.
+    The square roots' arguments are clamped at 0 (they are >= 0 exactly)."""
+    H = H / np.linalg.svd(H, compute_uv=False)[1]
+    eigenvalues, V = np.linalg.eigh(H.T @ H)  # ascending: sigma_3^2, 1, sigma_1^2
+    s3, _, s1 = eigenvalues
+    V = V[:, ::-1]
+    if np.linalg.det(V) < 0.0:
+        V = -V
+    v1, v2, v3 = V.T
+    a, b = np.sqrt(max(1.0 - s3, 0.0)), np.sqrt(max(s1 - 1.0, 0.0))
+    scale = np.sqrt(max(s1 - s3, 1e-300))
+    solutions = []
+    for u in ((a * v1 + b * v3) / scale, (a * v1 - b * v3) / scale):
+        Hv2, Hu = H @ v2, H @ u
+        R = np.column_stack([Hv2, Hu, np.cross(Hv2, Hu)]) @ np.column_stack([v2, u, np.cross(v2, u)]).T
+        n = np.cross(v2, u)
+        t = (H - R) @ n
+        solutions += [(R, t, n), (R, -t, -n)]
+    return solutions
 
 
 @dataclass(frozen=True)
