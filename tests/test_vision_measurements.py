@@ -186,3 +186,39 @@ def test_a_disc_cut_by_the_image_border_gives_its_centre_or_is_missing():
                 np.testing.assert_allclose(seen.uv[0], truth.uv[0], atol=0.5)
     finally:
         scene.close()
+
+
+def test_a_stripe_nearer_to_a_row_than_the_row_fit_can_measure_is_not_found():
+    """A horizontal stripe inside the image: every row's run middle is its centre column, which the
+    row-by-row fit read as a vertical line (90 deg off). It is not measured; a steep stripe is."""
+    import cv2
+
+    from qpservo.vision.line import floor_line
+
+    flat = np.full((480, 640, 3), 255, np.uint8)
+    cv2.line(flat, (100, 240), (540, 240), (0, 0, 0), 14)
+    assert floor_line(flat) is None
+    steep = np.full((480, 640, 3), 255, np.uint8)
+    cv2.line(steep, (300, 470), (360, 10), (0, 0, 0), 14)
+    ends = floor_line(steep)
+    assert ends is not None
+    direction = ends[1] - ends[0]
+    assert abs(np.degrees(np.arctan2(direction[0], -direction[1])) - np.degrees(np.arctan2(60, 460))) < 1.0
+
+
+def test_degenerate_corners_are_refused_with_a_clear_error():
+    from qpservo.camera import PinholeCamera
+    from qpservo.vision.line import line_parameters
+    from qpservo.vision.lines import lines_from_corners
+
+    square = np.array([[0.1, 0.1], [0.2, 0.1], [0.2, 0.2], [0.1, 0.2]])
+    with pytest.raises(InvalidValueError, match="corners 1 and 2 coincide"):
+        lines_from_corners(np.array([[0.1, 0.1], [0.2, 0.1], [0.2, 0.1], [0.1, 0.2]]))
+    assert np.isfinite(lines_from_corners(square)).all()
+    with pytest.raises(InvalidShapeError):
+        line_parameters(np.array([[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]]), PinholeCamera())  # used only 2 before
+    with pytest.raises(InvalidValueError, match="coincide"):
+        line_parameters(np.array([[300.0, 200.0], [300.0, 200.0]]), PinholeCamera())  # (nan, nan) before
+    oP = np.array([[-0.05, -0.05, 0.0], [0.05, -0.05, 0.0], [0.05, 0.05, 0.0], [-0.05, 0.05, 0.0]])
+    with pytest.raises(InvalidValueError, match="no marker pose"):
+        vision.marker_pose(np.full((4, 2), [300.0, 200.0]), oP, PinholeCamera())  # a NaN pose before

@@ -181,7 +181,10 @@ class ImageMeasurement(GeometricMeasurement):
             c = vision.detect_marker(img)
             if c is not None:
                 uv, found = c + 0.5, np.ones(n, dtype=bool)
-                cMo = vision.marker_pose(c, self.oP, self._cv_camera)
+                try:
+                    cMo = vision.marker_pose(c, self.oP, self._cv_camera)
+                except InvalidValueError:  # degenerate corners: the corners are reported, no pose
+                    cMo = None
         return Observation(uv=uv, found=found, cMo=cMo, ellipse=ellipse, image=img, frame=frame,
                            true_cMo=true_cMo)
 

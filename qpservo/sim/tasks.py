@@ -250,7 +250,10 @@ class LinesTask(TaskBuilder):
     def build(self, obs, cMo_true):
         if not obs.all_found:
             return None
-        rt = lines_from_corners(_normalized(self.camera, obs.uv))
+        try:
+            rt = lines_from_corners(_normalized(self.camera, obs.uv))
+        except InvalidValueError:  # coincident corners (a degenerate detection): no lines, target lost
+            return None
         plane = transform_plane(cMo_true, _TARGET_PLANE)
         plane[3] *= self.depth_scale
         task = VisualTask(self.interaction)

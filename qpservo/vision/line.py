@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._validation import as_finite
 from ..camera import PinholeCamera
 from ..errors import InvalidValueError
 from .lines import lines_from_corners
@@ -24,7 +25,9 @@ from .regions import dark_region_mask
 def floor_line(image, threshold: int = 60, min_rows: int = 10) -> np.ndarray | None:
     """The image of a dark line's centre as two points (2, 2) [px]: the fit at the lowest row it
     crosses (the nearest floor) first, at the highest row second; ``None`` when fewer than
-    ``min_rows`` rows see it.
+    ``min_rows`` rows see it, or when the region is wider than tall (its mean run longer than the
+    rows it spans: a line nearer to an image row than this row-by-row fit can measure, whose run
+    middles would all sit at its centre column and read as a vertical line).
 
     Args:
         image: RGB image (H, W, 3) uint8.
@@ -43,7 +46,7 @@ def floor_line(image, threshold: int = 60, min_rows: int = 10) -> np.ndarray | N
     cols = np.arange(width)
     middle = (band * cols).sum(axis=1) / count
     whole = ~band[:, 0] & ~band[:, -1]
-    if whole.sum() < min_rows:
+    if whole.sum() < min_rows or count.mean() > rows.size:
         return None
     v = rows[whole] + 0.5
     u = middle[whole] + 0.5
@@ -57,7 +60,7 @@ def line_parameters(points, camera: PinholeCamera) -> tuple[float, float]:
     coordinates, oriented from the first point to the second (the normal turned +90 degrees from that
     direction, as :func:`~qpservo.features.geometry.project_line`; see
     :func:`~.lines.lines_from_corners`)."""
-    points = np.asarray(points, dtype=float)
+    points = as_finite("points", points, shape=(2, 2))
     xy = np.column_stack(camera.pixel_to_normalized(points[:, 0], points[:, 1]))
     rho, theta = lines_from_corners(xy)[0]
     return float(rho), float(theta)

@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 
 from .._validation import as_finite
-from ..errors import InvalidShapeError
+from ..errors import InvalidShapeError, InvalidValueError
 from .regions import dark_region_mask, touches_border
 
 
@@ -90,7 +90,12 @@ def lines_from_corners(xy) -> np.ndarray:
     if xy.shape[0] < 2:
         raise InvalidShapeError(f"need at least 2 corners, got {xy.shape[0]}")
     d = np.roll(xy, -1, axis=0) - xy
-    n = np.column_stack([-d[:, 1], d[:, 0]]) / np.linalg.norm(d, axis=1)[:, None]
+    length = np.linalg.norm(d, axis=1)
+    if not np.all(length > 0.0):
+        k = int(np.flatnonzero(~(length > 0.0))[0])
+        raise InvalidValueError(f"corners {k} and {(k + 1) % xy.shape[0]} coincide at {xy[k].tolist()}: no line "
+                                "through them")
+    n = np.column_stack([-d[:, 1], d[:, 0]]) / length[:, None]
     rho = np.sum(n * xy, axis=1)
     theta = np.arctan2(n[:, 1], n[:, 0])
     return np.column_stack([rho, theta])

@@ -72,4 +72,8 @@ def marker_pose(corners, object_points, camera: PinholeCamera) -> np.ndarray:
     M = np.eye(4)
     M[:3, :3] = cv2.Rodrigues(rvec)[0]
     M[:3, 3] = tvec.ravel()
+    depths = oP @ M[2, :3] + M[2, 3]
+    if not (np.isfinite(M).all() and np.all(depths > 0.0)):  # degenerate corners: solvePnP's NaN
+        raise InvalidValueError(f"no marker pose from corners {corners.tolist()} (degenerate: coincident or "
+                                f"collinear points give the pose {M[:3].tolist()})")
     return M
