@@ -74,8 +74,7 @@ def test_daqp_cycling_on_a_relaxed_problem_is_retried(robot):
                     [-0.13023004517236486, 0.12490125803930152, 0.6649784886457015]])
     prev = np.array([-0.5356860508717963, -0.5580008054312805, 0.1719192164213402, -1.2394986585742929,
                      -1.318521931760456, -0.8881710812657982, -0.22223785571850502])
-    desired = qs.ImagePoint.from_points(np.array([[-0.08, -0.08, 0.5], [0.08, -0.08, 0.5],
-                                                  [0.08, 0.08, 0.5], [-0.08, 0.08, 0.5]]))
+    desired = qs.ImagePoint.from_points(SQUARE)
     commands = {}
     for solver in ("daqp", "clarabel"):
         task = qs.VisualTask()

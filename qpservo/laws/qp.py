@@ -29,7 +29,7 @@ import numpy as np
 
 from .._validation import as_pose, positive_number
 from ..errors import InvalidValueError, ModelError, UnknownOptionError
-from ..qp.assembly import QPAssembly
+from ..qp.assembly import QPAssembly, intersect_boxes
 from ..qp.context import StepContext, feedforward_term
 from ..qp.fallback import clip_to_box, safe_command, used_slack
 from ..qp.lexicographic import SecondLevel, regularize_level1
@@ -482,25 +482,18 @@ class QPLaw:
 
     def _stopped(self, ctx: StepContext, t0: float, reason: str) -> QPStep:
         """The safe stop of a step that must not servo: the last command decayed and clipped to the
-        hard box of this state (built, not solved; with nothing measured, when the objectives have no
-        rows to build, the hard box limits' own bounds, and no problem)."""
-        if getattr(ctx.task, "pairs", None) == []:  # every measurement lost
-            lb, ub = np.full(ctx.nv, -np.inf), np.full(ctx.nv, np.inf)
-            for limit in self._limits:
-                if isinstance(limit, BoxLimit) and not limit.soft:
-                    lo, up = limit.compute_bounds(ctx, self._dt)
-                    np.maximum(lb, lo, out=lb)
-                    np.minimum(ub, up, out=ub)
-            snapshot = None
-        else:
-            assembly = self._assembly(False)
-            assembly.build(ctx)  # the hard box of this state
-            (lb, ub), snapshot = assembly.hard_box, assembly.snapshot()
+        hard box of this state, the intersection of the hard box limits' bounds (no problem is built
+        or solved: the objectives may have nothing to build, every measurement lost)."""
+        boxes = [limit.compute_bounds(ctx, self._dt) for limit in self._limits
+                 if isinstance(limit, BoxLimit) and not limit.soft]
+        lb, ub = np.full(ctx.nv, -np.inf), np.full(ctx.nv, np.inf)
+        if boxes:
+            intersect_boxes(np.array([lo for lo, _ in boxes]), np.array([up for _, up in boxes]), lb, ub)
         q_dot = safe_command(self.q_dot_prev, self._safe_decay, lb, ub)
         self.q_dot_prev = q_dot.copy()
         result = SolverResult(None, False, "failed", raw_status=f"not solved: {reason}")
         return QPStep(q_dot, "safe_stop", _NO_SLACK, 0.0, perf_counter() - t0, None, ctx,
-                      (("stopped", result),), None, snapshot)
+                      (("stopped", result),), None, None)
 
     def _check_robot(self, robot, ctx: StepContext) -> None:
         """Refuse, at the first step with a robot, a camera that no joint moves used eye-in-hand

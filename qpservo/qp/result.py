@@ -121,7 +121,8 @@ class QPStep:
     @property
     def problem(self) -> QPProblem | None:
         """The :class:`~qpservo.qp.problem.QPProblem` that produced ``q_dot`` (its own copy: later
-        steps do not change it)."""
+        steps do not change it); ``None`` for a step stopped before any solve (stale or lost
+        measurements: no problem is built)."""
         if self._level2 is None:
             return self.level1_problem
         if self._problem is None:  # the second level's box parts are the assembly's: take the copy's

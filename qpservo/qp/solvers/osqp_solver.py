@@ -41,6 +41,14 @@ def _dense_csc(M: np.ndarray) -> sp.csc_matrix:
     return sp.csc_matrix((M.T.ravel().copy(), indices, indptr), shape=M.shape)
 
 
+def osqp_form(problem: QPProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """OSQP's form of a problem: ``(M (m + p + nx, nx), lower, upper (m + p + nx,))`` with
+    ``lower <= M x <= upper``, ``M = [G; A; I]`` and the sides ``(h_lower, b, lb)``, ``(h, b, ub)``."""
+    M = np.vstack([problem.G, problem.A, np.eye(problem.nx)])
+    return (M, np.concatenate([problem.h_lower, problem.b, problem.lb]),
+            np.concatenate([problem.h, problem.b, problem.ub]))
+
+
 def _has_active_set(rows: np.ndarray, lower: np.ndarray, upper: np.ndarray, x: np.ndarray,
                     y: np.ndarray) -> bool:
     """Whether OSQP's polish would find an active row at ``(x, y)`` (its rule, on the unscaled data):
@@ -90,9 +98,7 @@ class OsqpSolver(Solver):
 
     def solve(self, problem: QPProblem) -> SolverResult:
         nx, m, p = problem.structure()
-        M = np.vstack([problem.G, problem.A, np.eye(nx)])
-        lower = np.concatenate([problem.h_lower, problem.b, problem.lb])
-        upper = np.concatenate([problem.h, problem.b, problem.ub])
+        M, lower, upper = osqp_form(problem)
         crossed = lower > upper
         if crossed.any():  # OSQP refuses such data at setup: the constraints are inconsistent
             i = int(np.flatnonzero(crossed)[0])

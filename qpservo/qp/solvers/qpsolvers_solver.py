@@ -19,7 +19,7 @@ import scipy.sparse as sp
 
 from ..problem import QPProblem
 from .base import SOLVER_FAILURES, Solver, SolverResult, checked_result, exception_result
-from .osqp_solver import _has_active_set
+from .osqp_solver import _has_active_set, osqp_form
 
 #: Wall-clock limit [s] of the backends that have one and could otherwise run unbounded on a hard
 #: problem (HiGHS's QP solver was seen running for minutes on one random state of the property tests):
@@ -84,42 +84,42 @@ class QpsolversSolver(Solver):
             problem.ub,
         )
         try:
-            sol = self._solve_problem(p, problem)
+            sol, z = self._solve_problem(p, problem)
         except (qpsolvers.QPError, *SOLVER_FAILURES) as exc:
             return exception_result(exc)
         found = bool(sol.found) and sol.x is not None
         x = None if sol.x is None or not found else np.asarray(sol.x, dtype=float)
         # qpsolvers' Solution says whether a solution was found, not why not
-        result = SolverResult(x, found, "optimal" if found else "failed", self._signed(problem, sol.z),
-                              sol.y, sol.z_box, raw_status=f"{self.name}: {'found' if found else 'not found'}")
+        result = SolverResult(x, found, "optimal" if found else "failed", z, sol.y, sol.z_box,
+                              raw_status=f"{self.name}: {'found' if found else 'not found'}")
         result = checked_result(result, problem)
         if result.found and self.optimality_tolerance is not None:
             self._check_optimality(result, problem)
         return result
 
-    def _solve_problem(self, p: qpsolvers.Problem, problem: QPProblem) -> qpsolvers.Solution:
-        """``qpsolvers.solve_problem``; OSQP with ``polishing`` polishes quietly, as its own adapter
-        (:mod:`~.osqp_solver`): a first solve without polishing, and only when its solution has an
-        active row by OSQP's rule a second one, warm-started at it, with polishing (OSQP prints
-        "Polishing not needed" on every polished solve without an active set)."""
+    def _solve_problem(self, p: qpsolvers.Problem, problem: QPProblem):
+        """``(qpsolvers.solve_problem's Solution, its multipliers z folded onto the two-sided rows)``;
+        OSQP with ``polishing`` polishes quietly, as its own adapter (:mod:`~.osqp_solver`): a first
+        solve without polishing, and only when its solution has an active row by OSQP's rule a second
+        one, warm-started at it, with polishing (OSQP prints "Polishing not needed" on every polished
+        solve without an active set)."""
         options = self.options
         if self.name != "osqp" or not options.get("polishing"):
-            return qpsolvers.solve_problem(p, solver=self.name, **options)
+            sol = qpsolvers.solve_problem(p, solver=self.name, **options)
+            return sol, self._signed(problem, sol.z)
         sol = qpsolvers.solve_problem(p, solver="osqp", **{**options, "polishing": False})
-        if not sol.found or sol.x is None:
-            return sol
         z = self._signed(problem, sol.z)
-        n_box = problem.nx
+        if not sol.found or sol.x is None:
+            return sol, z
         y = np.concatenate([np.zeros(problem.G.shape[0]) if z is None else z,
                             np.zeros(problem.A.shape[0]) if sol.y is None else sol.y,
-                            np.zeros(n_box) if sol.z_box is None else sol.z_box])
-        rows = np.vstack([problem.G, problem.A, np.eye(n_box)])
-        lower = np.concatenate([problem.h_lower, problem.b, problem.lb])
-        upper = np.concatenate([problem.h, problem.b, problem.ub])
-        if not _has_active_set(rows, lower, upper, np.asarray(sol.x, dtype=float), y):
-            return sol
+                            np.zeros(problem.nx) if sol.z_box is None else sol.z_box])
+        if not _has_active_set(*osqp_form(problem), np.asarray(sol.x, dtype=float), y):
+            return sol, z
         polished = qpsolvers.solve_problem(p, solver="osqp", initvals=sol.x, **options)
-        return polished if polished.found and polished.x is not None else sol
+        if polished.found and polished.x is not None:
+            return polished, self._signed(problem, polished.z)
+        return sol, z
 
     def _check_optimality(self, result: SolverResult, problem: QPProblem) -> None:
         """Turn a found result whose scaled KKT residuals exceed the tolerance into a failed one."""
