@@ -125,6 +125,23 @@ def as_rotation(name: str, R, tol: float = 1e-5) -> np.ndarray:
     return R
 
 
+def real_array(name: str, value) -> np.ndarray:
+    """``value`` as a float array when it holds real numbers; :class:`InvalidValueError` for
+    complex numbers (their imaginary part would be dropped), booleans (True is not 1 rad), strings
+    and other non-numbers."""
+    try:
+        arr = np.asarray(value)
+        if arr.dtype == _FLOAT:  # a list of floats
+            return arr
+        if arr.dtype.kind == "O":
+            arr = arr.astype(float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidValueError(f"{name} must hold real numbers, got {type(value).__name__} ({exc})") from None
+    if arr.dtype.kind not in "iuf":
+        raise InvalidValueError(f"{name} must hold real numbers, got dtype {arr.dtype} ({value!r})")
+    return arr.astype(float, copy=False)
+
+
 def as_pose(name: str, M) -> np.ndarray:
     """Return ``M`` as a finite (4, 4) homogeneous matrix: a rotation block (orthonormal to 1e-5,
     determinant +1, so no reflection) and last row (0, 0, 0, 1) (to 1e-8). Cheap enough for a control

@@ -47,7 +47,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import models
-from ._validation import all_finite, as_finite
+from ._validation import all_finite, as_finite, real_array
 from .errors import (
     InvalidFrameError,
     InvalidShapeError,
@@ -55,7 +55,7 @@ from .errors import (
     NonFiniteError,
     UnknownOptionError,
 )
-from .robot import _FLOAT, _actuated_joints, _build_pinocchio, _check_rotations, _real_array
+from .robot import _FLOAT, _actuated_joints, _build_pinocchio, _check_rotations
 
 _E3 = np.array([0.0, 0.0, 1.0])
 
@@ -209,7 +209,7 @@ class MobileRobot:
     # -- kinematics --------------------------------------------------------------------------
     def _pan(self, q) -> np.ndarray:
         if type(q) is not np.ndarray or q.dtype != _FLOAT:
-            q = _real_array(q)
+            q = real_array("q", q)
         if q.shape != (self.nq,):
             raise InvalidShapeError(f"q must have shape ({self.nq},) {self.joint_names}, got {q.shape}")
         if not all_finite(q):

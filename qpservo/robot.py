@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import models
-from ._validation import all_finite, as_finite, as_pose, as_rotation, positive_limits
+from ._validation import all_finite, as_finite, as_pose, as_rotation, positive_limits, real_array
 from .errors import (
     InvalidFrameError,
     InvalidShapeError,
@@ -229,22 +229,6 @@ def _check_rotations(model: pin.Model, file: Path) -> None:
                              f"of the MJCF that it misreads: {exc}") from None
 
 
-def _real_array(value) -> np.ndarray:
-    """``value`` as a float array when it holds real numbers; :class:`InvalidValueError` for complex
-    numbers (their imaginary part would be dropped), strings and other non-numbers."""
-    try:
-        arr = np.asarray(value)
-        if arr.dtype == _FLOAT:  # a list of floats
-            return arr
-        if arr.dtype.kind == "O":
-            arr = arr.astype(float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidValueError(f"q must hold real numbers, got {type(value).__name__} ({exc})") from None
-    if arr.dtype.kind not in "biuf":
-        raise InvalidValueError(f"q must hold real numbers, got dtype {arr.dtype} ({value!r})")
-    return arr.astype(float, copy=False)
-
-
 def _read_only(name: str, doc: str, remedy: str) -> property:
     """A property fixed at construction: assigning it raises an :class:`AttributeError` that names the
     value and says how to get another one (``remedy``, formatted with the assigned ``value``)."""
@@ -403,7 +387,7 @@ class Robot:
 
     def _q(self, q) -> np.ndarray:
         if type(q) is not np.ndarray or q.dtype != _FLOAT:  # the hot path passes float arrays
-            q = _real_array(q)
+            q = real_array("q", q)
         if q.shape != (self.nq,):
             raise InvalidShapeError(f"q must have shape ({self.nq},) for joints {self.joint_names}, got {q.shape}")
         if not all_finite(q):

@@ -17,8 +17,8 @@ from .errors import InvalidValueError, NonFiniteError
 
 
 def skew(w) -> np.ndarray:
-    r"""Cross-product matrix :math:`[w]_\times` of a 3-vector, shape (3, 3)."""
-    return pin.skew(np.asarray(w, dtype=float))
+    r"""Cross-product matrix :math:`[w]_\times` of a finite 3-vector, shape (3, 3)."""
+    return pin.skew(as_finite("w", w, shape=(3,)))
 
 
 def pose(R=None, t=None) -> np.ndarray:
@@ -37,12 +37,13 @@ def pose_from_theta_u(t, theta_u) -> np.ndarray:
 
 
 def inverse(aMb) -> np.ndarray:
-    """Inverse of a homogeneous transform: ``bMa`` from ``aMb`` (4, 4)."""
-    R, t = aMb[:3, :3], aMb[:3, 3]
-    M = np.eye(4)
-    M[:3, :3] = R.T
-    M[:3, 3] = -R.T @ t
-    return M
+    """Inverse of a homogeneous transform: ``bMa`` from ``aMb`` (4, 4) (pinocchio ``SE3.inverse``).
+
+    Raises:
+        InvalidShapeError: ``aMb`` not a (4, 4) homogeneous transform (rotation block with det +1).
+        NonFiniteError: ``aMb`` not finite.
+    """
+    return pin.SE3(as_pose("aMb", aMb)).inverse().homogeneous
 
 
 def twist_transform(aMb) -> np.ndarray:
@@ -57,13 +58,23 @@ def twist_transform(aMb) -> np.ndarray:
 
 
 def exp6(v) -> np.ndarray:
-    """SE(3) exponential of a twist (6,) [m, rad] as a (4, 4) transform (pinocchio ``exp6``)."""
-    return pin.exp6(np.asarray(v, dtype=float)).homogeneous
+    """SE(3) exponential of a twist (6,) [m, rad] as a (4, 4) transform (pinocchio ``exp6``).
+
+    Raises:
+        InvalidShapeError: ``v`` not (6,).
+        NonFiniteError: ``v`` not finite.
+    """
+    return pin.exp6(as_finite("v", v, shape=(6,))).homogeneous
 
 
 def log6(M) -> np.ndarray:
-    """SE(3) logarithm of a (4, 4) transform as a twist (6,) [m, rad] (pinocchio ``log6``)."""
-    return pin.log6(pin.SE3(np.asarray(M, dtype=float))).vector
+    """SE(3) logarithm of a (4, 4) transform as a twist (6,) [m, rad] (pinocchio ``log6``).
+
+    Raises:
+        InvalidShapeError: ``M`` not a (4, 4) homogeneous transform (rotation block with det +1).
+        NonFiniteError: ``M`` not finite.
+    """
+    return pin.log6(pin.SE3(as_pose("M", M))).vector
 
 
 def integrate_twist(wMc, v, dt: float) -> np.ndarray:

@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+import qpservo as qs
 from qpservo import models
 from qpservo.errors import (
     InvalidFrameError,
@@ -290,12 +291,16 @@ def test_frames_are_fixed_at_construction(robots):
 def test_q_of_complex_numbers_or_strings_is_refused(robots):
     robot = robots["panda"]
     q = robot.q_home
+    law = qs.QPLaw(limits=[qs.JointVelocityLimit(robot)])
+    task = qs.VisualTask()
+    task.add(ImagePoint(0.1, 0.0, 1.0), ImagePoint(0.0, 0.0, 1.0))
     for bad in (q + 0j, (q + 1e-3j).tolist(), ["a"] * 7, [str(v) for v in q], np.array([1j] * 7, dtype=object),
-                [[0.0]] * 6 + [[0.0, 1.0]]):
-        for method in (robot.camera_jacobian, robot.eJe, robot.fMe, lambda q_: robot.frame_pose(q_, "flange")):
+                [[0.0]] * 6 + [[0.0, 1.0]], q > 0, [True] * 7):
+        for method in (robot.camera_jacobian, robot.eJe, robot.fMe, lambda q_: robot.frame_pose(q_, "flange"),
+                       lambda q_: law.step(task, robot, q_)):  # the law's step too (it cast to float)
             with warnings.catch_warnings():
                 warnings.simplefilter("error")  # no ComplexWarning on the way
-                with pytest.raises(InvalidValueError, match="q must hold real numbers"):
+                with pytest.raises(InvalidValueError, match=r"q (\[rad\] )?must hold real numbers"):
                     method(bad)
     # real numbers of any numeric dtype are still accepted
     for good in (q.tolist(), q.astype(np.float32), np.zeros(7, dtype=int), np.array(q, dtype=object)):

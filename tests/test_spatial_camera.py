@@ -137,3 +137,28 @@ def test_integrate_twist_integrates_forwards_and_backwards():
     ahead = spatial.integrate_twist(wMc, v, 0.1)
     np.testing.assert_allclose(ahead, wMc @ spatial.exp6(0.1 * v), atol=1e-12)
     np.testing.assert_allclose(spatial.integrate_twist(ahead, v, -0.1), wMc, atol=1e-12)
+
+
+@pytest.mark.parametrize("function, bad, error", [
+    (spatial.inverse, np.full((4, 4), np.nan), qs.NonFiniteError),
+    (spatial.inverse, 2.0 * np.eye(4), qs.InvalidShapeError),
+    (spatial.inverse, np.eye(3), qs.InvalidShapeError),
+    (spatial.log6, np.full((4, 4), np.nan), qs.NonFiniteError),
+    (spatial.log6, _mirrored(), qs.InvalidShapeError),
+    (spatial.exp6, [np.nan] * 6, qs.NonFiniteError),
+    (spatial.exp6, np.zeros(3), qs.InvalidShapeError),
+    (spatial.skew, [0.0, np.inf, 0.0], qs.NonFiniteError),
+    (spatial.skew, np.zeros(4), qs.InvalidShapeError),
+])
+def test_se3_helpers_refuse_bad_input(function, bad, error):
+    # inverse, log6, exp6 and skew passed NaN through (a NaN pose, twist or matrix, silently)
+    with pytest.raises(error):
+        function(bad)
+
+
+def test_inverse_log6_exp6_agree():
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        aMb = spatial.pose_from_theta_u(rng.normal(size=3), rng.normal(size=3))
+        np.testing.assert_allclose(spatial.inverse(aMb) @ aMb, np.eye(4), atol=1e-12)
+        np.testing.assert_allclose(spatial.exp6(spatial.log6(aMb)), aMb, atol=1e-10)

@@ -26,7 +26,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .._compiled import compiled
-from .._validation import all_finite, as_finite
+from .._validation import all_finite, as_finite, real_array
 from ..errors import InvalidShapeError, InvalidValueError, NonFiniteError
 from ..features.points import ImagePoint
 from ..linalg import product
@@ -128,7 +128,8 @@ class StepContext:
 
     def __init__(self, robot, q, task=None, dt: float = 0.01, gain=0.0, fMc=None, keep_visible=None,
                  feedforward=None, q_dot_prev=None):
-        q = np.asarray(q, dtype=float)
+        if q.__class__ is not np.ndarray or q.dtype != _FLOAT:  # the hot path passes float arrays
+            q = real_array("q [rad]", q)
         if q.ndim != 1 or (robot is not None and q.shape[0] != robot.nq):
             n = "n" if robot is None else robot.nq
             raise InvalidShapeError(f"q must have shape ({n},) [rad], got {q.shape}")
