@@ -31,7 +31,6 @@ from ._validation import all_finite, as_finite, as_pose, as_rotation, positive_l
 from .errors import (
     InvalidFrameError,
     InvalidShapeError,
-    InvalidValueError,
     ModelError,
     NonFiniteError,
     UnknownOptionError,
