@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 
 from .errors import ModelError, UnknownOptionError
 
@@ -233,37 +234,14 @@ def _text(values) -> str:
     return " ".join(repr(float(v)) for v in values)
 
 
+def _wxyz(q: pin.Quaternion) -> np.ndarray:
+    """The (w, x, y, z) array of a pinocchio (Eigen) quaternion, MJCF's order."""
+    return np.array([q.w, q.x, q.y, q.z])
+
+
 def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product of quaternions (w, x, y, z)."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
-
-
-def _quat_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix (3, 3) of the unit quaternion (w, x, y, z)."""
-    w, x, y, z = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-
-
-def _matrix_quat(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w, x, y, z) of a rotation matrix (3, 3) (Shepperd's method)."""
-    trace = R[0, 0] + R[1, 1] + R[2, 2]
-    if trace > 0:
-        s = 2.0 * math.sqrt(1.0 + trace)
-        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
-    else:
-        i = int(np.argmax(np.diag(R)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * math.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k])
-        q = [0.0] * 4
-        q[0], q[1 + i] = (R[k, j] - R[j, k]) / s, 0.25 * s
-        q[1 + j], q[1 + k] = (R[j, i] + R[i, j]) / s, (R[k, i] + R[i, k]) / s
-    q = np.array(q)
-    return q / np.linalg.norm(q)
+    return _wxyz(pin.Quaternion(*a) * pin.Quaternion(*b))
 
 
 def _z_quat(z: np.ndarray) -> np.ndarray:
@@ -307,7 +285,7 @@ def orientation_quat(element: ET.Element, attr: str, text: str, comp: Compiler,
         x = _unit(element, v[:3], "the x axis of xyaxes", where)
         y = _unit(element, v[3:] - x * float(x @ v[3:]), "the y axis of xyaxes", where)
         z = _unit(element, np.cross(x, y), "the cross product of xyaxes", where)
-        return _matrix_quat(np.column_stack([x, y, z]))
+        return _wxyz(pin.Quaternion(np.column_stack([x, y, z])).normalized())
     if attr == "zaxis":
         return _z_quat(_unit(element, v, "zaxis", where))
     raise ValueError(attr)
@@ -392,7 +370,7 @@ class _PoseResolver:
         a joint's ``pos``/``axis``, a light's ``pos``/``dir``, a geom's ``fromto``) and its
         ``childclass`` made theirs: what MuJoCo compiles, without the frame."""
         p_f, q_f = self.pose(frame, active)
-        R = _quat_matrix(q_f)
+        R = pin.Quaternion(*q_f).toRotationMatrix()
         inner = frame.get("childclass", frame.get("class"))
         kids = list(frame)
         for kid in kids:
