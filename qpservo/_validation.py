@@ -125,6 +125,14 @@ def as_rotation(name: str, R, tol: float = 1e-5) -> np.ndarray:
     return R
 
 
+def flag(name: str, value) -> bool:
+    """``value`` as a bool: True, False (numpy's too) or the integers 1 and 0; anything else (the
+    string "False", which ``bool()`` reads as True, None, 0.5) is an :class:`InvalidValueError`."""
+    if isinstance(value, (bool, np.bool_)) or (isinstance(value, (int, np.integer)) and value in (0, 1)):
+        return bool(value)
+    raise InvalidValueError(f"{name} must be True or False, got {value!r}")
+
+
 def real_array(name: str, value) -> np.ndarray:
     """``value`` as a float array when it holds real numbers; :class:`InvalidValueError` for
     complex numbers (their imaginary part would be dropped), booleans (True is not 1 rad), strings

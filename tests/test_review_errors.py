@@ -310,3 +310,27 @@ def test_a_nonconvex_user_objective_is_named_in_the_message():
     step = qs.QPLaw(objectives=[Concave()], limits=[qs.JointVelocityLimit(robot)]).step(task, robot, robot.q_home)
     assert step.status == "safe_stop" and "nonconvex" in step.message and "user objective" in step.message
     assert np.all(np.isfinite(step.q_dot)) and np.all(np.abs(step.q_dot) <= robot.v_max)
+
+
+@pytest.mark.parametrize("make", [
+    lambda value: qs.QPLaw(relax=value),
+    lambda value: qs.QPLaw(compensate_latency=value),
+    lambda value: qs.JointPositionLimit(q_min=-np.ones(2), q_max=np.ones(2), soft=value),
+    lambda value: setattr(qs.QPLaw(), "compensate_latency", value),
+    lambda value: setattr(qs.QPLaw(), "relax", value),
+    lambda value: setattr(qs.JointPositionLimit(q_min=-np.ones(2), q_max=np.ones(2)), "soft", value),
+])
+@pytest.mark.parametrize("value", ["False", "no", None, 0.5, 2])
+def test_switches_take_true_or_false_only(make, value):
+    # bool() read the string "False" as True: compensate_latency="False" turned compensation on
+    with pytest.raises(qs.InvalidValueError, match="must be True or False"):
+        make(value)
+
+
+def test_switches_keep_their_meaning():
+    law = qs.QPLaw(relax=0, compensate_latency=np.bool_(True))
+    assert law.relax is False and law.compensate_latency is True
+    limit = qs.JointPositionLimit(q_min=-np.ones(2), q_max=np.ones(2), soft=1)
+    assert limit.soft is True
+    limit.soft = False
+    assert limit.soft is False

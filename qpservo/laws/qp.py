@@ -27,7 +27,7 @@ from time import perf_counter
 
 import numpy as np
 
-from .._validation import as_pose, positive_number
+from .._validation import as_pose, flag, positive_number
 from ..errors import InvalidValueError, ModelError, UnknownOptionError
 from ..qp.assembly import QPAssembly, intersect_boxes
 from ..qp.context import StepContext, feedforward_term
@@ -143,14 +143,14 @@ class QPLaw:
         self.damping = damping
         self.priorities = priorities
         self.fMc = None if eye_to_hand_fMc is None else as_pose("eye_to_hand_fMc", eye_to_hand_fMc)
-        self.relax = bool(relax)
+        self.relax = relax
         self.safe_decay = safe_decay
         if not 0.0 < pinv_threshold < 1.0:
             raise InvalidValueError(f"pinv_threshold must be in (0, 1), got {pinv_threshold}")
         self.pinv_threshold = float(pinv_threshold)
         self.measurement_timeout = (None if measurement_timeout is None
                                     else positive_number("measurement_timeout [s]", measurement_timeout))
-        self.compensate_latency = bool(compensate_latency)
+        self.compensate_latency = compensate_latency
         self.predictor = LatencyPredictor(positive_number("latency_horizon [s]", latency_horizon))
         self.monitor = InnovationMonitor(positive_number("innovation_noise_px", innovation_noise_px, allow_zero=True))
         self._clock = 0.0  # the law's time [s]: dt per step (the steps' and predictions' timestamps)
@@ -271,6 +271,24 @@ class QPLaw:
         self._priorities = value
         self._update_strict()
         self._assemblies = None
+
+    @property
+    def relax(self) -> bool:
+        """Retry an infeasible hard problem with every relaxable limit soft (True or False)."""
+        return self._relax
+
+    @relax.setter
+    def relax(self, value) -> None:
+        self._relax = flag("relax", value)
+
+    @property
+    def compensate_latency(self) -> bool:
+        """Predict the features and tracked points over the measurement's age (True or False)."""
+        return self._compensate_latency
+
+    @compensate_latency.setter
+    def compensate_latency(self, value) -> None:
+        self._compensate_latency = flag("compensate_latency", value)
 
     @property
     def safe_decay(self) -> float:

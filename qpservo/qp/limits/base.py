@@ -43,7 +43,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..._compiled import compiled
-from ..._validation import positive_number
+from ..._validation import flag, positive_number
 from ...errors import InvalidShapeError, InvalidValueError, NonFiniteError, TermDefinitionError
 
 
@@ -282,15 +282,25 @@ class Limit:
     relaxable: bool = True
 
     def __init__(self, soft: bool = False, slack_weight: float = 1e4):
-        self.soft = bool(soft)
+        self.soft = soft
         if self.soft and not self.relaxable:
             raise InvalidValueError(not_softenable(self))
         self.slack_weight = slack_weight
         self._base_initialized = True
 
     #: defaults, so a subclass that skips ``super().__init__()`` is a hard limit
-    soft: bool = False
+    _soft: bool = False
     _slack_weight: float = 1e4
+
+    @property
+    def soft(self) -> bool:
+        """Whether every row gets a slack (True or False, checked; a change takes effect at the next
+        step)."""
+        return self._soft
+
+    @soft.setter
+    def soft(self, value) -> None:
+        self._soft = flag("soft", value)
 
     @property
     def slack_weight(self) -> float:
