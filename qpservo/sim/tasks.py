@@ -203,20 +203,28 @@ class EllipseTask(TaskBuilder):
     kind = "disc"
 
     def set_desired(self, cdMo, oP) -> None:
+        """The desired ellipse taught by showing, as the points are: the disc's image at ``cdMo`` in the
+        true camera's normalized coordinates (the true pixels), read through the controller's camera
+        like every measured ellipse (:meth:`_law_moments`), so that the task error is zero exactly when
+        the image is the desired one, whatever the intrinsics error. Its plane is the true one."""
         super().set_desired(cdMo, oP)
         s, plane = project_circle(self.cdMo, np.zeros(3), np.array([0.0, 0.0, 1.0]), DISC_RADIUS)
-        self.desired = Ellipse(*s, plane=plane)
+        self.desired = Ellipse(*self._law_moments(s), plane=plane)
 
-    def build(self, obs, cMo_true):
-        if obs.ellipse is None:
-            return None
-        xc, yc, n20, n11, n02 = obs.ellipse
-        # the controller's camera: convert from the measurement's normalized coordinates through pixels
+    def _law_moments(self, s) -> np.ndarray:
+        """Ellipse moments ``(xc, yc, n20, n11, n02)`` (5,) in the measurement's (true camera's)
+        normalized coordinates converted, through pixels, to the controller's camera's."""
+        xc, yc, n20, n11, n02 = np.asarray(s, dtype=float)[:5]
         true_cam = self.true_camera or self.camera  # intrinsics of the measurement
         u, v = true_cam.u0 + true_cam.px * xc, true_cam.v0 + true_cam.py * yc
         c = self.camera
         sx, sy = true_cam.px / c.px, true_cam.py / c.py
-        s = np.array([(u - c.u0) / c.px, (v - c.v0) / c.py, n20 * sx * sx, n11 * sx * sy, n02 * sy * sy])
+        return np.array([(u - c.u0) / c.px, (v - c.v0) / c.py, n20 * sx * sx, n11 * sx * sy, n02 * sy * sy])
+
+    def build(self, obs, cMo_true):
+        if obs.ellipse is None:
+            return None
+        s = self._law_moments(obs.ellipse)
         if self.depth == "desired":
             plane = self.desired.plane
         else:
