@@ -16,9 +16,17 @@ import numpy as np
 
 from .._validation import as_finite, as_pose
 from ..errors import InvalidDepthError, InvalidShapeError, InvalidValueError
+from .points import MAX_PROJECTED
 from .projection import transform_points
 
 _PLANE_TOL = 1e-9
+
+#: Smallest sine of the angle between the plane ``(A, B, C, D)`` given for a line and the line's
+#: interpretation plane (the plane through the line and the optical centre) that a line feature
+#: accepts. A plane holding the line meets the interpretation plane at that angle, and its distance to
+#: the optical centre is that sine times the line's distance: the test is the scale-free form of
+#: ViSP's ``|D| < 1e-6`` (``vpFeatureLine``), the same at a 1 m range.
+LINE_PLANE_TOL = 1e-6
 
 
 def plane_from_point_normal(point, normal) -> np.ndarray:
@@ -44,6 +52,50 @@ def transform_plane(aMb, plane) -> np.ndarray:
     plane = as_finite("plane", plane, shape=(4,))
     n = aMb[:3, :3] @ plane[:3]
     return np.append(n, plane[3] - n @ aMb[:3, 3])
+
+
+def check_line_plane(plane, interpretation, where: str = "Line") -> None:
+    r"""Refuse camera-frame planes ``(A, B, C, D)`` (N, 4) that cannot carry the depths along the
+    lines whose interpretation planes have normals ``interpretation`` (N, 3) (:math:`P_1 \times P_2`,
+    or :math:`(\cos\theta, \sin\theta, -\rho)` from the image line), raising
+    :class:`InvalidValueError`:
+
+    - a zero normal (A, B, C) (no plane);
+    - D = 0, or a plane closer to the optical centre than 1 / :data:`MAX_PROJECTED` [m] (1/D in the
+      interaction matrix would overflow);
+    - a plane at less than :data:`LINE_PLANE_TOL` (the sine of the angle) from the interpretation plane:
+      it holds the line only by passing (up to rounding) through the optical centre, where
+      :math:`\lambda = (A\rho\cos\theta + B\rho\sin\theta + C)/D` is 0/0 (rounding noise, e.g.
+      D = 4e-18 and an interaction matrix off by a factor of 2), or it does not hold the line at all.
+    """
+    plane = np.atleast_2d(plane)
+    m = np.atleast_2d(interpretation)
+    n, D = plane[:, :3], plane[:, 3]
+    norm = np.linalg.norm(n, axis=1)
+    label = (lambda i: f"{where} plane") if plane.shape[0] == 1 else (lambda i: f"{where} {i} plane")
+    for i in np.flatnonzero(norm == 0.0):
+        raise InvalidValueError(
+            f"{label(i)} (A, B, C, D) = {plane[i]} has a zero normal (A, B, C): it is no plane; give the "
+            "camera-frame plane A X + B Y + C Z + D = 0 holding the 3D line (or build the line with "
+            "Line.from_pose, which picks one)"
+        )
+    for i in np.flatnonzero(~(np.abs(D) * MAX_PROJECTED > norm)):
+        raise InvalidValueError(
+            f"{label(i)} (A, B, C, D) = {plane[i]} passes through the optical centre: D = {D[i]:.3g}, "
+            f"distance |D| / |(A, B, C)| = {abs(D[i]) / norm[i]:.3g} m (at least {1.0 / MAX_PROJECTED:g} m "
+            "needed, or 1/D overflows); the depths along the line are undefined there: give the plane "
+            "of the object's face holding the line, or none"
+        )
+    sine = np.linalg.norm(np.cross(n, m), axis=1) / (norm * np.linalg.norm(m, axis=1))
+    for i in np.flatnonzero(~(sine > LINE_PLANE_TOL)):
+        raise InvalidValueError(
+            f"{label(i)} (A, B, C, D) = {plane[i]} is the line's interpretation plane (the plane through "
+            f"the line and the optical centre; sine of the angle between them {sine[i]:.3g} <= "
+            f"{LINE_PLANE_TOL:g}): it holds the line only by passing through the optical centre (up to "
+            f"rounding: distance |D| / |(A, B, C)| = {abs(D[i]) / norm[i]:.3g} m), where the depths along "
+            "the line are undefined (ViSP refuses |D| < 1e-6); give another plane holding the line, e.g. "
+            "the object's face, or none (Line.from_pose picks one orthogonal to the interpretation plane)"
+        )
 
 
 def inverse_depth_plane(plane) -> np.ndarray:
@@ -90,7 +142,10 @@ def project_line(cMo, oP1, oP2, plane=None) -> tuple[float, float, np.ndarray]:
         cMo: object pose in the camera frame (4, 4).
         oP1, oP2: two distinct points of the line, object frame [m].
         plane: optional object-frame plane ``(A, B, C, D)`` containing the line (e.g. the face of
-            the object it bounds); by default :func:`line_plane` is used.
+            the object it bounds); by default :func:`line_plane` is used. Refused
+            (:class:`InvalidValueError`, :func:`check_line_plane`) when its normal is zero or, in the
+            camera frame, it passes through the optical centre: within a sine of
+            :data:`LINE_PLANE_TOL` of the interpretation plane.
 
     Returns:
         ``(rho, theta, plane_c)``: rho [-], theta [rad] in (-pi, pi], plane_c (4,) in the camera frame.
@@ -107,6 +162,7 @@ def project_line(cMo, oP1, oP2, plane=None) -> tuple[float, float, np.ndarray]:
         plane_c = line_plane(P1, P2)
     else:
         plane_c = transform_plane(cMo, plane)
+        check_line_plane(plane_c, m, "project_line camera-frame")
         scale = np.linalg.norm(plane_c[:3])
         off = np.abs(plane_c[:3] @ np.array([P1, P2]).T + plane_c[3]) / scale
         if np.any(off > 1e-9 * max(1.0, np.linalg.norm(P1), np.linalg.norm(P2))):

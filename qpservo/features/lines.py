@@ -9,9 +9,9 @@ from __future__ import annotations
 import numpy as np
 
 from .._validation import as_finite, as_pose, as_vector
-from ..errors import InvalidDepthError, InvalidShapeError, InvalidValueError
+from ..errors import InvalidDepthError, InvalidShapeError
 from .base import Feature
-from .geometry import project_line
+from .geometry import check_line_plane, project_line
 
 
 def _check_in_front(cMo, oP1, oP2) -> None:
@@ -49,8 +49,12 @@ class Line(Feature):
     Args:
         rho: signed distance of the image line to the principal point [-], scalar or (N,).
         theta: angle of its normal [rad], scalar or (N,).
-        plane: ``(A, B, C, D)`` (4,) or (N, 4), a camera-frame plane holding each 3D line [-, m];
-            D != 0 (:class:`InvalidValueError`): the plane must not contain the optical center.
+        plane: ``(A, B, C, D)`` (4,) or (N, 4), a camera-frame plane holding each 3D line [-, m].
+            It must not contain the optical center (:class:`InvalidValueError`,
+            :func:`~qpservo.features.geometry.check_line_plane`): a zero normal, D = 0 (or
+            |D| / |(A, B, C)| <= 1e-150 m) and a plane within a sine of 1e-6 of the line's
+            interpretation plane (normal :math:`(\cos\theta, \sin\theta, -\rho)`: a plane through
+            the optical center up to rounding) are refused.
     """
 
     angle_indices = (1,)
@@ -69,10 +73,8 @@ class Line(Feature):
             plane = np.repeat(plane, n, axis=0)
         if plane.shape != (n, 4):
             raise InvalidShapeError(f"plane must have shape (4,) or ({n}, 4), got {plane.shape}")
-        if np.any(plane[:, 3] == 0.0):
-            raise InvalidValueError(
-                f"Line plane D must be != 0 (plane through the optical center), got D = {plane[:, 3]}"
-            )
+        # interpretation plane x cos(theta) + y sin(theta) = rho: normal (cos, sin, -rho)
+        check_line_plane(plane, np.column_stack([np.cos(self.theta), np.sin(self.theta), -self.rho]))
         self.plane = plane
         self.n = n
 
