@@ -7,7 +7,7 @@ import pytest
 
 from qpservo.sim.loop import Actuation
 from qpservo.sim.measurement import make_measurement
-from qpservo.sim.scenarios import law_camera, prepare, scenario
+from qpservo.sim.scenarios import law_camera, prepare, run_trial, scenario
 
 
 def _task_at_desired_pose(name, **changes):
@@ -38,3 +38,40 @@ def test_the_desired_features_are_taught_through_the_laws_camera(name, intrinsic
     features are the true image read through the law's camera, as the measurement is (the ellipse's
     was in the true camera's coordinates: |e| 2.4e-3 at focal_scale 1.2, 1.9e-2 with (10, -5) px)."""
     assert np.abs(_task_at_desired_pose(name, **intrinsics)).max() < 1e-9
+
+
+def test_the_feedforward_estimate_is_aligned_on_the_frames_under_latency_and_drops(monkeypatch):
+    """pan_tilt_tracking (classic law, feedforward, 150 steps): the target-motion estimate divides by
+    the time between the two frames' captures and subtracts the joint motion between them, and a
+    dropped (repeated) frame holds the previous estimate. It took one period and the current joint
+    velocity: 2 frames late the tracking error was 77 px (no feedforward: 70 px), with 20 % dropped
+    frames too 66 px with 3.9 rad/s command jumps; now 12.0 and 12.9 px (6.1 px on time), 0.36 rad/s."""
+    from qpservo.sim import scenarios
+
+    motions = []
+    make = scenarios.make_controller
+
+    def spying(*args, **kwargs):
+        controller = make(*args, **kwargs)
+
+        def call(task, robot, q, keep_visible=None, target_motion=None, **options):
+            motions.append(target_motion)
+            return controller(task, robot, q, keep_visible=keep_visible, target_motion=target_motion, **options)
+        return call
+
+    monkeypatch.setattr(scenarios, "make_controller", spying)
+    base = scenario("pan_tilt_tracking").replace(steps=150, law="classic", feedforward=True)
+    _, on_time = run_trial(base)
+    _, plain = run_trial(base.replace(feedforward=False))
+    _, late = run_trial(base.replace(latency_frames=2))
+    motions.clear()
+    rec, late_dropped = run_trial(base.replace(latency_frames=2, drop_rate=0.2))
+    for m in (late, late_dropped):
+        assert m.tracking_error_px < 2.5 * on_time.tracking_error_px
+        assert m.tracking_error_px < 0.3 * plain.tracking_error_px
+        assert m.max_command_jump < 0.5
+    uv = np.asarray(rec.uv_measured)
+    stale = [k for k in range(1, len(uv)) if np.array_equal(uv[k], uv[k - 1]) and motions[k - 1] is not None]
+    assert len(stale) > 15
+    for k in stale:  # a repeated frame: the previous estimate, as it was
+        assert motions[k] is not None and np.array_equal(motions[k], motions[k - 1])

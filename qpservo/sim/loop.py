@@ -226,8 +226,13 @@ def run_servo(
         truth: geometric measurement of the tracked points used for the record's margins and errors.
         uv_desired: desired pixels (N, 2) of the tracked points [px] (pixel error).
         trajectory: moving target: time [s] -> ``wMo`` (4, 4), applied at every physics step.
-        feedforward: compensate the target motion with the estimate
-            :math:`\widehat{\partial e/\partial t} = (e_k - e_{k-1})/\Delta t - J_{k-1}\dot q_{k-1}` (ViSP).
+        feedforward: compensate the target motion with the estimate (ViSP's, aligned on the frames)
+            :math:`\widehat{\partial e/\partial t} = \big(e_f - e_{f'} - J_{k-1}(q_f - q_{f'})\big) / (t_f - t_{f'})`
+            from the errors of the last two fresh frames :math:`f' < f` the law received (their capture
+            times, latency included) and the joint motion between those captures; on a repeated
+            (dropped) frame the previous estimate is held. (With the current time's
+            :math:`\dot q` and one period in place of the frames', the estimate was wrong under
+            latency and dropped frames.)
         controller_robot: the robot model the controller uses (e.g. :class:`~.controllers.HandEyeError`);
             defaults to ``robot``.
         video_every: keep (camera image, external image) every this many steps (0: none).
@@ -264,7 +269,9 @@ def run_servo(
     rec = Record(q_min=np.asarray(robot.q_min), q_max=np.asarray(robot.q_max), dt=dt, name=name,
                  camera=truth.camera if truth is not None else None,
                  uv_desired=None if uv_desired is None else np.asarray(uv_desired, dtype=float))
-    e_prev = J_prev = None
+    e_prev = J_prev = ff_prev = None  # feedforward: last fresh frame's error, last Jacobian, last estimate
+    frame_prev = -1
+    q_frames: list = []  # q (n,) [rad] at each step k, when frame k is taken (Sensor: frame index = step)
     parameters = inspect.signature(controller).parameters
     takes_age = "measurement_age" in parameters or any(  # a wrapper passing **options on takes it too
         p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values())
@@ -273,6 +280,7 @@ def run_servo(
     for k in range(steps):
         obs = sensor.read()
         q, q_dot_meas = act.q(), act.q_dot()
+        q_frames.append(q)
         cMo_true = truth.true_pose() if truth is not None else None
         # the depths of a delayed observation are those of its own frame
         built = builder.build(obs, cMo_true if obs.true_cMo is None else obs.true_cMo)
@@ -283,8 +291,13 @@ def run_servo(
             task, keep = built
             e = task.error()
             target_motion = None
-            if feedforward and e_prev is not None and e_prev.shape == e.shape:
-                target_motion = (e - e_prev) / dt - J_prev @ q_dot_meas
+            fresh = not obs.stale and obs.frame > frame_prev
+            if feedforward and e_prev is not None and e_prev.shape == e.shape and J_prev is not None:
+                if fresh and 0 <= frame_prev and obs.frame < len(q_frames):
+                    span = (obs.frame - frame_prev) * dt  # between the two frames' capture times [s]
+                    ff_prev = (e - e_prev - J_prev @ (q_frames[obs.frame] - q_frames[frame_prev])) / span
+                if ff_prev is not None and ff_prev.shape == e.shape:
+                    target_motion = ff_prev  # a repeated frame holds the previous estimate
             # the measurement's age [s] (latency, dropped frames) reaches the law when it is not zero and
             # the controller takes it (a wrapper with the older signature is called as before)
             age = sensor.age(obs) if hasattr(sensor, "age") else 0.0
@@ -292,7 +305,8 @@ def run_servo(
             cmd = controller(task, ctrl_robot, q, keep_visible=keep, target_motion=target_motion, **extra)
             if feedforward:
                 J_prev = cmd.J  # the task Jacobian the controller used (eye-in-hand or eye-to-hand)
-            e_prev = e
+            if fresh:
+                e_prev, frame_prev = e, obs.frame
         q_dot_cmd = np.clip(np.nan_to_num(cmd.q_dot), -np.asarray(robot.v_max), np.asarray(robot.v_max))
         # record the state the command was computed from
         rec.t.append(t)
