@@ -105,10 +105,12 @@ def test_faults_that_cannot_apply_raise_instead_of_running_nominal():
 
 
 def test_register_scenario_extends_the_registry_and_refuses_a_taken_name():
+    pan_tilt = scenario("pan_tilt_tracking")  # its desired and start tilts keep the target above the floor
     sc = Scenario("test_only_pan_tilt", "a pan-tilt scenario registered by a test",
                   SceneConfig("pan_tilt_four_points", "pan_tilt"),
-                  TargetConfig("four_points", cdMo=scenario("pan_tilt_tracking").target.cdMo),
-                  ControllerConfig(tasks.PointsTask, gain=2.0), q_start=(0.1, -0.1), steps=30)
+                  TargetConfig("four_points", cdMo=pan_tilt.target.cdMo, q_desired=pan_tilt.target.q_desired),
+                  ControllerConfig(tasks.PointsTask, gain=2.0),
+                  q_start=tuple(np.add(pan_tilt.q_start, (0.1, -0.1))), steps=30)
     try:
         assert register_scenario(sc) is sc and scenario("test_only_pan_tilt") is sc
         with pytest.raises(InvalidValueError, match="already registered"):
