@@ -75,3 +75,25 @@ def test_the_feedforward_estimate_is_aligned_on_the_frames_under_latency_and_dro
     assert len(stale) > 15
     for k in stale:  # a repeated frame: the previous estimate, as it was
         assert motions[k] is not None and np.array_equal(motions[k], motions[k - 1])
+
+
+@pytest.mark.parametrize("law", ["classic", "qp"])
+def test_the_broyden_estimate_skips_dropped_frames(law):
+    """panda_broyden with 20 % dropped frames: a repeated observation gives no secant (its error did
+    not change while the joints moved), so the estimate stays as good as without drops. The update
+    ran on them: median Frobenius error 0.41 (classic) / 0.43 (QP) against 0.26 without drops; now
+    0.26 / 0.26."""
+    from qpservo.sim.scenarios_broyden import jacobian_errors
+
+    base = scenario("panda_broyden").replace(law=law)
+    errors = {}
+    for drop in (0.0, 0.2):
+        sc = base.replace(drop_rate=drop)
+        setup = prepare(sc)
+        try:
+            rec, m = run_trial(sc, 1, setup=setup)
+            errors[drop] = jacobian_errors(rec, setup, sc.sensor).summary()["frobenius_median"]
+        finally:
+            setup.scene.close()
+        assert m.converged
+    assert errors[0.2] < errors[0.0] + 0.02

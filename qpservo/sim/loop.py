@@ -275,6 +275,7 @@ def run_servo(
     parameters = inspect.signature(controller).parameters
     takes_age = "measurement_age" in parameters or any(  # a wrapper passing **options on takes it too
         p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values())
+    takes_stale = "measurement_stale" in parameters  # named only: a wrapper's **options go to the laws
     q_dot_cmd = np.zeros(robot.nq)
     lost_for = 0
     for k in range(steps):
@@ -302,6 +303,8 @@ def run_servo(
             # the controller takes it (a wrapper with the older signature is called as before)
             age = sensor.age(obs) if hasattr(sensor, "age") else 0.0
             extra = {"measurement_age": age} if age > 0 and takes_age else {}
+            if takes_stale and not fresh:  # a repeated frame (dropped, or no newer one yet) to a controller
+                extra["measurement_stale"] = True  # that asks (the Broyden estimate: no secant from it)
             cmd = controller(task, ctrl_robot, q, keep_visible=keep, target_motion=target_motion, **extra)
             if feedforward:
                 J_prev = cmd.J  # the task Jacobian the controller used (eye-in-hand or eye-to-hand)

@@ -77,7 +77,10 @@ class BroydenController:
     :math:`\tfrac12 (J_c(q_{k-1}) + J_c(q_k))\,\Delta q` (6,) [m, rad] in camera space.
 
     The secant pairs the measurement with the joint positions of the step it is used at: with
-    measurement latency (``latency_frames``) it is biased by the motion during the delay.
+    measurement latency (``latency_frames``) it is biased by the motion during the delay. A repeated
+    observation (``measurement_stale=True``: a dropped frame, the previous one again) gives no secant
+    (its error did not change while the joints moved): the estimate is not updated, and the next
+    fresh frame's secant spans the joint motion since the last fresh one.
     Other keyword options of a call (``measurement_age``) go to the wrapped controller.
 
     Args:
@@ -90,7 +93,8 @@ class BroydenController:
         self.name = getattr(controller, "name", "")
         self.estimator: BroydenJacobian | None = None
 
-    def __call__(self, task, robot, q, keep_visible=None, target_motion=None, **options) -> Command:
+    def __call__(self, task, robot, q, keep_visible=None, target_motion=None, measurement_stale: bool = False,
+                 **options) -> Command:
         est = self.estimator
         if est is None and not task.complete:  # no row count of the whole task yet: the analytic law
             return self.controller(task, robot, q, keep_visible, target_motion, **options)
@@ -103,7 +107,8 @@ class BroydenController:
             self.estimator = BroydenJacobian(J0, c.forgetting, c.prior, c.min_excitation, c.space)
             self.estimator.observe(task.error(), q, Jc)
             return cmd
-        est.observe(task.error() if task.complete else None, q, Jc, complete=task.complete)
+        if not measurement_stale:
+            est.observe(task.error() if task.complete else None, q, Jc, complete=task.complete)
         return self.controller(est.task(task), robot, q, keep_visible, target_motion, **options)
 
 
