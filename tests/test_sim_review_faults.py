@@ -97,3 +97,24 @@ def test_the_broyden_estimate_skips_dropped_frames(law):
             setup.scene.close()
         assert m.converged
     assert errors[0.2] < errors[0.0] + 0.02
+
+
+def _joint_path(sc):
+    rec, _ = run_trial(sc, 0)
+    return np.asarray(rec.q)
+
+
+def test_depth_faults_reach_the_lines_and_the_2half_d_task():
+    """The lines' plane is the desired one with depth="desired" (it was the true one: the run was
+    identical to the true-depth one), and the 2-1/2D task's depth is scaled by depth_scale (it took the
+    pose's depth: identical runs); its log(Z/Z*) keeps the estimated ratio, so the goal is unchanged."""
+    from qpservo.errors import InvalidValueError
+
+    lines = scenario("panda_lines").replace(law="classic", steps=40)
+    assert np.abs(_joint_path(lines.replace(depth="desired")) - _joint_path(lines)).max() > 1e-2
+    half = scenario("panda_2half").replace(law="classic", steps=40)
+    assert np.abs(_joint_path(half.replace(depth_scale=0.5)) - _joint_path(half)).max() > 1e-2
+    assert np.abs(_task_at_desired_pose("panda_2half", depth_scale=0.5)).max() < 1e-6
+    # Z* for Z would make the 2-1/2D feature log(Z/Z*) zero whatever the distance: refused
+    with pytest.raises(InvalidValueError, match="depth='desired'"):
+        run_trial(half.replace(depth="desired"))

@@ -53,11 +53,18 @@ class TaskBuilder:
 
     def __init__(self, camera: PinholeCamera, interaction: str = "current", depth: str = "true",
                  depth_scale: float = 1.0, true_camera: PinholeCamera | None = None):
-        if depth not in DEPTH_SOURCES:
-            raise UnknownOptionError("depth source", depth, DEPTH_SOURCES)
+        self.check_depth(depth, depth_scale)
         self.camera, self.interaction, self.depth, self.depth_scale = camera, interaction, depth, depth_scale
         self.true_camera = true_camera
         self.cdMo: np.ndarray | None = None
+
+    @classmethod
+    def check_depth(cls, depth: str, depth_scale: float) -> None:
+        """Refuse a depth source or scale this builder does not apply (:class:`UnknownOptionError`,
+        :class:`InvalidValueError`), rather than run as if it were unset; checked at construction and
+        by the configuration (:func:`~.config.check_parts`)."""
+        if depth not in DEPTH_SOURCES:
+            raise UnknownOptionError("depth source", depth, DEPTH_SOURCES)
 
     def set_desired(self, cdMo, oP) -> None:
         """Desired pose (4, 4) of the target in the desired camera and the tracked object points (N, 3).
@@ -178,21 +185,41 @@ class PoseTask(TaskBuilder):
 
 
 class TwoHalfDTask(TaskBuilder):
-    """2-1/2D servoing (Malis 1999) on the marker centre, from the marker pose estimated from the
-    measured corners (:meth:`TaskBuilder._pose`)."""
+    r"""2-1/2D servoing (Malis 1999) on the marker centre, from the marker pose estimated from the
+    measured corners (:meth:`TaskBuilder._pose`).
+
+    ``depth_scale`` reaches the one metric quantity, the depth in the interaction matrix (as in
+    :class:`~.tasks_homography.HomographyTwoHalfDTask`): the law's :math:`Z` and :math:`Z^*` are the
+    estimated pose's times ``depth_scale``, so the feature :math:`\log(Z/Z^*)` keeps the estimated
+    ratio. ``depth="desired"`` (:math:`Z^*` for :math:`Z`) is refused (:meth:`check_depth`): with
+    :math:`Z = Z^*` the feature would read 0 whatever the distance."""
 
     kind = "aruco"
 
+    @classmethod
+    def check_depth(cls, depth: str, depth_scale: float) -> None:
+        super().check_depth(depth, depth_scale)
+        if depth == "desired":
+            raise InvalidValueError(
+                "TwoHalfDTask does not model depth='desired' (Z* for Z): its feature log(Z/Z*) would be 0 "
+                "whatever the distance; use depth='true' with a depth_scale for a depth error")
+
     def set_desired(self, cdMo, oP) -> None:
         super().set_desired(cdMo, oP)
-        self.desired = TwoHalfD.from_pose(self.cdMo, self.cdMo, np.zeros(3))
+        d = TwoHalfD.from_pose(self.cdMo, self.cdMo, np.zeros(3))
+        self._Z_desired = float(d.point.Z[0])
+        Z = self._Z_desired * self.depth_scale
+        self.desired = TwoHalfD(d.point.x[0], d.point.y[0], Z, Z, np.eye(3))
 
     def build(self, obs, cMo_true):
         cMo = self._pose(obs)
         if cMo is None:
             return None
+        f = TwoHalfD.from_pose(cMo, self.cdMo, np.zeros(3))
+        s = self.depth_scale
         task = VisualTask(self.interaction)
-        task.add(TwoHalfD.from_pose(cMo, self.cdMo, np.zeros(3)), self.desired)
+        task.add(TwoHalfD(f.point.x[0], f.point.y[0], f.point.Z[0] * s, self._Z_desired * s, f.rotation.R),
+                 self.desired)
         return task, self._points(obs, cMo)
 
 
@@ -245,15 +272,16 @@ class EllipseTask(TaskBuilder):
 
 class LinesTask(TaskBuilder):
     r"""The four edge lines :math:`(\rho, \theta)` of the square (ViSP ``vpFeatureLine``), through
-    consecutive measured corners, each on the target plane (from the true pose)."""
+    consecutive measured corners, each on the target plane: from the true pose with its distance times
+    ``depth_scale`` (``depth="true"``), or the plane at the desired pose (``depth="desired"``)."""
 
     kind = "square"
 
     def set_desired(self, cdMo, oP) -> None:
         super().set_desired(cdMo, oP)
-        plane = transform_plane(self.cdMo, _TARGET_PLANE)
+        self.plane_desired = transform_plane(self.cdMo, _TARGET_PLANE)
         rt = lines_from_corners(self.xy_desired)
-        self.desired = Line(rt[:, 0], rt[:, 1], plane)
+        self.desired = Line(rt[:, 0], rt[:, 1], self.plane_desired)
 
     def build(self, obs, cMo_true):
         if not obs.all_found:
@@ -262,8 +290,11 @@ class LinesTask(TaskBuilder):
             rt = lines_from_corners(_normalized(self.camera, obs.uv))
         except InvalidValueError:  # coincident corners (a degenerate detection): no lines, target lost
             return None
-        plane = transform_plane(cMo_true, _TARGET_PLANE)
-        plane[3] *= self.depth_scale
+        if self.depth == "desired":
+            plane = self.plane_desired.copy()
+        else:
+            plane = transform_plane(cMo_true, _TARGET_PLANE)
+            plane[3] *= self.depth_scale
         task = VisualTask(self.interaction)
         task.add(Line(rt[:, 0], rt[:, 1], plane), self.desired)
         return task, self._points(obs, cMo_true)
