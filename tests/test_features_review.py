@@ -8,13 +8,25 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from qpservo.errors import InvalidValueError
+from qpservo.errors import InvalidShapeError, InvalidValueError
 from qpservo.features import (
+    Depth,
+    ImageMoments,
     Line,
+    MomentAlpha,
+    MomentArea,
+    MomentCenter,
+    MomentCommon,
+    MomentInvariants,
+    Segment,
+    ThetaU,
+    Translation,
+    TwoHalfD,
     project_line,
     transform_plane,
 )
 from qpservo.spatial import exp6, inverse, pose
+from qpservo.task import VisualTask
 
 H = 1e-6  # finite-difference step [m, rad]
 
@@ -90,3 +102,70 @@ def test_line_plane_without_normal_or_at_the_centre_is_refused(plane, match):
         Line(0.1, 0.2, plane)
     with pytest.raises(InvalidValueError, match=match):  # stacked: the bad row is named
         Line([0.1, 0.3], [0.2, -0.4], [[0.0, 0.0, 1.0, -1.0], plane])
+
+
+# --- 2: a desired feature of another parametrisation ------------------------------------------------
+POLYGON = np.array([[-0.1, -0.08, 0.0], [0.14, -0.05, 0.0], [0.09, 0.11, 0.0], [-0.06, 0.07, 0.0]])
+CMO = pose(pin.exp3(np.array([0.1, 0.2, -0.3])), np.array([0.05, -0.02, 1.0]))
+CDMO = pose(pin.exp3(np.array([-0.05, 0.1, 0.4])), np.array([0.0, 0.03, 0.8]))
+R = pin.exp3(np.array([0.2, -0.1, 0.3]))
+M = pose(R, [0.1, 0.2, 0.5])
+POLY_C = ImageMoments.from_polygon(CMO, POLYGON)
+POLY_D = ImageMoments.from_polygon(CDMO, POLYGON)
+POINTS_D = ImageMoments.from_points(CDMO, POLYGON)
+
+# (current, desired of the same class and size but another parametrisation, the same desired
+# with the current's parametrisation); each mix used to give an error silently
+MIXES = {
+    "Segment raw vs normalized": (
+        Segment(0.1, 0.0, 1.0, 0.3, 0.1, 1.2),
+        Segment(0.1, 0.0, 1.0, 0.3, 0.1, 1.2, normalized=True),
+        Segment(0.1, 0.0, 1.0, 0.3, 0.1, 1.2),
+    ),
+    "Translation cdMc vs cMo": (Translation(M, "cdMc"), Translation(M, "cMo"), Translation(M, "cdMc")),
+    "ThetaU cdRc vs cRcd": (ThetaU(R, "cdRc"), ThetaU(R.T, "cRcd"), ThetaU(np.eye(3), "cdRc")),
+    "MomentInvariants sxsy vs pxpy": (
+        MomentInvariants(POLY_C), MomentInvariants(POLY_D, "pxpy"), MomentInvariants(POLY_D),
+    ),
+    "MomentInvariants polygon vs points": (
+        MomentInvariants(POLY_C), MomentInvariants(POINTS_D), MomentInvariants(POLY_D),
+    ),
+    "ImageMoments polygon vs points": (POLY_C, POINTS_D, POLY_D),
+    "MomentArea other a*": (
+        MomentArea(POLY_C, POLY_D.area, 0.8), MomentArea(POLY_D, 2.0 * POLY_D.area, 0.8),
+        MomentArea(POLY_D, POLY_D.area, 0.8),
+    ),
+    "MomentCenter other Z*": (
+        MomentCenter(POLY_C, POLY_D.area, 0.8), MomentCenter(POLY_D, POLY_D.area, 1.0),
+        MomentCenter(POLY_D, POLY_D.area, 0.8),
+    ),
+    "MomentAlpha polygon vs points": (MomentAlpha(POLY_C, POLY_D), MomentAlpha(POINTS_D), MomentAlpha(POLY_D)),
+    "MomentCommon other a*": (
+        MomentCommon(POLY_C, POLY_D.area, 0.8), MomentCommon(POLY_D, 2.0 * POLY_D.area, 0.8),
+        MomentCommon(POLY_D, POLY_D.area, 0.8),
+    ),
+    "MomentCommon sxsy vs pxpy": (
+        MomentCommon(POLY_C, POLY_D.area, 0.8), MomentCommon(POLY_D, POLY_D.area, 0.8, "pxpy"),
+        MomentCommon(POLY_D, POLY_D.area, 0.8),
+    ),
+    "Depth other Z*": (Depth(0.1, 0.1, 1.0, 1.0), Depth(0.1, 0.1, 2.0, 2.0), Depth(0.1, 0.1, 1.0, 1.0)),
+    "TwoHalfD other Z*": (
+        TwoHalfD(0.1, 0.1, 1.2, 1.0, R), TwoHalfD(0.1, 0.1, 2.0, 2.0, np.eye(3)),
+        TwoHalfD(0.1, 0.1, 1.0, 1.0, np.eye(3)),
+    ),
+}
+
+
+@pytest.mark.parametrize("name", list(MIXES))
+def test_a_desired_feature_of_another_parametrisation_is_refused(name):
+    current, other, same = MIXES[name]
+    assert current.value.shape == other.value.shape  # the old check (class and shape) let it through
+    with pytest.raises(InvalidShapeError, match="not comparable"):
+        current.error(other)
+    with pytest.raises(InvalidShapeError, match="not comparable"):
+        VisualTask().add(current, other)
+    # the same desired object with the current's parametrisation is accepted
+    task = VisualTask()
+    task.add(current, same)
+    np.testing.assert_allclose(task.error(), current.error(same))
+    assert np.isfinite(current.error(same)).all()

@@ -18,6 +18,22 @@ def wrap_angle(a):
     return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
 
 
+def _same_parameter(a, b) -> bool:
+    """Whether two entries of :meth:`Feature._signature` agree: equal names and flags, numbers equal to
+    a relative 1e-9 (a desired area a* recomputed from the same moments)."""
+    if isinstance(a, str | bool) or isinstance(b, str | bool):
+        return type(a) is type(b) and a == b
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return a.shape == b.shape and bool(np.all(np.abs(a - b) <= 1e-9 * np.maximum(np.abs(a), np.abs(b))))
+
+
+def _shown(value) -> str:
+    """A signature entry for an error message."""
+    if isinstance(value, str | bool):
+        return repr(value)
+    return np.array2string(np.asarray(value, dtype=float), precision=6) if np.ndim(value) else f"{value:.6g}"
+
+
 class Feature:
     """A visual feature: ``value`` (k,), ``interaction_matrix()`` (k, 6), ``error(desired)`` (k,).
 
@@ -63,16 +79,35 @@ class Feature:
         )
 
     def check_desired(self, desired: Feature) -> None:
-        """Raise :class:`InvalidShapeError` unless ``desired`` is a feature of the same kind and
-        size (what :meth:`error` needs), without computing the error."""
+        """Raise :class:`InvalidShapeError` unless ``desired`` is a feature of the same class,
+        parametrisation (:meth:`_signature`) and size (what :meth:`error` needs), without computing
+        the error."""
         self._values_with(desired)
 
+    def _signature(self) -> dict[str, object]:
+        """The parametrisation a desired feature must share with this one, beyond its class and size:
+        ``{name: value}`` (empty by default). A Segment raw against a normalized one, a Translation of
+        ``cdMc`` against one of ``cMo``, moments of a polygon against moments of points, ... hold
+        values of the same shape that cannot be compared: :meth:`error` refuses them."""
+        return {}
+
     def _values_with(self, desired: Feature) -> tuple[np.ndarray, np.ndarray]:
-        """``(s, s*)`` after checking that ``desired`` has this feature's kind and shape."""
+        """``(s, s*)`` after checking that ``desired`` has this feature's class, parametrisation and
+        shape."""
         if type(desired) is not type(self):
             raise InvalidShapeError(
                 f"desired feature must be a {type(self).__name__}, got {type(desired).__name__}"
             )
+        mine = self._signature()
+        if mine:
+            theirs = desired._signature()
+            for key, value in mine.items():
+                if not _same_parameter(value, theirs[key]):
+                    raise InvalidShapeError(
+                        f"desired {type(self).__name__} has {key} = {_shown(theirs[key])}, the current "
+                        f"one {key} = {_shown(value)}: their values are not comparable; build both with "
+                        f"the same {', '.join(mine)}"
+                    )
         s, sd = self.value, desired.value
         if s.shape != sd.shape:
             raise InvalidShapeError(

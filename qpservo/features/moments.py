@@ -274,6 +274,9 @@ class ImageMoments(Feature):
         """Area a [-] (see :meth:`area_jet`): pass it as ``area_desired`` of the desired object."""
         return self.area_jet().value
 
+    def _signature(self) -> dict[str, object]:
+        return {"kind": self.kind}
+
     @property
     def value(self) -> np.ndarray:
         """Every :math:`m_{ij}`, i + j <= order, shape ((order+1)(order+2)/2,)."""
@@ -380,6 +383,10 @@ class MomentArea(_JetFeature):
         self.area_desired = _positive("area_desired", area_desired)
         self.depth_desired = _positive("depth_desired", depth_desired)
 
+    def _signature(self) -> dict[str, object]:
+        return {"moments kind": self.moments.kind, "area_desired": self.area_desired,
+                "depth_desired [m]": self.depth_desired}
+
     def _jets(self) -> list[_Jet]:
         a = self.moments.area_jet()
         return [self.depth_desired * math.sqrt(self.area_desired) / a.sqrt()]
@@ -447,6 +454,10 @@ class MomentAlpha(_JetFeature):
         if self.reference is not None:
             _check_spread(self.reference, "the MomentAlpha reference")
             _check_oriented(self.reference, "the reference object")
+
+    def _signature(self) -> dict[str, object]:
+        # not symmetric: it sets how the current error is wrapped, the values compare either way
+        return {"moments kind": self.moments.kind}
 
     def wrap_error(self, e: np.ndarray) -> np.ndarray:
         """``alpha - alpha*`` (1,) [rad] wrapped to [-pi, pi) (to [-pi/2, pi/2) when ``symmetric``)."""
@@ -547,6 +558,9 @@ class MomentInvariants(_JetFeature):
                     f"sx, sy are undefined for isotropic second-order moments (I1 = {I1:.3g}); use kind='pxpy'"
                 )
 
+    def _signature(self) -> dict[str, object]:
+        return {"moments kind": self.moments.kind, "kind": self.kind}
+
     def _jets(self) -> list[_Jet]:
         mu = self.moments.centered_jets()
         a = self.moments.area_jet() if self.moments.kind == "polygon" else _Jet(1.0, np.zeros(6))
@@ -604,6 +618,9 @@ class MomentCommon(_JetFeature):
         cur = cls(moments, desired.area, depth_desired, invariants, reference=desired, symmetric=symmetric)
         des = cls(desired, desired.area, depth_desired, invariants, reference=None, symmetric=symmetric)
         return cur, des
+
+    def _signature(self) -> dict[str, object]:
+        return {**self.center._signature(), "invariants": self.invariants.kind}
 
     def wrap_error(self, e: np.ndarray) -> np.ndarray:
         """An error (6,) with alpha wrapped as :class:`MomentAlpha`'s."""

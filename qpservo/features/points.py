@@ -366,6 +366,9 @@ class Depth(Feature):
         self.Z_desired = np.full(n, Z_desired[0]) if Z_desired.shape[0] == 1 else Z_desired
         self.n = _same_length(x=self.x, y=self.y, Z=self.Z, Z_desired=self.Z_desired)
 
+    def _signature(self) -> dict[str, object]:
+        return {"Z_desired [m]": self.Z_desired}
+
     @property
     def value(self) -> np.ndarray:
         """``log(Z / Z*)`` [-], shape (N,)."""

@@ -61,6 +61,9 @@ class Translation(Feature):
         """Translation feature of the (4, 4) pose ``M`` of the given ``kind`` (see the class table)."""
         return cls(M, kind)
 
+    def _signature(self) -> dict[str, object]:
+        return {"kind": self.kind}
+
     @property
     def value(self) -> np.ndarray:
         """Translation t (3,) [m]."""
@@ -117,6 +120,9 @@ class ThetaU(Feature):
     def from_pose(cls, M, kind: str = "cdRc") -> ThetaU:
         """Theta-u feature of the pose (4, 4) or rotation (3, 3) ``M`` (``cdMc`` for ``cdRc``, ``cMcd`` for ``cRcd``)."""
         return cls(M, kind)
+
+    def _signature(self) -> dict[str, object]:
+        return {"kind": self.kind}
 
     @property
     def value(self) -> np.ndarray:

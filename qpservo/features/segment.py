@@ -85,6 +85,9 @@ class Segment(Feature):
         cP2 = transform_points(cMo, oP2, ("cMo", "oP2"))
         return cls.from_points(cP1, cP2, normalized)
 
+    def _signature(self) -> dict[str, object]:
+        return {"normalized": self.normalized}
+
     @property
     def value(self) -> np.ndarray:
         """Stacked ``(xc, yc, l, alpha)`` or ``(xc/l, yc/l, 1/l, alpha)`` per segment, shape (4N,)."""

@@ -55,6 +55,9 @@ class TwoHalfD(Feature):
         """Desired 2-1/2D feature ``(x*, y*, 0, 0)`` of the object point ``oP`` (3,) seen from ``cdMo``."""
         return cls.from_pose(cdMo, cdMo, oP)
 
+    def _signature(self) -> dict[str, object]:
+        return self.depth._signature()
+
     @property
     def features(self) -> list[Feature]:
         """The parts ``[ImagePoint, Depth, ThetaU]``."""
