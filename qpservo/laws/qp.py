@@ -31,7 +31,7 @@ from .._validation import as_pose, flag, positive_number
 from ..errors import InvalidValueError, ModelError, UnknownOptionError
 from ..qp.assembly import QPAssembly, intersect_boxes
 from ..qp.context import StepContext, feedforward_term
-from ..qp.fallback import clip_to_box, safe_command, used_slack
+from ..qp.fallback import clip_to_box, keep_hard_rows, safe_command, used_slack
 from ..qp.lexicographic import SecondLevel, regularize_level1
 from ..qp.limits.base import BoxLimit, Limit
 from ..qp.objectives.base import Objective, as_weight
@@ -49,6 +49,7 @@ from ..qp.prediction import (
 )
 from ..qp.result import QPStep, active_constraints
 from ..qp.solvers import Solver, SolverResult, make_solver
+from ..qp.solvers.base import PRIMAL_TOLERANCE
 from ..spatial import log6
 from .gain import AdaptiveGain, as_gain
 
@@ -145,14 +146,13 @@ class QPLaw:
         self.fMc = None if eye_to_hand_fMc is None else as_pose("eye_to_hand_fMc", eye_to_hand_fMc)
         self.relax = relax
         self.safe_decay = safe_decay
-        if not 0.0 < pinv_threshold < 1.0:
-            raise InvalidValueError(f"pinv_threshold must be in (0, 1), got {pinv_threshold}")
-        self.pinv_threshold = float(pinv_threshold)
-        self.measurement_timeout = (None if measurement_timeout is None
-                                    else positive_number("measurement_timeout [s]", measurement_timeout))
+        self.pinv_threshold = pinv_threshold
+        self.measurement_timeout = measurement_timeout
         self.compensate_latency = compensate_latency
-        self.predictor = LatencyPredictor(positive_number("latency_horizon [s]", latency_horizon))
-        self.monitor = InnovationMonitor(positive_number("innovation_noise_px", innovation_noise_px, allow_zero=True))
+        self.predictor = LatencyPredictor(1.0)
+        self.monitor = InnovationMonitor(1.0)
+        self.latency_horizon = latency_horizon
+        self.innovation_noise_px = innovation_noise_px
         self._clock = 0.0  # the law's time [s]: dt per step (the steps' and predictions' timestamps)
         # the last step's context and the time [s] its tracked points show (the step's own time when it
         # compensated the latency, else its image's): the innovation monitor's prediction starts there
@@ -273,6 +273,45 @@ class QPLaw:
         self._assemblies = None
 
     @property
+    def pinv_threshold(self) -> float:
+        """Relative singular-value threshold in (0, 1) of J's rank in the strict mode."""
+        return self._pinv_threshold
+
+    @pinv_threshold.setter
+    def pinv_threshold(self, value) -> None:
+        threshold = positive_number("pinv_threshold", value)
+        if threshold >= 1.0:
+            raise InvalidValueError(f"pinv_threshold must be in (0, 1), got {value!r}")
+        self._pinv_threshold = threshold
+
+    @property
+    def measurement_timeout(self) -> float | None:
+        """A step whose ``measurement_age`` exceeds this [s], > 0, is a safe stop (``None``: never)."""
+        return self._measurement_timeout
+
+    @measurement_timeout.setter
+    def measurement_timeout(self, value) -> None:
+        self._measurement_timeout = None if value is None else positive_number("measurement_timeout [s]", value)
+
+    @property
+    def latency_horizon(self) -> float:
+        """How far back [s], > 0, the law keeps the joint motion that latency compensation reads."""
+        return self.predictor.horizon
+
+    @latency_horizon.setter
+    def latency_horizon(self, value) -> None:
+        self.predictor.horizon = positive_number("latency_horizon [s]", value)
+
+    @property
+    def innovation_noise_px(self) -> float:
+        """Innovation [px], >= 0, the monitor always allows (pixel noise)."""
+        return self.monitor.noise_px
+
+    @innovation_noise_px.setter
+    def innovation_noise_px(self, value) -> None:
+        self.monitor.noise_px = positive_number("innovation_noise_px", value, allow_zero=True)
+
+    @property
     def relax(self) -> bool:
         """Retry an infeasible hard problem with every relaxable limit soft (True or False)."""
         return self._relax
@@ -381,12 +420,15 @@ class QPLaw:
 
         Raises:
             InvalidValueError: a joint of q more than 0.5 rad outside the robot's range (radians
-                expected, :data:`~qpservo.qp.context.Q_RANGE_TOLERANCE`).
+                expected, :data:`~qpservo.qp.context.Q_RANGE_TOLERANCE`); a ``measurement_age`` that
+                is not a finite number >= 0.
             ModelError: at the first step with a robot, a camera frame that no joint moves used
                 eye-in-hand (pass ``eye_to_hand_fMc`` for a fixed camera).
         """
         if task is None:
             raise InvalidValueError("step needs a VisualTask (the features and their desired values), got None")
+        if measurement_age is not None:
+            measurement_age = positive_number("measurement_age [s]", measurement_age, allow_zero=True)
         if not self.tracks_predictions:
             return self._step(task, robot, q, keep_visible, desired_rate, target_motion, measurement_age)
         return self._predicted_step(task, robot, q, keep_visible, desired_rate, target_motion, measurement_age)
@@ -466,6 +508,8 @@ class QPLaw:
                 if used_slack(slack):
                     status = "relaxed"
             q_dot, finite = clip_to_box(q_dot, lb, ub, consistent=status == "optimal")
+            if results[-1][0] is _RELAXED:  # the clip may not break the rows that were never relaxed
+                q_dot = keep_hard_rows(x, q_dot, problem)
             if not finite:  # defensive (an infinite bound): never hand out a NaN or an infinity
                 q_dot, status = np.zeros(n), "safe_stop"
         else:
@@ -482,8 +526,10 @@ class QPLaw:
         """``report.certified``: the command's camera twist is within the bound the uncertain rows were
         tightened for (they enforce it as hard rows; a relaxed step may exceed it)."""
         if result.found:
-            v = np.abs(ctx.camera_jacobian @ result.x[:ctx.nv])
-            report.certified = bool(np.all(v <= twist_bound(ctx) * (1.0 + 1e-6) + 1e-9))
+            v, bound, dt = np.abs(ctx.camera_jacobian @ result.x[:ctx.nv]), twist_bound(ctx), ctx.dt
+            # the rows (a barrier's: dt J_c q_dot within +-dt vbar) hold to the solver's tolerance,
+            # relative to 1 + |side| as every answer is checked
+            report.certified = bool(np.all(v <= bound + PRIMAL_TOLERANCE * (1.0 + dt * bound) / dt))
         else:
             report.certified = False
 

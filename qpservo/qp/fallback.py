@@ -3,6 +3,8 @@ r"""What the QP law commands when the solve did not give a clean answer.
 - A solution is clipped to the hard box ``lb <= q_dot <= ub`` where that box is consistent (a joint
   past its limit has lb > ub; there the relaxed problem kept the non-relaxable velocity box hard and
   the solution already respects it): solvers meet bounds only to their tolerance.
+  After a relaxed solve (relaxable limits made soft), the clip goes only as far toward the box as
+  the limits that were never relaxed (hard rows, as the wheel speeds) allow (:func:`keep_hard_rows`).
 - A step whose soft rows used slack beyond :data:`SLACK_TOLERANCE` is ``"relaxed"``.
 - No solution at all: the *safe stop*, the last valid command times a decay factor, clipped to the
   hard box (zero where the box is inconsistent), status ``"safe_stop"``.
@@ -38,6 +40,30 @@ def clip_to_box(x: np.ndarray, lb: np.ndarray, ub: np.ndarray, consistent: bool 
     is made here, not in the compiled kernel (a kernel's new array costs an unpickled dtype per call)."""
     out = np.empty(x.shape[0])
     return out, _clip_into(x, lb, ub, consistent, out)
+
+
+def keep_hard_rows(x: np.ndarray, clipped: np.ndarray, problem) -> np.ndarray:
+    """The point of the segment from the relaxed solution ``x[:n]`` to its clip ``clipped`` (n,)
+    nearest the clip on which every hard row of the relaxed ``problem`` (the limits that are never
+    relaxed, as the wheel speeds) holds as it does at x: the clip alone could leave them (a corner of
+    the box outside the wheel-speed diamond). Both ends respect the joint velocity box, so every
+    point between them does."""
+    n = clipped.shape[0]
+    hard = [block for block in problem.rows if block.slack < 0]
+    if not hard:
+        return clipped
+    start = x[:n]
+    step = clipped - start
+    t = 1.0
+    for block in hard:
+        G = problem.G[block.start:block.stop, :n]
+        at, rate = G @ start, G @ step
+        upper = np.maximum(problem.h[block.start:block.stop], at)  # x's own solver-tolerance excess is kept
+        lower = np.minimum(problem.h_lower[block.start:block.stop], at)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            room = np.where(rate > 0, (upper - at) / rate, np.where(rate < 0, (lower - at) / rate, np.inf))
+        t = min(t, float(np.min(room, initial=np.inf)))
+    return clipped if t >= 1.0 else start + max(t, 0.0) * step
 
 
 def used_slack(slack: np.ndarray) -> bool:

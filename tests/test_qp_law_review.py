@@ -1,0 +1,149 @@
+"""The QP law's parameters and fallback, as reviewed: checked when reassigned, a relaxed command
+that keeps the limits never relaxed, the measurement age checked."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import qpservo as qs
+from qpservo.qp.limits.base import Constraint
+
+_CP = np.array([[-0.05, -0.05, 0.5], [0.05, -0.05, 0.5], [0.05, 0.05, 0.5], [-0.05, 0.05, 0.5]])
+
+
+class _Base6:
+    """(v, omega, 4 more) drive the camera directly (J_c = I)."""
+
+    nq = 6
+    v_max = np.full(6, 5.0)
+    q_min, q_max = np.full(6, -50.0), np.full(6, 50.0)
+
+    def camera_jacobian(self, q):
+        return np.eye(6)
+
+
+class _ForwardAtLeast(qs.Limit):
+    """A relaxable user row: v >= 0.45 m/s."""
+
+    def compute_qp_inequalities(self, context, dt):
+        G = np.zeros((1, context.nv))
+        G[0, 0] = 1.0
+        return Constraint(G, np.array([np.inf]), np.array([0.45]))
+
+
+def test_a_relaxed_command_stays_within_the_wheel_speeds():
+    # the relaxed solution was clipped into the acceleration box, one joint at a time, and the clip
+    # left the wheel-speed diamond: a wheel at 5.088 rad/s for a limit of 5, status "relaxed"
+    r, b, w_max = 0.1, 0.5, 5.0
+    robot = _Base6()
+    law = qs.QPLaw(gain=0.5, dt=0.02, limits=[
+        qs.JointVelocityLimit(robot), qs.WheelSpeedLimit(wheel_radius=r, track=b, wheel_speed_max=w_max),
+        qs.JointAccelerationLimit(1.0), _ForwardAtLeast()])
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint.from_points(_CP), qs.ImagePoint.from_points(_CP))
+    to_wheels = np.array([[1.0, -b / 2], [1.0, b / 2]]) / r
+    rng = np.random.default_rng(0)
+    relaxed = 0
+    for trial in range(20):
+        omega = rng.uniform(0.2, 1.6)
+        law.q_dot_prev = np.r_[0.5 - 0.25 * omega, omega, np.zeros(4)]  # on the diamond's edge
+        step = law.step(task, robot, np.zeros(6))
+        relaxed += step.status == "relaxed"
+        assert np.all(np.abs(to_wheels @ step.q_dot[:2]) <= w_max * (1 + 1e-6)), (trial, to_wheels @ step.q_dot[:2])
+        assert np.all(np.abs(step.q_dot) <= robot.v_max)
+    assert relaxed >= 15
+
+
+@pytest.mark.parametrize("age", [np.nan, -0.5, -1e9, np.inf, "old"])
+def test_the_measurement_age_is_a_finite_number_at_least_zero(age):
+    # a NaN age passed measurement_timeout (a step with status "optimal"); negative ones were accepted
+    robot = _Base6()
+    law = qs.QPLaw(limits=[qs.JointVelocityLimit(robot)], measurement_timeout=0.1)
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint.from_points(_CP), qs.ImagePoint.from_points(_CP * [1.1, 1.1, 1.0]))
+    with pytest.raises(qs.InvalidValueError, match="measurement_age"):
+        law.step(task, robot, np.zeros(6), measurement_age=age)
+    assert law.step(task, robot, np.zeros(6), measurement_age=0.2).status == "safe_stop"
+    assert law.step(task, robot, np.zeros(6), measurement_age=0.05).status == "optimal"
+
+
+@pytest.mark.parametrize("name, bad", [
+    ("measurement_timeout", -1.0), ("measurement_timeout", np.nan), ("pinv_threshold", 5.0),
+    ("pinv_threshold", 0.0), ("latency_horizon", 0.0), ("latency_horizon", np.nan),
+    ("innovation_noise_px", -5.0),
+])
+def test_reassigned_parameters_are_checked(name, bad):
+    # the constructor checked them; an assignment later was accepted (a timeout of -1 stopped every
+    # step, a NaN one let an hour-old measurement servo)
+    with pytest.raises(qs.InvalidValueError, match=name):
+        qs.QPLaw(**{name: bad})
+    law = qs.QPLaw()
+    with pytest.raises(qs.InvalidValueError, match=name):
+        setattr(law, name, bad)
+
+
+def test_reassigned_horizon_and_noise_reach_the_predictor_and_the_monitor():
+    # latency_horizon and innovation_noise_px were constructor arguments only: assigning them later
+    # changed nothing (the predictor kept 1 s, the monitor 1 px)
+    law = qs.QPLaw(compensate_latency=True)
+    law.latency_horizon, law.innovation_noise_px = 0.05, 3.0
+    assert law.latency_horizon == 0.05 and law.innovation_noise_px == 3.0
+    assert law.predictor.horizon == 0.05
+    assert law.monitor.noise_px == 3.0
+    law.measurement_timeout = None
+    assert law.measurement_timeout is None
+
+
+class _Believed:
+    """The law's robot: the true one seen through a hand-eye error cMb."""
+
+    def __init__(self, robot, cMb):
+        from qpservo.spatial import inverse, twist_transform
+
+        self._robot, self._V = robot, twist_transform(inverse(cMb))
+
+    def camera_jacobian(self, q):
+        return self._V @ self._robot.camera_jacobian(q)
+
+    def __getattr__(self, name):
+        return getattr(self._robot, name)
+
+
+def test_optimal_steps_of_uncertain_rows_are_certified():
+    # certified compared the twist with its bound to 1e-6 relative, while the rows (dt J_c q_dot within
+    # +-dt vbar) hold to the solver's tolerance in their own units: optimal steps exceeding the bound
+    # by 7.4e-6 m/s (rows within 3e-7) were reported uncertified, against "only a relaxed step can"
+    from qpservo.features.projection import transform_points
+    from qpservo.spatial import inverse, pose_from_theta_u
+
+    robot = qs.Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
+    U = qs.Uncertainty(focal=0.2, principal_point=10.0, depth=0.4, rotation=0.05, translation=0.02)
+    cam_b = qs.PinholeCamera()
+    cam_t = qs.PinholeCamera(px=500.0, py=500.0, u0=330.0, v0=250.0)  # the truth at U's bounds
+    believed = _Believed(robot, pose_from_theta_u(
+        [-0.010557861064117439, 0.012694968186959666, 0.011285803138584108],
+        [-0.0038309329868757044, 0.023171617086813274, 0.044140685473066356]))
+    q, dt, eps_d = robot.q_home.copy(), 0.04, -0.4
+    fMc0 = robot.fMc(q)
+    wP = transform_points(fMc0, np.array([[-0.08, -0.08, 0.6], [0.08, -0.08, 0.6], [0.08, 0.08, 0.6],
+                                          [-0.08, 0.08, 0.6]]))
+
+    def believed_point(cP):
+        u, v = cam_t.u0 + cam_t.px * cP[:, 0] / cP[:, 2], cam_t.v0 + cam_t.py * cP[:, 1] / cP[:, 2]
+        return qs.ImagePoint((u - cam_b.u0) / cam_b.px, (v - cam_b.v0) / cam_b.py, cP[:, 2] * (1 + eps_d))
+
+    desired = believed_point(transform_points(inverse(fMc0 @ pose_from_theta_u([0.15, 0.12, 0.1], [-0.3, 0.3, 0.0])), wP))
+    law = qs.QPLaw(gain=1.0, dt=dt, damping=1e-4, limits=[
+        qs.JointPositionLimit(robot), qs.JointVelocityLimit(robot),
+        qs.FieldOfViewLimit(cam_b, margin=20.0, gain=0.5, uncertainty=U)])
+    statuses, certified = set(), []
+    for _ in range(150):
+        task = qs.VisualTask()
+        task.add(believed_point(transform_points(inverse(robot.fMc(q)), wP)), desired)
+        step = law.step(task, believed, q)
+        statuses.add(step.status)
+        certified.append(step.prediction.certified)
+        q = q + dt * step.q_dot
+    assert statuses == {"optimal"}
+    assert all(certified)
