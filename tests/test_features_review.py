@@ -169,3 +169,40 @@ def test_a_desired_feature_of_another_parametrisation_is_refused(name):
     task.add(current, same)
     np.testing.assert_allclose(task.error(), current.error(same))
     assert np.isfinite(current.error(same)).all()
+
+
+# --- 3, 11: MomentAlpha's sign test for point sets ---------------------------------------------------
+def _near_symmetric_points(d: float) -> np.ndarray:
+    """A rectangle of points and an inner pair off the centre by d [m]: third-order moments ~ d."""
+    return np.array([[-0.15, -0.05, 0.0], [0.15, -0.05, 0.0], [0.15, 0.05, 0.0], [-0.15, 0.05, 0.0],
+                     [0.1, 0.0, 0.0], [-0.1 - d, 0.0, 0.0]])
+
+
+def _alpha_error_deg(points: np.ndarray, Z: float, phi: float) -> float:
+    """alpha - alpha* [deg] of the point set turned by phi about the optical axis, both at depth Z."""
+    ref = ImageMoments.from_points(pose(np.eye(3), [0.0, 0.0, Z]), points)
+    cur = ImageMoments.from_points(pose(pin.exp3(np.array([0.0, 0.0, phi])), [0.0, 0.0, Z]), points)
+    return float(np.degrees(MomentAlpha(cur, reference=ref).error(MomentAlpha(ref))[0]))
+
+
+def test_moment_alpha_decision_for_points_does_not_depend_on_depth():
+    """The sign test's threshold was applied to mu3 / a^(5/2), which for points grows as Z^2: with
+    d = 1e-6 to 2e-6 the same point set turned by 150 deg read +150 deg at 5 m and -30 deg at 0.2 m.
+    With mu3 / a^(3/2) the decision is the same at every depth, on both sides of the threshold."""
+    phi = np.radians(150.0)
+    decisions = []
+    for d in (5e-7, 1e-6, 2e-6, 4e-6, 1e-5, 1e-3):
+        near, far = (_alpha_error_deg(_near_symmetric_points(d), Z, phi) for Z in (0.2, 5.0))
+        assert near == pytest.approx(far, abs=1e-6), d
+        decisions.append(round(near))
+    # weak asymmetries read alpha modulo pi (-30 deg), strong ones the true +150 deg
+    assert -30 in decisions and 150 in decisions
+    assert decisions[-1] == 150
+
+
+@pytest.mark.parametrize("threshold", [np.nan, -1e-6, np.inf, None])
+def test_moment_alpha_threshold_must_be_finite_and_non_negative(threshold):
+    m = ImageMoments([0.0, 0.2, 0.2, 0.0], [0.0, 0.0, 0.1, 0.1], [0.0, 0.0, 1.0])
+    with pytest.raises(InvalidValueError, match="threshold"):
+        MomentAlpha(m, reference=m, threshold=threshold)
+    assert MomentAlpha(m, reference=m, threshold=0.0).threshold == 0.0

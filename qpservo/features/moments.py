@@ -33,7 +33,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .._validation import as_finite, positive_depth
+from .._validation import as_finite, positive_depth, positive_number
 from ..errors import InvalidShapeError, InvalidValueError, UnknownOptionError
 from .base import Feature, wrap_angle
 from .geometry import inverse_depth_plane, polygon_plane, project_polygon
@@ -420,8 +420,13 @@ class MomentAlpha(_JetFeature):
     As ViSP ``vpMomentAlpha`` / ``vpFeatureMomentAlpha``: alone it lies in (-pi/2, pi/2]; with a
     ``reference`` (the desired object) it is extended to (-pi, pi] by comparing the third-order
     centered moments rotated by :math:`\alpha - \alpha_{ref}` with the reference ones and adding pi
-    on a sign change (for non-symmetric objects). Unlike ViSP's absolute 1e-6, ``threshold`` is
-    applied to :math:`\mu_3 / a^{5/2}`, which does not depend on the object's image size.
+    on a sign change (for non-symmetric objects): a third-order moment takes part when it exceeds
+    ``threshold`` (finite, >= 0) in magnitude, in the reference and rotated. Unlike ViSP's absolute
+    1e-6 on :math:`\mu_{pq}` (``vpMomentAlpha``, for dense and discrete objects alike), the
+    threshold is applied to the scale-free :math:`\mu_3 / a^{5/2}` for a polygon
+    (:math:`\mu_{pq} \sim s^{p+q+2}`, :math:`a = m_{00} \sim s^2`) and :math:`\mu_3 / a^{3/2}` for
+    points (:math:`\mu_{pq} \sim s^{p+q}`, :math:`a = \mu_{20} + \mu_{02} \sim s^2`), so the
+    decision does not depend on the object's image size, i.e. its depth.
     Wrapped to [-pi, pi) in the error (ViSP).
 
     ``symmetric=True`` is for a centrally symmetric object (a rectangle, an ellipse, a parallelogram):
@@ -448,7 +453,8 @@ class MomentAlpha(_JetFeature):
             reference = None  # alpha modulo pi: nothing to extend
         self.moments = _check_moments(moments, 3 if reference is not None else 2)
         self.reference = None if reference is None else _check_moments(reference, 3)
-        self.threshold = float(threshold)
+        self.threshold = positive_number("MomentAlpha threshold [-] (on the normalized mu3)", threshold,
+                                         allow_zero=True)
         _check_spread(self.moments, "MomentAlpha")
         _check_oriented(self.moments, "the object")
         if self.reference is not None:
@@ -469,7 +475,9 @@ class MomentAlpha(_JetFeature):
 
     @staticmethod
     def _mu3(moments: ImageMoments, mu) -> np.ndarray:
-        scale = moments.area**2.5
+        r"""Scale-free third-order moments (4,): :math:`\mu_{30}, \mu_{21}, \mu_{12}, \mu_{03}` over
+        :math:`a^{5/2}` (polygon: :math:`\mu_3 \sim s^5`) or :math:`a^{3/2}` (points: :math:`s^3`)."""
+        scale = moments.area ** (2.5 if moments.kind == "polygon" else 1.5)
         return (
             np.array([mu[(3, 0)].value, mu[(2, 1)].value, mu[(1, 2)].value, mu[(0, 3)].value])
             / scale
