@@ -267,11 +267,11 @@ def test_invariants_under_scale_and_image_rotation(kind, invariants):
     base = pose(rot([0.2, -0.1, 0.0]), [0.0, 0.0, 1.0])
     ref = MomentInvariants(build(base, verts), invariants).value
     for phi in (0.5, -2.0, 3.0):
-        turned = pose(rot([0.0, 0.0, phi])) @ base  # camera turned about its optical axis by phi
+        turned = pose(rot([0.0, 0.0, phi])) @ base  # object (so the image, and alpha) turned by +phi
         s = MomentInvariants(build(turned, verts), invariants).value
         if invariants == "pxpy":
             np.testing.assert_allclose(s, ref, rtol=1e-9)
-        else:  # (sx, sy) turns with the image, by -phi
+        else:  # (sx, sy) turns by -phi, against the image (sx + i sy: 3 phi - 4 phi)
             c, si = np.cos(-phi), np.sin(-phi)
             np.testing.assert_allclose(
                 s, [c * ref[0] - si * ref[1], si * ref[0] + c * ref[1]], rtol=1e-9

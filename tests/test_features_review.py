@@ -4,6 +4,8 @@ sign test for point sets, and inputs that gave silent infinities or wrong values
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -206,3 +208,51 @@ def test_moment_alpha_threshold_must_be_finite_and_non_negative(threshold):
     with pytest.raises(InvalidValueError, match="threshold"):
         MomentAlpha(m, reference=m, threshold=threshold)
     assert MomentAlpha(m, reference=m, threshold=0.0).threshold == 0.0
+
+
+# --- 4, 5: what the docs say about sx, sy and px, py ---------------------------------------------------
+CONVENTIONS = Path(__file__).resolve().parents[1] / "docs" / "conventions.md"
+
+
+def _flat(text: str) -> str:
+    return " ".join(text.split())
+
+
+def test_sxsy_turns_against_the_image_as_documented():
+    """Turning the object by phi about the optical axis turns alpha by +phi and (sx, sy) by -phi
+    (sx + i sy = (c2 + i s2) conj((c1 + i s1)^2): 3 phi - 4 phi); the docs said +phi."""
+    fronto = pose(t=[0.0, 0.0, 1.0])
+    m0 = ImageMoments.from_polygon(fronto, POLYGON)
+    s0, a0 = MomentInvariants(m0).value, MomentAlpha(m0).value[0]
+    for phi in (0.3, 1.0, -0.7):
+        m = ImageMoments.from_polygon(pose(pin.exp3(np.array([0.0, 0.0, phi]))) @ fronto, POLYGON)
+        s, a = MomentInvariants(m).value, MomentAlpha(m).value[0]
+        turn = np.angle((s[0] + 1j * s[1]) / (s0[0] + 1j * s0[1]))
+        assert a - a0 == pytest.approx(phi, abs=1e-9)
+        assert turn == pytest.approx(-phi, abs=1e-9)
+        assert np.hypot(*s) == pytest.approx(np.hypot(*s0), rel=1e-9)
+    assert "(sx, sy) turns by **-phi**" in _flat(CONVENTIONS.read_text(encoding="utf-8"))
+    assert ":math:`(s_x, s_y)` turns by -phi" in _flat(MomentInvariants.__doc__)
+
+
+def test_pxpy_rows_vanish_at_a_fronto_parallel_pose_only_for_a_centred_symmetric_object():
+    """The docs claimed px, py's rows of L vanish at any fronto-parallel pose: for the 4-vertex polygon
+    centred 1 m ahead their wx, wy columns are 0.054 (finite differences agree), sx, sy's 0.13; they
+    vanish for a rectangle centred on the optical axis."""
+    rectangle = np.array([[-0.15, -0.05, 0.0], [0.15, -0.05, 0.0], [0.15, 0.05, 0.0], [-0.15, 0.05, 0.0]])
+    for verts, vanish in ((POLYGON, False), (rectangle, True)):
+        cMo = pose(t=np.array([0.0, 0.0, 1.0]) - verts.mean(axis=0))  # centroid on the axis, 1 m
+        def make(M, verts=verts):
+            return MomentInvariants(ImageMoments.from_polygon(M, verts), "pxpy")
+        L, L_fd = make(cMo).interaction_matrix(), central_difference_matrix(make, cMo)
+        np.testing.assert_allclose(L, L_fd, atol=1e-8)
+        np.testing.assert_allclose(L[:, [0, 1, 2, 5]], 0.0, atol=1e-12)  # translation, scale, wz
+        if vanish:
+            np.testing.assert_allclose(L[:, 3:5], 0.0, atol=1e-12)
+        else:
+            sxsy = MomentInvariants(ImageMoments.from_polygon(cMo, verts)).interaction_matrix()
+            assert 0.01 < np.abs(L[:, 3:5]).max() < np.abs(sxsy[:, 3:5]).max()
+    docs = _flat(CONVENTIONS.read_text(encoding="utf-8"))
+    assert "so their rows of L vanish at a fronto-parallel goal" not in docs
+    assert "vanish only for a centrally symmetric object" in docs
+    assert "vanish only for a centrally symmetric object" in _flat(MomentInvariants.__doc__)

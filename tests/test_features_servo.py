@@ -94,8 +94,9 @@ def test_classic_law_converges_to_the_desired_pose(name):
     cMo, errors = servo(SCENARIOS[name], cMo0)
     assert errors[-1] < 1e-5 * errors[0]
     pose_error = pin.log6(pin.SE3(cdMo @ inverse(cMo))).vector
-    # px, py vary only to second order with the tilt at a fronto-parallel goal (their rows of L
-    # vanish there): the last millimetres converge slowly
+    # px, py vary only to second order with the tilt at this goal (the rectangle is centrally
+    # symmetric and centred on the optical axis, fronto-parallel: their rows of L vanish there):
+    # the last millimetres converge slowly
     np.testing.assert_allclose(pose_error, 0.0, atol=1e-3 if "pxpy" in name else 1e-5)
     if name.startswith(("PBVS", "2-1/2D", "moments")):  # square tasks: e decays as exp(-lambda t)
         assert np.all(np.diff(errors) < 0.0)

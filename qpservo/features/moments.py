@@ -532,12 +532,17 @@ class MomentInvariants(_JetFeature):
       ``servoMomentImage.cpp`` select, ``(1 << 10) | (1 << 11)``):
       :math:`s_x = (c_2 c_3 + s_2 s_3)/K`, :math:`s_y = (s_2 c_3 - c_2 s_3)/K`,
       :math:`K = I_1 I_3^{3/2} / \sqrt{a}`. Invariant to image translation and scale; under a
-      rotation of the image by phi, :math:`(s_x, s_y)` turns by phi like a 2D vector (it is a
-      third-order harmonic against the square of the second-order one), so it couples with
+      rotation of the image by phi (alpha turns by +phi), :math:`(s_x, s_y)` turns by -phi like a
+      2D vector: :math:`s_x + i s_y = (c_2 + i s_2)\,\overline{(c_1 + i s_1)^2}`, a third-order
+      harmonic (3 phi) against the square of the second-order one (4 phi). So it couples with
       :math:`\omega_z`, which alpha controls.
     - ``"pxpy"``: :math:`p_x = I_1 / I_3^2`, :math:`p_y = a I_2 / I_3^3`, invariant to image
-      translation, scale and rotation; even in the tilt of a fronto-parallel object, so their rows
-      of L vanish there (prefer ``sxsy`` for a fronto-parallel goal, as ViSP's tutorials do).
+      translation, scale and rotation. At a fronto-parallel pose their rows of L are zero in v and
+      :math:`\omega_z`; their :math:`\omega_x, \omega_y` columns vanish only for a centrally
+      symmetric object (a rectangle) centred on the optical axis, and are otherwise not zero if
+      often smaller than sxsy's (the 4-vertex test polygon 1 m ahead: 0.054 against 0.13). Where
+      they vanish the servo ends slowly: prefer ``sxsy`` for a fronto-parallel goal, as ViSP's
+      tutorials do.
 
     For ``kind="points"`` moments (:math:`\mu_{pq}` scaling as :math:`s^{p+q}`, not
     :math:`s^{p+q+2}`) we drop the area factor a (set a = 1) so that the features stay scale
