@@ -34,7 +34,7 @@ class LineFieldOfViewLimit(Barrier):
 
     Args:
         camera: :class:`~qpservo.camera.PinholeCamera`.
-        rows_px: image rows v [px] (M,), inside the image.
+        rows_px: image rows v [px] (M,), inside the image: in ``[0, H - 1]`` (``camera.bounds(0)``).
         margin: border margin m [px], >= 0; gain: damper gain gamma in (0, 1].
         soft, slack_weight: see :class:`~qpservo.qp.limits.base.Limit` (rows in [px]).
 
@@ -50,9 +50,16 @@ class LineFieldOfViewLimit(Barrier):
         self._set_image(camera, rows_px, margin)
 
     def _set_image(self, camera, rows_px, margin) -> None:
-        rows = np.array(np.atleast_1d(np.asarray(rows_px, dtype=float)))
-        if rows.ndim != 1 or rows.size == 0 or not np.all((rows >= 0) & (rows <= camera.height)):
-            raise InvalidValueError(f"rows_px must be image rows in [0, {camera.height}] px, got {rows_px!r}")
+        try:
+            rows = np.array(np.atleast_1d(np.asarray(rows_px, dtype=float)))
+        except (TypeError, ValueError):
+            rows = np.array([np.nan])
+        last = camera.height - 1  # the image's rows are 0 .. H - 1 (camera.bounds(0))
+        if rows.ndim != 1 or rows.size == 0 or not np.all((rows >= 0) & (rows <= last)):
+            outside = rows[~((rows >= 0) & (rows <= last))] if rows.ndim == 1 else np.zeros(0)
+            why = f": {outside.tolist()} outside" if outside.size and np.isfinite(outside).all() else ""
+            raise InvalidValueError(f"rows_px must be image rows (a non-empty list of numbers) inside the image, in "
+                                    f"[0, {last:g}] px (its {camera.height:g} rows 0 .. {last:g}), got {rows_px!r}{why}")
         lower, upper = camera.bounds(margin)  # raises InvalidValueError on a bad margin
         rows.setflags(write=False)
         self._camera, self._rows_px, self._margin = camera, rows, float(margin)

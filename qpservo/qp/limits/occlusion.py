@@ -172,8 +172,6 @@ class OcclusionLimit(Barrier):
     def __init__(self, camera, occluders: Sequence, margin: float = 10.0, gain: float = 0.5, soft=False,
                  slack_weight=1e4, uncertainty: Uncertainty | None = None):
         super().__init__(gain, soft, slack_weight)
-        if uncertainty is not None and not isinstance(uncertainty, Uncertainty):
-            raise InvalidValueError(f"uncertainty must be a qpservo.Uncertainty or None, got {type(uncertainty).__name__}")
         self.uncertainty = uncertainty
         self.camera = camera
         self.occluders = occluders
@@ -188,6 +186,18 @@ class OcclusionLimit(Barrier):
     def camera(self, camera) -> None:
         D = np.array([camera.px, camera.py], dtype=float)
         self._cam, self._D, self._f = camera, D, float(D.max())
+
+    @property
+    def uncertainty(self) -> Uncertainty | None:
+        """The stated :class:`~qpservo.uncertainty.Uncertainty` the rows allow for (``None``: none; may be
+        reassigned: checked again)."""
+        return self._uncertainty
+
+    @uncertainty.setter
+    def uncertainty(self, value) -> None:
+        if value is not None and not isinstance(value, Uncertainty):
+            raise InvalidValueError(f"uncertainty must be a qpservo.Uncertainty or None, got {type(value).__name__}")
+        self._uncertainty = value
 
     @property
     def occluders(self) -> tuple:
