@@ -4,22 +4,26 @@ sign test for point sets, and inputs that gave silent infinities or wrong values
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from qpservo.errors import InvalidShapeError, InvalidValueError
+from qpservo.errors import InvalidDepthError, InvalidShapeError, InvalidValueError
 from qpservo.features import (
     Depth,
+    Ellipse,
     ImageMoments,
+    ImagePoint,
     Line,
     MomentAlpha,
     MomentArea,
     MomentCenter,
     MomentCommon,
     MomentInvariants,
+    PolarPoint,
     Segment,
     ThetaU,
     Translation,
@@ -27,6 +31,7 @@ from qpservo.features import (
     project_line,
     transform_plane,
 )
+from qpservo.features.points import MAX_NORMALIZED
 from qpservo.spatial import exp6, inverse, pose
 from qpservo.task import VisualTask
 
@@ -256,3 +261,91 @@ def test_pxpy_rows_vanish_at_a_fronto_parallel_pose_only_for_a_centred_symmetric
     assert "so their rows of L vanish at a fronto-parallel goal" not in docs
     assert "vanish only for a centrally symmetric object" in docs
     assert "vanish only for a centrally symmetric object" in _flat(MomentInvariants.__doc__)
+
+
+# --- 7, 8, 9, 12, 13: inputs that gave infinities, wrong values or a raw numpy error ------------------
+def _no_warning(make):
+    """``make()`` with warnings as errors (an overflow or a division by zero must not be how it fails)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        return make()
+
+
+@pytest.mark.parametrize(
+    ("make", "match"),
+    [
+        (lambda: ImagePoint(0.1, 0.1, 1e-310), "ImagePoint Z of point 0 is 1e-310 m"),  # L held -inf, inf
+        (lambda: ImagePoint([0.1, 0.2], [0.1, 0.0], [1.0, 1e-200]), "point 1"),
+        (lambda: PolarPoint(1e-320, 0.0, 1.0), "rho"),  # 1/rho overflowed in L
+        (lambda: PolarPoint(0.1, 0.0, 1e-320), "PolarPoint Z"),
+        (lambda: Depth(0.1, 0.1, 1e-320, 1.0), "Depth Z"),
+        (lambda: Depth(0.1, 0.1, 1.0, 1e-320), "Z_desired"),
+        (lambda: Segment(0.1, 0.1, 1e-320, 0.2, 0.1, 1.0), "Z1"),
+    ],
+)
+def test_depths_and_radii_whose_inverse_overflows_are_refused(make, match):
+    with pytest.raises(InvalidValueError, match=match):
+        _no_warning(make)
+
+
+def test_small_but_representable_depths_keep_a_finite_matrix():
+    for f in (ImagePoint(0.1, 0.1, 1e-100), PolarPoint(1e-100, 0.3, 1e-100), Depth(0.1, 0.1, 1e-100, 1.0)):
+        L = _no_warning(f.interaction_matrix)
+        assert np.isfinite(L).all() and np.abs(L).max() >= 1e99
+
+
+def test_polar_point_with_negative_rho_is_refused():
+    """rho = |p|: (-0.1, 0) was accepted and read an error of (-0.2, -pi) against the same image point
+    (0.1, pi) built from its Cartesian coordinates."""
+    with pytest.raises(InvalidValueError, match="must be > 0"):
+        PolarPoint(-0.1, 0.0, 1.0)
+    with pytest.raises(InvalidValueError, match="must be > 0"):
+        PolarPoint([0.1, -0.2], [0.0, 1.0], 1.0)
+    same = PolarPoint.from_cartesian(-0.1, 0.0, 1.0)
+    np.testing.assert_allclose(same.value, [0.1, np.pi])
+    np.testing.assert_allclose(PolarPoint(0.1, np.pi, 1.0).error(same), 0.0, atol=1e-15)
+
+
+def test_two_half_d_from_a_pose_at_zero_depth_is_refused_before_dividing():
+    """Z = 0 divided first (a RuntimeWarning, then 'must be finite, got [inf nan 0 1]')."""
+    with pytest.raises(InvalidDepthError, match="depth in the current camera"):
+        _no_warning(lambda: TwoHalfD.from_pose(pose(t=[0.0, 0.0, 0.0]), pose(t=[0.0, 0.0, 1.0]), [0.1, 0.0, 0.0]))
+    f = _no_warning(lambda: TwoHalfD.from_pose(pose(t=[0.0, 0.0, 0.5]), pose(t=[0.0, 0.0, 1.0]), [0.1, 0.0, 0.0]))
+    np.testing.assert_allclose(f.value[:3], [0.2, 0.0, np.log(0.5)])
+
+
+def test_circle_radius_is_validated_as_a_number():
+    """A string radius raised numpy's TypeError ('ufunc isfinite not supported')."""
+    cMo = pose(t=[0.0, 0.0, 1.0])
+    with pytest.raises(InvalidValueError, match="circle radius"):
+        Ellipse.from_circle(cMo, [0, 0, 0], [0, 0, 1], "a")
+    for bad in (np.nan, 0.0, -0.1, None):
+        with pytest.raises(InvalidValueError, match="circle radius"):
+            Ellipse.from_circle(cMo, [0, 0, 0], [0, 0, 1], bad)
+    np.testing.assert_array_equal(Ellipse.from_circle(cMo, [0, 0, 0], [0, 0, 1], "0.1").value,
+                                  Ellipse.from_circle(cMo, [0, 0, 0], [0, 0, 1], 0.1).value)
+
+
+@pytest.mark.parametrize(
+    ("make", "match"),
+    [
+        (lambda: Segment(300.0, 200.0, 1.0, 310.0, 200.0, 1.0), "Segment x1 of segment 0 is 300"),
+        (lambda: Segment([0.1, 0.1], [0.0, 0.0], 1.0, [0.2, 0.2], [0.0, 480.0], 1.0), "y2 of segment 1"),
+        (lambda: Depth(300.0, 200.0, 1.0, 1.0), "Depth x of point 0 is 300"),
+        (lambda: PolarPoint(360.0, 0.5, 1.0), "PolarPoint"),
+        (lambda: Ellipse(320.0, 240.0, 100.0, 0.0, 100.0, [0.0, 0.0, 1.0]), "Ellipse xc"),
+    ],
+)
+def test_pixel_coordinates_passed_by_mistake_are_refused(make, match):
+    """ImagePoint refused |x|, |y| > 10 (pixels, 84 deg off axis); these took them: Segment(300, ...)
+    had a value (305, 200, 10, pi) and |L| up to 9.3e4."""
+    with pytest.raises(InvalidValueError, match=match) as info:
+        make()
+    assert "pixel_to_normalized" in str(info.value)
+
+
+def test_normalized_coordinates_up_to_the_bound_are_accepted():
+    x = 0.999 * MAX_NORMALIZED
+    for f in (Segment(x, -x, 1.0, 0.0, 0.0, 1.2), Depth(x, -x, 1.0, 1.2), PolarPoint(x, 0.0, 1.0),
+              Ellipse(x, -x, 0.01, 0.0, 0.01, [0.0, 0.0, 1.0])):
+        assert np.isfinite(f.interaction_matrix()).all()

@@ -13,6 +13,7 @@ from .._validation import as_finite
 from ..errors import InvalidValueError
 from .base import Feature
 from .geometry import project_circle
+from .points import _check_normalized
 
 
 class Ellipse(Feature):
@@ -35,7 +36,9 @@ class Ellipse(Feature):
                       \ 4 y_c n_{02},\ -2(y_c n_{11} + x_c n_{02}),\ -2 n_{11}]
 
     Args:
-        xc, yc: center [-] (normalized coordinates).
+        xc, yc: center [-] (normalized coordinates), |xc|, |yc| <=
+            :data:`~qpservo.features.points.MAX_NORMALIZED` (pixels raise
+            :class:`InvalidValueError`: convert them with ``camera.pixel_to_normalized(u, v)``).
         n20, n11, n02: :math:`\mu_{ij}/a` [-]; a real ellipse has n20 > 0, n02 > 0 and
             n20 n02 > n11^2 (:class:`InvalidValueError` otherwise).
         plane: ``(A, B, C)`` [1/m] of :math:`1/Z = Ax + By + C`; the center must be in front of the
@@ -44,6 +47,7 @@ class Ellipse(Feature):
 
     def __init__(self, xc: float, yc: float, n20: float, n11: float, n02: float, plane):
         s = as_finite("ellipse (xc, yc, n20, n11, n02)", [xc, yc, n20, n11, n02], shape=(5,))
+        _check_normalized(s[:2], "Ellipse", ("xc", "yc"), "ellipse")
         self.plane = as_finite("plane", plane, shape=(3,))
         if s[2] <= 0.0 or s[4] <= 0.0 or s[2] * s[4] - s[3] ** 2 <= 0.0:
             raise InvalidValueError(

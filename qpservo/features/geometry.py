@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validation import as_finite, as_pose
+from .._validation import as_finite, as_pose, positive_number
 from ..errors import InvalidDepthError, InvalidShapeError, InvalidValueError
 from .points import MAX_PROJECTED
 from .projection import transform_points
@@ -187,8 +187,7 @@ def project_circle(cMo, center, normal, radius: float) -> tuple[np.ndarray, np.n
         center: circle center (3,) [m], normal (3,) (any norm), radius [m] > 0, all in the object frame.
     """
     cMo = as_pose("cMo", cMo)
-    if not np.isfinite(radius) or radius <= 0.0:
-        raise InvalidValueError(f"circle radius must be > 0 [m], got {radius}")
+    radius = positive_number("circle radius [m]", radius)
     plane_c = transform_plane(cMo, plane_from_point_normal(center, normal))
     n, d0 = plane_c[:3], -plane_c[3]
     c = cMo[:3, :3] @ as_finite("center", center, shape=(3,)) + cMo[:3, 3]

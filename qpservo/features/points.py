@@ -86,10 +86,11 @@ def image_points(x, y, Z, buffer):
     point) and their interaction matrix, written into ``buffer`` (15N,) as :func:`project_points`.
 
     Returns 0; 1 when a coordinate is not finite or a depth not > 0, 2 when a coordinate exceeds
-    :data:`MAX_NORMALIZED` in magnitude (the matrix then unwritten; the caller words the error)."""
+    :data:`MAX_NORMALIZED` in magnitude, 3 when a depth is at most 1 / :data:`MAX_PROJECTED` (1/Z
+    would overflow in the matrix); the matrix then unwritten, the caller words the error."""
     n = x.shape[0]
     shared = Z.shape[0] == 1
-    bad = far = False
+    bad = far = near = False
     for i in range(n):  # every value written first: the caller words the error from the buffer
         xi, yi, Zi = x[i], y[i], Z[0] if shared else Z[i]
         buffer[2 * i], buffer[2 * i + 1], buffer[2 * n + i] = xi, yi, Zi
@@ -97,23 +98,42 @@ def image_points(x, y, Z, buffer):
             bad = True
         elif abs(xi) > MAX_NORMALIZED or abs(yi) > MAX_NORMALIZED:
             far = True
+        elif not Zi > 1.0 / MAX_PROJECTED:
+            near = True
     if bad:
         return 1
     if far:
         return 2
+    if near:
+        return 3
     fill_point_interaction_matrix(buffer[: 2 * n], buffer[2 * n : 3 * n], buffer[3 * n :].reshape(2 * n, 6))
     return 0
 
 
-def _check_normalized(s: np.ndarray) -> None:
-    """Refuse interleaved coordinates s (2N,) beyond :data:`MAX_NORMALIZED` (pixels passed by mistake)."""
+def _check_normalized(s: np.ndarray, what: str = "ImagePoint", names: tuple[str, ...] = ("x", "y"),
+                      item: str = "point") -> None:
+    """Refuse interleaved normalized coordinates s (len(names) N,) (``(x1, y1, x2, y2, ...)`` for
+    points) beyond :data:`MAX_NORMALIZED` in magnitude: pixels passed by mistake. ``what`` names the
+    feature, ``names`` the coordinates of one ``item`` in the error message."""
     far = np.abs(s) > MAX_NORMALIZED
     if far.any():
         i = int(np.flatnonzero(far)[0])
+        k = len(names)
         raise InvalidValueError(
-            f"ImagePoint {'xy'[i % 2]} of point {i // 2} is {s[i]:.6g}: normalized coordinates x = X/Z, "
+            f"{what} {names[i % k]} of {item} {i // k} is {s[i]:.6g}: normalized coordinates x = X/Z, "
             f"y = Y/Z [-] beyond +-{MAX_NORMALIZED:g} are more than 84 deg off the optical axis, outside "
             "any pinhole image (pixels? convert them with camera.pixel_to_normalized(u, v))")
+
+
+def _check_not_tiny(name: str, values: np.ndarray, what: str, unit: str, role: str) -> None:
+    """Refuse positive ``values`` (N,) at most 1 / :data:`MAX_PROJECTED` (1e-150): their inverse
+    ``role`` in the interaction matrix would overflow to inf. ``name`` and ``unit`` word the error."""
+    tiny = ~(values > 1.0 / MAX_PROJECTED)
+    if tiny.any():
+        i = int(np.flatnonzero(tiny)[0])
+        raise InvalidValueError(
+            f"{what} {name} of point {i} is {values[i]:.3g} {unit}: it must exceed {1.0 / MAX_PROJECTED:g} "
+            f"{unit}, or 1/{name} in the interaction matrix ({role}) overflows to inf")
 
 
 class ImagePoint(Feature):
@@ -133,7 +153,8 @@ class ImagePoint(Feature):
             :class:`~qpservo.errors.InvalidValueError` "pixels?": convert them with
             ``camera.pixel_to_normalized(u, v)``). :meth:`from_points` takes 3-D points instead and
             does not bound the angle (geometry, not a measurement).
-        Z: depths [m], > 0, scalar (shared) or (N,).
+        Z: depths [m], > 1e-150 (1 / :data:`MAX_PROJECTED`: 1/Z in L stays finite), scalar (shared)
+            or (N,).
     """
 
     __slots__ = ("_s", "_Z", "_n", "_L")  # created at every control step: no per-object dict
@@ -154,6 +175,7 @@ class ImagePoint(Feature):
             if status == 1:
                 as_finite("x", x), as_finite("y", y), positive_depth("Z", buffer[2 * n : 3 * n])
             _check_normalized(buffer[: 2 * n])
+            _check_not_tiny("Z", buffer[2 * n : 3 * n], "ImagePoint", "m", "x/Z, -1/Z")
         self._set(buffer, n)
 
     def _set(self, buffer: np.ndarray, n: int) -> None:
@@ -253,9 +275,13 @@ class PolarPoint(Feature):
         L_\theta = [s/(\rho Z),\ -c/(\rho Z),\ 0,\ c/\rho,\ s/\rho,\ -1]
 
     Args:
-        rho: radius [-], != 0 (theta is undefined at the principal point); scalars or (N,).
+        rho: radius :math:`\rho = \|p\|` [-], > 0 (theta is undefined at the principal point;
+            ``(-rho, theta)`` is the point ``(rho, theta + pi)``: refused, as it would read an error of
+            pi against the same point) and > 1e-150 (1/rho in L stays finite); scalars or (N,). The
+            point must lie in the image, :math:`|x|, |y| \le` :data:`MAX_NORMALIZED` (pixels raise
+            :class:`~qpservo.errors.InvalidValueError`).
         theta: angle [rad].
-        Z: depths [m], > 0.
+        Z: depths [m], > 1e-150.
     """
 
     angle_indices = (1,)
@@ -273,6 +299,16 @@ class PolarPoint(Feature):
             raise InvalidValueError(
                 f"PolarPoint rho must be != 0 (theta undefined at the center), got {self.rho}"
             )
+        if np.any(self.rho < 0.0):
+            raise InvalidValueError(
+                f"PolarPoint rho is the distance |p| to the principal point [-] and must be > 0, got "
+                f"{self.rho}: give (|rho|, theta + pi) for (rho < 0, theta), or use "
+                "PolarPoint.from_cartesian(x, y, Z)"
+            )
+        _check_not_tiny("rho", self.rho, "PolarPoint", "[-]", "theta's row, 1/(rho Z)")
+        _check_not_tiny("Z", self.Z, "PolarPoint", "m", "1/Z")
+        _check_normalized(np.column_stack([self.rho * np.cos(self.theta), self.rho * np.sin(self.theta)])
+                          .reshape(-1), "PolarPoint", ("rho cos(theta)", "rho sin(theta)"))
 
     @classmethod
     def from_cartesian(cls, x, y, Z) -> PolarPoint:
@@ -350,9 +386,10 @@ class Depth(Feature):
     Its desired value is 0 (Z = Z*), so ``error()`` needs no desired feature.
 
     Args:
-        x, y: normalized coordinates [-] of the points, scalars or (N,).
-        Z: current depths [m], > 0, scalar (shared) or (N,).
-        Z_desired: desired depths Z* [m], > 0, scalar (shared) or (N,).
+        x, y: normalized coordinates [-] of the points, scalars or (N,), with |x|, |y| <=
+            :data:`MAX_NORMALIZED` (pixels raise :class:`~qpservo.errors.InvalidValueError`).
+        Z: current depths [m], > 1e-150 (1/Z in L stays finite), scalar (shared) or (N,).
+        Z_desired: desired depths Z* [m], > 1e-150, scalar (shared) or (N,).
     """
 
     def __init__(self, x, y, Z, Z_desired):
@@ -365,6 +402,9 @@ class Depth(Feature):
         self.Z = np.full(n, Z[0]) if Z.shape[0] == 1 else Z
         self.Z_desired = np.full(n, Z_desired[0]) if Z_desired.shape[0] == 1 else Z_desired
         self.n = _same_length(x=self.x, y=self.y, Z=self.Z, Z_desired=self.Z_desired)
+        _check_normalized(np.column_stack([self.x, self.y]).reshape(-1), "Depth")
+        _check_not_tiny("Z", self.Z, "Depth", "m", "-1/Z")
+        _check_not_tiny("Z_desired", self.Z_desired, "Depth", "m", "log(Z/Z*)")
 
     def _signature(self) -> dict[str, object]:
         return {"Z_desired [m]": self.Z_desired}

@@ -12,6 +12,7 @@ import numpy as np
 from .._validation import as_finite, as_vector, positive_depth
 from ..errors import InvalidShapeError, InvalidValueError
 from .base import Feature
+from .points import _check_normalized, _check_not_tiny
 from .projection import transform_points
 
 
@@ -36,8 +37,11 @@ class Segment(Feature):
     ``normalized`` branch. Vectorized over N segments: values stacked segment after segment (4N,).
 
     Args:
-        x1, y1, x2, y2: normalized endpoint coordinates [-], scalars or (N,); endpoints distinct.
-        Z1, Z2: endpoint depths [m], > 0.
+        x1, y1, x2, y2: normalized endpoint coordinates [-], scalars or (N,); endpoints distinct;
+            |x|, |y| <= :data:`~qpservo.features.points.MAX_NORMALIZED` (pixels raise
+            :class:`~qpservo.errors.InvalidValueError`: convert them with
+            ``camera.pixel_to_normalized(u, v)``).
+        Z1, Z2: endpoint depths [m], > 1e-150 (1/Z in L stays finite).
         normalized: use :math:`(x_c/l, y_c/l, 1/l, \alpha)` (Tahri's decoupled form).
     """
 
@@ -56,6 +60,10 @@ class Segment(Feature):
             vals[k] = np.broadcast_to(a, (n,)).copy()
         self.x1, self.y1, self.x2, self.y2 = vals["x1"], vals["y1"], vals["x2"], vals["y2"]
         self.Z1, self.Z2 = vals["Z1"], vals["Z2"]
+        _check_normalized(np.column_stack([self.x1, self.y1, self.x2, self.y2]).reshape(-1), "Segment",
+                          ("x1", "y1", "x2", "y2"), "segment")
+        _check_not_tiny("Z1", self.Z1, "Segment", "m", "lambda1, lambda2")
+        _check_not_tiny("Z2", self.Z2, "Segment", "m", "lambda1, lambda2")
         self.l = np.hypot(self.x1 - self.x2, self.y1 - self.y2)
         if np.any(self.l == 0.0):
             raise InvalidValueError(

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validation import as_finite
+from .._validation import as_finite, positive_depth
 from ..spatial import inverse
 from .base import Feature
 from .points import Depth, ImagePoint
@@ -46,6 +46,7 @@ class TwoHalfD(Feature):
         """Current 2-1/2D feature of the object point ``oP`` (3,) [m] for poses ``cMo`` and ``cdMo`` (4, 4)."""
         oP = as_finite("oP", oP, shape=(3,))
         cP = transform_points(cMo, oP, ("cMo", "oP"))
+        positive_depth("Z (the point's depth in the current camera cMo)", cP[2])  # before x = X/Z
         Zd = transform_points(cdMo, oP, ("cdMo", "oP"))[2]
         cdMc = cdMo @ inverse(cMo)
         return cls(cP[0] / cP[2], cP[1] / cP[2], cP[2], Zd, cdMc[:3, :3])
