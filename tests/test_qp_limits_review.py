@@ -50,3 +50,80 @@ def test_line_limit_refuses_rows_outside_the_image(rows):
     with pytest.raises(InvalidValueError, match="rows_px"):
         limit.rows_px = rows
     np.testing.assert_array_equal(limit.rows_px, [0.0, 479.0])  # unchanged by the refused assignment
+
+
+def _twist_order_law(robot, order):
+    """The reviewer's case: point 0 12 px inside the margin, an uncertain field of view and an uncertain
+    occlusion limit (a ball far from every point) in the given order, the last command 0.3 m/s, 0.6 rad/s."""
+    U = qs.Uncertainty(focal=0.2, principal_point=5.0, depth=0.3)
+    q = robot.q_home
+    uv = np.array([[CAMERA.width - 1 - 20.0 - 40.0, 240.0], [300.0, 250.0], [250, 200], [330, 300]])
+    x = (uv - [CAMERA.u0, CAMERA.v0]) / [CAMERA.px, CAMERA.py]
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint(x[:, 0], x[:, 1], np.full(4, 0.5)), qs.ImagePoint(x[:, 0] - 0.2, x[:, 1], np.full(4, 0.5)))
+    ball = qs.SphereOccluder(transform_points(robot.fMc(q), np.array([[-0.3, -0.3, 0.25]]))[0], 0.01)
+    fov = qs.FieldOfViewLimit(CAMERA, uncertainty=U)
+    occ = qs.OcclusionLimit(CAMERA, [ball], uncertainty=U)
+    limits = [fov, occ] if order == "fov first" else [occ, fov]
+    law = qs.QPLaw(gain=1.0, dt=0.04, limits=[qs.JointVelocityLimit(robot), qs.JointPositionLimit(robot), *limits])
+    law.q_dot_prev = np.linalg.pinv(robot.camera_jacobian(q)) @ np.array([0.3, 0.0, 0.0, 0.0, 0.6, 0.0])
+    return law.step(task, robot, q), fov
+
+
+def test_the_twist_bound_does_not_depend_on_the_order_of_the_limits(robot):
+    """The step's twist bound was stored by whichever uncertain limit asked first: an occlusion limit
+    listed first stored the unscaled default, the field of view then never fitted it (vbar (0.6 .. 1.2),
+    u_max 564.2 px for a point at 579 px: 14.8 px 'violated at the start', |q_dot| 0.82 against 0.22).
+    Fitted with the floored components held fixed, the tightened interval contains the current pixel
+    (clamping to the floor after the fit missed it by 0.47 px)."""
+    from qpservo.qp.prediction import TWIST_BOUND, TWIST_FLOOR
+
+    steps = {order: _twist_order_law(robot, order) for order in ("fov first", "occlusion first")}
+    (a, fov_a), (b, fov_b) = steps.values()
+    np.testing.assert_allclose(a.context.memo[TWIST_BOUND], b.context.memo[TWIST_BOUND], rtol=1e-12)
+    np.testing.assert_allclose(a.q_dot, b.q_dot, atol=1e-9)
+    for step, fov in steps.values():
+        vbar = step.context.memo[TWIST_BOUND]
+        assert np.all(vbar >= TWIST_FLOOR) and np.any(vbar > TWIST_FLOOR) and np.any(vbar == TWIST_FLOOR)
+        y, _, lower, upper = fov.barrier_rows(step.context)
+        n = y.shape[0] - 6
+        assert np.all(lower[:n] <= y[:n] + 1e-9) and np.all(y[:n] <= upper[:n] + 1e-9)  # q_dot = 0 feasible
+        assert upper[0] - y[0] < 1e-6  # and the bound is the largest that fits: point 0's row is tight
+        assert not step.violated_at_start and step.status == "optimal"
+
+
+def test_a_capped_tightening_is_recorded_in_the_step(robot):
+    """tightened_interval caps the tightening at half the interval (388 px asked of a 299.5 / 219.5 px
+    half interval): the rows then do not enforce it, and the step records CAPPED. A normal step does not;
+    neither does one whose occlusion pairs are clear of their tightening, and one with a pair inside its
+    band does."""
+    from qpservo.qp.prediction import CAPPED
+
+    U = qs.Uncertainty(focal=0.4, principal_point=10.0, depth=0.5, rotation=0.1, translation=0.02)
+    x = (np.array([[320.0, 240.0]]) - [CAMERA.u0, CAMERA.v0]) / [CAMERA.px, CAMERA.py]
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint(x[:, 0], x[:, 1], [0.3]), qs.ImagePoint(x[:, 0] + 0.01, x[:, 1], [0.3]))
+    fov = qs.FieldOfViewLimit(CAMERA, margin=20.0, gain=0.2, uncertainty=U)
+    law = qs.QPLaw(gain=1.0, dt=0.1, limits=[qs.JointVelocityLimit(robot), fov])
+    step = law.step(task, robot, robot.q_home)
+    assert np.all(fov.tightening(step.context) > 0.5 * (fov.upper - fov.lower))
+    assert step.context.memo.get(CAPPED) is True
+
+    normal, _ = _twist_order_law(robot, "fov first")
+    assert CAPPED not in normal.context.memo
+    mild = qs.Uncertainty(focal=0.05)
+    law = qs.QPLaw(gain=1.0, dt=0.04, limits=[qs.JointVelocityLimit(robot), qs.FieldOfViewLimit(CAMERA, uncertainty=mild)])
+    assert CAPPED not in law.step(task, robot, robot.q_home).context.memo
+
+    q = robot.q_home
+    P = np.array([[-0.05, -0.05, 0.5], [0.05, -0.05, 0.5], [0.05, 0.05, 0.5], [-0.05, 0.05, 0.5]])
+    square = qs.VisualTask()
+    square.add(qs.ImagePoint.from_points(P), qs.ImagePoint.from_points(P * [1.1, 1.1, 1]))
+    for centre, capped in (([0.2, 0.2, 0.3], False), ([0.045, 0.045, 0.3], True)):  # far from / near point 2
+        ball = qs.SphereOccluder(transform_points(robot.fMc(q), np.array([centre]))[0], 0.01)
+        occ = qs.OcclusionLimit(CAMERA, [ball], margin=5.0, uncertainty=qs.Uncertainty(focal=0.2))
+        step = qs.QPLaw(gain=1.0, limits=[qs.JointVelocityLimit(robot), occ]).step(square, robot, q)
+        d, b = occ.distances(step.context).ravel(), occ.tightening(step.context)
+        assert np.nanmin(d) > 5.0  # clear of the margin
+        assert np.any(d - 5.0 < b) == capped  # within its tightening of the margin: held, not tightened
+        assert (CAPPED in step.context.memo) == capped, (centre, d, b)

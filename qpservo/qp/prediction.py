@@ -47,6 +47,14 @@ from ..task import VisualTask
 TWIST_BOUND = "uncertainty.twist_bound"  # (6,) bound on |J_c q_dot| of the step's command
 DISPLACEMENT = "uncertainty.displacement"  # (6,) |xi| of the latency prediction (None: not predicted)
 WIDENING = "uncertainty.widening"  # factor >= 1 of the innovation monitor
+#: ``True`` when an uncertain limit could not apply its whole tightening to a row whose value is inside
+#: its interval this step (a field of view's tightening above half the interval, an occlusion pair
+#: closer than its tightening to the margin): those rows do not enforce what the uncertainty asks, so
+#: the step is not certified. (A value already past a side is reported as violated at the start.)
+CAPPED = "tightening capped"
+#: The limits whose rows the twist bound is fitted to (``{id: limit}``), registered by their
+#: ``num_rows`` (which the assembly asks of every limit before any row is filled).
+TWIST_FITS = "uncertainty.twist_fits"
 #: Largest widening of the stated uncertainty by the innovation monitor.
 MAX_WIDENING = 8.0
 
@@ -66,15 +74,65 @@ def default_twist_bound(context) -> np.ndarray:
     return TWIST_FLOOR if prev is None else np.maximum(TWIST_FLOOR, TWIST_GROWTH * np.abs(context.camera_jacobian @ prev))
 
 
-def twist_bound(context) -> np.ndarray:
+def register_twist_fit(context, limit) -> None:
+    """Have the step's twist bound fitted to ``limit``'s rows too (:func:`twist_bound`): ``limit`` has
+    ``twist_fit(context)``, ``(rate, room)`` of :func:`fit_twist_bound` or ``None``."""
+    fits = context.memo.get(TWIST_FITS)
+    if fits is None:
+        fits = context.memo[TWIST_FITS] = {}
+    fits[id(limit)] = limit
+
+
+def twist_bound(context, limit=None) -> np.ndarray:
     r"""Component-wise bound :math:`\bar v` (6,) [m/s, rad/s] on the believed camera twist
     :math:`J_c \dot q` of this step's command, which the uncertain limits tighten their rows for and
-    enforce (rows :math:`-\bar v \le J_c \dot q \le \bar v`): the step's ``memo`` value (set once per
-    step, by the first uncertain limit), else :func:`default_twist_bound`."""
+    enforce (rows :math:`-\bar v \le J_c \dot q \le \bar v`).
+
+    Computed once per step, whichever limit asks first (``limit``, if given, is registered first with
+    :func:`register_twist_fit`), so it does not depend on the order of the limits: the default
+    :func:`default_twist_bound` scaled down (:func:`fit_twist_bound`) until the rate part of the
+    tightening of every registered limit's rows (the field of view's) fits in the room each row has,
+    never below :data:`TWIST_FLOOR`."""
     found = context.memo.get(TWIST_BOUND)
     if found is None:
-        found = context.memo[TWIST_BOUND] = default_twist_bound(context)
+        if limit is not None:
+            register_twist_fit(context, limit)
+        default = default_twist_bound(context)
+        rows = [fit for fit in (lim.twist_fit(context) for lim in context.memo.get(TWIST_FITS, {}).values())
+                if fit is not None]
+        found = context.memo[TWIST_BOUND] = fit_twist_bound(default, TWIST_FLOOR, rows) if rows else default
     return found
+
+
+def fit_twist_bound(default, floor, rows) -> np.ndarray:
+    r"""The largest :math:`\bar v = \max(\bar v_{floor}, s\,\bar v_{default})`, :math:`s \in [0, 1]`, for
+    which every row's rate part fits in its room: ``rows`` holds ``(rate, room)`` pairs, ``rate(vbar)``
+    (m,) the rate part of the tightening [px] for a twist bound and ``room`` (m,) [px] what it may take
+    (rows with ``room <= 0``, already in their band, are left out).
+
+    ``rate`` is subadditive and positively homogeneous in the bound (that of
+    :meth:`~qpservo.uncertainty.Uncertainty.rate_bound_from`), so with the components held at the floor
+    fixed, :math:`rate(\bar v) \le rate(\bar v_{fixed}) + s\,rate(\bar v_{scaled})` is linear in s: s is
+    solved for that set, the components it brings below the floor join it, and so on (at most 6
+    rounds). Each row's rate part then fits: the tightened interval contains the current value unless
+    the floor alone does not fit (the point is within the floor's tightening of a side)."""
+    default, floor = np.asarray(default, dtype=float), np.asarray(floor, dtype=float)
+    fixed = np.zeros(6, dtype=bool)
+    s = 1.0
+    for _ in range(7):
+        held, scaled = np.where(fixed, floor, 0.0), np.where(fixed, 0.0, default)
+        for rate, room in rows:
+            c0, c1 = rate(held), rate(scaled)
+            over = (room > 0.0) & (c0 + s * c1 > room)
+            if over.any():
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    ratio = np.where(c1[over] > 0.0, (room[over] - c0[over]) / c1[over], 0.0)
+                s = min(s, max(0.0, float(ratio.min())))
+        below = ~fixed & (s * default < floor)
+        if not below.any():
+            break
+        fixed |= below
+    return np.where(fixed, floor, s * default)
 
 
 def position_bound(context):

@@ -27,10 +27,9 @@ from ..._compiled import compiled
 from ...errors import InvalidValueError
 from ...uncertainty import Uncertainty
 from ..prediction import (
-    TWIST_BOUND,
-    TWIST_FLOOR,
-    default_twist_bound,
+    CAPPED,
     position_bound,
+    register_twist_fit,
     twist_bound,
     widened_uncertainty,
 )
@@ -78,7 +77,9 @@ def twist_rows(context, gain: float, y, dy_dq, lower, upper):
 
 def tightened_interval(y, y_min, y_max, b):
     r"""The interval ``[y_min + b_lo, y_max - b_up]`` of a barrier at y (m,) tightened by ``b`` (m,) >= 0
-    (module docstring), at most half the interval (soft rows need lower <= upper).
+    (module docstring), at most half the interval (soft rows need lower <= upper; a row so capped no
+    longer enforces the tightening, and :meth:`FieldOfViewLimit.barrier_rows` sets the step's
+    :data:`~qpservo.qp.prediction.CAPPED`).
 
     A value inside ``[y_min, y_max]`` gets the whole tightening on both sides: from there the truth stays
     inside, :math:`D_{k+1} \ge (1-\gamma) D_k + \gamma e \ge 0`, and inside the band the rows ask at most
@@ -170,39 +171,45 @@ class FieldOfViewLimit(Barrier):
         docstring), ``None`` without uncertainty. The widening of the innovation monitor and the predicted
         points' error come from the step (:mod:`~qpservo.qp.prediction`).
 
-        The twist bound :math:`\bar v` (when the step has none yet) is the default one scaled down until
-        every tightening fits inside the point's current distance to its sides (the tightened interval
+        The twist bound :math:`\bar v` is the step's (:func:`~qpservo.qp.prediction.twist_bound`, the same
+        whichever uncertain limit asks first): the default one scaled down until every tightening of the
+        field-of-view limits fits inside the point's current distance to its sides (the tightened interval
         then contains the current pixels, so ``q_dot = 0`` stays feasible), but not below
         :data:`~qpservo.qp.prediction.TWIST_FLOOR`: the command slows down as a point nears a side."""
+        U = widened_uncertainty(self._uncertainty, context)
+        if U is None or U.is_zero or context.tracked_points is None:
+            return None
+        _, terms, e = self._step_terms(context, U)
+        k = context.dt / self._gain
+        return e + k * U.rate_bound_from(terms, twist_bound(context, self)).ravel()
+
+    def twist_fit(self, context):
+        """``(rate, room)`` of this step's rows for :func:`~qpservo.qp.prediction.fit_twist_bound`: the rate
+        part of the tightening (2N,) [px] as a function of the twist bound, and the room (2N,) [px] each
+        row leaves it (the distance to the nearer side less the predicted points' error); ``None``
+        without uncertainty."""
         U = widened_uncertainty(self._uncertainty, context)
         points = context.tracked_points
         if U is None or U.is_zero or points is None:
             return None
-        uv, terms = self._rate_terms(context, U)
+        uv, terms, e = self._step_terms(context, U)
         k = context.dt / self._gain
-        xi = position_bound(context)
-        e = 0.0 if xi is None else U.rate_bound_from(terms, xi).ravel()
-        vbar = context.memo.get(TWIST_BOUND)
-        if vbar is None:
-            vbar = default_twist_bound(context)
-            rate = k * U.rate_bound_from(terms, vbar).ravel()
-            lower, upper = self._constants(points.n)[:2]
-            y = uv.ravel()
-            room = np.minimum(y - lower, upper - y) - e  # what the rate part may take of each row
-            ok = (room > 0.0) & (rate > room)
-            if ok.any():
-                vbar = np.maximum(TWIST_FLOOR, vbar * float((room[ok] / rate[ok]).min()))
-            context.memo[TWIST_BOUND] = vbar
-        return e + k * U.rate_bound_from(terms, vbar).ravel()
+        lower, upper = self._constants(points.n)[:2]
+        y = uv.ravel()
+        return (lambda vbar: k * U.rate_bound_from(terms, vbar).ravel()), np.minimum(y - lower, upper - y) - e
 
-    def _rate_terms(self, context, U):
-        """``(pixels (N, 2), U.rate_terms)`` of this step's tracked points, computed once per step."""
+    def _step_terms(self, context, U):
+        """``(pixels (N, 2), U.rate_terms, e (2N,) or 0)`` of this step's tracked points, computed once
+        per step (``e``: the error of the points predicted over the latency)."""
         key = (self, "rate_terms")
         found = context.memo.get(key)
         if found is None or found[0] != U:
             uv = self.pixels(context)
-            found = context.memo[key] = (U, uv, U.rate_terms(self.camera, uv, context.tracked_points.Z))
-        return found[1], found[2]
+            Z = context.tracked_points.Z
+            xi = position_bound(context)
+            e = 0.0 if xi is None else U.pixel_rate_bound(self.camera, uv, Z, xi).ravel()
+            found = context.memo[key] = (U, uv, U.rate_terms(self.camera, uv, Z), e)
+        return found[1:]
 
     def to_pixels(self, xy) -> np.ndarray:
         """Pixels (N, 2) [px] of normalized coordinates ``xy`` (N, 2) through this limit's camera."""
@@ -227,12 +234,9 @@ class FieldOfViewLimit(Barrier):
             return np.zeros((0, 2))
         if U is None:
             return np.zeros((points.n, 2))
-        _, terms = self._rate_terms(context, U)
+        _, terms, e = self._step_terms(context, U)
         bound = context.dt * U.rate_bound_from(terms, np.abs(context.camera_jacobian @ q_dot))
-        xi = position_bound(context)
-        if xi is not None:
-            bound = bound + U.rate_bound_from(terms, xi)
-        return bound
+        return bound if np.ndim(e) == 0 else bound + e.reshape(-1, 2)
 
     @property
     def row_kernel(self):
@@ -253,6 +257,8 @@ class FieldOfViewLimit(Barrier):
         if b is None:
             return y, dy_dq, y_min, y_max
         lower, upper = tightened_interval(y, y_min, y_max, b)
+        if np.any((b > 0.5 * (y_max - y_min)) & (y >= y_min) & (y <= y_max)):
+            context.memo[CAPPED] = True  # these rows do not enforce the whole tightening
         return twist_rows(context, self._gain, y, dy_dq, lower, upper)
 
     def _constants(self, n_points: int):
@@ -279,7 +285,10 @@ class FieldOfViewLimit(Barrier):
         points = context.tracked_points
         if points is None:
             return 0
-        return 2 * points.n + (0 if self._uncertainty is None or self._uncertainty.is_zero else 6)
+        if self._uncertainty is None or self._uncertainty.is_zero:
+            return 2 * points.n
+        register_twist_fit(context, self)  # the step's twist bound is fitted to these rows, whoever asks first
+        return 2 * points.n + 6
 
     def interval(self, context):
         return self._constants(context.tracked_points.n)[:2]

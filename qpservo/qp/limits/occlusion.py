@@ -49,7 +49,7 @@ from ..._validation import as_finite, positive_number
 from ...errors import InvalidValueError
 from ...spatial import inverse
 from ...uncertainty import Uncertainty
-from ..prediction import position_bound, twist_bound, widened_uncertainty
+from ..prediction import CAPPED, position_bound, twist_bound, widened_uncertainty
 from .barrier import Barrier
 from .field_of_view import twist_rows
 
@@ -353,6 +353,8 @@ class OcclusionLimit(Barrier):
         # a pair inside its tightened band is held there (never pushed out: the occluder image's position
         # error is no twist's, and can exceed what the scene allows); a pair past the margin gets none
         lower = lower + np.minimum(b, np.maximum(y - self._margin, 0.0))
+        if np.any(active & (y >= self._margin) & (b > y - self._margin)):
+            context.memo[CAPPED] = True  # a pair held inside its band: its rows do not enforce the tightening
         return twist_rows(context, self._gain, y, dy, lower, upper)
 
     def distances(self, context) -> np.ndarray:
