@@ -156,10 +156,14 @@ class Scene:
         return out
 
     def hidden(self, eye, points, exclude_body: str | None = None, near: float = 0.03) -> np.ndarray:
-        """Which ``points`` (N, 3) [m, world] are hidden from ``eye`` (3,) by a geom (ray casting,
-        ``mj_ray``, from each point towards the eye), ignoring the geoms of ``exclude_body`` (the
-        target's own plate) and anything within ``near`` [m] of the eye (the camera's own housing):
-        (N,) bool."""
+        """Which ``points`` (N, 3) [m, world] are hidden from ``eye`` (3,) by a geom, ignoring the geoms
+        of ``exclude_body`` (the target's own plate) and anything within ``near`` [m] of the eye (the
+        camera's own housing): (N,) bool.
+
+        Ray casting (``mj_ray``) both ways along each sight line, from the point towards the eye and
+        from ``near`` in front of the eye towards the point: MuJoCo's ray-plane test is one-sided (a
+        plane is hit only from its front), so one direction alone sees through a plane from behind (a
+        point under the floor, seen from above it)."""
         m, d = self.model, self.data
         exclude = -1 if exclude_body is None else self._id(mujoco.mjtObj.mjOBJ_BODY, exclude_body)
         geom = np.zeros(1, dtype=np.int32)
@@ -168,8 +172,15 @@ class Scene:
         for i, p in enumerate(np.asarray(points, dtype=float)):
             ray = eye - p
             length = float(np.linalg.norm(ray))
+            if length <= near:  # nothing can stand between them
+                continue
             x = mujoco.mj_ray(m, d, p, ray, None, 1, exclude, geom)
-            out[i] = 0.0 <= x < 1.0 - near / max(length, near)
+            if 0.0 <= x < 1.0 - near / length:
+                out[i] = True
+                continue
+            start = eye - ray * (near / length)  # near [m] from the eye towards the point
+            x = mujoco.mj_ray(m, d, start, p - start, None, 1, exclude, geom)
+            out[i] = 0.0 <= x < 1.0
         return out
 
     def camera_intrinsics(self, name: str = "camera") -> PinholeCamera:

@@ -1,0 +1,51 @@
+"""Review of the simulator's scene and measurements: the pan-tilt target above the floor, ray casting
+through planes, the geometric disc outside the image, pixel noise on the ellipse, and the hand-eye /
+extrinsics error in the occlusion rows."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from qpservo.sim.loop import Actuation
+from qpservo.sim.scenarios import prepare, scenario
+from qpservo.sim.scene import Scene
+
+
+def _at(setup, q):
+    Actuation(setup.scene, setup.robot.joint_names).set_q(q)
+    setup.scene.forward()
+
+
+PLANE = """<mujoco><worldbody><geom name="floor" type="plane" size="3 3 0.05"/>
+<body name="box" pos="0 0 1.5"><geom type="box" size="0.05 0.05 0.05"/></body></worldbody></mujoco>"""
+
+
+def test_hidden_sees_a_plane_from_both_sides(tmp_path):
+    """MuJoCo's ray-plane test is one-sided: the ray cast from a point under the floor to an eye above
+    it passed through the floor (nothing hidden); the cast from the eye catches it."""
+    file = tmp_path / "plane.xml"
+    file.write_text(PLANE)
+    scene = Scene(file)
+    above = np.array([[0.5, 0.0, 0.5], [-0.3, 0.2, 0.01]])
+    below = np.array([[0.5, 0.0, -0.5], [-0.3, 0.2, -0.01]])
+    for eye, same, other in ((np.array([0.0, 0.0, 0.4]), above, below), (np.array([0.0, 0.0, -0.4]), below, above)):
+        assert not scene.hidden(eye, same).any()
+        assert scene.hidden(eye, other).all()
+    # a geom between them either way; the eye's own surroundings (near) ignored
+    assert scene.hidden(np.array([0.0, 0.0, 1.0]), np.array([[0.0, 0.0, 2.0]])).all()
+    assert not scene.hidden(np.array([0.0, 0.0, 1.48]), np.array([[0.0, 0.0, 1.0]]), near=0.05).any()
+
+
+def test_a_target_under_the_floor_is_not_found_geometrically():
+    sc = scenario("pan_tilt_tracking")
+    setup = prepare(sc)
+    try:
+        q = setup.robot.q_home  # the former scenario: tilt 0.3 rad down, the target 0.09-0.28 m under the floor
+        _at(setup, q)
+        setup.scene.set_mocap_pose("target", setup.robot.fMc(q) @ setup.cdMo)
+        setup.scene.forward()
+        _, _, inside = setup.truth.project(setup.truth.true_pose())
+        assert inside.all()
+        assert setup.truth.hidden().all() and not setup.truth.measure().found.any()
+    finally:
+        setup.scene.close()
