@@ -7,13 +7,43 @@ from __future__ import annotations
 import numpy as np
 
 from qpservo.sim.loop import Actuation
-from qpservo.sim.scenarios import prepare, scenario
+from qpservo.sim.measurement import make_measurement
+from qpservo.sim.scenarios import prepare, run_trial, scenario
 from qpservo.sim.scene import Scene
 
 
 def _at(setup, q):
     Actuation(setup.scene, setup.robot.joint_names).set_q(q)
     setup.scene.forward()
+
+
+def test_pan_tilt_target_is_above_the_floor_and_image_mode_tracks_it():
+    """The target was 1.2 m along the optical axis of the home tilt (0.3 rad down): 0.09-0.28 m under
+    the floor, the render showed the floor only and image mode lost it at step 0 (every step of the
+    run lost). Now the camera tilts 0.2 rad up: the plate stays over 0.1 m above the floor along the
+    whole Lissajous curve, the rendered discs are the projected points, and image mode tracks it with
+    the feedforward as geometric mode does."""
+    sc = scenario("pan_tilt_tracking")
+    setup = prepare(sc)
+    try:
+        corners = np.array([[x, y, 0.0] for x in (-0.15, 0.15) for y in (-0.15, 0.15)])  # the plate's
+        for t in np.linspace(0.0, sc.target.motion.period, 41):
+            wMo = sc.target.motion(t, setup.wMo)
+            assert (corners @ wMo[:3, :3].T + wMo[:3, 3])[:, 2].min() > 0.1
+        _at(setup, setup.q0)
+        geometric = setup.truth.measure()
+        image = make_measurement("image", setup.scene, sc.kind, setup.camera, sc.camera_name).measure()
+        assert geometric.all_found and image.all_found
+        np.testing.assert_allclose(image.uv, geometric.uv, atol=0.5)
+        np.testing.assert_allclose(geometric.uv, setup.uv_desired, atol=1e-9)  # the start is the goal
+    finally:
+        setup.scene.close()
+    base = sc.replace(mode="image", law="classic", steps=100)
+    _, plain = run_trial(base)
+    _, ff = run_trial(base.replace(feedforward=True))
+    for m in (plain, ff):
+        assert m.lost_steps == 0 and m.fov_violations == 0
+    assert ff.tracking_error_px < 0.5 * plain.tracking_error_px
 
 
 PLANE = """<mujoco><worldbody><geom name="floor" type="plane" size="3 3 0.05"/>

@@ -249,15 +249,21 @@ def register_scenario(sc: Scenario, replace_existing: bool = False) -> Scenario:
 
 
 register_scenario(_PANDA_IBVS)
+# pan_tilt_tracking: the camera is 0.18 m above the floor. At home (tilt 0.3 rad down) a target 1.2 m
+# along the optical axis would be 0.19 m under the floor (the render shows the floor only), so the
+# desired and start configurations tilt 0.5 rad up from home, 0.2 rad above the horizontal: the target
+# centre is 0.42 m above the floor, its plate 0.15 m above it at the Lissajous curve's lowest point
+# (z - 0.125 m), the sky behind the discs.
+_PAN_TILT_UP = (0.0, -0.5)
 register_scenario(Scenario(
     name="pan_tilt_tracking",
     description="Pan-tilt camera keeping a target moving on a Lissajous curve centred (Chaumette "
     "2014, fig. 1 top); with the controller's feedforward the target motion is compensated.",
     scene=SceneConfig("pan_tilt_four_points", "pan_tilt",
-                      external_view=dict(lookat=(0.6, 0.0, 0.2), distance=2.2, azimuth=210.0, elevation=-15.0)),
-    target=TargetConfig("four_points", cdMo=_facing(1.2), motion=Lissajous(0.25, 4.0)),
+                      external_view=dict(lookat=(0.6, 0.0, 0.3), distance=2.2, azimuth=210.0, elevation=-15.0)),
+    target=TargetConfig("four_points", cdMo=_facing(1.2), motion=Lissajous(0.25, 4.0), q_desired=_PAN_TILT_UP),
     controller=ControllerConfig(tasks.PointsTask, gain=2.0),
-    q_start=(0, 0),
+    q_start=_PAN_TILT_UP,
     steps=300,
 ))
 # PBVS and 2-1/2D start (both scenarios): the camera rotated 145 deg from the desired one
