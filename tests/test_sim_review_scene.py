@@ -79,3 +79,46 @@ def test_a_target_under_the_floor_is_not_found_geometrically():
         assert setup.truth.hidden().all() and not setup.truth.measure().found.any()
     finally:
         setup.scene.close()
+
+
+def test_geometric_disc_ellipse_only_when_the_image_measurement_measures_one():
+    """ur5e_ellipse, the disc moved sideways at 0.4 m depth: the geometric ellipse was reported for a
+    disc wholly outside the image (0.5 m off: 750 px). Now it is reported exactly when the rendered disc
+    does not touch the image border, and not when a rim mark is hidden."""
+    sc = scenario("ur5e_ellipse")
+    setup = prepare(sc)
+    s = setup.scene
+    try:
+        _at(setup, setup.robot.q_home)
+        wMc = s.camera_pose(sc.camera_name)
+        geometric = make_measurement("geometric", s, "disc", setup.camera, sc.camera_name)
+        image = make_measurement("image", s, "disc", setup.camera, sc.camera_name)
+        cam = setup.camera
+        for shift in (0.0, 0.05, 0.1, 0.112, 0.118, 0.125, 0.15, 0.2, 0.5):
+            cMo = np.array(setup.cdMo)
+            cMo[0, 3] += shift
+            s.set_mocap_pose("target", wMc @ cMo)
+            s.forward()
+            g, i = geometric.measure(), image.measure()
+            right = cam.u0 + cam.px * (cMo[0, 3] + 0.06) / cMo[2, 3]  # the disc's right edge [px]
+            if abs(right - (cam.width - 0.5)) > 1.0:  # away from the border's pixel centres
+                assert (g.ellipse is None) == (i.ellipse is None), (shift, right)
+            assert (g.ellipse is None) == (right >= cam.width - 0.5), (shift, right)
+            if g.ellipse is not None:
+                np.testing.assert_allclose(g.ellipse, i.ellipse, atol=2e-3)
+        assert g.ellipse is None  # 0.5 m off
+    finally:
+        s.close()
+
+
+def test_a_hidden_rim_mark_gives_no_geometric_ellipse(monkeypatch):
+    sc = scenario("ur5e_ellipse")
+    setup = prepare(sc)
+    try:
+        _at(setup, setup.robot.q_home)
+        assert setup.truth.measure().ellipse is not None
+        monkeypatch.setattr(Scene, "hidden", lambda self, eye, points, *a, **k: np.arange(len(points)) == 1)
+        obs = setup.truth.measure()
+        assert obs.ellipse is None and obs.found.tolist() == [True, False, True, True]
+    finally:
+        setup.scene.close()

@@ -32,6 +32,31 @@ TARGET_KINDS = {"four_points": "target_p", "disc": "target_r", "square": "target
 """Target kind -> prefix of its tracked sites (``ee_markers``: the discs on the Panda's flange plate)."""
 MODES = ("geometric", "image")
 DISC_RADIUS = 0.06  # [m], models/targets/disc.xml
+MIN_DISC_AREA = 20.0
+"""Smallest disc image [px^2] that gives an ellipse: the image measurement's smallest dark region."""
+
+
+def ellipse_pixels(ellipse, camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray]:
+    """Centre (2,) [px] and centred second moments per area (2, 2) [px^2] of the filled ellipse
+    ``(xc, yc, n20, n11, n02)`` in normalized coordinates of ``camera``."""
+    xc, yc, n20, n11, n02 = np.asarray(ellipse, dtype=float)[:5]
+    centre = np.array([camera.u0 + camera.px * xc, camera.v0 + camera.py * yc])
+    N = np.array([[n20 * camera.px**2, n11 * camera.px * camera.py], [n11 * camera.px * camera.py, n02 * camera.py**2]])
+    return centre, N
+
+
+def ellipse_in_image(ellipse, camera: PinholeCamera) -> bool:
+    """Whether the image measurement would measure this ellipse: its filled image, of at least
+    :data:`MIN_DISC_AREA`, covers no pixel of the image's border (the pixel centres, 0.5 px inside the
+    image's edges, lie outside it), the rule of :func:`qpservo.vision.touches_border`."""
+    centre, N = ellipse_pixels(ellipse, camera)
+    det = N[0, 0] * N[1, 1] - N[0, 1] ** 2
+    if not (np.all(np.isfinite(N)) and N[0, 0] > 0.0 and det > 0.0):
+        return False
+    half = 2.0 * np.sqrt(np.diag(N))  # the filled ellipse {p : p^T (4 N)^-1 p <= 1}: its half extents
+    lo, hi = centre - half, centre + half
+    size = np.array([camera.width, camera.height])
+    return bool(4.0 * np.pi * np.sqrt(det) >= MIN_DISC_AREA and np.all(lo > 0.5) and np.all(hi < size - 0.5))
 
 
 @dataclass
@@ -82,7 +107,9 @@ def target_object_points(scene: Scene, kind: str, target_body: str = "target") -
 
 class GeometricMeasurement:
     """True projection of the target's sites through the true camera pose (no rendering); a site
-    outside the image or hidden behind a geom (ray casting) is not found.
+    outside the image or hidden behind a geom (ray casting) is not found. A disc's ellipse (the true
+    projection of its circle) is reported only when the image measurement could measure it: no rim
+    mark hidden and its image inside the image (:func:`ellipse_in_image`).
 
     Args:
         scene: the scene; its body ``target`` and the tracked sites of ``kind``.
@@ -124,13 +151,16 @@ class GeometricMeasurement:
     def measure(self, frame: int = 0) -> Observation:
         cMo = self.true_pose()
         uv, _, inside = self.project(cMo)
+        hidden = self.hidden()
+        found = inside & ~hidden  # a site behind another geom is not seen, as in an image
         ellipse = None
-        if self.kind == "disc":
+        if self.kind == "disc" and not hidden.any():  # a rim mark hidden: part of the disc is covered
             try:
                 ellipse, _ = project_circle(cMo, np.zeros(3), np.array([0.0, 0.0, 1.0]), DISC_RADIUS)
             except (InvalidValueError, InvalidDepthError):  # seen edge-on or not in front: no ellipse
                 ellipse = None
-        found = inside & ~self.hidden()  # a site behind another geom is not seen, as in an image
+            if ellipse is not None and not ellipse_in_image(ellipse, self.camera):
+                ellipse = None  # cut by the image border or too small: the image measurement's rule
         uv = np.where(found[:, None], uv, np.nan)
         return Observation(uv=uv, found=found, cMo=cMo, ellipse=ellipse, frame=frame, true_cMo=cMo)
 
