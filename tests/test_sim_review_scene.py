@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from qpservo.sim.loop import Actuation
-from qpservo.sim.measurement import make_measurement
+from qpservo.sim.measurement import CONTOUR_POINTS, Sensor, ellipse_pixels, make_measurement
 from qpservo.sim.scenarios import prepare, run_trial, scenario
 from qpservo.sim.scene import Scene
 
@@ -122,3 +122,43 @@ def test_a_hidden_rim_mark_gives_no_geometric_ellipse(monkeypatch):
         assert obs.ellipse is None and obs.found.tolist() == [True, False, True, True]
     finally:
         setup.scene.close()
+
+
+def test_pixel_noise_reaches_the_ellipse_with_the_points_statistics():
+    """The sensor's pixel noise was added to the rim marks only: ur5e_ellipse with 5 px of noise ran
+    identically to the noise-free run. Now the ellipse is fitted again to CONTOUR_POINTS contour points
+    each moved by the noise: the fitted centre's standard deviation is that of a least-squares circle's
+    centre, sigma sqrt(2 / K) per axis, unbiased; the rim marks keep sigma."""
+    sc = scenario("ur5e_ellipse")
+    setup = prepare(sc)
+    sigma, n = 3.0, 1500
+    try:
+        _at(setup, setup.robot.q_home)  # the desired pose: the disc seen face on, a circle
+        exact = setup.truth.measure()
+        sensor = Sensor(setup.truth, noise_px=sigma, seed=3)
+        reads = [sensor.read() for _ in range(n)]
+        quiet = Sensor(setup.truth, noise_px=0.0).read()
+    finally:
+        setup.scene.close()
+    np.testing.assert_array_equal(quiet.ellipse, exact.ellipse)
+    c0, N0 = ellipse_pixels(exact.ellipse, setup.camera)
+    fits = [ellipse_pixels(o.ellipse, setup.camera) for o in reads]
+    centres = np.array([c for c, _ in fits])
+    expected = sigma * np.sqrt(2.0 / CONTOUR_POINTS)
+    np.testing.assert_allclose(centres.std(axis=0), expected, rtol=0.1)
+    assert np.all(np.abs(centres.mean(axis=0) - c0) < 4.0 * expected / np.sqrt(n))
+    radius = np.array([np.sqrt(2.0 * np.trace(N)) for _, N in fits])  # sqrt(a^2 + b^2) / sqrt(2)
+    r0 = np.sqrt(2.0 * np.trace(N0))
+    assert abs(radius.mean() - r0) < 0.01 * r0 and 0.3 * sigma / np.sqrt(CONTOUR_POINTS) < radius.std() < 3 * sigma
+    rim = np.array([o.uv for o in reads]) - exact.uv
+    np.testing.assert_allclose(rim.std(axis=0), sigma, rtol=0.1)
+
+
+def test_pixel_noise_changes_the_ellipse_run_and_is_seeded():
+    base = scenario("ur5e_ellipse").replace(law="classic", steps=30)
+    quiet, _ = run_trial(base)
+    noisy, _ = run_trial(base.replace(noise_px=5.0), 1)
+    again, _ = run_trial(base.replace(noise_px=5.0), 1)
+    dq = np.abs(np.asarray(noisy.q) - np.asarray(quiet.q)).max()
+    assert dq > 1e-4
+    np.testing.assert_array_equal(np.asarray(noisy.q), np.asarray(again.q))

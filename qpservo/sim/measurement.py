@@ -34,6 +34,9 @@ MODES = ("geometric", "image")
 DISC_RADIUS = 0.06  # [m], models/targets/disc.xml
 MIN_DISC_AREA = 20.0
 """Smallest disc image [px^2] that gives an ellipse: the image measurement's smallest dark region."""
+CONTOUR_POINTS = 64
+"""Points on the measured ellipse's contour that the :class:`Sensor`'s pixel noise perturbs before the
+ellipse is fitted again (:func:`noisy_ellipse`)."""
 
 
 def ellipse_pixels(ellipse, camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray]:
@@ -43,6 +46,12 @@ def ellipse_pixels(ellipse, camera: PinholeCamera) -> tuple[np.ndarray, np.ndarr
     centre = np.array([camera.u0 + camera.px * xc, camera.v0 + camera.py * yc])
     N = np.array([[n20 * camera.px**2, n11 * camera.px * camera.py], [n11 * camera.px * camera.py, n02 * camera.py**2]])
     return centre, N
+
+
+def ellipse_from_pixels(centre, N, camera: PinholeCamera) -> np.ndarray:
+    """The inverse of :func:`ellipse_pixels`: ``(xc, yc, n20, n11, n02)`` (5,) in normalized coordinates."""
+    return np.array([(centre[0] - camera.u0) / camera.px, (centre[1] - camera.v0) / camera.py,
+                     N[0, 0] / camera.px**2, N[0, 1] / (camera.px * camera.py), N[1, 1] / camera.py**2])
 
 
 def ellipse_in_image(ellipse, camera: PinholeCamera) -> bool:
@@ -57,6 +66,62 @@ def ellipse_in_image(ellipse, camera: PinholeCamera) -> bool:
     lo, hi = centre - half, centre + half
     size = np.array([camera.width, camera.height])
     return bool(4.0 * np.pi * np.sqrt(det) >= MIN_DISC_AREA and np.all(lo > 0.5) and np.all(hi < size - 0.5))
+
+
+def ellipse_contour(ellipse, camera: PinholeCamera, n: int = CONTOUR_POINTS) -> np.ndarray:
+    """``n`` points (n, 2) [px] on the ellipse's contour, evenly spaced in its parametric angle."""
+    centre, N = ellipse_pixels(ellipse, camera)
+    w, V = np.linalg.eigh(4.0 * N)
+    A = V * np.sqrt(np.maximum(w, 0.0))  # A A^T = 4 N: the contour is centre + A (cos t, sin t)
+    t = 2.0 * np.pi * np.arange(n) / n
+    return centre + np.column_stack([np.cos(t), np.sin(t)]) @ A.T
+
+
+def fit_ellipse(uv) -> tuple[np.ndarray, np.ndarray] | None:
+    """Least-squares ellipse through points (n, 2) [px], n >= 6 (Fitzgibbon's direct fit in Halir and
+    Flusser's form, on centred and scaled points): its centre (2,) [px] and the centred second moments
+    per area (2, 2) [px^2] of the filled ellipse; ``None`` when the points fit no ellipse."""
+    uv = np.asarray(uv, dtype=float)
+    m = uv.mean(axis=0)
+    scale = np.sqrt(np.mean(np.sum((uv - m) ** 2, axis=1)))
+    if not scale > 0.0:
+        return None
+    x, y = ((uv - m) / scale).T
+    D1 = np.column_stack([x * x, x * y, y * y])
+    D2 = np.column_stack([x, y, np.ones_like(x)])
+    S1, S2, S3 = D1.T @ D1, D1.T @ D2, D2.T @ D2
+    try:
+        T = -np.linalg.solve(S3, S2.T)
+        M = S1 + S2 @ T
+        M = np.array([M[2] / 2.0, -M[1], M[0] / 2.0])  # C1^-1 M
+        w, V = np.linalg.eig(M)
+    except np.linalg.LinAlgError:
+        return None
+    V = np.real(V)
+    ok = 4.0 * V[0] * V[2] - V[1] ** 2 > 0.0
+    if not ok.any():
+        return None
+    a, b, c = V[:, int(np.argmax(ok))]
+    d, e, f = T @ np.array([a, b, c])
+    Q = np.array([[a, b / 2.0], [b / 2.0, c]])
+    try:
+        p0 = np.linalg.solve(Q, -0.5 * np.array([d, e]))
+    except np.linalg.LinAlgError:
+        return None
+    k = -(f + 0.5 * (d * p0[0] + e * p0[1]))  # the ellipse: (p - p0)^T Q (p - p0) = k
+    if not k / (a + c) > 0.0:
+        return None
+    N = np.linalg.inv(Q / k) / 4.0 * scale**2
+    return m + scale * p0, N
+
+
+def noisy_ellipse(ellipse, camera: PinholeCamera, noise_px: float, rng, n: int = CONTOUR_POINTS) -> np.ndarray | None:
+    """The ellipse ``(xc, yc, n20, n11, n02)`` measured from ``n`` contour points (:func:`ellipse_contour`)
+    each moved by Gaussian noise of standard deviation ``noise_px`` [px] in u and v (as every tracked
+    point is) and fitted again (:func:`fit_ellipse`); ``None`` when the noisy points fit no ellipse."""
+    uv = ellipse_contour(ellipse, camera, n)
+    fit = fit_ellipse(uv + rng.normal(0.0, noise_px, uv.shape))
+    return None if fit is None else ellipse_from_pixels(*fit, camera)
 
 
 @dataclass
@@ -233,7 +298,9 @@ class Sensor:
 
     Args:
         measurement: a geometric or image measurement.
-        noise_px: standard deviation of Gaussian noise added to every tracked pixel [px].
+        noise_px: standard deviation of Gaussian noise added to every tracked pixel [px]; a measured
+            ellipse is fitted again to :data:`CONTOUR_POINTS` points of its contour moved by that noise
+            (:func:`noisy_ellipse`).
         latency_frames: the controller receives the observation of ``latency_frames`` frames ago.
         drop_rate: probability in [0, 1) that a frame is lost (the previous one is repeated, ``stale``).
         seed: random seed of the noise and drops.
@@ -277,6 +344,9 @@ class Sensor:
         self._frame += 1
         if self.noise_px > 0:
             obs = replace(obs, uv=obs.uv + self.rng.normal(0.0, self.noise_px, obs.uv.shape))
+            if obs.ellipse is not None:  # its contour points get the same noise, then the ellipse is refitted
+                obs = replace(obs, ellipse=noisy_ellipse(obs.ellipse, self.measurement.camera, self.noise_px,
+                                                         self.rng))
         self._queue.append(obs)
         delayed = self._queue[0]
         if self._last is not None and self.rng.random() < self.drop_rate:
