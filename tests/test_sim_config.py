@@ -88,6 +88,20 @@ def test_replace_routes_each_field_to_its_part():
     (dict(steps=0), InvalidValueError, "steps"),
     (dict(q_start=(0.0, np.nan)), NonFiniteError, "q_start"),
     (dict(cdMo=np.eye(3)), QpServoError, "cdMo"),
+    # checked when the configuration is built, not inside run_trial (a sweep's worker)
+    (dict(kind="bogus"), UnknownOptionError, "target kind 'bogus'.*four_points"),
+    (dict(solver="nosuch"), UnknownOptionError, "QP solver 'nosuch'.*daqp"),
+    (dict(control_rate=37.0), InvalidValueError, "control_rate 37 Hz.*timestep 0.002 s"),
+    (dict(task_options=dict(interaction="nonsense")), UnknownOptionError, "interaction.*'nonsense'.*mean"),
+    (dict(task_options=dict(bogus=1)), UnknownOptionError, "PointsTask 'bogus'.*interaction, kind"),
+    (dict(task_options=dict(depth_scale=2.0)), InvalidValueError, "through the sensor"),
+    (dict(external_view=dict(bogus=1)), InvalidValueError, "external_view.*lookat"),
+    (dict(compensate_latency="False"), InvalidValueError, "compensate_latency must be True or False"),
+    (dict(feedforward="no"), InvalidValueError, "feedforward must be True or False"),
+    (dict(feedforward=1), InvalidValueError, "feedforward must be True or False"),
+    (dict(eye_to_hand="yes"), InvalidValueError, "eye_to_hand must be True or False"),
+    (dict(law="classic", compensate_latency=True), InvalidValueError, "compensate_latency applies to the QP law"),
+    (dict(law="redundancy", uncertainty=object()), InvalidValueError, "uncertainty applies to the QP law"),
 ])
 def test_bad_config_values_raise_clear_errors(change, error, match):
     with pytest.raises(error, match=match):
@@ -220,3 +234,28 @@ def test_a_geared_actuator_is_refused(actuator):
     scene.data = mujoco.MjData(scene.model)
     with pytest.raises(ModelError, match="has gear 2"):
         Actuation(scene, Robot.from_mjcf(models.path("panda")).joint_names)
+
+
+def test_settings_that_need_two_parts_are_checked_together():
+    """config.check_parts: the joint margin against the robot's joint ranges, the field-of-view margin
+    against the camera's image, the sensor's depth against what the task builder applies (the
+    scenario's construction is where it belongs; each failed only inside run_trial)."""
+    from qpservo.sim.config import check_parts
+
+    def check(sc):
+        check_parts(sc.scene, sc.target, sc.sensor, sc.controller)
+
+    for sc in SCENARIOS.values():
+        check(sc)
+    sc = scenario("panda_ibvs")
+    with pytest.raises(InvalidValueError, match="joint_margin 5 .*joint 'panda_joint1'.*less than half"):
+        check(sc.replace(joint_margin=5.0))
+    with pytest.raises(InvalidValueError, match=r"fov_margin 1000 .*640 x 480.*\[0, 239.5\)"):
+        check(sc.replace(fov_margin=1000.0))
+    with pytest.raises(InvalidValueError, match="depth='desired'"):
+        check(scenario("panda_2half").replace(depth="desired"))
+
+
+def test_a_numpy_switch_or_rate_is_read_as_a_plain_value():
+    sc = scenario("panda_ibvs").replace(feedforward=np.bool_(True), drop_rate=np.float32(0.25))
+    assert sc.controller.feedforward is True and sc.sensor.drop_rate == 0.25

@@ -19,21 +19,34 @@ Poses are stored as nested tuples (4 x 4) and read back with :func:`matrix`.
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
 from .._validation import as_finite, as_pose, positive_number
 from ..errors import InvalidValueError, UnknownOptionError
 from ..spatial import pose_from_theta_u
-from .measurement import MODES
-from .tasks import DEPTH_SOURCES
+from ..task import INTERACTION_KINDS
+from .measurement import MODES, TARGET_KINDS
+from .tasks import DEPTH_SOURCES, TaskBuilder
 
 LAWS = ("classic", "qp", "redundancy")
 """``classic``: Chaumette 2014 eq. 8; ``redundancy``: the classic law with ViSP's joint-limit avoidance
 as the secondary task (eqs. 9-10); ``qp``: :class:`~qpservo.laws.qp.QPLaw` with hard limits."""
 INTEGRATIONS = ("physics", "kinematic")
 """How q moves: MuJoCo physics with the actuators, or integrated from the command (no physics)."""
+KINDS = (*TARGET_KINDS, "floor_line")
+"""Target kinds: the measured ones (:data:`~.measurement.TARGET_KINDS`) and the mobile base's floor
+line (:mod:`.scenarios_mobile`, its own loop)."""
+EXTERNAL_VIEW = ("lookat", "distance", "azimuth", "elevation")
+"""Settings of the video's external view (:meth:`~.scene.Scene.render_external`)."""
+#: the controller settings only the QP law applies (the classic and redundancy laws have no limits to
+#: tighten or predict): refused with another law rather than ignored
+QP_ONLY = ("uncertainty", "compensate_latency")
+#: the task builder's options that come from the sensor (run_trial passes them), not task_options
+_SENSOR_OPTIONS = ("depth", "depth_scale", "true_camera")
 
 
 def pose_tuple(name: str, M) -> tuple | None:
@@ -58,8 +71,50 @@ def vector(name: str, value, size: int | None = None) -> tuple:
 
 
 def _option(what: str, value, valid) -> None:
-    if value not in valid:
+    if not isinstance(value, str) or value not in valid:
         raise UnknownOptionError(what, value, valid)
+
+
+def _switch(owner, name: str) -> None:
+    """The field ``name`` of ``owner`` must be True or False (numpy's too), stored as a bool: a string
+    such as ``"False"`` (which ``bool()`` reads as True) or a 0/1 is refused."""
+    value = getattr(owner, name)
+    if not isinstance(value, (bool, np.bool_)):
+        raise InvalidValueError(f"{name} must be True or False, got {value!r}")
+    object.__setattr__(owner, name, bool(value))
+
+
+@lru_cache(maxsize=64)
+def _physics_timestep(scene: str) -> float:
+    """The physics timestep [s] of a scene (name or path), read from its MJCF without compiling."""
+    from ._mujoco import mujoco
+    from .scene import scene_path
+
+    return float(mujoco.MjSpec.from_file(str(scene_path(scene))).option.timestep)
+
+
+@lru_cache(maxsize=64)
+def _image_size(scene: str, camera_name: str) -> tuple[int, int]:
+    """(width, height) [px] of a scene's camera, as the trials read it."""
+    from .scene import Scene
+
+    s = Scene(scene)
+    try:
+        cam = s.camera_intrinsics(camera_name)
+    finally:
+        s.close()
+    return cam.width, cam.height
+
+
+@lru_cache(maxsize=16)
+def _joint_ranges(robot: str) -> tuple[tuple[str, float, float], ...]:
+    """(joint name, lower, upper) [rad or m] of each limited joint of a robot model."""
+    from .. import models
+    from ._mujoco import mujoco
+
+    m = mujoco.MjModel.from_xml_path(str(models.path(robot)))
+    return tuple((mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}", float(m.jnt_range[j, 0]),
+                  float(m.jnt_range[j, 1])) for j in range(m.njnt) if m.jnt_limited[j])
 
 
 # -- target motions ----------------------------------------------------------------------------
@@ -137,8 +192,19 @@ class SceneConfig:
     def __post_init__(self):
         positive_number("control_rate [Hz]", self.control_rate)
         _option("integration", self.integration, INTEGRATIONS)
+        _switch(self, "eye_to_hand")
         object.__setattr__(self, "occluders", tuple(self.occluders))
         object.__setattr__(self, "occluder_bodies", tuple(self.occluder_bodies))
+        if not isinstance(self.external_view, dict) or not set(self.external_view) <= set(EXTERNAL_VIEW):
+            raise InvalidValueError(f"external_view takes the settings {', '.join(EXTERNAL_VIEW)}, got "
+                                    f"{self.external_view!r}")
+        # the servo runs every n physics steps: the period must be a whole number of them
+        dt = _physics_timestep(self.scene)
+        n = round(1.0 / (self.control_rate * dt))
+        if n < 1 or abs(n * dt * self.control_rate - 1.0) > 1e-6:
+            raise InvalidValueError(
+                f"control_rate {self.control_rate:g} Hz: its period 1/{self.control_rate:g} s is not a multiple of "
+                f"the physics timestep {dt:g} s of scene {self.scene!r} (e.g. {1.0 / (max(n, 1) * dt):g} Hz)")
 
 
 @dataclass(frozen=True)
@@ -161,6 +227,7 @@ class TargetConfig:
     motion: object = None
 
     def __post_init__(self):
+        _option("target kind", self.kind, KINDS)
         object.__setattr__(self, "cdMo", pose_tuple("cdMo", self.cdMo))
         if self.q_desired is not None:
             object.__setattr__(self, "q_desired", vector("q_desired [rad]", self.q_desired))
@@ -202,8 +269,10 @@ class SensorConfig:
                 or self.latency_frames < 0:
             raise InvalidValueError(f"latency_frames must be an integer >= 0, got {self.latency_frames!r}")
         object.__setattr__(self, "latency_frames", int(self.latency_frames))
-        if not (isinstance(self.drop_rate, (int, float)) and 0.0 <= self.drop_rate < 1.0):
+        if isinstance(self.drop_rate, (bool, np.bool_)) or not isinstance(self.drop_rate, (int, float, np.integer, np.floating)) \
+                or not 0.0 <= self.drop_rate < 1.0:
             raise InvalidValueError(f"drop_rate must be in [0, 1), got {self.drop_rate!r}")
+        object.__setattr__(self, "drop_rate", float(self.drop_rate))
         positive_number("depth_scale [-]", self.depth_scale)
         positive_number("focal_scale [-]", self.focal_scale)
         object.__setattr__(self, "principal_point_offset",
@@ -221,8 +290,10 @@ class ControllerConfig:
     r"""The control law and its settings.
 
     Attributes:
-        task: task builder class of :mod:`.tasks` (the features); task_options: its keyword options.
-        law: one of :data:`LAWS`; solver: QP backend name (``qp`` law).
+        task: task builder class of :mod:`.tasks` (the features); task_options: its keyword options
+            (checked against its constructor; the depth options are the sensor's).
+        law: one of :data:`LAWS`; solver: QP backend name (``qp`` law; one of
+            :func:`~qpservo.qp.solvers.valid_solver_names`).
         gain: :math:`\lambda` [1/s] or an :class:`~qpservo.laws.gain.AdaptiveGain`.
         joint_margin: the QP keeps joints this far [rad] inside the model's limits.
         fov_margin: the QP keeps points this far [px] inside the image; fov_gain: its damper gain.
@@ -237,7 +308,8 @@ class ControllerConfig:
         uncertainty: the bounds of the law's measurement errors its limits should allow for
             (``None``: none); compensate_latency: the limits predict over the measurement latency.
             Both are passed to where the QP's limits are built
-            (:func:`~.scenarios.qp_limits`).
+            (:func:`~.scenarios.qp_limits`); with another law they are refused (:data:`QP_ONLY`).
+            feedforward and compensate_latency are True or False (a string is refused).
         jacobian: where the law's task Jacobian comes from: ``None``, the analytic :math:`L J_c` of the
             task; or an estimator configuration whose ``wrap(controller, setup)`` returns the controller
             servoing with its estimate (e.g. :class:`~.scenarios_broyden.Broyden`).
@@ -277,3 +349,67 @@ class ControllerConfig:
         positive_number("occlusion_margin [px]", self.occlusion_margin, allow_zero=True)
         positive_number("damping [-]", self.damping, allow_zero=True)
         positive_number("posture_weight [-]", self.posture_weight, allow_zero=True)
+        _switch(self, "feedforward")
+        _switch(self, "compensate_latency")
+        from ..qp.solvers import valid_solver_names
+
+        _option("QP solver", self.solver, valid_solver_names())
+        if self.law != "qp":  # settings of the QP's limits: another law would run as if they were unset
+            given = [name for name, is_set in (("uncertainty", self.uncertainty is not None),
+                                                ("compensate_latency", self.compensate_latency)) if is_set]
+            if given:
+                raise InvalidValueError(f"{' and '.join(given)} {'apply' if len(given) > 1 else 'applies'} to the "
+                                        f"QP law only (its limits); law="
+                                        f"{self.law!r} would run as if unset: use law='qp' or leave them unset")
+        if not isinstance(self.task_options, dict):
+            raise InvalidValueError(f"task_options must be a dict of the task builder's options, got "
+                                    f"{self.task_options!r}")
+        if issubclass(self.task, TaskBuilder):
+            self._check_task_options()
+
+    def _check_task_options(self) -> None:
+        """The task builder's keyword options: names its constructor takes (the depth ones come from the
+        sensor), and a valid interaction matrix kind."""
+        opts = self.task_options
+        sensor_set = [k for k in opts if k in _SENSOR_OPTIONS]
+        if sensor_set:
+            raise InvalidValueError(f"task_options {sensor_set} are set through the sensor (SensorConfig.depth, "
+                                    "depth_scale; the true camera is the scene's), not task_options")
+        accepted = [n for n, p in inspect.signature(self.task).parameters.items()
+                    if n not in ("camera", *_SENSOR_OPTIONS) and p.kind is not inspect.Parameter.VAR_KEYWORD]
+        unknown = [k for k in opts if k not in accepted]
+        if unknown:
+            raise UnknownOptionError(f"option of task builder {self.task.__name__}", unknown[0], accepted)
+        if "interaction" in opts:
+            _option("interaction matrix kind", opts["interaction"], INTERACTION_KINDS)
+
+
+def check_parts(scene: SceneConfig, target: TargetConfig, sensor: SensorConfig, controller: ControllerConfig) -> None:
+    """The checks that need two parts of a configuration (each part checks its own values when built):
+
+    - the task builder applies the sensor's depth source and scale
+      (:meth:`~.tasks.TaskBuilder.check_depth`);
+    - ``joint_margin`` leaves room inside every limited joint's range of the robot model (at most half
+      its width);
+    - ``fov_margin`` leaves room inside the scene camera's image (less than half its smaller side, as
+      :class:`~qpservo.qp.limits.field_of_view.FieldOfViewLimit` requires).
+
+    Raises :class:`~qpservo.errors.InvalidValueError` naming the setting and what it allows.
+    """
+    task = controller.task
+    if isinstance(task, type) and issubclass(task, TaskBuilder):
+        task.check_depth(sensor.depth, sensor.depth_scale)
+    m = controller.joint_margin
+    for name, lower, upper in _joint_ranges(scene.robot):
+        if 2.0 * m >= upper - lower:
+            raise InvalidValueError(
+                f"joint_margin {m:g} [rad] leaves no room inside joint {name!r} of robot {scene.robot!r} "
+                f"(range [{lower:g}, {upper:g}]): it must be less than half the robot's smallest joint range, "
+                f"{0.5 * min(u - lo for _, lo, u in _joint_ranges(scene.robot)):g}")
+    if target.kind in TARGET_KINDS:  # an image target of the scene's camera
+        width, height = _image_size(scene.scene, scene.camera_name)
+        limit = 0.5 * min(width, height) - 0.5
+        if controller.fov_margin >= limit:
+            raise InvalidValueError(
+                f"fov_margin {controller.fov_margin:g} [px] leaves no room inside the {width} x {height} image of "
+                f"camera {scene.camera_name!r}: it must be in [0, {limit:g})")
