@@ -5,10 +5,15 @@ extrinsics error in the occlusion rows."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+from qpservo.qp import StepContext
+from qpservo.qp.limits.occlusion import OcclusionLimit
+from qpservo.sim.config import SensorConfig, matrix
+from qpservo.sim.controllers import HandEyeError
 from qpservo.sim.loop import Actuation
 from qpservo.sim.measurement import CONTOUR_POINTS, Sensor, ellipse_pixels, make_measurement
-from qpservo.sim.scenarios import prepare, run_trial, scenario
+from qpservo.sim.scenarios import make_controller, prepare, run_trial, scenario
 from qpservo.sim.scene import Scene
 
 
@@ -162,3 +167,84 @@ def test_pixel_noise_changes_the_ellipse_run_and_is_seeded():
     dq = np.abs(np.asarray(noisy.q) - np.asarray(quiet.q)).max()
     assert dq > 1e-4
     np.testing.assert_array_equal(np.asarray(noisy.q), np.asarray(again.q))
+
+
+HAND_EYE = SensorConfig.hand_eye((0.03, 0.0, 0.0), (0.0, 0.1, 0.0))
+
+
+@pytest.mark.parametrize("reference", ["local", "world", "local_world_aligned"])
+def test_hand_eye_error_robot_believes_the_camera_frame_everywhere(reference):
+    """frame_pose, fMc, eMc, cVe and the camera frame's Jacobians are those of the believed camera (the
+    Jacobians checked by finite differences of the believed pose); other frames are the true ones."""
+    from qpservo import models
+    from qpservo.robot import Robot
+    from qpservo.spatial import inverse, log6
+
+    robot = Robot.from_mjcf(models.path("panda"), camera_frame="camera")
+    he = matrix(HAND_EYE)
+    believed = HandEyeError(robot, he)
+    q = robot.q_home + 0.1
+    np.testing.assert_allclose(believed.frame_pose(q, "camera"), robot.fMc(q) @ he, atol=1e-12)
+    np.testing.assert_allclose(believed.fMc(q), robot.fMc(q) @ he, atol=1e-12)
+    np.testing.assert_allclose(believed.eMc, robot.eMc @ he, atol=1e-12)
+    np.testing.assert_allclose(believed.frame_pose(q, "panda_link4"), robot.frame_pose(q, "panda_link4"))
+    np.testing.assert_allclose(believed.camera_jacobian(q), believed.frame_jacobian(q, "camera"), atol=1e-12)
+    np.testing.assert_allclose(believed.cVe @ robot.eJe(q), believed.camera_jacobian(q), atol=1e-9)
+    J = believed.frame_jacobian(q, "camera", reference)
+    h = 1e-6
+    for j in range(robot.nq):
+        dq = np.zeros(robot.nq)
+        dq[j] = h
+        M0, M1 = believed.frame_pose(q - dq, "camera"), believed.frame_pose(q + dq, "camera")
+        if reference == "local":
+            twist = log6(inverse(M0) @ M1) / (2 * h)
+        else:
+            w = log6(M1 @ inverse(M0))[3:] / (2 * h)  # angular velocity, base axes
+            v = (M1[:3, 3] - M0[:3, 3]) / (2 * h)  # the believed origin's velocity
+            twist = np.r_[v - np.cross(w, M0[:3, 3] / 2 + M1[:3, 3] / 2), w] if reference == "world" else np.r_[v, w]
+        np.testing.assert_allclose(J[:, j], twist, atol=1e-6)
+
+
+def _spy_occlusion_contexts(monkeypatch):
+    contexts = []
+    rows = OcclusionLimit.barrier_rows
+
+    def spy(self, context):
+        contexts.append(context)
+        return rows(self, context)
+
+    monkeypatch.setattr(OcclusionLimit, "barrier_rows", spy)
+    return contexts
+
+
+@pytest.mark.parametrize("name", ["panda_occlusion", "eye_to_hand_self_occlusion"])
+def test_hand_eye_error_reaches_the_occlusion_rows(monkeypatch, name):
+    """The occlusion rows projected the occluders with the true camera pose under a hand-eye error
+    (eye-in-hand: frame_pose fell through to the true robot, 0.10 off; eye-to-hand: the law got the
+    true fMc, 0.074 off) while the task Jacobian used the believed one. Now the limit's camera pose is
+    the believed one in both cases, and its distances differ from the true camera's."""
+    sc = scenario(name).replace(law="qp", steps=2, hand_eye_error=HAND_EYE)
+    he = matrix(HAND_EYE)
+    contexts = _spy_occlusion_contexts(monkeypatch)
+    run_trial(sc)
+    assert contexts
+    ctx = contexts[0]
+    setup = prepare(sc)
+    try:
+        if sc.eye_to_hand:
+            believed = setup.fMc @ he
+            np.testing.assert_allclose(ctx.fMc, believed, atol=1e-12)
+            for law in ("qp", "classic"):
+                controller = make_controller(sc, setup, law)
+                fMc = controller.law.fMc if law == "qp" else controller.fMc
+                np.testing.assert_allclose(fMc, believed, atol=1e-12)
+            true_ctx = StepContext(setup.robot, ctx.q, ctx.task, fMc=setup.fMc)
+        else:
+            believed = setup.robot.fMc(ctx.q) @ he
+            np.testing.assert_allclose(ctx.frame_pose(ctx.robot.camera_frame), believed, atol=1e-12)
+            np.testing.assert_allclose(ctx.camera_jacobian, HandEyeError(setup.robot, he).camera_jacobian(ctx.q))
+            true_ctx = StepContext(setup.robot, ctx.q, ctx.task)
+        (limit,) = [lim for lim in make_controller(sc, setup).law.limits if isinstance(lim, OcclusionLimit)]
+        assert np.nanmax(np.abs(limit.distances(ctx) - limit.distances(true_ctx))) > 0.5
+    finally:
+        setup.scene.close()

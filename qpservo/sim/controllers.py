@@ -84,13 +84,18 @@ class QPController:
 
 
 class HandEyeError:
-    r"""A robot model with a wrong camera calibration, as the controller believes it.
+    r"""A robot model with a wrong camera calibration, as the controller believes it: every camera
+    quantity the law reads is the believed camera frame :math:`c'` of pose :math:`{}^cM_{c'}` in the
+    true one.
 
-    - Eye-in-hand, the hand-eye transform :math:`{}^eM_{c'} = {}^eM_c\,{}^cM_{c'}`: the camera Jacobian is
-      :math:`{}^{c'}J = {}^{c'}V_c\,{}^cJ`.
-    - Eye-to-hand, the camera extrinsics :math:`{}^fM_{c'} = {}^fM_c\,{}^cM_{c'}`: the fixed camera's
-      Jacobian is computed with the believed pose (``eye_to_hand_jacobian(L, q, fMc)`` gets
-      :math:`{}^fM_c\,{}^cM_{c'}` for the law's ``fMc``).
+    - Eye-in-hand, the hand-eye transform :math:`{}^eM_{c'} = {}^eM_c\,{}^cM_{c'}`: ``eMc`` / ``cVe``,
+      the camera pose ``fMc(q)`` and ``frame_pose(q, camera_frame)`` (:math:`{}^fM_c\,{}^cM_{c'}`; what
+      the occlusion rows project the occluders with), the camera Jacobian
+      :math:`{}^{c'}J = {}^{c'}V_c\,{}^cJ` and ``frame_jacobian(q, camera_frame, reference)``.
+    - Eye-to-hand, the camera extrinsics :math:`{}^fM_{c'} = {}^fM_c\,{}^cM_{c'}`: the fixed camera is
+      not part of the robot, so the fault is the law's fixed-camera pose: give the law
+      :meth:`believed_pose` ``(fMc)`` as its ``fMc`` (its Jacobian and its occlusion rows then use it);
+      the robot's own quantities are true.
 
     Every other attribute is the true robot's.
 
@@ -104,11 +109,46 @@ class HandEyeError:
         self._cMc = np.asarray(cMc_error, dtype=float)
         self._V = twist_transform(inverse(self._cMc))
 
+    @property
+    def cMc_error(self) -> np.ndarray:
+        """(4, 4) pose of the believed camera frame in the true one."""
+        return self._cMc.copy()
+
+    def believed_pose(self, fMc) -> np.ndarray:
+        r"""The believed pose (4, 4) :math:`{}^fM_c\,{}^cM_{c'}` of a camera whose true pose is ``fMc``."""
+        return np.asarray(fMc, dtype=float) @ self._cMc
+
+    def _is_camera(self, frame) -> bool:
+        return frame is not None and frame == self._robot.camera_frame
+
+    def fMc(self, q) -> np.ndarray:
+        return self._robot.fMc(q) @ self._cMc
+
+    def frame_pose(self, q, frame: str) -> np.ndarray:
+        M = self._robot.frame_pose(q, frame)
+        return M @ self._cMc if self._is_camera(frame) else M
+
+    @property
+    def eMc(self) -> np.ndarray:
+        return self._robot.eMc @ self._cMc
+
+    @property
+    def cVe(self) -> np.ndarray:
+        return self._V @ self._robot.cVe
+
     def camera_jacobian(self, q) -> np.ndarray:
         return self._V @ self._robot.camera_jacobian(q)
 
-    def eye_to_hand_jacobian(self, L, q, fMc) -> np.ndarray:
-        return self._robot.eye_to_hand_jacobian(L, q, np.asarray(fMc, dtype=float) @ self._cMc)
+    def frame_jacobian(self, q, frame: str, reference: str = "local") -> np.ndarray:
+        J = self._robot.frame_jacobian(q, frame, reference)
+        if not self._is_camera(frame) or reference == "world":  # world: the spatial twist, c's as c's
+            return J
+        if reference == "local":
+            return self._V @ J
+        # local_world_aligned: the velocity of c' origin, v_c + w x (p' - p), and w (base axes)
+        d = self._robot.fMc(q)[:3, :3] @ self._cMc[:3, 3]
+        skew = np.array([[0.0, -d[2], d[1]], [d[2], 0.0, -d[0]], [-d[1], d[0], 0.0]])
+        return np.vstack([J[:3] - skew @ J[3:], J[3:]])
 
     def __getattr__(self, name):
         return getattr(self._robot, name)

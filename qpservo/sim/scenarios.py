@@ -53,7 +53,7 @@ from .measurement import GeometricMeasurement, Sensor, make_measurement
 from .metrics import Metrics, compute_metrics
 from .scene import Scene
 
-__all__ = ["LAWS", "SCENARIOS", "Scenario", "Setup", "make_controller", "prepare", "qp_limits",
+__all__ = ["LAWS", "SCENARIOS", "Scenario", "Setup", "law_fMc", "make_controller", "prepare", "qp_limits",
            "register_scenario", "run_runs", "run_scenario", "run_trial", "scenario", "trial_metrics"]
 
 _PARTS = {"scene": SceneConfig, "target": TargetConfig, "sensor": SensorConfig, "controller": ControllerConfig}
@@ -448,6 +448,16 @@ def law_camera(camera: PinholeCamera, sensor: SensorConfig) -> PinholeCamera:
     return replace(camera, px=camera.px * s, py=camera.py * s, u0=camera.u0 + du, v0=camera.v0 + dv)
 
 
+def law_fMc(sc: Scenario, setup: Setup) -> np.ndarray | None:
+    """The fixed camera's pose (4, 4) in the robot base that the law believes in (eye-to-hand): the true
+    one ``setup.fMc`` times ``sensor.hand_eye_error`` (:meth:`~.controllers.HandEyeError.believed_pose`);
+    ``None`` eye-in-hand."""
+    if setup.fMc is None:
+        return None
+    he = matrix(sc.sensor.hand_eye_error)
+    return setup.fMc.copy() if he is None else HandEyeError(setup.robot, he).believed_pose(setup.fMc)
+
+
 def qp_limits(sc: Scenario, setup: Setup, camera: PinholeCamera, dt: float) -> list:
     """The QP law's limits: joint position dampers ``joint_margin`` inside the model's limits, the joint
     velocity box, the field of view ``fov_margin`` [px] inside the image of the law's ``camera``
@@ -473,10 +483,14 @@ def make_controller(sc: Scenario, setup: Setup, law: str | None = None, solver: 
     """The controller of ``sc.controller`` (``law`` / ``solver`` override its own): the classic law,
     the redundancy law (classic + ViSP's joint-limit avoidance) or the QP law with :func:`qp_limits`
     and, with ``posture_weight``, a posture objective at a lower priority. The field of view is the
-    law's camera (:func:`law_camera`), as the law cannot know the true one. With
-    ``sc.controller.jacobian`` the controller servoes on that estimate of the task Jacobian."""
+    law's camera (:func:`law_camera`), as the law cannot know the true one; eye-to-hand, the fixed
+    camera's pose is the one the law believes (:func:`law_fMc`: with ``hand_eye_error``, the extrinsics
+    error), for its Jacobian and its occlusion rows alike. With ``sc.controller.jacobian`` the controller
+    servoes on that estimate of the task Jacobian."""
     ctrl = sc.controller if law is None and solver is None else replace(
         sc.controller, law=law or sc.controller.law, solver=solver or sc.controller.solver)
+    if setup.fMc is not None:
+        setup = replace(setup, fMc=law_fMc(sc, setup))
     controller = _law_controller(sc, setup, ctrl, dt or 1.0 / sc.control_rate)
     return controller if ctrl.jacobian is None else ctrl.jacobian.wrap(controller, setup)
 
@@ -529,7 +543,9 @@ def run_trial(config: Scenario, seed: int = 0, *, setup: Setup | None = None, pr
                         period=1.0 / sc.control_rate)
         controller = make_controller(sc, setup)
         he = matrix(sens.hand_eye_error)
-        ctrl_robot = HandEyeError(setup.robot, he) if he is not None else None
+        # eye-in-hand the robot model carries the believed camera frame; eye-to-hand the law's fMc does
+        # (make_controller), the robot's own kinematics are true
+        ctrl_robot = HandEyeError(setup.robot, he) if he is not None and not sc.eye_to_hand else None
         motion = sc.target.motion
         trajectory = None if motion is None else partial(motion, wMo0=setup.wMo)
         rec = run_servo(
