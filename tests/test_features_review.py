@@ -349,3 +349,24 @@ def test_normalized_coordinates_up_to_the_bound_are_accepted():
     for f in (Segment(x, -x, 1.0, 0.0, 0.0, 1.2), Depth(x, -x, 1.0, 1.2), PolarPoint(x, 0.0, 1.0),
               Ellipse(x, -x, 0.01, 0.0, 0.01, [0.0, 0.0, 1.0])):
         assert np.isfinite(f.interaction_matrix()).all()
+
+
+# --- 10: self-intersecting polygons --------------------------------------------------------------------
+def test_self_intersecting_polygon_is_refused_even_with_a_nonzero_net_area():
+    """The bow-tie (0, 0), (0.1, 0.1), (0, 0.1), (0.12, 0) was accepted with m00 = 0.001 (its two loops
+    counted with opposite signs) though it covers 0.00555: only a net area of 0 was refused."""
+    with pytest.raises(InvalidValueError, match="edges 0 .* and 2 .* cross"):
+        ImageMoments([0.0, 0.1, 0.0, 0.12], [0.0, 0.1, 0.1, 0.0], [0.0, 0.0, 1.0])
+    with pytest.raises(InvalidValueError, match="cross"):  # its image, from an object-frame polygon
+        ImageMoments.from_polygon(CMO, np.array([[0, 0, 0], [0.1, 0.1, 0], [0, 0.1, 0], [0.12, 0, 0.0]]))
+    # simple polygons (convex, concave, either direction) still pass, their area that of a fan of triangles
+    concave = np.array([[0.0, 0.0], [0.3, -0.05], [0.25, 0.2], [0.1, 0.08], [-0.05, 0.22]])
+    for verts in (concave, concave[::-1], POLYGON[:, :2]):
+        m = ImageMoments(verts[:, 0], verts[:, 1], [0.0, 0.0, 1.0])
+        u, w = verts[1:-1] - verts[0], verts[2:] - verts[0]
+        fan = 0.5 * np.sum(u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0])
+        assert m.moment(0, 0) == pytest.approx(abs(fan), rel=1e-12)
+    moments = ImageMoments.from_polygon(CMO, POLYGON)
+    np.testing.assert_allclose(moments.interaction_matrix(),
+                               central_difference_matrix(lambda M: ImageMoments.from_polygon(M, POLYGON), CMO),
+                               atol=1e-8)

@@ -133,6 +133,31 @@ def polygon_moments(x, y, order: int) -> np.ndarray:
     return m if m[0, 0] >= 0.0 else -m
 
 
+def _crossing_edges(x: np.ndarray, y: np.ndarray) -> tuple[int, int] | None:
+    """The first pair ``(i, j)`` of non-adjacent edges of the closed polygon (x, y) (N,) that cross
+    (edge k joins vertices k and k+1), or None for a simple polygon. A crossing is strict: each edge's
+    endpoints lie on opposite sides of the other's line, beyond 1e-12 of the polygon's squared size."""
+    n = x.shape[0]
+    if n < 4:
+        return None  # a triangle's edges are all adjacent
+    a = np.column_stack([x, y])
+    b = np.roll(a, -1, axis=0)
+    d = b - a
+    tol = 1e-12 * float(np.ptp(a, axis=0).max()) ** 2
+
+    def side(p0, dp, q):  # cross(dp, q - p0) for every edge pair: (N, N), rows edges of p0, columns q
+        r = q[None, :, :] - p0[:, None, :]
+        s = dp[:, None, 0] * r[..., 1] - dp[:, None, 1] * r[..., 0]
+        return np.where(np.abs(s) > tol, np.sign(s), 0.0)
+
+    across_i = side(a, d, a) * side(a, d, b) < 0.0  # [i, j]: edge j's ends on both sides of edge i
+    crossing = across_i & across_i.T
+    i, j = np.triu_indices(n, 2)
+    keep = ~((i == 0) & (j == n - 1))  # edges 0 and N-1 share vertex 0
+    hits = np.flatnonzero(crossing[i[keep], j[keep]])
+    return None if hits.size == 0 else (int(i[keep][hits[0]]), int(j[keep][hits[0]]))
+
+
 def point_moments(x, y, order: int) -> np.ndarray:
     r"""Discrete moments :math:`m_{pq} = \sum_k x_k^p y_k^q` (order+1, order+1), p+q <= order."""
     x = np.asarray(x, dtype=float)
@@ -150,7 +175,8 @@ class ImageMoments(Feature):
 
     Args:
         x, y: normalized image coordinates (N,) of the polygon vertices (``kind="polygon"``, N >= 3,
-            in order around the contour, either direction) or of the points (``kind="points"``).
+            in order around the contour, either direction: a self-intersecting polygon, whose edges
+            cross, raises :class:`InvalidValueError`) or of the points (``kind="points"``).
         plane: ``(A, B, C)`` [1/m] of the object's plane :math:`1/Z = Ax + By + C`; the object must
             be in front of the camera, 1/Z > 0 at every vertex or point (:class:`InvalidValueError`).
         kind: ``"polygon"`` (dense region, ViSP ``DENSE_POLYGON``) or ``"points"`` (``DISCRETE``).
@@ -175,10 +201,23 @@ class ImageMoments(Feature):
         self.kind = kind
         self.order = int(order)
         self.delta = 1 if kind == "polygon" else 0
+        if kind == "polygon":
+            crossing = _crossing_edges(self.x, self.y)
+            if crossing is not None:
+                i, j = crossing
+                n = self.x.shape[0]
+                raise InvalidValueError(
+                    f"polygon edges {i} (vertices {i}-{(i + 1) % n}) and {j} (vertices {j}-{(j + 1) % n}) "
+                    f"cross: a self-intersecting polygon has no filled-region moments (Green's theorem "
+                    f"counts its loops with opposite signs); give the vertices in order around the "
+                    f"contour, x = {self.x}, y = {self.y}"
+                )
         compute = polygon_moments if kind == "polygon" else point_moments
         self.m = compute(self.x, self.y, self.order + 1)
         if kind == "polygon" and self.m[0, 0] <= 0.0:
-            raise InvalidValueError("polygon has zero area (degenerate or self-overlapping)")
+            raise InvalidValueError(
+                f"polygon has zero area (its vertices are collinear or repeated): x = {self.x}, y = {self.y}"
+            )
         inv_z = self.plane[0] * self.x + self.plane[1] * self.y + self.plane[2]
         if np.any(inv_z <= 0.0):
             what = "vertices" if kind == "polygon" else "points"
