@@ -147,3 +147,64 @@ def test_optimal_steps_of_uncertain_rows_are_certified():
         q = q + dt * step.q_dot
     assert statuses == {"optimal"}
     assert all(certified)
+
+
+def _strict_state():
+    """Panda, 4 points pushed toward the image's right edge: the field of view binds level 1."""
+    from qpservo.features.projection import transform_points
+    from qpservo.spatial import inverse
+
+    robot = qs.Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
+    camera = qs.PinholeCamera(width=640, height=480, px=600, py=600, u0=320, v0=240)
+    cP = np.array([[-0.1, -0.1, 0.5], [0.1, -0.1, 0.5], [0.1, 0.1, 0.5], [-0.1, 0.1, 0.5]])
+    wP = transform_points(robot.fMc(robot.q_home), cP)
+    seen = qs.ImagePoint.from_points(transform_points(inverse(robot.fMc(robot.q_home)), wP))
+    goal = qs.ImagePoint.from_points(cP)
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint(seen.x + 0.27, seen.y, seen.Z), qs.ImagePoint(goal.x + 0.8, goal.y, goal.Z))
+    limits = [qs.JointPositionLimit(robot), qs.JointVelocityLimit(robot), qs.FieldOfViewLimit(camera, margin=20.0)]
+    return robot, task, limits
+
+
+def test_strict_level_two_is_not_degenerate_where_the_field_of_view_binds():
+    # the field-of-view rows of the task's own points lie in J's row space, which level 2 fixes by
+    # equalities: kept, they made level 2 degenerate and quadprog dropped it, silently (0.69 rad/s
+    # from DAQP's command, status and message "optimal")
+    robot, task, limits = _strict_state()
+    commands = {}
+    for solver in ("daqp", "quadprog", "clarabel"):
+        law = qs.QPLaw(gain=2.0, dt=0.02, solver=solver, limits=limits,
+                       objectives=[qs.PostureObjective(rate=5.0, weight=1.0)], priorities="strict")
+        step = law.step(task, robot, robot.q_home)
+        assert step.status == "optimal" and step.level2_failure is None, (solver, step.message)
+        assert step.problem.A.shape[0] > 0  # the command is level 2's
+        commands[solver] = step.q_dot
+    for solver in ("quadprog", "clarabel"):
+        np.testing.assert_allclose(commands[solver], commands["daqp"], atol=1e-8)
+
+
+def test_a_second_level_the_solver_does_not_solve_is_reported():
+    # it was dropped without trace: results held level 1's only and the message said "optimal"
+    robot, task, limits = _strict_state()
+
+    class Level2Fails(qs.qp.solvers.Solver):
+        name = "daqp, failing every problem with equalities"
+
+        def __init__(self):
+            self._inner = qs.qp.solvers.make_solver("daqp")
+
+        def solve(self, problem):
+            result = self._inner.solve(problem)
+            if problem.A.shape[0]:
+                return qs.qp.solvers.SolverResult(None, False, "iteration_limit", raw_status="stopped at 1000")
+            return result
+
+    law = qs.QPLaw(gain=2.0, dt=0.02, solver=Level2Fails(), limits=limits,
+                   objectives=[qs.PostureObjective(rate=5.0, weight=1.0)], priorities="strict")
+    step = law.step(task, robot, robot.q_home)
+    assert step.level2_failure is not None and step.level2_failure.status == "iteration_limit"
+    assert "second level (strict priorities) was not solved (iteration_limit" in step.message
+    assert step.problem.A.shape[0] == 0  # level 1's problem made the command
+    assert law.step(task, robot, robot.q_home).level2_failure is not None
+    law.priorities = "weighted"
+    assert law.step(task, robot, robot.q_home).level2_failure is None

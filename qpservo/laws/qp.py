@@ -159,6 +159,7 @@ class QPLaw:
         self._previous, self._previous_time = None, 0.0
         self.q_dot_prev: np.ndarray | None = None
         self._seen = None  # (robot, fMc) of the last robot check (:meth:`_check_robot`)
+        self._level2_failed: SolverResult | None = None  # the last solve's failed second level
 
     # -- configuration (checked; a change takes effect at the next step) ----------------------
     @property
@@ -520,7 +521,10 @@ class QPLaw:
         snapshot = assembly.snapshot()  # the (level-1) problem of the last attempt, copied when needed
         build_time = perf_counter() - t0 - solve_time
         level2 = None if solved is problem else self._level2.snapshot()  # the second level's, kept
-        return QPStep(q_dot, status, slack, solve_time, build_time, x, ctx, results, level2, snapshot)
+        step = QPStep(q_dot, status, slack, solve_time, build_time, x, ctx, results, level2, snapshot)
+        if self._level2_failed is not None:  # strict priorities: the command is level 1's
+            step.level2_failure = self._level2_failed
+        return step
 
     def _certify(self, ctx: StepContext, report: PredictionReport, result: SolverResult) -> None:
         """``report.certified``: the command's camera twist is within the bound the uncertain rows were
@@ -592,6 +596,7 @@ class QPLaw:
     def _solve(self, assembly: QPAssembly, problem, ctx: StepContext, V) -> tuple[SolverResult, object]:
         if not assembly.is_finite():  # a NaN from a user limit or objective never reaches a backend
             return SolverResult(None, False, "non_finite", raw_status="non-finite problem data (H, c or G)"), problem
+        self._level2_failed = None
         result = self._solver.solve(problem)
         if result.found and V is not None:
             level2 = self._second_level(problem, result.x, ctx, V)
@@ -599,6 +604,7 @@ class QPLaw:
                 result2 = self._solver.solve(level2)
                 if result2.found:
                     return result2, level2
+                self._level2_failed = result2  # the step says so (QPStep.level2_failure, message)
         return result, problem
 
     def _second_level(self, problem, x1: np.ndarray, ctx: StepContext, V):

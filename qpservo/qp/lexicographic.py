@@ -27,6 +27,11 @@ from .problem import QPProblem
 #: Level-1 null-space weight, relative to the largest squared singular value of J.
 LEVEL1_NULL_WEIGHT = 1e-6
 
+#: A level-1 row whose q_dot part lies in the row space of J to this relative distance is implied at
+#: level 2 (the equalities fix its value, within its sides at level 1's solution): its sides are
+#: made infinite there.
+IMPLIED_ROW = 1e-9
+
 
 @compiled
 def add_null_space_projector(H, V, weight):
@@ -65,7 +70,8 @@ def fill_second_level(H, c, rows, upper, lower, H1, c1, upper1, lower1, G1, H2, 
     """The level-2 arrays in place (one pass, see :class:`SecondLevel`): ``H``, ``c`` those of level 1
     with ``(H2, c2)`` over the n joint velocities; ``rows = [G1; V^T 0]``; ``upper``, ``lower`` level 1's
     then ``b = V^T x1`` (r,) in both (the equalities), and the slacks' bounds fixed at their level-1
-    values ``x1[n:]`` (a secondary objective never makes a limit give way further)."""
+    values ``x1[n:]`` (a secondary objective never makes a limit give way further); rows the
+    equalities imply (:data:`IMPLIED_ROW`) get infinite sides."""
     nx, n, m, r = H.shape[0], H2.shape[0], G1.shape[0], V.shape[1]
     for i in range(nx):
         for j in range(nx):
@@ -78,6 +84,23 @@ def fill_second_level(H, c, rows, upper, lower, H1, c1, upper1, lower1, G1, H2, 
         upper[i], lower[i] = upper1[i], lower1[i]
     for i in range(n, nx):  # the slacks held at level 1's: no limit gives way further for level 2
         upper[i] = lower[i] = x1[i]
+    for i in range(m):  # a row in the row space of J (a field of view of the task's own points) is
+        # fixed by the equalities (its slack is too): kept, it would make them degenerate for active-set
+        # solvers (quadprog dropped level 2 on 32 of 56 states with the field of view active)
+        norm2 = 0.0
+        for j in range(n):
+            norm2 += G1[i, j] * G1[i, j]
+        residual2 = 0.0
+        for j in range(n):
+            p = G1[i, j]
+            for k in range(r):
+                g_k = 0.0
+                for jj in range(n):
+                    g_k += V[jj, k] * G1[i, jj]
+                p -= V[j, k] * g_k
+            residual2 += p * p
+        if residual2 <= IMPLIED_ROW * IMPLIED_ROW * norm2:
+            upper[nx + i], lower[nx + i] = np.inf, -np.inf
     for k in range(r):
         b = 0.0
         for j in range(nx):

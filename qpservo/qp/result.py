@@ -89,6 +89,9 @@ class QPStep:
             ``(("hard", result), ("relaxed", result))`` (the second only after a failed hard solve).
         prediction: the :class:`~qpservo.qp.prediction.PredictionReport` of a law with latency
             compensation or uncertain limits (prediction error, innovation, widening), else ``None``.
+        level2_failure: with strict priorities, the :class:`~qpservo.qp.solvers.base.SolverResult` of
+            a second level the solver did not solve (the command is then level 1's: the secondary
+            objectives and the damping are not served; ``message`` says so), else ``None``.
 
     Explanations (computed on first access): :attr:`solver_status`, :attr:`hard_status`,
     :attr:`solver_raw_status`, :attr:`active`, :attr:`slack_by_limit`, :attr:`violated_at_start`,
@@ -97,7 +100,7 @@ class QPStep:
 
     __slots__ = ("q_dot", "status", "slack", "solve_time", "build_time", "x", "context", "results",
                  "_problem", "_snapshot", "_level1", "_level2", "_active", "_violated", "_blocked", "_message",
-                 "_command", "prediction")
+                 "_command", "prediction", "level2_failure")
 
     def __init__(self, q_dot, status, slack, solve_time, build_time, x=None, context=None, results=(),
                  level2=None, snapshot=None):
@@ -106,7 +109,7 @@ class QPStep:
         self.x, self.context, self.results = x, context, results
         self._level2, self._snapshot = level2, snapshot
         self._problem = self._level1 = self._active = self._violated = self._blocked = self._message = None
-        self._command = self.prediction = None
+        self._command = self.prediction = self.level2_failure = None
 
     # -- the problem ----------------------------------------------------------------------------
     @property
@@ -463,6 +466,10 @@ def explain(step: QPStep) -> str:
             parts.append(f"the command was clipped back to the hard box by up to {clipped:.3g} rad/s (the "
                          "joint limits' velocity bounds bind the command, relaxed or not, on every joint "
                          "not already past them)")
+    failed = step.level2_failure
+    if failed is not None and step.status != "safe_stop":
+        parts.append(f"the second level (strict priorities) was not solved ({failed.status}{_raw(failed)}): the "
+                     "command is level 1's, the secondary objectives and the damping not served")
     violated = _violations(step)
     if violated:
         parts.append(violated)
