@@ -50,13 +50,43 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 
+from ._compiled import compiled
 from .errors import InvalidValueError
 
 #: Largest relative focal or depth uncertainty a widening (:meth:`Uncertainty.widened`) reaches.
 MAX_RELATIVE = 0.9
+#: The error [px] :meth:`Uncertainty.latency_bound` gives a point it cannot bound (finite, so that the
+#: rows stay finite: any tightening built on it is capped).
+UNBOUNDED_PX = 1e6
+#: Parts of the path :meth:`Uncertainty.latency_bound` integrates over.
+LATENCY_PIECES = 4
+
+
+class LatencyBound(NamedTuple):
+    """:meth:`Uncertainty.latency_bound`: ``error`` (N, 2) [px] of the predicted pixels, and ``spread``
+    ``(c_u, c_v, w_lo, w_hi)`` (each (N,)) of the truth around the predicted points (the principal point's
+    spread plus the error [px], the true 1/Z in ``[w_lo, w_hi] / Z``) for :meth:`Uncertainty.rate_terms`."""
+
+    error: np.ndarray
+    spread: tuple
+
+
+def _fixed_point(F, start, iterations: int = 60):
+    """``(x, certified (N,))``: an x (N, k) >= 0 with ``F(x) <= x`` row by row for a monotone F (then the
+    bound x holds, by continuity, for the quantity F bounds), found by iterating ``x = 1.05 F(x)``."""
+    x = start
+    done = np.zeros(start.shape[0], dtype=bool)
+    for _ in range(iterations):
+        y = F(x)
+        done = np.all(y <= x, axis=1) & np.isfinite(x).all(axis=1)
+        if done.all():
+            break
+        x = np.where(done[:, None], x, np.maximum(x, 1.05 * y + 1e-12))
+    return x, done
 
 
 @dataclass(frozen=True)
@@ -121,13 +151,20 @@ class Uncertainty:
                        rotation=wider(self.rotation, math.pi), translation=self.translation * number)
 
     # -- the bounds ----------------------------------------------------------------------------
-    def coefficient_intervals(self, camera, uv, Z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def coefficient_intervals(self, camera, uv, Z, spread=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         r"""The believed pixel-rate coefficients ``g`` (N, 2, 6) [px per (m or rad)] of points at pixels
         ``uv`` (N, 2) [px] with believed depths ``Z`` (N,) [m] through ``camera`` (the belief), and the
-        interval ``(lo, hi)`` (N, 2, 6) that contains the true coefficients ``g'`` over the truth set."""
+        interval ``(lo, hi)`` (N, 2, 6) that contains the true coefficients ``g'`` over the truth set.
+
+        ``spread``: ``(c_u, c_v, w_lo, w_hi)`` (each (N,) or a number) in place of the stated
+        ``(c, c, 1 - d, 1 + d)``: the true pixel's offsets from the true principal point within ``c_u``,
+        ``c_v`` [px] of the believed ones and the true :math:`1/Z'` in ``[w_lo, w_hi] / Z`` (a point
+        predicted over the latency, :meth:`latency_bound`)."""
         uv = np.asarray(uv, dtype=float).reshape(-1, 2)
         iZ = 1.0 / np.asarray(Z, dtype=float).reshape(-1)
-        f, c, d = self.focal, self.principal_point, self.depth
+        f = self.focal
+        cu, cv, w_lo, w_hi = ((self.principal_point, self.principal_point, 1.0 - self.depth, 1.0 + self.depth)
+                              if spread is None else spread)
         px, py = float(camera.px), float(camera.py)
         ub, vb = uv[:, 0] - camera.u0, uv[:, 1] - camera.v0
         zero = np.zeros_like(ub)
@@ -136,17 +173,116 @@ class Uncertainty:
                      axis=1)
         P = (np.full_like(ub, px / (1 + f)), np.full_like(ub, px / (1 - f)))
         Q = (np.full_like(ub, py / (1 + f)), np.full_like(ub, py / (1 - f)))
-        lo, hi = _coefficients(P, Q, (ub - c, ub + c), (vb - c, vb + c), ((1 - d) * iZ, (1 + d) * iZ))
+        lo, hi = _coefficients(P, Q, (ub - cu, ub + cu), (vb - cv, vb + cv), (w_lo * iZ, w_hi * iZ))
         return g, lo, hi
 
-    def rate_terms(self, camera, uv, Z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def rate_terms(self, camera, uv, Z, spread=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         r"""The parts of :meth:`pixel_rate_bound` that do not depend on the twist: :math:`\Delta` (N, 2, 6),
         :math:`\|\bar g'_l\|` and :math:`\|\bar g'_\omega\|` (N, 2) (compute once per step, bound many twists
-        with :meth:`rate_bound_from`)."""
-        g, lo, hi = self.coefficient_intervals(camera, uv, Z)
+        with :meth:`rate_bound_from`); ``spread`` as :meth:`coefficient_intervals`'."""
+        g, lo, hi = self.coefficient_intervals(camera, uv, Z, spread)
         delta = np.maximum(np.abs(hi - g), np.abs(lo - g))
         gmax = np.maximum(np.abs(lo), np.abs(hi))
         return delta, np.linalg.norm(gmax[..., :3], axis=-1), np.linalg.norm(gmax[..., 3:], axis=-1)
+
+    def latency_bound(self, camera, uv, Z, displacement, pieces: int = LATENCY_PIECES) -> LatencyBound:
+        r"""Bound on the error of points predicted over the measurement latency (:mod:`~qpservo.qp.prediction`):
+        the believed points at pixels ``uv`` (N, 2) [px] and depths ``Z`` (N,) [m] were moved rigidly by
+        the believed camera displacement :math:`\xi` since the image, ``displacement`` = :math:`|\xi|`
+        (6,) [m, rad] component-wise (``|log6(mMn)|``). Returns a :class:`LatencyBound`: the error
+        (N, 2) [px] of the predicted pixels, and the ``spread`` the truth may have around the predicted
+        points (for :meth:`rate_terms`).
+
+        At the image the true pixel is the measured one; the true displacement is the believed one seen
+        through the hand-eye error (:math:`{}^cM_b \exp(\xi)\,{}^bM_c`, whatever the path), so the error
+        at the end is that of the screw :math:`\exp(\tau \xi)`, :math:`\tau \in [0, 1]`: the integral of
+        the pixel-rate error along it. It is integrated over ``pieces`` equal parts of the path, each
+        bounded over an interval hull (a validated integration, not first order):
+
+        - the believed point moves at most :math:`S = \sup |g| \cdot |\xi|` [px] per unit of
+          :math:`\tau` (over the hull it defines, a certified fixed point) and its depth at most
+          :math:`\Delta = |v_z| + |\omega_{xy}| (\|P_{xy}\| + \|v\| + \|\omega\| \|P\|)`: on the part
+          starting at :math:`\tau_k` it is within :math:`S (1 - \tau_k)` and :math:`\Delta (1 - \tau_k)` of
+          the predicted point;
+        - the true depth's log ratio :math:`\ln(Z'/Z)` starts in :math:`[-\ln(1+d), -\ln(1-d)]` and
+          moves at most :math:`|v_z|/Z\,|e^{-\ln(Z'/Z)} - 1| + |\omega_{xy}|\,|x' - x| + |v'_z - v_z|/Z'
+          + |\omega' - \omega|\,|x'|` per unit of :math:`\tau` (:math:`\frac{d}{d\tau}\ln Z = -v_z/Z -
+          (\omega_x y - \omega_y x)`, for the true and the believed point);
+        - the true pixel is within :math:`E(\tau)` of the believed one: each part's rate bound is taken
+          with the principal point's spread :math:`c + E(\tau_{k+1})` and that part's depth interval.
+
+        The error profile and the log ratio's rate are one certified fixed point (:math:`F(x) \le x` for
+        the monotone map F of the three items). Each term of the rate bound is separately convex in the
+        pixel offsets and 1/Z (a maximum of functions affine in each, or a square), so its largest value
+        over a part's hull is at one of the hull's 8 corners. A point the hull cannot bound (its depth
+        interval reaches 0) gets :data:`UNBOUNDED_PX`."""
+        uv = np.asarray(uv, dtype=float).reshape(-1, 2)
+        Z = np.asarray(Z, dtype=float).reshape(-1)
+        xi = np.abs(np.asarray(displacement, dtype=float).reshape(6))
+        n, K = Z.shape[0], int(pieces)
+        f, c, d = self.focal, self.principal_point, self.depth
+        px, py = float(camera.px), float(camera.py)
+        ub, vb = uv[:, 0] - camera.u0, uv[:, 1] - camera.v0
+        v_norm, w_norm, w_xy = float(np.linalg.norm(xi[:3])), float(np.linalg.norm(xi[3:])), float(np.hypot(xi[3], xi[4]))
+        chord = 2.0 * math.sin(0.5 * self.rotation)
+        lateral = Z * np.hypot(ub / px, vb / py)  # |(X, Y)| of the predicted believed point
+        P_max = np.hypot(lateral, Z) + v_norm  # |P| of the believed point along the path (|d|P|/dtau| <= |v|)
+        depth_move = xi[2] + w_xy * (lateral + v_norm + w_norm * P_max)  # Delta
+        Z_lo = Z - depth_move
+        ok = Z_lo > 1e-6 * np.maximum(Z, 1.0)
+        Z_lo = np.where(ok, Z_lo, Z)
+
+        work = np.empty((n, 2)), np.empty((n, 2))
+
+        def speed(S):  # sup over the path's hull of |du/dtau| (N, 2): the belief's rates over the hull
+            interval_rate_bound(px, py, 0.0, ub, vb, 1.0 / Z, S[:, 0].copy(), S[:, 1].copy(), Z / (Z + depth_move),
+                                Z / Z_lo, xi, 0.0, 0.0, *work)
+            return work[1].copy()
+
+        with np.errstate(over="ignore", invalid="ignore"):
+            S, certified = _fixed_point(speed, np.zeros((n, 2)))
+        ok &= certified
+        S = np.where(ok[:, None], S, 0.0)
+        # the parts' hulls, corner by corner: (K, 8, N) believed pixel offsets and depths
+        remain = 1.0 - np.arange(K) / K  # 1 - tau_k
+        signs = np.array([(su, sv, sz) for su in (-1.0, 1.0) for sv in (-1.0, 1.0) for sz in (-1.0, 1.0)])
+        u_c = ub[None, None] + signs[None, :, 0, None] * remain[:, None, None] * S[None, None, :, 0]
+        v_c = vb[None, None] + signs[None, :, 1, None] * remain[:, None, None] * S[None, None, :, 1]
+        Z_c = Z[None, None] + signs[None, :, 2, None] * remain[:, None, None] * depth_move[None, None]
+        u_c, v_c = u_c.ravel(), v_c.ravel()
+        iZ_c = 1.0 / np.where(ok[None, None], Z_c, Z[None, None]).ravel()
+        corners = np.empty((K * 8 * n, 2)), np.empty((K * 8 * n, 2))
+        rho0 = (-math.log1p(d), -math.log1p(-d))  # ln(Z'/Z) at the image
+        tau_end = np.arange(1, K + 1) / K  # tau_{k+1}
+        u_far, v_far = np.abs(ub) + S[:, 0], np.abs(vb) + S[:, 1]
+        twist_error = chord * v_norm + self.translation * w_norm  # |v' - v|
+
+        def profile(x):  # x = (E_1 .. E_K (N, 2 K), R (N, 1)) -> the same bounds from x
+            E, R = x[:, :2 * K].reshape(n, K, 2), x[:, 2 * K]
+            rho_lo, rho_hi = rho0[0] - R, rho0[1] + R
+            E_end = E[:, -1]
+            ray_error = np.hypot((u_far * f + (c + E_end[:, 0]) * (1 + f)) / px, (v_far * f + (c + E_end[:, 1]) * (1 + f)) / py)
+            ray = np.hypot((u_far + c + E_end[:, 0]) * (1 + f) / px, (v_far + c + E_end[:, 1]) * (1 + f) / py)
+            R_new = (xi[2] / Z_lo * np.maximum(np.expm1(-rho_lo), -np.expm1(-rho_hi)) + w_xy * ray_error
+                     + twist_error * np.exp(-rho_lo) / Z_lo + chord * w_norm * ray)
+            # part k: the true pixel within E_{k+1}, the log ratio within R tau_{k+1} more than at the image
+            lo_k = np.exp(-(rho0[1] + R[None] * tau_end[:, None]))  # (K, N)
+            hi_k = np.exp(-(rho0[0] - R[None] * tau_end[:, None]))
+            spread = tuple(np.ascontiguousarray(np.broadcast_to(a[:, None, :], (K, 8, n))).ravel()
+                           for a in (c + E[:, :, 0].T, c + E[:, :, 1].T, lo_k, hi_k))
+            interval_rate_bound(px, py, f, u_c, v_c, iZ_c, *spread, xi, chord, self.translation, *corners)
+            rate = corners[0].reshape(K, 8, n, 2).max(axis=1)
+            E_new = np.cumsum(rate, axis=0).transpose(1, 0, 2) / K  # (N, K, 2)
+            return np.column_stack([E_new.reshape(n, 2 * K), R_new])
+
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverging point is not certified
+            x, certified = _fixed_point(profile, np.zeros((n, 2 * K + 1)))
+        ok &= certified & np.isfinite(x).all(axis=1)
+        E, R = x[:, 2 * K - 2:2 * K], x[:, 2 * K]
+        E = np.where(ok[:, None], E, UNBOUNDED_PX)
+        w_lo = np.where(ok, np.exp(-(rho0[1] + R)), 0.0)
+        w_hi = np.where(ok, np.exp(-(rho0[0] - R)), UNBOUNDED_PX)
+        return LatencyBound(E, (c + E[:, 0], c + E[:, 1], w_lo, w_hi))
 
     def rate_bound_from(self, terms, twist_bound) -> np.ndarray:
         """:meth:`pixel_rate_bound` (N, 2) [px/s] from :meth:`rate_terms` and a twist bound (6,)."""
@@ -189,6 +325,73 @@ class Uncertainty:
     def radius_factor(self) -> float:
         """Largest ratio of the true to the believed image radius of an occluder (focal error only)."""
         return 1.0 / (1.0 - self.focal)
+
+
+@compiled
+def _imul(a0, a1, b0, b1):
+    """The interval product [a0, a1] [b0, b1] (lo, hi)."""
+    p, q, r, t = a0 * b0, a0 * b1, a1 * b0, a1 * b1
+    return min(min(p, q), min(r, t)), max(max(p, q), max(r, t))
+
+
+@compiled
+def interval_rate_bound(px, py, f, ub, vb, iZ, cu, cv, w_lo, w_hi, xi, chord, trans, bound, speed):
+    """For each point i (pixel offsets ``ub, vb`` [px] from the principal point, believed ``1/Z`` ``iZ``):
+    ``bound[i]`` (2,) [px per unit of xi] the pixel-rate error bound of :meth:`Uncertainty.rate_bound_from`
+    for the twist bound ``xi`` (6,) over the truth set with focal error ``f``, the true pixel offsets within
+    ``cu[i], cv[i]`` [px] and the true ``1/Z'`` in ``[w_lo[i], w_hi[i]] iZ[i]`` (``chord = 2 sin(r/2)``,
+    ``trans`` = t), and ``speed[i]`` (2,) the bound ``max|g'| . xi`` of the true rate over that set: the
+    interval arithmetic of :func:`_coefficients`, point by point in one pass."""
+    v_l = np.sqrt(xi[0] * xi[0] + xi[1] * xi[1] + xi[2] * xi[2])
+    w_n = np.sqrt(xi[3] * xi[3] + xi[4] * xi[4] + xi[5] * xi[5])
+    lin, ang = chord * v_l + trans * w_n, chord * w_n
+    P0, P1, Q0, Q1 = px / (1.0 + f), px / (1.0 - f), py / (1.0 + f), py / (1.0 - f)
+    iP0, iP1, iQ0, iQ1 = 1.0 / P1, 1.0 / P0, 1.0 / Q1, 1.0 / Q0
+    lo = np.empty(12)
+    hi = np.empty(12)
+    g = np.empty(12)
+    for i in range(ub.shape[0]):
+        u, v, iz = ub[i], vb[i], iZ[i]
+        U0, U1, V0, V1 = u - cu[i], u + cu[i], v - cv[i], v + cv[i]
+        W0, W1 = w_lo[i] * iz, w_hi[i] * iz
+        UV0, UV1 = _imul(U0, U1, V0, V1)
+        U20, U21 = (0.0 if U0 <= 0.0 <= U1 else min(U0 * U0, U1 * U1)), max(U0 * U0, U1 * U1)
+        V20, V21 = (0.0 if V0 <= 0.0 <= V1 else min(V0 * V0, V1 * V1)), max(V0 * V0, V1 * V1)
+        a, b = _imul(P0, P1, W0, W1)
+        lo[0], hi[0] = -b, -a
+        lo[1], hi[1] = 0.0, 0.0
+        lo[2], hi[2] = _imul(U0, U1, W0, W1)
+        lo[3], hi[3] = _imul(UV0, UV1, iQ0, iQ1)
+        a, b = _imul(U20, U21, iP0, iP1)
+        lo[4], hi[4] = -(P1 + b), -(P0 + a)
+        a, b = _imul(P0, P1, iQ0, iQ1)
+        lo[5], hi[5] = _imul(a, b, V0, V1)
+        lo[6], hi[6] = 0.0, 0.0
+        a, b = _imul(Q0, Q1, W0, W1)
+        lo[7], hi[7] = -b, -a
+        lo[8], hi[8] = _imul(V0, V1, W0, W1)
+        a, b = _imul(V20, V21, iQ0, iQ1)
+        lo[9], hi[9] = Q0 + a, Q1 + b
+        a, b = _imul(UV0, UV1, iP0, iP1)
+        lo[10], hi[10] = -b, -a
+        a, b = _imul(Q0, Q1, iP0, iP1)
+        a, b = _imul(a, b, U0, U1)
+        lo[11], hi[11] = -b, -a
+        g[0], g[1], g[2], g[3], g[4], g[5] = -px * iz, 0.0, u * iz, u * v / py, -(px + u * u / px), (px / py) * v
+        g[6], g[7], g[8], g[9], g[10], g[11] = 0.0, -py * iz, v * iz, py + v * v / py, -u * v / px, -(py / px) * u
+        for r in range(2):
+            total, fast, gl, gw = 0.0, 0.0, 0.0, 0.0
+            for k in range(6):
+                j = 6 * r + k
+                m = max(abs(lo[j]), abs(hi[j]))
+                total += max(abs(hi[j] - g[j]), abs(lo[j] - g[j])) * xi[k]
+                fast += m * xi[k]
+                if k < 3:
+                    gl += m * m
+                else:
+                    gw += m * m
+            bound[i, r] = total + np.sqrt(gl) * lin + np.sqrt(gw) * ang
+            speed[i, r] = fast
 
 
 def _mul(a, b):

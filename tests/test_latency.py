@@ -12,7 +12,7 @@ from qpservo.camera import PinholeCamera
 from qpservo.features.lines import Line
 from qpservo.qp.prediction import LatencyPredictor, ShiftedFeature
 from qpservo.sim.scenarios import run_trial, scenario
-from qpservo.spatial import exp6, inverse, pose_from_theta_u
+from qpservo.spatial import exp6, inverse, log6, pose_from_theta_u
 
 CAMERA = PinholeCamera()
 DT = 0.02
@@ -220,3 +220,93 @@ def test_a_delayed_observation_reaches_the_law_with_the_depths_of_its_own_frame(
     assert moved > 1e-3  # [m]: the depths change over 3 frames, so the test can tell them apart
     for k in range(latency, len(seen)):
         np.testing.assert_allclose(seen[k], truth[k - latency], atol=1e-12)
+
+
+def _latency_case(rng, full):
+    """One of the reviewer's random cases (review_lim/latency_bound.py): a stated uncertainty, a truth inside
+    it, a pixel, a believed depth and a displacement of 0.12 s at <= 0.3 m/s, 1 rad/s. ``full``: all five
+    fields (principal point, hand-eye rotation and translation too). Returns the uncertainty, the believed
+    predicted pixel (2,), its depth, |log6(mMn)| (6,) and the true error of the prediction (2,) [px]."""
+    d, fo = rng.uniform(0.05, 0.6), rng.uniform(0, 0.3)
+    c, rot, tr = (rng.uniform(0, 10), rng.uniform(0, 0.1), rng.uniform(0, 0.02)) if full else (0.0, 0.0, 0.0)
+    U = qs.Uncertainty(focal=fo, depth=d, principal_point=c, rotation=rot, translation=tr)
+    eps_f, eps_d = rng.uniform(-fo, fo), rng.choice([-d, d]) * rng.uniform(0.5, 1)
+    true = PinholeCamera(px=600 / (1 + eps_f), py=600 / (1 + eps_f), u0=320 + rng.uniform(-c, c), v0=240 + rng.uniform(-c, c))
+    cMb = np.eye(4)
+    if full:
+        axis, t = rng.normal(size=3), rng.normal(size=3)
+        cMb = exp6(np.concatenate([np.zeros(3), axis / np.linalg.norm(axis) * rng.uniform(0, rot)]))
+        cMb[:3, 3] = t / np.linalg.norm(t) * rng.uniform(0, tr)
+    u = np.array([rng.uniform(40, 600), rng.uniform(40, 440)])
+    Zb = rng.uniform(0.3, 1.0)
+    xi = rng.uniform(-1, 1, 6) * np.array([0.036, 0.036, 0.036, 0.12, 0.12, 0.12])
+    return U, *_predicted_and_true(U, true, cMb, u, Zb, Zb / (1 + eps_d), xi)
+
+
+def _predicted_and_true(U, true, cMb, u, Zb, Zt, xi):
+    """The believed prediction of the point measured at pixel u (believed depth Zb, true Zt) over the
+    displacement exp6(xi), and the true camera's pixel of it (true intrinsics, hand-eye error cMb)."""
+    mMn = exp6(np.asarray(xi, dtype=float))
+    x, y = CAMERA.pixel_to_normalized(u[0], u[1])
+    believed = LatencyPredictor.predict_points(qs.ImagePoint([x], [y], [Zb]), inverse(mMn))
+    xt, yt = true.pixel_to_normalized(u[0], u[1])
+    nMm = inverse(cMb @ mMn @ inverse(cMb))  # the true displacement, in the true camera frame
+    P = nMm[:3, :3] @ (Zt * np.array([xt, yt, 1.0])) + nMm[:3, 3]
+    u_pred = believed.pixels(CAMERA)[0]
+    u_true = np.array([true.u0 + true.px * P[0] / P[2], true.v0 + true.py * P[1] / P[2]])
+    return u_pred, believed.Z, np.abs(log6(mMn)), np.abs(u_pred - u_true)
+
+
+def test_the_latency_error_bound_holds_over_the_reviewers_random_search():
+    """The predicted points' error bound was first order (the pixel-rate bound at the predicted point
+    times |xi|): the true error exceeded it, 10.44 px against 10.03 px for a point moved 3.6 cm towards a
+    target believed 1.5 times too far, 18.5 against 17.3 px in the reviewer's random search. The bound of
+    Uncertainty.latency_bound (a validated integration over the path's interval hull) holds for all of
+    them, and for random cases with all five fields stated."""
+    exact = np.eye(4)
+    cases = [  # (U, true camera, pixel, believed depth, true depth, xi): the reviewer's
+        (qs.Uncertainty(depth=0.5), CAMERA, (560.0, 240.0), 0.5, 0.5 / 1.5, [0, 0, 0.036, 0, 0, 0]),
+        (qs.Uncertainty(depth=0.5), CAMERA, (560.0, 240.0), 0.5, 0.5 / 1.5, [0.036, 0, 0.036, 0, 0, 0]),
+        (qs.Uncertainty(depth=0.5), CAMERA, (600.0, 420.0), 0.4, 0.4 / 1.45, [0.03, 0.03, 0.03, 0, 0, 0]),
+        (qs.Uncertainty(focal=0.0012318283038615374, depth=0.4829166641187036),
+         PinholeCamera(px=600 / 1.00027540869993616, py=600 / 1.00027540869993616), (201.8293337, 247.65564083),
+         0.3978786934634787, 0.3978786934634787 / (1 - 0.46793992419725117),
+         [-0.02517147, -0.02516927, -0.0284191, 0.05108325, -0.11845857, 0.04792998]),
+    ]
+    first_order_missed = 0
+    for U, true, u, Zb, Zt, xi in cases:
+        u_pred, Z, displacement, error = _predicted_and_true(U, true, exact, np.array(u), Zb, Zt, xi)
+        bound = U.latency_bound(CAMERA, u_pred[None], Z, displacement).error[0]
+        assert np.all(error <= bound), (u, error, bound)
+        first_order_missed += np.any(error > U.pixel_rate_bound(CAMERA, u_pred[None], Z, displacement)[0])
+    assert first_order_missed >= 2  # the old bound: 10.44 > 10.03 px, 18.5 > 17.3 px
+    rng = np.random.default_rng(1)
+    for full in (False, True):
+        ratio = 0.0
+        for _ in range(1000):
+            U, u_pred, Z, displacement, error = _latency_case(rng, full)
+            bound = U.latency_bound(CAMERA, u_pred[None], Z, displacement).error[0]
+            assert np.all(error <= bound), (U, u_pred, Z, displacement, error, bound)
+            if error.max() > 3.0:
+                ratio = max(ratio, float((error / bound).max()))
+        assert ratio > 0.5  # not vacuous: some sampled truths reach more than half of it
+
+
+def test_the_compensated_rows_bound_the_true_error_of_the_predicted_points():
+    """In a loop 6 frames (0.12 s) late with the depths believed 1.5 times the true ones and depth=0.5
+    stated, the error the field of view allows the predicted points (its prediction_bound for a zero
+    command: the latency part of its tightening) covers their distance to the true current pixels."""
+    fov = qs.FieldOfViewLimit(CAMERA, uncertainty=qs.Uncertainty(depth=0.5))
+    law = qs.QPLaw(gain=4.0, dt=DT, limits=[qs.JointVelocityLimit(_Camera6()), fov], compensate_latency=True)
+    latency = 6
+    out = _kinematic_loop(law, 30, latency=latency, depth_scale=1.5)
+    desired = _points(pose_from_theta_u([0.0, 0.0, 0.7], [0.0, 0.0, 0.0])).value
+    worst = 0.0
+    for step, truth in out[latency:]:
+        ctx = step.context
+        true_uv = fov.to_pixels(truth + desired)  # the true current pixels
+        gap = np.abs(true_uv - fov.pixels(ctx))
+        allowed = fov.prediction_bound(ctx, np.zeros(6))
+        assert np.all(gap <= allowed + 1e-9), (gap, allowed)
+        worst = max(worst, float((gap / allowed).max()))
+    assert step.prediction.compensated and worst > 0.2

@@ -248,12 +248,25 @@ def test_settings_that_need_two_parts_are_checked_together():
     for sc in SCENARIOS.values():
         check(sc)
     sc = scenario("panda_ibvs")
+    # the scenario's construction checks them (they failed only inside run_trial, in a sweep's worker)
     with pytest.raises(InvalidValueError, match="joint_margin 5 .*joint 'panda_joint1'.*less than half"):
-        check(sc.replace(joint_margin=5.0))
+        sc.replace(joint_margin=5.0)
     with pytest.raises(InvalidValueError, match=r"fov_margin 1000 .*640 x 480.*\[0, 239.5\)"):
-        check(sc.replace(fov_margin=1000.0))
+        sc.replace(fov_margin=1000.0)
     with pytest.raises(InvalidValueError, match="depth='desired'"):
-        check(scenario("panda_2half").replace(depth="desired"))
+        scenario("panda_2half").replace(depth="desired")
+    with pytest.raises(InvalidValueError, match="HomographyTwoHalfDTask does not model depth='desired'"):
+        scenario("panda_2half_homography").replace(depth="desired")  # it ran as with the true depth
+
+
+def test_run_scenario_keeps_the_scenarios_law_mode_and_solver_unless_given():
+    # its defaults ("qp", "geometric", "daqp") replaced a scenario's own, against its docstring
+    own = scenario("panda_ibvs").replace(law="classic", steps=5)
+    kept, _ = run_scenario(own)
+    classic, _ = run_trial(own, seed=0)
+    qp, _ = run_scenario(own, "qp")
+    assert np.array_equal(kept.arrays("q_dot_cmd"), classic.arrays("q_dot_cmd"))
+    assert not np.allclose(kept.arrays("q_dot_cmd"), qp.arrays("q_dot_cmd"))
 
 
 def test_a_numpy_switch_or_rate_is_read_as_a_plain_value():

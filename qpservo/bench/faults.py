@@ -103,10 +103,6 @@ NOT_APPLICABLE = {
                                              "field-of-view rows"},
     ("PoseTask", "depth -50 %"): {"classic": "PBVS takes no depth; the depths reach only the QP's "
                                              "field-of-view rows"},
-    ("EllipseTask", "pixel noise 0.5 px"): "geometric ellipse moments come from the true pose: the noise on the "
-                                           "rim marks reaches no feature",
-    ("EllipseTask", "pixel noise 2 px"): "geometric ellipse moments come from the true pose: the noise on the "
-                                         "rim marks reaches no feature",
 }
 
 

@@ -136,9 +136,25 @@ def fit_twist_bound(default, floor, rows) -> np.ndarray:
 
 
 def position_bound(context):
-    """``|xi|`` (6,) of the step's latency prediction (the believed points' error then follows from the
-    pixel-rate bound over that displacement), or ``None`` when the points were measured, not predicted."""
+    """``|xi|`` (6,) of the step's latency prediction, or ``None`` when the points were measured, not
+    predicted (the predicted points' error: :func:`latency_bound`)."""
     return context.memo.get(DISPLACEMENT)
+
+
+def latency_bound(context, uncertainty, camera):
+    """:meth:`~qpservo.uncertainty.Uncertainty.latency_bound` of the step's tracked points predicted over
+    the latency (their pixels through ``camera``), computed once per step and camera; ``None`` when the
+    points were measured, not predicted."""
+    xi = context.memo.get(DISPLACEMENT)
+    points = context.tracked_points
+    if xi is None or points is None:
+        return None
+    key = ("uncertainty.latency_bound", uncertainty, camera.px, camera.py, camera.u0, camera.v0)
+    found = context.memo.get(key)
+    if found is None:
+        uv = np.column_stack([camera.u0 + camera.px * points.xy[:, 0], camera.v0 + camera.py * points.xy[:, 1]])
+        found = context.memo[key] = uncertainty.latency_bound(camera, uv, points.Z, xi)
+    return found
 
 
 def widened_uncertainty(uncertainty, context):

@@ -44,6 +44,7 @@ from .config import (
     SceneConfig,
     SensorConfig,
     TargetConfig,
+    check_parts,
     matrix,
     vector,
 )
@@ -91,6 +92,7 @@ class Scenario:
             if not isinstance(getattr(self, part), cls):
                 raise InvalidValueError(f"Scenario.{part} must be a {cls.__name__}, got {getattr(self, part)!r}")
         object.__setattr__(self, "q_start", vector("q_start [rad]", self.q_start))
+        check_parts(self.scene, self.target, self.sensor, self.controller)  # what needs two parts
         if isinstance(self.steps, bool) or int(self.steps) != self.steps or self.steps < 1:
             raise InvalidValueError(f"steps must be an integer >= 1, got {self.steps!r}")
         object.__setattr__(self, "steps", int(self.steps))
@@ -570,9 +572,9 @@ def trial_metrics(config: Scenario, seed: int = 0) -> Metrics:
 
 def run_scenario(
     name: str | Scenario = "panda_ibvs",
-    law: str = "qp",
-    mode: str = "geometric",
-    solver: str = "daqp",
+    law: str | None = None,
+    mode: str | None = None,
+    solver: str | None = None,
     steps: int | None = None,
     noise_px: float | None = None,
     latency_frames: int | None = None,
@@ -591,8 +593,8 @@ def run_scenario(
 
     Args:
         name: a scenario name of :data:`SCENARIOS` (or a :class:`Scenario`).
-        law: one of :data:`LAWS`; solver: QP backend name.
-        mode: ``"geometric"`` or ``"image"`` measurements.
+        law: one of :data:`LAWS`; solver: QP backend name (every shipped scenario: ``"qp"``, ``"daqp"``).
+        mode: ``"geometric"`` or ``"image"`` measurements (every shipped scenario: geometric).
         steps: override the scenario's number of control steps.
         noise_px, latency_frames, drop_rate, seed: camera defects (:class:`~.measurement.Sensor`).
         depth_scale: depth error of the controller [-]; intrinsics_scale: the controller's
@@ -602,21 +604,22 @@ def run_scenario(
         video_every: keep a video frame every this many steps.
     """
     sc = name if isinstance(name, Scenario) else scenario(name)
-    faults = dict(noise_px=noise_px, latency_frames=latency_frames, drop_rate=drop_rate, depth_scale=depth_scale,
-                  focal_scale=intrinsics_scale, hand_eye_error=hand_eye_error, feedforward=feedforward)
-    config = sc.replace(law=law, solver=solver, mode=mode, steps=steps or sc.steps,
-                        **{k: v for k, v in faults.items() if v is not None})
+    given = dict(law=law, solver=solver, mode=mode, steps=steps, noise_px=noise_px, latency_frames=latency_frames,
+                 drop_rate=drop_rate, depth_scale=depth_scale, focal_scale=intrinsics_scale,
+                 hand_eye_error=hand_eye_error, feedforward=feedforward)
+    config = sc.replace(**{k: v for k, v in given.items() if v is not None})
     return run_trial(config, seed, setup=setup, progress=progress, video_every=video_every)
 
 
-def run_runs(runs, mode: str = "geometric", steps: int | None = None, solver: str = "daqp",
+def run_runs(runs, mode: str | None = None, steps: int | None = None, solver: str | None = None,
              progress=None, video_every: int = 0) -> tuple[list[Record], list[Metrics]]:
     """Several runs one after the other, each from its scenario's start, for a side-by-side comparison.
 
     Args:
         runs: ``(scenario or name, law)`` or ``(scenario or name, law, label)`` tuples; the label names
             the run in the record and the metrics (default: the law).
-        mode, steps, solver, progress, video_every: as :func:`run_scenario`.
+        mode, steps, solver, progress, video_every: as :func:`run_scenario` (``None`` keeps the
+            scenario's own).
 
     Returns:
         ``(records, metrics)``, one each per run, in order.
@@ -625,7 +628,8 @@ def run_runs(runs, mode: str = "geometric", steps: int | None = None, solver: st
     for run in runs:
         name, law, *label = run
         sc = name if isinstance(name, Scenario) else scenario(name)
-        config = sc.replace(law=law, mode=mode, solver=solver, steps=steps or sc.steps)
+        given = dict(mode=mode, solver=solver, steps=steps)
+        config = sc.replace(law=law, **{k: v for k, v in given.items() if v is not None})
         rec, m = run_trial(config, 0, progress=progress, video_every=video_every,
                            name=label[0] if label else None)
         records.append(rec)

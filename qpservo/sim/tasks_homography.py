@@ -43,8 +43,8 @@ class HomographyTwoHalfDTask(TaskBuilder):
     r"""2-1/2D servoing from the homography of the matched points (no target model).
 
     Args:
-        camera, interaction, true_camera: as :class:`~qpservo.sim.tasks.TaskBuilder`; depth: not used
-            (the depths come from the homography).
+        camera, interaction, true_camera: as :class:`~qpservo.sim.tasks.TaskBuilder`; depth: ``"true"``
+            only (the depths come from the homography; ``"desired"`` is refused: it would not apply).
         depth_scale: the controller's desired depth is the true one times this [-] (1 = exact).
         kind: target kind whose tracked points are matched (>= 4 coplanar points: ``aruco`` corners,
             ``square`` corners, ``four_points`` disc centres).
@@ -58,6 +58,14 @@ class HomographyTwoHalfDTask(TaskBuilder):
     """
 
     kind = "aruco"
+
+    @classmethod
+    def check_depth(cls, depth: str, depth_scale: float) -> None:
+        super().check_depth(depth, depth_scale)
+        if depth == "desired":
+            raise InvalidValueError(
+                "HomographyTwoHalfDTask does not model depth='desired': its depths come from the homography "
+                "and the desired depth Z*_r; use depth='true' with a depth_scale for a depth error")
 
     def __init__(self, camera: PinholeCamera, interaction: str = "current", depth: str = "true",
                  depth_scale: float = 1.0, true_camera: PinholeCamera | None = None, kind: str = "aruco",

@@ -28,7 +28,7 @@ from ...errors import InvalidValueError
 from ...uncertainty import Uncertainty
 from ..prediction import (
     CAPPED,
-    position_bound,
+    latency_bound,
     register_twist_fit,
     twist_bound,
     widened_uncertainty,
@@ -206,9 +206,12 @@ class FieldOfViewLimit(Barrier):
         if found is None or found[0] != U:
             uv = self.pixels(context)
             Z = context.tracked_points.Z
-            xi = position_bound(context)
-            e = 0.0 if xi is None else U.pixel_rate_bound(self.camera, uv, Z, xi).ravel()
-            found = context.memo[key] = (U, uv, U.rate_terms(self.camera, uv, Z), e)
+            predicted = latency_bound(context, U, self.camera)
+            if predicted is None:
+                e, terms = 0.0, U.rate_terms(self.camera, uv, Z)
+            else:  # the rates around a predicted point: the truth within its error, the depth ratio drifted
+                e, terms = predicted.error.ravel(), U.rate_terms(self.camera, uv, Z, predicted.spread)
+            found = context.memo[key] = (U, uv, terms, e)
         return found[1:]
 
     def to_pixels(self, xy) -> np.ndarray:

@@ -49,7 +49,7 @@ from ..._validation import as_finite, positive_number
 from ...errors import InvalidValueError
 from ...spatial import inverse
 from ...uncertainty import Uncertainty
-from ..prediction import CAPPED, position_bound, twist_bound, widened_uncertainty
+from ..prediction import CAPPED, latency_bound, twist_bound, widened_uncertainty
 from .barrier import Barrier
 from .field_of_view import twist_rows
 
@@ -324,9 +324,11 @@ class OcclusionLimit(Barrier):
         cam, D = self.camera, self._D
         c = np.array([cam.u0, cam.v0])
         uv = c + D * points.xy
-        vbar, xi = twist_bound(context), position_bound(context)
-        r_point = np.linalg.norm(U.pixel_rate_bound(cam, uv, points.Z, vbar), axis=1)  # (N,)
-        e_point = np.zeros_like(r_point) if xi is None else np.linalg.norm(U.pixel_rate_bound(cam, uv, points.Z, xi), axis=1)
+        vbar, predicted = twist_bound(context), latency_bound(context, U, cam)
+        spread = None if predicted is None else predicted.spread
+        r_point = np.linalg.norm(U.pixel_rate_bound(cam, uv, points.Z, vbar) if spread is None else
+                                 U.rate_bound_from(U.rate_terms(cam, uv, points.Z, spread), vbar), axis=1)  # (N,)
+        e_point = np.zeros_like(r_point) if predicted is None else np.linalg.norm(predicted.error, axis=1)
         ends = np.stack([A, B], axis=1)  # (M, 2, 3)
         xy_e = ends[..., :2] / ends[..., 2:3]
         uv_e, Z_e = c + D * xy_e.reshape(-1, 2), ends[..., 2].reshape(-1)
