@@ -22,6 +22,7 @@ failed solve is retried with every relaxable limit soft, the joint velocity box 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from time import perf_counter
 
@@ -280,8 +281,11 @@ class QPLaw:
 
     @pinv_threshold.setter
     def pinv_threshold(self, value) -> None:
-        threshold = positive_number("pinv_threshold", value)
-        if threshold >= 1.0:
+        try:
+            threshold = float(value)
+        except (TypeError, ValueError):
+            threshold = math.nan
+        if not 0.0 < threshold < 1.0:  # NaN fails too
             raise InvalidValueError(f"pinv_threshold must be in (0, 1), got {value!r}")
         self._pinv_threshold = threshold
 
