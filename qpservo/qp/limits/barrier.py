@@ -7,9 +7,15 @@ A barrier term supplies a quantity :math:`y(q)` (m,), its Jacobian :math:`\parti
 
 the predicted change of y over one period, in the units of y, limited to a fraction
 :math:`\gamma \in (0, 1]` of the distance to each side (Faverjon & Tournassoud 1987; Kanoun 2011):
-with :math:`\gamma = 1` the next value stays inside, with :math:`\gamma < 1` y slows down smoothly as
-it approaches a side. Infinite sides give one-sided rows. This is pink's barrier idea (h(q) >= 0 and
-dh/dq) in its damper form; a new constraint of this kind is one small subclass.
+with :math:`\gamma = 1` the next value's first-order prediction stays inside, with :math:`\gamma < 1`
+y slows down smoothly as it approaches a side. Infinite sides give one-sided rows. This is pink's
+barrier idea (h(q) >= 0 and dh/dq) in its damper form; a new constraint of this kind is one small
+subclass.
+
+The rows hold to first order: the true next value may pass a side by the one-step remainder, at most
+:math:`dt^2/2 \max |\ddot y|` over the step (2.2 to 4.4 px for image points at dt = 0.04 s in the
+Panda IBVS loop of docs/conventions.md, "QP law"; it scales as :math:`dt^2`). A quantity linear in q
+(the joint positions) has none.
 """
 
 from __future__ import annotations
