@@ -112,8 +112,12 @@ def test_which_occluders_count(robot):
     d = limit.distances(ctx)
     assert d.shape == (4, 3)
     assert np.isnan(d[:, 0]).all() and np.isnan(d[:, 1]).all()  # behind the points, behind the camera
-    # the square's corners at (+-80, +-80) px from the centre; the ball's image radius 600 * 0.02 / 0.28
-    np.testing.assert_allclose(d[:, 2], np.hypot(80.0, 80.0) - 600 * 0.02 / 0.28, rtol=1e-9)
+    # the square's corners at (+-80, +-80) px from the centre: their lines of sight at atan(0.08 sqrt(2) / 0.6)
+    # from the axis, the ball's cone at asin(0.02 / 0.3), in pixels of the focal length (600 px)
+    angular = 600 * (np.arctan(np.hypot(0.08, 0.08) / 0.6) - np.arcsin(0.02 / 0.3))
+    np.testing.assert_allclose(d[:, 2], angular, rtol=1e-9)
+    # at most the pixel distance to the ball's true image (a circle of radius f R / sqrt(Z^2 - R^2) here)
+    assert np.all(d[:, 2] <= np.hypot(80.0, 80.0) - 600 * 0.02 / np.sqrt(0.3 ** 2 - 0.02 ** 2))
     G, h, lower = limit.compute_qp_inequalities(ctx, 0.01)
     assert G.shape == (12, robot.nq)
     assert np.isinf(lower[[0, 1, 3, 4]]).all() and np.all(np.isfinite(lower[2::3]))
@@ -176,3 +180,123 @@ def test_closed_loop_keeps_the_points_clear_of_a_sphere(robot):
     assert d.min() >= 5.0 - 0.5  # the damper keeps the margin (to its first-order prediction)
     last = kept[-1][1]
     assert np.abs(last.context.error).max() * 600 < 2.0  # converged to 2 px
+
+
+def _hidden(P0, P1, R, xy, depth):
+    """Whether the line of sight of normalized point xy (2,) meets the capsule P0-P1 (camera frame) before
+    the depth ``depth`` (ray sampled densely)."""
+    ray = np.array([xy[0], xy[1], 1.0])
+    s = np.linspace(0.0, depth, 40001)[:, None] * ray
+    ab = P1 - P0
+    t = np.clip(((s - P0) @ ab) / max(ab @ ab, 1e-300), 0.0, 1.0)
+    return bool((np.linalg.norm(s - (P0 + t[:, None] * ab), axis=1) < R).any())
+
+
+def _limit_in_camera_frame(robot, q, occluders_c, points_c, margin=10.0):
+    """An OcclusionLimit of occluders given in the camera frame at q, and the context of points_c (N, 3)."""
+    fMc = robot.fMc(q)
+    occ = []
+    for o in occluders_c:
+        if len(o) == 2:
+            occ.append(qs.SphereOccluder(transform_points(fMc, np.array([o[0]]))[0], o[1]))
+        else:
+            occ.append(qs.CapsuleOccluder(*transform_points(fMc, np.array(o[:2])), o[2]))
+    points = qs.ImagePoint.from_points(np.asarray(points_c, dtype=float))
+    task = qs.VisualTask()
+    task.add(points, points)
+    return qs.OcclusionLimit(CAMERA, occ, margin=margin), StepContext(robot, q, task, dt=0.02, gain=1.0)
+
+
+def test_an_occluder_near_the_camera_plane_counts(robot):
+    """A capsule 2.5 cm ahead of the lens (R = 2 cm: its axis within R + 1 cm of the camera plane) was
+    ignored: distances NaN, every row's lower side -inf, though it hid 3 of the 4 points. A ball's
+    distance jumped from -1049 px (centre R + 1.01 cm ahead) to 'does not count' (R + 0.99 cm). Now both
+    count, with the exact silhouette: the hidden points are at negative distances, the one in sight at a
+    positive one, and the ball's distances move continuously."""
+    q = robot.q_home
+    R = 0.02
+    uv = np.array([[320.0, 300.0], [200.0, 400.0], [500.0, 350.0], [320.0, 100.0]])
+    xy = (uv - [320.0, 240.0]) / 600.0
+    points = np.column_stack([xy * 0.6, np.full(4, 0.6)])
+    p0, p1 = np.array([-0.1, 0.02, 0.025]), np.array([0.1, 0.02, 0.025])
+    limit, ctx = _limit_in_camera_frame(robot, q, [(p0, p1, R)], points)
+    d = limit.distances(ctx)[:, 0]
+    hidden = np.array([_hidden(p0, p1, R, p, 0.6) for p in xy])
+    assert hidden.tolist() == [True, True, True, False]
+    assert np.all(np.isfinite(d)) and np.all((d < 0) == hidden)
+    _, _, lower = limit.compute_qp_inequalities(ctx, 0.02)
+    assert np.all(np.isfinite(lower))
+    previous = None
+    for zc in np.linspace(R + 0.0201, R + 0.0001, 201):  # through R + 1 cm, until the lens nearly touches it
+        limit, ctx = _limit_in_camera_frame(robot, q, [(np.array([0.0, 0.01, zc]), R)], points)
+        d = limit.distances(ctx)[:, 0]
+        assert np.all(np.isfinite(d)) and np.all(d < 0.0)  # the ball hides every point
+        if previous is not None:
+            assert np.abs(d - previous).max() < 8.0  # [px] per 0.1 mm: no jump
+        previous = d
+
+
+def test_an_occluder_crossing_the_camera_plane_moves_out_continuously(robot):
+    """A ball beside the camera moved from 20 cm ahead through the camera plane to behind it: its rows
+    count until it is wholly behind (z + R <= 0), its distance changes continuously (no jump from
+    'hides everything' to 'does not count'), and it is far above the margin when it stops counting."""
+    q = robot.q_home
+    points = np.array([[-0.05, -0.05, 0.5], [0.05, -0.05, 0.5], [0.05, 0.05, 0.5], [-0.05, 0.05, 0.5]])
+    R, previous = 0.03, None
+    for zc in np.linspace(0.2, -0.05, 251):
+        limit, ctx = _limit_in_camera_frame(robot, q, [(np.array([0.12, 0.0, zc]), R)], points)
+        d = limit.distances(ctx)[:, 0]
+        assert np.all(np.isfinite(d)) == (zc + R > 0.0)
+        if zc + R > 0.0:
+            if previous is not None:
+                assert np.abs(d - previous).max() < 10.0  # [px] per mm
+            previous = d
+        else:
+            assert previous.min() > 200.0  # the last rows that counted were inactive
+            break
+    else:
+        raise AssertionError("the ball never stopped counting")
+
+
+def test_the_distance_is_the_exact_silhouettes_and_never_above_the_pixel_distance(robot):
+    """A ball off the optical axis is seen as an ellipse, larger than the disc f R / (Z - R) the rows
+    used: a hidden point was reported 4.7 px clear (review_lim/occ_silhouette_scan.py). The angle to
+    the ball's cone is exact: a point is hidden exactly when its distance is negative, and the distance
+    is at most the pixel distance to any hidden pixel."""
+    q = robot.q_home
+    rng = np.random.default_rng(0)
+    f = 600.0
+    for _ in range(25):
+        uc, vc = rng.uniform(0, 640), rng.uniform(0, 480)
+        Z = rng.uniform(0.25, 1.0)
+        R = rng.uniform(0.01, 0.1) * Z
+        C = np.array([(uc - 320) / f * Z, (vc - 240) / f * Z, Z])
+        ang = rng.uniform(0, 2 * np.pi, 24)
+        rad = f * R / (Z - R) + rng.uniform(-10, 20, 24)
+        uv = np.column_stack([uc + rad * np.cos(ang), vc + rad * np.sin(ang)])
+        xy = (uv - [320.0, 240.0]) / f
+        limit, ctx = _limit_in_camera_frame(robot, q, [(C, R)], np.column_stack([xy * 3.0, np.full(24, 3.0)]))
+        d = limit.distances(ctx)[:, 0]
+        rays = np.column_stack([xy, np.ones(24)])
+        rays /= np.linalg.norm(rays, axis=1)[:, None]
+        miss = np.linalg.norm(C[None] - (rays @ C)[:, None] * rays, axis=1)  # the lines of sight's distance to C
+        hidden = miss < R
+        sure = np.abs(miss - R) > 1e-9
+        assert np.all(((d < 0) == hidden)[sure])
+        for k in np.flatnonzero(~hidden):  # no hidden pixel nearer than d
+            assert np.all(np.linalg.norm(uv[hidden] - uv[k], axis=1) >= d[k] - 1e-9)
+
+
+def test_jacobian_of_occluders_near_and_across_the_camera_plane(robot):
+    """Finite differences where the rows used to clip the segment (ends within R + 1 cm of the camera
+    plane) and for capsules across it (one end behind the camera)."""
+    rng = np.random.default_rng(7)
+    q0 = robot.q_home + np.array([0.05, -0.05, 0.05, 0.05, -0.05, 0.1, 0.1])
+    wP, context = eye_in_hand(robot, q0)
+    fMc = robot.fMc(q0)
+    near = [qs.SphereOccluder(transform_points(fMc, np.array([[0.06, 0.02, 0.015]]))[0], 0.02),
+            qs.CapsuleOccluder(*transform_points(fMc, np.array([[-0.1, 0.03, 0.02], [0.1, 0.02, 0.03]])), 0.015),
+            qs.CapsuleOccluder(*transform_points(fMc, np.array([[0.1, -0.05, -0.1], [-0.05, 0.04, 0.3]])), 0.01)]
+    limit = qs.OcclusionLimit(CAMERA, near)
+    for _ in range(3):
+        fd_check(limit, context, q0 + rng.uniform(-0.02, 0.02, robot.nq), rng)

@@ -263,3 +263,64 @@ def test_a_point_in_the_uncertainty_band_is_not_said_to_be_outside_the_image():
     assert "within the band the stated uncertainty keeps" in step.message
     plain = qs.QPLaw(gain=2.0, dt=0.01, limits=[qs.FieldOfViewLimit(camera, margin=20.0), qs.JointVelocityLimit(robot)])
     assert not plain.step(task, robot, robot.q_home, keep_visible=qs.ImagePoint(x[:, 0], x[:, 1], np.array([0.5, 0.55]))).violated_at_start
+
+
+def _angular_distance(xy, Z_unused, C, R, f):
+    """f (angle(line of sight of xy (N, 2), C) - asin(R / |C|)) (N,) [px]: a point's distance to a ball's image."""
+    rays = np.column_stack([xy, np.ones(len(xy))])
+    cos = rays @ C / (np.linalg.norm(rays, axis=1) * np.linalg.norm(C))
+    return f * (np.arccos(np.clip(cos, -1.0, 1.0)) - np.arcsin(R / np.linalg.norm(C)))
+
+
+def test_occlusion_tightening_holds_for_sampled_truths():
+    """The tightening of the angular occlusion rows: for sampled truths inside all five bounds, the true
+    distance is at least the believed one less the position part e_i + e_j, and the true rate (to first
+    order) within the rate part of the believed one, for every command within the step's twist bound."""
+    from qpservo.spatial import twist_transform
+
+    u = Uncertainty(focal=0.1, principal_point=5.0, depth=0.3, rotation=math.radians(3), translation=0.01)
+    robot, gamma, dt = _Watched(), 0.5, 0.04
+    uv = np.array([[250.0, 200.0], [420.0, 260.0], [330.0, 330.0], [150.0, 380.0]])
+    Z = np.array([0.9, 1.0, 0.8, 1.1])
+    x, y = CAMERA.pixel_to_normalized(uv[:, 0], uv[:, 1])
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint(x, y, Z), qs.ImagePoint(x, y, Z))
+    C, R = np.array([0.03, 0.02, 0.5]), 0.03
+    limit = qs.OcclusionLimit(CAMERA, [qs.SphereOccluder(C, R)], margin=5.0, gain=gamma, uncertainty=u)
+    b = {}
+    for step in (dt, 1e-12):
+        ctx = StepContext(robot, np.zeros(6), task, step, fMc=np.eye(4))
+        d_believed, dd_dq, _, _ = limit.barrier_rows(ctx)
+        b[step] = limit.tightening(ctx)
+    d_believed, dd_dq = d_believed[:4], dd_dq[:4]
+    np.testing.assert_allclose(d_believed, _angular_distance(np.column_stack([x, y]), Z, C, R, 600.0), atol=1e-9)
+    position, rate = b[1e-12], (b[dt] - b[1e-12]) / (dt / gamma)
+    assert np.all(position > 0) and np.all(rate > 0)
+    vbar = ctx.memo[TWIST_BOUND]
+    rng = np.random.default_rng(8)
+    worst_position = worst_rate = 0.0
+    for _ in range(400):
+        eps = rng.uniform(-u.focal, u.focal, 2)
+        true = PinholeCamera(px=600 / (1 + eps[0]), py=600 / (1 + eps[1]), u0=320 + rng.uniform(-5, 5), v0=240 + rng.uniform(-5, 5))
+        E = np.eye(4)
+        E[:3, :3] = _random_rotation(rng, u.rotation)
+        t = rng.normal(size=3)
+        E[:3, 3] = t / np.linalg.norm(t) * rng.uniform(0, u.translation)
+        xt, yt = true.pixel_to_normalized(uv[:, 0], uv[:, 1])
+        xy_t = np.column_stack([xt, yt])
+        Ct = E[:3, :3] @ C + E[:3, 3]  # the occluder in the true camera frame
+        d_true = _angular_distance(xy_t, None, Ct, R, 600.0)
+        assert np.all(d_true >= d_believed - position - 1e-9)
+        worst_position = max(worst_position, float(((d_believed - d_true) / position).max()))
+        v = rng.uniform(-1, 1, 6) * vbar  # a command within the twist bound
+        v_true = twist_transform(E) @ v
+        Zt = Z / (1 + rng.uniform(-u.depth, u.depth, 4))
+        L = np.zeros((4, 2, 6))
+        L[:, 0] = np.column_stack([-1 / Zt, 0 * Zt, xt / Zt, xt * yt, -(1 + xt ** 2), yt])
+        L[:, 1] = np.column_stack([0 * Zt, -1 / Zt, yt / Zt, 1 + yt ** 2, -xt * yt, -xt])
+        h = 1e-6
+        rate_true = (_angular_distance(xy_t + h * (L @ v_true), None, Ct, R, 600.0) - d_true) / h
+        gap = np.abs(rate_true - dd_dq @ v)
+        assert np.all(gap <= rate + 1e-3), (gap, rate)
+        worst_rate = max(worst_rate, float((gap / rate).max()))
+    assert worst_position > 0.25 and worst_rate > 0.05  # not vacuous

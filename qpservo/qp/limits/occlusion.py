@@ -1,42 +1,64 @@
 r"""Occlusion limit: keep every tracked image point away from the image of every occluder in front of it.
 
 Occluders are spheres and capsules (a segment :math:`P_0 P_1` swept by a ball of radius R), fixed in
-the world or carried by a robot link (self-occlusion, moving obstacles). Their image is approximated by
-the union of the discs of the segment's points: the point seen at image parameter t along the
-projections :math:`a, b` of the (clipped) end points, with the ball's image radius at its depth,
+the world or carried by a robot link (self-occlusion, moving obstacles). A capsule is the union of the
+balls of its segment's points, and a ball of radius R centred at P (camera frame, :math:`\|P\| > R`)
+hides exactly the lines of sight within the angle :math:`\alpha = \arcsin(R/\|P\|)` of P: its silhouette
+is that cone, whatever P (off the optical axis, near or across the camera plane). The distance of point
+i, of unit line of sight :math:`r_i = (x_i, y_i, 1)/\|(x_i, y_i, 1)\|`, to the image of occluder j is the
+angle to the nearest cone, in pixels of the smallest focal length:
 
-.. math:: d_{ij} = \min_{t \in [0, 1]} \| u_i - (a + t (b - a)) \| - \rho(t), \quad
-    \rho(t) = f_{max} \frac{R}{Z(t) - R}, \quad \frac{1}{Z(t)} = \frac{1 - t}{A_z} + \frac{t}{B_z}
+.. math:: d_{ij} = f_{min} \min_{s \in [0, 1]} \big(\angle(r_i, P(s)) - \arcsin(R/\|P(s)\|)\big), \quad
+    P(s) = A + s (B - A)
 
-(:math:`f_{max} = \max(p_x, p_y)`; :math:`1/Z` interpolates linearly in the image; each disc
-contains the silhouette of a ball of radius R at depth Z near the optical axis; the minimizer
-:math:`t^*` is found by sampling and Newton's method): for point i at pixel
-:math:`u_i` this distance [px] is kept above ``margin`` by the damper of :mod:`~qpservo.qp.limits.barrier`:
-:math:`dt\, \dot d_{ij} \ge -\gamma (d_{ij} - m)`. Its Jacobian is
-:math:`n^T D (J_{p,i} - (1 - t^*) J_a - t^* J_b) - \partial\rho/\partial q` (the distance term by the
-envelope theorem at :math:`t^*`, :math:`\rho` through the end depths) with
-:math:`n` the unit vector from the closest point to :math:`u_i`, :math:`D = \mathrm{diag}(p_x, p_y)`,
-:math:`J_{p,i}` the point's normalized-image Jacobian and :math:`J_a` that of the end point's
-projection, from :math:`\dot A_c = [-I_3\ [A_c]_\times] v_c + {}^cR_f \dot A_f` (the camera's twist
-and the carrying link's motion, both through the step context).
+(:math:`f_{min} = \min(p_x, p_y)`; the minimizer :math:`s^*` by sampling, uniformly along the segment and
+in the angle it subtends, then Newton's method). The image plane's metric dominates the angle's (a
+length on the plane z = 1 is at least the angle it subtends), so :math:`d_{ij}` is at most the pixel
+distance to the occluder's true image, equal to it at the principal point, and :math:`d_{ij} \ge m`
+keeps the point at least m pixels clear. The damper of :mod:`~qpservo.qp.limits.barrier` keeps it above
+``margin``: :math:`dt\, \dot d_{ij} \ge -\gamma (d_{ij} - m)`. Its Jacobian (envelope theorem at
+:math:`s^*`) is
 
-Which pairs count ("in front"): an occluder whose nearest surface depth :math:`Z_{min} - R` is smaller
-than the point's depth; an end point closer than ``R + near`` to the camera plane is moved along the
-segment to that depth (the part behind the camera is not imaged), and an occluder wholly behind it
-does not count. Rows of pairs that do not count are kept with an empty interval's lower side at
-:math:`-\infty` (the layout does not change when an occluder passes behind a point).
-Rows: point-major, ``row = i * M + j`` for N points and M occluders [px].
+.. math:: f_{min} \Big(\frac{\partial\theta}{\partial \tilde x_i} J_{x,i}
+    + \Big(-\frac{r_i - (r_i \cdot P) P/\|P\|^2}{\|r_i \times P\|} + \frac{R\,P}{\|P\|^2 \sqrt{\|P\|^2 - R^2}}\Big)
+    \big((1 - s^*) J_A + s^* J_B\big)\Big), \quad
+    \frac{\partial\theta}{\partial \tilde x} = -\frac{\hat P - \cos\theta\, r_i}{\|\tilde x_i\| \sin\theta}
+
+with :math:`J_{x,i}` the point's normalized-image Jacobian and :math:`J_A` that of the end point, from
+:math:`\dot A_c = [-I_3\ [A_c]_\times] v_c + {}^cR_f \dot A_f` (the camera's twist and the carrying link's
+motion, both through the step context). A camera inside an occluder (:math:`\|P(s)\| \le R`) sees
+nothing: :math:`\alpha = \pi` there.
+
+Which pairs count ("in front"): an occluder whose nearest surface depth :math:`\min(A_z, B_z) - R` is
+smaller than the point's depth, unless it is wholly behind the camera (:math:`\max(A_z, B_z) + R \le 0`:
+its cone then misses every line of sight ahead, so nothing jumps when it crosses). Nothing is clipped:
+an occluder near or across the camera plane counts with its exact silhouette. Rows of pairs that do not
+count are kept with an empty interval's lower side at :math:`-\infty` (the layout does not change when an
+occluder passes behind a point). Rows: point-major, ``row = i * M + j`` for N points and M occluders [px].
 
 With an :class:`~qpservo.uncertainty.Uncertainty`, row (i, j) keeps :math:`d_{ij} \ge m + b_{ij}` with
-:math:`b_{ij} = e_i + e_j + dt\,(\bar r_i + \bar r_j)/\gamma` [px]: :math:`e_j` bounds the error of the
-occluder's believed image (its end points' pixels, :meth:`~qpservo.uncertainty.Uncertainty.occluder_image_bound`,
-and its radius), :math:`\bar r_i` and :math:`\bar r_j` the errors of the point's and of the end points'
-pixel rates for the step's camera-twist bound (enforced by 6 more rows, as the field of view's; the
-camera's motion: a carried occluder's own motion is
-taken as exact), :math:`e_i` the error of a point predicted over the latency. Each tightening is capped
-at the pair's current distance to the margin: a pair at least :math:`b_{ij}` clear stays clear of the true
-image, a pair inside that band is held where it is (the occluder image's position error does not shrink
-with the command, and may be larger than the scene allows), a pair past the margin gets none.
+:math:`b_{ij} = e_i + e_j + dt\,(\bar r_i + \bar r_j)/\gamma` [px] (to first order: the change of the
+row's gradient with the error is left out):
+
+- :math:`e_i` bounds the error of the point's line of sight: the intrinsics move it by at most
+  :math:`|x' - x| \le (|\bar u| f + (c + e)(1 + f))/p_x` per axis (:math:`\bar u = u - u_0`, e the error
+  of a point predicted over the latency, :meth:`~qpservo.uncertainty.Uncertainty.latency_bound`), times
+  :math:`f_{min}`;
+- :math:`\bar r_i` that of its rate: the normalized rate :math:`\dot x = \dot u / p_x` errs by at most
+  :math:`((1 + f)\,\bar r_{u} + f\,|\dot u|)/p_x` (:math:`\bar r_u` the pixel-rate bound,
+  :meth:`~qpservo.uncertainty.Uncertainty.pixel_rate_bound`, :math:`|\dot u|` the believed rate's bound,
+  for the step's camera-twist bound, enforced by 6 more rows as the field of view's);
+- the occluder's position in the camera frame is known but for the extrinsics: each point within
+  :math:`\epsilon = 2\sin(r/2)\|P\|_{max} + t`, so :math:`e_j = f_{min}(\arcsin(\epsilon/L) +
+  \arcsin(R/(L - \epsilon)) - \arcsin(R/L))` with L the segment's distance to the camera, and
+  :math:`\bar r_j = f_{min}(1/L + R/(L\sqrt{L^2 - R^2}))\,(2\sin(r/2)(\|v\| + \|\omega\|(\|P\|_{max} + \epsilon))
+  + t\|\omega\| + \|\omega\|\epsilon)`; the intrinsics do not enter (a carried occluder's own motion is
+  taken as exact).
+
+Each tightening is capped at the pair's current distance to the margin: a pair at least :math:`b_{ij}`
+clear stays clear of the true image, a pair inside that band is held where it is (the lines of sight's
+position error does not shrink with the command, and may be larger than the scene allows: the step's
+:data:`~qpservo.qp.prediction.CAPPED` says so), a pair past the margin gets none.
 """
 
 from __future__ import annotations
@@ -48,14 +70,15 @@ import numpy as np
 from ..._validation import as_finite, positive_number
 from ...errors import InvalidValueError
 from ...spatial import inverse
-from ...uncertainty import Uncertainty
+from ...uncertainty import UNBOUNDED_PX, Uncertainty
 from ..prediction import CAPPED, latency_bound, twist_bound, widened_uncertainty
 from .barrier import Barrier
 from .field_of_view import twist_rows
 
 WORLD = "world"
-#: An occluder end point closer than its radius plus this to the camera plane is clipped [m].
-NEAR = 0.01
+#: Samples of the segment (uniform along it, and as many uniform in the angle it subtends) before
+#: the Newton refinement of the nearest ball.
+SAMPLES = 33
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -66,41 +89,67 @@ def _skew(v: np.ndarray) -> np.ndarray:
     return S
 
 
-def _nearest_disc(ua, ab, fR, r, wa, wb, samples: int = 33, iterations: int = 60) -> np.ndarray:
-    """``t`` (N, M) in [0, 1] minimizing ``y(t) = |ua - t ab| - fR / (1 / w(t) - r)``: the distance [px]
-    from a point (``ua`` its offset from the segment's image start, ``ab`` the segment's image) to the
-    disc of the occluder's point seen at image parameter t, ``w = 1/Z`` linear in t from ``wa`` to
-    ``wb`` (M,), ``fR = f R`` and ``r = R`` (M,) [m]. Its minimum is the distance to the union of the
-    discs, the occluder's image. The best of ``samples`` values of t uniform in the image and as many
-    uniform along the 3-D segment (denser where the image moves slowly), then Newton's method on
-    ``y'(t) = 0`` safeguarded by bisection inside that sample's bracket (y is smooth there: Z > R)."""
-    L2 = np.einsum("mk,mk->m", ab, ab)[None]  # (1, M)
-    s = np.einsum("imk,mk->im", ua, ab)  # (N, M)
-    q0 = np.einsum("imk,imk->im", ua, ua)
-    k = (wb - wa)[None]
+def _cone_angle(q, R):
+    """Half-angle [rad] of the cone a ball of radius R (M,) hides at squared distance q (..., M): pi when
+    the camera is inside it."""
+    L = np.sqrt(q)
+    return np.where(L > R, np.arcsin(np.minimum(R / np.maximum(L, 1e-300), 1.0)), np.pi)
 
-    def y_of(t):
-        d = np.sqrt(np.maximum(q0 - 2.0 * t * s + t * t * L2, 1e-300))
-        return d - fR * (wa + t * k) / (1.0 - r * (wa + t * k))
 
-    tau = np.linspace(0.0, 1.0, samples)[:, None]
-    along = tau * wa / (tau * wa + (1.0 - tau) * wb)  # the image parameter of the 3-D point tau (samples, M)
-    grid = np.sort(np.concatenate([np.broadcast_to(tau, along.shape), along]), axis=0)  # (2 samples, M)
-    y = y_of(grid[:, None, :])  # (2 samples, N, M)
-    t = grid[np.argmin(y, axis=0), np.arange(grid.shape[1])[None, :]]
-    h = 1.0 / (samples - 1)  # the uniform samples' spacing: the best sample's neighbours lie within it
-    lo, hi = np.maximum(t - h, 0.0), np.minimum(t + h, 1.0)
+def _angle_terms(s, r, A, D, R):
+    """``F(s)`` = angle(r, P(s)) - alpha(P(s)) and its first two derivatives in s, for unit lines of sight
+    r (N, 3) and segments P(s) = A + s D (M, 3), s (..., N, M)."""
+    c0, c1 = np.einsum("ik,mk->im", r, A), np.einsum("ik,mk->im", r, D)
+    a0, a1, a2 = np.einsum("mk,mk->m", A, A), np.einsum("mk,mk->m", A, D), np.einsum("mk,mk->m", D, D)
+    c, m = c0 + s * c1, a1 + s * a2
+    q = np.maximum(a0 + s * (2.0 * a1 + s * a2), 1e-300)
+    S = np.sqrt(np.maximum(q - c * c, 1e-300))  # |r x P|
+    theta = np.arctan2(S, c)
+    N = c1 * q - c * m
+    qS = q * S
+    theta1 = -N / qS
+    theta2 = -((c1 * m - c * a2) * qS - N * (2.0 * m * S + q * (m - c * c1) / S)) / (qS * qS)
+    outside = q > R * R
+    T = np.sqrt(np.maximum(q - R * R, 1e-300))
+    qT = q * T
+    alpha1 = np.where(outside, -R * m / qT, 0.0)
+    alpha2 = np.where(outside, -R * (a2 * qT - m * (2.0 * m * T + q * m / T)) / (qT * qT), 0.0)
+    return theta - _cone_angle(q, R), theta1 - alpha1, theta2 - alpha2
+
+
+def _nearest_ball(r, A, B, R, iterations: int = 60) -> np.ndarray:
+    """``s`` (N, M) in [0, 1] minimizing ``angle(r_i, P(s)) - arcsin(R/|P(s)|)`` over the segment
+    P(s) = A + s (B - A) (M, 3) for the unit lines of sight r (N, 3): the nearest ball of the capsule. The
+    best of :data:`SAMPLES` values uniform along the segment and as many uniform in the angle it
+    subtends from the camera (denser where its direction turns fast), then Newton's method on
+    ``F'(s) = 0`` safeguarded by bisection between the best sample's neighbours."""
+    D = B - A
+    nA, nD = np.linalg.norm(A, axis=1), np.linalg.norm(D, axis=1)
+    nB = np.linalg.norm(B, axis=1)
+    cos_total = np.einsum("mk,mk->m", A, B) / np.maximum(nA * nB, 1e-300)
+    total = np.arccos(np.clip(cos_total, -1.0, 1.0))  # the angle AOB
+    beta = np.arccos(np.clip(-np.einsum("mk,mk->m", A, D) / np.maximum(nA * nD, 1e-300), -1.0, 1.0))  # at A
+    phi = np.linspace(0.0, 1.0, SAMPLES)[:, None] * total[None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        turned = nA * np.sin(phi) / (nD * np.sin(phi + beta))  # |AP| / |AB| for the direction at angle phi
+    turned = np.where(np.isfinite(turned), np.clip(turned, 0.0, 1.0), 0.0)
+    uniform = np.broadcast_to(np.linspace(0.0, 1.0, SAMPLES)[:, None], turned.shape)
+    grid = np.sort(np.concatenate([uniform, turned]), axis=0)  # (2 SAMPLES, M)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        F = _angle_terms(grid[:, None, :], r, A, D, R)[0]  # (2 SAMPLES, N, M)
+    t = grid[np.argmin(F, axis=0), np.arange(grid.shape[1])[None, :]]  # (N, M)
+    g = grid[:, None, :]  # the nearest samples on either side bracket the minimum (near-duplicates skipped)
+    lo = np.max(np.where(g < t[None] - 1e-9, g, 0.0), axis=0)
+    hi = np.min(np.where(g > t[None] + 1e-9, g, 1.0), axis=0)
+    sphere = (nD <= 1e-12 * np.maximum(nA, 1.0))[None, :]
     for _ in range(iterations):
-        d = np.sqrt(np.maximum(q0 - 2.0 * t * s + t * t * L2, 1e-300))
-        g = 1.0 - r * (wa + t * k)  # (Z - R) / Z > 0
-        d1 = (t * L2 - s) / d
-        y1 = d1 - fR * k / (g * g)  # y' and y''
-        y2 = (L2 - d1 * d1) / d - 2.0 * fR * k * k * r / (g * g * g)
-        lo, hi = np.where(y1 < 0.0, t, lo), np.where(y1 > 0.0, t, hi)
-        newton = t - y1 / np.where(y2 > 0.0, y2, 1.0)
-        ok = (y2 > 0.0) & (newton > lo) & (newton < hi)
-        t_next = np.where(ok, newton, 0.5 * (lo + hi))
-        if np.max(np.abs(t_next - t), initial=0.0) < 1e-13:  # converged (Newton's steps are quadratic)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # at a kink or inside a ball
+            _, F1, F2 = _angle_terms(t, r, A, D, R)
+        lo, hi = np.where(F1 < 0.0, t, lo), np.where(F1 > 0.0, t, hi)
+        newton = t - F1 / np.where(F2 > 0.0, F2, 1.0)
+        ok = (F2 > 0.0) & (newton > lo) & (newton < hi)
+        t_next = np.where(sphere, 0.0, np.where(ok, newton, 0.5 * (lo + hi)))
+        if np.max(np.abs(t_next - t), initial=0.0) < 1e-13:
             return t_next
         t = t_next
     return t
@@ -185,7 +234,7 @@ class OcclusionLimit(Barrier):
     @camera.setter
     def camera(self, camera) -> None:
         D = np.array([camera.px, camera.py], dtype=float)
-        self._cam, self._D, self._f = camera, D, float(D.max())
+        self._cam, self._D, self._f = camera, D, float(D.min())  # f_min: the angles' pixels
 
     @property
     def uncertainty(self) -> Uncertainty | None:
@@ -259,58 +308,41 @@ class OcclusionLimit(Barrier):
         J_c = -J_cam[:3] + _skew(c_ends) @ J_cam[3:] + np.einsum("ij,mejn->mein", cR, J_f)
         return c_ends, J_c
 
-    def _clip(self, A, B, JA, JB, z_clip):
-        """Move the end behind ``z_clip`` along the segment to that depth (and its Jacobian)."""
-        swapped = A[2] < z_clip
-        if swapped:
-            A, B, JA, JB = B, A, JB, JA
-        s = (z_clip - A[2]) / (B[2] - A[2])
-        dB = B - A
-        ds = -((1 - s) * JA[2] + s * JB[2]) / dB[2]
-        JB = (1 - s) * JA + s * JB + np.outer(dB, ds)
-        B = A + s * dB
-        return (B, A, JB, JA) if swapped else (A, B, JA, JB)
-
     def _rows(self, context):
         """``(y (N M,), dy/dq (N M, n), active (N M,))`` for this step (vectorized over points and
         occluders)."""
         points = context.tracked_points
         N, M, n = points.n, len(self.occluders), context.nv
-        D, f, R = self._D, self._f, self._radii
-        u = points.xy * D  # (N, 2) [px, principal point left out: only differences enter]
-        Ju = points.jacobian.reshape(N, 2, n) * D[None, :, None]
+        f, R = self._f, self._radii
         cMf, J_cam = self._camera(context)
         ends, J_ends = self._end_points(context, cMf, J_cam)
-        z_clip = R + NEAR
-        behind = ends[:, :, 2] < z_clip[:, None]  # (M, 2)
-        counts = ~behind.all(axis=1)  # an occluder wholly behind the camera plane does not count
-        for j in np.flatnonzero(behind.any(axis=1) & counts):
-            ends[j, 0], ends[j, 1], J_ends[j, 0], J_ends[j, 1] = self._clip(
-                ends[j, 0], ends[j, 1], J_ends[j, 0], J_ends[j, 1], z_clip[j])
-        ends[~counts, :, 2] = 1.0  # harmless values: these pairs are masked below
         A, B, JA, JB = ends[:, 0], ends[:, 1], J_ends[:, 0], J_ends[:, 1]  # (M, 3), (M, 3, n)
-        Az, Bz = A[:, 2], B[:, 2]
-        a, b = A[:, :2] / Az[:, None] * D, B[:, :2] / Bz[:, None] * D  # (M, 2) [px]
-        Ja = (JA[:, :2] - (A[:, :2] / Az[:, None])[:, :, None] * JA[:, 2:3]) / Az[:, None, None] * D[:, None]
-        Jb = (JB[:, :2] - (B[:, :2] / Bz[:, None])[:, :, None] * JB[:, 2:3]) / Bz[:, None, None] * D[:, None]
-        ab = b - a  # (M, 2)
-        ua = u[:, None, :] - a[None]  # (N, M, 2)
-        t = _nearest_disc(ua, ab, f * R, R, 1.0 / Az, 1.0 / Bz)  # (N, M): where the union of discs is nearest
-        delta = ua - t[:, :, None] * ab[None]
-        dist = np.linalg.norm(delta, axis=2)
-        normal = np.where(dist[:, :, None] > 1e-12, delta / np.maximum(dist, 1e-12)[:, :, None], [1.0, 0.0])
-        J_closest = (1 - t)[:, :, None, None] * Ja[None] + t[:, :, None, None] * Jb[None]  # (N, M, 2, n)
-        # the disc at t: radius f R / (Z - R), 1/Z(t) = (1 - t)/A_z + t/B_z (perspective)
-        Z = 1.0 / ((1 - t) / Az + t / Bz)
-        rho = f * R / (Z - R)
-        # t minimizes y over the segment: its motion does not enter dy/dq (envelope theorem)
-        J_Z = Z[:, :, None] ** 2 * (((1 - t) / Az ** 2)[:, :, None] * JA[None, :, 2] + (t / Bz ** 2)[:, :, None] * JB[None, :, 2])
-        J_rho = (-f * R / (Z - R) ** 2)[:, :, None] * J_Z
-        y = dist - rho
-        dy = np.einsum("imk,imkn->imn", normal, Ju[:, None] - J_closest) - J_rho
-        Z_min = np.minimum(Az, Bz)
-        active = counts[None] & (Z_min - R < points.Z[:, None])
-        self._last_ends = (A, B, rho)
+        x_t = np.column_stack([points.xy, np.ones(N)])  # (N, 3): the lines of sight
+        norm_x = np.linalg.norm(x_t, axis=1)
+        r = x_t / norm_x[:, None]
+        t = _nearest_ball(r, A, B, R)  # (N, M)
+        P = A[None] + t[:, :, None] * (B - A)[None]  # (N, M, 3): the nearest ball's centre
+        q = np.einsum("imk,imk->im", P, P)
+        c = np.einsum("ik,imk->im", r, P)
+        S = np.sqrt(np.maximum(q - c * c, 0.0))  # |r x P|
+        theta = np.arctan2(S, c)
+        y = f * (theta - _cone_angle(q, R))
+        # the envelope theorem at t: d/dq of the angle to P(t) at fixed t, and of the cone's half-angle
+        turned = S > 1e-12 * np.sqrt(q)  # the line of sight not along P (else the deepest point: no direction)
+        S_safe = np.where(turned, S, 1.0)[:, :, None]
+        dF_dP = np.where(turned[:, :, None], -(r[:, None] - (c / q)[:, :, None] * P) / S_safe, 0.0)
+        outside = q > R * R
+        T = np.sqrt(np.maximum(q - R * R, 1e-300))
+        dF_dP = dF_dP + np.where(outside, R / (q * T), 0.0)[:, :, None] * P
+        L = np.sqrt(q)
+        dtheta_dx = np.where(turned[:, :, None], -(P / L[:, :, None] - np.cos(theta)[:, :, None] * r[:, None])
+                             / (norm_x[:, None, None] * S_safe / L[:, :, None]), 0.0)  # (N, M, 3): sin = S / L
+        J_xy = points.jacobian.reshape(N, 2, n)
+        J_P = (1 - t)[:, :, None, None] * JA[None] + t[:, :, None, None] * JB[None]  # (N, M, 3, n)
+        dy = f * (np.einsum("imk,ikn->imn", dtheta_dx[:, :, :2], J_xy) + np.einsum("imk,imkn->imn", dF_dP, J_P))
+        behind = np.maximum(A[:, 2], B[:, 2]) + R <= 0.0  # wholly behind the camera plane
+        active = ~behind[None] & (np.minimum(A[:, 2], B[:, 2])[None] - R < points.Z[:, None])
+        self._last_ends = (A, B, np.where(turned, S / np.maximum(L, 1e-300), 0.0), L)  # sin(theta), |P| at t
         return y.ravel(), dy.reshape(N * M, n), active.ravel()
 
     def tightening(self, context) -> np.ndarray | None:
@@ -320,28 +352,50 @@ class OcclusionLimit(Barrier):
         points = context.tracked_points
         if U is None or U.is_zero or points is None:
             return None
-        A, B, rho = self._last_ends
-        cam, D = self.camera, self._D
-        c = np.array([cam.u0, cam.v0])
-        uv = c + D * points.xy
+        A, B, sin_theta, L_star = self._last_ends
+        cam, D, fm = self.camera, self._D, self._f
+        uv = np.array([cam.u0, cam.v0]) + D * points.xy
         vbar, predicted = twist_bound(context), latency_bound(context, U, cam)
-        spread = None if predicted is None else predicted.spread
-        r_point = np.linalg.norm(U.pixel_rate_bound(cam, uv, points.Z, vbar) if spread is None else
-                                 U.rate_bound_from(U.rate_terms(cam, uv, points.Z, spread), vbar), axis=1)  # (N,)
-        e_point = np.zeros_like(r_point) if predicted is None else np.linalg.norm(predicted.error, axis=1)
-        ends = np.stack([A, B], axis=1)  # (M, 2, 3)
-        xy_e = ends[..., :2] / ends[..., 2:3]
-        uv_e, Z_e = c + D * xy_e.reshape(-1, 2), ends[..., 2].reshape(-1)
-        r_occ = np.linalg.norm(U.pixel_rate_bound(cam, uv_e, Z_e, vbar), axis=1).reshape(-1, 2).max(axis=1)  # (M,)
-        e_occ = U.occluder_image_bound(cam, xy_e.reshape(-1, 2), Z_e).reshape(-1, 2).max(axis=1)
-        # radius rho = f R / (Z - R): the focal error, and the depth moved by the extrinsics' eps
-        R, Z_near = self._radii, np.minimum(A[:, 2], B[:, 2])
-        eps = 2.0 * np.sin(0.5 * U.rotation) * np.linalg.norm(ends, axis=2).max(axis=1) + U.translation
-        gap = np.maximum(Z_near - R - eps, 1e-3)
-        e_rho = rho.max(axis=0) * (U.radius_factor() - 1.0) + U.radius_factor() * self._f * R * eps / (gap * np.maximum(Z_near - R, 1e-3))
+        f, c = U.focal, U.principal_point
+        v, w = float(np.linalg.norm(vbar[:3])), float(np.linalg.norm(vbar[3:]))
+        # the line of sight: the true one within the intrinsics' (and the latency prediction's) error
+        e_lat = np.zeros_like(uv) if predicted is None else predicted.error
+        e_point = fm * np.linalg.norm(((np.abs(points.xy) * D) * f + (c + e_lat) * (1 + f)) / D, axis=1)  # (N,)
+        terms = U.rate_terms(cam, uv, points.Z, None if predicted is None else predicted.spread)
+        r_px = U.rate_bound_from(terms, vbar)  # (N, 2) [px/s]: the pixel rate's error
+        g, _, _ = U.coefficient_intervals(cam, uv, points.Z)
+        speed = np.abs(g) @ np.abs(vbar)  # (N, 2) [px/s]: the believed pixel rate's bound
+        rate_error = np.linalg.norm(((1 + f) * r_px + f * speed) / D, axis=1)  # (N,) [1/s] of x
+        r_point = fm * rate_error
+        sight_rate = np.linalg.norm(speed / D, axis=1) + rate_error  # (N,): the true line of sight's turn rate
+        # the occluder: its position in the camera frame errs by the extrinsics only
+        M = len(self.occluders)
+        e_occ, r_occ, shift_rate = np.zeros(M), np.zeros(M), np.zeros(M)
+        if U.rotation or U.translation:
+            R = self._radii
+            Dab = B - A
+            along = np.clip(-np.einsum("mk,mk->m", A, Dab) / np.maximum(np.einsum("mk,mk->m", Dab, Dab), 1e-300), 0.0, 1.0)
+            L = np.linalg.norm(A + along[:, None] * Dab, axis=1)  # the segment's distance to the camera
+            P_max = np.maximum(np.linalg.norm(A, axis=1), np.linalg.norm(B, axis=1))
+            chord = 2.0 * np.sin(0.5 * U.rotation)
+            eps = chord * P_max + U.translation
+            near = L - eps
+            clear = near > R * (1.0 + 1e-9)
+            near, L_ok = np.where(clear, near, 2.0 * R), np.where(clear, L, 3.0 * R)
+            slope = lambda x: R / (x * np.sqrt(x * x - R * R))  # noqa: E731  |d asin(R/x)/dx|
+            e_occ = np.where(clear, fm * (np.arcsin(np.minimum(eps / L_ok, 1.0)) + np.arcsin(R / near)
+                                          - np.arcsin(R / L_ok)), UNBOUNDED_PX)
+            shift_rate = chord * (v + w * (P_max + eps)) + U.translation * w + w * eps  # |dP'/dt - dP/dt|
+            r_occ = np.where(clear, fm * ((1.0 / L_ok + slope(L_ok)) * shift_rate + (slope(near) - slope(L_ok)) * v),
+                             UNBOUNDED_PX)
+        # the angle's gradient at the truth differs from the belief's: its direction turns by at most
+        # 2 (angle errors) / sin(theta), at the lines of sight's and the occluder direction's turn rates
+        turn = (e_point[:, None] + e_occ[None, :]) / fm * 2.0 / np.maximum(sin_theta, 1e-3)
+        occluder_turn = (v + w * L_star + shift_rate[None, :]) / np.maximum(L_star, 1e-300)
+        r_grad = fm * turn * (sight_rate[:, None] + occluder_turn)
         k = context.dt / self._gain
-        b = (e_point + k * r_point)[:, None] + (e_occ + e_rho + k * r_occ)[None, :]
-        return b.ravel()
+        b = (e_point + k * r_point)[:, None] + (e_occ + k * r_occ)[None, :] + k * r_grad
+        return np.minimum(b, UNBOUNDED_PX).ravel()
 
     def barrier_rows(self, context):
         """``(d, dd/dq, margin or -inf, inf)``: pairs that do not count get an open interval."""
