@@ -208,3 +208,20 @@ def test_a_second_level_the_solver_does_not_solve_is_reported():
     assert law.step(task, robot, robot.q_home).level2_failure is not None
     law.priorities = "weighted"
     assert law.step(task, robot, robot.q_home).level2_failure is None
+
+
+@pytest.mark.parametrize("focal, certified", [(0.4, False), (0.05, True)])
+def test_a_capped_tightening_is_not_certified(focal, certified):
+    # the field of view caps a tightening at half the image interval (the rows then collapse to the
+    # image centre and no longer enforce the stated uncertainty) while the step read certified
+    robot = qs.Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
+    cam = qs.PinholeCamera()
+    U = qs.Uncertainty(focal=focal, principal_point=10.0, depth=0.5, rotation=0.1, translation=0.02)
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint(0.0, 0.0, 0.3), qs.ImagePoint(0.01, 0.0, 0.3))
+    law = qs.QPLaw(gain=1.0, dt=0.1, limits=[qs.JointVelocityLimit(robot),
+                                            qs.FieldOfViewLimit(cam, margin=20.0, gain=0.2, uncertainty=U)])
+    step = law.step(task, robot, robot.q_home)
+    assert step.status == "optimal"
+    assert step.prediction.certified is certified
+    assert ("not certified: a tightening exceeded its row's room" in step.prediction.status) is not certified

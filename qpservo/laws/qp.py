@@ -39,6 +39,7 @@ from ..qp.objectives.base import Objective, as_weight
 from ..qp.objectives.damping import DampingObjective
 from ..qp.objectives.visual import VisualObjective
 from ..qp.prediction import (
+    CAPPED,
     DISPLACEMENT,
     TWIST_BOUND,
     WIDENING,
@@ -532,8 +533,15 @@ class QPLaw:
 
     def _certify(self, ctx: StepContext, report: PredictionReport, result: SolverResult) -> None:
         """``report.certified``: the command's camera twist is within the bound the uncertain rows were
-        tightened for (they enforce it as hard rows; a relaxed step may exceed it)."""
-        if result.found:
+        tightened for (they enforce it as hard rows; a relaxed step may exceed it), and every
+        tightening was applied whole (not where a limit capped it: ``CAPPED``, said in ``status``)."""
+        if ctx.memo.get(CAPPED):
+            why = ("not certified: a tightening exceeded its row's room (a field of view's above half the "
+                   "image interval, an occlusion pair nearer the margin than it), so those rows do not "
+                   "enforce the stated uncertainty")
+            report.certified = False
+            report.status = why if report.status == "nominal" else f"{report.status}; {why}"
+        elif result.found:
             v, bound, dt = np.abs(ctx.camera_jacobian @ result.x[:ctx.nv]), twist_bound(ctx), ctx.dt
             # the rows (a barrier's: dt J_c q_dot within +-dt vbar) hold to the solver's tolerance,
             # relative to 1 + |side| as every answer is checked
