@@ -301,31 +301,6 @@ class Uncertainty:
         (6,) [m/s, rad/s] (module docstring)."""
         return self.rate_bound_from(self.rate_terms(camera, uv, Z), twist_bound)
 
-    def occluder_image_bound(self, camera, xy, Z, Z_far=None) -> np.ndarray:
-        r"""Bound (M,) [px] on the error of the believed image of occluder points at normalized
-        coordinates ``xy`` (M, 2) [-], depths ``Z`` (M,) [m] in the believed camera (positions known in
-        the robot or world frame): the focal error moves :math:`p x` by at most
-        :math:`p\,|x| \max(1 - 1/(1+f),\ 1/(1-f) - 1)` per axis, the principal point by c, and the
-        extrinsics move the point in the camera frame by at most :math:`\epsilon = 2\sin(r/2)\|P\| + t`,
-        hence its image by at most :math:`p'\,\epsilon (1 + \|x\|) / (Z - \epsilon)` (first order,
-        :math:`Z > \epsilon`); the norm of the two axes' bounds."""
-        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-        Z = np.asarray(Z, dtype=float).reshape(-1)
-        f, c = self.focal, self.principal_point
-        rel = max(1.0 - 1.0 / (1.0 + f), 1.0 / (1.0 - f) - 1.0)
-        p = np.array([camera.px, camera.py], dtype=float)
-        per_axis = p * np.abs(xy) * rel + c
-        if self.rotation or self.translation:
-            P = np.linalg.norm(np.column_stack([xy * Z[:, None], Z]), axis=1)
-            eps = 2.0 * math.sin(0.5 * self.rotation) * P + self.translation
-            gap = np.maximum(Z - eps, 1e-3)
-            per_axis = per_axis + (p / (1.0 - f))[None] * (eps * (1.0 + np.linalg.norm(xy, axis=1)) / gap)[:, None]
-        return np.linalg.norm(per_axis, axis=1)
-
-    def radius_factor(self) -> float:
-        """Largest ratio of the true to the believed image radius of an occluder (focal error only)."""
-        return 1.0 / (1.0 - self.focal)
-
 
 @compiled
 def _imul(a0, a1, b0, b1):

@@ -61,8 +61,9 @@ def test_self_occlusion_rows_keep_the_shoulder_out_of_the_way():
     assert guarded.occluded_steps == 0 and guarded.converged
     assert guarded.fov_violations == 0 and guarded.joint_violations == 0
     assert set(guarded.statuses) == {"optimal"}
-    # [rad/s] per step: the distance to an occluder's image (the union of its discs) has a kink where its
-    # nearest disc jumps along the link; one step here (1.74 rad/s), every other below 0.6
+    # [rad/s] per step: the angle to a link's silhouette cone has a kink where its nearest point jumps
+    # along the link; its largest step is 0.85 rad/s (1.74 with the disc model before), the others
+    # below 0.6
     assert guarded.max_command_jump < 2.0
     jumps = np.abs(np.diff(np.asarray(rec.q_dot_cmd), axis=0)).max(axis=1)
     assert np.sum(jumps > 0.6) <= 1

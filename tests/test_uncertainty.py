@@ -54,7 +54,6 @@ def test_a_widening_never_narrows_a_stated_bound(factor):
     from qpservo.uncertainty import MAX_RELATIVE
 
     uv, Z, vbar = np.array([[500.0, 400.0], [100.0, 60.0]]), np.array([0.6, 1.5]), np.full(6, 0.3)
-    xy = np.array([[0.3, 0.2], [-0.1, 0.05]])
     for relative in (0.0, 0.1, 0.5, 0.85, 0.9, 0.95, 0.999):
         for rotation in (0.0, 0.3, 2.0, math.pi):
             u = Uncertainty(focal=relative, principal_point=5.0, depth=relative, rotation=rotation,
@@ -67,8 +66,6 @@ def test_a_widening_never_narrows_a_stated_bound(factor):
             assert (w.principal_point, w.translation) == pytest.approx((5.0 * factor, 0.01 * factor))
             # so the bounds the tightened rows use never shrink either
             assert np.all(w.pixel_rate_bound(CAMERA, uv, Z, vbar) >= u.pixel_rate_bound(CAMERA, uv, Z, vbar))
-            assert np.all(w.occluder_image_bound(CAMERA, xy, Z) >= u.occluder_image_bound(CAMERA, xy, Z))
-            assert w.radius_factor() >= u.radius_factor()
     with pytest.raises(InvalidValueError, match="widening"):
         Uncertainty(focal=0.95).widened(float("nan"))
 
@@ -125,25 +122,6 @@ def test_sampled_truths_never_exceed_the_pixel_rate_bound(u):
         worst = np.maximum(worst, error)
     assert np.all(worst <= bound * (1 + 1e-9) + 1e-9)
     # and the bound is not vacuous: sampled truths reach a good part of it
-    assert worst.max() >= 0.25 * bound.max()
-
-
-def test_occluder_image_bound_holds_for_sampled_truths():
-    u = Uncertainty(focal=0.2, principal_point=10.0, rotation=math.radians(5), translation=0.02)
-    rng = np.random.default_rng(5)
-    P = np.column_stack([rng.uniform(-0.2, 0.2, (20, 2)), rng.uniform(0.4, 1.2, 20)])  # believed, camera frame
-    xy, Z = P[:, :2] / P[:, 2:], P[:, 2]
-    bound = u.occluder_image_bound(CAMERA, xy, Z)
-    believed = np.column_stack([CAMERA.u0 + CAMERA.px * xy[:, 0], CAMERA.v0 + CAMERA.py * xy[:, 1]])
-    worst = np.zeros(20)
-    for _ in range(300):
-        true, _, _ = _sample_truth(rng, u, CAMERA, 20)
-        R = _random_rotation(rng, u.rotation)
-        t = rng.normal(size=3)
-        Pt = P @ R.T + t / np.linalg.norm(t) * rng.uniform(0, u.translation)
-        uv = np.column_stack([true["u0"] + true["px"] * Pt[:, 0] / Pt[:, 2], true["v0"] + true["py"] * Pt[:, 1] / Pt[:, 2]])
-        worst = np.maximum(worst, np.linalg.norm(uv - believed, axis=1))
-    assert np.all(worst <= bound)
     assert worst.max() >= 0.25 * bound.max()
 
 
