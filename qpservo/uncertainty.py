@@ -302,6 +302,14 @@ class Uncertainty:
         return self.rate_bound_from(self.rate_terms(camera, uv, Z), twist_bound)
 
 
+def as_uncertainty(value) -> Uncertainty | None:
+    """``value`` when it is an :class:`Uncertainty` or ``None`` (a limit's ``uncertainty`` setting);
+    :class:`~qpservo.errors.InvalidValueError` otherwise."""
+    if value is not None and not isinstance(value, Uncertainty):
+        raise InvalidValueError(f"uncertainty must be a qpservo.Uncertainty or None, got {type(value).__name__}")
+    return value
+
+
 @compiled
 def _imul(a0, a1, b0, b1):
     """The interval product [a0, a1] [b0, b1] (lo, hi)."""

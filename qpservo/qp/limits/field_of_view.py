@@ -24,8 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..._compiled import compiled
-from ...errors import InvalidValueError
-from ...uncertainty import Uncertainty
+from ...uncertainty import Uncertainty, as_uncertainty
 from ..prediction import (
     CAPPED,
     latency_bound,
@@ -162,9 +161,7 @@ class FieldOfViewLimit(Barrier):
 
     @uncertainty.setter
     def uncertainty(self, value) -> None:
-        if value is not None and not isinstance(value, Uncertainty):
-            raise InvalidValueError(f"uncertainty must be a qpservo.Uncertainty or None, got {type(value).__name__}")
-        self._uncertainty = value
+        self._uncertainty = as_uncertainty(value)
 
     def tightening(self, context) -> np.ndarray | None:
         r"""Per-row tightening :math:`b = e + dt\,\bar r/\gamma` (2N,) [px] of this step (module

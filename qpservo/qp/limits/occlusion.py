@@ -70,7 +70,7 @@ import numpy as np
 from ..._validation import as_finite, positive_number
 from ...errors import InvalidValueError
 from ...spatial import inverse
-from ...uncertainty import UNBOUNDED_PX, Uncertainty
+from ...uncertainty import UNBOUNDED_PX, Uncertainty, as_uncertainty
 from ..prediction import CAPPED, latency_bound, twist_bound, widened_uncertainty
 from .barrier import Barrier
 from .field_of_view import twist_rows
@@ -244,9 +244,7 @@ class OcclusionLimit(Barrier):
 
     @uncertainty.setter
     def uncertainty(self, value) -> None:
-        if value is not None and not isinstance(value, Uncertainty):
-            raise InvalidValueError(f"uncertainty must be a qpservo.Uncertainty or None, got {type(value).__name__}")
-        self._uncertainty = value
+        self._uncertainty = as_uncertainty(value)
 
     @property
     def occluders(self) -> tuple:
