@@ -277,12 +277,17 @@ def test_osqp_polishes_a_solution_with_an_active_set():
 
 
 def test_osqp_active_set_rule():
-    rows, lower, upper = np.eye(2), -np.ones(2), np.ones(2)
-    assert not _has_active_set(rows, lower, upper, np.array([0.1, -0.1]), np.zeros(2))
-    assert _has_active_set(rows, lower, upper, np.array([1.0, -0.1]), np.array([0.5, 0.0]))  # upper side
-    assert _has_active_set(rows, lower, upper, np.array([0.1, -1.0]), np.array([0.0, -0.5]))  # lower side
-    assert _has_active_set(rows, np.array([-1.0, 0.3]), np.array([1.0, 0.3]), np.array([0.1, 0.3]),
+    """OSQP's rule on ``[rows; I]``: ``rows`` the block of G and A (k, nx), then the bounds of x."""
+    none, lower, upper = np.zeros((0, 2)), -np.ones(2), np.ones(2)  # bounds only
+    assert not _has_active_set(none, lower, upper, np.array([0.1, -0.1]), np.zeros(2))
+    assert _has_active_set(none, lower, upper, np.array([1.0, -0.1]), np.array([0.5, 0.0]))  # upper side
+    assert _has_active_set(none, lower, upper, np.array([0.1, -1.0]), np.array([0.0, -0.5]))  # lower side
+    assert _has_active_set(none, np.array([-1.0, 0.3]), np.array([1.0, 0.3]), np.array([0.1, 0.3]),
                            np.zeros(2))  # an equality row is always active
+    row = np.array([[1.0, 1.0]])  # x0 + x1 <= 1, free bounds
+    sides = (np.array([-np.inf, -np.inf, -np.inf]), np.array([1.0, np.inf, np.inf]))
+    assert not _has_active_set(row, *sides, np.array([0.2, 0.3]), np.zeros(3))
+    assert _has_active_set(row, *sides, np.array([0.5, 0.5]), np.array([0.5, 0.0, 0.0]))
 
 
 def test_osqp_without_polishing_stays_quiet(capfd):

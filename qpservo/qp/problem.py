@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._compiled import compiled
+from .._validation import all_finite
+from ..errors import InvalidShapeError, InvalidValueError, NonFiniteError
 
 
 @dataclass(frozen=True)
@@ -44,6 +46,20 @@ class QPProblem:
         nv: number of joint velocities n (the first n variables).
         rows: one :class:`RowBlock` per limit with rows in ``G``.
         box_parts: ``(limit, lower (n,), upper (n,))`` [rad/s] of each hard box limit merged into lb/ub.
+
+    Lists are taken as float arrays, arrays as they are (a solve reads their values of the moment).
+
+    Raises:
+        InvalidShapeError: the arrays' shapes do not agree (c gives nx, G's rows m, A's rows p).
+        NonFiniteError: NaN or infinity in H, c, G, A or b, NaN in a side or a bound (``+-inf`` there
+            means no side).
+        InvalidValueError: non-numeric data; H not symmetric (to :data:`SYMMETRY_TOLERANCE`) or with a
+            negative diagonal entry (a cheap necessary condition of convexity, not a proof).
+
+    A problem over its owner's buffer (:attr:`stacked`, the law's assembly) gets its shapes checked
+    only: the owner checks the values it writes there at every step (so the problem of a step whose
+    data were not finite can still be read). The adapters check the values again at every solve
+    (:func:`~qpservo.qp.solvers.base.refused_data`; DAQP its sides, in its answer's copy).
     """
 
     H: np.ndarray
@@ -64,10 +80,70 @@ class QPProblem:
     stacked: tuple | None = None
 
     def __post_init__(self):
+        fields = self.__dict__
+        for name in _ARRAY_FIELDS:  # lists as float arrays; arrays as they are (read at every solve)
+            value = fields[name]
+            if not isinstance(value, np.ndarray) or value.dtype.kind not in "fiu":
+                if value is not None or name != "h_lower":
+                    object.__setattr__(self, name, _float_array(name, value))
         if self.h_lower is None:
-            self.h_lower = np.full(self.h.shape[0], -np.inf)
+            object.__setattr__(self, "h_lower", np.full(self.h.shape[:1], -np.inf))
+        self._check_shapes()
         if self.stacked is not None and not _holds(self):  # e.g. dataclasses.replace with new bounds
             self.stacked = None
+        if self.stacked is None:  # an owner's buffer (the law's assembly) holds its values and checks them
+            why = self.bad_data()
+            if why is not None:
+                raise NonFiniteError(f"QPProblem {why}")
+            self._check_cost()
+
+    def _check_shapes(self) -> None:
+        """Raise :class:`~qpservo.errors.InvalidShapeError` unless the arrays agree: c (nx,), H (nx, nx),
+        G (m, nx), h and h_lower (m,), A (p, nx), b (p,), lb and ub (nx,), 0 <= nv <= nx."""
+        c, G, A = self.c, self.G, self.A
+        if c.ndim != 1:
+            raise InvalidShapeError(f"QPProblem c must have shape (nx,), got {c.shape}")
+        nx = c.shape[0]
+        for name, size, got in (("G", "m", G.shape), ("A", "p", A.shape)):
+            if len(got) != 2 or got[1] != nx:
+                raise InvalidShapeError(f"QPProblem {name} must have shape ({size}, nx) with nx = {nx} (c's "
+                                        f"length), got {got}")
+        m, p, vector = G.shape[0], A.shape[0], (nx,)
+        if (self.H.shape != (nx, nx) or self.h.shape != (m,) or self.h_lower.shape != (m,) or self.b.shape != (p,)
+                or self.lb.shape != vector or self.ub.shape != vector):
+            for name, shape, what in (("H", (nx, nx), "(nx, nx)"), ("h", (m,), "(m,)"), ("h_lower", (m,), "(m,)"),
+                                      ("b", (p,), "(p,)"), ("lb", vector, "(nx,)"), ("ub", vector, "(nx,)")):
+                got = getattr(self, name).shape
+                if got != shape:
+                    raise InvalidShapeError(f"QPProblem {name} must have shape {what} = {shape} with nx = {nx} "
+                                            f"(c's length), m = {m} (G's rows), p = {p} (A's rows), got {got}")
+        if not (isinstance(self.nv, (int, np.integer)) and 0 <= self.nv <= nx):
+            raise InvalidShapeError(f"QPProblem nv (the number of joint velocities) must be an integer in [0, "
+                                    f"{nx}], got {self.nv!r}")
+
+    def bad_data(self) -> str | None:
+        """What makes the numbers unusable (``None`` when nothing does): a NaN or an infinity in H, c,
+        G, A or b, or a NaN in a side or a bound (``h``, ``h_lower``, ``lb``, ``ub``: +-inf there means
+        no side). One compiled pass per array."""
+        for name in ("H", "c", "G", "A", "b"):
+            if not all_finite(getattr(self, name)):
+                return f"{name} must be finite (no NaN or infinity)"
+        for name in ("h", "h_lower", "lb", "ub"):
+            if _has_nan(getattr(self, name)):
+                return f"{name} must not hold NaN (+-inf means no side)"
+        return None
+
+    def _check_cost(self) -> None:
+        """Raise :class:`~qpservo.errors.InvalidValueError` for an H that is not symmetric (to 1e-9 of
+        its largest entry) or has a negative diagonal entry (so is not positive semidefinite): checks
+        of O(nx^2), not a proof of convexity."""
+        asymmetry, scale, diagonal = _cost_defects(np.ascontiguousarray(self.H, dtype=float))
+        if asymmetry > SYMMETRY_TOLERANCE * max(1.0, scale):
+            raise InvalidValueError(f"QPProblem H must be symmetric, got max |H - H^T| = {asymmetry:.3g} "
+                                    f"(largest |H| entry {scale:.3g})")
+        if diagonal < 0.0:
+            raise InvalidValueError(f"QPProblem H must be positive semidefinite, got a negative diagonal entry "
+                                    f"{diagonal:.3g}")
 
     def __setattr__(self, name, value):
         object.__setattr__(self, name, value)
@@ -105,6 +181,23 @@ class QPProblem:
         up = np.isfinite(self.h)
         return (np.vstack([self.G[up], -self.G[low]]),
                 np.concatenate([self.h[up], -self.h_lower[low]]))
+
+    def equal_sided(self) -> np.ndarray:
+        """(m,) bool: the rows whose two sides are one finite number (``h_lower == h``), equalities
+        written as rows."""
+        return (self.h_lower == self.h) & np.isfinite(self.h)
+
+    def one_sided_with_equalities(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(G1, h1, A1, b1)``: :meth:`one_sided` of the rows that are not :meth:`equal_sided`, and the
+        equalities ``A1 x = b1``: ``A x = b`` then the equal-sided rows (an equality as two opposite
+        inequalities is degenerate for an active-set method: quadprog fails on such problems)."""
+        eq = self.equal_sided()
+        if not eq.any():
+            G1, h1 = self.one_sided()
+            return G1, h1, self.A, self.b
+        low, up = np.isfinite(self.h_lower) & ~eq, np.isfinite(self.h) & ~eq
+        return (np.vstack([self.G[up], -self.G[low]]), np.concatenate([self.h[up], -self.h_lower[low]]),
+                np.vstack([self.A, self.G[eq]]), np.concatenate([self.b, self.h[eq]]))
 
     def objective(self, x) -> float:
         """Cost ``1/2 x^T H x + c^T x`` at x."""
@@ -243,6 +336,55 @@ def _scaled_residuals(H, c, G, h, h_lower, A, b, lb, ub, x, z, y, z_box):
 
 #: The fields :attr:`QPProblem.stacked` holds (assigning one drops it).
 _STACKED_FIELDS = frozenset(("G", "h", "A", "b", "lb", "ub", "h_lower"))
+#: The array fields of a :class:`QPProblem`.
+_ARRAY_FIELDS = ("H", "c", "G", "h", "A", "b", "lb", "ub", "h_lower")
+_FLOAT = np.dtype(float)
+
+#: Largest ``|H - H^T|`` relative to ``max(1, max |H|)`` a :class:`QPProblem` accepts.
+SYMMETRY_TOLERANCE = 1e-9
+
+
+def _float_array(name: str, value) -> np.ndarray:
+    """A list (or other sequence) of real numbers as a float array."""
+    if isinstance(value, np.ndarray) and value.dtype.kind != "O":  # booleans (True is not 1.0), complex, text
+        raise InvalidValueError(f"QPProblem {name} must hold real numbers, got dtype {value.dtype}")
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidValueError(f"QPProblem {name} must be an array of real numbers, got {type(value).__name__} "
+                                f"({exc})") from None
+    return arr
+
+
+@compiled
+def _nan_entries(arr) -> bool:
+    for value in arr.flat:
+        if value != value:
+            return True
+    return False
+
+
+def _has_nan(arr: np.ndarray) -> bool:
+    """Whether the array holds a NaN (one compiled pass for a C-contiguous float64 array)."""
+    if not arr.size or arr.dtype.kind != "f":
+        return False
+    if arr.dtype == _FLOAT and arr.flags.c_contiguous:
+        return _nan_entries(arr)
+    return bool(np.isnan(arr).any())
+
+
+@compiled
+def _cost_defects(H) -> tuple[float, float, float]:
+    """``(max |H - H^T|, max |H|, smallest diagonal entry)`` of a finite square matrix."""
+    n = H.shape[0]
+    asymmetry, scale, diagonal = 0.0, 0.0, np.inf
+    for i in range(n):
+        diagonal = min(diagonal, H[i, i])
+        for j in range(n):
+            scale = max(scale, abs(H[i, j]))
+            if j > i:
+                asymmetry = max(asymmetry, abs(H[i, j] - H[j, i]))
+    return asymmetry, scale, diagonal
 
 
 def _address(a: np.ndarray) -> int:

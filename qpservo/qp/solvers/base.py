@@ -5,12 +5,14 @@ backend's own text beside it (``SolverResult.raw_status``: ``'QPSolverOutput.PRO
 ``'solved'``, DAQP's exit flag, ...):
 
 - ``"optimal"``: a solution (DAQP's soft optimum and OSQP's "solved inaccurate" included);
-- ``"infeasible"``: the backend proved the constraints inconsistent (primal infeasible);
+- ``"infeasible"``: the backend proved the constraints inconsistent (primal infeasible), or a lower
+  side is above its upper side (:func:`refused_data`: not sent to the backend);
 - ``"iteration_limit"``: stopped by its iteration or time limit;
 - ``"numerical_error"``: cycling, dual infeasible (unbounded), non-convex, a backend exception, or a
   reported solution that fails its check (its constraints, or for the qpsolvers adapter its scaled KKT
   residuals: ``"inaccurate"`` in ``raw_status``);
-- ``"non_finite"``: NaN or infinity in the problem data or in the returned solution;
+- ``"non_finite"``: NaN or infinity in the problem data (H, c, G, A, b), NaN in a side or a bound
+  (``+-inf`` there means no side), or NaN or infinity in the returned solution;
 - ``"failed"``: no solution and the backend did not say why (qpsolvers' generic path).
 
 Multipliers follow qpsolvers' convention: ``z >= 0`` for ``G x <= h``, ``y`` for ``A x = b``,
@@ -145,6 +147,51 @@ def checked_result(result: SolverResult, problem: QPProblem) -> SolverResult:
         result.found, result.x, result.status = False, None, "numerical_error"
         result.raw_status += f" (but its solution violates the constraints by {violation:.3g}, relative)"
     return result
+
+
+def refused_data(problem: QPProblem, backend: str) -> SolverResult | None:
+    """The failed result of a problem not worth sending to ``backend``, ``None`` when it is:
+
+    - status ``"non_finite"``: NaN or infinity in H, c, G, A or b, or NaN in a side or a bound
+      (:meth:`QPProblem.bad_data <qpservo.qp.problem.QPProblem.bad_data>`; a NaN side is not an absent
+      side, whatever a backend makes of it);
+    - status ``"infeasible"``: a lower side above its upper side (``lb > ub`` or ``h_lower > h``): the
+      constraints are inconsistent (OSQP refuses such data, ProxQP iterates to its limit on them).
+
+    A :class:`QPProblem` refuses such data when it is built; this catches what was written into its
+    arrays since (a few compiled passes over the data)."""
+    why = problem.bad_data()
+    if why is not None:
+        return SolverResult(None, False, "non_finite", raw_status=f"non-finite problem data: {why}; not sent to "
+                            f"{backend}")
+    for what, lower, upper in (("bound of x", problem.lb, problem.ub), ("row", problem.h_lower, problem.h)):
+        crossed = lower > upper
+        if crossed.any():
+            i = int(np.flatnonzero(crossed)[0])
+            where = f"bound of x[{i}]" if what == "bound of x" else f"row {i}"
+            return SolverResult(None, False, "infeasible", raw_status=f"lower side above upper side at {where} "
+                                f"({lower[i]:.6g} > {upper[i]:.6g}), not sent to {backend}")
+    return None
+
+
+def cost_scale(problem: QPProblem) -> float:
+    """``1 / max(1, max |H|)`` for a problem with slack variables (``nx > nv``: soft rows), else 1.
+
+    The ProxQP and OSQP adapters solve a relaxed problem once more on its cost multiplied by this
+    factor when it stopped at their iteration limit (the qpsolvers adapter with those backends when
+    qpsolvers found nothing; the multipliers scaled back, OSQP's ``eps_abs`` scaled too). With the slacks weighted 1e4
+    (objectives of 1e5 to 1e8) their absolute tolerances on the dual residual can be out of reach:
+    on 32 random Panda states where DAQP relaxes, the law stopped safely with ProxQP on 28 (3
+    commands DAQP's), with the retry on 1 (30 DAQP's); with OSQP (its identity block sparse) on 4 (26
+    DAQP's), with the retry on 1 (31 DAQP's; unscaled, that one needs 42,375 iterations).
+
+    Not scaled first: on a soft problem with nothing active (its smallest curvatures, along the
+    task's near null space, shrink by max |H| too) OSQP's command came 4.5e-2 from DAQP's (2.9e-10
+    unscaled) and ProxQP stopped at its iteration limit; and a problem without slacks keeps its cost
+    (scaled, ProxQP's command was 2.7e-7 from the classic law's with max |H| = 256, 6e-10 unscaled)."""
+    if problem.nx == problem.nv:
+        return 1.0
+    return 1.0 / max(1.0, float(np.max(np.abs(problem.H), initial=0.0)))
 
 
 def exception_result(exc: BaseException) -> SolverResult:

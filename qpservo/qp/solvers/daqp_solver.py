@@ -170,7 +170,8 @@ def _addresses(H, c, A, upper, lower, sense, out):
 
 @compiled
 def _copy_finite(source, out, n) -> bool:
-    """``out[:] = source`` (one pass) and whether ``source[:n]`` (x) is finite."""
+    """``out[:] = source`` (one pass) and whether ``source[:n]`` (x) is finite (the adapter's check
+    before :func:`_copy_checked`; tests/test_compiled.py still compares it with its plain version)."""
     finite = True
     for i in range(source.shape[0]):
         v = source[i]
@@ -178,6 +179,28 @@ def _copy_finite(source, out, n) -> bool:
         if i < n and not (abs(v) < np.inf):  # a NaN fails the comparison
             finite = False
     return finite
+
+
+#: What :func:`_copy_checked` found: nothing wrong, a non-finite x, a NaN in a side or a bound.
+_FINE, _NON_FINITE_X, _NAN_SIDE = 0, 1, 2
+
+
+@compiled
+def _copy_checked(source, out, upper, lower) -> int:
+    """``out[:] = source`` (one pass; ``source``: x (n,) then lam (n + rows,), the sides ``upper`` and
+    ``lower`` (n + rows,)), then :data:`_NAN_SIDE` when ``upper`` or ``lower`` holds a NaN (DAQP reads a
+    NaN side as no side), :data:`_NON_FINITE_X` when x is not finite, else :data:`_FINE`."""
+    n = source.shape[0] - upper.shape[0]
+    code = _FINE
+    for i in range(source.shape[0]):
+        v = source[i]
+        out[i] = v
+        if i < n and not (abs(v) < np.inf):  # a NaN fails the comparison
+            code = _NON_FINITE_X
+    for i in range(upper.shape[0]):
+        if upper[i] != upper[i] or lower[i] != lower[i]:
+            return _NAN_SIDE
+    return code
 
 
 def _c_array(a: np.ndarray) -> np.ndarray:
@@ -244,15 +267,18 @@ class DaqpSolver(Solver):
             if (bound is None or bound[0] is not H or bound[1] is not c or bound[2] is not A
                     or bound[3] is not upper or bound[4] is not lower):
                 self._bind_problem(problem, H, c, A, upper, lower)
-            exitflag, iterations, x, lam, finite = self._call()
-            if exitflag in _SOFT_RETRIED and problem.nx > problem.nv and "eps_prox" not in self.settings:
-                exitflag, iterations, x, lam, finite = self._retry_with_prox()
+            exitflag, iterations, x, lam, code = self._call()
+            if (exitflag in _SOFT_RETRIED and problem.nx > problem.nv and "eps_prox" not in self.settings
+                    and code != _NAN_SIDE):
+                exitflag, iterations, x, lam, code = self._retry_with_prox()
         except SOLVER_FAILURES as exc:
             self.reset()
             return exception_result(exc)
         status, raw = _EXIT.get(exitflag) or ("numerical_error", f"exitflag {exitflag}")
-        if exitflag < 1 or not finite:
-            if exitflag >= 1:
+        if exitflag < 1 or code:
+            if code == _NAN_SIDE:  # whatever DAQP made of it: a NaN side is not an absent side
+                status, raw = "non_finite", f"NaN in a side or a bound (DAQP: {raw})"
+            elif exitflag >= 1:
                 status, raw = "non_finite", f"{raw} (non-finite solution)"
             self.reset()  # nothing of a failed solve is kept
             # DAQP leaves x and lam unwritten when it finds no solution
@@ -290,7 +316,8 @@ class DaqpSolver(Solver):
             problem.A = pA if rows else None
             problem.sense, problem.break_points, problem.nh, problem.problem_type = ps, None, 0, 0
             result.x, result.lam = po, po + nx * out.itemsize
-        self._out, self._nx = out, nx  # with self._arrays and self._sense: every array the structs point at
+        self._out, self._nx, self._size = out, nx, out.shape[0]  # with self._arrays and self._sense: every array the structs point at
+        self._upper, self._lower = arrays[3], arrays[4]  # the sides DAQP reads, checked for NaN at every solve
         # A converted copy holds the values of this call only: bind again next time.
         reusable = all(a is b for a, b in zip(arrays, given))
         self._bound = given if reusable else None
@@ -306,16 +333,20 @@ class DaqpSolver(Solver):
             settings.eps_prox = default
 
     def _call_python(self, **extra):
-        """``(exitflag, iterations, x, lam, x is finite)`` of ``daqp.solve`` on the bound arrays."""
+        """``(exitflag, iterations, x, lam, check)`` of ``daqp.solve`` on the bound arrays (``check`` as
+        :func:`_copy_checked`'s)."""
         x, _, exitflag, info = daqp.solve(*self._arrays, self._sense, **{**self.settings, **extra})
-        return exitflag, info["iterations"], x, info["lam"], exitflag < 1 or all_finite(x)
+        upper, lower = self._arrays[3:]
+        code = (_NAN_SIDE if np.isnan(upper).any() or np.isnan(lower).any()
+                else _FINE if exitflag < 1 or all_finite(x) else _NON_FINITE_X)
+        return exitflag, info["iterations"], x, info["lam"], code
 
     def _call_c(self, **_):
-        """``(exitflag, iterations, x, lam, x is finite)`` of ``daqp_quadprog`` on the bound structs
-        (their settings struct as it is: a retry sets its field)."""
+        """``(exitflag, iterations, x, lam, check)`` of ``daqp_quadprog`` on the bound structs (their
+        settings struct as it is: a retry sets its field; ``check`` as :func:`_copy_checked`'s)."""
         result = self._result
         result.iter = 0  # not written when DAQP's setup fails
         self._quadprog(*self._refs)
-        nx, out = self._nx, np.empty(self._out.shape[0])  # the caller may keep x and lam past the next solve
-        finite = _copy_finite(self._out, out, nx)
-        return result.exitflag, result.iter, out[:nx], out[nx:], finite
+        nx, out = self._nx, np.empty(self._size)  # the caller may keep x and lam past the next solve
+        code = _copy_checked(self._out, out, self._upper, self._lower)
+        return result.exitflag, result.iter, out[:nx], out[nx:], code
