@@ -28,7 +28,7 @@ from qpservo.qp.objectives.forward_speed import add_forward_speed
 from qpservo.qp.objectives.linear import add_linear
 from qpservo.qp.objectives.posture import add_posture
 from qpservo.qp.objectives.visual import add_tracking
-from qpservo.qp.solvers.daqp_solver import _copy_finite
+from qpservo.qp.solvers.daqp_solver import _copy_checked
 
 RNG = np.random.default_rng(11)
 
@@ -90,8 +90,12 @@ CASES = {
                                         RNG.uniform(0, 2, 2), RNG.normal(size=2), False)),
     "add_forward_speed": (add_forward_speed, lambda: (RNG.normal(size=(3, 3)), RNG.normal(size=3), 0.5, 0.2)),
     "wheel_rows": (wheel_rows, lambda: (RNG.normal(size=(2, 3)), np.zeros(2), np.zeros(2), RNG.normal(size=(2, 2)), 10.0)),
-    "copy and check DAQP's answer": (_copy_finite, lambda: (np.r_[RNG.normal(size=7), np.inf], np.zeros(8), 7)),
-    "copy and check, a NaN in x": (_copy_finite, lambda: (np.r_[RNG.normal(size=6), np.nan, 1.0], np.zeros(8), 7)),
+    "copy and check DAQP's answer": (_copy_checked, lambda: (np.r_[RNG.normal(size=7), np.inf], np.zeros(8),
+                                                             np.r_[np.ones(2), np.inf], -np.ones(3))),
+    "copy and check, a NaN in x": (_copy_checked, lambda: (np.r_[RNG.normal(size=4), np.nan, 1.0, 2.0], np.zeros(7),
+                                                           np.ones(3), -np.ones(3))),
+    "copy and check, a NaN side": (_copy_checked, lambda: (RNG.normal(size=7), np.zeros(7), np.r_[1.0, np.nan, 1.0],
+                                                           -np.ones(3))),
     "fill_second_level": (fill_second_level, lambda: (np.zeros((9, 9)), np.zeros(9), np.zeros((6, 9)), np.zeros(15),
                                                       np.zeros(15), RNG.normal(size=(9, 9)), RNG.normal(size=9),
                                                       RNG.normal(size=13), RNG.normal(size=13), RNG.normal(size=(4, 9)),

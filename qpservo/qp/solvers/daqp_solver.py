@@ -168,19 +168,6 @@ def _addresses(H, c, A, upper, lower, sense, out):
             sense.ctypes.data, out.ctypes.data)
 
 
-@compiled
-def _copy_finite(source, out, n) -> bool:
-    """``out[:] = source`` (one pass) and whether ``source[:n]`` (x) is finite (the adapter's check
-    before :func:`_copy_checked`; tests/test_compiled.py still compares it with its plain version)."""
-    finite = True
-    for i in range(source.shape[0]):
-        v = source[i]
-        out[i] = v
-        if i < n and not (abs(v) < np.inf):  # a NaN fails the comparison
-            finite = False
-    return finite
-
-
 #: What :func:`_copy_checked` found: nothing wrong, a non-finite x, a NaN in a side or a bound.
 _FINE, _NON_FINITE_X, _NAN_SIDE = 0, 1, 2
 
