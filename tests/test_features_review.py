@@ -359,6 +359,11 @@ def test_self_intersecting_polygon_is_refused_even_with_a_nonzero_net_area():
         ImageMoments([0.0, 0.1, 0.0, 0.12], [0.0, 0.1, 0.1, 0.0], [0.0, 0.0, 1.0])
     with pytest.raises(InvalidValueError, match="cross"):  # its image, from an object-frame polygon
         ImageMoments.from_polygon(CMO, np.array([[0, 0, 0], [0.1, 0.1, 0], [0, 0.1, 0], [0.12, 0, 0.0]]))
+    # a crossing through a vertex (exactly, or within rounding) was missed by the strict test: m00 =
+    # 0.0003 for a covered area of 0.0005
+    for eps in (0.0, 1e-13):
+        with pytest.raises(InvalidValueError, match="cross"):
+            ImageMoments([0.0, 0.01, 0.03, 0.03, 0.0], [0.0, 0.01 + eps, 0.03, -0.01, 0.02], [0.0, 0.0, 1.0])
     # simple polygons (convex, concave, either direction) still pass, their area that of a fan of triangles
     concave = np.array([[0.0, 0.0], [0.3, -0.05], [0.25, 0.2], [0.1, 0.08], [-0.05, 0.22]])
     for verts in (concave, concave[::-1], POLYGON[:, :2]):

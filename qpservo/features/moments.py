@@ -33,6 +33,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from .._compiled import compiled
 from .._validation import as_finite, positive_depth, positive_number
 from ..errors import InvalidShapeError, InvalidValueError, UnknownOptionError
 from .base import Feature, wrap_angle
@@ -133,29 +134,49 @@ def polygon_moments(x, y, order: int) -> np.ndarray:
     return m if m[0, 0] >= 0.0 else -m
 
 
+@compiled
+def _touching_edges(x, y, tol) -> tuple:
+    """``(i, j)`` of the first pair of non-adjacent edges of the closed polygon (x, y) (N,) that cross
+    or touch (edge k joins vertices k and k+1; an orientation within ``tol`` counts as on the line),
+    ``(-1, -1)`` for a simple polygon, whose non-adjacent edges never meet. One pass over the pairs,
+    no temporaries."""
+    n = x.shape[0]
+    for i in range(n):
+        ax, ay = x[i], y[i]
+        bx, by = x[(i + 1) % n], y[(i + 1) % n]
+        for j in range(i + 2, n):
+            if i == 0 and j == n - 1:  # edges 0 and N-1 share vertex 0
+                continue
+            cx, cy = x[j], y[j]
+            dx, dy = x[(j + 1) % n], y[(j + 1) % n]
+            o1 = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+            o2 = (bx - ax) * (dy - ay) - (by - ay) * (dx - ax)
+            o3 = (dx - cx) * (ay - cy) - (dy - cy) * (ax - cx)
+            o4 = (dx - cx) * (by - cy) - (dy - cy) * (bx - cx)
+            s1 = 0 if abs(o1) <= tol else (1 if o1 > 0 else -1)
+            s2 = 0 if abs(o2) <= tol else (1 if o2 > 0 else -1)
+            s3 = 0 if abs(o3) <= tol else (1 if o3 > 0 else -1)
+            s4 = 0 if abs(o4) <= tol else (1 if o4 > 0 else -1)
+            if s1 * s2 > 0 or s3 * s4 > 0:
+                continue
+            if s1 == 0 and s2 == 0:  # collinear: they meet where their extents overlap
+                if (max(ax, bx) < min(cx, dx) or max(cx, dx) < min(ax, bx)
+                        or max(ay, by) < min(cy, dy) or max(cy, dy) < min(ay, by)):
+                    continue
+            return i, j
+    return -1, -1
+
+
 def _crossing_edges(x: np.ndarray, y: np.ndarray) -> tuple[int, int] | None:
     """The first pair ``(i, j)`` of non-adjacent edges of the closed polygon (x, y) (N,) that cross
-    (edge k joins vertices k and k+1), or None for a simple polygon. A crossing is strict: each edge's
-    endpoints lie on opposite sides of the other's line, beyond 1e-12 of the polygon's squared size."""
-    n = x.shape[0]
-    if n < 4:
+    or touch (edge k joins vertices k and k+1; within 1e-12 of the polygon's squared size), or None
+    for a simple polygon."""
+    if x.shape[0] < 4:
         return None  # a triangle's edges are all adjacent
-    a = np.column_stack([x, y])
-    b = np.roll(a, -1, axis=0)
-    d = b - a
-    tol = 1e-12 * float(np.ptp(a, axis=0).max()) ** 2
-
-    def side(p0, dp, q):  # cross(dp, q - p0) for every edge pair: (N, N), rows edges of p0, columns q
-        r = q[None, :, :] - p0[:, None, :]
-        s = dp[:, None, 0] * r[..., 1] - dp[:, None, 1] * r[..., 0]
-        return np.where(np.abs(s) > tol, np.sign(s), 0.0)
-
-    across_i = side(a, d, a) * side(a, d, b) < 0.0  # [i, j]: edge j's ends on both sides of edge i
-    crossing = across_i & across_i.T
-    i, j = np.triu_indices(n, 2)
-    keep = ~((i == 0) & (j == n - 1))  # edges 0 and N-1 share vertex 0
-    hits = np.flatnonzero(crossing[i[keep], j[keep]])
-    return None if hits.size == 0 else (int(i[keep][hits[0]]), int(j[keep][hits[0]]))
+    size = max(float(np.ptp(x)), float(np.ptp(y)))
+    i, j = _touching_edges(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(y, dtype=float),
+                           1e-12 * size * size)
+    return None if i < 0 else (int(i), int(j))
 
 
 def point_moments(x, y, order: int) -> np.ndarray:
