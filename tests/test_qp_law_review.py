@@ -225,3 +225,28 @@ def test_a_capped_tightening_is_not_certified(focal, certified):
     assert step.status == "optimal"
     assert step.prediction.certified is certified
     assert ("not certified: a tightening exceeded its row's room" in step.prediction.status) is not certified
+
+
+def test_a_relaxed_command_is_clipped_whole_on_the_joints_no_hard_row_reads():
+    # the hard rows held the whole command on one segment: with a wheel row active at the relaxed
+    # solution the clip was dropped on joints 2..5 too (0.38 and 0.86 rad/s past the acceleration box)
+    r, b, w_max = 0.1, 0.5, 5.0
+    robot = _Base6()
+    acceleration = qs.JointAccelerationLimit(1.0, slack_weight=1.0)  # cheap: the relaxed x leaves it
+    law = qs.QPLaw(gain=2.0, dt=0.02, limits=[
+        qs.JointVelocityLimit(robot), qs.WheelSpeedLimit(wheel_radius=r, track=b, wheel_speed_max=w_max),
+        acceleration, _ForwardAtLeast()])
+    seen = qs.ImagePoint.from_points(_CP)
+    task = qs.VisualTask()
+    task.add(seen, qs.ImagePoint(seen.x + 0.1, seen.y + 0.05, seen.Z))
+    to_wheels = np.array([[1.0, -b / 2], [1.0, b / 2]]) / r
+    rng = np.random.default_rng(0)
+    outside = 0
+    for _ in range(20):
+        omega = rng.uniform(0.2, 1.6)
+        law.q_dot_prev = previous = np.r_[0.5 - 0.25 * omega, omega, np.zeros(4)]
+        step = law.step(task, robot, np.zeros(6))
+        assert np.all(np.abs(step.q_dot[2:] - previous[2:]) <= 0.02 + 1e-12)  # the box, joints 2..5
+        assert np.all(np.abs(to_wheels @ step.q_dot[:2]) <= w_max * (1 + 1e-6))
+        outside += step.status == "relaxed" and np.any(np.abs(step.x[2:6] - previous[2:]) > 0.02 + 1e-6)
+    assert outside > 0  # relaxed solutions did leave the box there

@@ -43,17 +43,21 @@ def clip_to_box(x: np.ndarray, lb: np.ndarray, ub: np.ndarray, consistent: bool 
 
 
 def keep_hard_rows(x: np.ndarray, clipped: np.ndarray, problem) -> np.ndarray:
-    """The point of the segment from the relaxed solution ``x[:n]`` to its clip ``clipped`` (n,)
-    nearest the clip on which every hard row of the relaxed ``problem`` (the limits that are never
-    relaxed, as the wheel speeds) holds as it does at x: the clip alone could leave them (a corner of
-    the box outside the wheel-speed diamond). Both ends respect the joint velocity box, so every
-    point between them does."""
+    """The clip ``clipped`` (n,) of the relaxed solution ``x[:n]``, except on the joints that the hard
+    rows of the relaxed ``problem`` read (the limits that are never relaxed, as the wheel speeds):
+    those take the point of the segment from x to the clip nearest the clip on which every hard row
+    holds as it does at x (the clip alone could leave them: a corner of the box outside the
+    wheel-speed diamond). Both ends respect the joint velocity box, so every point between them
+    does; the other joints are clipped whole."""
     n = clipped.shape[0]
     hard = [block for block in problem.rows if block.slack < 0]
     if not hard:
         return clipped
     start = x[:n]
-    step = clipped - start
+    used = np.zeros(n, dtype=bool)  # the joints the hard rows read: only they move along the segment
+    for block in hard:
+        used |= np.any(problem.G[block.start:block.stop, :n] != 0.0, axis=0)
+    step = np.where(used, clipped - start, 0.0)
     t = 1.0
     for block in hard:
         G = problem.G[block.start:block.stop, :n]
@@ -63,7 +67,7 @@ def keep_hard_rows(x: np.ndarray, clipped: np.ndarray, problem) -> np.ndarray:
         with np.errstate(divide="ignore", invalid="ignore"):
             room = np.where(rate > 0, (upper - at) / rate, np.where(rate < 0, (lower - at) / rate, np.inf))
         t = min(t, float(np.min(room, initial=np.inf)))
-    return clipped if t >= 1.0 else start + max(t, 0.0) * step
+    return clipped if t >= 1.0 else np.where(used, start + max(t, 0.0) * step, clipped)
 
 
 def used_slack(slack: np.ndarray) -> bool:
