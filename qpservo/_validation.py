@@ -126,9 +126,9 @@ def as_rotation(name: str, R, tol: float = 1e-5) -> np.ndarray:
 
 
 def flag(name: str, value) -> bool:
-    """``value`` as a bool: True, False (numpy's too) or the integers 1 and 0; anything else (the
-    string "False", which ``bool()`` reads as True, None, 0.5) is an :class:`InvalidValueError`."""
-    if isinstance(value, (bool, np.bool_)) or (isinstance(value, (int, np.integer)) and value in (0, 1)):
+    """``value`` as a bool: True or False (numpy's too); anything else (the string "False", which
+    ``bool()`` reads as True, None, 0 or 1) is an :class:`InvalidValueError`."""
+    if isinstance(value, (bool, np.bool_)):
         return bool(value)
     raise InvalidValueError(f"{name} must be True or False, got {value!r}")
 

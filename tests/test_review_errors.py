@@ -320,7 +320,7 @@ def test_a_nonconvex_user_objective_is_named_in_the_message():
     lambda value: setattr(qs.QPLaw(), "relax", value),
     lambda value: setattr(qs.JointPositionLimit(q_min=-np.ones(2), q_max=np.ones(2)), "soft", value),
 ])
-@pytest.mark.parametrize("value", ["False", "no", None, 0.5, 2])
+@pytest.mark.parametrize("value", ["False", "no", None, 0.5, 2, 1, 0])
 def test_switches_take_true_or_false_only(make, value):
     # bool() read the string "False" as True: compensate_latency="False" turned compensation on
     with pytest.raises(qs.InvalidValueError, match="must be True or False"):
@@ -328,9 +328,20 @@ def test_switches_take_true_or_false_only(make, value):
 
 
 def test_switches_keep_their_meaning():
-    law = qs.QPLaw(relax=0, compensate_latency=np.bool_(True))
+    law = qs.QPLaw(relax=False, compensate_latency=np.bool_(True))
     assert law.relax is False and law.compensate_latency is True
-    limit = qs.JointPositionLimit(q_min=-np.ones(2), q_max=np.ones(2), soft=1)
+    limit = qs.JointPositionLimit(q_min=-np.ones(2), q_max=np.ones(2), soft=np.bool_(True))
     assert limit.soft is True
     limit.soft = False
     assert limit.soft is False
+
+
+@pytest.mark.parametrize("make", [
+    lambda value: qs.Segment(0.1, 0.0, 0.2, 0.1, 1.0, 1.0, normalized=value),
+    lambda value: qs.MomentAlpha(qs.ImageMoments([0.0, 0.2, 0.2, 0.0], [0.0, 0.0, 0.1, 0.1], [0.0, 0.0, 1.0]),
+                                 symmetric=value),
+])
+def test_feature_switches_take_true_or_false_only(make):
+    # bool() read normalized="False" and symmetric="False" as True
+    with pytest.raises(qs.InvalidValueError, match="must be True or False"):
+        make("False")

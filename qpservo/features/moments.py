@@ -34,7 +34,7 @@ from typing import ClassVar
 import numpy as np
 
 from .._compiled import compiled
-from .._validation import as_finite, positive_depth, positive_number
+from .._validation import as_finite, flag, positive_depth, positive_number
 from ..errors import InvalidShapeError, InvalidValueError, UnknownOptionError
 from .base import Feature, wrap_angle
 from .geometry import inverse_depth_plane, polygon_plane, project_polygon
@@ -508,7 +508,7 @@ class MomentAlpha(_JetFeature):
         self, moments: ImageMoments, reference: ImageMoments | None = None, threshold: float = 1e-6,
         symmetric: bool = False,
     ):
-        self.symmetric = bool(symmetric)
+        self.symmetric = flag("symmetric", symmetric)
         if self.symmetric:
             reference = None  # alpha modulo pi: nothing to extend
         self.moments = _check_moments(moments, 3 if reference is not None else 2)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validation import as_finite, as_vector, positive_depth
+from .._validation import as_finite, as_vector, flag, positive_depth
 from ..errors import InvalidShapeError, InvalidValueError
 from .base import Feature
 from .points import _check_normalized, _check_not_tiny
@@ -72,7 +72,7 @@ class Segment(Feature):
         self.xc = 0.5 * (self.x1 + self.x2)
         self.yc = 0.5 * (self.y1 + self.y2)
         self.alpha = np.arctan2(self.y1 - self.y2, self.x1 - self.x2)
-        self.normalized = bool(normalized)
+        self.normalized = flag("normalized", normalized)
         self.n = n
 
     @classmethod

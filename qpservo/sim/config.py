@@ -25,7 +25,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .._validation import as_finite, as_pose, positive_number
+from .._validation import as_finite, as_pose, flag, positive_number
 from ..errors import InvalidValueError, UnknownOptionError
 from ..spatial import pose_from_theta_u
 from ..task import INTERACTION_KINDS
@@ -78,10 +78,7 @@ def _option(what: str, value, valid) -> None:
 def _switch(owner, name: str) -> None:
     """The field ``name`` of ``owner`` must be True or False (numpy's too), stored as a bool: a string
     such as ``"False"`` (which ``bool()`` reads as True) or a 0/1 is refused."""
-    value = getattr(owner, name)
-    if not isinstance(value, (bool, np.bool_)):
-        raise InvalidValueError(f"{name} must be True or False, got {value!r}")
-    object.__setattr__(owner, name, bool(value))
+    object.__setattr__(owner, name, flag(name, getattr(owner, name)))
 
 
 @lru_cache(maxsize=64)
