@@ -60,9 +60,10 @@ class TaskBuilder:
 
     @classmethod
     def check_depth(cls, depth: str, depth_scale: float) -> None:
-        """Refuse a depth source or scale this builder does not apply (:class:`UnknownOptionError`,
-        :class:`InvalidValueError`), rather than run as if it were unset; checked at construction and
-        by the configuration (:func:`~.config.check_parts`)."""
+        """Refuse a depth source this builder does not apply (:class:`UnknownOptionError`, and
+        :class:`InvalidValueError` from a builder that cannot model one), rather than run as if it were
+        unset; checked at construction and by the configuration (:func:`~.config.check_parts`). The
+        scale is checked by the sensor's configuration (finite, > 0)."""
         if depth not in DEPTH_SOURCES:
             raise UnknownOptionError("depth source", depth, DEPTH_SOURCES)
 

@@ -37,8 +37,9 @@ count are kept with an empty interval's lower side at :math:`-\infty` (the layou
 occluder passes behind a point). Rows: point-major, ``row = i * M + j`` for N points and M occluders [px].
 
 With an :class:`~qpservo.uncertainty.Uncertainty`, row (i, j) keeps :math:`d_{ij} \ge m + b_{ij}` with
-:math:`b_{ij} = e_i + e_j + dt\,(\bar r_i + \bar r_j)/\gamma` [px] (to first order: the change of the
-row's gradient with the error is left out):
+:math:`b_{ij} = e_i + e_j + dt\,(\bar r_i + \bar r_j + \bar r_{ij})/\gamma` [px] (to first order;
+:math:`\bar r_{ij}` bounds the change of the row's gradient with the errors, as docs/conventions.md
+states):
 
 - :math:`e_i` bounds the error of the point's line of sight: the intrinsics move it by at most
   :math:`|x' - x| \le (|\bar u| f + (c + e)(1 + f))/p_x` per axis (:math:`\bar u = u - u_0`, e the error
@@ -281,7 +282,8 @@ class OcclusionLimit(Barrier):
         return points.n * len(self.occluders) + (0 if self.uncertainty is None or self.uncertainty.is_zero else 6)
 
     def _camera(self, context):
-        """``(cMf (4, 4), camera twist Jacobian (6, n))``: the true camera's pose and motion (a fixed
+        """``(cMf (4, 4), camera twist Jacobian (6, n))``: the camera's pose and motion as the law believes
+        them (the robot object's and ``fMc``, a calibration error included; a fixed
         camera does not move; eye-to-hand the context's J_c describes the target, not the camera)."""
         if context.fMc is None:
             return inverse(context.frame_pose(context.robot.camera_frame)), context.camera_jacobian
@@ -412,8 +414,10 @@ class OcclusionLimit(Barrier):
         return twist_rows(context, self._gain, y, dy, lower, upper)
 
     def distances(self, context) -> np.ndarray:
-        """Pixel distances d (N, M) [px] of each tracked point to each occluder's image (NaN where the
-        occluder does not count for that point)."""
+        """Distances d (N, M) [px] of each tracked point to each occluder's image: the angle between
+        its line of sight and the occluder's silhouette cone times the smaller focal length (a lower
+        bound of the pixel distance; < 0: hidden), NaN where the occluder does not count for that
+        point."""
         y, _, active = self._rows(context)
         points = context.tracked_points
         return np.where(active, y, np.nan).reshape(points.n, len(self.occluders))
