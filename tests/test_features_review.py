@@ -288,6 +288,15 @@ def test_depths_and_radii_whose_inverse_overflows_are_refused(make, match):
         _no_warning(make)
 
 
+def test_a_tiny_desired_depth_is_refused_only_where_its_log_ratio_overflows():
+    # Z* enters only log(Z/Z*): Z* = 1e-200 gives a finite value (460.5) and was refused as if it
+    # were in the interaction matrix
+    d = _no_warning(lambda: Depth(0.1, 0.1, 1.0, 1e-200))
+    assert np.isfinite(d.error(d)).all() and np.isfinite(d.interaction_matrix()).all()
+    with pytest.raises(InvalidValueError, match=r"Z/Z\* in the feature log\(Z/Z\*\) overflows"):
+        _no_warning(lambda: Depth(0.1, 0.1, 1.0, 1e-320))
+
+
 def test_small_but_representable_depths_keep_a_finite_matrix():
     for f in (ImagePoint(0.1, 0.1, 1e-100), PolarPoint(1e-100, 0.3, 1e-100), Depth(0.1, 0.1, 1e-100, 1.0)):
         L = _no_warning(f.interaction_matrix)

@@ -404,7 +404,12 @@ class Depth(Feature):
         self.n = _same_length(x=self.x, y=self.y, Z=self.Z, Z_desired=self.Z_desired)
         _check_normalized(np.column_stack([self.x, self.y]).reshape(-1), "Depth")
         _check_not_tiny("Z", self.Z, "Depth", "m", "-1/Z")
-        _check_not_tiny("Z_desired", self.Z_desired, "Depth", "m", "log(Z/Z*)")
+        with np.errstate(over="ignore"):
+            ratio = self.Z / self.Z_desired  # Z* enters only the value log(Z/Z*), not L
+        if not np.isfinite(ratio).all():
+            i = int(np.flatnonzero(~np.isfinite(ratio))[0])
+            raise InvalidValueError(f"Depth Z_desired of point {i} is {self.Z_desired[i]:.3g} m: Z/Z* in the "
+                                    f"feature log(Z/Z*) overflows to inf (Z = {self.Z[i]:.3g} m)")
 
     def _signature(self) -> dict[str, object]:
         return {"Z_desired [m]": self.Z_desired}
