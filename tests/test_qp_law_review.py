@@ -250,3 +250,35 @@ def test_a_relaxed_command_is_clipped_whole_on_the_joints_no_hard_row_reads():
         assert np.all(np.abs(to_wheels @ step.q_dot[:2]) <= w_max * (1 + 1e-6))
         outside += step.status == "relaxed" and np.any(np.abs(step.x[2:6] - previous[2:]) > 0.02 + 1e-6)
     assert outside > 0  # relaxed solutions did leave the box there
+
+
+@pytest.mark.parametrize("fov_uncertain", [True, False, None])
+def test_an_uncertainty_stated_on_the_occlusion_limit_is_monitored(fov_uncertain):
+    # the monitor read only the first limit with a prediction (the field of view): with the uncertainty
+    # on the occlusion limit alone it never widened (1.00) with depths believed at half the true ones
+    from qpservo.features.projection import transform_points
+    from qpservo.spatial import inverse
+
+    robot = qs.Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
+    cam = qs.PinholeCamera()
+    U = qs.Uncertainty(depth=0.05)
+    square = np.array([[-0.08, -0.08, 0.6], [0.08, -0.08, 0.6], [0.08, 0.08, 0.6], [-0.08, 0.08, 0.6]])
+    q = robot.q_home.copy()
+    fMc0 = robot.fMc(q)
+    wP = transform_points(fMc0, square)
+    ball = qs.SphereOccluder(transform_points(fMc0, np.array([[-0.3, -0.3, 0.3]]))[0], 0.01)
+    limits = [qs.JointVelocityLimit(robot), qs.OcclusionLimit(cam, [ball], uncertainty=U)]
+    if fov_uncertain is not None:
+        limits.insert(1, qs.FieldOfViewLimit(cam, uncertainty=U if fov_uncertain else None))
+    law = qs.QPLaw(gain=2.0, dt=0.02, limits=limits)
+    goal = qs.ImagePoint.from_points(square + [0.1, 0.05, -0.1])
+    widening = []
+    for _ in range(30):
+        cP = transform_points(inverse(robot.fMc(q)), wP)
+        p = qs.ImagePoint.from_points(cP)
+        task = qs.VisualTask()
+        task.add(qs.ImagePoint(p.x, p.y, 0.5 * cP[:, 2]), goal)  # depths believed at half the truth
+        step = law.step(task, robot, q)
+        widening.append(step.prediction.widening)
+        q = q + 0.02 * step.q_dot
+    assert max(widening) > 2.0

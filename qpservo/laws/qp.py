@@ -45,6 +45,7 @@ from ..qp.prediction import (
     WIDENING,
     InnovationMonitor,
     LatencyPredictor,
+    PointPrediction,
     PredictionReport,
     tracked_xy,
     twist_bound,
@@ -444,7 +445,10 @@ class QPLaw:
         :mod:`qpservo.qp.prediction`)."""
         dt, now = self._dt, self._clock
         age = 0.0 if measurement_age is None else float(measurement_age)
-        fov = next((limit for limit in self._limits if hasattr(limit, "prediction_bound")), None)
+        # the monitor's limit: the first that keeps the tracked points with a stated uncertainty, else
+        # the first that keeps them (its camera gives the pixels)
+        keepers = [limit for limit in self._limits if isinstance(limit, PointPrediction)]
+        fov = next((limit for limit in keepers if limit.uncertainty is not None), keepers[0] if keepers else None)
         report = PredictionReport(age=age)
         previous = self._previous
         if previous is not None and fov is not None and previous.tracked_points is not None:

@@ -141,6 +141,64 @@ def position_bound(context):
     return context.memo.get(DISPLACEMENT)
 
 
+def to_pixels(camera, xy) -> np.ndarray:
+    """Pixels (N, 2) [px] of normalized coordinates ``xy`` (N, 2) through ``camera``."""
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    return np.column_stack([camera.u0 + camera.px * xy[:, 0], camera.v0 + camera.py * xy[:, 1]])
+
+
+def point_terms(context, uncertainty, camera):
+    """``(pixels (N, 2), uncertainty.rate_terms, e (2N,) or 0)`` of the step's tracked points through
+    ``camera``, computed once per step, uncertainty and camera (``e``: the error bound of points
+    predicted over the latency, :func:`latency_bound`)."""
+    key = ("uncertainty.point_terms", uncertainty, camera.px, camera.py, camera.u0, camera.v0)
+    found = context.memo.get(key)
+    if found is None:
+        points = context.tracked_points
+        uv = to_pixels(camera, points.xy)
+        predicted = latency_bound(context, uncertainty, camera)
+        if predicted is None:
+            e, terms = 0.0, uncertainty.rate_terms(camera, uv, points.Z)
+        else:  # the rates around a predicted point: the truth within its error, the depth ratio drifted
+            e, terms = predicted.error.ravel(), uncertainty.rate_terms(camera, uv, points.Z, predicted.spread)
+        found = context.memo[key] = (uv, terms, e)
+    return found
+
+
+class PointPrediction:
+    """What the innovation monitor asks of a limit that keeps the tracked points (the field of view,
+    the occlusion limit): their pixels through its ``camera`` one period ahead and the bound its
+    ``uncertainty`` puts on that prediction's error."""
+
+    def to_pixels(self, xy) -> np.ndarray:
+        """Pixels (N, 2) [px] of normalized coordinates ``xy`` (N, 2) through this limit's camera."""
+        return to_pixels(self.camera, xy)
+
+    def predicted_pixels(self, context, q_dot) -> np.ndarray:
+        r"""The tracked points' pixels (N, 2) [px] one period after the command ``q_dot`` (n,) [rad/s]
+        (linearised: :math:`u + dt\,\partial u/\partial q\,\dot q`)."""
+        points = context.tracked_points
+        if points is None:
+            return np.zeros((0, 2))
+        cam = self.camera
+        rate = (points.jacobian @ q_dot).reshape(-1, 2) * np.array([cam.px, cam.py])
+        return to_pixels(cam, points.xy) + context.dt * rate
+
+    def prediction_bound(self, context, q_dot) -> np.ndarray:
+        """Bound (N, 2) [px] on the error of :meth:`predicted_pixels` that the uncertainty (widened as at
+        this step) allows for the command ``q_dot``: the believed points' error plus ``dt`` times the
+        pixel-rate bound of the command's twist (zeros without uncertainty)."""
+        U = widened_uncertainty(self.uncertainty, context)
+        points = context.tracked_points
+        if points is None:
+            return np.zeros((0, 2))
+        if U is None:
+            return np.zeros((points.n, 2))
+        _, terms, e = point_terms(context, U, self.camera)
+        bound = context.dt * U.rate_bound_from(terms, np.abs(context.camera_jacobian @ q_dot))
+        return bound if np.ndim(e) == 0 else bound + e.reshape(-1, 2)
+
+
 def latency_bound(context, uncertainty, camera):
     """:meth:`~qpservo.uncertainty.Uncertainty.latency_bound` of the step's tracked points predicted over
     the latency (their pixels through ``camera``), computed once per step and camera; ``None`` when the

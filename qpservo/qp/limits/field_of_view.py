@@ -27,7 +27,8 @@ from ..._compiled import compiled
 from ...uncertainty import Uncertainty, as_uncertainty
 from ..prediction import (
     CAPPED,
-    latency_bound,
+    PointPrediction,
+    point_terms,
     register_twist_fit,
     twist_bound,
     widened_uncertainty,
@@ -90,7 +91,7 @@ def tightened_interval(y, y_min, y_max, b):
     return y_min + np.where(y >= y_min, b, 0.0), y_max - np.where(y <= y_max, b, 0.0)
 
 
-class FieldOfViewLimit(Barrier):
+class FieldOfViewLimit(PointPrediction, Barrier):
     """Keep image points inside ``camera.bounds(margin)``.
 
     Which points: by default the ``ImagePoint`` features of the task; ``QPLaw.step(...,
@@ -176,7 +177,7 @@ class FieldOfViewLimit(Barrier):
         U = widened_uncertainty(self._uncertainty, context)
         if U is None or U.is_zero or context.tracked_points is None:
             return None
-        _, terms, e = self._step_terms(context, U)
+        _, terms, e = point_terms(context, U, self.camera)
         k = context.dt / self._gain
         return e + k * U.rate_bound_from(terms, twist_bound(context, self)).ravel()
 
@@ -189,54 +190,11 @@ class FieldOfViewLimit(Barrier):
         points = context.tracked_points
         if U is None or U.is_zero or points is None:
             return None
-        uv, terms, e = self._step_terms(context, U)
+        uv, terms, e = point_terms(context, U, self.camera)
         k = context.dt / self._gain
         lower, upper = self._constants(points.n)[:2]
         y = uv.ravel()
         return (lambda vbar: k * U.rate_bound_from(terms, vbar).ravel()), np.minimum(y - lower, upper - y) - e
-
-    def _step_terms(self, context, U):
-        """``(pixels (N, 2), U.rate_terms, e (2N,) or 0)`` of this step's tracked points, computed once
-        per step (``e``: the error of the points predicted over the latency)."""
-        key = (self, "rate_terms")
-        found = context.memo.get(key)
-        if found is None or found[0] != U:
-            uv = self.pixels(context)
-            Z = context.tracked_points.Z
-            predicted = latency_bound(context, U, self.camera)
-            if predicted is None:
-                e, terms = 0.0, U.rate_terms(self.camera, uv, Z)
-            else:  # the rates around a predicted point: the truth within its error, the depth ratio drifted
-                e, terms = predicted.error.ravel(), U.rate_terms(self.camera, uv, Z, predicted.spread)
-            found = context.memo[key] = (U, uv, terms, e)
-        return found[1:]
-
-    def to_pixels(self, xy) -> np.ndarray:
-        """Pixels (N, 2) [px] of normalized coordinates ``xy`` (N, 2) through this limit's camera."""
-        return self._center + self._scale * np.asarray(xy, dtype=float).reshape(-1, 2)
-
-    def predicted_pixels(self, context, q_dot) -> np.ndarray:
-        r"""The tracked points' pixels (N, 2) [px] one period after the command ``q_dot`` (n,) [rad/s]
-        (linearised: :math:`u + dt\,\partial u/\partial q\,\dot q`)."""
-        points = context.tracked_points
-        if points is None:
-            return np.zeros((0, 2))
-        _, _, scale, _ = self._constants(points.n)
-        return self.pixels(context) + (context.dt * scale * (points.jacobian @ q_dot)).reshape(-1, 2)
-
-    def prediction_bound(self, context, q_dot) -> np.ndarray:
-        """Bound (N, 2) [px] on the error of :meth:`predicted_pixels` that the uncertainty (widened as at
-        this step) allows for the command ``q_dot``: the believed points' error plus ``dt`` times the
-        pixel-rate bound of the command's twist (zeros without uncertainty)."""
-        U = widened_uncertainty(self._uncertainty, context)
-        points = context.tracked_points
-        if points is None:
-            return np.zeros((0, 2))
-        if U is None:
-            return np.zeros((points.n, 2))
-        _, terms, e = self._step_terms(context, U)
-        bound = context.dt * U.rate_bound_from(terms, np.abs(context.camera_jacobian @ q_dot))
-        return bound if np.ndim(e) == 0 else bound + e.reshape(-1, 2)
 
     @property
     def row_kernel(self):

@@ -72,7 +72,7 @@ from ..._validation import as_finite, positive_number
 from ...errors import InvalidValueError
 from ...spatial import inverse
 from ...uncertainty import UNBOUNDED_PX, Uncertainty, as_uncertainty
-from ..prediction import CAPPED, latency_bound, twist_bound, widened_uncertainty
+from ..prediction import CAPPED, PointPrediction, latency_bound, twist_bound, widened_uncertainty
 from .barrier import Barrier
 from .field_of_view import twist_rows
 
@@ -200,7 +200,7 @@ class CapsuleOccluder(_Occluder):
 OCCLUDERS = (SphereOccluder, CapsuleOccluder)
 
 
-class OcclusionLimit(Barrier):
+class OcclusionLimit(PointPrediction, Barrier):
     """Keep the tracked image points ``margin`` [px] away from the image of each occluder in front of
     them (module docstring).
 
