@@ -22,6 +22,7 @@ from qpservo.qp.limits.barrier import damped_bounds, damped_rows
 from qpservo.qp.limits.base import copy_bounds, identity_rows
 from qpservo.qp.limits.field_of_view import pixel_barrier, pixel_rows
 from qpservo.qp.limits.joint_acceleration import acceleration_bounds
+from qpservo.qp.limits.occlusion import _nearest_ball_into
 from qpservo.qp.limits.wheel_speed import wheel_rows
 from qpservo.qp.objectives.base import add_diagonal, add_least_squares, diagonal_kernel
 from qpservo.qp.objectives.forward_speed import add_forward_speed
@@ -101,6 +102,12 @@ CASES = {
                                                       RNG.normal(size=13), RNG.normal(size=13), RNG.normal(size=(4, 9)),
                                                       RNG.normal(size=(7, 7)), RNG.normal(size=7),
                                                       np.linalg.qr(RNG.normal(size=(7, 2)))[0], RNG.normal(size=9))),
+    "nearest ball of a capsule": (_nearest_ball_into, lambda: (
+        np.array([[0.1, -0.2, 1.0], [0.0, 0.0, 1.0], [-0.3, 0.1, 1.0]]) / np.linalg.norm(
+            [[0.1, -0.2, 1.0], [0.0, 0.0, 1.0], [-0.3, 0.1, 1.0]], axis=1)[:, None],
+        np.array([[-0.2, 0.1, 0.5], [0.1, 0.1, 0.02], [0.0, 0.3, 0.8]]),
+        np.array([[0.3, -0.1, 0.7], [0.1, 0.1, 0.02], [0.2, -0.4, -0.1]]),
+        np.array([0.03, 0.05, 0.02]), 33, 60, np.zeros((3, 3)))),
     "within": (_within, lambda: (RNG.uniform(-1, 1, 7), np.full(7, -1.0), np.full(7, 1.0))),
     "within, a NaN": (_within, lambda: (np.r_[RNG.uniform(-1, 1, 6), np.nan], np.full(7, -1.0), np.full(7, 1.0))),
 }

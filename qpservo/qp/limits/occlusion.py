@@ -64,10 +64,12 @@ position error does not shrink with the command, and may be larger than the scen
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
 
+from ..._compiled import compiled
 from ..._validation import as_finite, positive_number
 from ...errors import InvalidValueError
 from ...spatial import inverse
@@ -97,25 +99,86 @@ def _cone_angle(q, R):
     return np.where(L > R, np.arcsin(np.minimum(R / np.maximum(L, 1e-300), 1.0)), np.pi)
 
 
-def _angle_terms(s, r, A, D, R):
-    """``F(s)`` = angle(r, P(s)) - alpha(P(s)) and its first two derivatives in s, for unit lines of sight
-    r (N, 3) and segments P(s) = A + s D (M, 3), s (..., N, M)."""
-    c0, c1 = np.einsum("ik,mk->im", r, A), np.einsum("ik,mk->im", r, D)
-    a0, a1, a2 = np.einsum("mk,mk->m", A, A), np.einsum("mk,mk->m", A, D), np.einsum("mk,mk->m", D, D)
+@compiled
+def _angle_terms_at(s, c0, c1, a0, a1, a2, R):
+    """``(F, F', F'')`` at s of angle(r, P(s)) - alpha(P(s)) (scalar form of the grid version)."""
     c, m = c0 + s * c1, a1 + s * a2
-    q = np.maximum(a0 + s * (2.0 * a1 + s * a2), 1e-300)
-    S = np.sqrt(np.maximum(q - c * c, 1e-300))  # |r x P|
-    theta = np.arctan2(S, c)
+    q = max(a0 + s * (2.0 * a1 + s * a2), 1e-300)
+    S = math.sqrt(max(q - c * c, 1e-300))
+    theta = math.atan2(S, c)
     N = c1 * q - c * m
-    qS = q * S
+    qS = max(q * S, 1e-300)
     theta1 = -N / qS
-    theta2 = -((c1 * m - c * a2) * qS - N * (2.0 * m * S + q * (m - c * c1) / S)) / (qS * qS)
-    outside = q > R * R
-    T = np.sqrt(np.maximum(q - R * R, 1e-300))
-    qT = q * T
-    alpha1 = np.where(outside, -R * m / qT, 0.0)
-    alpha2 = np.where(outside, -R * (a2 * qT - m * (2.0 * m * T + q * m / T)) / (qT * qT), 0.0)
-    return theta - _cone_angle(q, R), theta1 - alpha1, theta2 - alpha2
+    theta2 = -((c1 * m - c * a2) * qS - N * (2.0 * m * S + q * (m - c * c1) / S)) / (qS * qS) if qS > 1e-150 else 0.0
+    L = math.sqrt(q)
+    if L > R:
+        T = math.sqrt(max(q - R * R, 1e-300))
+        qT = max(q * T, 1e-300)
+        alpha = math.asin(min(R / max(L, 1e-300), 1.0))
+        alpha1 = -R * m / qT
+        alpha2 = -R * (a2 * qT - m * (2.0 * m * T + q * m / T)) / (qT * qT) if qT > 1e-150 else 0.0
+    else:
+        alpha, alpha1, alpha2 = math.pi, 0.0, 0.0
+    return theta - alpha, theta1 - alpha1, theta2 - alpha2
+
+
+@compiled
+def _nearest_ball_into(r, A, B, R, samples, iterations, out):
+    """:func:`_nearest_ball` into ``out`` (N, M): per occluder the sample grid, per line of sight its
+    best sample, the bracket of its neighbours and the safeguarded Newton iterations."""
+    N, M = r.shape[0], A.shape[0]
+    grid = np.empty(2 * samples)
+    for j in range(M):
+        D0, D1, D2 = B[j, 0] - A[j, 0], B[j, 1] - A[j, 1], B[j, 2] - A[j, 2]
+        a0 = A[j, 0] * A[j, 0] + A[j, 1] * A[j, 1] + A[j, 2] * A[j, 2]
+        a1 = A[j, 0] * D0 + A[j, 1] * D1 + A[j, 2] * D2
+        a2 = D0 * D0 + D1 * D1 + D2 * D2
+        nA, nD = math.sqrt(a0), math.sqrt(a2)
+        nB = math.sqrt(B[j, 0] * B[j, 0] + B[j, 1] * B[j, 1] + B[j, 2] * B[j, 2])
+        AB = A[j, 0] * B[j, 0] + A[j, 1] * B[j, 1] + A[j, 2] * B[j, 2]
+        total = math.acos(min(max(AB / max(nA * nB, 1e-300), -1.0), 1.0))  # the angle AOB
+        beta = math.acos(min(max(-a1 / max(nA * nD, 1e-300), -1.0), 1.0))  # at A
+        for k in range(samples):
+            u = k / (samples - 1)
+            grid[k] = u
+            phi = u * total
+            den = nD * math.sin(phi + beta)
+            v = nA * math.sin(phi) / den if den != 0.0 else 0.0  # |AP| / |AB| for the direction at phi
+            grid[samples + k] = min(max(v, 0.0), 1.0) if math.isfinite(v) else 0.0
+        g = np.sort(grid)
+        sphere = nD <= 1e-12 * max(nA, 1.0)
+        for i in range(N):
+            c0 = r[i, 0] * A[j, 0] + r[i, 1] * A[j, 1] + r[i, 2] * A[j, 2]
+            c1 = r[i, 0] * D0 + r[i, 1] * D1 + r[i, 2] * D2
+            best, t = np.inf, 0.0
+            for k in range(2 * samples):
+                F = _angle_terms_at(g[k], c0, c1, a0, a1, a2, R[j])[0]
+                if F < best:
+                    best, t = F, g[k]
+            lo, hi = 0.0, 1.0  # the nearest samples on either side bracket the minimum
+            for k in range(2 * samples):
+                if g[k] < t - 1e-9:
+                    lo = max(lo, g[k])
+                elif g[k] > t + 1e-9:
+                    hi = min(hi, g[k])
+            for _ in range(iterations):
+                _, F1, F2 = _angle_terms_at(t, c0, c1, a0, a1, a2, R[j])
+                if F1 < 0.0:
+                    lo = t
+                elif F1 > 0.0:
+                    hi = t
+                newton = t - F1 / (F2 if F2 > 0.0 else 1.0)
+                if sphere:
+                    t_next = 0.0
+                elif F2 > 0.0 and lo < newton < hi:
+                    t_next = newton
+                else:
+                    t_next = 0.5 * (lo + hi)
+                done = abs(t_next - t) < 1e-13
+                t = t_next
+                if done:
+                    break
+            out[i, j] = t
 
 
 def _nearest_ball(r, A, B, R, iterations: int = 60) -> np.ndarray:
@@ -123,37 +186,13 @@ def _nearest_ball(r, A, B, R, iterations: int = 60) -> np.ndarray:
     P(s) = A + s (B - A) (M, 3) for the unit lines of sight r (N, 3): the nearest ball of the capsule. The
     best of :data:`SAMPLES` values uniform along the segment and as many uniform in the angle it
     subtends from the camera (denser where its direction turns fast), then Newton's method on
-    ``F'(s) = 0`` safeguarded by bisection between the best sample's neighbours."""
-    D = B - A
-    nA, nD = np.linalg.norm(A, axis=1), np.linalg.norm(D, axis=1)
-    nB = np.linalg.norm(B, axis=1)
-    cos_total = np.einsum("mk,mk->m", A, B) / np.maximum(nA * nB, 1e-300)
-    total = np.arccos(np.clip(cos_total, -1.0, 1.0))  # the angle AOB
-    beta = np.arccos(np.clip(-np.einsum("mk,mk->m", A, D) / np.maximum(nA * nD, 1e-300), -1.0, 1.0))  # at A
-    phi = np.linspace(0.0, 1.0, SAMPLES)[:, None] * total[None]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        turned = nA * np.sin(phi) / (nD * np.sin(phi + beta))  # |AP| / |AB| for the direction at angle phi
-    turned = np.where(np.isfinite(turned), np.clip(turned, 0.0, 1.0), 0.0)
-    uniform = np.broadcast_to(np.linspace(0.0, 1.0, SAMPLES)[:, None], turned.shape)
-    grid = np.sort(np.concatenate([uniform, turned]), axis=0)  # (2 SAMPLES, M)
-    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        F = _angle_terms(grid[:, None, :], r, A, D, R)[0]  # (2 SAMPLES, N, M)
-    t = grid[np.argmin(F, axis=0), np.arange(grid.shape[1])[None, :]]  # (N, M)
-    g = grid[:, None, :]  # the nearest samples on either side bracket the minimum (near-duplicates skipped)
-    lo = np.max(np.where(g < t[None] - 1e-9, g, 0.0), axis=0)
-    hi = np.min(np.where(g > t[None] + 1e-9, g, 1.0), axis=0)
-    sphere = (nD <= 1e-12 * np.maximum(nA, 1.0))[None, :]
-    for _ in range(iterations):
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # at a kink or inside a ball
-            _, F1, F2 = _angle_terms(t, r, A, D, R)
-        lo, hi = np.where(F1 < 0.0, t, lo), np.where(F1 > 0.0, t, hi)
-        newton = t - F1 / np.where(F2 > 0.0, F2, 1.0)
-        ok = (F2 > 0.0) & (newton > lo) & (newton < hi)
-        t_next = np.where(sphere, 0.0, np.where(ok, newton, 0.5 * (lo + hi)))
-        if np.max(np.abs(t_next - t), initial=0.0) < 1e-13:
-            return t_next
-        t = t_next
-    return t
+    ``F'(s) = 0`` safeguarded by bisection between the best sample's neighbours (one compiled pass,
+    :func:`_nearest_ball_into`)."""
+    out = np.empty((r.shape[0], A.shape[0]))
+    _nearest_ball_into(np.ascontiguousarray(r, dtype=float), np.ascontiguousarray(A, dtype=float),
+                       np.ascontiguousarray(B, dtype=float), np.ascontiguousarray(R, dtype=float), SAMPLES,
+                       iterations, out)
+    return out
 
 
 class _Occluder:
