@@ -43,7 +43,8 @@ def clip_to_box(x: np.ndarray, lb: np.ndarray, ub: np.ndarray, consistent: bool 
 
 
 def keep_hard_rows(x: np.ndarray, clipped: np.ndarray, problem) -> np.ndarray:
-    """The clip ``clipped`` (n,) of the relaxed solution ``x[:n]``, except on the joints that the hard
+    """The clip ``clipped`` (n,) [rad/s] of the relaxed solution ``x[:n]`` (x (nx,): joint velocities
+    then slacks), except on the joints that the hard
     rows of the relaxed ``problem`` read (the limits that are never relaxed, as the wheel speeds):
     those take the point of the segment from x to the clip nearest the clip on which every hard row
     holds as it does at x (the clip alone could leave them: a corner of the box outside the

@@ -84,20 +84,23 @@ def fill_second_level(H, c, rows, upper, lower, H1, c1, upper1, lower1, G1, H2, 
         upper[i], lower[i] = upper1[i], lower1[i]
     for i in range(n, nx):  # the slacks held at level 1's: no limit gives way further for level 2
         upper[i] = lower[i] = x1[i]
+    projection = np.empty(r)
     for i in range(m):  # a row in the row space of J (a field of view of the task's own points) is
         # fixed by the equalities (its slack is too): kept, it would make them degenerate for active-set
         # solvers (quadprog dropped level 2 on 32 of 56 states with the field of view active)
         norm2 = 0.0
         for j in range(n):
             norm2 += G1[i, j] * G1[i, j]
+        for k in range(r):  # V^T g once per row
+            g_k = 0.0
+            for j in range(n):
+                g_k += V[j, k] * G1[i, j]
+            projection[k] = g_k
         residual2 = 0.0
         for j in range(n):
             p = G1[i, j]
             for k in range(r):
-                g_k = 0.0
-                for jj in range(n):
-                    g_k += V[jj, k] * G1[i, jj]
-                p -= V[j, k] * g_k
+                p -= V[j, k] * projection[k]
             residual2 += p * p
         if residual2 <= IMPLIED_ROW * IMPLIED_ROW * norm2:
             upper[nx + i], lower[nx + i] = np.inf, -np.inf

@@ -177,8 +177,10 @@ class QPProblem:
     def one_sided(self) -> tuple[np.ndarray, np.ndarray]:
         """``(G1, h1)`` with ``G1 x <= h1``: the upper sides, then ``-G x <= -h_lower`` for the rows
         with a finite lower side (qpsolvers' form)."""
-        low = np.isfinite(self.h_lower)
-        up = np.isfinite(self.h)
+        return self._one_sided(np.isfinite(self.h), np.isfinite(self.h_lower))
+
+    def _one_sided(self, up: np.ndarray, low: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``G1 x <= h1`` of the rows' upper sides where ``up`` and their lower sides where ``low`` (m,)."""
         return (np.vstack([self.G[up], -self.G[low]]),
                 np.concatenate([self.h[up], -self.h_lower[low]]))
 
@@ -195,9 +197,8 @@ class QPProblem:
         if not eq.any():
             G1, h1 = self.one_sided()
             return G1, h1, self.A, self.b
-        low, up = np.isfinite(self.h_lower) & ~eq, np.isfinite(self.h) & ~eq
-        return (np.vstack([self.G[up], -self.G[low]]), np.concatenate([self.h[up], -self.h_lower[low]]),
-                np.vstack([self.A, self.G[eq]]), np.concatenate([self.b, self.h[eq]]))
+        G1, h1 = self._one_sided(np.isfinite(self.h) & ~eq, np.isfinite(self.h_lower) & ~eq)
+        return G1, h1, np.vstack([self.A, self.G[eq]]), np.concatenate([self.b, self.h[eq]])
 
     def objective(self, x) -> float:
         """Cost ``1/2 x^T H x + c^T x`` at x."""

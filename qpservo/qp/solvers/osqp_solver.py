@@ -196,8 +196,9 @@ class OsqpSolver(Solver):
         try:
             res = self._run(problem, rows, lower, upper, scale)
             result = self._result(res, m, p, problem, scale)
-            if result.status == "iteration_limit" and cost_scale(problem) != 1.0:  # a relaxed problem
-                first, scale = result.iterations, cost_scale(problem)
+            retry = cost_scale(problem) if result.status == "iteration_limit" else 1.0
+            if retry != 1.0:  # a relaxed problem
+                first, scale = result.iterations, retry
                 res = self._run(problem, rows, lower, upper, scale)
                 result = self._result(res, m, p, problem, scale)
                 result.iterations += first

@@ -110,8 +110,9 @@ class ProxqpSolver(Solver):
                 qp = self._setup(structure, problem.H, problem.c, data)
                 qp.solve()
                 iterations += int(qp.results.info.iter)
-            if qp.results.info.status == _MAX_ITER and cost_scale(problem) != 1.0:  # a relaxed problem
-                scale = cost_scale(problem)
+            retry = cost_scale(problem) if qp.results.info.status == _MAX_ITER else 1.0
+            if retry != 1.0:  # a relaxed problem
+                scale = retry
                 qp = self._setup(structure, problem.H * scale, problem.c * scale, data)
                 qp.solve()
                 iterations += int(qp.results.info.iter)
