@@ -14,6 +14,10 @@ layout is made only when a count or a kind changes (the number of tracked points
 Once a layout has been built :data:`~qpservo.qp.composed.COMPOSE_AFTER` times (at once when its
 function is already compiled or cached), the terms' compiled kernels run inside one compiled call per
 step (:mod:`qpservo.qp.composed`), bit for bit the same problem as the kernels called one by one.
+That call's arguments are bound once: a term whose ``kernel_inputs`` names the context quantities
+among its kernel's arguments has the others made once and the named ones read at every step, and the
+binding is made again whenever any term's attribute is assigned (:mod:`qpservo.qp.revision`), the
+period or the task's row count changes.
 One buffer also makes a snapshot of the step's problem one copy (:meth:`QPAssembly.snapshot`), and
 that copy is made only when needed: a :class:`Snapshot` shares the buffer until the next build is about
 to overwrite it (or until someone reads it), so a loop that drops each step's result copies nothing
@@ -34,6 +38,7 @@ from . import composed
 from .limits.base import BoxLimit, Limit, not_softenable
 from .objectives.base import Objective
 from .problem import QPProblem, RowBlock
+from .revision import revision
 
 BOX, HARD, SOFT = 0, 1, 2
 
@@ -206,7 +211,8 @@ class QPAssembly(SnapshotSource):
         self._layout_key = layout_key(self.limits, self._boxes, self._kernel_limits, self.soften)
         self._key = None
         self.layout: Layout | None = None
-        self._composed = None  # (caller, function, offsets, Python fills, kernel-argument methods) once composed
+        self._composed = None  # (function, offsets, Python fills, (method, kernel_inputs) per kernel) once composed
+        self._call, self._bound = None, None  # the composed call's caller and what it was bound for
         self._finite = None  # the composed call's finiteness check of this build
 
     def _configure(self, key: tuple) -> None:
@@ -217,6 +223,7 @@ class QPAssembly(SnapshotSource):
         layout = self.layout = Layout(n, self.limits, kinds, counts)
         self._key = key
         self._builds, self._composed, self._pending_compose = 0, None, None
+        self._call, self._bound = None, None
         self.buffer = np.zeros(layout.size)
         self._finite_part = self.buffer[: layout.finite_end]
         v = layout.views(self.buffer)
@@ -268,11 +275,14 @@ class QPAssembly(SnapshotSource):
             if after is not None and (builds == 1 or builds == after or (pending is not None and pending.done)):
                 found = self._compose(context, compile_new=builds >= after)
         if found is not None:
-            call, function, offsets, python_fills, methods = found
+            function, offsets, python_fills, kernel_terms = found
             for fill, views in python_fills:
                 fill(context, dt, *views)
+            bound = self._bound
+            if bound[0] != revision() or bound[1] != dt or bound[2] != context.task_rows:
+                self._bind(kernel_terms, context, dt)
             try:
-                self._finite = call(function, self.buffer, offsets, methods, context, dt)
+                self._finite = self._call(function, self.buffer, offsets, context, dt)
                 return self.problem
             except (TypeError, NumbaError) as exc:  # it does not compile, or not for these arguments
                 self._composed = None
@@ -293,14 +303,14 @@ class QPAssembly(SnapshotSource):
         compiled; or while it compiles in the background, from this build's arguments)."""
         layout = self.layout
         dt = context.dt
-        python_fills, entries, kernels, methods, slots, example = [], [], [], [], [], [self.buffer, None]
+        python_fills, entries, kernels, terms, slots, example = [], [], [], [], [], [self.buffer, None]
         objectives_composed = all(self._kernel_objectives) and all(composed.composable(o.kernel) for o in self.objectives)
         if objectives_composed:
             for objective in self.objectives:
                 args = objective.kernel_args(context, dt)
                 entries.append((composed.OBJECTIVE, len(args)))
                 kernels.append(objective.kernel)
-                methods.append(objective.kernel_args)
+                terms.append((objective.kernel_args, objective.kernel_inputs))
                 example += args
         else:  # in Python, in order (the sum's order is the kernels' one by one)
             python_fills.append((self._python_objectives, ()))
@@ -321,7 +331,7 @@ class QPAssembly(SnapshotSource):
                 args = method(context, dt)  # as many as this step's: a kernel's defaulted parameters may be left out
                 entries.append((role, len(args)))
                 kernels.append(kernel)
-                methods.append(method)
+                terms.append((method, limit.kernel_inputs))
                 slots.append(slot)
                 example += args
         example[1] = offsets = composed.offsets(layout, slots)
@@ -330,8 +340,21 @@ class QPAssembly(SnapshotSource):
                                     bool(layout.n_box), compile_new, tuple(example) if background else None)
         self._pending_compose = function if isinstance(function, composed.Pending) else None
         if function is not None and self._pending_compose is None:
-            self._composed = (composed.caller(len(methods)), function, offsets, tuple(python_fills), tuple(methods))
+            self._composed = (function, offsets, tuple(python_fills), tuple(terms))
+            self._bind(terms, context, dt)
         return self._composed
+
+    def _bind(self, kernel_terms, context, dt) -> None:
+        """Make the composed call's caller: each kernel's arguments bound once where its term names
+        the context quantities among them (``kernel_inputs``: read at every step), else its method
+        called at every step; kept while no term's attribute is assigned (:func:`revision`), the
+        period and the task's row count are unchanged."""
+        parts = []
+        for method, inputs in kernel_terms:
+            part = None if inputs is None else composed.bound_args(method(context, dt), inputs, context)
+            parts.append(method if part is None else part)
+        self._call = composed.bound_caller(parts)
+        self._bound = (revision(), dt, context.task_rows)  # after the methods: a term may keep a product
 
     def _python_objectives(self, context, dt) -> None:
         """The objectives filled one by one (a user objective among them), then H and c of the

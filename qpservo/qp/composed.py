@@ -73,7 +73,6 @@ _FUNCTIONS: dict = {}  # (source, kernels) -> compiled function (this process)
 _ORIGINS: dict = {}  # id(compiled function) -> its key
 _BROKEN: set = set()  # keys whose function failed to compile or to run: their terms fill one by one
 _SOURCE_HASHES: dict = {}  # module file -> hash of its source
-_CALLERS: dict = {}  # number of kernel-argument methods -> caller
 _PENDING: dict = {}  # (source, kernels) -> Pending (compiling in the background)
 _FAILED: dict = {}  # (source, kernels) -> the error of its background compile
 
@@ -133,20 +132,43 @@ def source(entries, zero_objectives: bool, soft: bool, boxes: bool) -> str:
     return f"def composed({params}):\n" + "".join(f"    {line}\n" for line in body)
 
 
-def caller(count: int):
-    """``call(function, buffer, offsets, methods, context, dt)``: the composed ``function`` called
-    with the arguments the ``count`` kernel-argument ``methods`` return for this step, in one
-    expression (a Python function generated once per count: no list built argument by argument)."""
-    found = _CALLERS.get(count)
-    if found is None:
-        names = [f"m{i}" for i in range(count)]
-        unpack = f"    {', '.join(names)}{',' if count == 1 else ''} = methods\n" if count else ""
-        args = "".join(f", *{name}(context, dt)" for name in names)
-        namespace: dict = {}
-        exec(f"def call(function, buffer, offsets, methods, context, dt):\n{unpack}"  # noqa: S102 - our own source
-             f"    return function(buffer, offsets{args})\n", namespace)
-        found = _CALLERS[count] = namespace["call"]
-    return found
+def bound_caller(parts):
+    """``call(function, buffer, offsets, context, dt)``: the composed ``function`` called with every
+    kernel's arguments in one expression. ``parts`` has one entry per kernel: a kernel-argument method,
+    called at every step, or the arguments bound for it, each ``(True, name)`` for the context's
+    attribute ``name`` (read at every step) or ``(False, value)`` for a value bound once (a term's
+    ``kernel_inputs``). Made again whenever the binding changes (a term's parameter, the period)."""
+    namespace: dict = {}
+    terms = []
+    for i, part in enumerate(parts):
+        if callable(part):
+            namespace[f"m{i}"] = part
+            terms.append(f"*m{i}(context, dt)")
+            continue
+        for j, (is_input, value) in enumerate(part):
+            if is_input:
+                terms.append(f"context.{value}")
+            else:
+                namespace[f"s{i}_{j}"] = value
+                terms.append(f"s{i}_{j}")
+    exec("def call(function, buffer, offsets, context, dt):\n"  # noqa: S102 - our own source
+         f"    return function(buffer, offsets{''.join(', ' + t for t in terms)})\n", namespace)
+    return namespace["call"]
+
+
+def bound_args(args: tuple, inputs: dict, context):
+    """The :func:`bound_caller` part of a term's kernel ``args`` (this step's) with ``inputs``
+    ``{position: context attribute}`` (its ``kernel_inputs``), or ``None`` when an input is not what
+    the term passed (the attribute's value itself, or an equal scalar): then the term's method is
+    called at every step."""
+    for position, name in inputs.items():
+        if not (isinstance(position, int) and 0 <= position < len(args) and isinstance(name, str)
+                and name.isidentifier() and hasattr(type(context), name)):
+            return None
+        value, given = getattr(context, name), args[position]
+        if given is not value and not (type(given) is type(value) and isinstance(value, (bool, int, float)) and given == value):
+            return None
+    return tuple((True, inputs[i]) if i in inputs else (False, a) for i, a in enumerate(args))
 
 
 def composable(kernel) -> bool:

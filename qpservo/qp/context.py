@@ -29,7 +29,8 @@ from .._compiled import compiled
 from .._validation import all_finite, as_finite, real_array
 from ..errors import InvalidShapeError, InvalidValueError, NonFiniteError
 from ..features.points import ImagePoint
-from ..linalg import product
+from ..linalg import _product_into, product
+from ..task import VisualTask
 
 _FLOAT = np.dtype(float)
 _EYE6 = np.eye(6)
@@ -50,6 +51,14 @@ _RANGE: list = [None, None, None, None, False]
 def _within(q, lo, hi) -> bool:
     """``lo <= q <= hi`` entry by entry (False at a NaN of q)."""
     return bool(np.all((q >= lo) & (q <= hi)))
+
+
+@compiled
+def _point_task_into(s, s_star, L, Jc, e, J):
+    """``e = s - s*`` (k,) and ``J = L J_c`` (k, n) of image points: one pass (:func:`product`'s loops)."""
+    for i in range(s.shape[0]):
+        e[i] = s[i] - s_star[i]
+    _product_into(L, Jc, J)
 
 
 def check_joint_range(robot, q: np.ndarray) -> bool:
@@ -199,13 +208,31 @@ class StepContext:
         if self._J is None:
             J = getattr(self.task, "joint_jacobian", None)
             if J is None:
-                self._J = product(self.interaction_matrix, self.camera_jacobian)
+                if not self._point_task():
+                    self._J = product(self.interaction_matrix, self.camera_jacobian)
             else:
                 if J.shape != (self.error.shape[0], self.nv):
                     raise InvalidShapeError(f"the task's joint_jacobian must have shape "
                                             f"({self.error.shape[0]}, {self.nv}), got {J.shape}")
                 self._J = J
         return self._J
+
+    def _point_task(self) -> bool:
+        """The common task, a :class:`~qpservo.task.VisualTask` of one pair of image points with the
+        current interaction matrix: e and J in one compiled pass (False for any other task, whose
+        quantities come one by one from its own methods)."""
+        task = self.task
+        if task.__class__ is not VisualTask or len(task.pairs) != 1 or task.interaction != "current" or self._e is not None:
+            return False
+        p, d = task.pairs[0]
+        if p.__class__ is not ImagePoint or d.__class__ is not ImagePoint or d.n != p.n:
+            return False
+        Jc = self.camera_jacobian
+        L = p.interaction_matrix()
+        e, J = np.empty(L.shape[0]), np.empty((L.shape[0], Jc.shape[1]))
+        _point_task_into(p.value, d.value, L, Jc, e, J)
+        self._e, self._L, self._J = e, L, J
+        return True
 
     @property
     def gain(self) -> float:
@@ -214,6 +241,39 @@ class StepContext:
             g = self._gain
             self._gain_value = float(g(self.error)) if callable(g) else float(g)
         return self._gain_value
+
+    @property
+    def task_rows(self) -> int:
+        """k, the number of task rows (0 without a task)."""
+        return 0 if self.task is None else self.error.shape[0]
+
+    # -- the kernels' inputs (named in the terms' ``kernel_inputs``) ----------------------------
+    @property
+    def kernel_feedforward(self) -> np.ndarray:
+        """The feed-forward (k,), zeros without one (a kernel's argument keeps its type)."""
+        ff = self.feedforward
+        return _zeros(self.error.shape[0]) if ff is None else ff
+
+    @property
+    def kernel_q_dot_prev(self) -> np.ndarray:
+        """The previous command (n,) [rad/s], zeros at the first step (see :attr:`has_q_dot_prev`)."""
+        prev = self.q_dot_prev
+        return _zeros(self.nv) if prev is None else prev
+
+    @property
+    def has_q_dot_prev(self) -> bool:
+        """Whether there is a previous command."""
+        return self.q_dot_prev is not None
+
+    @property
+    def tracked_xy(self) -> np.ndarray:
+        """``tracked_points.xy`` (N, 2) [-]."""
+        return self.tracked_points.xy
+
+    @property
+    def tracked_jacobian(self) -> np.ndarray:
+        """``tracked_points.jacobian`` (2N, n)."""
+        return self.tracked_points.jacobian
 
     @property
     def tracked_points(self) -> TrackedPoints | None:
@@ -259,6 +319,17 @@ class StepContext:
                 [p.interaction_matrix() for p in points])
             J = product(L, self.camera_jacobian)
         return TrackedPoints(xy, Z, J, xy.shape[0])
+
+
+_ZEROS: dict = {}
+
+
+def _zeros(n: int) -> np.ndarray:
+    """Zeros (n,), one array per n (never written: the kernels only read them)."""
+    found = _ZEROS.get(n)
+    if found is None:
+        found = _ZEROS[n] = np.zeros(n)
+    return found
 
 
 def feedforward_term(k: int, desired_rate=None, target_motion=None) -> np.ndarray | None:

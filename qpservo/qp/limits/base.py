@@ -45,6 +45,7 @@ import numpy as np
 from ..._compiled import compiled
 from ..._validation import flag, positive_number
 from ...errors import InvalidShapeError, InvalidValueError, NonFiniteError, TermDefinitionError
+from ..revision import Term
 
 
 @compiled
@@ -263,7 +264,7 @@ def not_softenable(limit) -> str:
             "command may exceed it; soften the limits that may give way instead")
 
 
-class Limit:
+class Limit(Term):
     """Linear inequalities on the joint velocities ``q_dot`` (n,) [rad/s].
 
     Subclasses implement either :meth:`compute_qp_inequalities` (a user limit: return the rows) or
@@ -323,6 +324,11 @@ class Limit:
     #: the step's one composed call (:mod:`qpservo.qp.composed`); a plain Python one is called on its
     #: own before it.
     row_kernel = None
+    #: Which of the kernel's arguments (:meth:`row_kernel_args`, a box's :meth:`BoxLimit.bounds_kernel_args`)
+    #: are the step context's own quantities, ``{position: StepContext attribute}``; ``None`` (the
+    #: default) calls the method at every step (as :attr:`Objective.kernel_inputs
+    #: <qpservo.qp.objectives.base.Objective.kernel_inputs>`).
+    kernel_inputs: dict | None = None
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -331,6 +337,8 @@ class Limit:
             raise TypeError(f"{cls.__name__} must implement compute_qp_inequalities(context, dt) -> "
                             "Constraint (or num_rows and fill_rows)")
         if is_user_class(cls):  # boundary checks of the user's own methods (module docstring)
+            if "kernel_inputs" not in cls.__dict__:  # a library term's may not hold for the user's methods
+                cls.kernel_inputs = None
             guard_init(cls, Limit, "soft, slack_weight and, for a barrier, its gain and damper products")
             for name, make in _LIMIT_CHECKS.items():
                 _wrap(cls, name, make)

@@ -202,11 +202,16 @@ class FieldOfViewLimit(PointPrediction, Barrier):
         barrier's :func:`~qpservo.qp.limits.barrier.damped_rows` of the tightened rows."""
         return pixel_rows if self._uncertainty is None else damped_rows
 
+    @property
+    def kernel_inputs(self) -> dict | None:
+        """The tracked points (``None`` with an uncertainty: the tightened rows are made at every step)."""
+        return {0: "tracked_xy", 1: "tracked_jacobian"} if self._uncertainty is None else None
+
     def row_kernel_args(self, context, dt: float) -> tuple:
         if self._uncertainty is not None:
             return super().row_kernel_args(context, dt)
         points = context.tracked_points
-        return (points.xy, points.jacobian, *self._constants(points.n), dt, self._gain)
+        return (context.tracked_xy, context.tracked_jacobian, *self._constants(points.n), dt, self._gain)
 
     def barrier_rows(self, context):
         y, dy_dq = self.barrier(context)

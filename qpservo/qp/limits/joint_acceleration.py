@@ -57,6 +57,7 @@ class JointAccelerationLimit(BoxLimit):
         self._a_max = a
 
     bounds_kernel = staticmethod(acceleration_bounds)
+    kernel_inputs: dict = {0: "kernel_q_dot_prev", 1: "has_q_dot_prev"}
     _step = None  # (a_max, dt, n, a_max dt (n,))
 
     def bounds_kernel_args(self, context, dt: float) -> tuple:
@@ -70,7 +71,4 @@ class JointAccelerationLimit(BoxLimit):
             elif step.shape != (n,):
                 raise InvalidShapeError(f"JointAccelerationLimit a_max must be a scalar or ({n},), got {step.shape}")
             found = self._step = (self._a_max, dt, n, step)
-        prev = context.q_dot_prev
-        if prev is None:
-            return found[3], False, found[3]  # (any array of the shape: not read)
-        return prev, True, found[3]
+        return context.kernel_q_dot_prev, context.has_q_dot_prev, found[3]

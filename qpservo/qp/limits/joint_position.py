@@ -64,6 +64,7 @@ class JointPositionLimit(BoxLimit, Barrier):
         return self._bounds
 
     bounds_kernel = staticmethod(damped_bounds)
+    kernel_inputs: dict = {0: "q"}
 
     def bounds_kernel_args(self, context, dt: float) -> tuple:
         """``(q, q_min, q_max, k)`` with ``k = gain / dt``: the damped bounds

@@ -44,6 +44,7 @@ class JointVelocityLimit(BoxLimit):
         self._v_max, self._minus_v_max = v, minus
 
     bounds_kernel = staticmethod(copy_bounds)
+    kernel_inputs: dict = {}  # v_max only
 
     def bounds_kernel_args(self, context, dt: float) -> tuple:
         """``(-v_max, v_max)`` (n,) [rad/s]."""

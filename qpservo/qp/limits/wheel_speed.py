@@ -93,6 +93,7 @@ class WheelSpeedLimit(Limit):
         return 2
 
     row_kernel = staticmethod(wheel_rows)
+    kernel_inputs: dict = {}  # the geometry only
 
     def row_kernel_args(self, context, dt: float) -> tuple:
         """``(rows (2, 2), wheel_speed_max)``: the wheels' speeds [rad/s] per (v [m/s], omega [rad/s])."""

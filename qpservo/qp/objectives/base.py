@@ -31,6 +31,7 @@ import numpy as np
 from ..._compiled import compiled
 from ...errors import InvalidShapeError, InvalidValueError, NonFiniteError
 from ..limits.base import guard_init, is_user_class
+from ..revision import Term
 
 
 @compiled
@@ -97,7 +98,7 @@ def as_weight(name: str, weight) -> float | np.ndarray:
     return w
 
 
-class Objective:
+class Objective(Term):
     """A term of the QP cost over the joint velocities ``q_dot`` (n,) [rad/s].
 
     Subclasses implement :meth:`compute_qp_objective` (a user term), :meth:`fill` (in place), or a
@@ -115,6 +116,12 @@ class Objective:
     #: Numba-compiled kernels run inside the step's one composed call (:mod:`qpservo.qp.composed`);
     #: with a plain Python one the objectives are filled one by one before it.
     kernel = None
+    #: Which of :meth:`kernel_args` are the step context's own quantities: ``{position: name of the
+    #: StepContext attribute}`` (e.g. ``{0: "task_jacobian", 2: "error"}``); every other argument then
+    #: depends only on the term's parameters, the control period and the sizes of the step (joints,
+    #: task rows, tracked points). The law binds such arguments once and reads the named ones at every
+    #: step; ``None`` (the default, and a user term's) calls :meth:`kernel_args` at every step.
+    kernel_inputs: dict | None = None
 
     def __init__(self, weight=1.0):
         self.weight = weight
@@ -127,6 +134,8 @@ class Objective:
             raise TypeError(f"{cls.__name__} must implement compute_qp_objective(context, dt) -> "
                             "ObjectiveTerms(H (n, n), c (n,)) (or fill)")
         if is_user_class(cls):  # boundary checks of the user's own methods (module docstring)
+            if "kernel_inputs" not in cls.__dict__:  # a library term's may not hold for the user's methods
+                cls.kernel_inputs = None
             guard_init(cls, Objective, "its weight and its own parameters")
             fill = cls.__dict__.get("fill")
             if fill is not None:

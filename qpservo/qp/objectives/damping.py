@@ -14,6 +14,7 @@ class DampingObjective(Objective):
 
     _diagonal = None
     kernel = staticmethod(diagonal_kernel)
+    kernel_inputs: dict = {}  # mu only
 
     def kernel_args(self, context, dt: float) -> tuple:
         """``(mu (n,),)``: ``mu`` added to the diagonal of H (n, n)."""

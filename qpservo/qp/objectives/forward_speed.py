@@ -58,6 +58,7 @@ class ForwardSpeedObjective(Objective):
         self._speed = float(as_finite("ForwardSpeedObjective speed [m/s]", value, shape=()))
 
     kernel = staticmethod(add_forward_speed)
+    kernel_inputs: dict = {}  # the parameters only
 
     def kernel_args(self, context, dt: float) -> tuple:
         """``(w, v*)``: ``H[0, 0] += w``, ``c[0] -= w v*``."""

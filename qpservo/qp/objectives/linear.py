@@ -52,6 +52,11 @@ class LinearObjective(Objective):
 
     kernel = staticmethod(add_linear)
 
+    @property
+    def kernel_inputs(self) -> dict | None:
+        """``{}`` (constant J and b), ``None`` when either is a callable of the context."""
+        return None if callable(self._J) or callable(self._b) else {}
+
     def kernel_args(self, context, dt: float) -> tuple:
         """``(J (r, n), W (r,), b (r,), W is all ones)`` of this step (a callable's J and b checked)."""
         J, b = self._J, self._b

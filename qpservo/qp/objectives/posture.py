@@ -72,6 +72,12 @@ class PostureObjective(Objective):
         return found[2]
 
     kernel = staticmethod(add_posture)
+
+    @property
+    def kernel_inputs(self) -> dict | None:
+        """``{3: "q"}`` with a given ``q_ref``; ``None`` for the middle of the robot's range (read from
+        the step's robot)."""
+        return None if self._q_ref is None else {3: "q"}
     _products = None  # (weight, rate, n, w (n,), w k (n,))
     _middle = None  # (q_min, q_max, their middle)
 

@@ -10,8 +10,6 @@ minimum-norm minimizer is the classic law :math:`\dot q = -\lambda J_s^+ e + J_s
 
 from __future__ import annotations
 
-import numpy as np
-
 from ..._compiled import compiled
 from .base import Objective, add_least_squares
 
@@ -35,18 +33,12 @@ class VisualObjective(Objective):
 
     kernel = staticmethod(add_tracking)
 
-    _no_feedforward = np.zeros(0)
+    kernel_inputs = {0: "task_jacobian", 2: "error", 3: "gain", 4: "kernel_feedforward"}
 
     def kernel_args(self, context, dt: float) -> tuple:
         """``(J, W, e, lambda, ff, W is all ones)``: ``H += J^T W J``, ``c -= J^T W b`` with
         ``b = -lambda e + ff``; ``ff`` is zeros (k,) without a feed-forward, so that the arguments'
         types do not change when a loop starts passing one (a composed step would compile again)."""
         J = context.task_jacobian
-        k = J.shape[0]
-        W, unit = self._kernel_weights(k)
-        ff = context.feedforward
-        if ff is None:
-            ff = self._no_feedforward
-            if ff.shape[0] != k:  # (writable, as a feed-forward the context computed: the same type)
-                ff = self._no_feedforward = np.zeros(k)
-        return J, W, context.error, context.gain, ff, unit
+        W, unit = self._kernel_weights(J.shape[0])
+        return J, W, context.error, context.gain, context.kernel_feedforward, unit

@@ -1,0 +1,26 @@
+"""The revision of the QP terms' configuration: one counter, bumped whenever an attribute of any
+objective or limit is assigned (:class:`Term`).
+
+A law binds the arguments of its terms' compiled kernels once (:mod:`qpservo.qp.assembly`) and binds
+them again when this counter, the control period or the task's size changed since. So a parameter
+reassigned between steps (a weight, a margin, ``q_min``, ``soft``) always reaches the next step:
+every assignment, through a checked property or not, goes through :meth:`Term.__setattr__`.
+"""
+
+from __future__ import annotations
+
+_REVISION = [0]
+
+
+def revision() -> int:
+    """The current revision (an int that only grows)."""
+    return _REVISION[0]
+
+
+class Term:
+    """Base of :class:`~qpservo.qp.objectives.base.Objective` and
+    :class:`~qpservo.qp.limits.base.Limit`: assigning any attribute bumps :func:`revision`."""
+
+    def __setattr__(self, name: str, value) -> None:
+        _REVISION[0] += 1
+        object.__setattr__(self, name, value)

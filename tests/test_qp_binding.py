@@ -1,0 +1,156 @@
+"""The composed step binds its terms' kernel arguments once (``kernel_inputs``): the arguments it reads
+from the context at every step are the ones the terms pass, and any change of a term's parameter,
+of the period or of the task's size reaches the next step, bit for bit as a law made with it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_qp_contract import LIMITS, OBJECTIVES, context, law_with, task_at, task_for
+
+import qpservo as qs
+from qpservo.qp import composed
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return qs.Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
+
+
+@pytest.fixture
+def compose_at_once(monkeypatch):
+    """Every layout composed at its first build; the functions :func:`composed.compose` returned."""
+    monkeypatch.setattr(composed, "COMPOSE_AFTER", 1)
+    monkeypatch.setattr(composed, "COMPOSE_IN_BACKGROUND", False)
+    made = []
+    compose = composed.compose
+
+    def spy(*args):
+        made.append(compose(*args))
+        return made[-1]
+
+    monkeypatch.setattr(composed, "compose", spy)
+    return made
+
+
+def kernel_args(term, ctx):
+    if isinstance(term, qs.BoxLimit):
+        return term.bounds_kernel_args(ctx, ctx.dt)
+    if isinstance(term, qs.Limit):
+        return term.row_kernel_args(ctx, ctx.dt)
+    return term.kernel_args(ctx, ctx.dt)
+
+
+@pytest.mark.parametrize("name", sorted(LIMITS) + sorted(OBJECTIVES))
+@pytest.mark.parametrize("prev", [True, False])
+def test_the_named_inputs_are_the_contexts_own(robot, name, prev):
+    term = (LIMITS.get(name) or OBJECTIVES[name])[0](robot)
+    inputs = term.kernel_inputs
+    if inputs is None:  # called at every step: nothing to check
+        return
+    ctx = context(robot, prev=prev, name=name)
+    args = kernel_args(term, ctx)
+    assert composed.bound_args(args, inputs, ctx) is not None
+    for position, attribute in inputs.items():
+        value = getattr(ctx, attribute)
+        assert args[position] is value or (np.ndim(value) == 0 and args[position] == value)
+
+
+def test_the_library_terms_that_bind_are_the_hot_path(robot):
+    """The terms of the default law bind (a ``None`` would mean their methods run at every step)."""
+    names = ("VisualObjective", "DampingObjective", "JointPositionLimit", "JointVelocityLimit", "FieldOfViewLimit",
+             "JointAccelerationLimit", "WheelSpeedLimit", "ForwardSpeedObjective", "LinearObjective")
+    for name in names:
+        assert (LIMITS.get(name) or OBJECTIVES[name])[0](robot).kernel_inputs is not None, name
+
+
+def steps(law, robot, task, count, q0):
+    return [law.step(task, robot, q0 + 0.01 * i).q_dot for i in range(count)]
+
+
+@pytest.mark.parametrize("name", sorted(LIMITS))
+def test_a_limit_changed_after_a_composed_step_equals_a_law_made_with_it(robot, name, compose_at_once):
+    make, change = LIMITS[name]
+    q0 = robot.q_home
+    changed = law_with(robot, [make(robot)])
+    task = task_for(name)
+    steps(changed, robot, task, 3, q0)
+    assert compose_at_once and all(f is not None for f in compose_at_once)
+    change(changed.limits[0], q0 + 0.03)
+    fresh = law_with(robot, [changed.limits[0]])
+    fresh.q_dot_prev = changed.q_dot_prev.copy()  # the acceleration limit reads it
+    task = task_for(name, offset=-0.05)
+    np.testing.assert_array_equal(changed.step(task, robot, q0 + 0.03).q_dot, fresh.step(task, robot, q0 + 0.03).q_dot)
+
+
+@pytest.mark.parametrize("name", sorted(OBJECTIVES))
+def test_an_objective_changed_after_a_composed_step_equals_a_law_made_with_it(robot, name, compose_at_once):
+    make, change = OBJECTIVES[name]
+    task, q0 = task_at(), robot.q_home
+    if name == "VisualObjective":
+        changed = law_with(robot, damping=1e-2)
+        steps(changed, robot, task, 3, q0)
+        change(changed.visual)
+        fresh = law_with(robot, damping=1e-2, weight=changed.visual.weight)
+    else:
+        changed = law_with(robot, objectives=[make(robot)])
+        steps(changed, robot, task, 3, q0)
+        change(changed.objectives[0])
+        fresh = law_with(robot, objectives=changed.objectives)
+    assert compose_at_once and all(f is not None for f in compose_at_once)
+    np.testing.assert_array_equal(changed.step(task, robot, q0).q_dot, fresh.step(task, robot, q0).q_dot)
+
+
+def test_a_changed_period_or_task_size_reaches_the_next_composed_step(robot, compose_at_once):
+    limits = lambda: [qs.JointPositionLimit(robot), qs.JointVelocityLimit(robot)]  # noqa: E731
+    law = law_with(robot, limits(), weight=2.0)
+    steps(law, robot, task_at(), 3, robot.q_home)
+    law.dt = 0.05  # the dampers' gain / dt
+    fresh = law_with(robot, limits(), weight=2.0)
+    fresh.dt = 0.05
+    q = robot.q_home.copy()
+    q[3] = robot.q_max[3] - 0.01  # near a limit: the damper binds
+    np.testing.assert_array_equal(law.step(task_at(), robot, q).q_dot, fresh.step(task_at(), robot, q).q_dot)
+    # three points instead of four: k = 6 rows, the visual weights (k,) bound again
+    three = qs.VisualTask()
+    full = task_at()
+    p, d = full.pairs[0]
+    three.add(qs.ImagePoint(p.x[:3], p.y[:3], p.Z[:3]), qs.ImagePoint(d.x[:3], d.y[:3], d.Z[:3]))
+    fresh = law_with(robot, limits(), weight=2.0)
+    fresh.dt = 0.05
+    np.testing.assert_array_equal(law.step(three, robot, q).q_dot, fresh.step(three, robot, q).q_dot)
+
+
+def test_a_user_subclass_of_a_library_term_is_not_bound_with_its_inputs(robot, compose_at_once):
+    """A subclass defined outside qpservo that passes other arguments is called at every step."""
+
+    class FasterTracking(qs.qp.VisualObjective):
+        def kernel_args(self, context, dt):
+            J, W, e, gain, ff, unit = super().kernel_args(context, dt)
+            return J, W, e, 2.0 * gain, ff, unit
+
+    assert FasterTracking.kernel_inputs is None
+    task = task_at()
+    law = law_with(robot, damping=1e-2)
+    law.visual = FasterTracking()
+    law.limits = ()  # a new assembly with the user's objective
+    doubled = law_with(robot, damping=1e-2)
+    doubled.gain = 8.0
+    for _ in range(3):
+        a, b = law.step(task, robot, robot.q_home), doubled.step(task, robot, robot.q_home)
+        np.testing.assert_allclose(a.q_dot, b.q_dot, rtol=1e-12, atol=1e-15)
+    assert compose_at_once and all(f is not None for f in compose_at_once)
+
+
+@pytest.mark.parametrize("interaction", ["current", "desired", "mean"])
+def test_the_point_task_quantities_are_the_tasks_own(robot, interaction):
+    """A task of one image-point pair computes e and J = L J_c in one pass: the same values as the
+    task's and the robot's own methods give."""
+    task = task_at()
+    task.interaction = interaction
+    q = robot.q_home + 0.1
+    ctx = qs.qp.StepContext(robot, q, task, dt=0.01, gain=0.5)
+    J = ctx.task_jacobian
+    np.testing.assert_array_equal(ctx.error, task.error())
+    np.testing.assert_allclose(J, task.interaction_matrix() @ robot.camera_jacobian(q), rtol=1e-13, atol=1e-15)
+    np.testing.assert_array_equal(ctx.interaction_matrix, task.interaction_matrix())
