@@ -154,3 +154,68 @@ def test_the_point_task_quantities_are_the_tasks_own(robot, interaction):
     np.testing.assert_array_equal(ctx.error, task.error())
     np.testing.assert_allclose(J, task.interaction_matrix() @ robot.camera_jacobian(q), rtol=1e-13, atol=1e-15)
     np.testing.assert_array_equal(ctx.interaction_matrix, task.interaction_matrix())
+
+
+def test_a_term_whose_parameters_change_its_inputs_is_bound_again_with_them(robot, compose_at_once):
+    """A constant b made a callable of the context after a composed step is called at every step
+    after it (the binding reads the term's declaration again), as in a law made with the callable."""
+    task = task_at()
+
+    def b(context):  # a target rate that follows the state
+        return [2.0 * context.q[0]]
+
+    lin = qs.LinearObjective(np.eye(robot.nq)[:1], [0.2], weight=0.5)
+    law = law_with(robot, objectives=[lin])
+    steps(law, robot, task, 3, robot.q_home)
+    lin.b = b
+    fresh = law_with(robot, objectives=[qs.LinearObjective(np.eye(robot.nq)[:1], b, weight=0.5)])
+    states = [robot.q_home + 0.05 * i for i in range(3)]
+    values = [law.step(task, robot, q).q_dot for q in states]
+    for q, value in zip(states, values):
+        np.testing.assert_array_equal(value, fresh.step(task, robot, q).q_dot)
+    assert len({v[0] for v in values}) == 3  # the callable's new value reached every step
+    # a given q_ref set back to None: the middle of the robot's range, as a fresh law's
+    posture = qs.PostureObjective(robot.q_home + 0.3, weight=0.1)
+    law = law_with(robot, objectives=[posture])
+    steps(law, robot, task, 3, robot.q_home)
+    posture.q_ref = None
+    fresh = law_with(robot, objectives=[qs.PostureObjective(None, weight=0.1)])
+    np.testing.assert_array_equal(law.step(task, robot, robot.q_home).q_dot, fresh.step(task, robot, robot.q_home).q_dot)
+
+
+def test_steps_assign_no_term_parameter(robot, compose_at_once):
+    """No step changes the configuration's revision (each change makes every law bind again): with
+    an occlusion limit (its per-step geometry is the step's, not the term's), and with one
+    acceleration limit shared by two laws of different periods (its products are caches)."""
+    from qpservo.qp.revision import revision
+
+    make, _ = LIMITS["OcclusionLimit"]
+    law = law_with(robot, [make(robot), qs.FieldOfViewLimit(qs.PinholeCamera(640, 480, 600, 600, 320, 240))])
+    shared = qs.JointAccelerationLimit(a_max=50.0)
+    a, b = law_with(robot, [shared]), law_with(robot, [shared])
+    b.dt = 0.02
+    task = task_at()
+    for i in range(3):
+        for each in (law, a, b):
+            each.step(task, robot, robot.q_home + 0.01 * i)
+    before = revision()
+    for i in range(5):
+        for each in (law, a, b):
+            each.step(task, robot, robot.q_home + 0.01 * i)
+    assert revision() == before
+
+
+def test_the_point_task_quantities_do_not_depend_on_which_is_read_first(robot):
+    task = task_at()
+    q = robot.q_home + 0.1
+    first_e = qs.qp.StepContext(robot, q, task, dt=0.01, gain=0.5)
+    e = first_e.error
+    first_J = qs.qp.StepContext(robot, q, task, dt=0.01, gain=0.5)
+    J = first_J.task_jacobian
+    np.testing.assert_array_equal(e, first_J.error)
+    np.testing.assert_array_equal(first_e.task_jacobian, J)
+    np.testing.assert_array_equal(e, task.error())
+    task.joint_jacobian = np.ones((8, robot.nq))  # a task's own Jacobian is read, not computed
+    ctx = qs.qp.StepContext(robot, q, task, dt=0.01, gain=0.5)
+    np.testing.assert_array_equal(ctx.error, task.error())  # read first
+    np.testing.assert_array_equal(ctx.task_jacobian, task.joint_jacobian)

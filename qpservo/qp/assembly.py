@@ -211,7 +211,7 @@ class QPAssembly(SnapshotSource):
         self._layout_key = layout_key(self.limits, self._boxes, self._kernel_limits, self.soften)
         self._key = None
         self.layout: Layout | None = None
-        self._composed = None  # (function, offsets, Python fills, (method, kernel_inputs) per kernel) once composed
+        self._composed = None  # (function, offsets, Python fills, (kernel-argument method, term) per kernel) once composed
         self._call, self._bound = None, None  # the composed call's caller and what it was bound for
         self._finite = None  # the composed call's finiteness check of this build
 
@@ -310,7 +310,7 @@ class QPAssembly(SnapshotSource):
                 args = objective.kernel_args(context, dt)
                 entries.append((composed.OBJECTIVE, len(args)))
                 kernels.append(objective.kernel)
-                terms.append((objective.kernel_args, objective.kernel_inputs))
+                terms.append((objective.kernel_args, objective))
                 example += args
         else:  # in Python, in order (the sum's order is the kernels' one by one)
             python_fills.append((self._python_objectives, ()))
@@ -331,7 +331,7 @@ class QPAssembly(SnapshotSource):
                 args = method(context, dt)  # as many as this step's: a kernel's defaulted parameters may be left out
                 entries.append((role, len(args)))
                 kernels.append(kernel)
-                terms.append((method, limit.kernel_inputs))
+                terms.append((method, limit))
                 slots.append(slot)
                 example += args
         example[1] = offsets = composed.offsets(layout, slots)
@@ -350,7 +350,8 @@ class QPAssembly(SnapshotSource):
         called at every step; kept while no term's attribute is assigned (:func:`revision`), the
         period and the task's row count are unchanged."""
         parts = []
-        for method, inputs in kernel_terms:
+        for method, term in kernel_terms:
+            inputs = term.kernel_inputs  # (a term's parameters may change it: read at each bind)
             part = None if inputs is None else composed.bound_args(method(context, dt), inputs, context)
             parts.append(method if part is None else part)
         self._call = composed.bound_caller(parts)

@@ -189,7 +189,7 @@ class StepContext:
     @property
     def error(self) -> np.ndarray:
         """Task error ``e = s - s*`` (k,) (angles wrapped)."""
-        if self._e is None:
+        if self._e is None and (self.robot is None or self._J is not None or not self._point_task()):
             self._e = self.task.error()
         return self._e
 
@@ -222,7 +222,8 @@ class StepContext:
         current interaction matrix: e and J in one compiled pass (False for any other task, whose
         quantities come one by one from its own methods)."""
         task = self.task
-        if task.__class__ is not VisualTask or len(task.pairs) != 1 or task.interaction != "current" or self._e is not None:
+        if (task.__class__ is not VisualTask or task.joint_jacobian is not None or len(task.pairs) != 1
+                or task.interaction != "current" or self._e is not None):
             return False
         p, d = task.pairs[0]
         if p.__class__ is not ImagePoint or d.__class__ is not ImagePoint or d.n != p.n:

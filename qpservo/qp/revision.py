@@ -1,5 +1,6 @@
 """The revision of the QP terms' configuration: one counter, bumped whenever an attribute of any
-objective or limit is assigned (:class:`Term`).
+objective or limit is assigned (:class:`Term`), except the caches a term derives from its own
+parameters (:attr:`Term._derived`).
 
 A law binds the arguments of its terms' compiled kernels once (:mod:`qpservo.qp.assembly`) and binds
 them again when this counter, the control period or the task's size changed since. So a parameter
@@ -21,6 +22,13 @@ class Term:
     """Base of :class:`~qpservo.qp.objectives.base.Objective` and
     :class:`~qpservo.qp.limits.base.Limit`: assigning any attribute bumps :func:`revision`."""
 
+    #: Names of the attributes that only cache what the term derives from its parameters (a product
+    #: kept while the parameters and the sizes are unchanged): assigning them is no change of
+    #: configuration (a term shared by two laws of other periods would otherwise make both bind again
+    #: at every step).
+    _derived: frozenset = frozenset()
+
     def __setattr__(self, name: str, value) -> None:
-        _REVISION[0] += 1
+        if name not in self._derived:
+            _REVISION[0] += 1
         object.__setattr__(self, name, value)

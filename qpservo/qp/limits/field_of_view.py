@@ -232,6 +232,8 @@ class FieldOfViewLimit(PointPrediction, Barrier):
                                              np.tile(self._scale, n_points), np.tile(self._center, n_points))
         return found
 
+    _derived = frozenset({"_work_arrays"})
+
     def _work(self, m: int, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Work arrays ``y`` (m,) and ``dy/dq`` (m, n), kept while the sizes are unchanged."""
         work = self._work_arrays

@@ -59,6 +59,7 @@ class JointAccelerationLimit(BoxLimit):
     bounds_kernel = staticmethod(acceleration_bounds)
     kernel_inputs: dict = {0: "kernel_q_dot_prev", 1: "has_q_dot_prev"}
     _step = None  # (a_max, dt, n, a_max dt (n,))
+    _derived = frozenset({"_step"})
 
     def bounds_kernel_args(self, context, dt: float) -> tuple:
         """``(q_dot_prev (n,), whether there is one, a_max dt (n,))``."""

@@ -381,17 +381,21 @@ class OcclusionLimit(PointPrediction, Barrier):
         dy = f * (np.einsum("imk,ikn->imn", dtheta_dx[:, :, :2], J_xy) + np.einsum("imk,imkn->imn", dF_dP, J_P))
         behind = np.maximum(A[:, 2], B[:, 2]) + R <= 0.0  # wholly behind the camera plane
         active = ~behind[None] & (np.minimum(A[:, 2], B[:, 2])[None] - R < points.Z[:, None])
-        self._last_ends = (A, B, np.where(turned, S / np.maximum(L, 1e-300), 0.0), L)  # sin(theta), |P| at t
+        context.memo[(id(self), "ends")] = (A, B, np.where(turned, S / np.maximum(L, 1e-300), 0.0), L)  # sin(theta), |P| at t
         return y.ravel(), dy.reshape(N * M, n), active.ravel()
 
     def tightening(self, context) -> np.ndarray | None:
-        """Per-row tightening b (N M,) [px] of this step (module docstring; call after the rows of this
-        step were computed), ``None`` without uncertainty."""
+        """Per-row tightening b (N M,) [px] of this step (module docstring), ``None`` without
+        uncertainty."""
         U = widened_uncertainty(self.uncertainty, context)
         points = context.tracked_points
         if U is None or U.is_zero or points is None:
             return None
-        A, B, sin_theta, L_star = self._last_ends
+        ends = context.memo.get((id(self), "ends"))
+        if ends is None:
+            self._rows(context)
+            ends = context.memo[(id(self), "ends")]
+        A, B, sin_theta, L_star = ends
         cam, D, fm = self.camera, self._D, self._f
         uv = np.array([cam.u0, cam.v0]) + D * points.xy
         vbar, predicted = twist_bound(context), latency_bound(context, U, cam)

@@ -93,6 +93,7 @@ class WheelSpeedLimit(Limit):
         return 2
 
     row_kernel = staticmethod(wheel_rows)
+    _derived = frozenset({"_rows"})  # the geometry's rows, made again after a change of it
     kernel_inputs: dict = {}  # the geometry only
 
     def row_kernel_args(self, context, dt: float) -> tuple:

@@ -122,6 +122,7 @@ class Objective(Term):
     #: task rows, tracked points). The law binds such arguments once and reads the named ones at every
     #: step; ``None`` (the default, and a user term's) calls :meth:`kernel_args` at every step.
     kernel_inputs: dict | None = None
+    _derived = frozenset({"_row_weights"})
 
     def __init__(self, weight=1.0):
         self.weight = weight

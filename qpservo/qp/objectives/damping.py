@@ -13,6 +13,7 @@ class DampingObjective(Objective):
     (scalar or per joint (n,))."""
 
     _diagonal = None
+    _derived = Objective._derived | {"_diagonal"}
     kernel = staticmethod(diagonal_kernel)
     kernel_inputs: dict = {}  # mu only
 

@@ -79,6 +79,7 @@ class PostureObjective(Objective):
         the step's robot)."""
         return None if self._q_ref is None else {3: "q"}
     _products = None  # (weight, rate, n, w (n,), w k (n,))
+    _derived = Objective._derived | {"_products", "_middle"}
     _middle = None  # (q_min, q_max, their middle)
 
     def kernel_args(self, context, dt: float) -> tuple:

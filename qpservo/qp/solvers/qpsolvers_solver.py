@@ -38,11 +38,15 @@ from .osqp_solver import EPS as OSQP_EPS
 #: a solve that hits it is a failed solve, so the law relaxes or stops safely instead of hanging.
 TIME_LIMIT = 1.0
 
+#: ProxQP's iteration limit (it has no wall-clock one), as the direct adapter's: with proxsuite's
+#: default of 10,000 one relaxed law problem took 17.8 s to solve; with 1000, 0.03 s, the same answer.
+PROXQP_MAX_ITER = 1000
+
 #: Backend options (tolerances tight enough for the 1e-8 equivalence with the classic law).
 DEFAULT_OPTIONS: dict[str, dict] = {
     "clarabel": {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12, "time_limit": TIME_LIMIT},
     "piqp": {"eps_abs": 1e-11, "eps_rel": 1e-11},
-    "proxqp": {"eps_abs": 1e-11, "eps_rel": 0.0},
+    "proxqp": {"eps_abs": 1e-11, "eps_rel": 0.0, "max_iter": PROXQP_MAX_ITER},
     "osqp": {"eps_abs": OSQP_EPS, "eps_rel": OSQP_EPS, "polishing": True, "max_iter": 20000},
     "highs": {"qp_regularization_value": 1e-12, "time_limit": TIME_LIMIT},
     "quadprog": {},
