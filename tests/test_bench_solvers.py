@@ -77,7 +77,7 @@ def test_the_replayed_problems_are_solved_alike(result):
     """Strictly convex, feasible QPs: the reference solves them all, and every solution another solver
     finds has the reference's optimal cost (x itself may wander along a direction whose only curvature is
     the damping, as OSQP's does on PBVS). A solver may miss a few (ProxQP through qpsolvers stops at its
-    iteration limit on one PBVS problem at 1e-11; HiGHS returns feasible points 5-7 above the optimal
+    iteration limit, 3000, on 5 of the 15 PBVS problems at 1e-11; HiGHS returns feasible points 5-7 above the optimal
     cost on 9 of panda_ibvs's 200, counted as failures): the rate says so, and most are found."""
     _, data = result
     rows = _rows(data)

@@ -122,23 +122,25 @@ def test_a_changed_period_or_task_size_reaches_the_next_composed_step(robot, com
 
 
 def test_a_user_subclass_of_a_library_term_is_not_bound_with_its_inputs(robot, compose_at_once):
-    """A subclass defined outside qpservo that passes other arguments is called at every step."""
+    """A subclass defined outside qpservo that passes other arguments (here weights that follow the
+    joints: not one of the library's inputs) is called at every step."""
 
-    class FasterTracking(qs.qp.VisualObjective):
+    class JointWeightedTracking(qs.qp.VisualObjective):
         def kernel_args(self, context, dt):
             J, W, e, gain, ff, unit = super().kernel_args(context, dt)
-            return J, W, e, 2.0 * gain, ff, unit
+            return J, W * (1.0 + 10.0 * abs(context.q[0])), e, gain, ff, False
 
-    assert FasterTracking.kernel_inputs is None
-    task = task_at()
-    law = law_with(robot, damping=1e-2)
-    law.visual = FasterTracking()
-    law.limits = ()  # a new assembly with the user's objective
-    doubled = law_with(robot, damping=1e-2)
-    doubled.gain = 8.0
-    for _ in range(3):
-        a, b = law.step(task, robot, robot.q_home), doubled.step(task, robot, robot.q_home)
-        np.testing.assert_allclose(a.q_dot, b.q_dot, rtol=1e-12, atol=1e-15)
+    assert JointWeightedTracking.kernel_inputs is None
+    task, fov = task_at(), lambda: [qs.FieldOfViewLimit(qs.PinholeCamera(640, 480, 600, 600, 320, 240))]  # noqa: E731
+    law = law_with(robot, fov(), damping=1e-2)
+    law.visual = JointWeightedTracking()
+    law.limits = fov()  # a new assembly with the user's objective
+    for i in range(4):
+        q = robot.q_home.copy()
+        q[0] = 0.2 * i
+        weighted = law_with(robot, fov(), damping=1e-2, weight=1.0 + 10.0 * abs(q[0]))
+        np.testing.assert_allclose(law.step(task, robot, q).q_dot, weighted.step(task, robot, q).q_dot,
+                                   rtol=1e-12, atol=1e-15)
     assert compose_at_once and all(f is not None for f in compose_at_once)
 
 
@@ -183,24 +185,40 @@ def test_a_term_whose_parameters_change_its_inputs_is_bound_again_with_them(robo
     np.testing.assert_array_equal(law.step(task, robot, robot.q_home).q_dot, fresh.step(task, robot, robot.q_home).q_dot)
 
 
-def test_steps_assign_no_term_parameter(robot, compose_at_once):
-    """No step changes the configuration's revision (each change makes every law bind again): with
-    an occlusion limit (its per-step geometry is the step's, not the term's), and with one
-    acceleration limit shared by two laws of different periods (its products are caches)."""
+class Recording(qs.Objective):
+    """A user objective that keeps a value of each step (not a change of configuration)."""
+
+    def compute_qp_objective(self, context, dt):
+        self.last_error = float(np.abs(context.error).max())
+        n = context.nv
+        return qs.qp.ObjectiveTerms(np.zeros((n, n)), np.zeros(n))
+
+
+@pytest.mark.parametrize("name", sorted(LIMITS) + sorted(OBJECTIVES) + ["shared", "user"])
+def test_steps_assign_no_term_parameter(robot, name, compose_at_once):
+    """No step changes the configuration's revision (each change makes every law bind again): no
+    library term keeps a value of a step on itself (the occlusion limit's geometry is the step's),
+    a term shared by two laws of different periods keeps only caches, and a user term's own
+    attributes do not count."""
     from qpservo.qp.revision import revision
 
-    make, _ = LIMITS["OcclusionLimit"]
-    law = law_with(robot, [make(robot), qs.FieldOfViewLimit(qs.PinholeCamera(640, 480, 600, 600, 320, 240))])
-    shared = qs.JointAccelerationLimit(a_max=50.0)
-    a, b = law_with(robot, [shared]), law_with(robot, [shared])
-    b.dt = 0.02
-    task = task_at()
+    task = task_for(name)
+    if name == "shared":
+        shared = qs.JointAccelerationLimit(a_max=50.0)
+        laws = [law_with(robot, [shared]), law_with(robot, [shared])]
+        laws[1].dt = 0.02
+    elif name == "user":
+        laws = [law_with(robot, objectives=[Recording()]), law_with(robot)]
+    elif name in LIMITS:
+        laws = [law_with(robot, [LIMITS[name][0](robot)])]
+    else:
+        laws = [law_with(robot, objectives=[OBJECTIVES[name][0](robot)])]
     for i in range(3):
-        for each in (law, a, b):
+        for each in laws:
             each.step(task, robot, robot.q_home + 0.01 * i)
     before = revision()
     for i in range(5):
-        for each in (law, a, b):
+        for each in laws:
             each.step(task, robot, robot.q_home + 0.01 * i)
     assert revision() == before
 

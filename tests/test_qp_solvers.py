@@ -141,11 +141,16 @@ def test_a_nonfinite_solution_is_refused():
 
 
 def test_qpsolvers_proxqp_has_an_iteration_limit():
-    """ProxQP has no wall-clock limit: through qpsolvers it gets the direct adapter's iteration limit
-    (proxsuite's default of 10,000 iterations took 17.8 s on one relaxed law problem), and still solves."""
-    from qpservo.qp.solvers.proxqp_solver import ProxqpSolver
-    from qpservo.qp.solvers.qpsolvers_solver import DEFAULT_OPTIONS, PROXQP_MAX_ITER
+    """ProxQP has no wall-clock limit: through qpsolvers it gets an iteration limit (proxsuite's default
+    of 10,000 iterations took 18 s on one relaxed law problem); a solve that reaches it is not found."""
+    from qpservo.qp.solvers.qpsolvers_solver import (
+        DEFAULT_OPTIONS,
+        PROXQP_MAX_ITER,
+        QpsolversSolver,
+    )
 
-    assert DEFAULT_OPTIONS["proxqp"]["max_iter"] == PROXQP_MAX_ITER == ProxqpSolver().max_iter
+    assert DEFAULT_OPTIONS["proxqp"]["max_iter"] == PROXQP_MAX_ITER < 10_000
     P, x_expected = equality_and_inequality()
     assert np.allclose(make_solver("qpsolvers:proxqp").solve(P).x, x_expected, atol=1e-6)
+    stopped = QpsolversSolver("proxqp", max_iter=1).solve(P)
+    assert not stopped.found and stopped.x is None

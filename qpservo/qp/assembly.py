@@ -349,13 +349,14 @@ class QPAssembly(SnapshotSource):
         the context quantities among them (``kernel_inputs``: read at every step), else its method
         called at every step; kept while no term's attribute is assigned (:func:`revision`), the
         period and the task's row count are unchanged."""
+        bound = (revision(), dt, context.task_rows)  # before the methods: a change made meanwhile binds again
         parts = []
         for method, term in kernel_terms:
             inputs = term.kernel_inputs  # (a term's parameters may change it: read at each bind)
             part = None if inputs is None else composed.bound_args(method(context, dt), inputs, context)
             parts.append(method if part is None else part)
         self._call = composed.bound_caller(parts)
-        self._bound = (revision(), dt, context.task_rows)  # after the methods: a term may keep a product
+        self._bound = bound
 
     def _python_objectives(self, context, dt) -> None:
         """The objectives filled one by one (a user objective among them), then H and c of the

@@ -189,7 +189,7 @@ class StepContext:
     @property
     def error(self) -> np.ndarray:
         """Task error ``e = s - s*`` (k,) (angles wrapped)."""
-        if self._e is None and (self.robot is None or self._J is not None or not self._point_task()):
+        if self._e is None:
             self._e = self.task.error()
         return self._e
 
@@ -223,7 +223,7 @@ class StepContext:
         quantities come one by one from its own methods)."""
         task = self.task
         if (task.__class__ is not VisualTask or task.joint_jacobian is not None or len(task.pairs) != 1
-                or task.interaction != "current" or self._e is not None):
+                or task.interaction != "current"):
             return False
         p, d = task.pairs[0]
         if p.__class__ is not ImagePoint or d.__class__ is not ImagePoint or d.n != p.n:
@@ -232,7 +232,9 @@ class StepContext:
         L = p.interaction_matrix()
         e, J = np.empty(L.shape[0]), np.empty((L.shape[0], Jc.shape[1]))
         _point_task_into(p.value, d.value, L, Jc, e, J)
-        self._e, self._L, self._J = e, L, J
+        if self._e is None:  # (an error read before is the same values: kept)
+            self._e = e
+        self._L, self._J = L, J
         return True
 
     @property
@@ -245,8 +247,14 @@ class StepContext:
 
     @property
     def task_rows(self) -> int:
-        """k, the number of task rows (0 without a task)."""
-        return 0 if self.task is None else self.error.shape[0]
+        """k, the number of task rows (0 without a task; a :class:`~qpservo.task.VisualTask`'s ``dim``
+        before its error is computed)."""
+        if self._e is not None:
+            return self._e.shape[0]
+        task = self.task
+        if task is None:
+            return 0
+        return task.dim if task.__class__ is VisualTask else self.error.shape[0]
 
     # -- the kernels' inputs (named in the terms' ``kernel_inputs``) ----------------------------
     @property

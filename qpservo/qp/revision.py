@@ -27,8 +27,12 @@ class Term:
     #: configuration (a term shared by two laws of other periods would otherwise make both bind again
     #: at every step).
     _derived: frozenset = frozenset()
+    #: Whether this class's assignments count: the library's terms, and a user's class that declares
+    #: ``kernel_inputs`` (others are called at every step, so nothing of theirs is bound; a user term
+    #: that keeps a value of each step must not make every law bind again).
+    _counted: bool = True
 
     def __setattr__(self, name: str, value) -> None:
-        if name not in self._derived:
-            _REVISION[0] += 1
         object.__setattr__(self, name, value)
+        if self._counted and name not in self._derived:  # after the store: a bind that reads the new
+            _REVISION[0] += 1  # revision reads the new value

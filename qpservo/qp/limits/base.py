@@ -337,7 +337,10 @@ class Limit(Term):
             raise TypeError(f"{cls.__name__} must implement compute_qp_inequalities(context, dt) -> "
                             "Constraint (or num_rows and fill_rows)")
         if is_user_class(cls):  # boundary checks of the user's own methods (module docstring)
-            if "kernel_inputs" not in cls.__dict__:  # a library term's may not hold for the user's methods
+            # a user's class binds nothing unless it declares its inputs: a library term's may not hold
+            # for the user's methods, and its assignments then change nothing bound
+            cls._counted = any(c.__dict__.get("kernel_inputs") is not None for c in cls.__mro__ if is_user_class(c))
+            if "kernel_inputs" not in cls.__dict__:
                 cls.kernel_inputs = None
             guard_init(cls, Limit, "soft, slack_weight and, for a barrier, its gain and damper products")
             for name, make in _LIMIT_CHECKS.items():

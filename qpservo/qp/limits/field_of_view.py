@@ -202,6 +202,8 @@ class FieldOfViewLimit(PointPrediction, Barrier):
         barrier's :func:`~qpservo.qp.limits.barrier.damped_rows` of the tightened rows."""
         return pixel_rows if self._uncertainty is None else damped_rows
 
+    _derived = frozenset({"_work_arrays"})
+
     @property
     def kernel_inputs(self) -> dict | None:
         """The tracked points (``None`` with an uncertainty: the tightened rows are made at every step)."""
@@ -231,8 +233,6 @@ class FieldOfViewLimit(PointPrediction, Barrier):
             found = self._tiled[n_points] = (np.tile(self.lower, n_points), np.tile(self.upper, n_points),
                                              np.tile(self._scale, n_points), np.tile(self._center, n_points))
         return found
-
-    _derived = frozenset({"_work_arrays"})
 
     def _work(self, m: int, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Work arrays ``y`` (m,) and ``dy/dq`` (m, n), kept while the sizes are unchanged."""

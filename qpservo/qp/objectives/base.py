@@ -135,7 +135,10 @@ class Objective(Term):
             raise TypeError(f"{cls.__name__} must implement compute_qp_objective(context, dt) -> "
                             "ObjectiveTerms(H (n, n), c (n,)) (or fill)")
         if is_user_class(cls):  # boundary checks of the user's own methods (module docstring)
-            if "kernel_inputs" not in cls.__dict__:  # a library term's may not hold for the user's methods
+            # a user's class binds nothing unless it declares its inputs: a library term's may not hold
+            # for the user's methods, and its assignments then change nothing bound
+            cls._counted = any(c.__dict__.get("kernel_inputs") is not None for c in cls.__mro__ if is_user_class(c))
+            if "kernel_inputs" not in cls.__dict__:
                 cls.kernel_inputs = None
             guard_init(cls, Objective, "its weight and its own parameters")
             fill = cls.__dict__.get("fill")

@@ -78,9 +78,10 @@ class PostureObjective(Objective):
         """``{3: "q"}`` with a given ``q_ref``; ``None`` for the middle of the robot's range (read from
         the step's robot)."""
         return None if self._q_ref is None else {3: "q"}
+
     _products = None  # (weight, rate, n, w (n,), w k (n,))
-    _derived = Objective._derived | {"_products", "_middle"}
     _middle = None  # (q_min, q_max, their middle)
+    _derived = Objective._derived | {"_products", "_middle"}
 
     def kernel_args(self, context, dt: float) -> tuple:
         """``(w (n,), w k (n,), q_ref (n,), q (n,))``: ``H += W``, ``c -= W k (q_ref - q)`` (W = w,

@@ -38,9 +38,10 @@ from .osqp_solver import EPS as OSQP_EPS
 #: a solve that hits it is a failed solve, so the law relaxes or stops safely instead of hanging.
 TIME_LIMIT = 1.0
 
-#: ProxQP's iteration limit (it has no wall-clock one), as the direct adapter's: with proxsuite's
-#: default of 10,000 one relaxed law problem took 17.8 s to solve; with 1000, 0.03 s, the same answer.
-PROXQP_MAX_ITER = 1000
+#: ProxQP's iteration limit (it has no wall-clock one). With proxsuite's default of 10,000, one relaxed
+#: law problem took 18 s (6000: 4 s; 3000: 0.06 s, the same answer); at 1e-11, 5 of the solvers
+#: suite's 15 quick PBVS replays need more than 3000 (9 more than 1000, 2 more than 5000).
+PROXQP_MAX_ITER = 3000
 
 #: Backend options (tolerances tight enough for the 1e-8 equivalence with the classic law).
 DEFAULT_OPTIONS: dict[str, dict] = {
