@@ -18,18 +18,10 @@ def robot():
 
 
 @pytest.fixture
-def compose_at_once(monkeypatch):
+def compose_at_once(monkeypatch, made):
     """Every layout composed at its first build; the functions :func:`composed.compose` returned."""
     monkeypatch.setattr(composed, "COMPOSE_AFTER", 1)
     monkeypatch.setattr(composed, "COMPOSE_IN_BACKGROUND", False)
-    made = []
-    compose = composed.compose
-
-    def spy(*args):
-        made.append(compose(*args))
-        return made[-1]
-
-    monkeypatch.setattr(composed, "compose", spy)
     return made
 
 

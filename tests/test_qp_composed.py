@@ -30,20 +30,6 @@ def robot():
     return qs.Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
 
 
-@pytest.fixture
-def made(monkeypatch):
-    """The functions :func:`composed.compose` returns during the test, in order."""
-    out = []
-    compose = composed.compose
-
-    def spy(*args):
-        out.append(compose(*args))
-        return out[-1]
-
-    monkeypatch.setattr(composed, "compose", spy)
-    return out
-
-
 class Band(qs.Limit):
     """A user limit (rows from compute_qp_inequalities: filled in Python before the composed call)."""
 

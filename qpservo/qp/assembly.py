@@ -16,7 +16,7 @@ function is already compiled or cached), the terms' compiled kernels run inside 
 step (:mod:`qpservo.qp.composed`), bit for bit the same problem as the kernels called one by one.
 That call's arguments are bound once: a term whose ``kernel_inputs`` names the context quantities
 among its kernel's arguments has the others made once and the named ones read at every step, and the
-binding is made again whenever any term's attribute is assigned (:mod:`qpservo.qp.revision`), the
+binding is made again whenever a term's parameter is assigned (:mod:`qpservo.qp.revision`), the
 period or the task's row count changes.
 One buffer also makes a snapshot of the step's problem one copy (:meth:`QPAssembly.snapshot`), and
 that copy is made only when needed: a :class:`Snapshot` shares the buffer until the next build is about
