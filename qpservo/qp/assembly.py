@@ -215,6 +215,14 @@ class QPAssembly(SnapshotSource):
         self._call, self._bound = None, None  # the composed call's caller and what it was bound for
         self._finite = None  # the composed call's finiteness check of this build
 
+    def __getstate__(self) -> dict:
+        """A copy (``copy.deepcopy``, pickle) is a new assembly of the same terms: its buffer, views and
+        composed call are made at its first build (numpy copies views as separate arrays)."""
+        return {"objectives": self.objectives, "limits": self.limits, "soften": self.soften}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(**state)
+
     def _configure(self, key: tuple) -> None:
         n, kinds, counts = key[0], key[1::3], key[2::3]
         for limit, kind in zip(self.limits, kinds):

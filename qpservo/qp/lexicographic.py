@@ -124,6 +124,13 @@ class SecondLevel(SnapshotSource):
     def __init__(self):
         self._key = self._problem = None
 
+    def __getstate__(self) -> dict:
+        """A copy starts empty (its buffer and views are made at its first problem)."""
+        return {}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__()
+
     def problem(self, problem: QPProblem, x1: np.ndarray, V: np.ndarray, H2: np.ndarray,
                 c2: np.ndarray) -> QPProblem | None:
         """Level-2 problem: the same limits with their slacks held at level 1's (``x1`` (nx,): level 1's

@@ -99,6 +99,14 @@ class Solver:
     def reset(self) -> None:
         """Forget any persistent setup / warm start."""
 
+    def __getstate__(self) -> dict:
+        """A copy (``copy.deepcopy``, pickle) starts without the backend's setup, as after :meth:`reset`
+        (a setup points at the original's arrays, and some backends' cannot be copied)."""
+        clone = object.__new__(type(self))
+        clone.__dict__.update(self.__dict__)
+        clone.reset()
+        return clone.__dict__
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r})"
 

@@ -237,6 +237,12 @@ class DaqpSolver(Solver):
         self._refs = (ctypes.byref(self._result), ctypes.byref(self._problem), ctypes.byref(self._settings))
         self.reset()
 
+    def __getstate__(self) -> dict:
+        return {"binding": self._binding, "settings": dict(self.settings)}  # the C structs are made again
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["binding"], **state["settings"])
+
     @property
     def binding(self) -> str:
         """``"c_api"`` (ctypes on ``daqp_quadprog``) or ``"python"`` (``daqp.solve``)."""
