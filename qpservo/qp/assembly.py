@@ -355,7 +355,7 @@ class QPAssembly(SnapshotSource):
     def _bind(self, kernel_terms, context, dt) -> None:
         """Make the composed call's caller: each kernel's arguments bound once where its term names
         the context quantities among them (``kernel_inputs``: read at every step), else its method
-        called at every step; kept while no term's attribute is assigned (:func:`revision`), the
+        called at every step; kept while no term's parameter is assigned (:func:`revision`), the
         period and the task's row count are unchanged."""
         bound = (revision(), dt, context.task_rows)  # before the methods: a change made meanwhile binds again
         parts = []
