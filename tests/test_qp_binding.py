@@ -229,3 +229,20 @@ def test_the_point_task_quantities_do_not_depend_on_which_is_read_first(robot):
     ctx = qs.qp.StepContext(robot, q, task, dt=0.01, gain=0.5)
     np.testing.assert_array_equal(ctx.error, task.error())  # read first
     np.testing.assert_array_equal(ctx.task_jacobian, task.joint_jacobian)
+
+
+def test_a_user_term_cannot_declare_kernel_inputs():
+    """Only the library's terms bind: a user's declaration could freeze an argument that changes (an
+    input it forgot), so it is refused when the class is defined."""
+    from qpservo.errors import TermDefinitionError
+
+    with pytest.raises(TermDefinitionError, match="kernel_inputs"):
+        class Declared(qs.Objective):  # noqa: F841
+            kernel_inputs = {}
+
+            def compute_qp_objective(self, context, dt):
+                n = context.nv
+                return qs.qp.ObjectiveTerms(np.zeros((n, n)), np.zeros(n))
+    with pytest.raises(TermDefinitionError, match="kernel_inputs"):
+        class DeclaredLimit(qs.FieldOfViewLimit):  # noqa: F841
+            kernel_inputs = {0: "tracked_xy"}

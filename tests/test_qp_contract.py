@@ -410,3 +410,26 @@ def test_a_barrier_with_nothing_tracked_has_no_rows(robot):
         assert G.shape == (0, robot.nq) and h.shape == lower.shape == (0,)
     step = law_with(robot, [qs.FieldOfViewLimit(CAMERA), qs.JointVelocityLimit(robot)]).step(task, robot, robot.q_home)
     assert step.status == "optimal" and np.abs(step.q_dot).max() > 1e-4
+
+
+class SwappedSides(qs.Limit):
+    """Constraint(G, lower, upper) by analogy with fill_rows(G, lower, upper)."""
+
+    def compute_qp_inequalities(self, context, dt):
+        return qp.Constraint(np.eye(context.nv)[:1], np.array([-0.1]), np.array([0.1]))
+
+
+class AsymmetricObjective(qs.Objective):
+    def compute_qp_objective(self, context, dt):
+        n = context.nv
+        H = np.eye(n)
+        H[0, 1] = 1.0  # solvers read different halves of it
+        return qp.ObjectiveTerms(H, np.zeros(n))
+
+
+def test_a_user_term_with_swapped_sides_or_a_non_symmetric_H_is_refused(robot):
+    task = task_at()
+    with pytest.raises(InvalidValueError, match=r"SwappedSides.*upper side first"):
+        law_with(robot, [SwappedSides()]).step(task, robot, robot.q_home)
+    with pytest.raises(InvalidValueError, match=r"AsymmetricObjective.*non-symmetric H"):
+        law_with(robot, objectives=[AsymmetricObjective()]).step(task, robot, robot.q_home)

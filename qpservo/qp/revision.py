@@ -27,9 +27,9 @@ class Term:
     #: configuration (a term shared by two laws of other periods would otherwise make both bind again
     #: at every step).
     _derived: frozenset = frozenset()
-    #: Whether this class's assignments count: the library's terms, and a user's class that declares
-    #: ``kernel_inputs`` (others are called at every step, so nothing of theirs is bound; a user term
-    #: that keeps a value of each step must not make every law bind again).
+    #: Whether this class's assignments count: the library's terms (a user's term binds nothing, its
+    #: methods run at every step; one that keeps a value of each step must not make every law bind
+    #: again).
     _counted: bool = True
 
     def __setattr__(self, name: str, value) -> None:

@@ -337,11 +337,14 @@ class Limit(Term):
             raise TypeError(f"{cls.__name__} must implement compute_qp_inequalities(context, dt) -> "
                             "Constraint (or num_rows and fill_rows)")
         if is_user_class(cls):  # boundary checks of the user's own methods (module docstring)
-            # a user's class binds nothing unless it declares its inputs: a library term's may not hold
-            # for the user's methods, and its assignments then change nothing bound
-            cls._counted = any(c.__dict__.get("kernel_inputs") is not None for c in cls.__mro__ if is_user_class(c))
-            if "kernel_inputs" not in cls.__dict__:
-                cls.kernel_inputs = None
+            # a user's term binds nothing: its methods run at every step (a library term's declaration
+            # may not hold for them), so its assignments change nothing bound either
+            if "kernel_inputs" in cls.__dict__:
+                raise TermDefinitionError(
+                    f"{cls.__name__} declares kernel_inputs: only qpservo's own terms bind their kernel "
+                    "arguments (a wrong declaration would freeze an argument); your kernel_args is called "
+                    "at every step, so remove kernel_inputs")
+            cls.kernel_inputs, cls._counted = None, False
             guard_init(cls, Limit, "soft, slack_weight and, for a barrier, its gain and damper products")
             for name, make in _LIMIT_CHECKS.items():
                 _wrap(cls, name, make)
@@ -409,6 +412,10 @@ class Limit(Term):
                                     f"shapes {shapes}")
         if not np.isfinite(G).all() or np.isnan(h).any() or (lower is not None and np.isnan(lower).any()):
             raise NonFiniteError(f"{where} returned non-finite rows (G must be finite, h and lower not NaN)")
+        if lower is not None and (lower > h).any():
+            raise InvalidValueError(f"{where} returned lower sides above the upper sides h at rows "
+                                    f"{np.flatnonzero(lower > h).tolist()}: Constraint(G, h, lower) takes the "
+                                    "upper side first")
         return Constraint(G, h, lower)
 
     def row_label(self, row: int, context=None, side: str = "upper") -> str:

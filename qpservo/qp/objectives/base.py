@@ -29,7 +29,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..._compiled import compiled
-from ...errors import InvalidShapeError, InvalidValueError, NonFiniteError
+from ...errors import InvalidShapeError, InvalidValueError, NonFiniteError, TermDefinitionError
 from ..limits.base import guard_init, is_user_class
 from ..revision import Term
 
@@ -120,7 +120,10 @@ class Objective(Term):
     #: StepContext attribute}`` (e.g. ``{0: "task_jacobian", 2: "error"}``); every other argument then
     #: depends only on the term's parameters, the control period and the sizes of the step (joints,
     #: task rows, tracked points). The law binds such arguments once and reads the named ones at every
-    #: step; ``None`` (the default, and a user term's) calls :meth:`kernel_args` at every step.
+    #: step; ``None`` (the default) calls :meth:`kernel_args` at every step. Only qpservo's own terms
+    #: declare it: a class defined outside qpservo that does is refused
+    #: (:class:`~qpservo.errors.TermDefinitionError`), since a wrong declaration would freeze an
+    #: argument that changes.
     kernel_inputs: dict | None = None
     _derived = frozenset({"_row_weights"})
 
@@ -135,11 +138,14 @@ class Objective(Term):
             raise TypeError(f"{cls.__name__} must implement compute_qp_objective(context, dt) -> "
                             "ObjectiveTerms(H (n, n), c (n,)) (or fill)")
         if is_user_class(cls):  # boundary checks of the user's own methods (module docstring)
-            # a user's class binds nothing unless it declares its inputs: a library term's may not hold
-            # for the user's methods, and its assignments then change nothing bound
-            cls._counted = any(c.__dict__.get("kernel_inputs") is not None for c in cls.__mro__ if is_user_class(c))
-            if "kernel_inputs" not in cls.__dict__:
-                cls.kernel_inputs = None
+            # a user's term binds nothing: its methods run at every step (a library term's declaration
+            # may not hold for them), so its assignments change nothing bound either
+            if "kernel_inputs" in cls.__dict__:
+                raise TermDefinitionError(
+                    f"{cls.__name__} declares kernel_inputs: only qpservo's own terms bind their kernel "
+                    "arguments (a wrong declaration would freeze an argument); your kernel_args is called "
+                    "at every step, so remove kernel_inputs")
+            cls.kernel_inputs, cls._counted = None, False
             guard_init(cls, Objective, "its weight and its own parameters")
             fill = cls.__dict__.get("fill")
             if fill is not None:
@@ -192,6 +198,9 @@ class Objective(Term):
                                     f"{ci.shape}")
         if not (np.isfinite(Hi).all() and np.isfinite(ci).all()):
             raise NonFiniteError(f"{where} returned non-finite H or c")
+        if np.abs(Hi - Hi.T).max(initial=0.0) > 1e-9 * (1.0 + np.abs(Hi).max(initial=0.0)):
+            raise InvalidValueError(f"{where} returned a non-symmetric H (the solvers read different halves "
+                                    "of it): return (H + H.T) / 2")
         H += Hi
         c += ci
 
