@@ -29,7 +29,7 @@ from .._compiled import compiled
 from .._validation import all_finite, as_finite, real_array
 from ..errors import InvalidShapeError, InvalidValueError, NonFiniteError
 from ..features.points import ImagePoint
-from ..linalg import _product_into, product
+from ..linalg import _difference_into, _product_into, product
 from ..task import VisualTask
 
 _FLOAT = np.dtype(float)
@@ -55,9 +55,9 @@ def _within(q, lo, hi) -> bool:
 
 @compiled
 def _point_task_into(s, s_star, L, Jc, e, J):
-    """``e = s - s*`` (k,) and ``J = L J_c`` (k, n) of image points: one pass (:func:`product`'s loops)."""
-    for i in range(s.shape[0]):
-        e[i] = s[i] - s_star[i]
+    """``e = s - s*`` (k,) and ``J = L J_c`` (k, n) of image points in one compiled call (the loops of
+    :func:`~qpservo.linalg.difference` and :func:`~qpservo.linalg.product`)."""
+    _difference_into(s, s_star, e)
     _product_into(L, Jc, J)
 
 
