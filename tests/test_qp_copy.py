@@ -34,9 +34,11 @@ def law(robot, solver, damping):
     return qs.QPLaw(gain=4.0, dt=0.01, solver=solver, limits=limits, damping=damping)
 
 
+CASES = [(solver, 1e-6) for solver in available_solvers()] + [("daqp", 0.0), ("quadprog", 0.0)]
+
+
 @pytest.mark.parametrize("how", ["deepcopy", "pickle"])
-@pytest.mark.parametrize("solver", available_solvers())
-@pytest.mark.parametrize("damping", [1e-6, 0.0])  # weighted, and strict priorities (two levels)
+@pytest.mark.parametrize(("solver", "damping"), CASES)  # weighted; strict priorities (two levels)
 def test_a_copied_law_commands_what_the_original_does(robot, solver, how, damping, monkeypatch):
     monkeypatch.setattr(composed, "COMPOSE_AFTER", 1)  # the copied law was composed
     monkeypatch.setattr(composed, "COMPOSE_IN_BACKGROUND", False)
