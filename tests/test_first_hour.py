@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import qpservo as qs
+from qpservo._compiled import compiled
 from qpservo.errors import (
     InvalidShapeError,
     InvalidValueError,
@@ -240,7 +241,32 @@ def test_non_finite_problem_data_is_a_status_and_a_message(robot):
     step = qs.QPLaw(limits=three_limits(robot)[:2]).step(task, robot, robot.q_home)
     assert step.status == "safe_stop" and step.hard_status == "non_finite"
     assert np.all(step.q_dot == 0.0)
-    assert "NaN or infinity" in step.message
+    assert "NaN or infinity in the cost" in step.message
+
+
+@compiled
+def nan_rows(G, lower, upper):
+    G[:] = np.nan
+    lower[:] = -1.0
+    upper[:] = 1.0
+
+
+class NaNRows(qs.Limit):
+    """A user limit whose compiled kernel writes NaN into its rows (nothing checks a kernel's writes)."""
+
+    def num_rows(self, context):
+        return 1
+
+    row_kernel = staticmethod(nan_rows)
+
+    def row_kernel_args(self, context, dt):
+        return ()
+
+
+def test_a_non_finite_row_names_its_limit(robot):
+    step = qs.QPLaw(limits=[*three_limits(robot)[:2], NaNRows()]).step(task_of(GOAL + [0.02, 0, 0]), robot, robot.q_home)
+    assert step.status == "safe_stop" and step.hard_status == "non_finite"
+    assert "NaN or infinity in the rows of NaNRows" in step.message and "the cost" not in step.message
 
 
 def test_safe_stop_message_names_each_attempt(robot):

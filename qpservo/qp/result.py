@@ -432,13 +432,27 @@ def _violations(step: QPStep) -> str:
     return "already violated at the start: " + "; ".join(groups.values())
 
 
+def _non_finite_parts(problem: QPProblem | None) -> str:
+    """Which parts of ``problem`` hold NaN or infinity: the cost, and each limit whose rows do
+    (``""`` when none is found)."""
+    if problem is None:
+        return ""
+    parts = [] if np.isfinite(problem.H).all() and np.isfinite(problem.c).all() else [
+        "the cost H, c (the objectives', the task's error or Jacobian)"]
+    for block in problem.rows:
+        if not np.isfinite(problem.G[block.start:block.stop]).all():
+            parts.append(f"the rows of {block.limit.name}")
+    return ", ".join(parts)
+
+
 def explain(step: QPStep) -> str:
     """The :attr:`QPStep.message` of a step."""
     results = [result for _, result in step.results]
     hard = results[0] if results else None
     if step.status == "safe_stop":
         if hard is not None and hard.status == "non_finite" and "problem data" in hard.raw_status:
-            head = ("safe_stop: the QP data hold NaN or infinity (a user limit or objective, or a NaN "
+            where = _non_finite_parts(step.level1_problem) or "the QP data"
+            head = (f"safe_stop: NaN or infinity in {where} (a user limit's or objective's kernel, or a NaN "
                     "feature?); the command is the last valid one, decayed and clipped")
         elif step.results and step.results[0][0] == "stopped":  # refused before any solve
             head = (f"safe_stop: {hard.raw_status.removeprefix('not solved: ')} (not solved); the command is "
