@@ -10,12 +10,27 @@ every assignment, through a checked property or not, goes through :meth:`Term.__
 
 from __future__ import annotations
 
+from ..errors import TermDefinitionError
+
 _REVISION = [0]
 
 
 def revision() -> int:
     """The current revision (an int that only grows)."""
     return _REVISION[0]
+
+
+def unbound(cls: type) -> None:
+    """Make a user's term class (defined outside qpservo) bind nothing: its kernel-argument methods
+    run at every step (a library term's ``kernel_inputs`` may not hold for them), so its assignments
+    change nothing bound either. A class that declares ``kernel_inputs`` itself is refused
+    (:class:`~qpservo.errors.TermDefinitionError`): a wrong declaration would freeze an argument."""
+    if "kernel_inputs" in cls.__dict__:
+        raise TermDefinitionError(
+            f"{cls.__name__} declares kernel_inputs: only qpservo's own terms bind their kernel arguments "
+            "(a wrong declaration would freeze an argument); your kernel_args is called at every step, so "
+            "remove kernel_inputs")
+    cls.kernel_inputs, cls._counted = None, False
 
 
 class Term:

@@ -45,7 +45,7 @@ import numpy as np
 from ..._compiled import compiled
 from ..._validation import flag, positive_number
 from ...errors import InvalidShapeError, InvalidValueError, NonFiniteError, TermDefinitionError
-from ..revision import Term
+from ..revision import Term, unbound
 
 
 @compiled
@@ -337,14 +337,7 @@ class Limit(Term):
             raise TypeError(f"{cls.__name__} must implement compute_qp_inequalities(context, dt) -> "
                             "Constraint (or num_rows and fill_rows)")
         if is_user_class(cls):  # boundary checks of the user's own methods (module docstring)
-            # a user's term binds nothing: its methods run at every step (a library term's declaration
-            # may not hold for them), so its assignments change nothing bound either
-            if "kernel_inputs" in cls.__dict__:
-                raise TermDefinitionError(
-                    f"{cls.__name__} declares kernel_inputs: only qpservo's own terms bind their kernel "
-                    "arguments (a wrong declaration would freeze an argument); your kernel_args is called "
-                    "at every step, so remove kernel_inputs")
-            cls.kernel_inputs, cls._counted = None, False
+            unbound(cls)
             guard_init(cls, Limit, "soft, slack_weight and, for a barrier, its gain and damper products")
             for name, make in _LIMIT_CHECKS.items():
                 _wrap(cls, name, make)

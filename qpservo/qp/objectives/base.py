@@ -29,9 +29,9 @@ from typing import NamedTuple
 import numpy as np
 
 from ..._compiled import compiled
-from ...errors import InvalidShapeError, InvalidValueError, NonFiniteError, TermDefinitionError
+from ...errors import InvalidShapeError, InvalidValueError, NonFiniteError
 from ..limits.base import guard_init, is_user_class
-from ..revision import Term
+from ..revision import Term, unbound
 
 
 @compiled
@@ -138,14 +138,7 @@ class Objective(Term):
             raise TypeError(f"{cls.__name__} must implement compute_qp_objective(context, dt) -> "
                             "ObjectiveTerms(H (n, n), c (n,)) (or fill)")
         if is_user_class(cls):  # boundary checks of the user's own methods (module docstring)
-            # a user's term binds nothing: its methods run at every step (a library term's declaration
-            # may not hold for them), so its assignments change nothing bound either
-            if "kernel_inputs" in cls.__dict__:
-                raise TermDefinitionError(
-                    f"{cls.__name__} declares kernel_inputs: only qpservo's own terms bind their kernel "
-                    "arguments (a wrong declaration would freeze an argument); your kernel_args is called "
-                    "at every step, so remove kernel_inputs")
-            cls.kernel_inputs, cls._counted = None, False
+            unbound(cls)
             guard_init(cls, Objective, "its weight and its own parameters")
             fill = cls.__dict__.get("fill")
             if fill is not None:
