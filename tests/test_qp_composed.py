@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 import qpservo as qs
+from qpservo._compiled import NumbaError
 from qpservo.qp import QPAssembly, StepContext, composed
 
 pytestmark = pytest.mark.skipif(not qs._compiled.COMPILED, reason="composition needs numba")
@@ -193,6 +194,7 @@ SCRIPT = '''
 import json, sys
 import numpy as np
 import qpservo as qs
+from qpservo._compiled import NumbaError
 from qpservo.qp import QPAssembly, StepContext, composed
 from user_kernel import Scaled
 composed.COMPOSE_AFTER = int(sys.argv[1])
@@ -468,10 +470,52 @@ def test_a_composed_call_that_fails_warns_and_the_terms_fill_one_by_one(robot, m
     np.testing.assert_allclose(step.problem.h_lower[-2:], [-0.01, -0.01])  # this step's arguments
     np.testing.assert_allclose(step.problem.h[-2:], [0.03, 0.03])
     assert step.status == "optimal" and np.all(np.isfinite(step.q_dot))
-    # its module is replaced by a marker: a new law (or process) with these terms does not try it again
+    # its module is replaced by a marker naming the failing arguments' types; a new law (or process)
+    # whose term was fixed has other types: it composes again
     assert list(tmp_path.rglob("qpservo_composed_*.failed")) and not list(tmp_path.rglob("qpservo_composed_*.py"))
-    fresh = qs.QPLaw(gain=20.0, dt=DT, limits=[qs.JointVelocityLimit(robot), OffsetRows()])
-    np.testing.assert_allclose(fresh.step(task, robot, q).problem.h[-2:], [0.02, 0.02])
+    for name in ("_FUNCTIONS", "_BROKEN"):  # as a new process: only the cache directory knows
+        monkeypatch.setattr(composed, name, type(getattr(composed, name))())
+    monkeypatch.setattr(composed, "COMPOSE_IN_BACKGROUND", False)
+    made.clear()
+    fixed = qs.QPLaw(gain=20.0, dt=DT, limits=[qs.JointVelocityLimit(robot), OffsetRows()])
+    np.testing.assert_allclose(fixed.step(task, robot, q).problem.h[-2:], [0.02, 0.02])
+    assert made[-1] is not None and not list(tmp_path.rglob("qpservo_composed_*.failed"))
+
+
+class TextOffsetRows(OffsetRows):
+    """Its offset passed as text (a user's mistake the kernel cannot type), or as a number once fixed."""
+
+    text = True
+
+    def row_kernel_args(self, context, dt):
+        return ("0.02",) if self.text else (0.02,)
+
+
+def test_a_failed_function_is_not_tried_again_for_the_same_arguments(robot, made, tmp_path, monkeypatch):
+    monkeypatch.setenv("QPSERVO_CACHE", str(tmp_path))
+    monkeypatch.setattr(composed, "COMPOSE_AFTER", 1)
+    monkeypatch.setattr(composed, "COMPOSE_IN_BACKGROUND", False)
+    (q, task), = states(robot, 1)
+
+    def step(text):
+        limit = TextOffsetRows()
+        limit.text = text
+        made.clear()
+        return qs.QPLaw(gain=20.0, dt=DT, limits=[qs.JointVelocityLimit(robot), limit]).step(task, robot, q)
+
+    for name in ("_FUNCTIONS", "_BROKEN"):
+        monkeypatch.setattr(composed, name, type(getattr(composed, name))())
+    with pytest.warns(RuntimeWarning, match="fill one by one"):
+        with pytest.raises(NumbaError):  # the terms one by one cannot take text either
+            step(True)
+    assert list(tmp_path.rglob("qpservo_composed_*.failed"))
+    for name in ("_FUNCTIONS", "_BROKEN"):  # a new process
+        monkeypatch.setattr(composed, name, type(getattr(composed, name))())
+    with pytest.raises(NumbaError):
+        step(True)
+    assert made == [None]  # the same types: not compiled again
+    np.testing.assert_allclose(step(False).problem.h[-2:], [0.02, 0.02])
+    assert made[-1] is not None  # the fixed term's types: composed
 
 
 def test_a_loop_that_starts_passing_a_feedforward_keeps_its_compiled_step(robot, made, monkeypatch):

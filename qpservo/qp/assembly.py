@@ -294,7 +294,7 @@ class QPAssembly(SnapshotSource):
                 return self.problem
             except (TypeError, NumbaError) as exc:  # it does not compile, or not for these arguments
                 self._composed = None
-                composed.discard(function, exc)  # warns; this step and the next fill term by term
+                composed.discard(function, exc, self._arguments(kernel_terms, offsets, context, dt))  # warns
         self._finite = None
         self._python_objectives(context, dt)
         for fill, views in self._fills:
@@ -345,7 +345,7 @@ class QPAssembly(SnapshotSource):
         example[1] = offsets = composed.offsets(layout, slots)
         background = compile_new and self._builds > 1  # a compile asked for by COMPOSE_AFTER: may go to the background
         function = composed.compose(entries, kernels, objectives_composed, bool(layout.n_w) and objectives_composed,
-                                    bool(layout.n_box), compile_new, tuple(example) if background else None)
+                                    bool(layout.n_box), compile_new, tuple(example), background)
         self._pending_compose = function if isinstance(function, composed.Pending) else None
         if function is not None and self._pending_compose is None:
             self._composed = (function, offsets, tuple(python_fills), tuple(terms))
@@ -365,6 +365,13 @@ class QPAssembly(SnapshotSource):
             parts.append(method if part is None else part)
         self._call = composed.bound_caller(parts)
         self._bound = bound
+
+    def _arguments(self, kernel_terms, offsets, context, dt) -> tuple | None:
+        """The arguments of this step's composed call (``None`` when a term's method raises)."""
+        try:
+            return (self.buffer, offsets, *(a for method, _ in kernel_terms for a in method(context, dt)))
+        except Exception:  # noqa: BLE001 - only the failure's record: the step goes on term by term
+            return None
 
     def _python_objectives(self, context, dt) -> None:
         """The objectives filled one by one (a user objective among them), then H and c of the

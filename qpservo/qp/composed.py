@@ -25,7 +25,8 @@ directory cannot be written, the function is compiled in memory, once per proces
 (the process waits for running compiles at exit and before a fork: :func:`wait_for_compiles`).
 A function that fails to compile, or to run on the terms' arguments, is given up with a warning
 (:func:`discard`): its layouts fill term by term, and a marker in place of its module keeps later
-processes from trying it again. Kernels are told apart by identity, not by name (two kernels of a
+processes from trying it again on arguments of the same types (a term whose arguments were since
+fixed composes again). Kernels are told apart by identity, not by name (two kernels of a
 factory share one); only kernels that their module's name reaches are cached on disk.
 """
 
@@ -71,7 +72,7 @@ _SOFT_COPY = ["buf[o[4]:o[4] + nx * nx].reshape((nx, nx))[:n, :n] = Hq", "buf[o[
 _HEADER = "from numba import njit\n\n\n@njit(cache=True, nogil=True)\n"
 _FUNCTIONS: dict = {}  # (source, kernels) -> compiled function (this process)
 _ORIGINS: dict = {}  # id(compiled function) -> its key
-_BROKEN: set = set()  # keys whose function failed to compile or to run: their terms fill one by one
+_BROKEN: dict = {}  # key -> the argument types its function failed for (None: any): those fill one by one
 _SOURCE_HASHES: dict = {}  # module file -> hash of its source
 _PENDING: dict = {}  # (source, kernels) -> Pending (compiling in the background)
 _FAILED: dict = {}  # (source, kernels) -> the error of its background compile
@@ -188,19 +189,24 @@ class Pending:
 
 
 def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool, compile_new: bool = True,
-            example: tuple | None = None):
+            example: tuple | None = None, background: bool = False):
     """The compiled ``composed(buf, o, *args)`` of the entries ``(role, arity)`` and their kernels
     (module docstring); ``None`` without numba, or with ``compile_new=False`` when the function is
-    neither compiled in this process nor written in the cache directory. With ``example`` (the
-    arguments of one call) and :data:`COMPOSE_IN_BACKGROUND`, a function to compile is compiled in a
-    background thread for those arguments' types (read here: the thread reads no array the caller
-    may rewrite meanwhile): a :class:`Pending` is returned, and the function once it is ``done``."""
+    neither compiled in this process nor written in the cache directory, or when it failed for the
+    types of ``example`` (the arguments of one call; ``None``: any types) in this process or an
+    earlier one. With ``background`` and :data:`COMPOSE_IN_BACKGROUND`, a function to compile is
+    compiled in a background thread for the types of ``example`` (read here: the thread reads no
+    array the caller may rewrite meanwhile): a :class:`Pending` is returned, and the function once it
+    is ``done``."""
     if not COMPILED:
         return None
     src = source(entries, zero_objectives, soft, boxes)
     key = (src, tuple(kernels))  # the kernels themselves: two kernels may share a name (a factory's)
+    types = None if example is None else _types(example)
     if key in _BROKEN:
-        return None
+        if types is None or _BROKEN[key] in (None, types):
+            return None
+        del _BROKEN[key]  # it failed for other arguments (a term since fixed): try these
     function = _FUNCTIONS.get(key)
     if function is None:
         pending = _PENDING.get(key)
@@ -209,43 +215,60 @@ def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool, co
                 return pending
             del _PENDING[key]
             if key in _FAILED:  # the kernels one by one go on: the step works, only slower
-                _broken(key, _FAILED.pop(key), stacklevel=5)
+                _broken(key, *_FAILED.pop(key), stacklevel=5)
                 return None
             return _FUNCTIONS[key]
         digest = _digest(src, kernels)
-        if digest is not None and _failed_path(digest).exists():  # failed in an earlier process
-            _BROKEN.add(key)
-            return None
+        marker = None if digest is None else _failed_path(digest)
+        if marker is not None and marker.exists():  # failed in an earlier process
+            failed = marker.read_text().split("\n", 1)[0]
+            failed = None if failed == _ANY else failed
+            if types is None or failed in (None, types):
+                _BROKEN[key] = failed
+                return None
+            marker.unlink(missing_ok=True)  # for other arguments: try these
         if not compile_new and (digest is None or not _module_path(digest).exists()):
             return None
-        if example is not None and COMPOSE_IN_BACKGROUND:
+        if background and example is not None and COMPOSE_IN_BACKGROUND:
             from numba import typeof
 
-            return _in_background(key, src, kernels, digest, tuple(typeof(a) for a in example))
+            return _in_background(key, src, kernels, digest, tuple(typeof(a) for a in example), types)
         function = _FUNCTIONS[key] = _load(src, kernels, digest)
         _ORIGINS[id(function)] = key
     return function
 
 
-def discard(function, exc: Exception) -> None:
+def discard(function, exc: Exception, example: tuple | None = None) -> None:
     """Give up a composed ``function`` whose call failed with ``exc`` (a compile error, or arguments
-    its source does not take): warn once, and the layouts that use it fill term by term from then
-    on, in this process and the next ones (its cached module is replaced by a marker)."""
+    its source does not take) on the arguments ``example`` (``None``: unknown): warn once, and the
+    layouts that use it with arguments of those types fill term by term from then on, in this process
+    and the next ones (its cached module is replaced by a marker that names the types)."""
     key = _ORIGINS.get(id(function))
     _FUNCTIONS.pop(key, None)
-    _broken(key, exc, stacklevel=4)
+    _broken(key, exc, None if example is None else _types(example), stacklevel=4)
 
 
-def _broken(key, exc: Exception, stacklevel: int) -> None:
+#: The first line of a failure marker whose argument types are unknown (it stands for any).
+_ANY = "any arguments"
+
+
+def _types(example: tuple) -> str:
+    """The numba types of a call's arguments, as one line."""
+    from numba import typeof
+
+    return ", ".join(str(typeof(a)) for a in example)
+
+
+def _broken(key, exc: Exception, types: str | None, stacklevel: int) -> None:
     if key is not None:
-        _BROKEN.add(key)
+        _BROKEN[key] = types
         digest = _digest(*key)
         if digest is not None:
             try:
                 marker = _failed_path(digest)
                 if not marker.parent.is_dir():
                     _made_version_dir(marker.parent)
-                marker.write_text(f"{type(exc).__name__}: {exc}\n")
+                marker.write_text(f"{_ANY if types is None else types}\n{type(exc).__name__}: {exc}\n")
                 _module_path(digest).unlink(missing_ok=True)
             except OSError:
                 pass
@@ -254,9 +277,9 @@ def _broken(key, exc: Exception, stacklevel: int) -> None:
                   f"{first}); its terms fill one by one", RuntimeWarning, stacklevel=stacklevel)
 
 
-def _in_background(key, src, kernels, digest, signature: tuple) -> Pending:
+def _in_background(key, src, kernels, digest, signature: tuple, types: str) -> Pending:
     """Compile (or load from numba's cache) the function of ``key`` for the argument types
-    ``signature`` in a daemon thread."""
+    ``signature`` (``types``: as one line) in a daemon thread."""
     pending = _PENDING[key] = Pending()
 
     def work():
@@ -266,7 +289,7 @@ def _in_background(key, src, kernels, digest, signature: tuple) -> Pending:
             _FUNCTIONS[key] = function
             _ORIGINS[id(function)] = key
         except Exception as exc:  # the next compose warns of it in the caller's thread  # noqa: BLE001
-            _FAILED[key] = exc
+            _FAILED[key] = (exc, types)
         finally:
             pending.done = True
 
