@@ -33,12 +33,18 @@ def kernel_args(term, ctx):
     return term.kernel_args(ctx, ctx.dt)
 
 
+#: The shipped terms (as the contract test makes them) whose kernel arguments are made at every step:
+#: their rows come from the step's geometry (occluders, lines) through their barrier methods.
+PER_STEP = {"OcclusionLimit", "LineFieldOfViewLimit"}
+
+
 @pytest.mark.parametrize("name", sorted(LIMITS) + sorted(OBJECTIVES))
 @pytest.mark.parametrize("prev", [True, False])
 def test_the_named_inputs_are_the_contexts_own(robot, name, prev):
     term = (LIMITS.get(name) or OBJECTIVES[name])[0](robot)
     inputs = term.kernel_inputs
-    if inputs is None:  # called at every step: nothing to check
+    assert (inputs is None) == (name in PER_STEP)  # the others bind
+    if inputs is None:  # its method is called at every step
         return
     ctx = context(robot, prev=prev, name=name)
     args = kernel_args(term, ctx)
@@ -46,14 +52,6 @@ def test_the_named_inputs_are_the_contexts_own(robot, name, prev):
     for position, attribute in inputs.items():
         value = getattr(ctx, attribute)
         assert args[position] is value or (np.ndim(value) == 0 and args[position] == value)
-
-
-def test_the_library_terms_that_bind_are_the_hot_path(robot):
-    """The terms of the default law bind (a ``None`` would mean their methods run at every step)."""
-    names = ("VisualObjective", "DampingObjective", "JointPositionLimit", "JointVelocityLimit", "FieldOfViewLimit",
-             "JointAccelerationLimit", "WheelSpeedLimit", "ForwardSpeedObjective", "LinearObjective")
-    for name in names:
-        assert (LIMITS.get(name) or OBJECTIVES[name])[0](robot).kernel_inputs is not None, name
 
 
 def steps(law, robot, task, count, q0):

@@ -406,9 +406,10 @@ class Limit(Term):
         if not np.isfinite(G).all() or np.isnan(h).any() or (lower is not None and np.isnan(lower).any()):
             raise NonFiniteError(f"{where} returned non-finite rows (G must be finite, h and lower not NaN)")
         if lower is not None and (lower > h).any():
-            raise InvalidValueError(f"{where} returned lower sides above the upper sides h at rows "
-                                    f"{np.flatnonzero(lower > h).tolist()}: Constraint(G, h, lower) takes the "
-                                    "upper side first")
+            rows = np.flatnonzero(lower > h)
+            raise InvalidValueError(f"{where} returned lower sides above the upper sides h at rows {rows.tolist()} "
+                                    f"(row {rows[0]}: lower {lower[rows[0]]:.6g} > h {h[rows[0]]:.6g}): "
+                                    "Constraint(G, h, lower) takes the upper side first")
         return Constraint(G, h, lower)
 
     def row_label(self, row: int, context=None, side: str = "upper") -> str:

@@ -191,9 +191,11 @@ class Objective(Term):
                                     f"{ci.shape}")
         if not (np.isfinite(Hi).all() and np.isfinite(ci).all()):
             raise NonFiniteError(f"{where} returned non-finite H or c")
-        if np.abs(Hi - Hi.T).max(initial=0.0) > 1e-9 * (1.0 + np.abs(Hi).max(initial=0.0)):
-            raise InvalidValueError(f"{where} returned a non-symmetric H (the solvers read different halves "
-                                    "of it): return (H + H.T) / 2")
+        asymmetry = np.abs(Hi - Hi.T).max(initial=0.0)
+        if asymmetry > 1e-9 * (1.0 + np.abs(Hi).max(initial=0.0)):
+            i, j = np.unravel_index(np.argmax(np.abs(Hi - Hi.T)), Hi.shape)
+            raise InvalidValueError(f"{where} returned a non-symmetric H (H[{i}, {j}] = {Hi[i, j]:.6g}, H[{j}, {i}] = "
+                                    f"{Hi[j, i]:.6g}; the solvers read different halves of it): return (H + H.T) / 2")
         H += Hi
         c += ci
 
