@@ -229,12 +229,14 @@ class StepContext:
         if p.__class__ is not ImagePoint or d.__class__ is not ImagePoint or d.n != p.n:
             return False
         Jc = self.camera_jacobian
-        L = p.interaction_matrix()
-        e, J = np.empty(L.shape[0]), np.empty((L.shape[0], Jc.shape[1]))
-        _point_task_into(p.value, d.value, L, Jc, e, J)
+        L, s, n = p.interaction_matrix(), p.value, p.n
+        e, J = np.empty(2 * n), np.empty((2 * n, Jc.shape[1]))
+        _point_task_into(s, d.value, L, Jc, e, J)
         if self._e is None:  # (an error read before is the same values: kept)
             self._e = e
         self._L, self._J = L, J
+        if self.keep_visible is None and self._points is None:  # the points kept in view: these
+            self._points = TrackedPoints(s.reshape(n, 2), p.Z, J, n)
         return True
 
     @property
@@ -277,27 +279,33 @@ class StepContext:
     @property
     def tracked_xy(self) -> np.ndarray:
         """``tracked_points.xy`` (N, 2) [-]."""
-        return self.tracked_points.xy
+        return (self._points or self.tracked_points).xy
 
     @property
     def tracked_jacobian(self) -> np.ndarray:
         """``tracked_points.jacobian`` (2N, n)."""
-        return self.tracked_points.jacobian
+        return (self._points or self.tracked_points).jacobian
 
     @property
     def tracked_points(self) -> TrackedPoints | None:
         """The image points the visibility limits keep in view (``keep_visible``, else the task's
         ``ImagePoint`` features), with their Jacobian; ``None`` when there are none."""
-        if self._points is None:
-            self._points = self._tracked_points() or False
-        return self._points or None
+        points = self._points
+        if points is None:
+            points = self._points = self._tracked_points() or False
+        return points or None
 
     def _tracked_points(self) -> TrackedPoints | None:
         task = self.task
         if self.keep_visible is None and task is not None and len(task.pairs) == 1:
             p = task.pairs[0][0]  # the common case: one ImagePoint feature, its own rows reused
             if p.__class__ is ImagePoint:
-                J = self.task_jacobian if task.interaction == "current" else product(p.interaction_matrix(), self.camera_jacobian)
+                if task.interaction != "current":
+                    J = product(p.interaction_matrix(), self.camera_jacobian)
+                else:
+                    J = self.task_jacobian  # (a point task's pass keeps its points too)
+                    if self._points is not None:
+                        return self._points
                 return TrackedPoints(p.value.reshape(p.n, 2), p.Z, J, p.n)
         if self.keep_visible is not None:
             kv = self.keep_visible

@@ -49,8 +49,9 @@ class SolverResult:
         z, y, z_box: multipliers (see module docstring), ``None`` when the backend gives none.
         iterations: iterations reported by the backend (-1 if unknown).
 
-    An adapter that has the multipliers as one array ``(z_box, z, y)`` (DAQP's order) passes it as
-    ``stacked`` with the row count m: ``z``, ``y`` and ``z_box`` are then its views, taken when read.
+    An adapter that has the multipliers as one array ``(z_box, z, y)`` (DAQP's order) after the nx
+    entries of x passes that array as ``stacked = (array, nx, m)``: ``z``, ``y`` and ``z_box`` are then
+    its views, taken when read.
     """
 
     __slots__ = ("x", "found", "status", "raw_status", "_z", "_y", "_z_box", "iterations", "_stacked")
@@ -61,13 +62,13 @@ class SolverResult:
         self.status = status or ("optimal" if found else "failed")
         self.raw_status = self.status if raw_status is None else raw_status
         self._z, self._y, self._z_box, self.iterations = z, y, z_box, iterations
-        self._stacked = stacked  # (lam (nx + m + p,), nx, m) or None
+        self._stacked = stacked  # (x then lam (nx + nx + m + p,), nx, m) or None
 
     def _multipliers(self) -> tuple:
         """``(z, y, z_box)``, views of the stacked array taken on first read."""
         if self._stacked is not None:
-            lam, nx, m = self._stacked
-            self._z_box, self._z, self._y, self._stacked = lam[:nx], lam[nx : nx + m], lam[nx + m :], None
+            out, nx, m = self._stacked
+            self._z_box, self._z, self._y, self._stacked = out[nx : 2 * nx], out[2 * nx : 2 * nx + m], out[2 * nx + m :], None
         return self._z, self._y, self._z_box
 
     @property

@@ -254,19 +254,23 @@ class DaqpSolver(Solver):
 
     def solve(self, problem: QPProblem) -> SolverResult:
         H, c = problem.H, problem.c
-        upper, lower, A = problem.stacked_arrays()  # A: the rows [G; A_eq]
+        upper, lower, A = problem.stacked or problem.stacked_arrays()  # A: the rows [G; A_eq]
         try:
             bound = self._bound
             if (bound is None or bound[0] is not H or bound[1] is not c or bound[2] is not A
                     or bound[3] is not upper or bound[4] is not lower):
                 self._bind_problem(problem, H, c, A, upper, lower)
-            exitflag, iterations, x, lam, code = self._call()
+            exitflag, iterations, out, code = self._call()
             if (exitflag in _SOFT_RETRIED and problem.nx > problem.nv and "eps_prox" not in self.settings
                     and code != _NAN_SIDE):
-                exitflag, iterations, x, lam, code = self._retry_with_prox()
+                exitflag, iterations, out, code = self._retry_with_prox()
         except SOLVER_FAILURES as exc:
             self.reset()
             return exception_result(exc)
+        if exitflag == 1 and not code:  # the common answer first
+            nx = self._nx
+            return SolverResult(out[:nx], True, "optimal", None, None, None, iterations, None,
+                                (out, nx, self._structure[1]))
         status, raw = _EXIT.get(exitflag) or ("numerical_error", f"exitflag {exitflag}")
         if exitflag < 1 or code:
             if code == _NAN_SIDE:  # whatever DAQP made of it: a NaN side is not an absent side
@@ -276,8 +280,9 @@ class DaqpSolver(Solver):
             self.reset()  # nothing of a failed solve is kept
             # DAQP leaves x and lam unwritten when it finds no solution
             return SolverResult(None, False, status, iterations=iterations, raw_status=raw)
-        return SolverResult(x, True, status, iterations=iterations, raw_status=raw,
-                            stacked=(lam, self._nx, self._structure[1]))
+        nx = self._nx
+        return SolverResult(out[:nx], True, status, iterations=iterations, raw_status=raw,
+                            stacked=(out, nx, self._structure[1]))
 
     def _bind_problem(self, problem: QPProblem, H, c, A, upper, lower) -> None:
         """Bind a problem whose arrays are not the bound ones (``A``: its rows then its equalities),
@@ -326,20 +331,19 @@ class DaqpSolver(Solver):
             settings.eps_prox = default
 
     def _call_python(self, **extra):
-        """``(exitflag, iterations, x, lam, check)`` of ``daqp.solve`` on the bound arrays (``check`` as
+        """``(exitflag, iterations, x then lam, check)`` of ``daqp.solve`` on the bound arrays (``check`` as
         :func:`_copy_checked`'s)."""
         x, _, exitflag, info = daqp.solve(*self._arrays, self._sense, **{**self.settings, **extra})
         upper, lower = self._arrays[3:]
         code = (_NAN_SIDE if np.isnan(upper).any() or np.isnan(lower).any()
                 else _FINE if exitflag < 1 or all_finite(x) else _NON_FINITE_X)
-        return exitflag, info["iterations"], x, info["lam"], code
+        return exitflag, info["iterations"], np.concatenate((x, info["lam"])), code
 
     def _call_c(self, **_):
-        """``(exitflag, iterations, x, lam, check)`` of ``daqp_quadprog`` on the bound structs (their
+        """``(exitflag, iterations, x then lam, check)`` of ``daqp_quadprog`` on the bound structs (their
         settings struct as it is: a retry sets its field; ``check`` as :func:`_copy_checked`'s)."""
         result = self._result
         result.iter = 0  # not written when DAQP's setup fails
         self._quadprog(*self._refs)
-        nx, out = self._nx, np.empty(self._size)  # the caller may keep x and lam past the next solve
-        code = _copy_checked(self._out, out, self._upper, self._lower)
-        return result.exitflag, result.iter, out[:nx], out[nx:], code
+        out = np.empty(self._size)  # the caller may keep x and lam past the next solve
+        return result.exitflag, result.iter, out, _copy_checked(self._out, out, self._upper, self._lower)
