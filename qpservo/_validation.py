@@ -34,6 +34,12 @@ def _finite_entries(arr) -> bool:
     return True
 
 
+def read_only(arr: np.ndarray) -> np.ndarray:
+    """``arr``, made read-only (a value a term keeps: changed by assigning a new one)."""
+    arr.flags.writeable = False
+    return arr
+
+
 def all_finite(arr: np.ndarray) -> bool:
     """True when every entry of the array ``arr`` (any shape) is finite.
 

@@ -244,3 +244,25 @@ def test_a_user_term_cannot_declare_kernel_inputs():
     with pytest.raises(TermDefinitionError, match="kernel_inputs"):
         class DeclaredLimit(qs.FieldOfViewLimit):  # noqa: F841
             kernel_inputs = {0: "tracked_xy"}
+
+
+def test_only_values_that_cannot_change_in_place_are_packed():
+    owned = np.arange(3.0)
+    owned.flags.writeable = False
+    view_of_writeable = np.arange(4.0)[1:]
+    view_of_writeable.flags.writeable = False  # read-only, but its base may still be written
+    writeable = np.arange(3.0)
+    assert composed.packed_kind(owned) == composed.VECTOR
+    assert composed.packed_kind(view_of_writeable) is composed.ARGUMENT
+    assert composed.packed_kind(writeable) is composed.ARGUMENT
+    assert composed.packed_kind(0.5) == composed.FLOAT
+    assert composed.packed_kind(True) == composed.BOOL
+    assert composed.packed_kind(3) is composed.ARGUMENT  # an int keeps its type
+    assert composed.packed_kind(np.float64(0.5)) is composed.ARGUMENT
+    base = np.array([7, 8], dtype=np.int64)
+    params, o = composed.packed([owned, 0.5, True], base)
+    assert o[:2].tolist() == [7, 8]
+    spans = o[2:].reshape(-1, 2)
+    assert params[spans[0, 0]:spans[0, 1]].tolist() == [0.0, 1.0, 2.0]
+    assert params[spans[1, 0]] == 0.5 and params[spans[2, 0]] == 1.0
+

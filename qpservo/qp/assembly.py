@@ -15,7 +15,8 @@ Once a layout has been built :data:`~qpservo.qp.composed.COMPOSE_AFTER` times (a
 function is already compiled or cached), the terms' compiled kernels run inside one compiled call per
 step (:mod:`qpservo.qp.composed`), bit for bit the same problem as the kernels called one by one.
 That call's arguments are bound once: a term whose ``kernel_inputs`` names the context quantities
-among its kernel's arguments has the others made once and the named ones read at every step, and the
+among its kernel's arguments has the others made once (packed into one array where they cannot change
+in place, :func:`~qpservo.qp.composed.packed_kind`) and the named ones read at every step, and the
 binding is made again whenever a term's parameter is assigned (:mod:`qpservo.qp.revision`), the
 period or the task's row count changes.
 One buffer also makes a snapshot of the step's problem one copy (:meth:`QPAssembly.snapshot`), and
@@ -64,15 +65,19 @@ def layout_key(limits: Sequence[Limit], boxes: Sequence[bool], kernels: Sequence
     and kernel (``None`` for a term filled in Python; a kernel may depend on the term's parameters, as
     a field of view's on its uncertainty). One expression generated for these limits (this runs at
     every step: no loop, no list grown entry by entry)."""
-    entries = []
+    lines, entries = ["n = context.nv"], []
     for i, (box, kernel) in enumerate(zip(boxes, kernels)):
         soft = f"(l{i}.soft or l{i}.relaxable)" if soften else f"l{i}.soft"
         rows = f"l{i}.num_rows(context)"
-        kind = f"*((SOFT, {rows}) if {soft} else (BOX, n))" if box else f"SOFT if {soft} else HARD, {rows}"
+        if box:  # a box limit made soft is rows
+            lines.append(f"s{i} = {soft}")
+            kind = f"SOFT if s{i} else BOX, {rows} if s{i} else n"
+        else:
+            kind = f"SOFT if {soft} else HARD, {rows}"
         entries.append(f"{kind}, l{i}.{'bounds_kernel' if box else 'row_kernel'}" if kernel else f"{kind}, None")
+    lines.append(f"return (n, {''.join(e + ', ' for e in entries)})")
     namespace = {"SOFT": SOFT, "BOX": BOX, "HARD": HARD, **{f"l{i}": limit for i, limit in enumerate(limits)}}
-    exec(f"def key(context):\n    n = context.nv\n    return (n, {''.join(e + ', ' for e in entries)})\n",  # noqa: S102
-         namespace)
+    exec("def key(context):\n" + "".join(f"    {line}\n" for line in lines), namespace)  # noqa: S102
     return namespace["key"]
 
 
@@ -211,7 +216,7 @@ class QPAssembly(SnapshotSource):
         self._layout_key = layout_key(self.limits, self._boxes, self._kernel_limits, self.soften)
         self._key = None
         self.layout: Layout | None = None
-        self._composed = None  # (function, offsets, Python fills, (kernel-argument method, term) per kernel) once composed
+        self._composed = None  # (function, offsets, Python fills, (kernel-argument method, term) per kernel, packing) once composed
         self._call, self._bound = None, None  # the composed call's caller and what it was bound for
         self._finite = None  # the composed call's finiteness check of this build
 
@@ -283,14 +288,15 @@ class QPAssembly(SnapshotSource):
             if after is not None and (builds == 1 or builds == after or (pending is not None and pending.done)):
                 found = self._compose(context, compile_new=builds >= after)
         if found is not None:
-            function, offsets, python_fills, kernel_terms = found
+            function, offsets, python_fills, kernel_terms, packing = found
             for fill, views in python_fills:
                 fill(context, dt, *views)
             bound = self._bound
             if bound[0] != revision() or bound[1] != dt or bound[2] != context.task_rows:
-                self._bind(kernel_terms, context, dt)
+                found = self._bind(kernel_terms, offsets, packing, context, dt)
+        if found is not None:
             try:
-                self._finite = self._call(function, self.buffer, offsets, context, dt)
+                self._finite = self._call(function, context, dt)
                 return self.problem
             except (TypeError, NumbaError) as exc:  # it does not compile, or not for these arguments
                 self._composed = None
@@ -311,15 +317,16 @@ class QPAssembly(SnapshotSource):
         compiled; or while it compiles in the background, from this build's arguments)."""
         layout = self.layout
         dt = context.dt
-        python_fills, entries, kernels, terms, slots, example = [], [], [], [], [], [self.buffer, None]
+        bound = (revision(), dt, context.task_rows)  # before the methods: a change made meanwhile binds again
+        python_fills, entries, kernels, terms, slots, parts = [], [], [], [], [], []
         objectives_composed = all(self._kernel_objectives) and all(composed.composable(o.kernel) for o in self.objectives)
         if objectives_composed:
             for objective in self.objectives:
-                args = objective.kernel_args(context, dt)
-                entries.append((composed.OBJECTIVE, len(args)))
+                part, arity = self._part(objective.kernel_args, objective, context, dt)
+                entries.append((composed.OBJECTIVE, arity))
                 kernels.append(objective.kernel)
                 terms.append((objective.kernel_args, objective))
-                example += args
+                parts.append(part)
         else:  # in Python, in order (the sum's order is the kernels' one by one)
             python_fills.append((self._python_objectives, ()))
         r, b = 0, 0
@@ -336,40 +343,53 @@ class QPAssembly(SnapshotSource):
                 python_fills.append(fill)
             elif rows:  # a limit without rows at this layout has nothing to fill
                 method = limit.bounds_kernel_args if box else limit.row_kernel_args
-                args = method(context, dt)  # as many as this step's: a kernel's defaulted parameters may be left out
-                entries.append((role, len(args)))
+                part, arity = self._part(method, limit, context, dt)  # as many as this step's: a kernel's defaulted parameters may be left out
+                entries.append((role, arity))
                 kernels.append(kernel)
                 terms.append((method, limit))
                 slots.append(slot)
-                example += args
-        example[1] = offsets = composed.offsets(layout, slots)
+                parts.append(part)
+        offsets = composed.offsets(layout, slots)
+        packing, call, example = composed.binding(parts, offsets, self.buffer, context, dt)
         background = compile_new and self._builds > 1  # a compile asked for by COMPOSE_AFTER: may go to the background
         function = composed.compose(entries, kernels, objectives_composed, bool(layout.n_w) and objectives_composed,
-                                    bool(layout.n_box), compile_new, tuple(example), background)
+                                    bool(layout.n_box), compile_new, example, background, packing)
         self._pending_compose = function if isinstance(function, composed.Pending) else None
         if function is not None and self._pending_compose is None:
-            self._composed = (function, offsets, tuple(python_fills), tuple(terms))
-            self._bind(terms, context, dt)
+            self._composed = (function, offsets, tuple(python_fills), tuple(terms), packing)
+            self._call, self._bound = call, bound
         return self._composed
 
-    def _bind(self, kernel_terms, context, dt) -> None:
-        """Make the composed call's caller: each kernel's arguments bound once where its term names
-        the context quantities among them (``kernel_inputs``: read at every step), else its method
-        called at every step; kept while no term's parameter is assigned (:func:`revision`), the
-        period and the task's row count are unchanged."""
+    @staticmethod
+    def _part(method, term, context, dt):
+        """``(part, arity)``: a kernel's part of the composed call's binding (:func:`composed.binding`),
+        its arguments bound once where its term names the context quantities among them
+        (``kernel_inputs``: read at every step), else its kernel-argument ``method`` (called at every
+        step); and the number of its arguments."""
+        inputs = term.kernel_inputs  # (a term's parameters may change it: read at each bind)
+        args = method(context, dt)
+        part = None if inputs is None else composed.bound_args(args, inputs, context)
+        return (method if part is None else part), len(args)
+
+    def _bind(self, kernel_terms, offsets, packing, context, dt):
+        """Make the composed call's caller again (:meth:`_part` of every kernel); kept while no term's
+        parameter is assigned (:func:`revision`), the period and the task's row count are unchanged.
+        Returns ``None`` when the binding packs other arguments than the composed function takes (a
+        term's ``kernel_inputs`` changed with its parameters): the layout composes again."""
         bound = (revision(), dt, context.task_rows)  # before the methods: a change made meanwhile binds again
-        parts = []
-        for method, term in kernel_terms:
-            inputs = term.kernel_inputs  # (a term's parameters may change it: read at each bind)
-            part = None if inputs is None else composed.bound_args(method(context, dt), inputs, context)
-            parts.append(method if part is None else part)
-        self._call = composed.bound_caller(parts)
-        self._bound = bound
+        parts = [self._part(method, term, context, dt)[0] for method, term in kernel_terms]
+        found, call, _ = composed.binding(parts, offsets, self.buffer, context, dt)
+        if found != packing:
+            self._composed, self._builds = None, 0
+            return None
+        self._call, self._bound = call, bound
+        return self._composed
 
     def _arguments(self, kernel_terms, offsets, context, dt) -> tuple | None:
         """The arguments of this step's composed call (``None`` when a term's method raises)."""
         try:
-            return (self.buffer, offsets, *(a for method, _ in kernel_terms for a in method(context, dt)))
+            parts = [self._part(method, term, context, dt)[0] for method, term in kernel_terms]
+            return composed.binding(parts, offsets, self.buffer, context, dt)[2]
         except Exception:  # noqa: BLE001 - only the failure's record: the step goes on term by term
             return None
 

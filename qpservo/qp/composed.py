@@ -11,9 +11,10 @@ that H, c and G are finite: one dispatch per step. It is the same kernels, in th
 same arrays, so the problem is bit for bit the one of the kernels called one by one (tested); terms
 without a kernel (user terms) are filled in Python before the call.
 
-The function's source depends only on the sequence of kernels and on the layout's kinds, not on its
-sizes (read from an offsets array at each call), so a change in the number of tracked points reuses
-it. The source is written to a module file in the cache directory (``$QPSERVO_CACHE/composed``, else
+The function's source depends only on the sequence of kernels, on the layout's kinds and on which
+kernel arguments are packed (the values bound once that cannot change in place, passed as one float64
+array: a 4-point step's call takes 10 arguments instead of 23), not on its sizes (read from an offsets
+array at each call), so a change in the number of tracked points reuses it. The source is written to a module file in the cache directory (``$QPSERVO_CACHE/composed``, else
 ``$XDG_CACHE_HOME/qpservo/composed``, else ``~/.cache/qpservo/composed``), in a folder per version of
 qpservo's sources (the :data:`KEEP_VERSIONS` newest are kept), named by a hash of the source, of the
 kernels' names and of the sources of qpservo (and of any other module that defines one of the
@@ -78,6 +79,45 @@ _PENDING: dict = {}  # (source, kernels) -> Pending (compiling in the background
 _FAILED: dict = {}  # (source, kernels) -> the error of its background compile
 
 
+#: How a kernel argument reaches a composed call: as one of the call's arguments, or packed into its
+#: one float64 ``params`` array (a value bound once that cannot change in place: a read-only float64
+#: vector, a float or a bool). Each call argument costs numba's dispatch ~70 ns (its type checked, an
+#: array unboxed); the library's terms bind most of theirs, so packing them halves a 4-point step's
+#: count (23 -> 12).
+ARGUMENT, VECTOR, FLOAT, BOOL = None, "vector", "float", "bool"
+_FLOAT64 = np.dtype(np.float64)
+
+
+def packed_kind(value):
+    """How a bound kernel argument ``value`` is passed (:data:`VECTOR`, :data:`FLOAT`, :data:`BOOL`, or
+    :data:`ARGUMENT` for any other value: an int keeps its type, an array that can change in place,
+    or views one that can, its identity)."""
+    kind = type(value)
+    if kind is float:
+        return FLOAT
+    if kind is bool:
+        return BOOL
+    if kind is np.ndarray and value.dtype == _FLOAT64 and value.ndim == 1 and value.flags.c_contiguous:
+        while type(value) is np.ndarray and not value.flags.writeable:  # nor a writeable array it views
+            value = value.base
+        if value is None:
+            return VECTOR
+    return ARGUMENT
+
+
+def packed(values, base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(params, o)``: the packed ``values`` in one float64 array and the call's offsets, ``base``
+    (:func:`offsets`) followed by the start and end of each value in ``params``."""
+    sizes = [value.shape[0] if type(value) is np.ndarray else 1 for value in values]
+    ends = np.cumsum(sizes, dtype=np.int64)
+    params = np.empty(int(ends[-1]) if sizes else 0)
+    spans = np.empty(2 * len(sizes), dtype=np.int64)
+    spans[0::2], spans[1::2] = ends - sizes, ends
+    for value, start, end in zip(values, spans[0::2], spans[1::2]):
+        params[start:end] = value
+    return params, np.concatenate((base, spans))
+
+
 def offsets(layout, slots) -> np.ndarray:
     """The int64 offsets a composed function reads (see :func:`source`): sizes and starts of the
     layout's parts, then two entries per composed limit (``slots``: (row start, row end) or (box
@@ -88,14 +128,26 @@ def offsets(layout, slots) -> np.ndarray:
     return np.array(head + [v for slot in slots for v in slot], dtype=np.int64)
 
 
-def source(entries, zero_objectives: bool, soft: bool, boxes: bool) -> str:
-    """The source of ``composed(buf, o, *args)`` for the entries ``(role, arity)`` (kernel i is the
-    global ``k<i>``; its arguments follow its views, in order). ``zero_objectives``: zero H and c
+def source(entries, zero_objectives: bool, soft: bool, boxes: bool, packing: tuple = ()) -> str:
+    """The source of ``composed(buf, o, params, *args)`` for the entries ``(role, arity)`` (kernel i is
+    the global ``k<i>``; its arguments follow its views, in order). ``zero_objectives``: zero H and c
     first (False when objectives were filled in Python); ``soft``: copy H and c of the joint
     velocities into the slack-extended ones after the objectives (True only where the objectives are
-    composed: the entries list them first); ``boxes``: intersect the boxes into the bounds."""
+    composed: the entries list them first); ``boxes``: intersect the boxes into the bounds;
+    ``packing``: the kind of each kernel argument (:data:`ARGUMENT`, the default, for those
+    not listed): a packed one is read from ``params`` where the offsets after the limits' slots say."""
     n_args = sum(arity for _, arity in entries)
-    params = ", ".join(["buf", "o"] + [f"a{i}" for i in range(n_args)])
+    packing = tuple(packing) + (ARGUMENT,) * (n_args - len(packing))
+    p = 12 + 2 * sum(role != OBJECTIVE for role, _ in entries)  # the first packed value's offsets
+    names = []
+    for i, kind in enumerate(packing):
+        if kind is ARGUMENT:
+            names.append(f"a{i}")
+            continue
+        span = f"o[{p}]:o[{p + 1}]"
+        names.append({VECTOR: f"params[{span}]", FLOAT: f"params[o[{p}]]", BOOL: f"params[o[{p}]] != 0.0"}[kind])
+        p += 2
+    params = ", ".join(["buf", "o", "params"] + [name for name in names if name[0] == "a"])
     body = ["n, nx, m = o[0], o[1], o[2]",
             "Hq = buf[o[3]:o[3] + n * n].reshape((n, n))",
             "cq = buf[o[3] + n * n:o[3] + n * n + n]"]
@@ -107,7 +159,7 @@ def source(entries, zero_objectives: bool, soft: bool, boxes: bool) -> str:
              "box = buf[o[9]:o[9] + 2 * o[10] * n].reshape((2, o[10], n))"]
     a, s, copied = 0, 12, not soft
     for i, (role, arity) in enumerate(entries):
-        args = "".join(f", a{a + j}" for j in range(arity))
+        args = "".join(f", {name}" for name in names[a : a + arity])
         a += arity
         if role == OBJECTIVE:
             body.append(f"k{i}(Hq, cq{args})")
@@ -133,28 +185,41 @@ def source(entries, zero_objectives: bool, soft: bool, boxes: bool) -> str:
     return f"def composed({params}):\n" + "".join(f"    {line}\n" for line in body)
 
 
-def bound_caller(parts):
-    """``call(function, buffer, offsets, context, dt)``: the composed ``function`` called with every
-    kernel's arguments in one expression. ``parts`` has one entry per kernel: a kernel-argument method,
-    called at every step, or the arguments bound for it, each ``(True, name)`` for the context's
-    attribute ``name`` (read at every step) or ``(False, value)`` for a value bound once (a term's
-    ``kernel_inputs``). Made again whenever the binding changes (a term's parameter, the period)."""
-    namespace: dict = {}
-    terms = []
+def binding(parts, base: np.ndarray, buffer: np.ndarray, context, dt) -> tuple:
+    """``(packing, call, arguments)`` of a composed call whose kernels' arguments are ``parts``, one
+    entry per kernel: a kernel-argument method, called at every step, or the arguments bound for it
+    (:func:`bound_args`). ``packing``: the kind of every kernel argument (:data:`ARGUMENT` for one
+    read at every step; a bound one packed where it can be, :func:`packed_kind`), which the composed
+    function's source is made for; ``call(function, context, dt)``: the composed function called with
+    ``buffer``, the offsets (``base`` and the packed values'), the packed values and every other
+    argument, in one expression; ``arguments``: the arguments of this step's call (their types are the
+    function's). Made again whenever the binding changes (a term's parameter, the period)."""
+    namespace: dict = {"buffer": buffer}
+    packing, terms, values, arguments = [], [], [], []
     for i, part in enumerate(parts):
         if callable(part):
             namespace[f"m{i}"] = part
             terms.append(f"*m{i}(context, dt)")
+            args = part(context, dt)
+            packing += [ARGUMENT] * len(args)
+            arguments += args
             continue
         for j, (is_input, value) in enumerate(part):
-            if is_input:
+            kind = ARGUMENT if is_input else packed_kind(value)
+            packing.append(kind)
+            if kind is not ARGUMENT:
+                values.append(value)
+            elif is_input:
                 terms.append(f"context.{value}")
+                arguments.append(getattr(context, value))
             else:
                 namespace[f"s{i}_{j}"] = value
                 terms.append(f"s{i}_{j}")
-    exec("def call(function, buffer, offsets, context, dt):\n"  # noqa: S102 - our own source
-         f"    return function(buffer, offsets{''.join(', ' + t for t in terms)})\n", namespace)
-    return namespace["call"]
+                arguments.append(value)
+    namespace["params"], namespace["o"] = params, o = packed(values, base)
+    exec("def call(function, context, dt):\n"  # noqa: S102 - our own source
+         f"    return function(buffer, o, params{''.join(', ' + t for t in terms)})\n", namespace)
+    return tuple(packing), namespace["call"], (buffer, o, params, *arguments)
 
 
 def bound_args(args: tuple, inputs: dict, context):
@@ -189,9 +254,10 @@ class Pending:
 
 
 def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool, compile_new: bool = True,
-            example: tuple | None = None, background: bool = False):
-    """The compiled ``composed(buf, o, *args)`` of the entries ``(role, arity)`` and their kernels
-    (module docstring); ``None`` without numba, or with ``compile_new=False`` when the function is
+            example: tuple | None = None, background: bool = False, packing: tuple = ()):
+    """The compiled ``composed(buf, o, params, *args)`` of the entries ``(role, arity)``, their kernels
+    and the ``packing`` of their arguments (:func:`source`; module docstring); ``None`` without
+    numba, or with ``compile_new=False`` when the function is
     neither compiled in this process nor written in the cache directory, or when it failed for the
     types of ``example`` (the arguments of one call; ``None``: any types) in this process or an
     earlier one. With ``background`` and :data:`COMPOSE_IN_BACKGROUND`, a function to compile is
@@ -200,7 +266,7 @@ def compose(entries, kernels, zero_objectives: bool, soft: bool, boxes: bool, co
     is ``done``."""
     if not COMPILED:
         return None
-    src = source(entries, zero_objectives, soft, boxes)
+    src = source(entries, zero_objectives, soft, boxes, packing)
     key = (src, tuple(kernels))  # the kernels themselves: two kernels may share a name (a factory's)
     types = None if example is None else _types(example)
     if key in _BROKEN:

@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..._compiled import compiled
+from ..._validation import read_only
 from ...uncertainty import Uncertainty, as_uncertainty
 from ..prediction import (
     CAPPED,
@@ -230,8 +231,8 @@ class FieldOfViewLimit(PointPrediction, Barrier):
         """``(y_min, y_max, scale, center)`` (2N,) [px] of N points, built once per N."""
         found = self._tiled.get(n_points)
         if found is None:
-            found = self._tiled[n_points] = (np.tile(self.lower, n_points), np.tile(self.upper, n_points),
-                                             np.tile(self._scale, n_points), np.tile(self._center, n_points))
+            found = self._tiled[n_points] = tuple(read_only(np.tile(a, n_points).copy()) for a in (  # (owning:
+                self.lower, self.upper, self._scale, self._center))  # a composed call packs them)
         return found
 
     def _work(self, m: int, n: int) -> tuple[np.ndarray, np.ndarray]:

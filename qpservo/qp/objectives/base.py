@@ -29,6 +29,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..._compiled import compiled
+from ..._validation import read_only
 from ...errors import InvalidShapeError, InvalidValueError, NonFiniteError
 from ..limits.base import guard_init, is_user_class
 from ..revision import Term, unbound
@@ -225,7 +226,7 @@ class Objective(Term):
     def row_weights(weight, rows: int) -> np.ndarray:
         """The weight as a vector (rows,): a scalar repeated, or a per-row vector checked."""
         if np.ndim(weight) == 0:
-            return np.full(rows, float(weight))
+            return read_only(np.full(rows, float(weight)))
         if np.shape(weight) != (rows,):
             raise InvalidShapeError(
                 f"per-row weights must have shape ({rows},) to match the task's rows, got {np.shape(weight)}"

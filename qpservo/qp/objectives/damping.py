@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..._validation import read_only
 from ...errors import InvalidShapeError
 from .base import Objective, diagonal_kernel
 
@@ -23,7 +24,7 @@ class DampingObjective(Objective):
         if w.__class__ is float:  # the scalar as a (n,) vector, kept while n and mu are unchanged
             diag = self._diagonal
             if diag is None or diag.shape[0] != context.nv or diag[0] != w:
-                diag = self._diagonal = np.full(context.nv, w)
+                diag = self._diagonal = read_only(np.full(context.nv, w))
             w = diag
         elif w.shape != (context.nv,):
             raise InvalidShapeError(f"DampingObjective weight must be a scalar or ({context.nv},), got {w.shape}")
