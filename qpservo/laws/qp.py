@@ -517,7 +517,7 @@ class QPLaw:
                 q_dot, slack = x[:n], x[n:]
                 if used_slack(slack):
                     status = "relaxed"
-            q_dot, finite = clip_to_box(q_dot, lb, ub, consistent=status == "optimal")
+            q_dot, finite = clip_to_box(q_dot, lb, ub, status == "optimal")
             if results[-1][0] is _RELAXED:  # the clip may not break the rows that were never relaxed
                 q_dot = keep_hard_rows(x, q_dot, problem)
             if not finite:  # defensive (an infinite bound): never hand out a NaN or an infinity
@@ -598,30 +598,29 @@ class QPLaw:
 
     def _attempt(self, ctx: StepContext, soften: bool):
         """Build and solve the step's QP (relaxable limits soft when ``soften``): ``(assembly,
-        problem, result, solved problem, solve time [s])``."""
+        problem, result, solved problem, solve time [s])``; with strict priorities, the solved problem
+        is the second level's where it was solved."""
         assemblies = self._assemblies
         assembly = assemblies.get(soften) if assemblies is not None else None
         if assembly is None:
             assembly = self._assembly(soften)
         problem = assembly.build(ctx)
-        V = regularize_level1(problem, ctx.task_jacobian, self.pinv_threshold) if self._strict else None
+        strict = self._strict
+        V = regularize_level1(problem, ctx.task_jacobian, self.pinv_threshold) if strict else None
         t = perf_counter()
-        result, solved = self._solve(assembly, problem, ctx, V)
-        return assembly, problem, result, solved, perf_counter() - t
-
-    def _solve(self, assembly: QPAssembly, problem, ctx: StepContext, V) -> tuple[SolverResult, object]:
-        if not assembly.is_finite():  # a NaN from a user limit or objective never reaches a backend
-            return SolverResult(None, False, "non_finite", raw_status="non-finite problem data (H, c or G)"), problem
         self._level2_failed = None
+        if not assembly.is_finite():  # a NaN from a user limit or objective never reaches a backend
+            result = SolverResult(None, False, "non_finite", raw_status="non-finite problem data (H, c or G)")
+            return assembly, problem, result, problem, perf_counter() - t
         result = self._solver.solve(problem)
-        if result.found and V is not None:
+        if strict and result.found:
             level2 = self._second_level(problem, result.x, ctx, V)
             if level2 is not None:
                 result2 = self._solver.solve(level2)
                 if result2.found:
-                    return result2, level2
+                    return assembly, problem, result2, level2, perf_counter() - t
                 self._level2_failed = result2  # the step says so (QPStep.level2_failure, message)
-        return result, problem
+        return assembly, problem, result, problem, perf_counter() - t
 
     def _second_level(self, problem, x1: np.ndarray, ctx: StepContext, V):
         n = problem.nv
