@@ -1,5 +1,5 @@
-"""The per-step feature update: ImagePoint.from_points (one compiled pass: check, projection,
-interaction matrix), VisualTask.update, error and interaction matrix. Same floats as the formula,
+"""The per-step feature update: ImagePoint.from_points (one compiled pass: check and projection;
+the interaction matrix at its first use), VisualTask.update, error and interaction matrix. Same floats as the formula,
 compiled or not, never a stale matrix or error after an update, every bad input refused by name."""
 
 from __future__ import annotations
@@ -55,16 +55,16 @@ def test_project_points_compiled_equals_plain_numpy(n):
     cP = cloud(n)
     runs = []
     for kernel in (project_points, project_points.py_func):
-        buffer = np.full(15 * n, np.nan)
+        buffer = np.full(3 * n, np.nan)
         assert kernel(cP, buffer) is True
         runs.append(buffer)
     np.testing.assert_array_equal(runs[0], runs[1])
     p = qs.ImagePoint.from_points(cP)
-    np.testing.assert_array_equal(runs[0], np.concatenate([p.value, p.Z, p.interaction_matrix().ravel()]))
+    np.testing.assert_array_equal(runs[0], np.concatenate([p.value, p.Z]))
     bad = cP.copy()
     bad[-1, 2] = 0.0
     for kernel in (project_points, project_points.py_func):
-        assert not kernel(bad, np.empty(15 * n))
+        assert not kernel(bad, np.empty(3 * n))
 
 
 @pytest.mark.parametrize("n", [1, 4, 50])
@@ -74,18 +74,18 @@ def test_image_points_compiled_equals_plain_numpy(n):
     for depths in (Z, Z[:1]):  # one depth per point, or one shared
         runs = []
         for kernel in (image_points, image_points.py_func):
-            buffer = np.full(15 * n, np.nan)
+            buffer = np.full(3 * n, np.nan)
             assert kernel(x, y, depths, buffer) == 0
             runs.append(buffer)
         np.testing.assert_array_equal(runs[0], runs[1])
         p = qs.ImagePoint(x, y, depths[0] if depths.shape[0] == 1 else depths)
-        np.testing.assert_array_equal(runs[0], np.concatenate([p.value, p.Z, p.interaction_matrix().ravel()]))
+        np.testing.assert_array_equal(runs[0], np.concatenate([p.value, p.Z]))
         np.testing.assert_array_equal(p.interaction_matrix(), formula(x, y, np.broadcast_to(depths, (n,))))
     for bad_x, bad_Z, status in ((np.nan, 1.0, 1), (0.1, 0.0, 1), (0.1, np.inf, 1), (11.0, 1.0, 2), (-11.0, 1.0, 2)):
         xb, Zb = x.copy(), Z.copy()
         xb[-1], Zb[-1] = bad_x, bad_Z
         for kernel in (image_points, image_points.py_func):
-            assert kernel(xb, y, Zb, np.empty(15 * n)) == status
+            assert kernel(xb, y, Zb, np.empty(3 * n)) == status
 
 
 def test_from_points_values_and_matrix_are_read_only():

@@ -146,6 +146,8 @@ def test_the_point_task_quantities_are_the_tasks_own(robot, interaction):
     np.testing.assert_array_equal(ctx.error, task.error())
     np.testing.assert_allclose(J, task.interaction_matrix() @ robot.camera_jacobian(q), rtol=1e-13, atol=1e-15)
     np.testing.assert_array_equal(ctx.interaction_matrix, task.interaction_matrix())
+    if interaction == "current":  # made from the points, without L: summed as the product's loops sum
+        np.testing.assert_array_equal(J, qs.linalg.product(task.interaction_matrix(), ctx.camera_jacobian))
 
 
 def test_a_term_whose_parameters_change_its_inputs_is_bound_again_with_them(robot, compose_at_once):

@@ -36,35 +36,40 @@ MAX_PROJECTED = 1e150
 
 
 @compiled
+def point_rows(x, y, Z):
+    r"""The two rows (12 entries, row after row) of the interaction matrix of the image point (x, y)
+    [-] at depth Z [m], as the formula :math:`[-1/Z,\ 0,\ x/Z,\ xy,\ -(1+x^2),\ y]`,
+    :math:`[0,\ -1/Z,\ y/Z,\ 1+y^2,\ -xy,\ -x]` (x/Z computed as x (1/Z)): the one formula of
+    :func:`fill_point_interaction_matrix` and of a QP step's task Jacobian."""
+    iZ = 1.0 / Z
+    x_y = x * y
+    return (-iZ, 0.0, x * iZ, x_y, -(1.0 + x * x), y,
+            0.0, -iZ, y * iZ, 1.0 + y * y, -x_y, -x)
+
+
+@compiled
 def fill_point_interaction_matrix(s, Z, L):
-    r"""Write into L (2N, 6) the interaction matrix of N points ``s = (x1, y1, ...)`` (2N,) with
-    depths Z (N,) [m], rows (x1, y1, x2, ...), entry by entry as the formula
-    :math:`[-1/Z,\ 0,\ x/Z,\ xy,\ -(1+x^2),\ y]`, :math:`[0,\ -1/Z,\ y/Z,\ 1+y^2,\ -xy,\ -x]`
-    (x/Z computed as x (1/Z)).
+    """Write into L (2N, 6) the interaction matrix of N points ``s = (x1, y1, ...)`` (2N,) with
+    depths Z (N,) [m], rows (x1, y1, x2, ...), entry by entry (:func:`point_rows`).
 
     One index loop, a point's two rows at a time: with numba it writes the matrix in one pass (4.5x
     faster than twelve column writes at 1024 points, and it compiles in a fraction of the time)."""
     for i in range(Z.shape[0]):
-        x, y = s[2 * i], s[2 * i + 1]
-        iZ = 1.0 / Z[i]
-        x_y = x * y
-        r = 2 * i
-        L[r, 0], L[r, 1], L[r, 2], L[r, 3], L[r, 4], L[r, 5] = -iZ, 0.0, x * iZ, x_y, -(1.0 + x * x), y
-        r += 1
-        L[r, 0], L[r, 1], L[r, 2], L[r, 3], L[r, 4], L[r, 5] = 0.0, -iZ, y * iZ, 1.0 + y * y, -x_y, -x
+        rows = point_rows(s[2 * i], s[2 * i + 1], Z[i])
+        for c in range(6):
+            L[2 * i, c] = rows[c]
+            L[2 * i + 1, c] = rows[6 + c]
 
 
 @compiled
 def project_points(cP, buffer):
-    """Image points of camera-frame points ``cP`` (N, 3) [m] and their interaction matrix, written
-    into ``buffer`` (15N,): ``(x1, y1, ..., xN, yN)`` with x = X/Z, y = Y/Z [-], the depths
-    ``(Z1, ..., ZN)`` [m], then the (2N, 6) matrix row after row
-    (:func:`fill_point_interaction_matrix`).
+    """Image points of camera-frame points ``cP`` (N, 3) [m], written into ``buffer`` (3N,):
+    ``(x1, y1, ..., xN, yN)`` with x = X/Z, y = Y/Z [-], then the depths ``(Z1, ..., ZN)`` [m].
 
     Returns False, before any division, unless every coordinate is finite and every Z > 0, and
     False after it when x, y or 1/Z exceed :data:`MAX_PROJECTED` in magnitude (a division that
-    overflows, or products in L that would): the check, the projection and the matrix in one pass
-    (the caller words the error)."""
+    overflows, or products in the interaction matrix that would): the check and the projection in
+    one pass (the caller words the error)."""
     n = cP.shape[0]
     for i in range(n):
         X, Y, Z = cP[i, 0], cP[i, 1], cP[i, 2]
@@ -76,18 +81,17 @@ def project_points(cP, buffer):
         if not (abs(x) < MAX_PROJECTED and abs(y) < MAX_PROJECTED and Z > 1.0 / MAX_PROJECTED):
             return False
         buffer[2 * i], buffer[2 * i + 1], buffer[2 * n + i] = x, y, Z
-    fill_point_interaction_matrix(buffer[: 2 * n], buffer[2 * n : 3 * n], buffer[3 * n :].reshape(2 * n, 6))
     return True
 
 
 @compiled
 def image_points(x, y, Z, buffer):
     """N image points ``x``, ``y`` (N,) [-] with depths ``Z`` [m] ((N,), or (1,) shared by every
-    point) and their interaction matrix, written into ``buffer`` (15N,) as :func:`project_points`.
+    point), written into ``buffer`` (3N,) as :func:`project_points`.
 
     Returns 0; 1 when a coordinate is not finite or a depth not > 0, 2 when a coordinate exceeds
     :data:`MAX_NORMALIZED` in magnitude, 3 when a depth is at most 1 / :data:`MAX_PROJECTED` (1/Z
-    would overflow in the matrix); the matrix then unwritten, the caller words the error."""
+    would overflow in the interaction matrix); the caller words the error."""
     n = x.shape[0]
     shared = Z.shape[0] == 1
     bad = far = near = False
@@ -106,7 +110,6 @@ def image_points(x, y, Z, buffer):
         return 2
     if near:
         return 3
-    fill_point_interaction_matrix(buffer[: 2 * n], buffer[2 * n : 3 * n], buffer[3 * n :].reshape(2 * n, 6))
     return 0
 
 
@@ -144,8 +147,9 @@ class ImagePoint(Feature):
                             0 & -1/Z & y/Z & 1+y^2 & -xy & -x \end{bmatrix}
 
     The object is immutable (``value``, ``x``, ``y``, ``Z`` are read-only), so its interaction
-    matrix is computed once, with the points (one compiled pass checks, stores and differentiates
-    them), and shared (read-only) by every call.
+    matrix is computed once, at its first use, and shared (read-only) by every call (a QP step's
+    task Jacobian :math:`L J_c` is computed from the points directly:
+    :func:`~qpservo.qp.context.point_task_into`).
 
     Args:
         x, y: normalized coordinates :math:`x = X/Z,\ y = Y/Z` [-], scalars or (N,), with |x|, |y| <=
@@ -169,7 +173,7 @@ class ImagePoint(Feature):
                 f"ImagePoint needs x, y of shape (N,), N >= 1, and Z of shape (N,) or a scalar, got "
                 f"{x.shape}, {y.shape}, {Z.shape}"
             )
-        buffer = np.empty(15 * n)  # s (2N), Z (N), L (2N x 6)
+        buffer = np.empty(3 * n)  # s (2N), Z (N)
         status = image_points(x, y, Z, buffer)
         if status:  # raise the precise error
             if status == 1:
@@ -179,13 +183,11 @@ class ImagePoint(Feature):
         self._set(buffer, n)
 
     def _set(self, buffer: np.ndarray, n: int) -> None:
-        """Store N checked points from ``buffer`` (15N,), filled by :func:`project_points` or
-        :func:`image_points`: the interleaved values s (2N,), the depths Z (N,) and their
-        interaction matrix (2N, 6) row after row. The buffer becomes read-only, and ``value``,
-        ``Z`` and the matrix are views of it."""
-        buffer.setflags(write=False)  # before taking the views: they inherit it, one call for all
-        self._s, self._Z, self._n = buffer[: 2 * n], buffer[2 * n : 3 * n], n
-        self._L = buffer[3 * n :].reshape(2 * n, 6)
+        """Store N checked points from ``buffer`` (3N,), filled by :func:`project_points` or
+        :func:`image_points`: the interleaved values s (2N,), then the depths Z (N,). The buffer
+        becomes read-only, and ``value`` and ``Z`` are views of it."""
+        buffer.setflags(write=False)  # before taking the views: they inherit it, one call for both
+        self._s, self._Z, self._n, self._L = buffer[: 2 * n], buffer[2 * n :], n, None
 
     @property
     def n(self) -> int:
@@ -227,7 +229,7 @@ class ImagePoint(Feature):
         if cP.shape[0] == 0:
             raise InvalidShapeError("cP holds no point: it must have shape (N, 3) with N >= 1")
         n = cP.shape[0]
-        buffer = np.empty(15 * n)  # s (2N), Z (N), L (2N x 6)
+        buffer = np.empty(3 * n)  # s (2N), Z (N)
         if not project_points(cP, buffer):  # checked before dividing: no warning for a bad Z
             as_finite("cP", cP), positive_depth("Z", cP[:, 2])  # raise the precise error
             raise InvalidValueError(
@@ -244,9 +246,15 @@ class ImagePoint(Feature):
         return self._s
 
     def interaction_matrix(self) -> np.ndarray:
-        """Stacked interaction matrix (2N, 6), rows (x1, y1, x2, y2, ...) (read-only, computed with
-        the points by the one compiled :func:`fill_point_interaction_matrix`)."""
-        return self._L
+        """Stacked interaction matrix (2N, 6), rows (x1, y1, x2, y2, ...) (read-only, computed at the
+        first call by the one compiled :func:`fill_point_interaction_matrix`)."""
+        L = self._L
+        if L is None:
+            L = np.empty((2 * self._n, 6))
+            fill_point_interaction_matrix(self._s, self._Z, L)
+            L.flags.writeable = False
+            self._L = L
+        return L
 
     def check_desired(self, desired: Feature) -> None:
         """As :meth:`Feature.check_desired` (a desired ``ImagePoint`` of as many points), on the

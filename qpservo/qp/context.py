@@ -28,8 +28,8 @@ import numpy as np
 from .._compiled import compiled
 from .._validation import all_finite, as_finite, real_array
 from ..errors import InvalidShapeError, InvalidValueError, NonFiniteError
-from ..features.points import ImagePoint
-from ..linalg import _difference_into, _product_into, product
+from ..features.points import ImagePoint, point_rows
+from ..linalg import _difference_into, product
 from ..task import VisualTask
 
 _FLOAT = np.dtype(float)
@@ -54,11 +54,20 @@ def _within(q, lo, hi) -> bool:
 
 
 @compiled
-def _point_task_into(s, s_star, L, Jc, e, J):
-    """``e = s - s*`` (k,) and ``J = L J_c`` (k, n) of image points in one compiled call (the loops of
-    :func:`~qpservo.linalg.difference` and :func:`~qpservo.linalg.product`)."""
+def point_task_into(s, s_star, Z, Jc, e, J):
+    """``e = s - s*`` (2N,) and ``J = L J_c`` (2N, n) of N image points ``s`` (2N,) at depths ``Z``
+    (N,) [m] in one compiled pass, L's rows made on the way (:func:`~qpservo.features.points.point_rows`)
+    and each entry of J summed as :func:`~qpservo.linalg.product`'s loops sum it (the six products in
+    order), without the matrix L."""
     _difference_into(s, s_star, e)
-    _product_into(L, Jc, J)
+    for i in range(Z.shape[0]):
+        rows = point_rows(s[2 * i], s[2 * i + 1], Z[i])
+        for r in range(2):
+            for j in range(Jc.shape[1]):
+                acc = 0.0
+                for c in range(6):
+                    acc += rows[6 * r + c] * Jc[c, j]
+                J[2 * i + r, j] = acc
 
 
 def check_joint_range(robot, q: np.ndarray) -> bool:
@@ -237,14 +246,14 @@ class StepContext:
         if p.__class__ is not ImagePoint or d.__class__ is not ImagePoint or d.n != p.n:
             return False
         Jc = self.camera_jacobian
-        L, s, n = p.interaction_matrix(), p.value, p.n
+        s, n, Z = p.value, p.n, p.Z
         e, J = np.empty(2 * n), np.empty((2 * n, Jc.shape[1]))
-        _point_task_into(s, d.value, L, Jc, e, J)
+        point_task_into(s, d.value, Z, Jc, e, J)
         if self._e is None:  # (an error read before is the same values: kept)
             self._e = e
-        self._L, self._J = L, J
+        self._J = J
         if self.keep_visible is None and self._points is None:  # the points kept in view: these
-            self._points = _tracked(s.reshape(n, 2), p.Z, J, n)
+            self._points = _tracked(s.reshape(n, 2), Z, J, n)
         return True
 
     @property
