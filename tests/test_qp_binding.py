@@ -146,8 +146,21 @@ def test_the_point_task_quantities_are_the_tasks_own(robot, interaction):
     np.testing.assert_array_equal(ctx.error, task.error())
     np.testing.assert_allclose(J, task.interaction_matrix() @ robot.camera_jacobian(q), rtol=1e-13, atol=1e-15)
     np.testing.assert_array_equal(ctx.interaction_matrix, task.interaction_matrix())
-    if interaction == "current":  # made from the points, without L: summed as the product's loops sum
+    if interaction == "current":  # made from the points, without L: summed as the product sums
         np.testing.assert_array_equal(J, qs.linalg.product(task.interaction_matrix(), ctx.camera_jacobian))
+
+
+@pytest.mark.parametrize("points", [1, 8, 9, 64])  # up to 16 rows the product's loops, beyond BLAS
+def test_the_point_task_jacobian_is_the_products_bit_for_bit(robot, points):
+    rng = np.random.default_rng(points)
+    cP = np.c_[rng.uniform(-0.2, 0.2, (points, 2)), rng.uniform(0.3, 1.5, points)]
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint.from_points(cP), qs.ImagePoint.from_points(cP + 0.01))
+    q = robot.q_home + 0.1
+    ctx = qs.qp.StepContext(robot, q, task, dt=0.01, gain=0.5)
+    J = ctx.task_jacobian
+    np.testing.assert_array_equal(J, qs.linalg.product(task.interaction_matrix(), ctx.camera_jacobian))
+    np.testing.assert_array_equal(ctx.error, task.error())
 
 
 def test_a_term_whose_parameters_change_its_inputs_is_bound_again_with_them(robot, compose_at_once):
@@ -268,3 +281,61 @@ def test_only_values_that_cannot_change_in_place_are_packed():
     assert params[spans[0, 0]:spans[0, 1]].tolist() == [0.0, 1.0, 2.0]
     assert params[spans[1, 0]] == 0.5 and params[spans[2, 0]] == 1.0
 
+
+
+def test_a_view_of_a_read_only_owner_is_packed_a_foreign_buffer_is_not():
+    owner = np.arange(6.0)
+    owner.flags.writeable = False
+    assert composed.packed_kind(owner[2:]) == composed.VECTOR
+    foreign = np.frombuffer(bytearray(np.arange(3.0).tobytes()))  # memory numpy does not own
+    foreign.flags.writeable = False
+    assert composed.packed_kind(foreign) is composed.ARGUMENT
+
+
+class CountedRows(qs.Limit):
+    """A user's limit filled in Python (one row on the first joint): counts its fills."""
+
+    def __init__(self):
+        self.fills = 0
+
+    def num_rows(self, context):
+        return 1
+
+    def fill_rows(self, context, dt, G, lower, upper):
+        self.fills += 1
+        G[:] = 0.0
+        G[0, 0] = 1.0
+        lower[:], upper[:] = -0.5, 0.5
+
+
+def test_every_term_runs_once_a_step_across_binds_and_a_new_packing(robot, compose_at_once):
+    """A step that binds again (a parameter assigned), or whose binding packs other arguments (a
+    posture weight made a vector: the layout composes again), fills a Python-filled limit once and
+    calls a kernel-argument method made at every step once; the commands are a fresh law's."""
+    calls = []
+
+    def b(context):  # a target rate of the state: its term's method runs at every step
+        calls.append(1)
+        return [0.1 * context.q[0]]
+
+    def make(weight):
+        posture = qs.PostureObjective(weight=weight, q_ref=robot.q_home)
+        return [qs.JointVelocityLimit(robot), CountedRows()], [posture, qs.LinearObjective(np.eye(robot.nq)[:1], b)]
+
+    limits, objectives = make(1e-3)
+    law = law_with(robot, limits=limits, objectives=objectives)
+    task, q = task_at(), robot.q_home + 0.1
+    for i, weight in enumerate([1e-3, 1e-3, 2e-3, 2e-3, np.full(robot.nq, 3e-3), np.full(robot.nq, 3e-3)]):
+        objectives[0].weight = weight  # binds again at every step; packs other arguments from 4 on
+        calls.clear()
+        fills, composed_before = limits[1].fills, len(compose_at_once)
+        got = law.step(task, robot, q).q_dot
+        assert limits[1].fills - fills == 1
+        # it composes at the first step and at the one after the new packing (that one fills term by
+        # term): there the method runs once more, for the compile's example
+        assert len(calls) == (2 if i in (0, 5) else 1)
+        assert len(compose_at_once) - composed_before == (1 if i in (0, 5) else 0)
+        assert compose_at_once[-1] is not None
+        fresh_limits, fresh_objectives = make(weight)
+        fresh = law_with(robot, limits=fresh_limits, objectives=fresh_objectives)
+        np.testing.assert_array_equal(got, fresh.step(task, robot, q).q_dot)

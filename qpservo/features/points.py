@@ -219,8 +219,8 @@ class ImagePoint(Feature):
         r"""Image points :math:`x = X/Z,\ y = Y/Z` of camera-frame 3D points ``cP`` (N, 3) [m],
         all in front of the camera (Z > 0).
 
-        The check, the projection and the interaction matrix are one compiled pass
-        (:func:`project_points`)."""
+        The check and the projection are one compiled pass (:func:`project_points`); the interaction
+        matrix is made at its first use."""
         cP = np.asarray(cP, dtype=float)
         if cP.ndim == 1:
             cP = cP[None]

@@ -216,7 +216,7 @@ class QPAssembly(SnapshotSource):
         self._layout_key = layout_key(self.limits, self._boxes, self._kernel_limits, self.soften)
         self._key = None
         self.layout: Layout | None = None
-        self._composed = None  # (function, offsets, Python fills, (kernel-argument method, term) per kernel, packing) once composed
+        self._composed = None  # (function, offsets, Python fills, (kernel-argument method, term) per kernel, packing, arities) once composed
         self._call, self._bound = None, None  # the composed call's caller and what it was bound for
         self._finite = None  # the composed call's finiteness check of this build
 
@@ -288,13 +288,13 @@ class QPAssembly(SnapshotSource):
             if after is not None and (builds == 1 or builds == after or (pending is not None and pending.done)):
                 found = self._compose(context, compile_new=builds >= after)
         if found is not None:
-            function, offsets, python_fills, kernel_terms, packing = found
-            for fill, views in python_fills:
-                fill(context, dt, *views)
+            function, offsets, python_fills, kernel_terms, packing, arities = found
             bound = self._bound
             if bound[0] != revision() or bound[1] != dt or bound[2] != context.task_rows:
-                found = self._bind(kernel_terms, offsets, packing, context, dt)
+                found = self._bind(kernel_terms, offsets, packing, arities, context, dt)
         if found is not None:
+            for fill, views in python_fills:
+                fill(context, dt, *views)
             try:
                 self._finite = self._call(function, context, dt)
                 return self.problem
@@ -318,15 +318,16 @@ class QPAssembly(SnapshotSource):
         layout = self.layout
         dt = context.dt
         bound = (revision(), dt, context.task_rows)  # before the methods: a change made meanwhile binds again
-        python_fills, entries, kernels, terms, slots, parts = [], [], [], [], [], []
+        python_fills, entries, kernels, terms, slots, parts, args = [], [], [], [], [], [], []
         objectives_composed = all(self._kernel_objectives) and all(composed.composable(o.kernel) for o in self.objectives)
         if objectives_composed:
             for objective in self.objectives:
-                part, arity = self._part(objective.kernel_args, objective, context, dt)
-                entries.append((composed.OBJECTIVE, arity))
+                these = objective.kernel_args(context, dt)
+                entries.append((composed.OBJECTIVE, len(these)))
                 kernels.append(objective.kernel)
                 terms.append((objective.kernel_args, objective))
-                parts.append(part)
+                parts.append(self._part(objective.kernel_args, objective, context, dt, these))
+                args += these
         else:  # in Python, in order (the sum's order is the kernels' one by one)
             python_fills.append((self._python_objectives, ()))
         r, b = 0, 0
@@ -343,42 +344,46 @@ class QPAssembly(SnapshotSource):
                 python_fills.append(fill)
             elif rows:  # a limit without rows at this layout has nothing to fill
                 method = limit.bounds_kernel_args if box else limit.row_kernel_args
-                part, arity = self._part(method, limit, context, dt)  # as many as this step's: a kernel's defaulted parameters may be left out
-                entries.append((role, arity))
+                these = method(context, dt)  # as many as this step's: a kernel's defaulted parameters may be left out
+                entries.append((role, len(these)))
                 kernels.append(kernel)
                 terms.append((method, limit))
                 slots.append(slot)
-                parts.append(part)
+                parts.append(self._part(method, limit, context, dt, these))
+                args += these
         offsets = composed.offsets(layout, slots)
-        packing, call, example = composed.binding(parts, offsets, self.buffer, context, dt)
+        arities = tuple(arity for _, arity in entries)
+        packing, call, o, params = composed.binding(parts, arities, offsets, self.buffer)
+        example = composed.call_arguments(packing, o, params, self.buffer, args)
         background = compile_new and self._builds > 1  # a compile asked for by COMPOSE_AFTER: may go to the background
         function = composed.compose(entries, kernels, objectives_composed, bool(layout.n_w) and objectives_composed,
                                     bool(layout.n_box), compile_new, example, background, packing)
         self._pending_compose = function if isinstance(function, composed.Pending) else None
         if function is not None and self._pending_compose is None:
-            self._composed = (function, offsets, tuple(python_fills), tuple(terms), packing)
+            self._composed = (function, offsets, tuple(python_fills), tuple(terms), packing, arities)
             self._call, self._bound = call, bound
         return self._composed
 
     @staticmethod
-    def _part(method, term, context, dt):
-        """``(part, arity)``: a kernel's part of the composed call's binding (:func:`composed.binding`),
-        its arguments bound once where its term names the context quantities among them
-        (``kernel_inputs``: read at every step), else its kernel-argument ``method`` (called at every
-        step); and the number of its arguments."""
+    def _part(method, term, context, dt, args=None):
+        """A kernel's part of the composed call's binding (:func:`composed.binding`): its arguments
+        bound once where its term names the context quantities among them (``kernel_inputs``: read at
+        every step), else its kernel-argument ``method`` (called at every step, not here). ``args``:
+        this step's arguments when the caller has them (the method is not called again)."""
         inputs = term.kernel_inputs  # (a term's parameters may change it: read at each bind)
-        args = method(context, dt)
-        part = None if inputs is None else composed.bound_args(args, inputs, context)
-        return (method if part is None else part), len(args)
+        if inputs is None:
+            return method
+        part = composed.bound_args(method(context, dt) if args is None else args, inputs, context)
+        return method if part is None else part
 
-    def _bind(self, kernel_terms, offsets, packing, context, dt):
+    def _bind(self, kernel_terms, offsets, packing, arities, context, dt):
         """Make the composed call's caller again (:meth:`_part` of every kernel); kept while no term's
         parameter is assigned (:func:`revision`), the period and the task's row count are unchanged.
         Returns ``None`` when the binding packs other arguments than the composed function takes (a
         term's ``kernel_inputs`` changed with its parameters): the layout composes again."""
         bound = (revision(), dt, context.task_rows)  # before the methods: a change made meanwhile binds again
-        parts = [self._part(method, term, context, dt)[0] for method, term in kernel_terms]
-        found, call, _ = composed.binding(parts, offsets, self.buffer, context, dt)
+        parts = [self._part(method, term, context, dt) for method, term in kernel_terms]
+        found, call, _, _ = composed.binding(parts, arities, offsets, self.buffer)
         if found != packing:
             self._composed, self._builds = None, 0
             return None
@@ -388,8 +393,10 @@ class QPAssembly(SnapshotSource):
     def _arguments(self, kernel_terms, offsets, context, dt) -> tuple | None:
         """The arguments of this step's composed call (``None`` when a term's method raises)."""
         try:
-            parts = [self._part(method, term, context, dt)[0] for method, term in kernel_terms]
-            return composed.binding(parts, offsets, self.buffer, context, dt)[2]
+            args = [method(context, dt) for method, _ in kernel_terms]
+            parts = [self._part(method, term, context, dt, these) for (method, term), these in zip(kernel_terms, args)]
+            packing, _, o, params = composed.binding(parts, [len(these) for these in args], offsets, self.buffer)
+            return composed.call_arguments(packing, o, params, self.buffer, [a for these in args for a in these])
         except Exception:  # noqa: BLE001 - only the failure's record: the step goes on term by term
             return None
 

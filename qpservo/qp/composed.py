@@ -82,8 +82,9 @@ _FAILED: dict = {}  # (source, kernels) -> the error of its background compile
 #: How a kernel argument reaches a composed call: as one of the call's arguments, or packed into its
 #: one float64 ``params`` array (a value bound once that cannot change in place: a read-only float64
 #: vector, a float or a bool). Each call argument costs numba's dispatch ~70 ns (its type checked, an
-#: array unboxed); the library's terms bind most of theirs, so packing them halves a 4-point step's
-#: count (23 -> 12).
+#: array unboxed); the library's terms bind most of theirs, so packing them more than halves a
+#: 4-point step's count (23 -> 10). A read-only array is a constant: a term's value is changed by
+#: assigning a new one (an array unlocked and written in place is not seen by a composed step).
 ARGUMENT, VECTOR, FLOAT, BOOL = None, "vector", "float", "bool"
 _FLOAT64 = np.dtype(np.float64)
 
@@ -185,24 +186,22 @@ def source(entries, zero_objectives: bool, soft: bool, boxes: bool, packing: tup
     return f"def composed({params}):\n" + "".join(f"    {line}\n" for line in body)
 
 
-def binding(parts, base: np.ndarray, buffer: np.ndarray, context, dt) -> tuple:
-    """``(packing, call, arguments)`` of a composed call whose kernels' arguments are ``parts``, one
+def binding(parts, arities, base: np.ndarray, buffer: np.ndarray) -> tuple:
+    """``(packing, call, o, params)`` of a composed call whose kernels' arguments are ``parts``, one
     entry per kernel: a kernel-argument method, called at every step, or the arguments bound for it
-    (:func:`bound_args`). ``packing``: the kind of every kernel argument (:data:`ARGUMENT` for one
-    read at every step; a bound one packed where it can be, :func:`packed_kind`), which the composed
-    function's source is made for; ``call(function, context, dt)``: the composed function called with
-    ``buffer``, the offsets (``base`` and the packed values'), the packed values and every other
-    argument, in one expression; ``arguments``: the arguments of this step's call (their types are the
-    function's). Made again whenever the binding changes (a term's parameter, the period)."""
+    (:func:`bound_args`); ``arities``: the number of each kernel's arguments. ``packing``: the kind of
+    every kernel argument (:data:`ARGUMENT` for one read at every step; a bound one packed where it
+    can be, :func:`packed_kind`), which the composed function's source is made for; ``call(function,
+    context, dt)``: the composed function called with ``buffer``, the offsets ``o`` (``base`` and the
+    packed values'), the packed values ``params`` and every other argument, in one expression (no
+    method is called here). Made again whenever the binding changes (a term's parameter, the period)."""
     namespace: dict = {"buffer": buffer}
-    packing, terms, values, arguments = [], [], [], []
-    for i, part in enumerate(parts):
+    packing, terms, values = [], [], []
+    for i, (part, arity) in enumerate(zip(parts, arities)):
         if callable(part):
             namespace[f"m{i}"] = part
             terms.append(f"*m{i}(context, dt)")
-            args = part(context, dt)
-            packing += [ARGUMENT] * len(args)
-            arguments += args
+            packing += [ARGUMENT] * arity
             continue
         for j, (is_input, value) in enumerate(part):
             kind = ARGUMENT if is_input else packed_kind(value)
@@ -211,19 +210,23 @@ def binding(parts, base: np.ndarray, buffer: np.ndarray, context, dt) -> tuple:
                 values.append(value)
             elif is_input:
                 terms.append(f"context.{value}")
-                arguments.append(getattr(context, value))
             else:
                 namespace[f"s{i}_{j}"] = value
                 terms.append(f"s{i}_{j}")
-                arguments.append(value)
     namespace["params"], namespace["o"] = params, o = packed(values, base)
     exec("def call(function, context, dt):\n"  # noqa: S102 - our own source
          f"    return function(buffer, o, params{''.join(', ' + t for t in terms)})\n", namespace)
-    return tuple(packing), namespace["call"], (buffer, o, params, *arguments)
+    return tuple(packing), namespace["call"], o, params
+
+
+def call_arguments(packing, o, params, buffer, args) -> tuple:
+    """The arguments of one composed call (its types are the function's): ``buffer``, the offsets,
+    the packed values, then the kernel arguments ``args`` (all of them, in order) that are not packed."""
+    return (buffer, o, params, *(a for a, kind in zip(args, packing) if kind is ARGUMENT))
 
 
 def bound_args(args: tuple, inputs: dict, context):
-    """The :func:`bound_caller` part of a term's kernel ``args`` (this step's) with ``inputs``
+    """The :func:`binding` part of a term's kernel ``args`` (this step's) with ``inputs``
     ``{position: context attribute}`` (its ``kernel_inputs``), or ``None`` when an input is not what
     the term passed (the attribute's value itself, or an equal scalar): then the term's method is
     called at every step."""

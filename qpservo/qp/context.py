@@ -29,7 +29,7 @@ from .._compiled import compiled
 from .._validation import all_finite, as_finite, real_array
 from ..errors import InvalidShapeError, InvalidValueError, NonFiniteError
 from ..features.points import ImagePoint, point_rows
-from ..linalg import _difference_into, product
+from ..linalg import PRODUCT_LOOP_ROWS, _difference_into, _product_into, product
 from ..task import VisualTask
 
 _FLOAT = np.dtype(float)
@@ -54,11 +54,21 @@ def _within(q, lo, hi) -> bool:
 
 
 @compiled
+def _difference_product_into(s, s_star, L, Jc, e, J):
+    """``e = s - s*`` (k,) and ``J = L J_c`` (k, n) in one compiled call (the loops of
+    :func:`~qpservo.linalg.difference` and :func:`~qpservo.linalg.product`)."""
+    _difference_into(s, s_star, e)
+    _product_into(L, Jc, J)
+
+
+@compiled
 def point_task_into(s, s_star, Z, Jc, e, J):
     """``e = s - s*`` (2N,) and ``J = L J_c`` (2N, n) of N image points ``s`` (2N,) at depths ``Z``
     (N,) [m] in one compiled pass, L's rows made on the way (:func:`~qpservo.features.points.point_rows`)
     and each entry of J summed as :func:`~qpservo.linalg.product`'s loops sum it (the six products in
-    order), without the matrix L."""
+    order), without the matrix L: bit for bit the product up to its
+    :data:`~qpservo.linalg.PRODUCT_LOOP_ROWS` rows (beyond them the product is BLAS's, and the step
+    calls it)."""
     _difference_into(s, s_star, e)
     for i in range(Z.shape[0]):
         rows = point_rows(s[2 * i], s[2 * i + 1], Z[i])
@@ -248,7 +258,11 @@ class StepContext:
         Jc = self.camera_jacobian
         s, n, Z = p.value, p.n, p.Z
         e, J = np.empty(2 * n), np.empty((2 * n, Jc.shape[1]))
-        point_task_into(s, d.value, Z, Jc, e, J)
+        if 2 * n <= PRODUCT_LOOP_ROWS:
+            point_task_into(s, d.value, Z, Jc, e, J)
+        else:  # BLAS, as the product beyond its loops
+            self._L = L = p.interaction_matrix()
+            _difference_product_into(s, d.value, L, Jc, e, J)
         if self._e is None:  # (an error read before is the same values: kept)
             self._e = e
         self._J = J

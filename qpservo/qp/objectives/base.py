@@ -224,7 +224,8 @@ class Objective(Term):
 
     @staticmethod
     def row_weights(weight, rows: int) -> np.ndarray:
-        """The weight as a vector (rows,): a scalar repeated, or a per-row vector checked."""
+        """The weight as a read-only vector (rows,): a scalar repeated, or a per-row vector checked
+        (a weight is read-only, :func:`as_weight`)."""
         if np.ndim(weight) == 0:
             return read_only(np.full(rows, float(weight)))
         if np.shape(weight) != (rows,):
