@@ -14,7 +14,8 @@ without a kernel (user terms) are filled in Python before the call.
 The function's source depends only on the sequence of kernels, on the layout's kinds and on which
 kernel arguments are packed (the values bound once that cannot change in place, passed as one float64
 array: a 4-point step's call takes 10 arguments instead of 23), not on its sizes (read from an offsets
-array at each call), so a change in the number of tracked points reuses it. The source is written to a module file in the cache directory (``$QPSERVO_CACHE/composed``, else
+array at each call), so a change in the number of tracked points reuses it. The source is written to
+a module file in the cache directory (``$QPSERVO_CACHE/composed``, else
 ``$XDG_CACHE_HOME/qpservo/composed``, else ``~/.cache/qpservo/composed``), in a folder per version of
 qpservo's sources (the :data:`KEEP_VERSIONS` newest are kept), named by a hash of the source, of the
 kernels' names and of the sources of qpservo (and of any other module that defines one of the
@@ -140,15 +141,16 @@ def source(entries, zero_objectives: bool, soft: bool, boxes: bool, packing: tup
     n_args = sum(arity for _, arity in entries)
     packing = tuple(packing) + (ARGUMENT,) * (n_args - len(packing))
     p = 12 + 2 * sum(role != OBJECTIVE for role, _ in entries)  # the first packed value's offsets
-    names = []
+    names, arguments = [], ["buf", "o", "params"]  # each kernel argument's expression; the parameters
     for i, kind in enumerate(packing):
         if kind is ARGUMENT:
             names.append(f"a{i}")
+            arguments.append(f"a{i}")
             continue
         span = f"o[{p}]:o[{p + 1}]"
         names.append({VECTOR: f"params[{span}]", FLOAT: f"params[o[{p}]]", BOOL: f"params[o[{p}]] != 0.0"}[kind])
         p += 2
-    params = ", ".join(["buf", "o", "params"] + [name for name in names if name[0] == "a"])
+    params = ", ".join(arguments)
     body = ["n, nx, m = o[0], o[1], o[2]",
             "Hq = buf[o[3]:o[3] + n * n].reshape((n, n))",
             "cq = buf[o[3] + n * n:o[3] + n * n + n]"]
