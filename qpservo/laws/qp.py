@@ -391,8 +391,7 @@ class QPLaw:
     # -- the step ----------------------------------------------------------------------------
     def context(self, task, robot, q, keep_visible=None, desired_rate=None, target_motion=None) -> StepContext:
         """The :class:`~qpservo.qp.context.StepContext` of a step (what every term reads)."""
-        ctx = StepContext(robot, q, task, self._dt, self._gain, self.fMc, keep_visible,
-                          q_dot_prev=self.q_dot_prev)
+        ctx = StepContext(robot, q, task, self._dt, self._gain, self.fMc, keep_visible, None, self.q_dot_prev)
         if desired_rate is not None or target_motion is not None:
             ctx.feedforward = feedforward_term(ctx.error.shape[0], desired_rate, target_motion)
         return ctx
