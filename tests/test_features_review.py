@@ -339,6 +339,27 @@ def test_pixel_coordinates_passed_by_mistake_are_refused(make, match):
     assert "pixel_to_normalized" in str(info.value)
 
 
+def test_geometry_far_off_axis_is_taken_by_from_points_as_image_points_take_it():
+    """3-D points 87 deg off the optical axis (x = 20) are geometry, not pixels by mistake:
+    ``PolarPoint.from_points`` and ``Segment.from_points`` take them, as ``ImagePoint.from_points``
+    does (they raised "pixels?"), with the interaction matrix of the re-measured points."""
+    oP = np.array([[20.0, 0.1, 0.0], [0.1, 0.2, 0.0]])  # object frame; the camera 1 m behind its plane
+    cMo = np.eye(4)
+    cMo[2, 3] = 1.0
+    cP = transform(cMo, oP)
+    assert cP[0, 0] / cP[0, 2] > MAX_NORMALIZED  # beyond the measurement's bound
+    for make in (lambda M: PolarPoint.from_points(transform(M, oP)),
+                 lambda M: Segment.from_points(*transform(M, oP))):
+        f = make(cMo)
+        np.testing.assert_allclose(f.interaction_matrix(), central_difference_matrix(make, cMo), rtol=1e-5, atol=1e-6)
+    with pytest.raises(InvalidValueError, match="pixel_to_normalized"):  # the measurement form still refuses it
+        PolarPoint.from_cartesian(20.0, 0.1, 1.0)
+
+
+def transform(cMo, oP):
+    return oP @ cMo[:3, :3].T + cMo[:3, 3]
+
+
 def test_normalized_coordinates_up_to_the_bound_are_accepted():
     x = 0.999 * MAX_NORMALIZED
     for f in (Segment(x, -x, 1.0, 0.0, 0.0, 1.2), Depth(x, -x, 1.0, 1.2), PolarPoint(x, 0.0, 1.0),

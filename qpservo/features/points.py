@@ -296,6 +296,11 @@ class PolarPoint(Feature):
     angle_period = 2
 
     def __init__(self, rho, theta, Z):
+        self._setup(rho, theta, Z, bounded=True)
+
+    def _setup(self, rho, theta, Z, bounded: bool) -> None:
+        """The checked points; ``bounded``: refuse points beyond :data:`MAX_NORMALIZED` (a measurement's
+        normalized coordinates: pixels by mistake)."""
         self.rho = as_vector("rho", rho)
         self.theta = as_vector("theta", theta)
         Z = as_vector("Z", Z)
@@ -315,8 +320,9 @@ class PolarPoint(Feature):
             )
         _check_not_tiny("rho", self.rho, "PolarPoint", "[-]", "theta's row, 1/(rho Z)")
         _check_not_tiny("Z", self.Z, "PolarPoint", "m", "1/Z")
-        _check_normalized(np.column_stack([self.rho * np.cos(self.theta), self.rho * np.sin(self.theta)])
-                          .reshape(-1), "PolarPoint", ("rho cos(theta)", "rho sin(theta)"))
+        if bounded:
+            _check_normalized(np.column_stack([self.rho * np.cos(self.theta), self.rho * np.sin(self.theta)])
+                              .reshape(-1), "PolarPoint", ("rho cos(theta)", "rho sin(theta)"))
 
     @classmethod
     def from_cartesian(cls, x, y, Z) -> PolarPoint:
@@ -326,9 +332,14 @@ class PolarPoint(Feature):
 
     @classmethod
     def from_points(cls, cP) -> PolarPoint:
-        """Polar image points of camera-frame 3D points ``cP`` (N, 3) [m]."""
+        """Polar image points of camera-frame 3D points ``cP`` (N, 3) [m], in front of the camera. As
+        :meth:`ImagePoint.from_points`, the angle off the optical axis is not bounded (geometry, not a
+        measurement): only by the finiteness of the interaction matrix."""
         p = ImagePoint.from_points(cP)
-        return cls.from_cartesian(p.x, p.y, p.Z)
+        x, y = p.x, p.y
+        point = cls.__new__(cls)
+        point._setup(np.hypot(x, y), np.arctan2(y, x), p.Z, bounded=False)
+        return point
 
     @property
     def value(self) -> np.ndarray:

@@ -12,7 +12,7 @@ import numpy as np
 from .._validation import as_finite, as_vector, flag, positive_depth
 from ..errors import InvalidShapeError, InvalidValueError
 from .base import Feature
-from .points import _check_normalized, _check_not_tiny
+from .points import ImagePoint, _check_normalized, _check_not_tiny
 from .projection import transform_points
 
 
@@ -49,6 +49,12 @@ class Segment(Feature):
     angle_period = 4
 
     def __init__(self, x1, y1, Z1, x2, y2, Z2, normalized: bool = False):
+        self._setup(x1, y1, Z1, x2, y2, Z2, normalized, bounded=True)
+
+    def _setup(self, x1, y1, Z1, x2, y2, Z2, normalized, bounded: bool) -> None:
+        """The checked segments; ``bounded``: refuse endpoints beyond
+        :data:`~qpservo.features.points.MAX_NORMALIZED` (a measurement's normalized coordinates:
+        pixels by mistake)."""
         vals = {k: as_vector(k, v) for k, v in dict(x1=x1, y1=y1, x2=x2, y2=y2).items()}
         n = max(a.shape[0] for a in vals.values())
         Z1 = positive_depth("Z1", as_vector("Z1", Z1))
@@ -60,8 +66,9 @@ class Segment(Feature):
             vals[k] = np.broadcast_to(a, (n,)).copy()
         self.x1, self.y1, self.x2, self.y2 = vals["x1"], vals["y1"], vals["x2"], vals["y2"]
         self.Z1, self.Z2 = vals["Z1"], vals["Z2"]
-        _check_normalized(np.column_stack([self.x1, self.y1, self.x2, self.y2]).reshape(-1), "Segment",
-                          ("x1", "y1", "x2", "y2"), "segment")
+        if bounded:
+            _check_normalized(np.column_stack([self.x1, self.y1, self.x2, self.y2]).reshape(-1), "Segment",
+                              ("x1", "y1", "x2", "y2"), "segment")
         _check_not_tiny("Z1", self.Z1, "Segment", "m", "lambda1, lambda2")
         _check_not_tiny("Z2", self.Z2, "Segment", "m", "lambda1, lambda2")
         self.l = np.hypot(self.x1 - self.x2, self.y1 - self.y2)
@@ -77,14 +84,17 @@ class Segment(Feature):
 
     @classmethod
     def from_points(cls, cP1, cP2, normalized: bool = False) -> Segment:
-        """Segments between camera-frame points ``cP1``, ``cP2`` (3,) or (N, 3) [m], in front of the camera."""
+        """Segments between camera-frame points ``cP1``, ``cP2`` (3,) or (N, 3) [m], in front of the
+        camera. As :meth:`ImagePoint.from_points <qpservo.features.points.ImagePoint.from_points>`,
+        the angle off the optical axis is not bounded (geometry, not a measurement): only by the
+        finiteness of the interaction matrix."""
         cP1 = as_finite("cP1", np.atleast_2d(cP1), shape=(None, 3))
         cP2 = as_finite("cP2", np.atleast_2d(cP2), shape=(cP1.shape[0], 3))
-        Z1 = positive_depth("Z1", cP1[:, 2])
-        Z2 = positive_depth("Z2", cP2[:, 2])
-        return cls(
-            cP1[:, 0] / Z1, cP1[:, 1] / Z1, Z1, cP2[:, 0] / Z2, cP2[:, 1] / Z2, Z2, normalized
-        )
+        positive_depth("Z1", cP1[:, 2]), positive_depth("Z2", cP2[:, 2])
+        p1, p2 = ImagePoint.from_points(cP1), ImagePoint.from_points(cP2)  # x = X/Z, y = Y/Z, bounded
+        segment = cls.__new__(cls)
+        segment._setup(p1.x, p1.y, p1.Z, p2.x, p2.y, p2.Z, normalized, bounded=False)
+        return segment
 
     @classmethod
     def from_pose(cls, cMo, oP1, oP2, normalized: bool = False) -> Segment:
