@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import qpservo as qs
-from qpservo._compiled import NumbaError
+from qpservo.errors import TermDefinitionError
 from qpservo.qp import QPAssembly, StepContext, composed
 
 pytestmark = pytest.mark.skipif(not qs._compiled.COMPILED, reason="composition needs numba")
@@ -506,12 +506,12 @@ def test_a_failed_function_is_not_tried_again_for_the_same_arguments(robot, made
     for name in ("_FUNCTIONS", "_BROKEN"):
         monkeypatch.setattr(composed, name, type(getattr(composed, name))())
     with pytest.warns(RuntimeWarning, match="fill one by one"):
-        with pytest.raises(NumbaError):  # the terms one by one cannot take text either
+        with pytest.raises(TermDefinitionError, match="TextOffsetRows.row_kernel.*str"):  # nor one by one
             step(True)
     assert list(tmp_path.rglob("qpservo_composed_*.failed"))
     for name in ("_FUNCTIONS", "_BROKEN"):  # a new process
         monkeypatch.setattr(composed, name, type(getattr(composed, name))())
-    with pytest.raises(NumbaError):
+    with pytest.raises(TermDefinitionError):
         step(True)
     assert made == [None]  # the same types: not compiled again
     np.testing.assert_allclose(step(False).problem.h[-2:], [0.02, 0.02])
@@ -532,3 +532,54 @@ def test_a_loop_that_starts_passing_a_feedforward_keeps_its_compiled_step(robot,
     fed = law.step(task, robot, q, desired_rate=rate).q_dot
     assert len(function.signatures) == compiled and np.abs(fed - plain).max() > 1e-6
     np.testing.assert_array_equal(law.step(task, robot, q, desired_rate=np.zeros(task.dim)).q_dot, plain)
+
+
+@numba.njit
+def two_parameter_rows(G, lower, upper, a, b):
+    G[0, 0] = a
+    lower[0], upper[0] = -b, b
+
+
+class OneArgumentShort(qs.Limit):
+    row_kernel = staticmethod(two_parameter_rows)
+
+    def num_rows(self, context):
+        return 1
+
+    def row_kernel_args(self, context, dt):
+        return (1.0,)
+
+
+class KernelWithoutStaticmethod(qs.Limit):
+    row_kernel = two_parameter_rows  # a bound method of the instance: the term is its first argument
+
+    def num_rows(self, context):
+        return 1
+
+    def row_kernel_args(self, context, dt):
+        return (1.0, 0.5)
+
+
+class TextArgument(qs.Limit):
+    row_kernel = staticmethod(two_parameter_rows)
+
+    def num_rows(self, context):
+        return 1
+
+    def row_kernel_args(self, context, dt):
+        return ("1.0", 0.5)
+
+
+@pytest.mark.parametrize(("limit", "match"), [
+    (OneArgumentShort, r"OneArgumentShort.row_kernel\(G, lower, upper, \*row_kernel_args\(context, dt\)\) failed "
+                       r"with the 1 argument\(s\) row_kernel_args gave \(float\): not enough arguments"),
+    (KernelWithoutStaticmethod, r"staticmethod"),
+    (TextArgument, r"\(str, float\): a type it does not compile for"),
+])
+def test_a_user_kernel_that_does_not_take_its_arguments_is_named(robot, limit, match):
+    """A user's kernel called with arguments it does not take raises TermDefinitionError naming the term,
+    the kernel, the arguments' types and the likely mistake (it was numba's bare arity or typing error)."""
+    (q, task), = states(robot, 1)
+    law = qs.QPLaw(gain=1.0, dt=DT, limits=[limit()])
+    with pytest.raises(TermDefinitionError, match=match):
+        law.step(task, robot, q)

@@ -42,10 +42,32 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..._compiled import compiled
+from ..._compiled import NumbaError, compiled
 from ..._validation import flag, positive_number
 from ...errors import InvalidShapeError, InvalidValueError, NonFiniteError, TermDefinitionError
 from ..revision import Term, unbound
+
+
+def call_kernel(term, name: str, views: dict, args: tuple, args_name: str) -> None:
+    """``term.<name>(*views, *args)``: a term's compiled kernel called on its views (``{name: array}``)
+    with the arguments its ``args_name(context, dt)`` gave. A kernel that does not take them (a count
+    that differs from its parameters, a kernel assigned without ``staticmethod``, a type it cannot
+    compile for) raises :class:`~qpservo.errors.TermDefinitionError` naming the term, the kernel and
+    the arguments' types (numba's own error chained)."""
+    kernel = getattr(term, name)
+    try:
+        kernel(*views.values(), *args)
+    except (TypeError, NumbaError) as exc:
+        given = ", ".join(f"{type(a).__name__}{getattr(a, 'shape', '')}" for a in args)
+        if hasattr(kernel, "__self__"):  # a function in the class body became a bound method
+            why = f"it received the term itself first: assign it as {name} = staticmethod(...)"
+        elif isinstance(exc, NumbaError):
+            why = "a type it does not compile for (numba's error above)"
+        else:
+            why = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise TermDefinitionError(
+            f"{type(term).__name__}.{name}({', '.join(views)}, *{args_name}(context, dt)) failed with the "
+            f"{len(args)} argument(s) {args_name} gave ({given}): {why}") from exc
 
 
 @compiled
@@ -373,7 +395,8 @@ class Limit(Term):
         kernel = self.row_kernel
         if kernel is not None:
             if G.shape[0]:  # nothing tracked: no rows (a term need not compute an empty barrier)
-                kernel(G, lower, upper, *self.row_kernel_args(context, dt))
+                call_kernel(self, "row_kernel", {"G": G, "lower": lower, "upper": upper},
+                            self.row_kernel_args(context, dt), "row_kernel_args")
             return
         Gc, h, lo = self._computed(context)
         G[:] = Gc
@@ -458,7 +481,8 @@ class BoxLimit(Limit):
         :attr:`bounds_kernel`, else a copy of :meth:`compute_bounds`."""
         kernel = self.bounds_kernel
         if kernel is not None:
-            kernel(lower, upper, *self.bounds_kernel_args(context, dt))
+            call_kernel(self, "bounds_kernel", {"lower": lower, "upper": upper}, self.bounds_kernel_args(context, dt),
+                        "bounds_kernel_args")
             return
         lo, up = self.compute_bounds(context, dt)
         lower[:] = lo

@@ -31,7 +31,7 @@ import numpy as np
 from ..._compiled import compiled
 from ..._validation import read_only
 from ...errors import InvalidShapeError, InvalidValueError, NonFiniteError
-from ..limits.base import guard_init, is_user_class
+from ..limits.base import call_kernel, guard_init, is_user_class
 from ..revision import Term, unbound
 
 
@@ -176,7 +176,7 @@ class Objective(Term):
         :meth:`compute_qp_objective` (checked)."""
         kernel = self.kernel
         if kernel is not None:
-            kernel(H, c, *self.kernel_args(context, dt))
+            call_kernel(self, "kernel", {"H": H, "c": c}, self.kernel_args(context, dt), "kernel_args")
             return
         n = context.nv
         where = f"{type(self).__name__}.compute_qp_objective"
