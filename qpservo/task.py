@@ -21,11 +21,14 @@ PER_POINT_FEATURES = (ImagePoint, PolarPoint, Point3D)
 
 
 def _points_subset(feature: Feature, mask: np.ndarray) -> Feature:
-    """The points of a per-point feature selected by ``mask`` (N,) bool (same class)."""
+    """The points of a per-point feature selected by ``mask`` (N,) bool (same class; points the
+    feature was made with, so checked as they were: a far point made by ``from_points`` stays)."""
     if isinstance(feature, ImagePoint):
-        return ImagePoint(feature.x[mask], feature.y[mask], feature.Z[mask])
+        return ImagePoint._from_checked(feature.x[mask], feature.y[mask], feature.Z[mask])
     if isinstance(feature, PolarPoint):
-        return PolarPoint(feature.rho[mask], feature.theta[mask], feature.Z[mask])
+        point = PolarPoint.__new__(PolarPoint)
+        point._setup(feature.rho[mask], feature.theta[mask], feature.Z[mask], bounded=False)
+        return point
     if isinstance(feature, Point3D):
         return Point3D(*feature.P[mask].T)
     raise InvalidShapeError(

@@ -354,6 +354,15 @@ def test_geometry_far_off_axis_is_taken_by_from_points_as_image_points_take_it()
         np.testing.assert_allclose(f.interaction_matrix(), central_difference_matrix(make, cMo), rtol=1e-5, atol=1e-6)
     with pytest.raises(InvalidValueError, match="pixel_to_normalized"):  # the measurement form still refuses it
         PolarPoint.from_cartesian(20.0, 0.1, 1.0)
+    with pytest.raises(InvalidValueError, match="pixel_to_normalized"):  # and the normalized segments (x^2 / l)
+        Segment.from_points(*cP, normalized=True)
+    for kind in (ImagePoint, PolarPoint):  # a point lost from such a task: the others are kept as made
+        three = np.vstack([cP, [[0.0, 0.1, 1.0]]])
+        task = VisualTask()
+        task.add(kind.from_points(three + 0.01), kind.from_points(three))
+        task.update(0, kind.from_points(three[1:] + 0.01), visible=[False, True, True])
+        np.testing.assert_allclose(task.error(), kind.from_points(three[1:] + 0.01).error(kind.from_points(three[1:])),
+                                   rtol=0, atol=1e-15)
 
 
 def transform(cMo, oP):

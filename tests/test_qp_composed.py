@@ -572,9 +572,9 @@ class TextArgument(qs.Limit):
 
 @pytest.mark.parametrize(("limit", "match"), [
     (OneArgumentShort, r"OneArgumentShort.row_kernel\(G, lower, upper, \*row_kernel_args\(context, dt\)\) failed "
-                       r"with the 1 argument\(s\) row_kernel_args gave \(float\): not enough arguments"),
+                       r"with the 1 argument\(s\) row_kernel_args gave \(float\): its parameters do not take"),
     (KernelWithoutStaticmethod, r"staticmethod"),
-    (TextArgument, r"\(str, float\): a type it does not compile for"),
+    (TextArgument, r"\(str, float\): it does not compile for these types"),
 ])
 def test_a_user_kernel_that_does_not_take_its_arguments_is_named(robot, limit, match):
     """A user's kernel called with arguments it does not take raises TermDefinitionError naming the term,
@@ -583,3 +583,32 @@ def test_a_user_kernel_that_does_not_take_its_arguments_is_named(robot, limit, m
     law = qs.QPLaw(gain=1.0, dt=DT, limits=[limit()])
     with pytest.raises(TermDefinitionError, match=match):
         law.step(task, robot, q)
+
+
+class ShortObjective(qs.Objective):
+    kernel = staticmethod(two_parameter_rows)  # (H, c, a) given: one short of (G, lower, upper, a, b)
+
+    def kernel_args(self, context, dt):
+        return (1.0,)
+
+
+class RaisingRows(qs.Limit):
+    """A kernel that takes its arguments and raises while it runs (a Python one: a user's bug)."""
+
+    def row_kernel(self, G, lower, upper, a, b):
+        raise TypeError("inside the kernel")
+
+    def num_rows(self, context):
+        return 1
+
+    def row_kernel_args(self, context, dt):
+        return (1.0, 0.5)
+
+
+def test_an_objective_kernel_is_named_and_an_error_inside_a_kernel_passes_through(robot):
+    (q, task), = states(robot, 1)
+    with pytest.raises(TermDefinitionError, match=r"ShortObjective.kernel\(H, c, \*kernel_args\(context, dt\)\)"):
+        qs.QPLaw(gain=1.0, dt=DT, objectives=[ShortObjective()]).step(task, robot, q)
+    with pytest.raises(TypeError, match="^inside the kernel$") as info:
+        qs.QPLaw(gain=1.0, dt=DT, limits=[RaisingRows()]).step(task, robot, q)
+    assert not isinstance(info.value, TermDefinitionError)

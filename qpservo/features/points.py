@@ -215,6 +215,17 @@ class ImagePoint(Feature):
         return self._s[1::2]
 
     @classmethod
+    def _from_checked(cls, x, y, Z) -> ImagePoint:
+        """Image points (N,) of another ``ImagePoint``'s checked values (a subset of its points): not
+        checked again, so far points that :meth:`from_points` took stay."""
+        n = x.shape[0]
+        buffer = np.empty(3 * n)
+        buffer[0 : 2 * n : 2], buffer[1 : 2 * n : 2], buffer[2 * n :] = x, y, Z
+        point = cls.__new__(cls)
+        point._set(buffer, n)
+        return point
+
+    @classmethod
     def from_points(cls, cP) -> ImagePoint:
         r"""Image points :math:`x = X/Z,\ y = Y/Z` of camera-frame 3D points ``cP`` (N, 3) [m],
         all in front of the camera (Z > 0).

@@ -12,7 +12,7 @@ import numpy as np
 from .._validation import as_finite, as_vector, flag, positive_depth
 from ..errors import InvalidShapeError, InvalidValueError
 from .base import Feature
-from .points import ImagePoint, _check_normalized, _check_not_tiny
+from .points import MAX_PROJECTED, _check_normalized, _check_not_tiny
 from .projection import transform_points
 
 
@@ -86,14 +86,25 @@ class Segment(Feature):
     def from_points(cls, cP1, cP2, normalized: bool = False) -> Segment:
         """Segments between camera-frame points ``cP1``, ``cP2`` (3,) or (N, 3) [m], in front of the
         camera. As :meth:`ImagePoint.from_points <qpservo.features.points.ImagePoint.from_points>`,
-        the angle off the optical axis is not bounded (geometry, not a measurement): only by the
-        finiteness of the interaction matrix."""
+        the angle off the optical axis is not bounded (geometry, not a measurement) beyond the
+        finiteness of the interaction matrix (|x|, |y| below 1e150), except in the ``normalized`` form,
+        whose matrix grows as x^2 / l: it keeps the measurement's bound."""
         cP1 = as_finite("cP1", np.atleast_2d(cP1), shape=(None, 3))
         cP2 = as_finite("cP2", np.atleast_2d(cP2), shape=(cP1.shape[0], 3))
-        positive_depth("Z1", cP1[:, 2]), positive_depth("Z2", cP2[:, 2])
-        p1, p2 = ImagePoint.from_points(cP1), ImagePoint.from_points(cP2)  # x = X/Z, y = Y/Z, bounded
+        Z1 = positive_depth("Z1", cP1[:, 2])
+        Z2 = positive_depth("Z2", cP2[:, 2])
+        _check_not_tiny("Z1", Z1, "Segment", "m", "lambda1, lambda2")
+        _check_not_tiny("Z2", Z2, "Segment", "m", "lambda1, lambda2")
+        with np.errstate(over="ignore"):  # an overflow is refused below, by name
+            xy = np.column_stack([cP1[:, 0] / Z1, cP1[:, 1] / Z1, cP2[:, 0] / Z2, cP2[:, 1] / Z2])
+        far = ~(np.abs(xy) < MAX_PROJECTED)
+        if far.any():
+            i, j = (int(k[0]) for k in np.nonzero(far))
+            raise InvalidValueError(
+                f"Segment endpoint {1 + j // 2} of segment {i} projects to {'xy'[j % 2]} = {xy[i, j]:.3g} "
+                f"(X/Z, Y/Z) beyond {MAX_PROJECTED:g}: the interaction matrix would not be finite")
         segment = cls.__new__(cls)
-        segment._setup(p1.x, p1.y, p1.Z, p2.x, p2.y, p2.Z, normalized, bounded=False)
+        segment._setup(xy[:, 0], xy[:, 1], Z1, xy[:, 2], xy[:, 3], Z2, normalized, bounded=flag("normalized", normalized))
         return segment
 
     @classmethod

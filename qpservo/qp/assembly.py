@@ -27,7 +27,7 @@ to overwrite it (or until someone reads it), so a loop that drops each step's re
 
 from __future__ import annotations
 
-import sys
+import weakref
 from collections.abc import Sequence
 
 import numpy as np
@@ -148,7 +148,7 @@ class Snapshot:
     until :attr:`buffer` is read, and takes its own copy then; either way the values are the build's.
     """
 
-    __slots__ = ("layout", "_buffer", "_shared")
+    __slots__ = ("layout", "_buffer", "_shared", "__weakref__")
 
     def __init__(self, layout: Layout, buffer: np.ndarray):
         self.layout, self._buffer, self._shared = layout, buffer, True
@@ -174,22 +174,22 @@ class SnapshotSource:
     owner calls :meth:`_detach_snapshot` before it overwrites the buffer; its ``layout`` makes the
     problem of a buffer."""
 
-    _pending = None  # the last snapshot, which may share the buffer
+    _pending = None  # weak reference to the last snapshot that shares the buffer
 
     def snapshot(self) -> Snapshot:
         """The problem of the last fill, kept (:class:`Snapshot`: copied when the next fill would
         overwrite it, never before)."""
-        snapshot = self._pending = Snapshot(self.layout, self.buffer)
+        snapshot = Snapshot(self.layout, self.buffer)
+        self._pending = weakref.ref(snapshot)
         return snapshot
 
     def _detach_snapshot(self) -> None:
         pending = self._pending
-        if pending is not None:
+        if pending is not None:  # the last snapshot still shares the buffer: it takes its copy first
             self._pending = None
-            # still held elsewhere (a kept step; here: this name and the call's argument): it takes its
-            # copy first. A reference count errs only upward (a copy too many), never a copy missed.
-            if sys.getrefcount(pending) > 2:
-                pending.detach()
+            snapshot = pending()
+            if snapshot is not None:
+                snapshot.detach()
 
 
 class QPAssembly(SnapshotSource):

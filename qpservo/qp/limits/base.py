@@ -38,6 +38,7 @@ The library's own terms are not wrapped (their fills are the hot path).
 from __future__ import annotations
 
 import functools
+import inspect
 from typing import NamedTuple
 
 import numpy as np
@@ -50,24 +51,43 @@ from ..revision import Term, unbound
 
 def call_kernel(term, name: str, views: dict, args: tuple, args_name: str) -> None:
     """``term.<name>(*views, *args)``: a term's compiled kernel called on its views (``{name: array}``)
-    with the arguments its ``args_name(context, dt)`` gave. A kernel that does not take them (a count
-    that differs from its parameters, a kernel assigned without ``staticmethod``, a type it cannot
-    compile for) raises :class:`~qpservo.errors.TermDefinitionError` naming the term, the kernel and
-    the arguments' types (numba's own error chained)."""
+    with the arguments its ``args_name(context, dt)`` gave. A kernel whose parameters do not take
+    them (a count that differs, a kernel assigned without ``staticmethod``), or that does not compile
+    for their types, raises :class:`~qpservo.errors.TermDefinitionError` naming the term, the kernel
+    and the arguments' types (numba's own error chained); an error raised while it runs passes
+    through unchanged."""
     kernel = getattr(term, name)
     try:
         kernel(*views.values(), *args)
     except (TypeError, NumbaError) as exc:
+        fits = _takes(kernel, len(views) + len(args))
+        if fits and not isinstance(exc, NumbaError):
+            raise  # the kernel's own error, while it ran
         given = ", ".join(f"{type(a).__name__}{getattr(a, 'shape', '')}" for a in args)
-        if hasattr(kernel, "__self__"):  # a function in the class body became a bound method
+        if not fits and hasattr(kernel, "__self__"):  # a function in the class body became a bound method
             why = f"it received the term itself first: assign it as {name} = staticmethod(...)"
-        elif isinstance(exc, NumbaError):
-            why = "a type it does not compile for (numba's error above)"
+        elif not fits:
+            why = f"its parameters do not take {len(views)} views and {len(args)} argument(s)"
         else:
-            why = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            why = "it does not compile for these types (numba's error above)"
         raise TermDefinitionError(
             f"{type(term).__name__}.{name}({', '.join(views)}, *{args_name}(context, dt)) failed with the "
             f"{len(args)} argument(s) {args_name} gave ({given}): {why}") from exc
+
+
+def _takes(kernel, count: int) -> bool:
+    """Whether ``kernel``'s parameters take ``count`` positional arguments (True where unknown)."""
+    function = getattr(kernel, "__func__", kernel)
+    function = getattr(function, "py_func", function)
+    try:
+        signature = inspect.signature(function)
+    except (TypeError, ValueError):
+        return True
+    try:
+        signature.bind(*range(count + hasattr(kernel, "__self__")))
+    except TypeError:
+        return False
+    return True
 
 
 @compiled
