@@ -263,7 +263,7 @@ class ImagePoint(Feature):
         if L is None:
             L = np.empty((2 * self._n, 6))
             fill_point_interaction_matrix(self._s, self._Z, L)
-            L.flags.writeable = False
+            L.setflags(write=False)
             self._L = L
         return L
 
