@@ -26,9 +26,7 @@ def _points_subset(feature: Feature, mask: np.ndarray) -> Feature:
     if isinstance(feature, ImagePoint):
         return ImagePoint._from_checked(feature.x[mask], feature.y[mask], feature.Z[mask])
     if isinstance(feature, PolarPoint):
-        point = PolarPoint.__new__(PolarPoint)
-        point._setup(feature.rho[mask], feature.theta[mask], feature.Z[mask], bounded=False)
-        return point
+        return PolarPoint._from_checked(feature.rho[mask], feature.theta[mask], feature.Z[mask])
     if isinstance(feature, Point3D):
         return Point3D(*feature.P[mask].T)
     raise InvalidShapeError(

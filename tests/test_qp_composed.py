@@ -540,34 +540,16 @@ def two_parameter_rows(G, lower, upper, a, b):
     lower[0], upper[0] = -b, b
 
 
-class OneArgumentShort(qs.Limit):
-    row_kernel = staticmethod(two_parameter_rows)
-
-    def num_rows(self, context):
-        return 1
-
-    def row_kernel_args(self, context, dt):
-        return (1.0,)
+def one_row_limit(name, kernel, args):
+    """A user's limit class ``name`` of one row, ``row_kernel = kernel`` called with ``args``."""
+    return type(name, (qs.Limit,), {"row_kernel": kernel, "num_rows": lambda self, context: 1,
+                                     "row_kernel_args": lambda self, context, dt: args})
 
 
-class KernelWithoutStaticmethod(qs.Limit):
-    row_kernel = two_parameter_rows  # a bound method of the instance: the term is its first argument
-
-    def num_rows(self, context):
-        return 1
-
-    def row_kernel_args(self, context, dt):
-        return (1.0, 0.5)
-
-
-class TextArgument(qs.Limit):
-    row_kernel = staticmethod(two_parameter_rows)
-
-    def num_rows(self, context):
-        return 1
-
-    def row_kernel_args(self, context, dt):
-        return ("1.0", 0.5)
+OneArgumentShort = one_row_limit("OneArgumentShort", staticmethod(two_parameter_rows), (1.0,))
+# a function in the class body: a bound method of the instance, the term its first argument
+KernelWithoutStaticmethod = one_row_limit("KernelWithoutStaticmethod", two_parameter_rows, (1.0, 0.5))
+TextArgument = one_row_limit("TextArgument", staticmethod(two_parameter_rows), ("1.0", 0.5))
 
 
 @pytest.mark.parametrize(("limit", "match"), [

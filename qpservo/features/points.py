@@ -348,8 +348,15 @@ class PolarPoint(Feature):
         measurement): only by the finiteness of the interaction matrix."""
         p = ImagePoint.from_points(cP)
         x, y = p.x, p.y
+        return cls._from_checked(np.hypot(x, y), np.arctan2(y, x), p.Z)
+
+    @classmethod
+    def _from_checked(cls, rho, theta, Z) -> PolarPoint:
+        """Polar points (N,) of values already checked (a 3-D point's projection, a subset of another
+        ``PolarPoint``): not refused beyond :data:`MAX_NORMALIZED`, so far points that
+        :meth:`from_points` took stay."""
         point = cls.__new__(cls)
-        point._setup(np.hypot(x, y), np.arctan2(y, x), p.Z, bounded=False)
+        point._setup(rho, theta, Z, bounded=False)
         return point
 
     @property

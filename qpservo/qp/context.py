@@ -132,14 +132,6 @@ class TrackedPoints(NamedTuple):
     n: int
 
 
-def _tracked(xy, Z, jacobian, n) -> TrackedPoints:
-    """``TrackedPoints(xy, Z, jacobian, n)`` made at every step (half the cost of the call)."""
-    return _new_tuple(TrackedPoints, (xy, Z, jacobian, n))
-
-
-_new_tuple = tuple.__new__
-
-
 class StepContext:
     r"""Kinematics and task quantities of one control step, computed on first use.
 
@@ -267,7 +259,7 @@ class StepContext:
             self._e = e
         self._J = J
         if self.keep_visible is None and self._points is None:  # the points kept in view: these
-            self._points = _tracked(s.reshape(n, 2), Z, J, n)
+            self._points = TrackedPoints(s.reshape(n, 2), Z, J, n)
         return True
 
     @property
@@ -337,7 +329,7 @@ class StepContext:
                     J = self.task_jacobian  # (a point task's pass keeps its points too)
                     if self._points is not None:
                         return self._points
-                return _tracked(p.value.reshape(p.n, 2), p.Z, J, p.n)
+                return TrackedPoints(p.value.reshape(p.n, 2), p.Z, J, p.n)
         if self.keep_visible is not None:
             kv = self.keep_visible
             points = [kv] if isinstance(kv, ImagePoint) else list(kv)
@@ -366,7 +358,7 @@ class StepContext:
             L = points[0].interaction_matrix() if len(points) == 1 else np.vstack(
                 [p.interaction_matrix() for p in points])
             J = product(L, self.camera_jacobian)
-        return _tracked(xy, Z, J, xy.shape[0])
+        return TrackedPoints(xy, Z, J, xy.shape[0])
 
 
 _ZEROS: dict = {}

@@ -94,9 +94,7 @@ def as_weight(name: str, weight) -> float | np.ndarray:
         raise InvalidValueError(f"{name} must be a finite scalar or vector >= 0, got {weight!r}")
     if w.ndim == 0:
         return float(w)
-    w = w.copy()
-    w.flags.writeable = False  # reassign the weight to change it (terms keep products of it)
-    return w
+    return read_only(w.copy())  # reassign the weight to change it (terms keep products of it)
 
 
 class Objective(Term):
