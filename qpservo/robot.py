@@ -20,6 +20,7 @@ from __future__ import annotations
 import os
 import tempfile
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -54,6 +55,7 @@ class _MjcfRobotData:
     v_max: dict[str, float]  # [rad/s] from <velocity> actuator ctrlrange
     q_home: dict[str, float] | None  # [rad] from <key name="home">
     limits: dict[str, tuple[float, float]]  # [rad or m] MuJoCo's jnt_range where limited, else +-inf
+    all_joints: tuple[str, ...] = ()  # every named joint but free ones, MuJoCo order (actuated or not)
 
 
 def _float_list(text: str | None) -> list[float]:
@@ -202,7 +204,31 @@ def _prepare_tree(root: ET.Element, file: Path) -> _MjcfRobotData:
     joint_names = tuple(n for n in names if n in actuated) if actuated else tuple(names)
     q_home = _home_key(root, joints, joint_names)
     _reshape_for_pinocchio(root, free_bodies)
-    return _MjcfRobotData(joint_names, v_max, q_home, limits)
+    return _MjcfRobotData(joint_names, v_max, q_home, limits, tuple(names))
+
+
+#: pinocchio's name of the one joint it makes of a body's several joints: this prefix and the first's name
+COMPOSITE_PREFIX = "Composite_"
+
+
+def _joint_groups(model: pin.Model, mujoco_joints: Sequence[str], file: Path) -> dict[str, tuple[str, ...]]:
+    """The MuJoCo joints each joint of the pinocchio ``model`` moves, ``{pinocchio name: (MuJoCo names,
+    ...)}``: one each, except on a body with several joints, which pinocchio reads as one composite
+    joint (named :data:`COMPOSITE_PREFIX` + its first joint's name) of all of them, in order. Models
+    with other joints than hinges and slides (nq != nv) map one to one (the Robot refuses them)."""
+    names = [model.names[i] for i in range(1, model.njoints)]
+    if model.nq != model.nv or model.nq != len(mujoco_joints):
+        return {name: (name,) for name in names}
+    groups = {}
+    for i, name in zip(range(1, model.njoints), names):
+        joint = model.joints[i]
+        dofs = tuple(mujoco_joints[joint.idx_q : joint.idx_q + joint.nq])
+        expected = dofs[0] if len(dofs) == 1 else COMPOSITE_PREFIX + dofs[0]
+        if name != expected:
+            raise ModelError(f"pinocchio's joint {name!r} of {file} moves MuJoCo's joints {list(dofs)} (its "
+                             f"joint order differs from MuJoCo's {list(mujoco_joints)})")
+        groups[name] = dofs
+    return groups
 
 
 def _build_pinocchio(root: ET.Element) -> pin.Model:
@@ -331,7 +357,8 @@ class Robot:
 
         The robot joints are the joints driven by an actuator (all joints if there is none);
         free-floating bodies are left out, other unactuated joints are locked at their MJCF
-        ``qpos0``. ``<include>`` is expanded and ``<frame>`` elements are composed into their
+        ``qpos0``. The robot's joints are MuJoCo's, one per degree of freedom, in its order; a body
+        with several joints (one composite joint for pinocchio) has all of them actuated or none. ``<include>`` is expanded and ``<frame>`` elements are composed into their
         children as MuJoCo does; poses and joint limits are read by MuJoCo's rules
         (:func:`qpservo.models.explicit_poses`, :func:`qpservo.models.joint_limits`).
 
@@ -342,7 +369,8 @@ class Robot:
 
         Raises:
             ModelError: missing or invalid file (message names it), inconsistent model, a
-                ``<velocity>`` actuator with a gear other than 1.
+                ``<velocity>`` actuator with a gear other than 1, a body whose joints are actuated
+                in part.
             InvalidFrameError: a frame is not in the model (message lists the valid frames).
         """
         file = Path(path).expanduser().resolve()
@@ -355,11 +383,20 @@ class Robot:
         except (RuntimeError, ValueError) as exc:
             raise ModelError(f"pinocchio cannot read {file}: {exc}") from None
         _check_rotations(full, file)
-        full_names = [full.names[i] for i in range(1, full.njoints)]
+        groups = _joint_groups(full, info.all_joints, file)
+        full_names = [joint for dofs in groups.values() for joint in dofs]
         missing = [j for j in info.joint_names if j not in full_names]
         if missing:
             raise ModelError(f"joints {missing} of {file} are not in the pinocchio model {full_names}")
-        locked = [full.getJointId(n) for n in full_names if n not in info.joint_names]
+        for dofs in groups.values():
+            driven = [j for j in dofs if j in info.joint_names]
+            if driven and len(driven) < len(dofs):
+                raise ModelError(
+                    f"joints {list(dofs)} of {file} are on one body, which pinocchio moves as one joint: "
+                    f"{driven} are actuated and {[j for j in dofs if j not in driven]} not, and pinocchio "
+                    "cannot lock part of a joint. Actuate all of them or none, or put the unactuated one "
+                    "on a body of its own")
+        locked = [full.getJointId(n) for n, dofs in groups.items() if dofs[0] not in info.joint_names]
         model = full
         if locked:
             q0 = pin.neutral(full)
@@ -367,7 +404,7 @@ class Robot:
                 if entry.key() == "qpos0":
                     q0 = entry.data().copy()
             model = pin.buildReducedModel(full, locked, q0)
-        names = [model.names[i] for i in range(1, model.njoints)]
+        names = [joint for i in range(1, model.njoints) for joint in groups[model.names[i]]]
         if tuple(names) != info.joint_names:
             raise ModelError(f"joint order differs between pinocchio {names} and MuJoCo {info.joint_names}")
         q_home = [(info.q_home or {}).get(n, 0.0) for n in names]

@@ -339,3 +339,121 @@ def test_a_rotation_pinocchio_misreads_is_refused(tmp_path, monkeypatch):
     monkeypatch.setattr(models, "explicit_poses", lambda *args, **kwargs: None)
     with pytest.raises(ModelError, match="not a rigid motion.*'flange.*11.9"):
         Robot.from_mjcf(tmp_path / "r.xml")
+
+
+# -- bodies with several joints (pinocchio's composite joints) ------------------------------------------
+
+SEVERAL = """
+<mujoco>
+  <compiler angle="radian"/>
+  <option gravity="0 0 0" timestep="0.002" integrator="implicitfast"/>
+  <default><joint armature="0.01"/></default>
+  <worldbody>
+    <body name="base" pos="0 0 0.1">
+      <joint name="lift" type="slide" axis="0 0 1" range="-0.2 0.3"/>
+      <geom type="box" size="0.05 0.05 0.05" mass="2"/>
+      <body name="wrist" pos="0 0 0.2" euler="0.2 0 0">
+        <joint name="yaw" axis="0 0 1" range="-2 2"/>
+        <joint name="pitch" axis="0 1 0" range="-1.5 1.5" pos="0 0 0.02"/>
+        <joint name="roll" axis="1 0 0" range="-2 2"/>
+        <geom type="capsule" size="0.02" fromto="0 0 0 0 0 0.3" mass="1"/>
+        <body name="flange" pos="0 0 0.3">
+          <joint name="tip" axis="0 1 0" range="-1 1"/>
+          <geom type="sphere" size="0.03" mass="0.5"/>
+          <site name="camera" pos="0.05 0 0.02" euler="0 0.3 0"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>{actuators}</actuator>
+</mujoco>"""
+
+
+def _several(tmp_path, driven):
+    file = tmp_path / "several.xml"
+    file.write_text(SEVERAL.format(actuators="".join(
+        f'<velocity joint="{j}" kv="5" ctrlrange="-1 1"/>' for j in driven)))
+    return file
+
+
+def mujoco_site_jacobian(m, d, site):
+    """Site twist Jacobian (6, nv) in the site frame from MuJoCo."""
+    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    mujoco.mj_jacSite(m, d, jacp, jacr, site)
+    R = d.site_xmat[site].reshape(3, 3)
+    return np.vstack([R.T @ jacp, R.T @ jacr])
+
+
+def test_a_body_with_several_joints_moves_as_in_mujoco(tmp_path):
+    """A body with three hinges (pinocchio reads them as one composite joint) between a slide and a
+    hinge: the robot's joints are MuJoCo's, one per degree of freedom, in MuJoCo's order, and the camera
+    pose and Jacobian equal MuJoCo's at random configurations (and the Jacobian the finite differences
+    of the pose)."""
+    file = _several(tmp_path, ("lift", "yaw", "pitch", "roll", "tip"))
+    robot = Robot.from_mjcf(file, camera_frame="camera")
+    m = mujoco.MjModel.from_xml_path(str(file))
+    d = mujoco.MjData(m)
+    assert robot.joint_names == tuple(m.joint(i).name for i in range(m.njnt))
+    np.testing.assert_array_equal(robot.q_min, m.jnt_range[:, 0])
+    np.testing.assert_array_equal(robot.v_max, np.ones(5))
+    site = m.site("camera").id
+    for q in configurations(robot, n=10, seed=4):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        np.testing.assert_allclose(robot.fMc(q)[:3, 3], d.site_xpos[site], atol=1e-12)
+        np.testing.assert_allclose(robot.fMc(q)[:3, :3], d.site_xmat[site].reshape(3, 3), atol=1e-12)
+        np.testing.assert_allclose(robot.camera_jacobian(q), mujoco_site_jacobian(m, d, site), atol=1e-9)
+        np.testing.assert_allclose(robot.camera_jacobian(q), pose_fd_jacobian(robot, q, "camera"), atol=1e-6)
+
+
+def test_a_body_with_several_unactuated_joints_is_locked_whole(tmp_path):
+    """The wrist's three joints without actuators are locked at qpos0 (zero) as a single joint is:
+    the robot has the slide and the tip, and its camera pose is MuJoCo's with the wrist at zero."""
+    file = _several(tmp_path, ("lift", "tip"))
+    robot = Robot.from_mjcf(file, camera_frame="camera")
+    assert robot.joint_names == ("lift", "tip")
+    m = mujoco.MjModel.from_xml_path(str(file))
+    d = mujoco.MjData(m)
+    for q in configurations(robot, n=5, seed=5):
+        d.qpos[:] = [q[0], 0.0, 0.0, 0.0, q[1]]
+        mujoco.mj_kinematics(m, d)
+        np.testing.assert_allclose(robot.fMc(q)[:3, 3], d.site_xpos[m.site("camera").id], atol=1e-12)
+
+
+def test_a_body_with_joints_actuated_in_part_is_refused_by_name(tmp_path):
+    with pytest.raises(ModelError, match=r"\['yaw', 'pitch', 'roll'\] .* one body.*\['pitch'\] are actuated"):
+        Robot.from_mjcf(_several(tmp_path, ("lift", "pitch", "tip")), camera_frame="camera")
+
+
+def test_a_body_with_several_joints_servoes_in_mujoco(tmp_path):
+    """Behaviour in MuJoCo physics (velocity actuators): 4 world points seen from the simulated camera
+    site, the QP law with joint position and velocity limits on the five-joint model: the image error
+    falls by 50x, every command is finite and within the velocity box."""
+    from qpservo.sim.loop import Actuation
+    from qpservo.sim.scene import Scene
+
+    file = _several(tmp_path, ("lift", "yaw", "pitch", "roll", "tip"))
+    robot = Robot.from_mjcf(file, camera_frame="camera")
+    scene = Scene(file)
+    act = Actuation(scene, robot.joint_names)
+    q_goal = np.array([0.05, 0.3, -0.4, 0.2, 0.3])
+    cP_goal = np.array([[-0.05, -0.05, 0.5], [0.05, -0.05, 0.5], [0.05, 0.05, 0.5], [-0.05, 0.05, 0.5]])
+    wP = cP_goal @ robot.fMc(q_goal)[:3, :3].T + robot.fMc(q_goal)[:3, 3]
+    desired = ImagePoint.from_points(cP_goal)
+    law = qs.QPLaw(gain=2.0, dt=0.02, limits=[qs.JointPositionLimit(robot), qs.JointVelocityLimit(robot)])
+    act.set_q(q_goal + np.array([-0.05, 0.15, 0.1, -0.1, 0.1]))
+    scene.forward()
+    errors = []
+    for _ in range(150):
+        cMw = inverse(scene.site_pose("camera"))  # the simulator's camera, not the model's
+        task = qs.VisualTask()
+        task.add(ImagePoint.from_points(wP @ cMw[:3, :3].T + cMw[:3, 3]), desired)
+        step = law.step(task, robot, act.q())
+        assert np.all(np.isfinite(step.q_dot)) and np.all(np.abs(step.q_dot) <= robot.v_max + 1e-9)
+        errors.append(np.abs(step.context.error).max())
+        for _ in range(10):  # 10 physics steps of 2 ms per control period
+            act.apply(step.q_dot, scene.model.opt.timestep)
+            mujoco.mj_step(scene.model, scene.data)
+    scene.close()
+    assert errors[-1] < errors[0] / 50
