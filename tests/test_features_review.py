@@ -354,8 +354,10 @@ def test_geometry_far_off_axis_is_taken_by_from_points_as_image_points_take_it()
         np.testing.assert_allclose(f.interaction_matrix(), central_difference_matrix(make, cMo), rtol=1e-5, atol=1e-6)
     with pytest.raises(InvalidValueError, match="pixel_to_normalized"):  # the measurement form still refuses it
         PolarPoint.from_cartesian(20.0, 0.1, 1.0)
-    with pytest.raises(InvalidValueError, match="pixel_to_normalized"):  # and the normalized segments (x^2 / l)
+    # the normalized segments (their matrix grows as x^2 / l) keep the 84 deg bound, said as geometry
+    with pytest.raises(InvalidValueError, match=r"endpoint 1 of segment 0 is 87\.1 deg off .*normalized=False") as info:
         Segment.from_points(*cP, normalized=True)
+    assert "pixel" not in str(info.value)
     for kind in (ImagePoint, PolarPoint):  # a point lost from such a task: the others are kept as made
         three = np.vstack([cP, [[0.0, 0.1, 1.0]]])
         task = VisualTask()

@@ -12,7 +12,7 @@ import numpy as np
 from .._validation import as_finite, as_vector, flag, positive_depth
 from ..errors import InvalidShapeError, InvalidValueError
 from .base import Feature
-from .points import MAX_PROJECTED, _check_normalized, _check_not_tiny
+from .points import MAX_NORMALIZED, MAX_PROJECTED, _check_normalized, _check_not_tiny
 from .projection import transform_points
 
 
@@ -103,8 +103,17 @@ class Segment(Feature):
             raise InvalidValueError(
                 f"Segment endpoint {1 + j // 2} of segment {i} projects to {'xy'[j % 2]} = {xy[i, j]:.3g} "
                 f"(X/Z, Y/Z) beyond {MAX_PROJECTED:g}: the interaction matrix would not be finite")
+        if flag("normalized", normalized):
+            wide = np.abs(xy) > MAX_NORMALIZED
+            if wide.any():
+                i, j = (int(k[0]) for k in np.nonzero(wide))
+                raise InvalidValueError(
+                    f"Segment endpoint {1 + j // 2} of segment {i} is {np.degrees(np.arctan(abs(xy[i, j]))):.1f} deg "
+                    f"off the optical axis ({'xy'[j % 2]} = X/Z = {xy[i, j]:.3g}, beyond +-{MAX_NORMALIZED:g}): "
+                    "the normalized form's interaction matrix grows as x^2 / l and is kept within 84 deg; "
+                    "use normalized=False (xc, yc, l, alpha), which takes any angle")
         segment = cls.__new__(cls)
-        segment._setup(xy[:, 0], xy[:, 1], Z1, xy[:, 2], xy[:, 3], Z2, normalized, bounded=flag("normalized", normalized))
+        segment._setup(xy[:, 0], xy[:, 1], Z1, xy[:, 2], xy[:, 3], Z2, normalized, bounded=False)
         return segment
 
     @classmethod
