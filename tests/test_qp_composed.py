@@ -558,9 +558,13 @@ TextArgument = one_row_limit("TextArgument", staticmethod(two_parameter_rows), (
     (KernelWithoutStaticmethod, r"staticmethod"),
     (TextArgument, r"\(str, float\): it does not compile for these types"),
 ])
-def test_a_user_kernel_that_does_not_take_its_arguments_is_named(robot, limit, match):
+@pytest.mark.parametrize("compose_after", [2, 1])
+def test_a_user_kernel_that_does_not_take_its_arguments_is_named(robot, limit, match, compose_after, monkeypatch):
     """A user's kernel called with arguments it does not take raises TermDefinitionError naming the term,
-    the kernel, the arguments' types and the likely mistake (it was numba's bare arity or typing error)."""
+    the kernel, the arguments' types and the likely mistake (it was numba's bare arity or typing error),
+    whether the first step fills the terms one by one or composes them (a kernel without staticmethod
+    ran composed, the term left out of its arguments, and was refused one by one)."""
+    monkeypatch.setattr(composed, "COMPOSE_AFTER", compose_after)
     (q, task), = states(robot, 1)
     law = qs.QPLaw(gain=1.0, dt=DT, limits=[limit()])
     with pytest.raises(TermDefinitionError, match=match):

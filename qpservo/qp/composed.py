@@ -244,8 +244,12 @@ def bound_args(args: tuple, inputs: dict, context):
 
 def composable(kernel) -> bool:
     """Whether ``kernel`` can run inside a composed function: a numba-compiled one (a term whose
-    kernel is a plain Python function, or ``None``, fills in Python before the call)."""
-    return kernel is not None and hasattr(kernel, "signatures") and hasattr(kernel, "py_func")
+    kernel is a plain Python function, or ``None``, fills in Python before the call). A bound method
+    (a compiled function assigned in a class body without ``staticmethod``) is not: numba would call
+    its function without the term, where the term's own call passes the term first and is refused
+    (:func:`~qpservo.qp.limits.base.call_kernel`); both paths refuse it."""
+    return (kernel is not None and hasattr(kernel, "signatures") and hasattr(kernel, "py_func")
+            and not hasattr(kernel, "__self__"))
 
 
 class Pending:
