@@ -187,19 +187,7 @@ def test_a_second_level_the_solver_does_not_solve_is_reported():
     # it was dropped without trace: results held level 1's only and the message said "optimal"
     robot, task, limits = _strict_state()
 
-    class Level2Fails(qs.qp.solvers.Solver):
-        name = "daqp, failing every problem with equalities"
-
-        def __init__(self):
-            self._inner = qs.qp.solvers.make_solver("daqp")
-
-        def solve(self, problem):
-            result = self._inner.solve(problem)
-            if problem.A.shape[0]:
-                return qs.qp.solvers.SolverResult(None, False, "iteration_limit", raw_status="stopped at 1000")
-            return result
-
-    law = qs.QPLaw(gain=2.0, dt=0.02, solver=Level2Fails(), limits=limits,
+    law = qs.QPLaw(gain=2.0, dt=0.02, solver=_Level2Fails(), limits=limits,
                    objectives=[qs.PostureObjective(rate=5.0, weight=1.0)], priorities="strict")
     step = law.step(task, robot, robot.q_home)
     assert step.level2_failure is not None and step.level2_failure.status == "iteration_limit"
@@ -208,6 +196,45 @@ def test_a_second_level_the_solver_does_not_solve_is_reported():
     assert law.step(task, robot, robot.q_home).level2_failure is not None
     law.priorities = "weighted"
     assert law.step(task, robot, robot.q_home).level2_failure is None
+
+
+def test_a_step_that_does_not_solve_does_not_report_the_last_steps_second_level():
+    # a non-finite problem returned before the solve, and kept the previous step's level-2 failure
+    robot, task, limits = _strict_state()
+    law = qs.QPLaw(gain=2.0, dt=0.02, solver=_Level2Fails(), limits=limits,
+                   objectives=[qs.PostureObjective(rate=5.0, weight=1.0)], priorities="strict")
+    assert law.step(task, robot, robot.q_home).level2_failure is not None
+    broken = qs.VisualTask()
+    broken.add(_NaNFeature(), _NaNFeature())
+    step = law.step(broken, robot, robot.q_home)
+    assert step.status == "safe_stop" and step.hard_status == "non_finite"
+    assert step.level2_failure is None and "second level" not in step.message
+    assert law.step(task, robot, robot.q_home).level2_failure is not None  # and it comes back with the state
+
+
+class _Level2Fails(qs.qp.solvers.Solver):
+    """DAQP, except that every problem with equalities (the strict mode's second level) fails."""
+
+    name = "daqp, failing every problem with equalities"
+
+    def __init__(self):
+        self._inner = qs.qp.solvers.make_solver("daqp")
+
+    def solve(self, problem):
+        if problem.A.shape[0]:
+            return qs.qp.solvers.SolverResult(None, False, "iteration_limit", raw_status="stopped at 1000")
+        return self._inner.solve(problem)
+
+
+class _NaNFeature(qs.features.base.Feature):
+    """A user feature whose interaction matrix holds NaN (it reaches the QP's H)."""
+
+    @property
+    def value(self):
+        return np.array([0.1, 0.2])
+
+    def interaction_matrix(self):
+        return np.full((2, 6), np.nan)
 
 
 @pytest.mark.parametrize("focal, certified", [(0.4, False), (0.05, True)])
