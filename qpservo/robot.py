@@ -194,6 +194,7 @@ def _prepare_tree(root: ET.Element, file: Path) -> _MjcfRobotData:
     defaults = models.Defaults(root)
     compiler = models.compiler(root, file)
     models.explicit_poses(root, defaults, compiler, file)  # first: it flattens <frame>, joints included
+    models.camera_frames(root, defaults, compiler, file)  # a <camera> is a frame of its name (vision convention)
     limits = models.joint_limits(root, defaults, compiler, file)
     joints, free_bodies = _mujoco_joints(root, defaults)
     actuated, v_max = _actuated_joints(root, defaults, file)
@@ -364,7 +365,9 @@ class Robot:
 
         Args:
             path: MJCF file (e.g. ``qpservo.models.path("panda")``).
-            camera_frame: body or site of the camera in the vision convention (None: no camera).
+            camera_frame: body or site of the camera in the vision convention, or a MuJoCo
+                ``<camera>`` (fixed in its body), whose frame is turned into that convention (None:
+                no camera).
             end_effector_frame: body or site of the end-effector ``e``.
 
         Raises:

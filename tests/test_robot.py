@@ -457,3 +457,63 @@ def test_a_body_with_several_joints_servoes_in_mujoco(tmp_path):
             mujoco.mj_step(scene.model, scene.data)
     scene.close()
     assert errors[-1] < errors[0] / 50
+
+
+# -- MuJoCo <camera> elements as camera frames ----------------------------------------------------------
+
+CAMERAS = """
+<mujoco>
+  <compiler angle="radian"/>
+  <default><default class="cams"><camera euler="0.1 -0.2 0.3" pos="0.01 0.02 0.03"/></default></default>
+  <worldbody>
+    <camera name="overhead" pos="0.5 0 1.5" xyaxes="0 -1 0 1 0 0.4"/>
+    <body name="l1" pos="0 0 0.1">
+      <joint name="j1" axis="0 0 1" range="-2 2"/>
+      <geom type="capsule" size="0.03" fromto="0 0 0 0 0 0.3" mass="1"/>
+      <body name="l2" pos="0 0 0.3">
+        <joint name="j2" axis="0 1 0" range="-1.5 1.5"/>
+        <geom type="capsule" size="0.02" fromto="0 0 0 0.3 0 0" mass="0.5"/>
+        <body name="flange" pos="0.3 0 0">
+          <joint name="j3" axis="1 0 0" range="-2 2"/>
+          <geom type="sphere" size="0.03" mass="0.2"/>
+          <camera name="wrist" pos="0.05 0.02 0.04" xyaxes="0 -1 0 0.6 0 0.8"/>
+          <camera name="classed" class="cams"/>
+          <camera name="follower" mode="targetbody" target="l1"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <velocity joint="j1" kv="5"/><velocity joint="j2" kv="5"/><velocity joint="j3" kv="5"/>
+  </actuator>
+</mujoco>"""
+
+
+def test_a_mujoco_camera_is_a_camera_frame_in_the_vision_convention(tmp_path):
+    """``camera_frame`` may name a MuJoCo <camera> (posed by xyaxes, or by its default class's euler and
+    pos; in a link, or fixed in the world): its pose is the simulator's camera in the vision convention
+    (MuJoCo's cam_xmat turned by pi about X) at random configurations, and its Jacobian the finite
+    differences of that pose."""
+    from qpservo.sim.scene import Scene
+
+    file = tmp_path / "cameras.xml"
+    file.write_text(CAMERAS)
+    scene = Scene(file)
+    for name in ("wrist", "classed", "overhead"):
+        robot = Robot.from_mjcf(file, camera_frame=name)
+        assert robot.camera_fixed == (name == "overhead")
+        for q in configurations(robot, n=6, seed=7):
+            scene.data.qpos[:] = q
+            scene.forward()
+            np.testing.assert_allclose(robot.fMc(q), scene.camera_pose(name), atol=1e-12, err_msg=name)
+            if name != "overhead":
+                np.testing.assert_allclose(robot.camera_jacobian(q), pose_fd_jacobian(robot, q, name), atol=1e-6)
+    scene.close()
+
+
+def test_a_camera_that_tracks_a_target_is_not_a_frame(tmp_path):
+    file = tmp_path / "cameras.xml"
+    file.write_text(CAMERAS)
+    with pytest.raises(InvalidFrameError, match="follower"):
+        Robot.from_mjcf(file, camera_frame="follower")
+    assert "follower" not in Robot.from_mjcf(file, camera_frame="wrist").frame_names
