@@ -310,3 +310,38 @@ def test_the_compensated_rows_bound_the_true_error_of_the_predicted_points():
         assert np.all(gap <= allowed + 1e-9), (gap, allowed)
         worst = max(worst, float((gap / allowed).max()))
     assert step.prediction.compensated and worst > 0.2
+
+
+def test_the_monitor_reads_the_joints_it_recorded_not_the_callers_array():
+    """Images half a period old (taken between two steps): the monitor's joint motion over the
+    interval between two images is the recorded joints interpolated. It took the last step's whole
+    motion instead (2.2 px of innovation at the second step of an exact model: margins widened), and
+    read it from the caller's q array, so a loop that updates q in place (or passes a view of the
+    simulator's qpos) saw no motion at all (5.8 px). In place or not, the reports and commands are now
+    the same, and the exact model is nominal at every step."""
+    runs = []
+    for in_place in (False, True):
+        robot = _Camera6()
+        fov = qs.FieldOfViewLimit(CAMERA, uncertainty=qs.Uncertainty(depth=0.01))
+        law = qs.QPLaw(gain=2.0, dt=DT, limits=[qs.JointVelocityLimit(robot), fov])
+        wMo = pose_from_theta_u([0.0, 0.0, 0.7], [0.0, 0.0, 0.0])
+        wMc = pose_from_theta_u([0.08, -0.05, 0.0], [0.05, -0.1, 0.6])
+        desired = _points(wMo)
+        q, q_dot, out = np.zeros(6), np.zeros(6), []
+        for _ in range(25):
+            task = qs.VisualTask()
+            task.add(_points(inverse(wMc @ exp6(-q_dot * 0.5 * DT)) @ wMo), desired)  # taken dt/2 ago
+            step = law.step(task, robot, q, measurement_age=0.5 * DT)
+            out.append(step)
+            q_dot = step.q_dot
+            wMc = wMc @ exp6(q_dot * DT)
+            if in_place:
+                q += q_dot * DT
+            else:
+                q = q + q_dot * DT
+        runs.append(out)
+    for a, b in zip(*runs):
+        np.testing.assert_array_equal(a.q_dot, b.q_dot)
+        assert a.prediction.status == b.prediction.status and a.prediction.widening == b.prediction.widening
+        np.testing.assert_equal(a.prediction.prediction_error_px, b.prediction.prediction_error_px)
+    assert all(step.prediction.widening == 1.0 and step.prediction.status == "nominal" for step in runs[1])

@@ -455,9 +455,9 @@ class QPLaw:
             # (intrinsics, depths, calibration), not how closely the actuators followed the command
             q = np.asarray(q, dtype=float)
             start, end = self._previous_time, self._previous_time + dt  # the motion the image saw next
-            q_start, q_end = self.predictor.joints_at(start), q if end >= now - 1e-9 else self.predictor.joints_at(end)
-            if q_start is None or q_end is None:
-                q_start, q_end = previous.q, q  # beyond the history: the last step's motion stands for it
+            q_start, q_end = self.predictor.joints_at(start, now, q), self.predictor.joints_at(end, now, q)
+            if q_start is None or q_end is None:  # beyond the history: the last step's motion stands for it
+                q_start, q_end = self.predictor.history[-1][1], q  # (recorded: a copy of the q passed)
             rate = (q_end - q_start) / dt
             self.monitor.expect(self._previous_time + dt, fov.predicted_pixels(previous, rate),
                                 fov.prediction_bound(previous, rate), uncertain=fov.uncertainty is not None)

@@ -299,14 +299,25 @@ class LatencyPredictor:
         at rest before its first step)."""
         return not self._dropped or (bool(self.history) and self.history[0][0] <= t - age + 1e-9)
 
-    def joints_at(self, t: float) -> np.ndarray | None:
-        """The joint positions (n,) [rad] recorded at the step of time ``t`` [s], or ``None``."""
-        for t_k, q_k, _ in reversed(self.history):
-            if abs(t_k - t) < 1e-9:
-                return q_k
-            if t_k < t:
-                return None
-        return None
+    def joints_at(self, t: float, now: float, q: np.ndarray) -> np.ndarray | None:
+        """The joint positions (n,) [rad] at time ``t`` [s], when the joints are at ``q`` (n,) at ``now``:
+        a recorded step's, else interpolated linearly between the steps around ``t`` (a command holds
+        from one step to the next); before the first recorded step, that step's (the robot is taken at
+        rest before its first step). ``None`` where the history no longer reaches (steps dropped past
+        the horizon) or after ``now``."""
+        if t > now + 1e-9:
+            return None
+        steps = self.history
+        after_t, after_q = now, q
+        for t_k, q_k, _ in reversed(steps):
+            if t_k <= t + 1e-9:
+                if abs(t_k - t) < 1e-9:
+                    return q_k
+                return q_k + (after_q - q_k) * ((t - t_k) / (after_t - t_k))
+            after_t, after_q = t_k, q_k
+        if abs(after_t - t) < 1e-9:
+            return after_q
+        return None if self._dropped else after_q  # before the first step: at rest there
 
     def displacement(self, t: float, age: float, q: np.ndarray) -> np.ndarray:
         r"""``mMn`` (4, 4): the believed camera motion from ``t - age`` to ``t`` [s], when the joints are
