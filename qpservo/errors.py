@@ -46,10 +46,11 @@ class UnknownOptionError(QpServoError, ValueError):
 class InvalidFrameError(QpServoError, KeyError):
     """A frame name is not in the robot model; the message lists the valid frames."""
 
-    def __init__(self, frame: str, valid: list[str] | tuple[str, ...]):
+    def __init__(self, frame: str, valid: list[str] | tuple[str, ...], why: str | None = None):
         self.frame = frame
         self.valid = tuple(valid)
-        super().__init__(f"frame {frame!r} not found; valid frames: {', '.join(self.valid)}")
+        reason = f" ({why})" if why else ""
+        super().__init__(f"frame {frame!r} not found{reason}; valid frames: {', '.join(self.valid)}")
 
     def __str__(self) -> str:  # KeyError would otherwise quote the whole message
         return self.args[0]

@@ -451,19 +451,19 @@ _MUJOCO_TO_VISION_QUAT = np.array([0.0, 1.0, 0.0, 0.0])
 
 
 def camera_frames(root: ET.Element, defaults: Defaults | None = None, comp: Compiler | None = None,
-                  where: object = "the MJCF") -> tuple[str, ...]:
+                  where: object = "the MJCF") -> dict[str, str]:
     """Give each named MuJoCo ``<camera>`` an empty ``<body>`` of the same name and pose in the vision
     convention (+Z along the optical axis, X right, Y down; MuJoCo's cameras look along -Z with Y up),
     in place, so that the kinematics (pinocchio reads bodies and sites, not cameras) have the camera's
-    frame. Skipped: a camera whose name a body, a site or a joint already has (a body or site of that
-    name is the camera's frame, as the simulator's :meth:`~qpservo.sim.scene.Scene.camera_pose` takes
-    it), and one whose ``mode`` is not ``fixed`` (it turns to track a target: not rigid in its body).
-    Run after :func:`explicit_poses`. Returns the names of the frames added."""
+    frame. A camera whose name a body or a site already has gets none: that frame is the camera's, as
+    the simulator's :meth:`~qpservo.sim.scene.Scene.camera_pose` takes it. Run after
+    :func:`explicit_poses`. Returns ``{name: why}`` of the cameras that are no frame: those whose
+    ``mode`` is not ``fixed`` (they turn to track a target: not rigid in their body)."""
     defaults = Defaults(root) if defaults is None else defaults
     comp = compiler(root, where) if comp is None else comp
     resolver = _PoseResolver(defaults, comp, where)
-    taken = {e.get("name") for tag in ("body", "site", "joint") for e in root.iter(tag)}
-    added = []
+    taken = {e.get("name") for tag in ("body", "site") for e in root.iter(tag)}
+    skipped: dict[str, str] = {}
 
     def walk(parent: ET.Element, active: str) -> None:
         for child in list(parent):
@@ -472,18 +472,20 @@ def camera_frames(root: ET.Element, defaults: Defaults | None = None, comp: Comp
             elif child.tag == "camera":
                 name = child.get("name")
                 mode = defaults.get(child, "mode", active) or "fixed"
-                if not name or name in taken or mode != "fixed":
+                if not name or name in taken:
+                    continue
+                if mode != "fixed":
+                    skipped[name] = f"the camera's mode is {mode!r}: it turns to track a target, not rigid in its body"
                     continue
                 pos, quat = resolver.pose(child, active)
                 frame = ET.Element("body", {"name": name, "pos": _text(pos),
                                             "quat": _text(_quat_mul(quat, _MUJOCO_TO_VISION_QUAT))})
                 parent.insert(list(parent).index(child) + 1, frame)
                 taken.add(name)
-                added.append(name)
 
     for worldbody in root.findall("worldbody"):
         walk(worldbody, "main")
-    return tuple(added)
+    return skipped
 
 
 def joint_limits(root: ET.Element, defaults: Defaults | None = None, comp: Compiler | None = None,

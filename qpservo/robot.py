@@ -20,8 +20,7 @@ from __future__ import annotations
 import os
 import tempfile
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -55,7 +54,7 @@ class _MjcfRobotData:
     v_max: dict[str, float]  # [rad/s] from <velocity> actuator ctrlrange
     q_home: dict[str, float] | None  # [rad] from <key name="home">
     limits: dict[str, tuple[float, float]]  # [rad or m] MuJoCo's jnt_range where limited, else +-inf
-    all_joints: tuple[str, ...] = ()  # every named joint but free ones, MuJoCo order (actuated or not)
+    not_frames: dict[str, str] = field(default_factory=dict)  # names in the MJCF that are no robot frame: why
 
 
 def _float_list(text: str | None) -> list[float]:
@@ -152,17 +151,54 @@ def _home_key(root: ET.Element, joints, wanted) -> dict[str, float] | None:
     return None
 
 
+#: pinocchio's frame types that are robot frames: sites first (a site before a body of its name).
+_FRAME_TYPES = (pin.FrameType.OP_FRAME, pin.FrameType.BODY)
+#: Name prefix of the bodies :func:`_one_joint_per_body` adds (not frames of the robot).
+JOINT_BODY_PREFIX = "qpservo_joint_body_"
+_POSE_ATTRIBUTES = ("pos", "quat", "axisangle", "euler", "xyaxes", "zaxis")
+
+
+def _one_joint_per_body(root: ET.Element) -> None:
+    """Give each joint but the last of a body with several joints a massless body of its own, in
+    place: a chain of bodies at the body's pose, each turned by its joint, the last (the body itself,
+    its geoms, sites and children) by the body's last joint. MuJoCo moves a body with several
+    joints so (each joint turns the frame in which the next one's axis and anchor are given, by
+    ``qpos - ref``), and pinocchio reads one joint per body exactly, where it makes one composite
+    joint of several and misplaces it when the first has a ``ref``. The added bodies, named
+    :data:`JOINT_BODY_PREFIX` + the joint's name, are no frames of the robot."""
+    for parent in list(root.iter()):
+        for body in [child for child in parent if child.tag == "body"]:
+            joints = [child for child in body if child.tag == "joint"]
+            if len(joints) < 2:
+                continue
+            holder, at = parent, list(parent).index(body)
+            parent.remove(body)
+            pose = {a: body.attrib.pop(a) for a in _POSE_ATTRIBUTES if a in body.attrib}
+            for i, joint in enumerate(joints[:-1]):
+                link = ET.Element("body", {"name": f"{JOINT_BODY_PREFIX}{joint.get('name') or id(joint)}",
+                                           **(pose if i == 0 else {})})
+                if body.get("childclass") is not None:  # the joint's defaults as in its own body
+                    link.set("childclass", body.get("childclass"))
+                body.remove(joint)
+                link.append(joint)
+                holder.insert(at, link)
+                holder, at = link, 1
+            holder.insert(at, body)
+
+
 def _reshape_for_pinocchio(root: ET.Element, free_bodies) -> None:
     """Make ``root`` readable by pinocchio 4.1, in place (poses already made explicit by
     :func:`qpservo.models.explicit_poses`).
 
-    Free-floating bodies (targets) and keyframes are dropped; compiler, option and default
+    Free-floating bodies (targets) and keyframes are dropped; a body with several joints becomes a
+    chain of one-joint bodies (:func:`_one_joint_per_body`); compiler, option and default
     sections are merged and moved first (pinocchio reads in file order, MuJoCo in any order);
     every ``<worldbody>`` child is wrapped in one jointless body ``world`` (pinocchio reads only
     the first root body).
     """
     for parent, body in free_bodies:
         parent.remove(body)
+    _one_joint_per_body(root)
     for section in root.findall("keyframe"):
         root.remove(section)
     merged = {}
@@ -194,7 +230,7 @@ def _prepare_tree(root: ET.Element, file: Path) -> _MjcfRobotData:
     defaults = models.Defaults(root)
     compiler = models.compiler(root, file)
     models.explicit_poses(root, defaults, compiler, file)  # first: it flattens <frame>, joints included
-    models.camera_frames(root, defaults, compiler, file)  # a <camera> is a frame of its name (vision convention)
+    not_frames = models.camera_frames(root, defaults, compiler, file)  # a <camera>: a frame (vision convention)
     limits = models.joint_limits(root, defaults, compiler, file)
     joints, free_bodies = _mujoco_joints(root, defaults)
     actuated, v_max = _actuated_joints(root, defaults, file)
@@ -204,32 +240,14 @@ def _prepare_tree(root: ET.Element, file: Path) -> _MjcfRobotData:
         raise ModelError(f"actuators in {file} drive unknown joints {unknown}; joints: {names}")
     joint_names = tuple(n for n in names if n in actuated) if actuated else tuple(names)
     q_home = _home_key(root, joints, joint_names)
+    for _, body in free_bodies:  # dropped: what they hold moves with the simulator, not the robot
+        for kind in ("camera", "site", "body"):  # (a camera's frame is a body of its name)
+            for element in body.iter(kind):
+                if element.get("name"):
+                    not_frames.setdefault(element.get("name"), f"the {kind} is on the free-floating body "
+                                          f"{body.get('name') or '(unnamed)'}, which is not part of the robot")
     _reshape_for_pinocchio(root, free_bodies)
-    return _MjcfRobotData(joint_names, v_max, q_home, limits, tuple(names))
-
-
-#: pinocchio's name of the one joint it makes of a body's several joints: this prefix and the first's name
-COMPOSITE_PREFIX = "Composite_"
-
-
-def _joint_groups(model: pin.Model, mujoco_joints: Sequence[str], file: Path) -> dict[str, tuple[str, ...]]:
-    """The MuJoCo joints each joint of the pinocchio ``model`` moves, ``{pinocchio name: (MuJoCo names,
-    ...)}``: one each, except on a body with several joints, which pinocchio reads as one composite
-    joint (named :data:`COMPOSITE_PREFIX` + its first joint's name) of all of them, in order. Models
-    with other joints than hinges and slides (nq != nv) map one to one (the Robot refuses them)."""
-    names = [model.names[i] for i in range(1, model.njoints)]
-    if model.nq != model.nv or model.nq != len(mujoco_joints):
-        return {name: (name,) for name in names}
-    groups = {}
-    for i, name in zip(range(1, model.njoints), names):
-        joint = model.joints[i]
-        dofs = tuple(mujoco_joints[joint.idx_q : joint.idx_q + joint.nq])
-        expected = dofs[0] if len(dofs) == 1 else COMPOSITE_PREFIX + dofs[0]
-        if name != expected:
-            raise ModelError(f"pinocchio's joint {name!r} of {file} moves MuJoCo's joints {list(dofs)} (its "
-                             f"joint order differs from MuJoCo's {list(mujoco_joints)})")
-        groups[name] = dofs
-    return groups
+    return _MjcfRobotData(joint_names, v_max, q_home, limits, not_frames)
 
 
 def _build_pinocchio(root: ET.Element) -> pin.Model:
@@ -322,9 +340,15 @@ class Robot:
         self.v_max = positive_limits("v_max", v_max, shape=(self.nq,))
         self.q_home = as_finite("q_home", q_home, shape=(self.nq,)).copy()
         self.path = path
-        self.frame_names = tuple(
-            f.name for f in model.frames if f.type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME)
-        )
+        # bodies and sites by name (a site before a body of its name, as the simulator's camera_pose
+        # takes them); pinocchio's frames of joints may share a name (MuJoCo's namespaces are per kind)
+        frames: dict[str, int] = {}
+        for kind in _FRAME_TYPES:
+            for i, f in enumerate(model.frames):
+                if f.type == kind and not f.name.startswith(JOINT_BODY_PREFIX):
+                    frames.setdefault(f.name, i)
+        self._frames = dict(sorted(frames.items(), key=lambda item: item[1]))
+        self.frame_names = tuple(self._frames)
         self._end_effector_frame = end_effector_frame
         self._ee_id = self.frame_id(end_effector_frame)
         self._camera_frame = camera_frame
@@ -358,8 +382,8 @@ class Robot:
 
         The robot joints are the joints driven by an actuator (all joints if there is none);
         free-floating bodies are left out, other unactuated joints are locked at their MJCF
-        ``qpos0``. The robot's joints are MuJoCo's, one per degree of freedom, in its order; a body
-        with several joints (one composite joint for pinocchio) has all of them actuated or none. ``<include>`` is expanded and ``<frame>`` elements are composed into their
+        ``qpos0``. The robot's joints are MuJoCo's, one per degree of freedom, in its order (a body
+        may have several). ``<include>`` is expanded and ``<frame>`` elements are composed into their
         children as MuJoCo does; poses and joint limits are read by MuJoCo's rules
         (:func:`qpservo.models.explicit_poses`, :func:`qpservo.models.joint_limits`).
 
@@ -372,8 +396,7 @@ class Robot:
 
         Raises:
             ModelError: missing or invalid file (message names it), inconsistent model, a
-                ``<velocity>`` actuator with a gear other than 1, a body whose joints are actuated
-                in part.
+                ``<velocity>`` actuator with a gear other than 1.
             InvalidFrameError: a frame is not in the model (message lists the valid frames).
         """
         file = Path(path).expanduser().resolve()
@@ -386,20 +409,11 @@ class Robot:
         except (RuntimeError, ValueError) as exc:
             raise ModelError(f"pinocchio cannot read {file}: {exc}") from None
         _check_rotations(full, file)
-        groups = _joint_groups(full, info.all_joints, file)
-        full_names = [joint for dofs in groups.values() for joint in dofs]
+        full_names = [full.names[i] for i in range(1, full.njoints)]
         missing = [j for j in info.joint_names if j not in full_names]
         if missing:
             raise ModelError(f"joints {missing} of {file} are not in the pinocchio model {full_names}")
-        for dofs in groups.values():
-            driven = [j for j in dofs if j in info.joint_names]
-            if driven and len(driven) < len(dofs):
-                raise ModelError(
-                    f"joints {list(dofs)} of {file} are on one body, which pinocchio moves as one joint: "
-                    f"{driven} are actuated and {[j for j in dofs if j not in driven]} not, and pinocchio "
-                    "cannot lock part of a joint. Actuate all of them or none, or put the unactuated one "
-                    "on a body of its own")
-        locked = [full.getJointId(n) for n, dofs in groups.items() if dofs[0] not in info.joint_names]
+        locked = [full.getJointId(n) for n in full_names if n not in info.joint_names]
         model = full
         if locked:
             q0 = pin.neutral(full)
@@ -407,22 +421,29 @@ class Robot:
                 if entry.key() == "qpos0":
                     q0 = entry.data().copy()
             model = pin.buildReducedModel(full, locked, q0)
-        names = [joint for i in range(1, model.njoints) for joint in groups[model.names[i]]]
+        names = [model.names[i] for i in range(1, model.njoints)]
         if tuple(names) != info.joint_names:
             raise ModelError(f"joint order differs between pinocchio {names} and MuJoCo {info.joint_names}")
         q_home = [(info.q_home or {}).get(n, 0.0) for n in names]
         v_max = [info.v_max.get(n, np.inf) for n in names]
         q_min, q_max = (np.array([info.limits.get(n, (-np.inf, np.inf))[k] for n in names]) for k in (0, 1))
-        return cls(model, joint_names=names, q_home=q_home, v_max=v_max, camera_frame=camera_frame,
-                   end_effector_frame=end_effector_frame, path=file, q_min=q_min, q_max=q_max)
+        try:
+            return cls(model, joint_names=names, q_home=q_home, v_max=v_max, camera_frame=camera_frame,
+                       end_effector_frame=end_effector_frame, path=file, q_min=q_min, q_max=q_max)
+        except InvalidFrameError as exc:  # a name of the MJCF that is no robot frame: say why
+            why = info.not_frames.get(exc.frame)
+            if why is None:
+                raise
+            raise InvalidFrameError(exc.frame, exc.valid, why) from None
 
     # -- checks ---------------------------------------------------------------------------------
 
     def frame_id(self, frame: str) -> int:
         """pinocchio frame index of a body or site name; :class:`InvalidFrameError` if unknown."""
-        if frame not in self.frame_names:
+        found = self._frames.get(frame)
+        if found is None:
             raise InvalidFrameError(frame, self.frame_names)
-        return self.model.getFrameId(frame)
+        return found
 
     def _q(self, q) -> np.ndarray:
         if type(q) is not np.ndarray or q.dtype != _FLOAT:  # the hot path passes float arrays

@@ -358,6 +358,8 @@ def test_geometry_far_off_axis_is_taken_by_from_points_as_image_points_take_it()
     with pytest.raises(InvalidValueError, match=r"endpoint 1 of segment 0 is 87\.1 deg off .*normalized=False") as info:
         Segment.from_points(*cP, normalized=True)
     assert "pixel" not in str(info.value)
+    with pytest.raises(InvalidValueError, match=r"endpoint 2 of segment 0 is 87\.4 deg off the optical axis \(y = Y/Z = 20"):
+        Segment.from_points([0.0, 0.0, 1.0], [9.0, 20.0, 1.0], normalized=True)  # the angle of both coordinates
     for kind in (ImagePoint, PolarPoint):  # a point lost from such a task: the others are kept as made
         three = np.vstack([cP, [[0.0, 0.1, 1.0]]])
         task = VisualTask()

@@ -341,21 +341,21 @@ def test_a_rotation_pinocchio_misreads_is_refused(tmp_path, monkeypatch):
         Robot.from_mjcf(tmp_path / "r.xml")
 
 
-# -- bodies with several joints (pinocchio's composite joints) ------------------------------------------
+# -- bodies with several joints ------------------------------------------------------------------------
 
 SEVERAL = """
 <mujoco>
   <compiler angle="radian"/>
   <option gravity="0 0 0" timestep="0.002" integrator="implicitfast"/>
-  <default><joint armature="0.01"/></default>
+  <default><joint armature="0.01"/><default class="wrist"><joint range="-2 2"/></default></default>
   <worldbody>
     <body name="base" pos="0 0 0.1">
-      <joint name="lift" type="slide" axis="0 0 1" range="-0.2 0.3"/>
+      <joint name="lift" type="slide" axis="0 0 1" range="-0.2 0.3" ref="0.05"/>
       <geom type="box" size="0.05 0.05 0.05" mass="2"/>
-      <body name="wrist" pos="0 0 0.2" euler="0.2 0 0">
-        <joint name="yaw" axis="0 0 1" range="-2 2"/>
-        <joint name="pitch" axis="0 1 0" range="-1.5 1.5" pos="0 0 0.02"/>
-        <joint name="roll" axis="1 0 0" range="-2 2"/>
+      <body name="wrist" pos="0 0 0.2" euler="0.2 0 0" childclass="wrist">
+        <joint name="yaw" axis="0 0 1" ref="0.3"/>
+        <joint name="pitch" axis="0 1 0" range="-1.5 1.5" pos="0 0 0.02" ref="-0.2"/>
+        <joint name="roll" axis="1 0 0"/>
         <geom type="capsule" size="0.02" fromto="0 0 0 0 0 0.3" mass="1"/>
         <body name="flange" pos="0 0 0.3">
           <joint name="tip" axis="0 1 0" range="-1 1"/>
@@ -366,6 +366,7 @@ SEVERAL = """
     </body>
   </worldbody>
   <actuator>{actuators}</actuator>
+  <keyframe><key name="home" qpos="0.01 0.4 -0.3 0.2 0.1"/></keyframe>
 </mujoco>"""
 
 
@@ -384,46 +385,55 @@ def mujoco_site_jacobian(m, d, site):
     return np.vstack([R.T @ jacp, R.T @ jacr])
 
 
+def _site_pose(m, d, name):
+    i = m.site(name).id
+    return qs.spatial.pose(d.site_xmat[i].reshape(3, 3), d.site_xpos[i])
+
+
 def test_a_body_with_several_joints_moves_as_in_mujoco(tmp_path):
-    """A body with three hinges (pinocchio reads them as one composite joint) between a slide and a
-    hinge: the robot's joints are MuJoCo's, one per degree of freedom, in MuJoCo's order, and the camera
-    pose and Jacobian equal MuJoCo's at random configurations (and the Jacobian the finite differences
-    of the pose)."""
+    """A body with three hinges (the first two with a ``ref``; default classes through a childclass)
+    between a slide and a hinge: the robot's joints are MuJoCo's, in its order, with its limits and
+    home key, and every frame pose and the camera Jacobian equal MuJoCo's at random configurations
+    (pinocchio's composite joint, which it makes of such a body, was off by the first joint's ref:
+    0.3 m/rad), the Jacobian also the finite differences of the pose."""
     file = _several(tmp_path, ("lift", "yaw", "pitch", "roll", "tip"))
     robot = Robot.from_mjcf(file, camera_frame="camera")
     m = mujoco.MjModel.from_xml_path(str(file))
     d = mujoco.MjData(m)
     assert robot.joint_names == tuple(m.joint(i).name for i in range(m.njnt))
     np.testing.assert_array_equal(robot.q_min, m.jnt_range[:, 0])
+    np.testing.assert_array_equal(robot.q_home, m.key("home").qpos)
     np.testing.assert_array_equal(robot.v_max, np.ones(5))
+    assert set(robot.frame_names) == {"world", "base", "wrist", "flange", "camera"}
     site = m.site("camera").id
     for q in configurations(robot, n=10, seed=4):
         d.qpos[:] = q
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
-        np.testing.assert_allclose(robot.fMc(q)[:3, 3], d.site_xpos[site], atol=1e-12)
-        np.testing.assert_allclose(robot.fMc(q)[:3, :3], d.site_xmat[site].reshape(3, 3), atol=1e-12)
+        for body in ("base", "wrist", "flange"):
+            i = m.body(body).id
+            np.testing.assert_allclose(robot.frame_pose(q, body), qs.spatial.pose(d.xmat[i].reshape(3, 3), d.xpos[i]),
+                                       atol=1e-12, err_msg=body)
+        np.testing.assert_allclose(robot.fMc(q), _site_pose(m, d, "camera"), atol=1e-12)
         np.testing.assert_allclose(robot.camera_jacobian(q), mujoco_site_jacobian(m, d, site), atol=1e-9)
         np.testing.assert_allclose(robot.camera_jacobian(q), pose_fd_jacobian(robot, q, "camera"), atol=1e-6)
 
 
-def test_a_body_with_several_unactuated_joints_is_locked_whole(tmp_path):
-    """The wrist's three joints without actuators are locked at qpos0 (zero) as a single joint is:
-    the robot has the slide and the tip, and its camera pose is MuJoCo's with the wrist at zero."""
-    file = _several(tmp_path, ("lift", "tip"))
+@pytest.mark.parametrize("driven", [("lift", "tip"), ("lift", "pitch", "tip"), ("yaw", "roll")])
+def test_unactuated_joints_of_a_body_with_several_are_locked_at_qpos0(tmp_path, driven):
+    """Any of a body's joints may be unactuated (all, some, or the robot's only joints elsewhere): each is
+    locked at MuJoCo's qpos0 (its ref), and the camera pose is MuJoCo's there."""
+    file = _several(tmp_path, driven)
     robot = Robot.from_mjcf(file, camera_frame="camera")
-    assert robot.joint_names == ("lift", "tip")
+    assert robot.joint_names == driven
     m = mujoco.MjModel.from_xml_path(str(file))
     d = mujoco.MjData(m)
+    columns = [m.joint(j).qposadr[0] for j in driven]
     for q in configurations(robot, n=5, seed=5):
-        d.qpos[:] = [q[0], 0.0, 0.0, 0.0, q[1]]
+        d.qpos[:] = m.qpos0
+        d.qpos[columns] = q
         mujoco.mj_kinematics(m, d)
-        np.testing.assert_allclose(robot.fMc(q)[:3, 3], d.site_xpos[m.site("camera").id], atol=1e-12)
-
-
-def test_a_body_with_joints_actuated_in_part_is_refused_by_name(tmp_path):
-    with pytest.raises(ModelError, match=r"\['yaw', 'pitch', 'roll'\] .* one body.*\['pitch'\] are actuated"):
-        Robot.from_mjcf(_several(tmp_path, ("lift", "pitch", "tip")), camera_frame="camera")
+        np.testing.assert_allclose(robot.fMc(q), _site_pose(m, d, "camera"), atol=1e-12)
 
 
 def test_a_body_with_several_joints_servoes_in_mujoco(tmp_path):
@@ -479,8 +489,12 @@ CAMERAS = """
           <camera name="wrist" pos="0.05 0.02 0.04" xyaxes="0 -1 0 0.6 0 0.8"/>
           <camera name="classed" class="cams"/>
           <camera name="follower" mode="targetbody" target="l1"/>
+          <camera name="j3" pos="0 0.03 0" zaxis="1 0 0"/>
         </body>
       </body>
+    </body>
+    <body name="box" pos="1 0 0.2"><freejoint/><geom type="box" size="0.05 0.05 0.05"/>
+      <camera name="on_box" pos="0 0 0.1"/>
     </body>
   </worldbody>
   <actuator>
@@ -499,11 +513,11 @@ def test_a_mujoco_camera_is_a_camera_frame_in_the_vision_convention(tmp_path):
     file = tmp_path / "cameras.xml"
     file.write_text(CAMERAS)
     scene = Scene(file)
-    for name in ("wrist", "classed", "overhead"):
+    for name in ("wrist", "classed", "overhead", "j3"):  # (j3: also a joint's name, MuJoCo's namespaces apart)
         robot = Robot.from_mjcf(file, camera_frame=name)
         assert robot.camera_fixed == (name == "overhead")
         for q in configurations(robot, n=6, seed=7):
-            scene.data.qpos[:] = q
+            scene.data.qpos[:3] = q
             scene.forward()
             np.testing.assert_allclose(robot.fMc(q), scene.camera_pose(name), atol=1e-12, err_msg=name)
             if name != "overhead":
@@ -511,9 +525,12 @@ def test_a_mujoco_camera_is_a_camera_frame_in_the_vision_convention(tmp_path):
     scene.close()
 
 
-def test_a_camera_that_tracks_a_target_is_not_a_frame(tmp_path):
+def test_a_camera_that_tracks_a_target_or_rides_a_free_body_is_no_frame_and_the_error_says_why(tmp_path):
     file = tmp_path / "cameras.xml"
     file.write_text(CAMERAS)
-    with pytest.raises(InvalidFrameError, match="follower"):
+    with pytest.raises(InvalidFrameError, match=r"'follower' not found \(the camera's mode is 'targetbody'"):
         Robot.from_mjcf(file, camera_frame="follower")
-    assert "follower" not in Robot.from_mjcf(file, camera_frame="wrist").frame_names
+    with pytest.raises(InvalidFrameError, match=r"'on_box' not found \(the camera is on the free-floating body box"):
+        Robot.from_mjcf(file, camera_frame="on_box")
+    frames = Robot.from_mjcf(file, camera_frame="wrist").frame_names
+    assert "follower" not in frames and "on_box" not in frames and "box" not in frames

@@ -107,9 +107,10 @@ class Segment(Feature):
             wide = np.abs(xy) > MAX_NORMALIZED
             if wide.any():
                 i, j = (int(k[0]) for k in np.nonzero(wide))
+                end = xy[i, 2 * (j // 2) : 2 * (j // 2) + 2]
                 raise InvalidValueError(
-                    f"Segment endpoint {1 + j // 2} of segment {i} is {np.degrees(np.arctan(abs(xy[i, j]))):.1f} deg "
-                    f"off the optical axis ({'xy'[j % 2]} = X/Z = {xy[i, j]:.3g}, beyond +-{MAX_NORMALIZED:g}): "
+                    f"Segment endpoint {1 + j // 2} of segment {i} is {np.degrees(np.arctan(np.hypot(*end))):.1f} deg "
+                    f"off the optical axis ({'xy'[j % 2]} = {'XY'[j % 2]}/Z = {xy[i, j]:.3g}, beyond +-{MAX_NORMALIZED:g}): "
                     "the normalized form's interaction matrix grows as x^2 / l and is kept within 84 deg; "
                     "use normalized=False (xc, yc, l, alpha), which takes any angle")
         segment = cls.__new__(cls)
