@@ -210,10 +210,14 @@ def positive_depth(name: str, Z) -> np.ndarray:
     return Z
 
 
-def ordered_bounds(name: str, lower, upper) -> tuple[np.ndarray, np.ndarray]:
-    """Check that ``lower <= upper`` elementwise (both finite, same shape)."""
-    lower = as_finite(f"{name} lower bound", lower)
-    upper = as_finite(f"{name} upper bound", upper)
+def ordered_bounds(name: str, lower, upper, unbounded: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Check that ``lower <= upper`` elementwise (same shape; finite, or with ``unbounded`` a lower
+    bound of -inf and an upper bound of +inf where there is none, never NaN)."""
+    if unbounded:
+        lower, upper = _unbounded(f"{name} lower bound", lower, -np.inf), _unbounded(f"{name} upper bound", upper, np.inf)
+    else:
+        lower = as_finite(f"{name} lower bound", lower)
+        upper = as_finite(f"{name} upper bound", upper)
     if lower.shape != upper.shape:
         raise InvalidShapeError(f"{name} bounds differ in shape: {lower.shape} vs {upper.shape}")
     if np.any(lower > upper):
@@ -223,6 +227,17 @@ def ordered_bounds(name: str, lower, upper) -> tuple[np.ndarray, np.ndarray]:
             f"{np.atleast_1d(lower)[bad]} > {np.atleast_1d(upper)[bad]}"
         )
     return lower, upper
+
+
+def _unbounded(name: str, value, none: float) -> np.ndarray:
+    """``value`` as a float array whose entries are finite or ``none`` (-inf or +inf: no bound)."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return as_finite(name, value)  # words the error
+    if not np.all(np.isfinite(arr) | (arr == none)):
+        raise NonFiniteError(f"{name} must be finite or {none:+} (no bound), got {arr}")
+    return arr
 
 
 def _integer_argument(text: str, minimum: int, what: str) -> int:

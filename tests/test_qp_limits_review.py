@@ -127,3 +127,57 @@ def test_a_capped_tightening_is_recorded_in_the_step(robot):
         assert np.nanmin(d) > 5.0  # clear of the margin
         assert np.any(d - 5.0 < b) == capped  # within its tightening of the margin: held, not tightened
         assert (CAPPED in step.context.memo) == capped, (centre, d, b)
+
+
+CONTINUOUS = """
+<mujoco>
+  <compiler angle="radian"/>
+  <worldbody>
+    <body name="l1" pos="0 0 0.1">
+      <joint name="turntable" axis="0 0 1"/>
+      <geom type="cylinder" size="0.1 0.02" mass="1"/>
+      <body name="l2" pos="0 0 0.1">
+        <joint name="shoulder" axis="0 1 0" range="-1.2 1.2"/>
+        <geom type="capsule" size="0.02" fromto="0 0 0 0.3 0 0" mass="0.5"/>
+        <body name="flange" pos="0.3 0 0">
+          <joint name="wrist" axis="1 0 0" range="-2 2"/>
+          <site name="camera" pos="0.02 0 0" quat="0.5 0.5 -0.5 0.5"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <velocity joint="turntable" kv="5" ctrlrange="-1 1"/><velocity joint="shoulder" kv="5" ctrlrange="-1 1"/>
+    <velocity joint="wrist" kv="5" ctrlrange="-1 1"/>
+  </actuator>
+</mujoco>"""
+
+
+@pytest.mark.parametrize("solver", qs.available_solvers())
+def test_a_continuous_joint_has_no_position_damper(tmp_path, solver):
+    """A joint without a range (a turntable: ``Robot.q_min`` -inf, ``q_max`` +inf) took a
+    JointPositionLimit(robot) down with "lower bound must be finite". It has no damper now: the
+    commands equal those with its bounds at +-100 rad (never active), hard and soft, and the shoulder,
+    started 0.05 rad from its limit, stays within it."""
+    file = tmp_path / "continuous.xml"
+    file.write_text(CONTINUOUS)
+    robot = qs.Robot.from_mjcf(file, camera_frame="camera", end_effector_frame="flange")
+    assert robot.q_min[0] == -np.inf and robot.q_max[0] == np.inf
+    q = np.array([7.0, 1.15, 0.3])  # the turntable past a turn, the shoulder 0.05 rad from its limit
+    P = np.array([[-0.05, -0.05, 0.6], [0.05, -0.05, 0.6], [0.05, 0.05, 0.6], [-0.05, 0.05, 0.6]])
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint.from_points(P), qs.ImagePoint.from_points(P + [0.2, 0.1, 0.0]))
+    wide = qs.JointPositionLimit(q_min=[-100.0, *robot.q_min[1:]], q_max=[100.0, *robot.q_max[1:]])
+    for soft in (False, True):
+        commands = []
+        for limit in (qs.JointPositionLimit(robot, soft=soft), wide):
+            limit.soft = soft
+            law = qs.QPLaw(gain=5.0, dt=0.02, solver=solver, limits=[limit, qs.JointVelocityLimit(robot)])
+            step = law.step(task, robot, q)
+            assert step.status == "optimal" and np.isfinite(step.q_dot).all(), step.message
+            assert q[1] + step.q_dot[1] * law.dt <= robot.q_max[1] + 1e-6
+            assert not step.violated_at_start and step.message  # (the explanations read the infinite bounds)
+            commands.append(step.q_dot)
+        np.testing.assert_allclose(commands[0], commands[1], atol=1e-6, err_msg=f"{solver}, soft={soft}")
+    with pytest.raises(qs.errors.NonFiniteError, match=r"lower bound must be finite or -inf \(no bound\)"):
+        qs.JointPositionLimit(q_min=[np.inf, 0.0, 0.0], q_max=[np.inf, 1.0, 1.0])

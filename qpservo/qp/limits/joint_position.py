@@ -24,7 +24,8 @@ class JointPositionLimit(BoxLimit, Barrier):
     Args:
         robot: robot with ``q_min``, ``q_max`` (n,) [rad] (or pass ``q_min``/``q_max`` directly).
         gain: damper gain gamma in (0, 1].
-        q_min, q_max: override the robot's limits (n,) [rad].
+        q_min, q_max: override the robot's limits (n,) [rad]; ``-inf`` / ``+inf`` for a joint without
+            a limit on that side (a continuous joint, as ``Robot.q_min`` / ``q_max`` give it).
         soft, slack_weight: see :class:`~qpservo.qp.limits.base.Limit` (soft rows in [rad/s]).
 
     ``q_min``, ``q_max`` and ``gain`` may be reassigned between steps (checked again).
@@ -37,7 +38,7 @@ class JointPositionLimit(BoxLimit, Barrier):
         if robot is None and (q_min is None or q_max is None):
             raise InvalidValueError("JointPositionLimit needs a robot or both q_min and q_max (n,) [rad]")
         self._bounds = ordered_bounds("joint position", robot.q_min if q_min is None else q_min,
-                                      robot.q_max if q_max is None else q_max)
+                                      robot.q_max if q_max is None else q_max, unbounded=True)
 
     @property
     def q_min(self) -> np.ndarray:
@@ -46,7 +47,7 @@ class JointPositionLimit(BoxLimit, Barrier):
 
     @q_min.setter
     def q_min(self, value) -> None:
-        self._bounds = ordered_bounds("joint position", value, self._bounds[1])
+        self._bounds = ordered_bounds("joint position", value, self._bounds[1], unbounded=True)
 
     @property
     def q_max(self) -> np.ndarray:
@@ -55,7 +56,7 @@ class JointPositionLimit(BoxLimit, Barrier):
 
     @q_max.setter
     def q_max(self, value) -> None:
-        self._bounds = ordered_bounds("joint position", self._bounds[0], value)
+        self._bounds = ordered_bounds("joint position", self._bounds[0], value, unbounded=True)
 
     def barrier(self, context):
         return context.q, np.eye(context.nv)
