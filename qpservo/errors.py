@@ -47,7 +47,7 @@ class InvalidFrameError(QpServoError, KeyError):
     """A frame name is not in the robot model; the message lists the valid frames."""
 
     def __init__(self, frame: str, valid: list[str] | tuple[str, ...], why: str | None = None):
-        self.frame = frame
+        self.frame, self.why = frame, why
         self.valid = tuple(valid)
         reason = f" ({why})" if why else ""
         super().__init__(f"frame {frame!r} not found{reason}; valid frames: {', '.join(self.valid)}")

@@ -456,9 +456,12 @@ def camera_frames(root: ET.Element, defaults: Defaults | None = None, comp: Comp
     convention (+Z along the optical axis, X right, Y down; MuJoCo's cameras look along -Z with Y up),
     in place, so that the kinematics (pinocchio reads bodies and sites, not cameras) have the camera's
     frame. A camera whose name a body or a site already has gets none: that frame is the camera's, as
-    the simulator's :meth:`~qpservo.sim.scene.Scene.camera_pose` takes it. Run after
-    :func:`explicit_poses`. Returns ``{name: why}`` of the cameras that are no frame: those whose
-    ``mode`` is not ``fixed`` (they turn to track a target: not rigid in their body)."""
+    the simulator's :meth:`~qpservo.sim.scene.Scene.camera_pose` takes it, so it must be the camera's
+    frame in the vision convention (the camera inside that body, or beside that site in one body,
+    turned by pi about X, as the shipped models pose it: ``quat="0 1 0 0"``), else
+    :class:`~qpservo.errors.ModelError`: the kinematics would use one frame and MuJoCo render from
+    another. Run after :func:`explicit_poses`. Returns ``{name: why}`` of the cameras that are no
+    frame: those whose ``mode`` is not ``fixed`` (they turn to track a target: not rigid in their body)."""
     defaults = Defaults(root) if defaults is None else defaults
     comp = compiler(root, where) if comp is None else comp
     resolver = _PoseResolver(defaults, comp, where)
@@ -472,6 +475,8 @@ def camera_frames(root: ET.Element, defaults: Defaults | None = None, comp: Comp
             elif child.tag == "camera":
                 name = child.get("name")
                 mode = defaults.get(child, "mode", active) or "fixed"
+                if name in taken:
+                    _check_named_frame(parent, child, name, resolver, active, where)
                 if not name or name in taken:
                     continue
                 if mode != "fixed":
@@ -486,6 +491,29 @@ def camera_frames(root: ET.Element, defaults: Defaults | None = None, comp: Comp
     for worldbody in root.findall("worldbody"):
         walk(worldbody, "main")
     return skipped
+
+
+def _check_named_frame(body: ET.Element, camera: ET.Element, name: str, resolver, active: str, where) -> None:
+    """:class:`ModelError` unless the body or site ``name`` is the frame of ``camera`` (a child of
+    ``body``) in the vision convention, to 1e-9: the body itself, or a site of ``body``."""
+    pos, quat = resolver.pose(camera, active)
+    vision = _quat_mul(quat, _MUJOCO_TO_VISION_QUAT)
+    if body.get("name") == name:
+        frame, what = (np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])), f"the body {name!r} it is in"
+    else:
+        site = next((s for s in body.findall("site") if s.get("name") == name), None)
+        if site is None:
+            raise ModelError(f"camera {name!r} in {where} is named like a body or site in another body: the "
+                             "kinematics would use that frame and MuJoCo render from the camera; rename one")
+        frame, what = resolver.pose(site, active), f"the site {name!r} beside it"
+    offset = float(np.linalg.norm(pos - frame[0]))
+    angle = 2.0 * math.degrees(math.acos(min(1.0, abs(float(np.dot(vision, frame[1]))))))
+    if offset > 1e-9 or angle > 1e-7:
+        raise ModelError(
+            f"camera {name!r} in {where} is not the frame of {what}: they differ by {offset:.3g} m and "
+            f"{angle:.3g} deg, so the kinematics (that frame) and MuJoCo's images (the camera) would disagree. "
+            "Pose the camera as that frame turned by pi about X (MuJoCo cameras look along -Z with Y up; "
+            'e.g. quat="0 1 0 0" at its origin), or rename one of them')
 
 
 def joint_limits(root: ET.Element, defaults: Defaults | None = None, comp: Compiler | None = None,

@@ -317,7 +317,7 @@ class Robot:
         q_home,
         v_max,
         camera_frame: str | None = "camera",
-        end_effector_frame: str = "flange",
+        end_effector_frame: str | None = None,
         path: Path | None = None,
         q_min=None,
         q_max=None,
@@ -349,10 +349,13 @@ class Robot:
                     frames.setdefault(f.name, i)
         self._frames = dict(sorted(frames.items(), key=lambda item: item[1]))
         self.frame_names = tuple(self._frames)
+        if end_effector_frame is None:  # the shipped robots' flange, else the camera, else the last frame
+            end_effector_frame = next(f for f in ("flange", camera_frame, self.frame_names[-1])
+                                      if f is not None and f in self._frames)
         self._end_effector_frame = end_effector_frame
-        self._ee_id = self.frame_id(end_effector_frame)
+        self._ee_id = self._argument_frame("end_effector_frame", end_effector_frame)
         self._camera_frame = camera_frame
-        self._camera_id = None if camera_frame is None else self.frame_id(camera_frame)
+        self._camera_id = None if camera_frame is None else self._argument_frame("camera_frame", camera_frame)
         # parent joint 0 is pinocchio's universe: no joint moves the frame, its Jacobian is zero
         self._camera_fixed = self._camera_id is not None and model.frames[self._camera_id].parentJoint == 0
         self._eMc = None
@@ -376,7 +379,7 @@ class Robot:
         cls,
         path: str | Path,
         camera_frame: str | None = "camera",
-        end_effector_frame: str = "flange",
+        end_effector_frame: str | None = None,
     ) -> Robot:
         """Load a robot (or a scene containing one) from an MJCF file.
 
@@ -392,7 +395,8 @@ class Robot:
             camera_frame: body or site of the camera in the vision convention, or a MuJoCo
                 ``<camera>`` (fixed in its body), whose frame is turned into that convention (None:
                 no camera).
-            end_effector_frame: body or site of the end-effector ``e``.
+            end_effector_frame: body or site of the end-effector ``e`` (``None``: ``"flange"`` where
+                the model has one, as the shipped robots, else the camera frame, else the last frame).
 
         Raises:
             ModelError: missing or invalid file (message names it), inconsistent model, a
@@ -434,9 +438,16 @@ class Robot:
             why = info.not_frames.get(exc.frame)
             if why is None:
                 raise
-            raise InvalidFrameError(exc.frame, exc.valid, why) from None
+            raise InvalidFrameError(exc.frame, exc.valid, f"{exc.why}: {why}" if exc.why else why) from None
 
     # -- checks ---------------------------------------------------------------------------------
+
+    def _argument_frame(self, argument: str, frame: str) -> int:
+        """:meth:`frame_id` of the frame an argument names (the error names the argument)."""
+        try:
+            return self.frame_id(frame)
+        except InvalidFrameError as exc:
+            raise InvalidFrameError(frame, exc.valid, f"given as {argument}") from None
 
     def frame_id(self, frame: str) -> int:
         """pinocchio frame index of a body or site name; :class:`InvalidFrameError` if unknown."""

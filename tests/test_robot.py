@@ -528,9 +528,74 @@ def test_a_mujoco_camera_is_a_camera_frame_in_the_vision_convention(tmp_path):
 def test_a_camera_that_tracks_a_target_or_rides_a_free_body_is_no_frame_and_the_error_says_why(tmp_path):
     file = tmp_path / "cameras.xml"
     file.write_text(CAMERAS)
-    with pytest.raises(InvalidFrameError, match=r"'follower' not found \(the camera's mode is 'targetbody'"):
+    with pytest.raises(InvalidFrameError, match=r"'follower' not found \(given as camera_frame: the camera's mode is 'targetbody'"):
         Robot.from_mjcf(file, camera_frame="follower")
-    with pytest.raises(InvalidFrameError, match=r"'on_box' not found \(the camera is on the free-floating body box"):
+    with pytest.raises(InvalidFrameError, match=r"'on_box' not found \(given as camera_frame: the camera is on the free-floating body box"):
         Robot.from_mjcf(file, camera_frame="on_box")
     frames = Robot.from_mjcf(file, camera_frame="wrist").frame_names
     assert "follower" not in frames and "on_box" not in frames and "box" not in frames
+
+
+NAMED_ALIKE = """
+<mujoco>
+  <compiler angle="radian"/>
+  <worldbody>
+    <body name="l1" pos="0 0 0.1">
+      <joint name="j1" axis="0 0 1" range="-2 2"/>
+      <geom type="sphere" size="0.05" mass="1"/>
+      <body name="cam" pos="0.2 0 0.1" euler="0.3 0.2 0.1">{camera}</body>
+      {site}
+    </body>
+  </worldbody>
+  <actuator><velocity joint="j1" kv="5" ctrlrange="-1 1"/></actuator>
+</mujoco>"""
+
+
+@pytest.mark.parametrize("camera, site, error", [
+    ('<camera name="cam" quat="0 1 0 0"/>', "", None),  # the shipped models' pattern: the body is the camera's frame
+    ('<camera name="cam"/>', "", r"not the frame of the body 'cam' it is in: they differ by 0 m and 180 deg"),
+    ('<camera name="cam" quat="0 1 0 0" pos="0 0.01 0"/>', "", r"differ by 0.01 m"),
+    ('<camera name="eye" pos="0.01 0 0" xyaxes="0 1 0 -1 0 0"/><site name="eye" pos="0.01 0 0" xyaxes="0 1 0 1 0 0"/>',
+     "", None),  # a site beside the camera, its vision frame
+    ('<camera name="eye" xyaxes="0 1 0 -1 0 0"/>', '<site name="eye"/>', r"named like a body or site in another body"),
+])
+def test_a_camera_named_like_a_body_or_site_must_be_its_frame(tmp_path, camera, site, error):
+    """A body (or site) and a <camera> of one name: the kinematics take the body's frame, MuJoCo renders
+    from the camera. A camera posed otherwise than that frame turned by pi about X was taken silently
+    (a 90 deg turn between the model's pixels and the rendered ones); it is refused, saying by how much."""
+    file = tmp_path / "alike.xml"
+    file.write_text(NAMED_ALIKE.format(camera=camera, site=site))
+    name = "eye" if "eye" in camera else "cam"
+    if error is not None:
+        with pytest.raises(ModelError, match=error):
+            Robot.from_mjcf(file, camera_frame=name)
+        return
+    from qpservo.sim.scene import Scene
+
+    robot, scene = Robot.from_mjcf(file, camera_frame=name), Scene(file)
+    m, d = scene.model, scene.data
+    for q in ([0.0], [0.7]):
+        d.qpos[:] = q
+        scene.forward()
+        i = m.camera(name).id
+        rendered = np.eye(4)
+        rendered[:3, :3], rendered[:3, 3] = d.cam_xmat[i].reshape(3, 3) @ np.diag([1.0, -1.0, -1.0]), d.cam_xpos[i]
+        np.testing.assert_allclose(robot.fMc(np.array(q)), rendered, atol=1e-12)
+    scene.close()
+
+
+def test_the_end_effector_is_the_flange_else_the_camera_and_a_missing_frame_names_its_argument(tmp_path):
+    """A robot of one's own without a 'flange' loaded with its camera only: e is the camera frame (it
+    raised "frame 'flange' not found", an argument never given). A frame given that is not there
+    names the argument."""
+    file = tmp_path / "alike.xml"
+    file.write_text(NAMED_ALIKE.format(camera='<camera name="cam" quat="0 1 0 0"/>', site=""))
+    robot = Robot.from_mjcf(file, camera_frame="cam")
+    assert robot.end_effector_frame == "cam"
+    np.testing.assert_allclose(robot.cVe, np.eye(6), atol=1e-15)
+    assert Robot.from_mjcf(file, camera_frame=None).end_effector_frame == "cam"  # the last frame
+    assert Robot.from_mjcf(models.path("panda")).end_effector_frame == "flange"
+    with pytest.raises(InvalidFrameError, match=r"frame 'tool' not found \(given as end_effector_frame\)"):
+        Robot.from_mjcf(file, camera_frame="cam", end_effector_frame="tool")
+    with pytest.raises(InvalidFrameError, match=r"frame 'lens' not found \(given as camera_frame\)"):
+        Robot.from_mjcf(file, camera_frame="lens")
