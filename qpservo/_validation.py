@@ -206,7 +206,9 @@ def positive_depth(name: str, Z) -> np.ndarray:
     """Check that every depth is finite and strictly positive [m]."""
     Z = as_finite(name, Z)
     if np.any(Z <= 0.0):
-        raise InvalidDepthError(f"{name} must be > 0 (point in front of the camera), got {Z}")
+        raise InvalidDepthError(f"{name} must be > 0 (point in front of the camera), got {Z}: points in the "
+                                "camera frame (cP = cMw wP, not wMc), a camera frame with +Z along the "
+                                "optical axis (a MuJoCo <camera> looks along -Z: name it as camera_frame)")
     return Z
 
 

@@ -42,6 +42,21 @@ class PinholeCamera:
                     f"PinholeCamera.{name} must be finite, got {getattr(self, name)}"
                 )
 
+    @classmethod
+    def from_fovy(cls, fovy: float, width: int = 640, height: int = 480) -> PinholeCamera:
+        """The camera of a vertical field of view ``fovy`` [deg] in (0, 180) and square pixels, its
+        principal point at the image centre, as a MuJoCo ``<camera fovy=...>`` renders a ``width`` x
+        ``height`` image: ``px = py = (height / 2) / tan(fovy / 2)`` (the simulator's
+        :meth:`~qpservo.sim.scene.Scene.camera_intrinsics` reads a model's camera so)."""
+        try:
+            angle = float(fovy)
+        except (TypeError, ValueError):
+            angle = float("nan")
+        if not 0.0 < angle < 180.0:  # NaN fails too
+            raise InvalidValueError(f"fovy must be in (0, 180) deg, got {fovy!r}")
+        f = 0.5 * height / np.tan(0.5 * np.radians(angle))
+        return cls(width=width, height=height, px=f, py=f, u0=0.5 * width, v0=0.5 * height)
+
     @property
     def K(self) -> np.ndarray:
         """Intrinsic matrix (3, 3)."""

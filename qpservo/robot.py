@@ -297,8 +297,8 @@ class Robot:
         q_min, q_max: joint position limits (nq,) [rad] (MJCF ``range`` as MuJoCo reads it:
             ``jnt_range`` where ``limited``, by its ``limited``/``autolimits`` rules; ``-inf``/``inf``
             for an unlimited joint).
-        v_max: joint velocity limits (nq,) [rad/s] (``ctrlrange`` of the MJCF ``<velocity>``
-            actuators; ``inf`` for a joint without one).
+        v_max: joint velocity limits (nq,) [rad/s] (``min(-lo, hi)`` of the ``ctrlrange`` of the MJCF
+            ``<velocity>`` actuators, the speed allowed both ways; ``inf`` for a joint without one).
         q_home: home configuration (nq,) [rad] (MJCF ``<key name="home">``; zeros without one).
         frame_names: bodies and sites usable as frames, tuple of str.
         camera_frame, end_effector_frame: names of the camera ``c`` and end-effector ``e`` frames

@@ -452,3 +452,55 @@ def test_a_strict_step_keeps_its_own_bounds_after_later_steps(robot):
     np.testing.assert_allclose(lower, limit.gain * (robot.q_min - robot.q_home) / law.dt)
     assert first.problem.A.shape[0] > 0  # the second level's task rows
     assert first.level1_problem.A.shape[0] == 0
+
+
+# -- a new user's own robot and first mistakes (what a first-hour review tried) ----------------------------
+
+def test_first_mistakes_name_the_fix(robot, tmp_path):
+    """A feature passed for a task, a limit class for a limit, the robot for the classic law's matrices,
+    a point behind the camera: each error says what to do (they were an AttributeError, "got type", "cVe
+    must be an array ... got Robot" and "Z must be > 0")."""
+    law = qs.QPLaw(limits=[qs.JointVelocityLimit(robot)])
+    feature = qs.ImagePoint.from_points(GOAL)
+    with pytest.raises(InvalidValueError, match=r"got a feature \(ImagePoint\): put it in a task, task = qs.VisualTask\(\)"):
+        law.step(feature, robot, robot.q_home)
+    with pytest.raises(InvalidValueError, match=r"got the class JointPositionLimit: make one, e.g. JointPositionLimit\(robot\)"):
+        qs.QPLaw(limits=[qs.JointPositionLimit])
+    with pytest.raises(InvalidValueError, match=r"got the class PostureObjective: make one"):
+        qs.QPLaw(objectives=[qs.PostureObjective])
+    with pytest.raises(InvalidValueError, match=r"pass robot.cVe, robot.eJe\(q\)"):
+        qs.ClassicLaw().joint_velocity(task_of(GOAL + [0.01, 0, 0]), robot, robot.eJe(robot.q_home))
+    with pytest.raises(qs.errors.InvalidDepthError, match=r"cP = cMw wP, not wMc.*\+Z along the optical axis"):
+        qs.ImagePoint.from_points(GOAL * [1, 1, -1])
+
+
+def test_one_velocity_limit_for_every_joint(robot):
+    limit = qs.JointVelocityLimit(robot, v_max=0.5)
+    np.testing.assert_array_equal(limit.v_max, np.full(robot.nq, 0.5))
+    step = qs.QPLaw(gain=50.0, limits=[limit]).step(task_of(GOAL + [0.05, 0.02, 0]), robot, robot.q_home)
+    assert np.abs(step.q_dot).max() == pytest.approx(0.5)
+
+
+def test_a_slide_joint_out_of_range_is_said_in_metres(tmp_path):
+    file = tmp_path / "slide.xml"
+    file.write_text("""<mujoco><compiler angle="radian"/><worldbody><body name="carriage">
+      <joint name="rail" type="slide" axis="1 0 0" range="-0.5 0.5"/><geom type="box" size="0.05 0.05 0.05" mass="1"/>
+      <body name="flange" pos="0 0 0.1"><site name="camera" quat="0 1 0 0"/></body></body></worldbody>
+      <actuator><velocity joint="rail" kv="5" ctrlrange="-1 1"/></actuator></mujoco>""")
+    robot = qs.Robot.from_mjcf(file, camera_frame="camera")
+    with pytest.raises(InvalidValueError, match=r"'rail' \(index 0\) is 1.2, outside .* \(rad, or m for a slide joint\)"):
+        StepContext(robot, np.array([1.2]))
+
+
+@pytest.mark.parametrize("argv", [["demo", "--mode", "geometric", "--steps", "2", "--no-video"],
+                                  ["bench", "step", "--quick"]])
+def test_an_output_folder_that_cannot_be_written_is_said_before_the_run(argv, tmp_path, capsys):
+    from qpservo.cli import main
+
+    blocked = tmp_path / "a_file"
+    blocked.write_text("")
+    with pytest.raises(SystemExit) as info:
+        main([*argv, "--out", str(blocked / "out")])
+    assert info.value.code == 2
+    err = capsys.readouterr()
+    assert f"cannot write the outputs to {blocked / 'out'}" in err.err and "scenario" not in err.out

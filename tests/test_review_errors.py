@@ -293,7 +293,7 @@ def test_first_hour_mistakes_get_errors_that_name_them():
     cP = np.array([[-0.1, -0.1, 0.5], [0.1, -0.1, 0.5], [0.1, 0.1, 0.5], [-0.1, 0.1, 0.5]])
     task = qs.VisualTask()
     task.add(qs.ImagePoint.from_points(cP), qs.ImagePoint.from_points(cP * [1.1, 1.1, 1.0]))
-    with pytest.raises(InvalidValueError, match=r"cVe must be an array of numbers.*got Robot"):
+    with pytest.raises(InvalidValueError, match=r"got a Robot: pass robot.cVe, robot.eJe\(q\)"):
         qs.ClassicLaw(gain=1.0).joint_velocity(task, robot, robot.q_home)  # QPLaw.step's arguments
 
 

@@ -5,6 +5,8 @@ import pytest
 
 import qpservo as qs
 from qpservo import spatial
+from qpservo.camera import PinholeCamera
+from qpservo.errors import InvalidValueError
 
 
 def test_twist_transform_matches_conventions_formula():
@@ -162,3 +164,19 @@ def test_inverse_log6_exp6_agree():
         aMb = spatial.pose_from_theta_u(rng.normal(size=3), rng.normal(size=3))
         np.testing.assert_allclose(spatial.inverse(aMb) @ aMb, np.eye(4), atol=1e-12)
         np.testing.assert_allclose(spatial.exp6(spatial.log6(aMb)), aMb, atol=1e-10)
+
+
+def test_a_camera_from_its_vertical_field_of_view_is_the_one_mujoco_renders(tmp_path):
+    """``PinholeCamera.from_fovy`` equals the simulator's reading of a MuJoCo camera of that fovy and
+    resolution (the default camera's 600 px are a 43.6 deg fovy at 480 px only)."""
+    from qpservo.sim.scene import Scene
+
+    file = tmp_path / "cam.xml"
+    file.write_text('<mujoco><worldbody><camera name="c" fovy="60" resolution="800 600"/></worldbody></mujoco>')
+    scene = Scene(file)
+    assert PinholeCamera.from_fovy(60.0, 800, 600) == scene.camera_intrinsics("c")
+    scene.close()
+    assert PinholeCamera.from_fovy(PinholeCamera().fovy) == PinholeCamera()
+    for bad in (0.0, 180.0, float("nan"), -5.0):
+        with pytest.raises(InvalidValueError, match="fovy must be in"):
+            PinholeCamera.from_fovy(bad)

@@ -223,6 +223,22 @@ def report(suite: str, rows: list[dict], seed: int | None = None, trials: int | 
                            "trials": trials, "rows": rows, **extra})
 
 
+def output_folder(path: str | Path) -> Path:
+    """The folder ``path``, made if needed, before a run writes into it: one that cannot be made or
+    written raises :class:`~qpservo.errors.InvalidValueError` saying why (at once, not after the run)."""
+    from ..errors import InvalidValueError
+
+    folder = Path(path)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / ".qpservo_write_check"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise InvalidValueError(f"cannot write the outputs to {folder}: {exc.strerror or exc} (--out)") from None
+    return folder
+
+
 def write_json(data: dict, path: str | Path) -> Path:
     """Write ``data`` as JSON with non-finite floats as ``null`` (``allow_nan=False`` checks it)."""
     path = Path(path)
@@ -248,7 +264,9 @@ def output_path(args, suite: str) -> Path:
     """The JSON path of ``args.out``: a ``.json`` file, or a folder to write ``<suite>.json`` in
     (default ``benchmarks/results/<suite>.json``)."""
     out = Path(getattr(args, "out", None) or f"benchmarks/results/{suite}.json")
-    return out if out.suffix == ".json" else out / f"{suite}.json"
+    out = out if out.suffix == ".json" else out / f"{suite}.json"
+    output_folder(out.parent)
+    return out
 
 
 def write_outputs(data: dict, out: Path, markdown: str, plot=None, extra: str = "") -> int:

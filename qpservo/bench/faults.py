@@ -233,8 +233,9 @@ def run(trials: int, seed: int = 0, quick: bool = False, workers=None, scheduler
 
 def main(args: argparse.Namespace) -> int:
     """Run the suite; write ``faults.json``, ``.md`` and ``.png`` (``args.out``); print the table."""
+    out = output_path(args, "faults")  # checked before the run
     quick = bool(getattr(args, "quick", False))
     trials = int_option(args, "trials", 1 if quick else 5)
     data = run(trials, int_option(args, "seed", 0, minimum=0), quick, getattr(args, "workers", None),
                getattr(args, "scheduler", None), progress=bool(getattr(args, "progress", True)))
-    return write_outputs(data, output_path(args, "faults"), table(data), plot)
+    return write_outputs(data, out, table(data), plot)

@@ -302,8 +302,9 @@ def run(trials: int, seed: int = 0, quick: bool = False, workers=None, scheduler
 
 def main(args: argparse.Namespace) -> int:
     """Run the suite; write ``montecarlo.json``, ``.md`` and ``.png`` (``args.out``); print the table."""
+    out = output_path(args, "montecarlo")  # checked before the run
     quick = bool(getattr(args, "quick", False))
     trials = int_option(args, "trials", QUICK_TRIALS if quick else DEFAULT_TRIALS)
     data = run(trials, int_option(args, "seed", 0, minimum=0), quick, getattr(args, "workers", None),
                getattr(args, "scheduler", None), progress=bool(getattr(args, "progress", True)))
-    return write_outputs(data, output_path(args, "montecarlo"), markdown(data), plot)
+    return write_outputs(data, out, markdown(data), plot)

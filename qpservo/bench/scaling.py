@@ -343,9 +343,10 @@ def plot(data: dict, path: Path) -> Path:
 
 def main(args: argparse.Namespace) -> int:
     """Run both sweeps; write ``args.out`` (JSON), ``scaling.md`` and ``scaling.png`` beside it."""
+    out = output_path(args, "scaling")  # checked before the run
     os.environ.setdefault("MUJOCO_GL", "egl")
     quick = bool(getattr(args, "quick", False))
     trials = int_option(args, "trials", QUICK_TRIALS if quick else DEFAULT_TRIALS)
     data = run(trials, quick, progress=bool(getattr(args, "progress", True)),
                seed=int_option(args, "seed", 0, minimum=0))
-    return write_outputs(data, output_path(args, "scaling"), markdown(data), plot)
+    return write_outputs(data, out, markdown(data), plot)

@@ -596,6 +596,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Run the suite; write ``args.out`` (JSON), ``solvers.md`` and ``solvers.png`` beside it."""
+    out = output_path(args, "solvers")  # checked before the run
     from .common import int_option
 
     quick = bool(getattr(args, "quick", False))
@@ -604,5 +605,5 @@ def main(args: argparse.Namespace) -> int:
     export_every = int_option(args, "export_every", 1)
     data = run(trials, quick, progress=bool(getattr(args, "progress", True)), seed=seed,
                export_dir=getattr(args, "export", None), export_every=export_every)
-    return write_outputs(data, output_path(args, "solvers"), markdown(data), plot,
+    return write_outputs(data, out, markdown(data), plot,
                          f"; {data['exported']} problems in {args.export}" if data["exported"] else "")

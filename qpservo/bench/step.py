@@ -640,6 +640,7 @@ def main(args: argparse.Namespace) -> int:
     most 50 calls per row, shorter loops); ``args.repeats``: timed calls per row (default 2000);
     ``args.seed``: the replays' random order. ``args.trials`` is refused (the suite has no trials: its
     count is ``--repeats``; the JSON's ``trials`` is ``null``)."""
+    out = output_path(args, "step")  # checked before the run
     from ..errors import InvalidValueError
     from .common import int_option
 
@@ -652,4 +653,4 @@ def main(args: argparse.Namespace) -> int:
         repeats = min(repeats, 50)
     data = run(repeats, quick, progress=bool(getattr(args, "progress", True)),
                seed=int_option(args, "seed", 0, minimum=0))
-    return write_outputs(data, output_path(args, "step"), markdown(data))
+    return write_outputs(data, out, markdown(data))

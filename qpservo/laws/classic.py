@@ -104,6 +104,9 @@ class ClassicLaw:
         """
         if not (_is_kernel_matrix(cVe, 6, 6) and _is_kernel_matrix(eJe, 6)
                 and linalg.first_nonfinite(cVe, eJe) == 0):  # as_finite words the error
+            if hasattr(cVe, "eJe") and hasattr(cVe, "cVe"):  # the robot passed for its matrices
+                raise InvalidValueError(f"joint_velocity takes the arrays cVe (6, 6) and eJe (6, n), got a "
+                                        f"{type(cVe).__name__}: pass robot.cVe, robot.eJe(q)")
             cVe = linalg.kernel_array(as_finite("cVe", cVe, shape=(6, 6)))
             eJe = linalg.kernel_array(as_finite("eJe", eJe, shape=(6, None)))
         e = task.error()

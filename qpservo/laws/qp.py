@@ -30,6 +30,7 @@ import numpy as np
 
 from .._validation import as_pose, flag, positive_number
 from ..errors import InvalidValueError, ModelError, UnknownOptionError
+from ..features.base import Feature
 from ..qp.assembly import QPAssembly, intersect_boxes
 from ..qp.context import StepContext, feedforward_term
 from ..qp.fallback import clip_to_box, keep_hard_rows, safe_command, used_slack
@@ -218,7 +219,7 @@ class QPLaw:
         value = tuple(value)
         for limit in value:
             if not isinstance(limit, Limit):
-                raise InvalidValueError(f"limits must be qpservo Limit objects, got {type(limit).__name__}")
+                raise InvalidValueError(_not_a_term("limits", "Limit", limit))
         self._limits = value
         self._assemblies = None
 
@@ -235,8 +236,7 @@ class QPLaw:
         value = tuple(value)
         for objective in value:
             if not isinstance(objective, Objective):
-                raise InvalidValueError(
-                    f"objectives must be qpservo Objective objects, got {type(objective).__name__}")
+                raise InvalidValueError(_not_a_term("objectives", "Objective", objective))
         self._objectives = value
         self._assemblies = None
 
@@ -431,8 +431,10 @@ class QPLaw:
             ModelError: at the first step with a robot, a camera frame that no joint moves used
                 eye-in-hand (pass ``eye_to_hand_fMc`` for a fixed camera).
         """
-        if task is None:
-            raise InvalidValueError("step needs a VisualTask (the features and their desired values), got None")
+        if task is None or isinstance(task, Feature):
+            got = "None" if task is None else (f"a feature ({type(task).__name__}): put it in a task, task = "
+                                               "qs.VisualTask(); task.add(feature, desired)")
+            raise InvalidValueError(f"step needs a VisualTask (the features and their desired values), got {got}")
         if measurement_age is not None:
             measurement_age = positive_number("measurement_age [s]", measurement_age, allow_zero=True)
         if not self.tracks_predictions:
@@ -632,6 +634,16 @@ class QPLaw:
             mu = STRICT_TIE_BREAK * curvature if curvature > 0 else 1.0
         H2.flat[:: n + 1] += mu
         return self._level2.problem(problem, x1, V, H2, c2)
+
+
+def _not_a_term(what: str, kind: str, value) -> str:
+    """The message for a ``what`` entry that is not a ``kind`` object (a class passed for an instance:
+    make one)."""
+    if isinstance(value, type):
+        return (f"{what} must be qpservo {kind} objects, got the class {value.__name__}: make one, "
+                f"e.g. {value.__name__}(robot)" if kind == "Limit" else
+                f"{what} must be qpservo {kind} objects, got the class {value.__name__}: make one, {value.__name__}(...)")
+    return f"{what} must be qpservo {kind} objects, got {type(value).__name__}"
 
 
 #: With ``damping = 0`` (strict priorities), the weight on every joint velocity at level 2 relative to

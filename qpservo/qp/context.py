@@ -113,7 +113,8 @@ def check_joint_range(robot, q: np.ndarray) -> bool:
     more = f"; {bad.size - 1} more joint(s) out of range" if bad.size > 1 else ""
     raise InvalidValueError(
         f"q of joint {name} is {q[j]:.6g}, outside its range [{lo_j:.6g}, {hi_j:.6g}] by more than "
-        f"{Q_RANGE_TOLERANCE} rad: radians expected (degrees? np.radians converts them){more}")
+        f"{Q_RANGE_TOLERANCE} (rad, or m for a slide joint): radians expected (degrees? np.radians converts "
+        f"them), metres for a slide joint, in the robot's joint order{more}")
 
 
 class TrackedPoints(NamedTuple):

@@ -4,12 +4,13 @@ measurements) headless, print the metrics of both laws, write plots, a video and
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from tqdm import tqdm
 
 from .._validation import positive_int
-from ..bench.common import write_json
+from ..bench.common import output_folder, write_json
+from ..errors import UnknownOptionError
+from ..qp.solvers import valid_solver_names
 from .metrics import format_table
 from .plots import KIND_NOTES, plot_runs
 from .scenarios import LAWS, SCENARIOS, run_runs, scenario
@@ -44,8 +45,9 @@ def main(args: argparse.Namespace | None = None) -> int:
     sc = scenario(opts["scenario"])
     laws = list(BOTH) if opts["law"] == "both" else [opts["law"]]
     steps = sc.steps if opts["steps"] is None else opts["steps"]
-    out = Path(opts["out"])
-    out.mkdir(parents=True, exist_ok=True)
+    if opts["solver"] not in valid_solver_names():  # before the run's banner
+        raise UnknownOptionError("QP solver", opts["solver"], valid_solver_names())
+    out = output_folder(opts["out"])
     print(f"scenario {sc.name}: {sc.description}")
     print(f"mode {opts['mode']}, laws {', '.join(laws)}, solver {opts['solver']}, {steps} steps at "
           f"{sc.control_rate:g} Hz")

@@ -14,7 +14,8 @@ class JointVelocityLimit(BoxLimit):
 
     Args:
         robot: robot with ``v_max`` (n,) [rad/s] (or pass ``v_max``).
-        v_max: override (n,) [rad/s], > 0; ``inf`` for a joint without limit (as ``Robot.v_max``).
+        v_max: override (n,) [rad/s], > 0; ``inf`` for a joint without limit (as ``Robot.v_max``);
+            with a robot, a number is every joint's limit.
         soft, slack_weight: see :class:`~qpservo.qp.limits.base.Limit`.
 
     ``v_max`` may be reassigned between steps (checked again).
@@ -28,6 +29,8 @@ class JointVelocityLimit(BoxLimit):
             if robot is None:
                 raise InvalidValueError("JointVelocityLimit needs a robot or v_max (n,) [rad/s]")
             v_max = robot.v_max
+        elif robot is not None and np.ndim(v_max) == 0:  # one limit for every joint of the robot
+            v_max = np.full(robot.nq, v_max, dtype=float)
         self.v_max = v_max
 
     @property
