@@ -110,7 +110,7 @@ def test_a_trial_ending_with_an_infinite_error_counts_in_the_median():
     assert empty["final_error_px_median"] is None and empty["final_error_px_infinite"] == 0
 
 
-def test_an_unreachable_scheduler_is_an_error_that_names_it(capsys):
+def test_an_unreachable_scheduler_is_an_error_that_names_it(capsys, tmp_path):
     """--scheduler at an address where no scheduler listens: a one-line error naming the address, after
     dask's connect timeout (1 s here), not a traceback."""
     pytest.importorskip("distributed")
@@ -124,7 +124,7 @@ def test_an_unreachable_scheduler_is_an_error_that_names_it(capsys):
             run_trials([(None, 0), (None, 1)], fn=max, scheduler="tcp://127.0.0.1:1", progress=False)
         with pytest.raises(SystemExit) as exc:
             main(["bench", "montecarlo", "--quick", "--trials", "1", "--scheduler", "tcp://127.0.0.1:1", "--out",
-                  "/dev/null/x.json"])
+                  str(tmp_path / "x.json")])
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert "qpservo: error: cannot reach the Dask scheduler at 'tcp://127.0.0.1:1'" in err
