@@ -63,10 +63,10 @@ def test_q_slightly_past_a_limit_is_accepted_and_reported(robot):
     assert 0.3 < Q_RANGE_TOLERANCE
     step = qs.QPLaw(limits=three_limits(robot)[:2]).step(task_of(GOAL + [0.02, 0, 0]), robot, q)
     assert step.status == "relaxed" and step.hard_status == "infeasible"
-    assert step.violated_at_start == pytest.approx({"JointPositionLimit[joint 3 upper]": 0.3})
+    assert step.violated_at_start == pytest.approx({"JointPositionLimit[joint 3 'panda_joint4' upper]": 0.3})
     message = step.message
     assert message.startswith("relaxed: the hard problem was infeasible")
-    assert "JointPositionLimit[joint 3 upper] gave way by" in message and "rad/s" in message
+    assert "JointPositionLimit[joint 3 'panda_joint4' upper] gave way by" in message and "rad/s" in message
     assert "q outside its range?" in message
 
 

@@ -523,4 +523,8 @@ class BoxLimit(Limit):
         return Constraint(np.eye(context.nv), np.array(upper, dtype=float), np.array(lower, dtype=float))
 
     def row_label(self, row: int, context=None, side: str = "upper") -> str:
-        return f"{self.name}[joint {row} {side}]"
+        """``Name[joint <index> '<joint name>' <side>]`` (the name where the context's robot has
+        ``joint_names``; indices count from 0)."""
+        names = getattr(getattr(context, "robot", None), "joint_names", None)
+        named = f" {names[row]!r}" if names is not None and row < len(names) else ""
+        return f"{self.name}[joint {row}{named} {side}]"
