@@ -504,3 +504,29 @@ def test_an_output_folder_that_cannot_be_written_is_said_before_the_run(argv, tm
     assert info.value.code == 2
     err = capsys.readouterr()
     assert f"cannot write the outputs to {blocked / 'out'}" in err.err and "scenario" not in err.out
+
+
+class _Gantry:
+    """A camera on an x-y-z gantry (joint velocities = the camera's velocity), joint 0 limited."""
+
+    nq = 3
+    v_max = np.full(3, 1.0)
+    q_min, q_max = np.array([-0.1, -9.0, -9.0]), np.array([0.1, 9.0, 9.0])
+    joint_names = ("x", "y", "z")
+
+    def camera_jacobian(self, q):
+        return np.vstack([np.eye(3), np.zeros((3, 3))])
+
+
+def test_a_task_pushed_back_by_a_limit_is_said_to_move_against_its_rate():
+    """Joint 0 started past its upper limit while the task asks to move it further: the damper drives it
+    back, against the task. The message said "it gets -100% of its unconstrained rate"."""
+    robot = _Gantry()
+    P = np.array([[-0.1, -0.1, 1.0], [0.1, -0.1, 1.0], [0.1, 0.1, 1.0], [-0.1, 0.1, 1.0]])
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint.from_points(P), qs.ImagePoint.from_points(P - [0.05, 0.0, 0.0]))  # wants +x
+    law = qs.QPLaw(gain=1.0, dt=0.02, limits=[qs.JointPositionLimit(robot), qs.JointVelocityLimit(robot)])
+    step = law.step(task, robot, np.array([0.11, 0.0, 0.0]))
+    assert step.status == "optimal" and step.q_dot[0] < 0 and step.blocked.progress < 0
+    assert "the task is blocked: it moves against its unconstrained rate (" in step.message
+    assert "JointPositionLimit[joint 0 'x' upper]" in step.message

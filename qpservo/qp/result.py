@@ -490,6 +490,7 @@ def explain(step: QPStep) -> str:
     if step.status != "safe_stop":
         blocking = step.blocked
         if blocking:
-            parts.append(f"the task is blocked: it gets {blocking.progress:.0%} of its unconstrained rate, held "
-                         f"by {_listed(list(blocking.labels))}")
+            gets = (f"it gets {blocking.progress:.0%} of its unconstrained rate" if blocking.progress >= 0 else
+                    f"it moves against its unconstrained rate ({blocking.progress:.0%} of it)")
+            parts.append(f"the task is blocked: {gets}, held by {_listed(list(blocking.labels))}")
     return "; ".join(parts)
