@@ -530,3 +530,46 @@ def test_a_task_pushed_back_by_a_limit_is_said_to_move_against_its_rate():
     assert step.status == "optimal" and step.q_dot[0] < 0 and step.blocked.progress < 0
     assert "the task is blocked: it moves against its unconstrained rate (" in step.message
     assert "JointPositionLimit[joint 0 'x' upper]" in step.message
+
+
+class _ReturnedRows(qs.Limit):
+    """A user limit returning ``rows`` (whatever it is) from compute_qp_inequalities."""
+
+    def __init__(self, rows):
+        super().__init__()
+        self.rows = rows
+
+    def compute_qp_inequalities(self, context, dt):
+        return self.rows
+
+
+class _ReturnedCost(qs.Objective):
+    def __init__(self, H):
+        super().__init__()
+        self.H = H
+
+    def compute_qp_objective(self, context, dt):
+        return qs.ObjectiveTerms(self.H, np.zeros(context.nv))
+
+
+@pytest.mark.parametrize("term, error, match", [
+    (_ReturnedRows({"G": np.ones((1, 7)), "h": np.ones(1)}), InvalidShapeError, r"must return Constraint\(G \(m, 7\)"),
+    (_ReturnedRows(qs.Constraint(np.ones((1, 7)) * 1j, np.ones(1))), InvalidValueError, r"returned a complex G"),
+    (_ReturnedRows(qs.Constraint(np.ones((1, 7)), np.array(["a"]))), InvalidValueError, r"returned a h that is not an array"),
+    (_ReturnedRows(qs.Constraint(np.ones((1, 7)), np.array([-np.inf]))), InvalidValueError, r"no command can meet"),
+    (_ReturnedRows(qs.Constraint(np.ones((1, 7)), np.array([np.inf]), np.array([np.inf]))), InvalidValueError,
+     r"no command can meet \(h = -inf or lower = \+inf\) at rows \[0\]"),
+    (_ReturnedCost(np.diag([1.0, 1.0, -0.03, 1.0, 1.0, 1.0, 1.0])), InvalidValueError,
+     r"H that is not positive semidefinite \(smallest eigenvalue -0.03\)"),
+])
+def test_a_user_term_that_returns_what_no_qp_takes_is_named(robot, term, error, match):
+    """A dict (its keys were taken as G and h), a complex G (its imaginary part dropped with a warning),
+    text (numpy's bare ValueError), rows that no command meets (every solver then failed, each saying
+    something else) and an indefinite H (DAQP, OSQP, PIQP and ProxQP answered 'optimal' at the velocity
+    box): each is refused, naming the method."""
+    kind = "limits" if isinstance(term, qs.Limit) else "objectives"
+    law = qs.QPLaw(limits=[qs.JointVelocityLimit(robot)] + ([term] if kind == "limits" else []),
+                   objectives=[term] if kind == "objectives" else [])
+    with pytest.raises(error, match=match) as info:
+        law.step(task_of(GOAL + [0.02, 0, 0]), robot, robot.q_home)
+    assert type(term).__name__ in str(info.value)

@@ -309,3 +309,57 @@ def test_an_uncertainty_stated_on_the_occlusion_limit_is_monitored(fov_uncertain
         widening.append(step.prediction.widening)
         q = q + 0.02 * step.q_dot
     assert max(widening) > 2.0
+
+
+class _CameraHeight(qs.Barrier):
+    """The camera frame's height above the base z >= z_min [m] (a user's barrier)."""
+
+    unit = "m"
+
+    def __init__(self, z_min, frame="camera", **kwargs):
+        super().__init__(**kwargs)
+        self.z_min, self.frame = z_min, frame
+
+    def barrier(self, context):
+        return (np.array([context.frame_pose(self.frame)[2, 3]]),
+                context.frame_jacobian(self.frame, "local_world_aligned")[2:3])
+
+    def interval(self, context):
+        return np.array([self.z_min]), np.array([np.inf])
+
+
+def test_strict_priorities_report_the_limits_that_hold_level_one():
+    """With strict priorities the command is level 2's, whose problem fixes the task rows: a row that
+    they imply has infinite sides there. ``active``, ``blocked`` and the message read level 2's problem
+    and never named the field-of-view rows that held the task (weighted: every step). They read the
+    limits' rows of level 1 now, as ``violated_at_start`` did."""
+    robot, task, limits = _strict_state()
+    reports = {}
+    for priorities in ("weighted", "strict"):
+        law = qs.QPLaw(gain=2.0, dt=0.02, limits=limits, priorities=priorities)
+        step = law.step(task, robot, robot.q_home)
+        reports[priorities] = (step.active, bool(step.blocked), step.message)
+    assert any(label.startswith("FieldOfViewLimit[") for label in reports["weighted"][0])
+    assert reports["strict"][0] == reports["weighted"][0] and reports["strict"][1] == reports["weighted"][1]
+    assert "FieldOfViewLimit[" in reports["strict"][2]
+
+
+def test_two_limits_of_one_class_are_told_apart():
+    """Two soft height limits (the camera's, the flange's) and two violated barriers: ``slack_by_limit``
+    kept one entry per class name (the second limit's slack lost), ``violated_at_start`` and the labels
+    one name for both. The second of a name is numbered now."""
+    robot = qs.Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
+    q = robot.q_home
+    P = np.array([[-0.05, -0.05, 0.5], [0.05, -0.05, 0.5], [0.05, 0.05, 0.5], [-0.05, 0.05, 0.5]])
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint.from_points(P), qs.ImagePoint.from_points(P * [1, 1, 0.7]))  # wants to go down
+    z_cam, z_flange = robot.frame_pose(q, "camera")[2, 3], robot.frame_pose(q, "flange")[2, 3]
+    camera = _CameraHeight(z_cam + 0.01, soft=True, slack_weight=1e2)
+    flange = _CameraHeight(z_flange + 0.02, frame="flange", soft=True, slack_weight=1e2)
+    step = qs.QPLaw(gain=1.0, dt=0.02, limits=[qs.JointVelocityLimit(robot), camera, flange]).step(task, robot, q)
+    slacks = step.slack_by_limit
+    assert set(slacks) == {"_CameraHeight", "_CameraHeight#2"}
+    np.testing.assert_allclose(np.concatenate([slacks["_CameraHeight"], slacks["_CameraHeight#2"]]), step.slack, atol=1e-12)
+    assert np.all(step.slack < 0)  # both gave way (soft): each is its own entry
+    assert step.violated_at_start == pytest.approx({"_CameraHeight[0 lower]": 0.01, "_CameraHeight#2[0 lower]": 0.02})
+    assert "_CameraHeight#2[0 lower] by 0.02 m" in step.message and "_CameraHeight[0 lower] by 0.01 m" in step.message

@@ -156,7 +156,7 @@ class QPStep:
         """Labels of the limits active at ``q_dot`` (bounds reached or rows at a side, tolerance 1e-7;
         a soft row with its slack, :attr:`command_x`)."""
         if self._active is None:
-            self._active = active_constraints(self.problem, self.command_x, self.context)
+            self._active = active_constraints(self.level1_problem, self.command_x, self.context)
         return self._active
 
     @property
@@ -170,11 +170,11 @@ class QPStep:
         return self._command[0]
 
     def _command_x(self) -> np.ndarray | None:
-        if self.x is None or self.problem is None:
+        problem = self.level1_problem  # (strict priorities: the limits' rows as level 1 has them)
+        if self.x is None or problem is None:
             return None
         x, n = np.array(self.x), self.q_dot.shape[0]
         x[:n] = self.q_dot
-        problem = self.problem
         for block in problem.rows:
             if block.slack >= 0:
                 rows = slice(block.start, block.stop)
@@ -191,9 +191,10 @@ class QPStep:
         x = self.command_x
         if x is None:
             return out
-        for block in self.problem.rows:
+        names = limit_names(self.level1_problem)
+        for block in self.level1_problem.rows:
             if block.slack >= 0:
-                out[block.limit.name] = x[block.slack : block.slack + block.stop - block.start]
+                out[names[id(block.limit)]] = x[block.slack : block.slack + block.stop - block.start]
         return out
 
     @property
@@ -243,21 +244,41 @@ def active_constraints(problem: QPProblem | None, x, context=None, tol: float = 
         return []
     labels = []
     q_dot = x[: problem.nv]
+    names = limit_names(problem)
 
     def at(value, side):
         return np.flatnonzero(np.isfinite(side) & (np.abs(value - side) <= tol * (1 + np.abs(side))))
 
     for limit, lo, up in problem.box_parts:
-        labels += [limit.row_label(int(j), context, "upper") for j in at(q_dot, up)]
-        labels += [limit.row_label(int(j), context, "lower") for j in at(q_dot, lo)]
+        labels += [row_label(limit, int(j), context, "upper", names) for j in at(q_dot, up)]
+        labels += [row_label(limit, int(j), context, "lower", names) for j in at(q_dot, lo)]
     if problem.G.shape[0]:
         Gx = problem.G @ x
         for block in problem.rows:
             rows = slice(block.start, block.stop)
-            labels += [block.limit.row_label(int(r), context, "upper") for r in at(Gx[rows], problem.h[rows])]
-            labels += [block.limit.row_label(int(r), context, "lower")
+            labels += [row_label(block.limit, int(r), context, "upper", names) for r in at(Gx[rows], problem.h[rows])]
+            labels += [row_label(block.limit, int(r), context, "lower", names)
                        for r in at(Gx[rows], problem.h_lower[rows])]
     return labels
+
+
+def limit_names(problem: QPProblem) -> dict[int, str]:
+    """Each limit's name in the labels of ``problem``, by ``id``: :attr:`Limit.name
+    <qpservo.qp.limits.base.Limit.name>`, numbered from the second limit of a name on
+    (``FieldOfViewLimit``, ``FieldOfViewLimit#2``: two limits of a class are told apart)."""
+    names: dict[int, str] = {}
+    seen: dict[str, int] = {}
+    for limit in [lim for lim, _, _ in problem.box_parts] + [block.limit for block in problem.rows]:
+        if id(limit) not in names:
+            count = seen[limit.name] = seen.get(limit.name, 0) + 1
+            names[id(limit)] = limit.name if count == 1 else f"{limit.name}#{count}"
+    return names
+
+
+def row_label(limit, row: int, context, side: str, names: dict[int, str]) -> str:
+    """``limit.row_label(row, context, side)`` with the limit's name of ``names`` (:func:`limit_names`)."""
+    label, unique = limit.row_label(row, context, side), names.get(id(limit), limit.name)
+    return unique + label[len(limit.name):] if unique != limit.name and label.startswith(limit.name) else label
 
 
 def crossed_rows(problem: QPProblem, q_dot: np.ndarray, context=None, tol: float = START_TOLERANCE,
@@ -267,13 +288,14 @@ def crossed_rows(problem: QPProblem, q_dot: np.ndarray, context=None, tol: float
     ``limits`` given (all when ``None``)."""
     out = []
     n = problem.nv
+    names = limit_names(problem)
     for limit, lo, up in problem.box_parts:
         if limits is not None and limit not in limits:
             continue
         for j in np.flatnonzero(q_dot > up + tol):
-            out.append((limit.row_label(int(j), context, "upper"), limit, float(q_dot[j] - up[j]), True))
+            out.append((row_label(limit, int(j), context, "upper", names), limit, float(q_dot[j] - up[j]), True))
         for j in np.flatnonzero(q_dot < lo - tol):
-            out.append((limit.row_label(int(j), context, "lower"), limit, float(lo[j] - q_dot[j]), True))
+            out.append((row_label(limit, int(j), context, "lower", names), limit, float(lo[j] - q_dot[j]), True))
     if problem.G.shape[0]:
         Gq = problem.G[:, :n] @ q_dot
         for block in problem.rows:
@@ -282,9 +304,11 @@ def crossed_rows(problem: QPProblem, q_dot: np.ndarray, context=None, tol: float
             rows = slice(block.start, block.stop)
             g, up, lo = Gq[rows], problem.h[rows], problem.h_lower[rows]
             for r in np.flatnonzero(g > up + tol):
-                out.append((block.limit.row_label(int(r), context, "upper"), block.limit, float(g[r] - up[r]), False))
+                out.append((row_label(block.limit, int(r), context, "upper", names), block.limit, float(g[r] - up[r]),
+                            False))
             for r in np.flatnonzero(g < lo - tol):
-                out.append((block.limit.row_label(int(r), context, "lower"), block.limit, float(lo[r] - g[r]), False))
+                out.append((row_label(block.limit, int(r), context, "lower", names), block.limit, float(lo[r] - g[r]),
+                            False))
     return out
 
 
@@ -391,12 +415,12 @@ def _listed(items: list[str]) -> str:
 
 def _gave_way(step: QPStep) -> list[str]:
     """``"<label> gave way by <amount> <unit>"`` for the largest slack of each soft limit."""
-    problem, x = step.problem, step.command_x
+    problem, x = step.level1_problem, step.command_x
     if problem is None or x is None:
         return []
     from .fallback import SLACK_TOLERANCE  # noqa: PLC0415
 
-    out = []
+    out, names = [], limit_names(problem)
     for block in problem.rows:
         if block.slack < 0:
             continue
@@ -404,7 +428,7 @@ def _gave_way(step: QPStep) -> list[str]:
         if not w.size or float(np.max(np.abs(w))) <= SLACK_TOLERANCE:
             continue
         r = int(np.argmax(np.abs(w)))
-        label = block.limit.row_label(r, step.context, "upper" if w[r] > 0 else "lower")
+        label = row_label(block.limit, r, step.context, "upper" if w[r] > 0 else "lower", names)
         used = int(np.sum(np.abs(w) > SLACK_TOLERANCE))
         more = f" ({used} rows gave way)" if used > 1 else ""
         out.append(f"{label} gave way by {_amount(abs(w[r]), _row_unit(block.limit))}{more}")
@@ -423,12 +447,13 @@ def _violations(step: QPStep) -> str:
         return ""
     problem = step.level1_problem
     groups: dict = {}
+    names = limit_names(problem)
     for limit in [lim for lim, _, _ in problem.box_parts] + [b.limit for b in problem.rows]:
-        prefix = limit.name + "["
-        items = sorted(((a, lab) for lab, a in violated.items() if lab.startswith(prefix)), reverse=True)
-        if items and limit.name not in groups:
+        name = names[id(limit)]
+        items = sorted(((a, lab) for lab, a in violated.items() if lab.startswith(name + "[")), reverse=True)
+        if items and name not in groups:
             unit = _y_unit(limit)
-            groups[limit.name] = _listed([f"{lab} by {_amount(a, unit)}" for a, lab in items]) + _hint(limit)
+            groups[name] = _listed([f"{lab} by {_amount(a, unit)}" for a, lab in items]) + _hint(limit)
     return "already violated at the start: " + "; ".join(groups.values())
 
 
@@ -439,9 +464,10 @@ def _non_finite_parts(problem: QPProblem | None) -> str:
         return ""
     parts = [] if np.isfinite(problem.H).all() and np.isfinite(problem.c).all() else [
         "the cost H, c (the objectives', the task's error or Jacobian)"]
+    names = limit_names(problem)
     for block in problem.rows:
         if not np.isfinite(problem.G[block.start:block.stop]).all():
-            parts.append(f"the rows of {block.limit.name}")
+            parts.append(f"the rows of {names[id(block.limit)]}")
     return ", ".join(parts)
 
 

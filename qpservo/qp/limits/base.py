@@ -49,6 +49,19 @@ from ...errors import InvalidShapeError, InvalidValueError, NonFiniteError, Term
 from ..revision import Term, unbound
 
 
+def real_returned(where: str, what: str, value) -> np.ndarray:
+    """A user method's returned ``what`` as a float array: numbers of a real dtype, else
+    :class:`~qpservo.errors.InvalidValueError` naming ``where`` (numpy would drop a complex part with
+    a warning, or raise its own ValueError for text)."""
+    if np.iscomplexobj(value):
+        raise InvalidValueError(f"{where} returned a complex {what}: the QP is real (take .real if it is)")
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidValueError(f"{where} returned a {what} that is not an array of numbers "
+                                f"({type(value).__name__}: {exc})") from None
+
+
 def call_kernel(term, name: str, views: dict, args: tuple, args_name: str) -> None:
     """``term.<name>(*views, *args)``: a term's compiled kernel called on its views (``{name: array}``)
     with the arguments its ``args_name(context, dt)`` gave. A kernel whose parameters do not take
@@ -435,12 +448,14 @@ class Limit(Term):
     def _checked(self, rows, n: int) -> Constraint:
         where = f"{type(self).__name__}.compute_qp_inequalities"
         try:
+            if isinstance(rows, dict):  # (unpacking would take its keys)
+                raise TypeError
             G, h, *rest = rows
         except (TypeError, ValueError):
             raise InvalidShapeError(f"{where} must return Constraint(G (m, {n}), h (m,)), got "
                                     f"{type(rows).__name__}") from None
-        G, h = np.asarray(G, dtype=float), np.asarray(h, dtype=float)
-        lower = None if not rest or rest[0] is None else np.asarray(rest[0], dtype=float)
+        G, h = real_returned(where, "G", G), real_returned(where, "h", h)
+        lower = None if not rest or rest[0] is None else real_returned(where, "lower", rest[0])
         if G.ndim != 2 or G.shape[1] != n or h.shape != (G.shape[0],) or (
                 lower is not None and lower.shape != h.shape):
             shapes = (G.shape, h.shape, None if lower is None else lower.shape)
@@ -453,6 +468,11 @@ class Limit(Term):
             raise InvalidValueError(f"{where} returned lower sides above the upper sides h at rows {rows.tolist()} "
                                     f"(row {rows[0]}: lower {lower[rows[0]]:.6g} > h {h[rows[0]]:.6g}): "
                                     "Constraint(G, h, lower) takes the upper side first")
+        never = (h == -np.inf) | (False if lower is None else lower == np.inf)
+        if np.any(never):
+            rows = np.flatnonzero(never)
+            raise InvalidValueError(f"{where} returned rows that no command can meet (h = -inf or lower = +inf) at "
+                                    f"rows {rows.tolist()}: +inf is no upper side, -inf no lower side")
         return Constraint(G, h, lower)
 
     def row_label(self, row: int, context=None, side: str = "upper") -> str:

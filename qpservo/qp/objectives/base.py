@@ -31,7 +31,7 @@ import numpy as np
 from ..._compiled import compiled
 from ..._validation import read_only
 from ...errors import InvalidShapeError, InvalidValueError, NonFiniteError
-from ..limits.base import call_kernel, guard_init, is_user_class
+from ..limits.base import call_kernel, guard_init, is_user_class, real_returned
 from ..revision import Term, unbound
 
 
@@ -180,11 +180,13 @@ class Objective(Term):
         where = f"{type(self).__name__}.compute_qp_objective"
         terms = self.compute_qp_objective(context, dt)
         try:
+            if isinstance(terms, dict):  # (unpacking would take its keys)
+                raise TypeError
             Hi, ci = terms
         except (TypeError, ValueError):
             raise InvalidShapeError(f"{where} must return ObjectiveTerms(H ({n}, {n}), c ({n},)), got "
                                     f"{type(terms).__name__}") from None
-        Hi, ci = np.asarray(Hi, dtype=float), np.asarray(ci, dtype=float)
+        Hi, ci = real_returned(where, "H", Hi), real_returned(where, "c", ci)
         if Hi.shape != (n, n) or ci.shape != (n,):
             raise InvalidShapeError(f"{where} must return H ({n}, {n}) and c ({n},), got {Hi.shape} and "
                                     f"{ci.shape}")
@@ -195,6 +197,11 @@ class Objective(Term):
             i, j = np.unravel_index(np.argmax(np.abs(Hi - Hi.T)), Hi.shape)
             raise InvalidValueError(f"{where} returned a non-symmetric H (H[{i}, {j}] = {Hi[i, j]:.6g}, H[{j}, {i}] = "
                                     f"{Hi[j, i]:.6g}; the solvers read different halves of it): return (H + H.T) / 2")
+        smallest = float(np.linalg.eigvalsh(Hi)[0]) if n else 0.0
+        if smallest < -1e-9 * (1.0 + np.abs(Hi).max(initial=0.0)):
+            raise InvalidValueError(f"{where} returned an H that is not positive semidefinite (smallest eigenvalue "
+                                    f"{smallest:.3g}): the QP would not be convex, and several solvers answer such "
+                                    "a problem as if it were (J^T W J of a residual J q_dot - b is always convex)")
         H += Hi
         c += ci
 
