@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import qpservo as qs
+from qpservo._compiled import compiled
 from qpservo._validation import as_pose, ordered_bounds, positive_limits
 from qpservo.errors import (
     InvalidBoundsError,
@@ -302,14 +303,34 @@ class Concave(qs.Objective):
         return qs.ObjectiveTerms(-10.0 * np.eye(context.nv), np.zeros(context.nv))
 
 
-def test_a_nonconvex_user_objective_is_named_in_the_message():
+def test_a_nonconvex_user_objective_is_refused_naming_it():
+    """(It was a safe stop whose message blamed the solver's "nonconvex": DAQP says so, but OSQP, PIQP and
+    ProxQP answer a mildly indefinite H 'optimal'; the H is now checked where it enters.)"""
     robot = Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
     cP = np.array([[-0.1, -0.1, 0.5], [0.1, -0.1, 0.5], [0.1, 0.1, 0.5], [-0.1, 0.1, 0.5]])
     task = qs.VisualTask()
     task.add(qs.ImagePoint.from_points(cP), qs.ImagePoint.from_points(cP * [1.1, 1.1, 1.0]))
-    step = qs.QPLaw(objectives=[Concave()], limits=[qs.JointVelocityLimit(robot)]).step(task, robot, robot.q_home)
+    law = qs.QPLaw(objectives=[Concave()], limits=[qs.JointVelocityLimit(robot)])
+    with pytest.raises(InvalidValueError, match=r"Concave.compute_qp_objective returned an H that is not positive "
+                                                 r"semidefinite \(smallest eigenvalue -10\)"):
+        law.step(task, robot, robot.q_home)
+    # a compiled kernel's H is not checked (it fills in place): DAQP finds it nonconvex, the step says so
+    step = qs.QPLaw(objectives=[ConcaveKernel()], limits=[qs.JointVelocityLimit(robot)]).step(task, robot, robot.q_home)
     assert step.status == "safe_stop" and "nonconvex" in step.message and "user objective" in step.message
     assert np.all(np.isfinite(step.q_dot)) and np.all(np.abs(step.q_dot) <= robot.v_max)
+
+
+@compiled
+def _concave_kernel(H, c):
+    for i in range(H.shape[0]):
+        H[i, i] -= 10.0
+
+
+class ConcaveKernel(qs.Objective):
+    kernel = staticmethod(_concave_kernel)
+
+    def kernel_args(self, context, dt):
+        return ()
 
 
 @pytest.mark.parametrize("make", [
