@@ -233,10 +233,7 @@ def ordered_bounds(name: str, lower, upper, unbounded: bool = False) -> tuple[np
 
 def _unbounded(name: str, value, none: float) -> np.ndarray:
     """``value`` as a float array whose entries are finite or ``none`` (-inf or +inf: no bound)."""
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        return as_finite(name, value)  # words the error
+    arr = real_array(name, value)
     if not np.all(np.isfinite(arr) | (arr == none)):
         raise NonFiniteError(f"{name} must be finite or {none:+} (no bound), got {arr}")
     return arr

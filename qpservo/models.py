@@ -36,6 +36,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import ModelError, UnknownOptionError
+from .spatial import MJ_TO_VISION
 
 #: Name of the data package (inside ``qpservo``) that holds the models in an installed wheel.
 DATA_PACKAGE = "models_data"
@@ -209,7 +210,8 @@ def compiler(root: ET.Element, where: object = "the MJCF") -> Compiler:
     return Compiler(degree=angle == "degree", eulerseq=seq, autolimits=autolimits == "true")
 
 
-_ORIENTATIONS = ("quat", "axisangle", "euler", "xyaxes", "zaxis")
+#: MJCF orientation attributes (at most one per element).
+ORIENTATIONS = ("quat", "axisangle", "euler", "xyaxes", "zaxis")
 _SIZES = {"quat": 4, "axisangle": 4, "euler": 3, "xyaxes": 6, "zaxis": 3, "pos": 3, "axis": 3, "dir": 3,
           "fromto": 6, "fullinertia": 6, "range": 2}
 _EPS = 1e-14  # MuJoCo's mjEPS: a shorter axis is refused
@@ -292,7 +294,7 @@ def orientation_quat(element: ET.Element, attr: str, text: str, comp: Compiler,
 
 
 def _own_orientation(element: ET.Element, where: object):
-    found = [a for a in _ORIENTATIONS if a in element.attrib]
+    found = [a for a in ORIENTATIONS if a in element.attrib]
     if len(found) > 1:
         raise ModelError(f"{_describe(element)} in {where}: multiple orientation specifiers {found} "
                          "(MuJoCo refuses them)")
@@ -314,7 +316,7 @@ class _PoseResolver:
         own = _own_orientation(element, self.where)
         if own is not None or element.tag not in _CLASSED_POSES:
             return own
-        return self.defaults.first(element, _ORIENTATIONS, active)
+        return self.defaults.first(element, ORIENTATIONS, active)
 
     def get(self, element: ET.Element, attr: str, active: str) -> str | None:
         if element.tag in (*_CLASSED_POSES, "joint", "light"):
@@ -340,7 +342,7 @@ class _PoseResolver:
         return pos, quat
 
     def set_pose(self, element: ET.Element, pos: np.ndarray, quat: np.ndarray) -> None:
-        for attr in (*_ORIENTATIONS, "pos", "fromto"):
+        for attr in (*ORIENTATIONS, "pos", "fromto"):
             element.attrib.pop(attr, None)
         element.set("pos", _text(pos))
         element.set("quat", _text(quat))
@@ -445,9 +447,8 @@ def explicit_poses(root: ET.Element, defaults: Defaults | None = None, comp: Com
         resolver.walk(worldbody, "main")
 
 
-#: The rotation of a MuJoCo camera's frame (-Z forward, Y up) into the vision convention (+Z along
-#: the optical axis, X right, Y down): pi about X, as the quaternion (w, x, y, z).
-_MUJOCO_TO_VISION_QUAT = np.array([0.0, 1.0, 0.0, 0.0])
+#: :data:`~qpservo.spatial.MJ_TO_VISION` as the quaternion (w, x, y, z).
+_MUJOCO_TO_VISION_QUAT = _wxyz(pin.Quaternion(MJ_TO_VISION))
 
 
 def camera_frames(root: ET.Element, defaults: Defaults | None = None, comp: Compiler | None = None,
@@ -465,7 +466,7 @@ def camera_frames(root: ET.Element, defaults: Defaults | None = None, comp: Comp
     defaults = Defaults(root) if defaults is None else defaults
     comp = compiler(root, where) if comp is None else comp
     resolver = _PoseResolver(defaults, comp, where)
-    taken = {e.get("name") for tag in ("body", "site") for e in root.iter(tag)}
+    taken = {e.get("name") for tag in ("body", "site") for e in root.iter(tag)} - {None, ""}
     skipped: dict[str, str] = {}
 
     def walk(parent: ET.Element, active: str) -> None:
@@ -474,10 +475,15 @@ def camera_frames(root: ET.Element, defaults: Defaults | None = None, comp: Comp
                 walk(child, child.get("childclass", active))
             elif child.tag == "camera":
                 name = child.get("name")
+                if not name:
+                    continue
                 mode = defaults.get(child, "mode", active) or "fixed"
                 if name in taken:
+                    if mode != "fixed":
+                        raise ModelError(f"camera {name!r} in {where} tracks a target (mode={mode!r}) and is named like "
+                                         "a body or site: the kinematics would take that fixed frame while MuJoCo "
+                                         "renders from the turning camera; rename one, or make the camera fixed")
                     _check_named_frame(parent, child, name, resolver, active, where)
-                if not name or name in taken:
                     continue
                 if mode != "fixed":
                     skipped[name] = f"the camera's mode is {mode!r}: it turns to track a target, not rigid in its body"
@@ -503,8 +509,9 @@ def _check_named_frame(body: ET.Element, camera: ET.Element, name: str, resolver
     else:
         site = next((s for s in body.findall("site") if s.get("name") == name), None)
         if site is None:
-            raise ModelError(f"camera {name!r} in {where} is named like a body or site in another body: the "
-                             "kinematics would use that frame and MuJoCo render from the camera; rename one")
+            raise ModelError(f"camera {name!r} in {where} (in body {body.get('name')!r}) is named like a body or "
+                             "site in another body: the kinematics would use that frame and MuJoCo render from "
+                             "the camera; rename one")
         frame, what = resolver.pose(site, active), f"the site {name!r} beside it"
     offset = float(np.linalg.norm(pos - frame[0]))
     angle = 2.0 * math.degrees(math.acos(min(1.0, abs(float(np.dot(vision, frame[1]))))))

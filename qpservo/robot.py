@@ -48,7 +48,8 @@ _FLOAT = np.dtype(float)
 
 @dataclass(frozen=True)
 class _MjcfRobotData:
-    """What pinocchio does not read from the MJCF: MuJoCo joint order, velocity limits, keyframe."""
+    """What pinocchio does not read from the MJCF: MuJoCo joint order, velocity limits, keyframe, and
+    the names in the MJCF that are no robot frame, with why (for the error that names one)."""
 
     joint_names: tuple[str, ...]  # actuated (robot) joints, MuJoCo order
     v_max: dict[str, float]  # [rad/s] from <velocity> actuator ctrlrange
@@ -155,7 +156,7 @@ def _home_key(root: ET.Element, joints, wanted) -> dict[str, float] | None:
 _FRAME_TYPES = (pin.FrameType.OP_FRAME, pin.FrameType.BODY)
 #: Name prefix of the bodies :func:`_one_joint_per_body` adds (not frames of the robot).
 JOINT_BODY_PREFIX = "qpservo_joint_body_"
-_POSE_ATTRIBUTES = ("pos", "quat", "axisangle", "euler", "xyaxes", "zaxis")
+_POSE_ATTRIBUTES = ("pos", *models.ORIENTATIONS)
 
 
 def _one_joint_per_body(root: ET.Element) -> None:
@@ -300,7 +301,8 @@ class Robot:
         v_max: joint velocity limits (nq,) [rad/s] (``min(-lo, hi)`` of the ``ctrlrange`` of the MJCF
             ``<velocity>`` actuators, the speed allowed both ways; ``inf`` for a joint without one).
         q_home: home configuration (nq,) [rad] (MJCF ``<key name="home">``; zeros without one).
-        frame_names: bodies and sites usable as frames, tuple of str.
+        frame_names: bodies, sites and (through ``from_mjcf``) MuJoCo cameras usable as frames, tuple
+            of str.
         camera_frame, end_effector_frame: names of the camera ``c`` and end-effector ``e`` frames
             (read-only: build another Robot for other frames).
         camera_fixed: whether no joint moves the camera frame (it hangs from the world body, as the
@@ -400,7 +402,8 @@ class Robot:
 
         Raises:
             ModelError: missing or invalid file (message names it), inconsistent model, a
-                ``<velocity>`` actuator with a gear other than 1.
+                ``<velocity>`` actuator with a gear other than 1, a ``<camera>`` named like a body or
+                site that is not that frame in the vision convention (or that tracks a target).
             InvalidFrameError: a frame is not in the model (message lists the valid frames).
         """
         file = Path(path).expanduser().resolve()

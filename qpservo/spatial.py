@@ -15,6 +15,12 @@ import pinocchio as pin
 from ._validation import as_finite, as_pose, as_rotation
 from .errors import InvalidValueError, NonFiniteError
 
+#: Rotation between the vision camera frame (+Z along the optical axis, X right, Y down) and a MuJoCo
+#: camera's frame (it looks along -Z with Y up): :math:`{}^wR_c = {}^wR_{c,\mathrm{mj}}\,
+#: \mathrm{diag}(1, -1, -1)` (pi about X, its own inverse).
+MJ_TO_VISION = np.diag([1.0, -1.0, -1.0])
+MJ_TO_VISION.flags.writeable = False
+
 
 def skew(w) -> np.ndarray:
     r"""Cross-product matrix :math:`[w]_\times` of a finite 3-vector, shape (3, 3)."""

@@ -456,7 +456,7 @@ def test_a_strict_step_keeps_its_own_bounds_after_later_steps(robot):
 
 # -- a new user's own robot and first mistakes (what a first-hour review tried) ----------------------------
 
-def test_first_mistakes_name_the_fix(robot, tmp_path):
+def test_first_mistakes_name_the_fix(robot):
     """A feature passed for a task, a limit class for a limit, the robot for the classic law's matrices,
     a point behind the camera: each error says what to do (they were an AttributeError, "got type", "cVe
     must be an array ... got Robot" and "Z must be > 0")."""
@@ -503,7 +503,7 @@ def test_an_output_folder_that_cannot_be_written_is_said_before_the_run(argv, tm
         main([*argv, "--out", str(blocked / "out")])
     assert info.value.code == 2
     err = capsys.readouterr()
-    assert f"cannot write the outputs to {blocked / 'out'}" in err.err and "scenario" not in err.out
+    assert f"cannot write the outputs to {blocked / 'out'}" in err.err and err.out == ""  # nothing ran
 
 
 class _Gantry:
@@ -554,8 +554,10 @@ class _ReturnedCost(qs.Objective):
 
 @pytest.mark.parametrize("term, error, match", [
     (_ReturnedRows({"G": np.ones((1, 7)), "h": np.ones(1)}), InvalidShapeError, r"must return Constraint\(G \(m, 7\)"),
-    (_ReturnedRows(qs.Constraint(np.ones((1, 7)) * 1j, np.ones(1))), InvalidValueError, r"returned a complex G"),
-    (_ReturnedRows(qs.Constraint(np.ones((1, 7)), np.array(["a"]))), InvalidValueError, r"returned a h that is not an array"),
+    (_ReturnedRows(qs.Constraint(np.ones((1, 7)) * 1j, np.ones(1))), InvalidValueError,
+     r"compute_qp_inequalities's G must hold real numbers, got dtype complex"),
+    (_ReturnedRows(qs.Constraint(np.ones((1, 7)), np.array(["a"]))), InvalidValueError,
+     r"compute_qp_inequalities's h must hold real numbers, got dtype <U1"),
     (_ReturnedRows(qs.Constraint(np.ones((1, 7)), np.array([-np.inf]))), InvalidValueError, r"no command can meet"),
     (_ReturnedRows(qs.Constraint(np.ones((1, 7)), np.array([np.inf]), np.array([np.inf]))), InvalidValueError,
      r"no command can meet \(h = -inf or lower = \+inf\) at rows \[0\]"),

@@ -363,3 +363,27 @@ def test_two_limits_of_one_class_are_told_apart():
     assert np.all(step.slack < 0)  # both gave way (soft): each is its own entry
     assert step.violated_at_start == pytest.approx({"_CameraHeight[0 lower]": 0.01, "_CameraHeight#2[0 lower]": 0.02})
     assert "_CameraHeight#2[0 lower] by 0.02 m" in step.message and "_CameraHeight[0 lower] by 0.01 m" in step.message
+
+
+def test_the_number_of_a_second_limit_of_one_class_follows_the_law_not_the_step():
+    """Box limits were numbered before rows: of a soft position limit (rows) given before a hard one (a
+    box), the soft one was 'Name#2', and 'Name' at a step where it was a box too. Numbered in the law's
+    order now, a limit keeps its name. A user row_label that does not start with the name gets the
+    number before it."""
+
+    class Labelled(_CameraHeight):
+        def row_label(self, row, context=None, side="upper"):
+            return f"camera height {side}"
+
+    robot = qs.Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
+    q = robot.q_home
+    P = np.array([[-0.05, -0.05, 0.5], [0.05, -0.05, 0.5], [0.05, 0.05, 0.5], [-0.05, 0.05, 0.5]])
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint.from_points(P), qs.ImagePoint.from_points(P * [1, 1, 0.7]))
+    soft = qs.JointPositionLimit(robot, soft=True, slack_weight=1e2)
+    soft.q_max = np.where(np.arange(robot.nq) == 3, q + 1e-3, robot.q_max)  # joint 3 at its upper side
+    z = robot.frame_pose(q, "camera")[2, 3]
+    limits = [soft, qs.JointPositionLimit(robot), Labelled(z + 0.01), Labelled(z + 0.02)]
+    step = qs.QPLaw(gain=1.0, dt=0.02, limits=[*limits, qs.JointVelocityLimit(robot)]).step(task, robot, q)
+    assert set(step.slack_by_limit) == {"JointPositionLimit"}  # the soft one, first in the law
+    assert set(step.violated_at_start) == {"camera height lower", "Labelled#2: camera height lower"}

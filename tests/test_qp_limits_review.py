@@ -181,3 +181,32 @@ def test_a_continuous_joint_has_no_position_damper(tmp_path, solver):
         np.testing.assert_allclose(commands[0], commands[1], atol=1e-6, err_msg=f"{solver}, soft={soft}")
     with pytest.raises(qs.errors.NonFiniteError, match=r"lower bound must be finite or -inf \(no bound\)"):
         qs.JointPositionLimit(q_min=[np.inf, 0.0, 0.0], q_max=[np.inf, 1.0, 1.0])
+
+
+def test_the_posture_and_the_joint_limit_avoidance_leave_a_continuous_joint_alone(tmp_path):
+    """The default posture centres each joint in its range: a continuous joint's middle was NaN, every step a
+    safe stop. It has no posture term now (the same command as a posture that weighs it 0), and ViSP's
+    joint-limit avoidance gives it no term (it raised "lower bound must be finite")."""
+    file = tmp_path / "continuous.xml"
+    file.write_text(CONTINUOUS)
+    robot = qs.Robot.from_mjcf(file, camera_frame="camera", end_effector_frame="flange")
+    q = np.array([7.0, 0.3, 0.3])
+    P = np.array([[-0.05, -0.05, 0.6], [0.05, -0.05, 0.6], [0.05, 0.05, 0.6], [-0.05, 0.05, 0.6]])
+    task = qs.VisualTask()
+    task.add(qs.ImagePoint.from_points(P), qs.ImagePoint.from_points(P + [0.02, 0.01, 0.0]))
+    limits = [qs.JointPositionLimit(robot), qs.JointVelocityLimit(robot)]
+    middle = qs.QPLaw(limits=limits, objectives=[qs.PostureObjective(weight=0.1)]).step(task, robot, q)
+    explicit = qs.PostureObjective(q_ref=[0.0, 0.0, 0.0], weight=np.array([0.0, 0.1, 0.1]))
+    reference = qs.QPLaw(limits=limits, objectives=[explicit]).step(task, robot, q)
+    assert middle.status == "optimal", middle.message
+    np.testing.assert_allclose(middle.q_dot, reference.q_dot, atol=1e-12)
+    avoid = qs.laws.redundancy.joint_limit_avoidance(q, np.array([0.5, 0.5, 0.5]), robot.q_min, robot.q_max,
+                                                     np.eye(3))
+    assert np.isfinite(avoid).all() and avoid[0] == 0.0
+
+
+@pytest.mark.parametrize("v_max", ["0.5", True, 1j, "fast"])
+def test_one_velocity_limit_for_every_joint_is_a_real_number(v_max):
+    robot = qs.Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
+    with pytest.raises(InvalidValueError, match=r"JointVelocityLimit v_max \[rad/s\] must hold real numbers"):
+        qs.JointVelocityLimit(robot, v_max=v_max)

@@ -599,3 +599,15 @@ def test_the_end_effector_is_the_flange_else_the_camera_and_a_missing_frame_name
         Robot.from_mjcf(file, camera_frame="cam", end_effector_frame="tool")
     with pytest.raises(InvalidFrameError, match=r"frame 'lens' not found \(given as camera_frame\)"):
         Robot.from_mjcf(file, camera_frame="lens")
+
+
+def test_an_unnamed_camera_is_no_frame_and_a_tracking_camera_named_like_its_body_is_refused(tmp_path):
+    """An unnamed <camera> took the loader down (its name None matched the unnamed bodies: "camera None
+    is not the frame of the body None"); a tracking camera named like the body it is in passed the
+    frame check (the kinematics would take the fixed body while MuJoCo renders from the turning camera)."""
+    file = tmp_path / "alike.xml"
+    file.write_text(NAMED_ALIKE.format(camera='<camera name="cam" quat="0 1 0 0"/><camera/>', site="<body/>"))
+    assert Robot.from_mjcf(file, camera_frame="cam").camera_frame == "cam"
+    file.write_text(NAMED_ALIKE.format(camera='<camera name="cam" quat="0 1 0 0" mode="track"/>', site=""))
+    with pytest.raises(ModelError, match=r"camera 'cam' .* tracks a target \(mode='track'\) and is named like a body"):
+        Robot.from_mjcf(file, camera_frame="cam")

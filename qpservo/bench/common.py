@@ -226,16 +226,17 @@ def report(suite: str, rows: list[dict], seed: int | None = None, trials: int | 
 def output_folder(path: str | Path) -> Path:
     """The folder ``path``, made if needed, before a run writes into it: one that cannot be made or
     written raises :class:`~qpservo.errors.InvalidValueError` saying why (at once, not after the run)."""
+    import tempfile
+
     from ..errors import InvalidValueError
 
     folder = Path(path)
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        probe = folder / ".qpservo_write_check"
-        probe.write_text("")
-        probe.unlink()
+        with tempfile.TemporaryFile(dir=folder):  # (a file of its own: runs that check at once do not race)
+            pass
     except OSError as exc:
-        raise InvalidValueError(f"cannot write the outputs to {folder}: {exc.strerror or exc} (--out)") from None
+        raise InvalidValueError(f"cannot write the outputs to {folder}: {exc.strerror or exc}") from None
     return folder
 
 
@@ -262,7 +263,8 @@ def markdown_table(rows: list[dict], columns: list[str], formats: dict | None = 
 
 def output_path(args, suite: str) -> Path:
     """The JSON path of ``args.out``: a ``.json`` file, or a folder to write ``<suite>.json`` in
-    (default ``benchmarks/results/<suite>.json``)."""
+    (default ``benchmarks/results/<suite>.json``); its folder is made and checked writable here
+    (:func:`output_folder`), before the suite runs."""
     out = Path(getattr(args, "out", None) or f"benchmarks/results/{suite}.json")
     out = out if out.suffix == ".json" else out / f"{suite}.json"
     output_folder(out.parent)

@@ -111,8 +111,8 @@ class Segment(Feature):
                 raise InvalidValueError(
                     f"Segment endpoint {1 + j // 2} of segment {i} is {np.degrees(np.arctan(np.hypot(*end))):.1f} deg "
                     f"off the optical axis ({'xy'[j % 2]} = {'XY'[j % 2]}/Z = {xy[i, j]:.3g}, beyond +-{MAX_NORMALIZED:g}): "
-                    "the normalized form's interaction matrix grows as x^2 / l and is kept within 84 deg; "
-                    "use normalized=False (xc, yc, l, alpha), which takes any angle")
+                    "the normalized form's interaction matrix grows as x^2 / l and is kept to |x|, |y| <= 10 (84 "
+                    "deg off the axis along each); use normalized=False (xc, yc, l, alpha), which takes any angle")
         segment = cls.__new__(cls)
         segment._setup(xy[:, 0], xy[:, 1], Z1, xy[:, 2], xy[:, 3], Z2, normalized, bounded=False)
         return segment

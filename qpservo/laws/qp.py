@@ -55,6 +55,7 @@ from ..qp.result import QPStep, active_constraints
 from ..qp.solvers import Solver, SolverResult, make_solver
 from ..qp.solvers.base import PRIMAL_TOLERANCE
 from ..spatial import log6
+from ..task import VisualTask
 from .gain import AdaptiveGain, as_gain
 
 PRIORITIES = ("weighted", "strict")
@@ -431,7 +432,7 @@ class QPLaw:
             ModelError: at the first step with a robot, a camera frame that no joint moves used
                 eye-in-hand (pass ``eye_to_hand_fMc`` for a fixed camera).
         """
-        if task is None or isinstance(task, Feature):
+        if task is None or (task.__class__ is not VisualTask and isinstance(task, Feature)):
             got = "None" if task is None else (f"a feature ({type(task).__name__}): put it in a task, task = "
                                                "qs.VisualTask(); task.add(feature, desired)")
             raise InvalidValueError(f"step needs a VisualTask (the features and their desired values), got {got}")
@@ -640,9 +641,8 @@ def _not_a_term(what: str, kind: str, value) -> str:
     """The message for a ``what`` entry that is not a ``kind`` object (a class passed for an instance:
     make one)."""
     if isinstance(value, type):
-        return (f"{what} must be qpservo {kind} objects, got the class {value.__name__}: make one, "
-                f"e.g. {value.__name__}(robot)" if kind == "Limit" else
-                f"{what} must be qpservo {kind} objects, got the class {value.__name__}: make one, {value.__name__}(...)")
+        example = f"e.g. {value.__name__}(robot)" if kind == "Limit" else f"{value.__name__}(...)"
+        return f"{what} must be qpservo {kind} objects, got the class {value.__name__}: make one, {example}"
     return f"{what} must be qpservo {kind} objects, got {type(value).__name__}"
 
 

@@ -129,11 +129,11 @@ def joint_limit_avoidance(
 
     Args:
         q: joint positions (n,) [rad]; q_dot: current joint velocities (n,) [rad/s].
-        q_min, q_max: joint limits (n,) [rad].
+        q_min, q_max: joint limits (n,) [rad] (-inf, +inf for a joint without a range: not avoided).
         P: projector (n, n), usually the large projection operator of the current task.
         rho: in (0, 0.5); rho1: in (0, 1]; lambda_tune: in [0, 1].
     """
-    q_min, q_max = ordered_bounds("joint limits", q_min, q_max)
+    q_min, q_max = ordered_bounds("joint limits", q_min, q_max, unbounded=True)
     n = q_min.shape[0]
     q = as_finite("q", q, shape=(n,))
     q_dot = as_finite("q_dot", q_dot, shape=(n,))
@@ -143,10 +143,12 @@ def joint_limit_avoidance(
             f"need 0 < rho < 0.5, 0 < rho1 <= 1, 0 <= lambda_tune <= 1; got rho={rho}, rho1={rho1}, "
             f"lambda_tune={lambda_tune}"
         )
+    limited = np.isfinite(q_min) & np.isfinite(q_max)  # a joint without a finite range is not avoided
+    q_min, q_max = np.where(limited, q_min, -1.0), np.where(limited, q_max, 1.0)
     span = q_max - q_min
     l0_min, l0_max = q_min + rho * span, q_max - rho * span
     l1_min, l1_max = l0_min - rho * rho1 * span, l0_max + rho * rho1 * span
-    g = np.where(q < l0_min, -1.0, np.where(q > l0_max, 1.0, 0.0))
+    g = np.where(limited & (q < l0_min), -1.0, np.where(limited & (q > l0_max), 1.0, 0.0))
     Pg_diag = np.abs(np.diag(P))  # |(P g_i)_i| = |P_ii|
     with np.errstate(divide="ignore", invalid="ignore"):
         b = np.where(Pg_diag > 0.0, np.abs(q_dot) / Pg_diag, np.inf)

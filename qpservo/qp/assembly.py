@@ -138,7 +138,7 @@ class Layout:
         upper, lower = v["upper"], v["lower"]
         return QPProblem(H=v["H"], c=v["c"], G=v["G"], h=upper[nx:], A=np.zeros((0, nx)), b=np.zeros(0),
                          lb=lower[:nx], ub=upper[:nx], h_lower=lower[nx:], nv=n, rows=rows,
-                         box_parts=box_parts, stacked=(upper, lower, v["G"]))
+                         box_parts=box_parts, limits=self.limits, stacked=(upper, lower, v["G"]))
 
 
 class Snapshot:

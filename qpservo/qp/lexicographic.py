@@ -160,7 +160,7 @@ class _Level2Layout:
 
     def __init__(self, problem: QPProblem, r: int):
         self.nv, self.nx, self.m, self.r = problem.nv, problem.nx, problem.G.shape[0], r
-        self.rows, self.box_parts = problem.rows, problem.box_parts
+        self.rows, self.box_parts, self.limits = problem.rows, problem.box_parts, problem.limits
         nx, k = self.nx, self.m + r
         self.sizes = (nx * nx, nx, k * nx, nx + k, nx + k)
         self.size = sum(self.sizes)
@@ -174,7 +174,7 @@ class _Level2Layout:
         H, c, rows, upper, lower = parts[0].reshape(nx, nx), parts[1], parts[2].reshape(k, nx), parts[3], parts[4]
         return QPProblem(H=H, c=c, G=rows[:m], h=upper[nx : nx + m], A=rows[m:], b=upper[nx + m :],
                          lb=lower[:nx], ub=upper[:nx], h_lower=lower[nx : nx + m], nv=self.nv, rows=self.rows,
-                         box_parts=self.box_parts, stacked=(upper, lower, rows))
+                         box_parts=self.box_parts, limits=self.limits, stacked=(upper, lower, rows))
 
 
 def second_level(problem: QPProblem, x1: np.ndarray, V: np.ndarray, H2: np.ndarray,

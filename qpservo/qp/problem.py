@@ -74,6 +74,9 @@ class QPProblem:
     nv: int = 0
     rows: list = field(default_factory=list)
     box_parts: list = field(default_factory=list)
+    #: The limits in their law's order (:func:`~qpservo.qp.result.limit_names` numbers a class's second
+    #: limit by it, whatever the kind each has at a step); empty: those of ``box_parts`` then ``rows``.
+    limits: tuple = ()
     #: The bounds and the rows' sides in one array each, when the problem's owner built them so (views
     #: of its buffer: DAQP takes them as they are): ``(upper, lower, rows)``, the sides ``(ub, h, b)``
     #: and ``(lb, h_lower, b)`` (nx + m + p,) and ``rows = [G; A]`` (m + p, nx); ``None`` otherwise.

@@ -185,8 +185,8 @@ class QPStep:
 
     @property
     def slack_by_limit(self) -> dict[str, np.ndarray]:
-        """Signed slack values per soft limit name: how far the command lies outside each row (in
-        the row's units; :attr:`command_x`)."""
+        """Signed slack values per soft limit name (a class's second limit ``Name#2``, :func:`limit_names`):
+        how far the command lies outside each row (in the row's units; :attr:`command_x`)."""
         out = {}
         x = self.command_x
         if x is None:
@@ -226,9 +226,9 @@ class QPStep:
     @property
     def message(self) -> str:
         """What happened, in one sentence a person can act on (e.g. ``"relaxed: the hard problem was
-        infeasible (hard: infeasible); JointPositionLimit[joint 3 upper] gave way by 0.3 rad/s;
-        already violated at the start: JointPositionLimit[joint 3 upper] by 0.12 rad (q outside its
-        range?)"``)."""
+        infeasible (hard: infeasible); JointPositionLimit[joint 3 'panda_joint4' upper] gave way by 0.3
+        rad/s; already violated at the start: JointPositionLimit[joint 3 'panda_joint4' upper] by 0.12 rad
+        (q outside its range?)"``)."""
         if self._message is None:
             self._message = explain(self)
         return self._message
@@ -264,11 +264,11 @@ def active_constraints(problem: QPProblem | None, x, context=None, tol: float = 
 
 def limit_names(problem: QPProblem) -> dict[int, str]:
     """Each limit's name in the labels of ``problem``, by ``id``: :attr:`Limit.name
-    <qpservo.qp.limits.base.Limit.name>`, numbered from the second limit of a name on
-    (``FieldOfViewLimit``, ``FieldOfViewLimit#2``: two limits of a class are told apart)."""
+    <qpservo.qp.limits.base.Limit.name>`, numbered from the second limit of a name on, in the law's
+    order (``FieldOfViewLimit``, ``FieldOfViewLimit#2``: two limits of a class are told apart)."""
     names: dict[int, str] = {}
     seen: dict[str, int] = {}
-    for limit in [lim for lim, _, _ in problem.box_parts] + [block.limit for block in problem.rows]:
+    for limit in problem.limits or [lim for lim, _, _ in problem.box_parts] + [block.limit for block in problem.rows]:
         if id(limit) not in names:
             count = seen[limit.name] = seen.get(limit.name, 0) + 1
             names[id(limit)] = limit.name if count == 1 else f"{limit.name}#{count}"
@@ -276,9 +276,12 @@ def limit_names(problem: QPProblem) -> dict[int, str]:
 
 
 def row_label(limit, row: int, context, side: str, names: dict[int, str]) -> str:
-    """``limit.row_label(row, context, side)`` with the limit's name of ``names`` (:func:`limit_names`)."""
+    """``limit.row_label(row, context, side)`` with the limit's name of ``names`` (:func:`limit_names`): in
+    place of the name the label starts with, else before the label (a limit's own ``row_label``)."""
     label, unique = limit.row_label(row, context, side), names.get(id(limit), limit.name)
-    return unique + label[len(limit.name):] if unique != limit.name and label.startswith(limit.name) else label
+    if unique == limit.name:
+        return label
+    return unique + label[len(limit.name):] if label.startswith(limit.name + "[") else f"{unique}: {label}"
 
 
 def crossed_rows(problem: QPProblem, q_dot: np.ndarray, context=None, tol: float = START_TOLERANCE,
@@ -450,7 +453,8 @@ def _violations(step: QPStep) -> str:
     names = limit_names(problem)
     for limit in [lim for lim, _, _ in problem.box_parts] + [b.limit for b in problem.rows]:
         name = names[id(limit)]
-        items = sorted(((a, lab) for lab, a in violated.items() if lab.startswith(name + "[")), reverse=True)
+        items = sorted(((a, lab) for lab, a in violated.items() if lab.startswith((name + "[", name + ": "))),
+                       reverse=True)
         if items and name not in groups:
             unit = _y_unit(limit)
             groups[name] = _listed([f"{lab} by {_amount(a, unit)}" for a, lab in items]) + _hint(limit)

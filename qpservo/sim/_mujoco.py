@@ -14,8 +14,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-MJ_TO_VISION = np.diag([1.0, -1.0, -1.0])
-"""Rotation from the vision camera frame to the MuJoCo camera frame (its own inverse)."""
+from ..spatial import MJ_TO_VISION  # noqa: E402
 
 
 def mujoco_camera_pose(data: mujoco.MjData, camera_id: int) -> np.ndarray:

@@ -203,8 +203,7 @@ class Scene:
             fx, fy, cx, cy = (float(v) for v in m.cam_intrinsic[i])
             return PinholeCamera(width=w, height=h, px=fx / sx * w, py=fy / sy * h, u0=0.5 * w - cx / sx * w,
                                  v0=0.5 * h - cy / sy * h)
-        f = 0.5 * h / np.tan(0.5 * np.radians(m.cam_fovy[i]))
-        return PinholeCamera(width=w, height=h, px=f, py=f, u0=0.5 * w, v0=0.5 * h)
+        return PinholeCamera.from_fovy(float(m.cam_fovy[i]), w, h)
 
     def set_mocap_pose(self, body: str, wMb) -> None:
         """Place a mocap body at pose ``wMb`` (4, 4) (takes effect at the next forward/step)."""

@@ -44,22 +44,9 @@ from typing import NamedTuple
 import numpy as np
 
 from ..._compiled import NumbaError, compiled
-from ..._validation import flag, positive_number
+from ..._validation import flag, positive_number, real_array
 from ...errors import InvalidShapeError, InvalidValueError, NonFiniteError, TermDefinitionError
 from ..revision import Term, unbound
-
-
-def real_returned(where: str, what: str, value) -> np.ndarray:
-    """A user method's returned ``what`` as a float array: numbers of a real dtype, else
-    :class:`~qpservo.errors.InvalidValueError` naming ``where`` (numpy would drop a complex part with
-    a warning, or raise its own ValueError for text)."""
-    if np.iscomplexobj(value):
-        raise InvalidValueError(f"{where} returned a complex {what}: the QP is real (take .real if it is)")
-    try:
-        return np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidValueError(f"{where} returned a {what} that is not an array of numbers "
-                                f"({type(value).__name__}: {exc})") from None
 
 
 def call_kernel(term, name: str, views: dict, args: tuple, args_name: str) -> None:
@@ -399,7 +386,8 @@ class Limit(Term):
 
     @property
     def name(self) -> str:
-        """Label of the limit in ``QPStep.active`` and ``slack_by_limit`` (the class name)."""
+        """Label of the limit in ``QPStep.active`` and ``slack_by_limit`` (the class name; a law's second
+        limit of one name is labelled ``Name#2``)."""
         return type(self).__name__
 
     # -- the user's interface ----------------------------------------------------------------
@@ -454,8 +442,8 @@ class Limit(Term):
         except (TypeError, ValueError):
             raise InvalidShapeError(f"{where} must return Constraint(G (m, {n}), h (m,)), got "
                                     f"{type(rows).__name__}") from None
-        G, h = real_returned(where, "G", G), real_returned(where, "h", h)
-        lower = None if not rest or rest[0] is None else real_returned(where, "lower", rest[0])
+        G, h = real_array(f"{where}'s G", G), real_array(f"{where}'s h", h)
+        lower = None if not rest or rest[0] is None else real_array(f"{where}'s lower", rest[0])
         if G.ndim != 2 or G.shape[1] != n or h.shape != (G.shape[0],) or (
                 lower is not None and lower.shape != h.shape):
             shapes = (G.shape, h.shape, None if lower is None else lower.shape)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..._validation import positive_limits
+from ..._validation import positive_limits, real_array
 from ...errors import InvalidShapeError, InvalidValueError
 from .base import BoxLimit, copy_bounds
 
@@ -30,7 +30,7 @@ class JointVelocityLimit(BoxLimit):
                 raise InvalidValueError("JointVelocityLimit needs a robot or v_max (n,) [rad/s]")
             v_max = robot.v_max
         elif robot is not None and np.ndim(v_max) == 0:  # one limit for every joint of the robot
-            v_max = np.full(robot.nq, v_max, dtype=float)
+            v_max = np.full(robot.nq, real_array("JointVelocityLimit v_max [rad/s]", v_max))  # (checked below)
         self.v_max = v_max
 
     @property

@@ -29,9 +29,9 @@ from typing import NamedTuple
 import numpy as np
 
 from ..._compiled import compiled
-from ..._validation import read_only
+from ..._validation import read_only, real_array
 from ...errors import InvalidShapeError, InvalidValueError, NonFiniteError
-from ..limits.base import call_kernel, guard_init, is_user_class, real_returned
+from ..limits.base import call_kernel, guard_init, is_user_class
 from ..revision import Term, unbound
 
 
@@ -60,6 +60,28 @@ def add_diagonal(H, w):
 def diagonal_kernel(H, c, w):
     """The kernel of a diagonal cost ``H += diag(w)`` (w (n,)); c is unchanged."""
     add_diagonal(H, w)
+
+
+@compiled
+def _below_semidefinite(H, shift) -> bool:
+    """Whether H (n, n), symmetric, has an eigenvalue below ``-shift``: the Cholesky factorization of
+    ``H + shift I`` meets a pivot that is not positive (a fraction of ``numpy.linalg.eigvalsh``'s cost
+    at a step's n)."""
+    n = H.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        d = H[j, j] + shift
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:  # (NaN too)
+            return True
+        L[j, j] = np.sqrt(d)
+        for i in range(j + 1, n):
+            v = H[i, j]
+            for k in range(j):
+                v -= L[i, k] * L[j, k]
+            L[i, j] = v / L[j, j]
+    return False
 
 
 def _checked_fill(cls, method):
@@ -186,7 +208,7 @@ class Objective(Term):
         except (TypeError, ValueError):
             raise InvalidShapeError(f"{where} must return ObjectiveTerms(H ({n}, {n}), c ({n},)), got "
                                     f"{type(terms).__name__}") from None
-        Hi, ci = real_returned(where, "H", Hi), real_returned(where, "c", ci)
+        Hi, ci = real_array(f"{where}'s H", Hi), real_array(f"{where}'s c", ci)
         if Hi.shape != (n, n) or ci.shape != (n,):
             raise InvalidShapeError(f"{where} must return H ({n}, {n}) and c ({n},), got {Hi.shape} and "
                                     f"{ci.shape}")
@@ -197,8 +219,8 @@ class Objective(Term):
             i, j = np.unravel_index(np.argmax(np.abs(Hi - Hi.T)), Hi.shape)
             raise InvalidValueError(f"{where} returned a non-symmetric H (H[{i}, {j}] = {Hi[i, j]:.6g}, H[{j}, {i}] = "
                                     f"{Hi[j, i]:.6g}; the solvers read different halves of it): return (H + H.T) / 2")
-        smallest = float(np.linalg.eigvalsh(Hi)[0]) if n else 0.0
-        if smallest < -1e-9 * (1.0 + np.abs(Hi).max(initial=0.0)):
+        if n and _below_semidefinite(Hi, 1e-9 * (1.0 + np.abs(Hi).max(initial=0.0))):
+            smallest = float(np.linalg.eigvalsh(Hi)[0])
             raise InvalidValueError(f"{where} returned an H that is not positive semidefinite (smallest eigenvalue "
                                     f"{smallest:.3g}): the QP would not be convex, and several solvers answer such "
                                     "a problem as if it were (J^T W J of a residual J q_dot - b is always convex)")

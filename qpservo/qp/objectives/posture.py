@@ -14,23 +14,26 @@ import numpy as np
 from ..._compiled import compiled
 from ..._validation import as_finite, positive_number
 from ...errors import InvalidShapeError
-from .base import Objective, add_diagonal
+from .base import Objective
 
 
 @compiled
 def add_posture(H, c, w, wk, q_ref, q):
     """``H += diag(w)``, ``c -= wk (q_ref - q)`` (all (n,); ``wk = w k``): the kernel of
-    :class:`PostureObjective`."""
-    add_diagonal(H, w)
+    :class:`PostureObjective`. A joint whose ``q_ref`` is NaN (the middle of a range it does not have)
+    gets no term."""
     for i in range(c.shape[0]):
-        c[i] -= wk[i] * (q_ref[i] - q[i])
+        if q_ref[i] == q_ref[i]:
+            H[i, i] += w[i]
+            c[i] -= wk[i] * (q_ref[i] - q[i])
 
 
 class PostureObjective(Objective):
     """Drive the joints toward ``q_ref`` at rate ``rate`` [1/s].
 
     Args:
-        q_ref: reference configuration (n,) [rad]; ``None`` uses ``(q_min + q_max) / 2`` of the robot.
+        q_ref: reference configuration (n,) [rad]; ``None`` uses ``(q_min + q_max) / 2`` of the robot
+            (a joint without a finite range, a continuous one, then has no posture term).
         rate: convergence rate k [1/s], > 0.
         weight: weight w of the term, scalar or per joint (n,).
 
@@ -67,7 +70,9 @@ class PostureObjective(Objective):
         robot = context.robot
         found = self._middle  # kept while the robot's limit arrays are the same objects
         if found is None or found[0] is not robot.q_min or found[1] is not robot.q_max:
-            middle = 0.5 * (np.asarray(robot.q_min, dtype=float) + np.asarray(robot.q_max, dtype=float))
+            lo, hi = np.asarray(robot.q_min, dtype=float), np.asarray(robot.q_max, dtype=float)
+            with np.errstate(invalid="ignore"):  # (-inf + inf: NaN, as for a side that is infinite below)
+                middle = np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), np.nan)
             found = self._middle = (robot.q_min, robot.q_max, middle)
         return found[2]
 
