@@ -575,3 +575,14 @@ def test_a_user_term_that_returns_what_no_qp_takes_is_named(robot, term, error, 
     with pytest.raises(error, match=match) as info:
         law.step(task_of(GOAL + [0.02, 0, 0]), robot, robot.q_home)
     assert type(term).__name__ in str(info.value)
+
+
+def test_an_unknown_demo_solver_is_refused_before_the_run(capsys):
+    """It was refused after the scenario's banner (the run's settings are checked first now, by the
+    scenario's own checks)."""
+    from qpservo.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(["demo", "--solver", "fast_qp", "--steps", "2"])
+    err = capsys.readouterr()
+    assert info.value.code == 2 and "unknown QP solver 'fast_qp'" in err.err and err.out == ""

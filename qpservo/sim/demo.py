@@ -9,8 +9,6 @@ from tqdm import tqdm
 
 from .._validation import positive_int
 from ..bench.common import output_folder, write_json
-from ..errors import UnknownOptionError
-from ..qp.solvers import valid_solver_names
 from .metrics import format_table
 from .plots import KIND_NOTES, plot_runs
 from .scenarios import LAWS, SCENARIOS, run_runs, scenario
@@ -45,8 +43,7 @@ def main(args: argparse.Namespace | None = None) -> int:
     sc = scenario(opts["scenario"])
     laws = list(BOTH) if opts["law"] == "both" else [opts["law"]]
     steps = sc.steps if opts["steps"] is None else opts["steps"]
-    if opts["solver"] not in valid_solver_names():  # before the run's banner
-        raise UnknownOptionError("QP solver", opts["solver"], valid_solver_names())
+    sc.replace(solver=opts["solver"], mode=opts["mode"], steps=steps)  # the run's settings checked before its banner
     out = output_folder(opts["out"])
     print(f"scenario {sc.name}: {sc.description}")
     print(f"mode {opts['mode']}, laws {', '.join(laws)}, solver {opts['solver']}, {steps} steps at "
