@@ -459,15 +459,18 @@ def camera_frames(root: ET.Element, defaults: Defaults | None = None, comp: Comp
     frame. A camera whose name a body or a site already has gets none: that frame is the camera's, as
     the simulator's :meth:`~qpservo.sim.scene.Scene.camera_pose` takes it, so it must be the camera's
     frame in the vision convention (the camera inside that body, or beside that site in one body,
-    turned by pi about X, as the shipped models pose it: ``quat="0 1 0 0"``), else
-    :class:`~qpservo.errors.ModelError`: the kinematics would use one frame and MuJoCo render from
-    another. Run after :func:`explicit_poses`. Returns ``{name: why}`` of the cameras that are no
-    frame: those whose ``mode`` is not ``fixed`` (they turn to track a target: not rigid in their body)."""
+    turned by pi about X, as the shipped models pose it: ``quat="0 1 0 0"``), and fixed: the kinematics
+    would use one frame and MuJoCo render from another. Run after :func:`explicit_poses`. Returns
+    ``(no_frame, conflicts)``: ``{name: why}`` of the cameras that are no frame (their ``mode`` is not
+    ``fixed``: they turn to track a target, not rigid in their body), and ``{name: message}`` of the
+    names whose frame is not their camera's (a camera frame of that name is refused with the message:
+    :class:`~qpservo.errors.ModelError`)."""
     defaults = Defaults(root) if defaults is None else defaults
     comp = compiler(root, where) if comp is None else comp
     resolver = _PoseResolver(defaults, comp, where)
     taken = {e.get("name") for tag in ("body", "site") for e in root.iter(tag)} - {None, ""}
     skipped: dict[str, str] = {}
+    conflicts: dict[str, str] = {}
 
     def walk(parent: ET.Element, active: str) -> None:
         for child in list(parent):
@@ -480,10 +483,13 @@ def camera_frames(root: ET.Element, defaults: Defaults | None = None, comp: Comp
                 mode = defaults.get(child, "mode", active) or "fixed"
                 if name in taken:
                     if mode != "fixed":
-                        raise ModelError(f"camera {name!r} in {where} tracks a target (mode={mode!r}) and is named like "
-                                         "a body or site: the kinematics would take that fixed frame while MuJoCo "
-                                         "renders from the turning camera; rename one, or make the camera fixed")
-                    _check_named_frame(parent, child, name, resolver, active, where)
+                        conflicts[name] = (f"camera {name!r} in {where} tracks a target (mode={mode!r}) and is named "
+                                           "like a body or site: the kinematics would take that fixed frame while "
+                                           "MuJoCo renders from the turning camera; rename one, or make the camera fixed")
+                    else:
+                        why = _named_frame_mismatch(parent, child, name, resolver, active, where)
+                        if why is not None:
+                            conflicts[name] = why
                     continue
                 if mode != "fixed":
                     skipped[name] = f"the camera's mode is {mode!r}: it turns to track a target, not rigid in its body"
@@ -496,12 +502,13 @@ def camera_frames(root: ET.Element, defaults: Defaults | None = None, comp: Comp
 
     for worldbody in root.findall("worldbody"):
         walk(worldbody, "main")
-    return skipped
+    return skipped, conflicts
 
 
-def _check_named_frame(body: ET.Element, camera: ET.Element, name: str, resolver, active: str, where) -> None:
-    """:class:`ModelError` unless the body or site ``name`` is the frame of ``camera`` (a child of
-    ``body``) in the vision convention, to 1e-9: the body itself, or a site of ``body``."""
+def _named_frame_mismatch(body: ET.Element, camera: ET.Element, name: str, resolver, active: str,
+                          where) -> str | None:
+    """Why the body or site ``name`` is not the frame of ``camera`` (a child of ``body``) in the vision
+    convention, to 1e-9 (the body itself, or a site of ``body``), or ``None`` when it is."""
     pos, quat = resolver.pose(camera, active)
     vision = _quat_mul(quat, _MUJOCO_TO_VISION_QUAT)
     if body.get("name") == name:
@@ -509,18 +516,17 @@ def _check_named_frame(body: ET.Element, camera: ET.Element, name: str, resolver
     else:
         site = next((s for s in body.findall("site") if s.get("name") == name), None)
         if site is None:
-            raise ModelError(f"camera {name!r} in {where} (in body {body.get('name')!r}) is named like a body or "
-                             "site in another body: the kinematics would use that frame and MuJoCo render from "
-                             "the camera; rename one")
+            return (f"camera {name!r} in {where} (in body {body.get('name')!r}) is named like a body or site in "
+                    "another body: the kinematics would use that frame and MuJoCo render from the camera; rename one")
         frame, what = resolver.pose(site, active), f"the site {name!r} beside it"
     offset = float(np.linalg.norm(pos - frame[0]))
     angle = 2.0 * math.degrees(math.acos(min(1.0, abs(float(np.dot(vision, frame[1]))))))
     if offset > 1e-9 or angle > 1e-7:
-        raise ModelError(
-            f"camera {name!r} in {where} is not the frame of {what}: they differ by {offset:.3g} m and "
-            f"{angle:.3g} deg, so the kinematics (that frame) and MuJoCo's images (the camera) would disagree. "
-            "Pose the camera as that frame turned by pi about X (MuJoCo cameras look along -Z with Y up; "
-            'e.g. quat="0 1 0 0" at its origin), or rename one of them')
+        return (f"camera {name!r} in {where} is not the frame of {what}: they differ by {offset:.3g} m and "
+                f"{angle:.3g} deg, so the kinematics (that frame) and MuJoCo's images (the camera) would disagree. "
+                "Pose the camera as that frame turned by pi about X (MuJoCo cameras look along -Z with Y up; "
+                'e.g. quat="0 1 0 0" at its origin), or rename one of them')
+    return None
 
 
 def joint_limits(root: ET.Element, defaults: Defaults | None = None, comp: Compiler | None = None,

@@ -56,6 +56,7 @@ class _MjcfRobotData:
     q_home: dict[str, float] | None  # [rad] from <key name="home">
     limits: dict[str, tuple[float, float]]  # [rad or m] MuJoCo's jnt_range where limited, else +-inf
     not_frames: dict[str, str] = field(default_factory=dict)  # names in the MJCF that are no robot frame: why
+    camera_conflicts: dict[str, str] = field(default_factory=dict)  # frames that are not their camera's: why
 
 
 def _float_list(text: str | None) -> list[float]:
@@ -231,7 +232,7 @@ def _prepare_tree(root: ET.Element, file: Path) -> _MjcfRobotData:
     defaults = models.Defaults(root)
     compiler = models.compiler(root, file)
     models.explicit_poses(root, defaults, compiler, file)  # first: it flattens <frame>, joints included
-    not_frames = models.camera_frames(root, defaults, compiler, file)  # a <camera>: a frame (vision convention)
+    not_frames, conflicts = models.camera_frames(root, defaults, compiler, file)  # a <camera>: a frame (vision convention)
     limits = models.joint_limits(root, defaults, compiler, file)
     joints, free_bodies = _mujoco_joints(root, defaults)
     actuated, v_max = _actuated_joints(root, defaults, file)
@@ -248,7 +249,7 @@ def _prepare_tree(root: ET.Element, file: Path) -> _MjcfRobotData:
                     not_frames.setdefault(element.get("name"), f"the {kind} is on the free-floating body "
                                           f"{body.get('name') or '(unnamed)'}, which is not part of the robot")
     _reshape_for_pinocchio(root, free_bodies)
-    return _MjcfRobotData(joint_names, v_max, q_home, limits, not_frames)
+    return _MjcfRobotData(joint_names, v_max, q_home, limits, not_frames, conflicts)
 
 
 def _build_pinocchio(root: ET.Element) -> pin.Model:
@@ -402,8 +403,8 @@ class Robot:
 
         Raises:
             ModelError: missing or invalid file (message names it), inconsistent model, a
-                ``<velocity>`` actuator with a gear other than 1, a ``<camera>`` named like a body or
-                site that is not that frame in the vision convention (or that tracks a target).
+                ``<velocity>`` actuator with a gear other than 1, a ``camera_frame`` named like a
+                ``<camera>`` whose frame it is not (in the vision convention, fixed).
             InvalidFrameError: a frame is not in the model (message lists the valid frames).
         """
         file = Path(path).expanduser().resolve()
@@ -434,6 +435,8 @@ class Robot:
         q_home = [(info.q_home or {}).get(n, 0.0) for n in names]
         v_max = [info.v_max.get(n, np.inf) for n in names]
         q_min, q_max = (np.array([info.limits.get(n, (-np.inf, np.inf))[k] for n in names]) for k in (0, 1))
+        if camera_frame in info.camera_conflicts:
+            raise ModelError(info.camera_conflicts[camera_frame])
         try:
             return cls(model, joint_names=names, q_home=q_home, v_max=v_max, camera_frame=camera_frame,
                        end_effector_frame=end_effector_frame, path=file, q_min=q_min, q_max=q_max)

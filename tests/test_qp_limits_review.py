@@ -200,9 +200,14 @@ def test_the_posture_and_the_joint_limit_avoidance_leave_a_continuous_joint_alon
     reference = qs.QPLaw(limits=limits, objectives=[explicit]).step(task, robot, q)
     assert middle.status == "optimal", middle.message
     np.testing.assert_allclose(middle.q_dot, reference.q_dot, atol=1e-12)
-    avoid = qs.laws.redundancy.joint_limit_avoidance(q, np.array([0.5, 0.5, 0.5]), robot.q_min, robot.q_max,
-                                                     np.eye(3))
-    assert np.isfinite(avoid).all() and avoid[0] == 0.0
+    import warnings
+
+    with warnings.catch_warnings():  # (an overflow of its sigmoids, far out of a stand-in range, warned)
+        warnings.simplefilter("error")
+        for turn in (7.0, -50.0):
+            avoid = qs.laws.redundancy.joint_limit_avoidance(np.array([turn, 0.3, 0.3]), np.array([0.5, 0.5, 0.5]),
+                                                             robot.q_min, robot.q_max, np.eye(3))
+            assert np.isfinite(avoid).all() and avoid[0] == 0.0
 
 
 @pytest.mark.parametrize("v_max", ["0.5", True, 1j, "fast"])

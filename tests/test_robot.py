@@ -562,13 +562,15 @@ NAMED_ALIKE = """
 def test_a_camera_named_like_a_body_or_site_must_be_its_frame(tmp_path, camera, site, error):
     """A body (or site) and a <camera> of one name: the kinematics take the body's frame, MuJoCo renders
     from the camera. A camera posed otherwise than that frame turned by pi about X was taken silently
-    (a 90 deg turn between the model's pixels and the rendered ones); it is refused, saying by how much."""
+    (a 90 deg turn between the model's pixels and the rendered ones); it is refused as the camera
+    frame, saying by how much (the model loads with another one)."""
     file = tmp_path / "alike.xml"
     file.write_text(NAMED_ALIKE.format(camera=camera, site=site))
     name = "eye" if "eye" in camera else "cam"
     if error is not None:
         with pytest.raises(ModelError, match=error):
             Robot.from_mjcf(file, camera_frame=name)
+        assert Robot.from_mjcf(file, camera_frame=None).nq == 1  # refused where it is the camera frame only
         return
     from qpservo.sim.scene import Scene
 
@@ -611,3 +613,4 @@ def test_an_unnamed_camera_is_no_frame_and_a_tracking_camera_named_like_its_body
     file.write_text(NAMED_ALIKE.format(camera='<camera name="cam" quat="0 1 0 0" mode="track"/>', site=""))
     with pytest.raises(ModelError, match=r"camera 'cam' .* tracks a target \(mode='track'\) and is named like a body"):
         Robot.from_mjcf(file, camera_frame="cam")
+    assert Robot.from_mjcf(file, camera_frame="l1").camera_frame == "l1"  # another camera frame: loads

@@ -143,8 +143,8 @@ def joint_limit_avoidance(
             f"need 0 < rho < 0.5, 0 < rho1 <= 1, 0 <= lambda_tune <= 1; got rho={rho}, rho1={rho1}, "
             f"lambda_tune={lambda_tune}"
         )
-    limited = np.isfinite(q_min) & np.isfinite(q_max)  # a joint without a finite range is not avoided
-    q_min, q_max = np.where(limited, q_min, -1.0), np.where(limited, q_max, 1.0)
+    limited = np.isfinite(q_min) & np.isfinite(q_max)  # a joint without a finite range is not avoided:
+    q_min, q_max = np.where(limited, q_min, q - 1.0), np.where(limited, q_max, q + 1.0)  # (a range around q)
     span = q_max - q_min
     l0_min, l0_max = q_min + rho * span, q_max - rho * span
     l1_min, l1_max = l0_min - rho * rho1 * span, l0_max + rho * rho1 * span
