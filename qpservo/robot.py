@@ -65,7 +65,8 @@ def _float_list(text: str | None) -> list[float]:
 
 def _mujoco_joints(root: ET.Element, defaults: models.Defaults):
     """Joints ``[(name, type)]`` in MuJoCo order (bodies depth-first, joints in XML order) and the
-    ``(parent, body)`` pairs of free-floating bodies."""
+    ``(parent, body)`` pairs of the bodies the simulator moves and not the robot: free-floating ones
+    and mocap ones (``mocap="true"``, posed through ``data.mocap_pos``)."""
     joints: list[tuple[str | None, str]] = []
     free_bodies: list[tuple[ET.Element, ET.Element]] = []
 
@@ -84,7 +85,7 @@ def _mujoco_joints(root: ET.Element, defaults: models.Defaults):
         active = body.get("childclass", active)
         for child in body:
             if child.tag == "body":
-                if any(kind == "free" for _, kind in joints_of(child, active)):
+                if child.get("mocap") == "true" or any(kind == "free" for _, kind in joints_of(child, active)):
                     free_bodies.append((body, child))
                 walk(child, active)
 
@@ -246,8 +247,9 @@ def _prepare_tree(root: ET.Element, file: Path) -> _MjcfRobotData:
         for kind in ("camera", "site", "body"):  # (a camera's frame is a body of its name)
             for element in body.iter(kind):
                 if element.get("name"):
-                    not_frames.setdefault(element.get("name"), f"the {kind} is on the free-floating body "
-                                          f"{body.get('name') or '(unnamed)'}, which is not part of the robot")
+                    moved = "mocap" if body.get("mocap") == "true" else "free-floating"
+                    not_frames.setdefault(element.get("name"), f"the {kind} is on the {moved} body "
+                                          f"{body.get('name') or '(unnamed)'}, which the simulator moves, not the robot")
     _reshape_for_pinocchio(root, free_bodies)
     return _MjcfRobotData(joint_names, v_max, q_home, limits, not_frames, conflicts)
 
@@ -387,7 +389,7 @@ class Robot:
         """Load a robot (or a scene containing one) from an MJCF file.
 
         The robot joints are the joints driven by an actuator (all joints if there is none);
-        free-floating bodies are left out, other unactuated joints are locked at their MJCF
+        free-floating and mocap bodies (moved by the simulator) are left out, other unactuated joints are locked at their MJCF
         ``qpos0``. The robot's joints are MuJoCo's, one per degree of freedom, in its order (a body
         may have several). ``<include>`` is expanded and ``<frame>`` elements are composed into their
         children as MuJoCo does; poses and joint limits are read by MuJoCo's rules
@@ -435,6 +437,9 @@ class Robot:
         q_home = [(info.q_home or {}).get(n, 0.0) for n in names]
         v_max = [info.v_max.get(n, np.inf) for n in names]
         q_min, q_max = (np.array([info.limits.get(n, (-np.inf, np.inf))[k] for n in names]) for k in (0, 1))
+        if not info.joint_names:
+            raise ModelError(f"{file} has no joint for a robot: its bodies are fixed, free-floating or mocap ones "
+                             "(which the simulator moves, not a robot)")
         if camera_frame in info.camera_conflicts:
             raise ModelError(info.camera_conflicts[camera_frame])
         try:

@@ -530,7 +530,7 @@ def test_a_camera_that_tracks_a_target_or_rides_a_free_body_is_no_frame_and_the_
     file.write_text(CAMERAS)
     with pytest.raises(InvalidFrameError, match=r"'follower' not found \(given as camera_frame: the camera's mode is 'targetbody'"):
         Robot.from_mjcf(file, camera_frame="follower")
-    with pytest.raises(InvalidFrameError, match=r"'on_box' not found \(given as camera_frame: the camera is on the free-floating body box"):
+    with pytest.raises(InvalidFrameError, match=r"'on_box' not found \(given as camera_frame: the camera is on the free-floating body box, which the simulator"):
         Robot.from_mjcf(file, camera_frame="on_box")
     frames = Robot.from_mjcf(file, camera_frame="wrist").frame_names
     assert "follower" not in frames and "on_box" not in frames and "box" not in frames
@@ -614,3 +614,20 @@ def test_an_unnamed_camera_is_no_frame_and_a_tracking_camera_named_like_its_body
     with pytest.raises(ModelError, match=r"camera 'cam' .* tracks a target \(mode='track'\) and is named like a body"):
         Robot.from_mjcf(file, camera_frame="cam")
     assert Robot.from_mjcf(file, camera_frame="l1").camera_frame == "l1"  # another camera frame: loads
+
+
+def test_a_mocap_body_is_the_simulators_not_a_robot_frame(tmp_path):
+    """A mocap body (posed through data.mocap_pos) was a fixed frame of the robot at its MJCF pose: a camera
+    on it was taken as fixed where the simulator moves it. Like a free-floating body it is no robot frame
+    now, and an error says why; a model with no joint left is refused."""
+    file = tmp_path / "mocap.xml"
+    file.write_text(NAMED_ALIKE.format(camera='<camera name="cam" quat="0 1 0 0"/>', site="").replace(
+        "</worldbody>", '<body name="rig" mocap="true" pos="1 0 1"><camera name="watcher" quat="0 1 0 0"/>'
+                        '</body></worldbody>'))
+    robot = Robot.from_mjcf(file, camera_frame="cam")
+    assert "rig" not in robot.frame_names and "watcher" not in robot.frame_names
+    with pytest.raises(InvalidFrameError, match=r"'watcher' not found \(given as camera_frame: the camera is on the "
+                                                r"mocap body rig, which the simulator moves, not the robot\)"):
+        Robot.from_mjcf(file, camera_frame="watcher")
+    with pytest.raises(ModelError, match=r"has no joint for a robot"):
+        Robot.from_mjcf(models.path("scenes/free_camera"), camera_frame=None)
