@@ -485,7 +485,8 @@ def camera_frames(root: ET.Element, defaults: Defaults | None = None, comp: Comp
                     if mode != "fixed":
                         conflicts[name] = (f"camera {name!r} in {where} tracks a target (mode={mode!r}) and is named "
                                            "like a body or site: the kinematics would take that fixed frame while "
-                                           "MuJoCo renders from the turning camera; rename one, or make the camera fixed")
+                                           "MuJoCo renders from the turning camera; rename one, or make the camera "
+                                           "fixed")
                     else:
                         why = _named_frame_mismatch(parent, child, name, resolver, active, where)
                         if why is not None:

@@ -168,7 +168,8 @@ def _one_joint_per_body(root: ET.Element) -> None:
     joints so (each joint turns the frame in which the next one's axis and anchor are given, by
     ``qpos - ref``), and pinocchio reads one joint per body exactly, where it makes one composite
     joint of several and misplaces it when the first has a ``ref``. The added bodies, named
-    :data:`JOINT_BODY_PREFIX` + the joint's name, are no frames of the robot."""
+    :data:`JOINT_BODY_PREFIX` + the joint's name (its body's name and place for an unnamed joint),
+    are no frames of the robot."""
     for parent in list(root.iter()):
         for body in [child for child in parent if child.tag == "body"]:
             joints = [child for child in body if child.tag == "joint"]
@@ -178,8 +179,8 @@ def _one_joint_per_body(root: ET.Element) -> None:
             parent.remove(body)
             pose = {a: body.attrib.pop(a) for a in _POSE_ATTRIBUTES if a in body.attrib}
             for i, joint in enumerate(joints[:-1]):
-                link = ET.Element("body", {"name": f"{JOINT_BODY_PREFIX}{joint.get('name') or id(joint)}",
-                                           **(pose if i == 0 else {})})
+                name = joint.get("name") or f"{body.get('name') or 'body'}_{i}"
+                link = ET.Element("body", {"name": JOINT_BODY_PREFIX + name, **(pose if i == 0 else {})})
                 if body.get("childclass") is not None:  # the joint's defaults as in its own body
                     link.set("childclass", body.get("childclass"))
                 body.remove(joint)
@@ -233,7 +234,7 @@ def _prepare_tree(root: ET.Element, file: Path) -> _MjcfRobotData:
     defaults = models.Defaults(root)
     compiler = models.compiler(root, file)
     models.explicit_poses(root, defaults, compiler, file)  # first: it flattens <frame>, joints included
-    not_frames, conflicts = models.camera_frames(root, defaults, compiler, file)  # a <camera>: a frame (vision convention)
+    not_frames, conflicts = models.camera_frames(root, defaults, compiler, file)  # <camera>s: frames, vision convention
     limits = models.joint_limits(root, defaults, compiler, file)
     joints, free_bodies = _mujoco_joints(root, defaults)
     actuated, v_max = _actuated_joints(root, defaults, file)
@@ -248,8 +249,9 @@ def _prepare_tree(root: ET.Element, file: Path) -> _MjcfRobotData:
             for element in body.iter(kind):
                 if element.get("name"):
                     moved = "mocap" if body.get("mocap") == "true" else "free-floating"
-                    not_frames.setdefault(element.get("name"), f"the {kind} is on the {moved} body "
-                                          f"{body.get('name') or '(unnamed)'}, which the simulator moves, not the robot")
+                    holder = body.get("name") or "(unnamed)"
+                    not_frames.setdefault(element.get("name"), f"the {kind} is on the {moved} body {holder}, which the "
+                                          "simulator moves, not the robot")
     _reshape_for_pinocchio(root, free_bodies)
     return _MjcfRobotData(joint_names, v_max, q_home, limits, not_frames, conflicts)
 
@@ -389,9 +391,9 @@ class Robot:
         """Load a robot (or a scene containing one) from an MJCF file.
 
         The robot joints are the joints driven by an actuator (all joints if there is none);
-        free-floating and mocap bodies (moved by the simulator) are left out, other unactuated joints are locked at their MJCF
-        ``qpos0``. The robot's joints are MuJoCo's, one per degree of freedom, in its order (a body
-        may have several). ``<include>`` is expanded and ``<frame>`` elements are composed into their
+        free-floating and mocap bodies (moved by the simulator) are left out, other unactuated joints
+        are locked at their MJCF ``qpos0``. The robot's joints are MuJoCo's, one per degree of freedom,
+        in its order (a body may have several). ``<include>`` is expanded and ``<frame>`` elements are composed into their
         children as MuJoCo does; poses and joint limits are read by MuJoCo's rules
         (:func:`qpservo.models.explicit_poses`, :func:`qpservo.models.joint_limits`).
 
