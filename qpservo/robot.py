@@ -44,6 +44,7 @@ _REFERENCES = {
 }
 _QPOS_SIZE = {"free": 7, "ball": 4, "slide": 1, "hinge": 1}
 _FLOAT = np.dtype(float)
+_LOCAL = pin.LOCAL
 
 
 @dataclass(frozen=True)
@@ -536,15 +537,23 @@ class Robot:
         """End-effector Jacobian ``eJe`` (6, nq) [m/s, rad/s per rad/s] at ``q`` (nq,) [rad], pinocchio LOCAL."""
         return self._jacobian(self._q(q), self._ee_id, pin.LOCAL)
 
-    def camera_jacobian(self, q) -> np.ndarray:
+    def camera_jacobian(self, q, checked: bool = False) -> np.ndarray:
         r"""Camera Jacobian ``cJc`` (6, nq): camera twist expressed in the camera frame (LOCAL).
 
         Equals :math:`{}^cV_e\,{}^eJ_e(q)` for an eye-in-hand camera. Hot path: one pinocchio
         ``computeFrameJacobian`` call on preallocated data.
+
+        Args:
+            q: joint positions (nq,) [rad].
+            checked: q is already known to be a finite float64 array of shape (nq,) (a step's
+                :class:`~qpservo.qp.context.StepContext` checked it): it is not checked again.
         """
-        if self._camera_id is None:
+        fid = self._camera_id
+        if fid is None:
             self._need_camera()
-        return self._jacobian(self._q(q), self._camera_id, pin.LOCAL)
+        if not checked:
+            q = self._q(q)
+        return self._jacobian(q, fid, _LOCAL)
 
     def eye_in_hand_jacobian(self, L, q) -> np.ndarray:
         r"""Feature Jacobian :math:`J_s = L\,{}^cV_e\,{}^eJ_e(q)` (k, nq) (Chaumette 2014, eq. 3).

@@ -209,6 +209,25 @@ def test_q_of_wrong_size_or_not_finite(robots):
         robot.eye_to_hand_jacobian(np.zeros((8, 6)), robot.q_home, np.eye(3))
 
 
+def test_checked_camera_jacobian_is_the_same_and_the_step_still_refuses_bad_q(robots):
+    """A step's context checks q once and asks a Robot for its Jacobian without a second check: the
+    same matrix, and a NaN or a wrong size still stops the step with the context's error."""
+    import qpservo as qs
+
+    robot = robots["panda"]
+    for q in configurations(robot, n=5):
+        assert np.array_equal(robot.camera_jacobian(q, checked=True), robot.camera_jacobian(q))
+    camera = qs.PinholeCamera(width=640, height=480, px=600, py=600, u0=320, v0=240)
+    points = qs.ImagePoint.from_points(np.array([[-0.1, -0.1, 0.5], [0.1, -0.1, 0.5], [0.1, 0.1, 0.5]]))
+    task = qs.VisualTask()
+    task.add(points, points)
+    law = qs.QPLaw(gain=0.5, dt=0.01, limits=[qs.FieldOfViewLimit(camera)])
+    with pytest.raises(NonFiniteError, match="finite"):
+        law.step(task, robot, np.r_[np.nan, robot.q_home[1:]])
+    with pytest.raises(InvalidShapeError, match=r"\(7,\)"):
+        law.step(task, robot, np.zeros(6))
+
+
 def test_unknown_jacobian_reference(robots):
     robot = robots["panda"]
     with pytest.raises(UnknownOptionError, match="'body'.*local, world, local_world_aligned"):

@@ -382,7 +382,7 @@ class QPLaw:
     @property
     def tracks_predictions(self) -> bool:
         """Whether steps predict and monitor (``compensate_latency`` or a limit with an ``uncertainty``)."""
-        if self.compensate_latency:
+        if self._compensate_latency:
             return True
         for limit in self._limits:
             if limit.uncertainty is not None:

@@ -30,6 +30,7 @@ from .._validation import all_finite, as_finite, real_array
 from ..errors import InvalidShapeError, InvalidValueError, NonFiniteError
 from ..features.points import ImagePoint, point_rows
 from ..linalg import PRODUCT_LOOP_ROWS, _difference_into, _product_into, product
+from ..robot import Robot
 from ..task import VisualTask
 
 _FLOAT = np.dtype(float)
@@ -133,6 +134,9 @@ class TrackedPoints(NamedTuple):
     n: int
 
 
+_new_tuple = tuple.__new__
+
+
 class StepContext:
     r"""Kinematics and task quantities of one control step, computed on first use.
 
@@ -179,10 +183,11 @@ class StepContext:
     def camera_jacobian(self) -> np.ndarray:
         """``J_c`` (6, n): camera-frame twist [m/s, rad/s] per joint velocity [rad/s]."""
         if self._Jc is None:
-            if self.fMc is None:
-                Jc = self.robot.camera_jacobian(self.q)
+            robot = self.robot
+            if self.fMc is None:  # (q was checked here: a qpservo Robot is not made to check it again)
+                Jc = robot.camera_jacobian(self.q, True) if robot.__class__ is Robot else robot.camera_jacobian(self.q)
             else:
-                Jc = self.robot.eye_to_hand_jacobian(_EYE6, self.q, self.fMc)
+                Jc = robot.eye_to_hand_jacobian(_EYE6, self.q, self.fMc)
             if Jc.__class__ is not np.ndarray or Jc.dtype != _FLOAT or Jc.shape != (6, self.nv):
                 Jc = np.asarray(Jc, dtype=float).reshape(6, self.nv)
             self._Jc = Jc
@@ -249,10 +254,10 @@ class StepContext:
         if p.__class__ is not ImagePoint or d.__class__ is not ImagePoint or d.n != p.n:
             return False
         Jc = self.camera_jacobian
-        s, n, Z = p.value, p.n, p.Z
+        s, n, Z = p._s, p._n, p._Z  # (the class is ImagePoint: its checked values, read directly)
         e, J = np.empty(2 * n), np.empty((2 * n, Jc.shape[1]))
         if 2 * n <= PRODUCT_LOOP_ROWS:
-            point_task_into(s, d.value, Z, Jc, e, J)
+            point_task_into(s, d._s, Z, Jc, e, J)
         else:  # BLAS, as the product beyond its loops
             self._L = L = p.interaction_matrix()
             _difference_product_into(s, d.value, L, Jc, e, J)
@@ -260,7 +265,7 @@ class StepContext:
             self._e = e
         self._J = J
         if self.keep_visible is None and self._points is None:  # the points kept in view: these
-            self._points = TrackedPoints(s.reshape(n, 2), Z, J, n)
+            self._points = _new_tuple(TrackedPoints, (s.reshape(n, 2), Z, J, n))  # (NamedTuple's __new__, unwrapped)
         return True
 
     @property
