@@ -48,7 +48,9 @@ def test_converges_to_a_known_linear_map_under_full_excitation(forgetting):
             assert est.update(J_true @ dq, dq)
         errors.append(_relative(est.J, J_true))
     assert est.updates == 1200 and est.skipped == 0
-    assert errors[1] < 1e-3 and errors[3] < errors[2] < errors[1]
+    assert errors[1] < 1e-3
+    floor = 1e-12  # a relative error at rounding level: no further decrease to ask of it (BLAS's order)
+    assert (errors[2] < errors[1] or errors[1] < floor) and (errors[3] < errors[2] or errors[2] < floor)
     # with forgetting the prior is forgotten too; without, it weighs as 1 / (number of samples)
     assert errors[3] < (1e-6 if forgetting < 1 else 1e-4)
 
