@@ -586,3 +586,13 @@ def test_an_unknown_demo_solver_is_refused_before_the_run(capsys):
         main(["demo", "--solver", "fast_qp", "--steps", "2"])
     err = capsys.readouterr()
     assert info.value.code == 2 and "unknown QP solver 'fast_qp'" in err.err and err.out == ""
+
+
+@pytest.mark.parametrize("dt", [1, 10, 33.3, 1000])
+def test_a_period_in_milliseconds_is_refused_with_the_period_in_seconds(dt):
+    with pytest.raises(InvalidValueError, match=rf"seconds.*{dt / 1000:g}"):
+        qs.QPLaw(dt=dt)
+    law = qs.QPLaw(dt=0.999)  # just under a second: a slow loop, accepted
+    with pytest.raises(InvalidValueError, match="milliseconds"):
+        law.dt = dt
+    assert law.dt == 0.999

@@ -59,6 +59,9 @@ from ..task import VisualTask
 from .gain import AdaptiveGain, as_gain
 
 PRIORITIES = ("weighted", "strict")
+#: The control period [s] from which ``dt`` is refused: a servo loop runs at a few Hz to kHz, and a
+#: period of 1 or more is most likely one given in milliseconds.
+MAX_DT = 1.0
 
 
 class QPLaw:
@@ -67,7 +70,8 @@ class QPLaw:
     Args:
         gain: :math:`\\lambda` [1/s], a float > 0 or an :class:`~qpservo.laws.gain.AdaptiveGain`
             (evaluated on the infinity norm of the error e).
-        dt: control period [s], > 0 (used by the dampers and the visibility prediction).
+        dt: control period [s], > 0 and < :data:`MAX_DT` (1 s) (used by the dampers and the visibility
+            prediction).
         solver: name of a backend in ``qpservo.qp.available_solvers()`` (``"qpsolvers:<name>"`` forces
             the generic qpsolvers path).
         limits: :class:`~qpservo.qp.limits.base.Limit` objects (hard or soft).
@@ -205,7 +209,12 @@ class QPLaw:
 
     @dt.setter
     def dt(self, value) -> None:
-        self._dt = positive_number("dt [s]", value)
+        dt = positive_number("dt [s]", value)
+        if dt >= MAX_DT:
+            raise InvalidValueError(
+                f"dt is the control period in seconds, got {value!r}: a period of {MAX_DT:g} s or more is "
+                f"refused (milliseconds? {dt:g} ms is dt={dt / 1000:g})")
+        self._dt = dt
 
     @property
     def limits(self) -> tuple[Limit, ...]:
