@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._validation import as_finite
 from .errors import InvalidShapeError, QpServoError, UnknownOptionError
 from .features.base import Feature
 from .features.points import ImagePoint, Point3D, PolarPoint
@@ -82,7 +83,9 @@ class VisualTask:
                 ``False``: none (the pair is dropped from the task until an update makes it visible
                 again; ``feature`` is then only kept). A boolean mask (N,) over the points of the
                 desired feature (``ImagePoint``, ``PolarPoint``, ``Point3D``): ``feature`` holds the
-                M = ``mask.sum()`` measured points, in the order of the desired ones.
+                M = ``mask.sum()`` measured points, in the order of the desired ones (a mask of no
+                measured point drops the pair as ``False`` does; ``feature`` is then not read).
+                NumPy booleans count as bools.
         """
         entries = self._entries
         if not -len(entries) <= index < len(entries):
@@ -100,9 +103,9 @@ class VisualTask:
                 self.pairs[0] = pair
                 self.complete = True
                 return
-        elif visible is False or visible is True:
+        elif isinstance(visible, (bool, np.bool_)):
             pair = self._checked(feature, full)
-            entry[:] = [pair[0], pair[1], bool(visible) or False, None]
+            entry[:] = [pair[0], pair[1], bool(visible), None]
         else:
             mask = np.asarray(visible, dtype=bool)
             if not isinstance(full, PER_POINT_FEATURES):
@@ -113,9 +116,14 @@ class VisualTask:
                     f"visible must be None, a bool or a mask of shape ({n_full},) over the desired points, "
                     f"got shape {mask.shape}"
                 )
+            measured = int(mask.sum())
+            if measured == 0:  # no point measured: the pair is dropped, as with visible=False (the
+                # feature given, which cannot hold 0 points, is not read; the last one is kept)
+                entry[:] = [entry[0], full, False, None]
+                self._rebuild_pairs()
+                return
             if not isinstance(feature, Feature):
                 self._checked(feature, full)
-            measured = int(mask.sum())
             if measured == n_full:
                 pair = self._checked(feature, full)
                 entry[:] = [pair[0], pair[1], None, None]
@@ -184,6 +192,25 @@ class VisualTask:
             start += dim
         return np.asarray(rows, dtype=int)
 
+    def measured_part(self, name: str, value) -> np.ndarray:
+        """A per-row array of the task (a feedforward ``desired_rate`` or ``target_motion``) as the
+        measured rows' (k,): ``value`` given for them (k,), or for every row of the complete task
+        (:attr:`complete_dim`,) while measurements are lost, of which the :meth:`measured_rows` are
+        taken. Raises :class:`~qpservo.errors.InvalidShapeError` (naming ``name``) for another shape and
+        :class:`~qpservo.errors.NonFiniteError` for a value that is not finite."""
+        k = self.dim
+        if not self.complete and np.shape(value) == (self.complete_dim,) and self.complete_dim != k:
+            return as_finite(name, value, shape=(self.complete_dim,))[self.measured_rows()]
+        try:
+            return as_finite(name, value, shape=(k,))
+        except InvalidShapeError as exc:
+            if self.complete:
+                raise
+            raise InvalidShapeError(
+                f"{exc}: with measurements lost, {name} has the task's k = {k} measured rows "
+                f"(task.measured_rows() of its {self.complete_dim}) or every row of the complete task "
+                f"({self.complete_dim},)") from None
+
     @property
     def visible(self) -> list:
         """Per pair: ``None`` (all measured), ``False`` (dropped) or the (N,) mask of measured points."""
@@ -223,6 +250,11 @@ class VisualTask:
 
     def _require_features(self) -> None:
         if not self.pairs:
+            if self._entries:  # every pair's measurements lost (visible=False)
+                raise QpServoError(
+                    f"every measurement of the task is lost (visible=False on its {len(self._entries)} "
+                    "feature pair(s)): there is no error to servo on; stop the robot (QPLaw.step stops "
+                    "safely) until an update makes a feature visible again")
             raise QpServoError("the task has no feature: call task.add(feature, desired) first")
 
     def error(self) -> np.ndarray:

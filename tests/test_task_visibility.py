@@ -94,3 +94,91 @@ def test_the_law_stops_when_the_measured_rows_lose_rank_or_the_measurement_is_st
     assert np.all(np.abs(stale.q_dot) <= robot.v_max)
     with pytest.raises(qs.InvalidValueError, match="measurement_timeout"):
         qs.QPLaw(measurement_timeout=0.0)
+
+
+def panda():
+    return qs.Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
+
+
+def test_every_point_lost_with_a_feedforward_stops_safely_and_an_empty_mask_drops_the_pair():
+    """A tracking loop passes its feedforward at every step: losing every measurement must stop the
+    robot (as without it), not raise; a mask with no point measured is visible=False."""
+    robot = panda()
+    task, current, desired = square()
+    law = qs.QPLaw(gain=0.5, dt=0.01, limits=[qs.FieldOfViewLimit(qs.PinholeCamera())])
+    law.step(task, robot, robot.q_home)  # a command to decay
+    task.update(0, current, visible=np.zeros(4, dtype=bool))  # the mask of no measured point
+    assert task.pairs == [] and task.visible == [False]
+    for rate in (np.zeros(8), np.zeros(0), None):
+        step = law.step(task, robot, robot.q_home, desired_rate=rate, target_motion=rate)
+        assert step.status == "safe_stop" and "lost" in step.message
+    with pytest.raises(qs.QpServoError, match="every measurement of the task is lost"):
+        qs.ClassicLaw(0.5).joint_velocity(task, robot.cVe, robot.eJe(robot.q_home))
+    task.update(0, current, visible=np.bool_(True))  # a NumPy bool (mask.all()) is a bool
+    assert task.complete and task.dim == 8
+    task.update(0, current, visible=np.array([True, False, True, True]).all())
+    assert task.pairs == [] and not task.complete
+
+
+def test_a_feedforward_of_the_complete_task_is_taken_on_its_measured_rows():
+    robot = panda()
+    task, current, desired = square()
+    mask = np.array([True, False, True, True])
+    task.update(0, qs.ImagePoint(current.x[mask], current.y[mask], current.Z[mask]), visible=mask)
+    rate, motion = np.linspace(-0.02, 0.03, 8), np.linspace(0.01, -0.01, 8)
+    rows = task.measured_rows()
+    np.testing.assert_array_equal(rows, [0, 1, 4, 5, 6, 7])
+    law = qs.QPLaw(gain=0.5, dt=0.01, limits=[qs.FieldOfViewLimit(qs.PinholeCamera())])
+    whole = law.step(task, robot, robot.q_home, desired_rate=rate, target_motion=motion)
+    measured = law.step(task, robot, robot.q_home, desired_rate=rate[rows], target_motion=motion[rows])
+    none = law.step(task, robot, robot.q_home)
+    np.testing.assert_array_equal(whole.context.feedforward, rate[rows] - motion[rows])
+    np.testing.assert_array_equal(whole.q_dot, measured.q_dot)
+    assert np.abs(whole.q_dot - none.q_dot).max() > 1e-3  # the feedforward counts
+    classic = qs.ClassicLaw(0.5)
+    args = (task, robot.cVe, robot.eJe(robot.q_home))
+    np.testing.assert_array_equal(classic.joint_velocity(*args, desired_rate=rate, target_motion=motion),
+                                  classic.joint_velocity(*args, desired_rate=rate[rows], target_motion=motion[rows]))
+    with pytest.raises(InvalidShapeError, match=r"measured rows.*\(8,\)"):
+        law.step(task, robot, robot.q_home, desired_rate=np.zeros(7))
+    with pytest.raises(InvalidShapeError, match="measured_rows"):
+        qs.QPLaw(gain=0.5, dt=0.01, weight=np.ones(8)).step(task, robot, robot.q_home)
+
+
+def test_keep_visible_of_one_feature_that_is_no_image_point_is_named():
+    robot = panda()
+    task, current, desired = square()
+    law = qs.QPLaw(gain=0.5, dt=0.01, limits=[qs.FieldOfViewLimit(qs.PinholeCamera())])
+    for wrong in (qs.PolarPoint.from_points(cP), 3.0):
+        with pytest.raises(InvalidShapeError, match="keep_visible must hold ImagePoint"):
+            law.step(task, robot, robot.q_home, keep_visible=wrong)
+
+
+def test_field_of_view_labels_name_the_points_as_the_desired_feature_numbers_them():
+    """Point 0 lost: the rows of the three measured points are labelled 1, 2, 3 (as in the desired
+    feature), not 0, 1, 2 (their places in the measured subset)."""
+    robot = panda()
+    task, current, desired = square()
+    mask = np.array([False, True, True, True])
+    task.update(0, qs.ImagePoint(current.x[mask], current.y[mask], current.Z[mask]), visible=mask)
+    fov = qs.FieldOfViewLimit(qs.PinholeCamera())
+    context = qs.QPLaw(gain=0.5, dt=0.01, limits=[fov]).context(task, robot, robot.q_home)
+    labels = [fov.row_label(r, context) for r in range(6)]
+    assert labels == [f"FieldOfViewLimit[point {i} {c} max]" for i in (1, 2, 3) for c in "uv"]
+    task.update(0, current)
+    context = qs.QPLaw(gain=0.5, dt=0.01, limits=[fov]).context(task, robot, robot.q_home)
+    assert fov.row_label(0, context) == "FieldOfViewLimit[point 0 u max]"
+
+
+def test_a_field_of_view_limit_with_no_image_point_to_keep_says_so_once():
+    robot = panda()
+    task = qs.VisualTask()
+    task.add(qs.PolarPoint.from_points(cP + [0.01, 0, 0]), qs.PolarPoint.from_points(cP))
+    law = qs.QPLaw(gain=0.5, dt=0.01, limits=[qs.FieldOfViewLimit(qs.PinholeCamera())])
+    with pytest.warns(UserWarning, match="keeps nothing in view.*PolarPoint.*keep_visible") as caught:
+        for _ in range(3):
+            step = law.step(task, robot, robot.q_home)
+    assert len([w for w in caught if "keeps nothing" in str(w.message)]) == 1
+    assert step.problem.G.shape[0] == 0
+    corners = qs.ImagePoint.from_points(cP)
+    assert law.step(task, robot, robot.q_home, keep_visible=corners).problem.G.shape[0] == 8

@@ -76,7 +76,7 @@ class ClassicLaw:
         self, task: VisualTask, desired_rate=None, target_motion=None
     ) -> np.ndarray:
         """Camera twist (6,) [m/s, rad/s] in the camera frame (free-flying camera, ViSP EYEINHAND_CAMERA)."""
-        return self.velocity(task.interaction_matrix(), task.error(), desired_rate, target_motion)
+        return self.velocity(task.interaction_matrix(), task.error(), *_feedforward(task, desired_rate, target_motion))
 
     def joint_velocity(
         self,
@@ -110,6 +110,7 @@ class ClassicLaw:
             cVe = linalg.kernel_array(as_finite("cVe", cVe, shape=(6, 6)))
             eJe = linalg.kernel_array(as_finite("eJe", eJe, shape=(6, None)))
         e = task.error()
+        desired_rate, target_motion = _feedforward(task, desired_rate, target_motion)
         J = getattr(task, "joint_jacobian", None)
         if J is not None:  # an estimated task Jacobian (EstimatedTask) stands for L cVe eJe
             J = np.asarray(J, dtype=float)
@@ -255,3 +256,12 @@ class ClassicLaw:
         return joint_limit_avoidance(
             q, q_dot, q_min, q_max, self.projector("large"), rho, rho1, lambda_tune
         )
+
+
+def _feedforward(task, desired_rate, target_motion) -> tuple:
+    """The feedforward terms of a task's measured rows (each may be given for the complete task's rows
+    while measurements are lost: :meth:`~qpservo.task.VisualTask.measured_part`)."""
+    if not isinstance(task, VisualTask) or task.complete:
+        return desired_rate, target_motion
+    return tuple(None if value is None else task.measured_part(name, value)
+                 for name, value in (("desired_rate", desired_rate), ("target_motion", target_motion)))

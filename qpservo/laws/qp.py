@@ -403,7 +403,7 @@ class QPLaw:
         """The :class:`~qpservo.qp.context.StepContext` of a step (what every term reads)."""
         ctx = StepContext(robot, q, task, self._dt, self._gain, self.fMc, keep_visible, None, self.q_dot_prev)
         if desired_rate is not None or target_motion is not None:
-            ctx.feedforward = feedforward_term(ctx.error.shape[0], desired_rate, target_motion)
+            ctx.feedforward = feedforward_term(ctx.task_rows, desired_rate, target_motion, task)
         return ctx
 
     def camera_jacobian(self, robot, q) -> np.ndarray:

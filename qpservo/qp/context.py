@@ -28,6 +28,7 @@ import numpy as np
 from .._compiled import compiled
 from .._validation import all_finite, as_finite, real_array
 from ..errors import InvalidShapeError, InvalidValueError, NonFiniteError
+from ..features.base import Feature
 from ..features.points import ImagePoint, point_rows
 from ..linalg import PRODUCT_LOOP_ROWS, _difference_into, _product_into, product
 from ..robot import Robot
@@ -338,7 +339,10 @@ class StepContext:
                 return TrackedPoints(p.value.reshape(p.n, 2), p.Z, J, p.n)
         if self.keep_visible is not None:
             kv = self.keep_visible
-            points = [kv] if isinstance(kv, ImagePoint) else list(kv)
+            try:
+                points = [kv] if isinstance(kv, Feature) else list(kv)
+            except TypeError:  # neither a feature nor a sequence of them
+                points = [kv]
             reuse = False
         elif self.task is not None:
             pairs = self.task.pairs
@@ -378,12 +382,19 @@ def _zeros(n: int) -> np.ndarray:
     return found
 
 
-def feedforward_term(k: int, desired_rate=None, target_motion=None) -> np.ndarray | None:
-    r""":math:`ff = \dot s^* - \widehat{\partial s/\partial t}` (k,) from the two optional terms (k,)."""
+def feedforward_term(k: int, desired_rate=None, target_motion=None, task=None) -> np.ndarray | None:
+    r""":math:`ff = \dot s^* - \widehat{\partial s/\partial t}` (k,) from the two optional terms (k,);
+    with a :class:`~qpservo.task.VisualTask` ``task``, each may also be given for the rows of the
+    complete task while measurements are lost (:meth:`~qpservo.task.VisualTask.measured_part`)."""
+    def part(name, value):
+        if isinstance(task, VisualTask):
+            return task.measured_part(name, value)
+        return as_finite(name, value, shape=(k,))
+
     ff = None
     if desired_rate is not None:
-        ff = as_finite("desired_rate", desired_rate, shape=(k,))
+        ff = part("desired_rate", desired_rate)
     if target_motion is not None:
-        tm = as_finite("target_motion", target_motion, shape=(k,))
+        tm = part("target_motion", target_motion)
         ff = -tm if ff is None else ff - tm
     return ff

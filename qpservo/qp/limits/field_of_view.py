@@ -21,6 +21,9 @@ truth is within the bounds (docs/conventions.md, "Constraints that hold for the 
 
 from __future__ import annotations
 
+import warnings
+import weakref
+
 import numpy as np
 
 from ..._compiled import compiled
@@ -250,6 +253,8 @@ class FieldOfViewLimit(PointPrediction, Barrier):
     def num_rows(self, context) -> int:
         points = context.tracked_points
         if points is None:
+            if context.keep_visible is None and self not in _WARNED:
+                _warn_nothing_in_view(self, context.task)
             return 0
         if self._uncertainty is None or self._uncertainty.is_zero:
             return 2 * points.n
@@ -270,4 +275,36 @@ class FieldOfViewLimit(PointPrediction, Barrier):
         points = None if context is None else context.tracked_points
         if points is not None and row >= 2 * points.n:
             return f"{self.name}[camera twist {row - 2 * points.n} {'max' if side == 'upper' else 'min'}]"
-        return f"{self.name}[point {row // 2} {'uv'[row % 2]} {'max' if side == 'upper' else 'min'}]"
+        return f"{self.name}[point {_point_number(row // 2, context)} {'uv'[row % 2]} {'max' if side == 'upper' else 'min'}]"
+
+
+
+def _point_number(i: int, context) -> int:
+    """The number of tracked point ``i`` in the task's desired feature: where a mask dropped points of
+    the task's one pair (:meth:`VisualTask.update <qpservo.task.VisualTask.update>`), the points kept
+    are numbered as the desired ones, so that a label names the same point whatever was lost."""
+    task = None if context is None or context.keep_visible is not None else context.task
+    visible = getattr(task, "visible", None)
+    if visible is not None and len(visible) == 1 and isinstance(visible[0], np.ndarray):
+        kept = np.flatnonzero(visible[0])
+        if i < kept.shape[0]:
+            return int(kept[i])
+    return i
+
+
+#: The field-of-view limits that said once that they keep nothing in view.
+_WARNED: weakref.WeakSet = weakref.WeakSet()
+
+
+def _warn_nothing_in_view(limit: FieldOfViewLimit, task) -> None:
+    """Warn (once per limit) that a task whose measured features hold no ``ImagePoint`` gives the limit
+    no point to keep in view, so that it constrains nothing (a task whose measurements are all lost
+    is stopped by the law: nothing to say)."""
+    pairs = getattr(task, "pairs", None)
+    if not pairs:
+        return
+    _WARNED.add(limit)
+    kinds = sorted({type(feature).__name__ for feature, _ in pairs})
+    warnings.warn(f"{limit.name} keeps nothing in view: it keeps the task's ImagePoint features in the image, "
+                  f"and this task has none ({', '.join(kinds)}); pass keep_visible=qs.ImagePoint(...) (e.g. the "
+                  "tracked object's corners) to the step", UserWarning, stacklevel=2)

@@ -257,7 +257,8 @@ class Objective(Term):
             return read_only(np.full(rows, float(weight)))
         if np.shape(weight) != (rows,):
             raise InvalidShapeError(
-                f"per-row weights must have shape ({rows},) to match the task's rows, got {np.shape(weight)}"
+                f"per-row weights must have shape ({rows},) to match the task's rows, got {np.shape(weight)} "
+                "(while measurements are lost, the rows are the measured ones: VisualTask.measured_rows())"
             )
         return weight
 
