@@ -495,3 +495,11 @@ def test_a_symmetric_alpha_loop_turns_the_camera_the_short_way():
             cMo = pose(pin.exp3(np.array([0.0, 0.0, -wz * 0.01]))) @ cMo  # the camera turns by wz dt
             total += wz * 0.01
         assert np.degrees(total) == pytest.approx(turn, abs=0.5), symmetric
+
+
+def test_a_line_or_moments_in_pixels_are_refused_as_points_are():
+    with pytest.raises(InvalidValueError, match=r"Line rho of line 1 is 150.*pixels"):
+        qs.Line([0.1, 150.0], [0.2, 0.3], [0.0, 0.0, 1.0, -0.5])
+    with pytest.raises(InvalidValueError, match=r"ImageMoments y of vertex 2 is 90.*pixels"):
+        qs.ImageMoments(np.array([0.1, 0.2, 0.15]), np.array([0.1, 0.1, 90.0]), [0.0, 0.0, 2.0])
+    assert qs.Line(9.9, 0.2, [0.0, 0.0, 1.0, -0.5]).rho[0] == 9.9  # far, not pixels: kept

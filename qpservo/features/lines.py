@@ -12,6 +12,7 @@ from .._validation import as_finite, as_pose, as_vector
 from ..errors import InvalidDepthError, InvalidShapeError
 from .base import Feature
 from .geometry import check_line_plane, project_line
+from .points import _check_normalized
 
 
 def _check_in_front(cMo, oP1, oP2) -> None:
@@ -68,6 +69,7 @@ class Line(Feature):
             raise InvalidShapeError(
                 f"rho and theta must have the same length, got {n} and {self.theta.shape[0]}"
             )
+        _check_normalized(self.rho, "Line", ("rho",), "line")  # pixels passed by mistake
         plane = np.atleast_2d(as_finite("plane", plane))
         if plane.shape == (1, 4) and n > 1:
             plane = np.repeat(plane, n, axis=0)

@@ -38,6 +38,7 @@ from .._validation import as_finite, flag, positive_depth, positive_number
 from ..errors import InvalidShapeError, InvalidValueError, UnknownOptionError
 from .base import Feature, wrap_angle
 from .geometry import inverse_depth_plane, polygon_plane, project_polygon
+from .points import _check_normalized
 from .projection import transform_points
 
 
@@ -214,6 +215,8 @@ class ImageMoments(Feature):
         self.x = as_finite("x", x, ndim=1).copy()
         self.y = as_finite("y", y, shape=self.x.shape).copy()
         self.plane = as_finite("plane", plane, shape=(3,)).copy()
+        _check_normalized(np.column_stack([self.x, self.y]).reshape(-1), "ImageMoments", ("x", "y"),
+                          "vertex" if kind == "polygon" else "point")  # pixels passed by mistake
         need = 3 if kind == "polygon" else 1
         if self.x.shape[0] < need:
             raise InvalidShapeError(
