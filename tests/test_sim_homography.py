@@ -266,3 +266,24 @@ def test_four_disc_target_works_too():
     assert m.converged and m.final_error_px < 1.0 and m.steps_violated == 0 and m.lost_steps == 0
     # a disc starts 7.9 px from the border; the damper brings it 20 px inside within 0.16 s and keeps it
     assert rec.fov_margin[0] < 20.0 and min(rec.fov_margin[4:]) > 20.0 - 1e-6
+
+
+@pytest.mark.parametrize("builder", ["PoseTask", "TwoHalfDTask"])
+def test_a_marker_corner_out_of_the_image_is_kept_in_view_where_the_pose_puts_it(builder):
+    """Geometric mode: a corner not found (out of the image) used to drop the tracked points, so the
+    field-of-view limit had no rows until every corner was back; its projection by the pose the task
+    is built from stands for it now (the limit pushes it back)."""
+    from qpservo.sim import tasks
+
+    b = getattr(tasks, builder)(CAMERA)
+    b.set_desired(CD_M_O, MARKER)
+    cMo = pose_from_theta_u([0.19, 0.0, 0.45], [0.0, 0.0, 0.3])  # a corner beyond the right border
+    obs = _observation(cMo)
+    outside = ~((obs.uv[:, 0] >= 0) & (obs.uv[:, 0] < CAMERA.width))
+    assert outside.tolist() == [False, True, False, False]
+    uv = obs.uv.copy()
+    uv[outside] = np.nan
+    task, points = b.build(Observation(uv=uv, found=~outside, cMo=cMo), cMo)
+    expected = MARKER @ cMo[:3, :3].T + cMo[:3, 3]
+    np.testing.assert_allclose(points.value.reshape(-1, 2), expected[:, :2] / expected[:, 2:], atol=1e-12)
+    assert CAMERA.normalized_to_pixel(points.x[1], points.y[1])[0] > CAMERA.width  # out, and said so

@@ -18,7 +18,7 @@ from ..errors import InvalidValueError, NonFiniteError, UnknownOptionError
 from ..features.ellipse import Ellipse
 from ..features.geometry import inverse_depth_plane, project_circle, transform_plane
 from ..features.lines import Line
-from ..features.points import ImagePoint
+from ..features.points import MAX_NORMALIZED, ImagePoint
 from ..features.pose import ThetaU, Translation
 from ..features.two_half_d import TwoHalfD
 from ..spatial import inverse
@@ -100,12 +100,23 @@ class TaskBuilder:
         return (self.oP @ cMo[2, :3] + cMo[2, 3]) * self.depth_scale
 
     def _points(self, obs: Observation, cMo) -> ImagePoint | None:
-        if not obs.all_found:
-            return None
-        xy = _normalized(self.camera, obs.uv)
+        """The tracked points to keep in view: the measured ones, and where a point was not found (out
+        of the image) its projection by the pose ``cMo`` the task is built from, so that the
+        field-of-view rows push it back rather than vanish; ``None`` where a point is behind the camera
+        or beyond any image (more than 84 deg off the axis)."""
         Z = self._depths(cMo)
         if np.any(Z <= 0):
             return None
+        found = np.asarray(obs.found, dtype=bool)
+        xy = np.empty((found.shape[0], 2))
+        xy[found] = _normalized(self.camera, obs.uv[found])
+        if not found.all():
+            cP = self.oP[~found] @ cMo[:3, :3].T + cMo[:3, 3]
+            if np.any(cP[:, 2] <= 0):
+                return None
+            xy[~found] = cP[:, :2] / cP[:, 2:]
+            if np.any(np.abs(xy) > MAX_NORMALIZED):
+                return None
         return ImagePoint(xy[:, 0], xy[:, 1], Z)
 
     def build(self, obs: Observation, cMo_true) -> tuple[VisualTask, ImagePoint | None] | None:
