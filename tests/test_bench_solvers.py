@@ -234,6 +234,20 @@ def test_a_pooled_row_counts_each_failure_at_its_own_time_limit():
     assert rows[0]["time_limits_us"] == [40_000.0] and rows[0]["time_limit_us"] == 40_000.0
 
 
+def test_a_failure_slower_than_its_time_limit_counts_at_its_own_time():
+    """The solvers are given no time limit: a failure after 150 ms at a 20 ms period counts 150 ms (it
+    counted 20 ms, which ranked a solver failing half its solves slowly above one solving them all)."""
+    shift = bench.SHIFT_US
+    slow = bench.summarize("a", "x", "adapter", _samples(20_000.0, [150_000.0, 10.0], [False, True]), 1)
+    assert slow["solve_us_shifted_geomean"] == pytest.approx(
+        math.exp((math.log(150_000.0 + shift) + math.log(10.0 + shift)) / 2) - shift, rel=1e-12)
+    fast = bench.summarize("a", "x", "adapter", _samples(20_000.0, [5.0, 10.0], [False, True]), 1)
+    assert fast["solve_us_shifted_geomean"] == pytest.approx(
+        math.exp((math.log(20_000.0 + shift) + math.log(10.0 + shift)) / 2) - shift, rel=1e-12)
+    every = bench.summarize("a", "y", "adapter", _samples(20_000.0, [25_000.0, 10.0], [True, True]), 1)
+    assert every["solve_us_shifted_geomean"] < slow["solve_us_shifted_geomean"]
+
+
 def test_violation_steps_are_summed_over_the_runs():
     """fov_violation_steps / joint_violation_steps sum the runs (and the scenarios of a pooled row), as
     montecarlo and faults sum them."""

@@ -29,8 +29,9 @@ suite's Panda state, :func:`~qpservo.bench.step.scene`, the same step timed over
 Per row: median, p90, p99 and max of the solve and full-step times; the shifted geometric mean of the
 solve time (qpbenchmark's summary, with a shift of :data:`SHIFT_US` = 10 us where qpbenchmark shifts
 runtimes in seconds by 10: :func:`~qpservo.bench.common.shifted_geomean`) with every failure counted
-at its time limit, the control period of its scenario (as qpbenchmark counts a failure at its time
-limit; ``time_limits_us`` lists a row's distinct limits, ``time_limit_us`` is the one limit of a
+at its time limit, the control period of its scenario, or at its own time where it took longer
+(qpbenchmark counts a failure at its time limit, which its solvers are given: these are not, so a
+slow failure must not count as a fast one); ``time_limits_us`` lists a row's distinct limits, ``time_limit_us`` is the one limit of a
 scenario's row, ``null`` in a pooled row whose scenarios' periods differ); ``success_rate`` in [0, 1], the
 fraction of solves that found a solution with a primal residual at most :data:`PRIMAL_TOLERANCE`
 (closed loop: the step's hard problem was solved, :func:`hard_solved`: a ``"relaxed"`` step after a
@@ -345,7 +346,7 @@ def summarize(scenario: str, solver: str, path: str, s: Samples, trials: int, re
     limits = np.asarray(s.limit_us, dtype=float)
     if limits.shape != solve.shape:  # pragma: no cover - every solve appends its limit
         raise ValueError(f"{len(s.limit_us)} time limits for {solve.size} solves")
-    counted = np.where(success, solve, limits)  # a failure counts at its own time limit
+    counted = np.where(success, solve, np.maximum(solve, limits))  # a failure: its time limit, or longer
     distinct = sorted({float(v) for v in limits})
     violation = np.asarray(s.violation, dtype=float)
     found = np.isfinite(violation)
@@ -501,7 +502,8 @@ def markdown(data: dict) -> str:
         "- times in microseconds: `solve_us` the solver (the law's `solve_time`; replay: the solve call), "
         "`step_us` the law's full step (`solve_time + build_time`); shifted geomean: shift "
         f"{data['shift_us']:g} us (qpbenchmark's shifts seconds by 10), a failure counted at its time limit "
-        "(its scenario's control period; `time_limits_us`: a pooled row's distinct periods)",
+        "(its scenario's control period; `time_limits_us`: a pooled row's distinct periods) or at its own "
+        "time where that is longer",
         f"- `success_rate`: solution found with primal residual <= {data['primal_tolerance']:g} (closed loop: "
         "of the step's hard problem; a `relaxed` step after a failed hard solve is a failure; replay and one "
         f"step: and a cost within {data['optimality_tolerance']:g} of DAQP's, relative); `over_time_limit`: fraction of solves longer than the control period (no solver "
@@ -558,7 +560,7 @@ def plot(data: dict, path: Path) -> Path:
     ax.set_xscale("log")
     ax.set_yticks(y, solvers)
     ax.invert_yaxis()
-    ax.set_xlabel(f"solve time, shifted geometric mean [us] (shift {data['shift_us']:g} us, failures at the time limit)")
+    ax.set_xlabel(f"solve time, shifted geometric mean [us] (shift {data['shift_us']:g} us, failures at the time limit or longer)")
     ax.grid(True, axis="x", which="both", alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(f"{POOLED}: " + ", ".join(data["scenarios"]), fontsize=9)
