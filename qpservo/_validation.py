@@ -251,6 +251,14 @@ def _integer_argument(text: str, minimum: int, what: str) -> int:
     return value
 
 
+def whole_number(name: str, value, minimum: int = 0) -> int:
+    """``value`` as an int >= ``minimum`` (a Python or NumPy integer, not a bool); an
+    :class:`InvalidValueError` naming ``name`` otherwise."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise InvalidValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
 def positive_int(text: str) -> int:
     """argparse ``type`` of a count option (``--steps``, ``--trials``, ``--repeats``, ...): an integer
     >= 1 (argparse then prints the option and the bad value, without a traceback)."""

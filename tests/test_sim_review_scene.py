@@ -248,3 +248,21 @@ def test_hand_eye_error_reaches_the_occlusion_rows(monkeypatch, name):
         assert np.nanmax(np.abs(limit.distances(ctx) - limit.distances(true_ctx))) > 0.5
     finally:
         setup.scene.close()
+
+
+def test_a_misspelled_occluder_is_named_with_the_scene_geoms():
+    from qpservo.errors import InvalidFrameError
+
+    with pytest.raises(InvalidFrameError, match=r"'pole_typo'.*pole"):
+        run_trial(scenario("panda_occlusion").replace(occluders=("pole_typo",), steps=2), 0)
+
+
+@pytest.mark.parametrize("kwargs", [dict(seed=-1), dict(seed=1.5), dict(seed=True), dict(video_every=-1),
+                                    dict(video_every=1.5)])
+def test_a_seed_or_video_period_that_is_no_count_is_named(kwargs):
+    from qpservo.errors import InvalidValueError
+    from qpservo.sim.scenarios import run_scenario
+
+    name = next(iter(kwargs))
+    with pytest.raises(InvalidValueError, match=rf"{name}.*integer >= 0.*{kwargs[name]!r}"):
+        run_scenario("panda_ibvs", "qp", steps=2, **kwargs)

@@ -23,7 +23,7 @@ from functools import partial
 import numpy as np
 
 from .. import models
-from .._validation import positive_number
+from .._validation import positive_number, whole_number
 from ..camera import PinholeCamera
 from ..errors import InvalidValueError, UnknownOptionError
 from ..laws.classic import ClassicLaw
@@ -526,6 +526,7 @@ def run_trial(config: Scenario, seed: int = 0, *, setup: Setup | None = None, pr
     sc = config
     if not isinstance(sc, Scenario):
         raise InvalidValueError(f"run_trial takes a Scenario, got {sc!r}")
+    seed, video_every = whole_number("seed", seed), whole_number("video_every (steps)", video_every)
     own_trial = getattr(sc, "run_own_trial", None)
     if own_trial is not None:  # a scenario with its own loop (scenarios_mobile: a mobile base)
         return own_trial(seed, progress=progress, video_every=video_every, name=name)

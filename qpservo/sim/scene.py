@@ -68,7 +68,8 @@ class Scene:
         i = mujoco.mj_name2id(self.model, kind, name)
         if i < 0:
             n = {mujoco.mjtObj.mjOBJ_SITE: self.model.nsite, mujoco.mjtObj.mjOBJ_BODY: self.model.nbody,
-                 mujoco.mjtObj.mjOBJ_CAMERA: self.model.ncam, mujoco.mjtObj.mjOBJ_JOINT: self.model.njnt}[kind]
+                 mujoco.mjtObj.mjOBJ_CAMERA: self.model.ncam, mujoco.mjtObj.mjOBJ_JOINT: self.model.njnt,
+                 mujoco.mjtObj.mjOBJ_GEOM: self.model.ngeom, mujoco.mjtObj.mjOBJ_ACTUATOR: self.model.nu}[kind]
             valid = [mujoco.mj_id2name(self.model, kind, j) or "" for j in range(n)]
             raise InvalidFrameError(name, [v for v in valid if v])
         return i
