@@ -260,3 +260,15 @@ def test_violation_steps_are_summed_over_the_runs():
     row = bench.summarize(bench.POOLED, "daqp", "adapter", pooled, 1)
     assert row["fov_violation_steps"] == 8 and row["joint_violation_steps"] == 1
     assert montecarlo.summarize(pooled.metrics)["fov_violation_steps"] == row["fov_violation_steps"]
+
+
+def test_a_re_export_replaces_the_earlier_files_of_its_scenarios(tmp_path):
+    sc = bench.SCENARIOS[0]
+    rec = bench.Recorded(sc, 0.0)
+    bench.closed_loop(sc, bench.REFERENCE, 4, 0, rec)
+    other = tmp_path / "mine.npz"
+    other.write_bytes(b"not an export")
+    assert len(bench.export([rec], tmp_path, every=1)) == 4
+    again = bench.export([rec], tmp_path, every=3)
+    assert sorted(p.name for p in tmp_path.glob(f"{sc}_*.npz")) == [f"{sc}_0000.npz", f"{sc}_0003.npz"]
+    assert sorted(again) == sorted(tmp_path.glob(f"{sc}_*.npz")) and other.exists()

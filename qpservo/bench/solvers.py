@@ -383,9 +383,14 @@ def summarize(scenario: str, solver: str, path: str, s: Samples, trials: int, re
 
 def export(recorded: list[Recorded], directory, every: int = 1) -> list[Path]:
     """Write every ``every``-th problem of the reference runs as a qpsolvers ``Problem`` file
-    ``<scenario>_<step>.npz`` in ``directory`` (:func:`to_qpsolvers`); returns the paths."""
+    ``<scenario>_<step>.npz`` in ``directory`` (:func:`to_qpsolvers`); returns the paths. The files of
+    an earlier export of the same scenarios there are removed first, so that the folder holds one test
+    set (a re-export with another ``every`` left the old steps beside the new)."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
+    for rec in recorded:
+        for old in directory.glob(f"{rec.scenario}_[0-9][0-9][0-9][0-9].npz"):
+            old.unlink()
     paths = []
     for rec in recorded:
         for k in range(0, len(rec.problems), max(int(every), 1)):
