@@ -127,3 +127,22 @@ def test_the_seed_reaches_the_replays_and_trials_are_refused(tmp_path, monkeypat
         main(argparse.Namespace(quick=True, seed=0, trials=7, out=str(out), progress=False))
     with pytest.raises(InvalidValueError, match="--seed"):
         main(argparse.Namespace(quick=True, seed=-1, out=str(out), progress=False))
+
+
+@pytest.mark.parametrize("argv, flag, owners", [
+    (["step", "--export", "x"], "--export", "solvers"),
+    (["faults", "--export-every", "3"], "--export-every", "solvers"),
+    (["peers", "--repeats", "3"], "--repeats", "step"),
+    (["scaling", "--workers", "2"], "--workers", "montecarlo and faults"),
+    (["solvers", "--scheduler", "tcp://127.0.0.1:1"], "--scheduler", "montecarlo and faults"),
+])
+def test_an_option_another_suite_reads_is_refused_before_the_run(argv, flag, owners, tmp_path, capsys):
+    """Each suite read only its own options: the others ran as if they were unset."""
+    from qpservo.cli import main as cli
+
+    with pytest.raises(SystemExit) as exit_:
+        cli(["bench", *argv, "--out", str(tmp_path / "x.json")])
+    assert exit_.value.code != 0
+    err = capsys.readouterr().err
+    assert f"takes no {flag}" in err and f"option of {owners} only" in err
+    assert not list(tmp_path.iterdir())  # nothing run, nothing written

@@ -5,7 +5,8 @@ Every suite takes ``--quick`` (under a minute), ``--seed`` (an integer >= 0) and
 (a Markdown table and PNG plots are written beside it); every suite but ``step`` takes ``--trials``
 (an integer >= 1: trials, or timed calls, per row; ``step`` refuses it and takes ``--repeats``); the
 trial sweeps (``montecarlo``, ``faults``) take ``--workers N`` (process pool) and ``--scheduler
-ADDRESS`` (a Dask cluster). The JSON follows the contract of :mod:`.common`.
+ADDRESS`` (a Dask cluster), ``solvers`` ``--export DIR`` and ``--export-every K``; a suite given an
+option it does not read refuses it (:data:`ONLY_FOR`). The JSON follows the contract of :mod:`.common`.
 """
 
 from __future__ import annotations
@@ -56,9 +57,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
             own(parser)
 
 
+#: The options that only some suites read (option attribute -> (flag, the suites)): any other suite
+#: refuses them when given, rather than run as if they were unset (``--trials`` is refused by the step
+#: suite itself, which names ``--repeats``).
+ONLY_FOR = {"repeats": ("--repeats", ("step",)), "workers": ("--workers", ("montecarlo", "faults")),
+            "scheduler": ("--scheduler", ("montecarlo", "faults")), "export": ("--export", ("solvers",)),
+            "export_every": ("--export-every", ("solvers",))}
+
+
 def main(args: argparse.Namespace) -> int:
-    """Run the suite ``args.suite`` (default ``step``)."""
+    """Run the suite ``args.suite`` (default ``step``).
+
+    Raises:
+        InvalidValueError: an option of :data:`ONLY_FOR` given to a suite that does not read it.
+    """
+    from ..errors import InvalidValueError
+
     name = getattr(args, "suite", None) or DEFAULT_SUITE
+    for option, (flag, suites) in ONLY_FOR.items():
+        if getattr(args, option, None) is not None and name not in suites:
+            raise InvalidValueError(f"qpservo bench {name} takes no {flag} (got {getattr(args, option)!r}): it "
+                                    f"is an option of {' and '.join(suites)} only")
     if getattr(args, "out", None) is None:
         args.out = f"{RESULTS}/{name}.json"
     return suite(name).main(args)

@@ -597,7 +597,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="solvers suite: write the reference runs' QPs as qpsolvers Problem files into DIR")
     from .._validation import positive_int
 
-    parser.add_argument("--export-every", type=positive_int, default=1, metavar="K",
+    parser.add_argument("--export-every", type=positive_int, default=None, metavar="K",
                         help="solvers suite: with --export, every K-th step's problem (an integer >= 1; default 1: all)")
 
 
