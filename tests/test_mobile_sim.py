@@ -73,6 +73,7 @@ def test_redundancy_law_asks_the_wheels_too_much_and_slows_down(geometric):
     speed falls far below v* before the error has converged."""
     rec, m = geometric["redundancy"]
     assert m.wheel_speed_violations > 10
+    assert m.steps_violated >= m.wheel_speed_violations > m.fov_violations + m.joint_violations  # counted
     v = rec.arrays("forward_speed")
     assert v.min() < 0.5 * SPEED < SPEED - 0.01 < v[-50:].min()  # back at v* once on the line
     qp = geometric["qp"][1]
@@ -181,10 +182,12 @@ def test_several_unused_settings_are_named_together():
     assert SCENARIOS[NAME].unused_settings() == [] and SCENARIOS[WALL].unused_settings() == []
 
 
-def test_demo_writes_the_figure_and_the_metrics(tmp_path):
+def test_demo_writes_the_figure_and_the_metrics(tmp_path, capsys):
     args = argparse.Namespace(scenario=NAME, law="both", mode="geometric", out=str(tmp_path), steps=25,
                               video=False, solver="daqp")
     assert demo.main(args) == 0
+    printed = capsys.readouterr().out
+    assert "laws redundancy, qp" in printed and "wheel-speed limit exceeded [steps]" in printed  # its names, its table
     assert (tmp_path / f"{NAME}.png").stat().st_size > 0
     data = json.loads((tmp_path / f"{NAME}_metrics.json").read_text())
     assert [d["name"] for d in data] == ["redundancy", "qp"]

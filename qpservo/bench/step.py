@@ -613,7 +613,8 @@ def markdown(report: dict) -> str:
     lines += ["", f"## In the loop ({loop['scenario']}, geometric, {loop['steps']} steps x {loop['runs']} "
                   "runs) vs outside", "",
               "`recorded` = the step's `solve_time + build_time` (what the loop records); `call` rows: wall "
-              "time of the whole controller call. Ratio: median / the micro-benchmark's recorded median.",
+              "time of the whole controller call. Ratio: the row's recorded median / the micro-benchmark's "
+              "recorded median (what the law records, compared like for like).",
               "", "| case | calls | median [us] | p90 [us] | recorded median [us] | ratio | notes |",
               "|---|---:|---:|---:|---:|---:|---|"]
     for r in rows:

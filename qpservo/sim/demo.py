@@ -46,14 +46,15 @@ def main(args: argparse.Namespace | None = None) -> int:
     sc.replace(solver=opts["solver"], mode=opts["mode"], steps=steps)  # the run's settings checked before its banner
     out = output_folder(opts["out"])
     print(f"scenario {sc.name}: {sc.description}")
-    print(f"mode {opts['mode']}, laws {', '.join(laws)}, solver {opts['solver']}, {steps} steps at "
+    law_name = getattr(sc, "law_name", str)  # a scenario may run a law under its own name (mobile_line_following)
+    print(f"mode {opts['mode']}, laws {', '.join(law_name(law) for law in laws)}, solver {opts['solver']}, {steps} steps at "
           f"{sc.control_rate:g} Hz")
     video_every = opts["video_every"] if opts["video"] else 0
     with tqdm(total=steps * len(laws), unit="step", desc=sc.name) as bar:
         records, metrics = run_runs([(sc, law) for law in laws], opts["mode"], steps, opts["solver"],
                                     progress=bar.update, video_every=video_every)
     print()
-    print(format_table(metrics))
+    print(getattr(sc, "format_runs", format_table)(metrics))  # a scenario may add its own table
     plot = getattr(sc, "plot_runs", plot_runs)  # a scenario may draw its own figure (mobile_line_following)
     written = [plot(records, out / f"{sc.name}.png", fov_margin=sc.fov_margin,
                          title=f"{sc.name} ({opts['mode']} measurements)", note=KIND_NOTES.get(sc.kind, ""))]

@@ -57,11 +57,13 @@ class Metrics:
 
 
 def compute_metrics(rec: Record, threshold_px: float = 1.0, joint_tolerance: float = 0.0,
-                    threshold_feature: float | None = None) -> Metrics:
+                    threshold_feature: float | None = None, other_violations=None) -> Metrics:
     """Metrics of a record; a joint counts as violated when its margin is below ``-joint_tolerance`` [rad].
 
     With ``threshold_feature`` convergence is judged on the task error norm |s - s*| instead of the
     pixels (features that leave some motion unobservable, e.g. the rotation of a disc about its axis).
+    ``other_violations``: (steps,) bool, the steps where another constraint of the run was violated (a
+    mobile base's wheel speeds): they count in ``steps_violated``.
     """
     n = len(rec.t)
     err = rec.arrays("error_px") if rec.error_px else np.full(n, np.nan)
@@ -94,7 +96,8 @@ def compute_metrics(rec: Record, threshold_px: float = 1.0, joint_tolerance: flo
         worst_joint_margin_rad=float(np.min(jm)) if n else np.nan,
         fov_violations=int(fov_bad.sum()),
         joint_violations=int(joint_bad.sum()),
-        steps_violated=int((fov_bad | joint_bad).sum()),
+        steps_violated=int((fov_bad | joint_bad | (False if other_violations is None else
+                                                   np.asarray(other_violations, dtype=bool))).sum()),
         tracking_error_px=float(np.mean(half[np.isfinite(half)])) if np.isfinite(half).any() else np.inf,
         step_time_median_us=float(np.median(st)) if st.size else np.nan,
         step_time_p95_us=float(np.percentile(st, 95)) if st.size else np.nan,

@@ -96,12 +96,13 @@ def compute_mobile_metrics(rec: MobileRecord, threshold_px: float = 3.0, wheel_t
     """Metrics of a mobile record: those of :func:`~.metrics.compute_metrics` on the line's pixel error
     at the two rows (convergence: below ``threshold_px`` to the end), and the base's own
     (:class:`MobileMetrics`)."""
-    base = compute_metrics(rec, threshold_px)
     n = len(rec.t)
+    wheels = np.abs(rec.arrays("wheel_speed_cmd")).reshape(n, -1)
+    wheel_bad = np.any(wheels > rec.wheel_speed_max + wheel_tolerance, axis=1)
+    base = compute_metrics(rec, threshold_px, other_violations=wheel_bad)  # its steps_violated counts them
     half = slice(n // 2, n)
     lat, head = rec.arrays("lateral_error"), rec.arrays("heading_error")
     v = rec.arrays("forward_speed")
-    wheels = np.abs(rec.arrays("wheel_speed_cmd")).reshape(n, -1)
     return MobileMetrics(
         **base.as_dict(),
         final_lateral_error_m=float(lat[-1]) if n else np.nan,
@@ -109,7 +110,7 @@ def compute_mobile_metrics(rec: MobileRecord, threshold_px: float = 3.0, wheel_t
         worst_lateral_error_last_half_m=float(np.max(np.abs(lat[half]))) if n else np.nan,
         speed_error_last_half_mps=float(np.max(np.abs(v[half] - rec.speed_set))) if n else np.nan,
         mean_speed_mps=float(np.mean(v)) if n else np.nan,
-        wheel_speed_violations=int(np.sum(np.any(wheels > rec.wheel_speed_max + wheel_tolerance, axis=1))),
+        wheel_speed_violations=int(wheel_bad.sum()),
         distance_m=float(rec.q[-1][0] - rec.q[0][0]) if n else 0.0,
     )
 

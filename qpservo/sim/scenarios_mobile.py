@@ -61,6 +61,7 @@ from ..qp.objectives.forward_speed import ForwardSpeedObjective
 from .config import ControllerConfig, SceneConfig, TargetConfig
 from .controllers import QPController
 from .measurement import Sensor
+from .metrics import format_table
 from .mobile_loop import (
     FloorLine,
     LineMeasurement,
@@ -69,6 +70,7 @@ from .mobile_loop import (
     MobileRecord,
     RedundancyController,
     compute_mobile_metrics,
+    format_mobile_table,
     line_from_crossings,
     pixels_at_rows,
     run_mobile_servo,
@@ -186,7 +188,7 @@ class MobileScenario(Scenario):
             desired = line_from_crossings(uv_desired, measurement.rows_px, believed)
             controller = self.make_controller(robot, believed, law)
             start = (*self.start_xy, *self.q_start[1:])
-            label = name or ("redundancy" if law in ("classic", "redundancy") else law)
+            label = name or self.law_name(law)
             rec = run_mobile_servo(scene, robot, controller, sensor, start, self.steps, self.speed,
                                    self.control_rate, law_camera=believed, desired=desired, desired_q=desired_q,
                                    uv_desired=uv_desired, follow_offset=self.follow_offset, video_every=video_every,
@@ -243,6 +245,17 @@ class MobileScenario(Scenario):
         MobileBase(scene, robot).place(at[0], at[1], yaw, *desired_q[2:], settle=50)
         scene.forward()
         return pixels_at_rows(*measurement.true_line(), measurement.camera, measurement.rows_px)
+
+    @staticmethod
+    def law_name(law: str) -> str:
+        """The name a run of ``law`` goes by: ``classic`` is the redundancy law here (the base has no
+        classic law without a secondary task)."""
+        return "redundancy" if law in ("classic", "redundancy") else law
+
+    @staticmethod
+    def format_runs(metrics) -> str:
+        """The metrics table of the arm scenarios and the base's own (wheel speeds, lateral error)."""
+        return format_table(metrics) + "\n\n" + format_mobile_table(metrics)
 
     def plot_runs(self, records, path, fov_margin: float = 20.0, title: str = "", note: str = "") -> Path:
         """Write :func:`plot_mobile_runs` of the records to the PNG ``path``."""
