@@ -266,3 +266,13 @@ def test_a_seed_or_video_period_that_is_no_count_is_named(kwargs):
     name = next(iter(kwargs))
     with pytest.raises(InvalidValueError, match=rf"{name}.*integer >= 0.*{kwargs[name]!r}"):
         run_scenario("panda_ibvs", "qp", steps=2, **kwargs)
+
+
+@pytest.mark.parametrize("Z", [0.0, -0.5])
+def test_a_desired_pose_with_the_target_not_ahead_of_the_camera_is_named(Z):
+    from qpservo.errors import InvalidValueError
+
+    cdMo = np.eye(4)
+    cdMo[2, 3] = Z
+    with pytest.raises(InvalidValueError, match=r"cdMo puts the target's points at depths Z"):
+        run_trial(scenario("panda_ibvs").replace(cdMo=cdMo, steps=2, mode="geometric"), 0)

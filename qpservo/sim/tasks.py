@@ -76,6 +76,11 @@ class TaskBuilder:
         self.cdMo = np.asarray(cdMo, dtype=float)
         self.oP = np.asarray(oP, dtype=float)
         cP = self.oP @ self.cdMo[:3, :3].T + self.cdMo[:3, 3]
+        if not np.all(cP[:, 2] > 0):
+            raise InvalidValueError(
+                f"the desired pose cdMo puts the target's points at depths Z = {np.round(cP[:, 2], 4)} m in the "
+                "desired camera: every one must be in front of it (Z > 0; cdMo is the target's pose in the "
+                "desired camera frame, +Z along the optical axis)")
         self.Z_desired = cP[:, 2]
         true_cam = self.true_camera or self.camera
         uv = np.column_stack(true_cam.normalized_to_pixel(cP[:, 0] / cP[:, 2], cP[:, 1] / cP[:, 2]))
