@@ -213,3 +213,12 @@ def test_int_option():
         common.int_option(ns, "zero", 1)
     with pytest.raises(InvalidValueError):
         common.int_option(argparse.Namespace(n=1.5), "n", 1)
+
+
+def test_an_upper_case_json_out_is_a_file(tmp_path):
+    import argparse
+
+    from qpservo.bench.common import output_path
+
+    assert output_path(argparse.Namespace(out=str(tmp_path / "RUN.JSON")), "step") == tmp_path / "RUN.JSON"
+    assert output_path(argparse.Namespace(out=str(tmp_path / "runs")), "step") == tmp_path / "runs" / "step.json"

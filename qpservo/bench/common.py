@@ -266,7 +266,7 @@ def output_path(args, suite: str) -> Path:
     (default ``benchmarks/results/<suite>.json``); its folder is made and checked writable here
     (:func:`output_folder`), before the suite runs."""
     out = Path(getattr(args, "out", None) or f"benchmarks/results/{suite}.json")
-    out = out if out.suffix == ".json" else out / f"{suite}.json"
+    out = out if out.suffix.lower() == ".json" else out / f"{suite}.json"  # (X.JSON is a file too)
     output_folder(out.parent)
     return out
 
