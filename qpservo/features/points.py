@@ -29,6 +29,7 @@ def _same_length(**arrays) -> int:
 #: pixel coordinates passed by mistake are tens to thousands. Convert pixels with
 #: ``PinholeCamera.pixel_to_normalized(u, v)``.
 MAX_NORMALIZED = 10.0
+_FLOAT = np.dtype(float)
 
 #: Largest |x|, |y| and 1/Z that :meth:`ImagePoint.from_points` accepts from 3D points (their
 #: squares and products in the interaction matrix stay finite): only absurd inputs reach it.
@@ -186,7 +187,7 @@ class ImagePoint(Feature):
         """Store N checked points from ``buffer`` (3N,), filled by :func:`project_points` or
         :func:`image_points`: the interleaved values s (2N,), then the depths Z (N,). The buffer
         becomes read-only, and ``value`` and ``Z`` are views of it."""
-        buffer.setflags(write=False)  # before taking the views: they inherit it, one call for both
+        buffer.setflags(False)  # write=False (positional: half the call), before the views inherit it
         self._s, self._Z, self._n, self._L = buffer[: 2 * n], buffer[2 * n :], n, None
 
     @property
@@ -232,7 +233,8 @@ class ImagePoint(Feature):
 
         The check and the projection are one compiled pass (:func:`project_points`); the interaction
         matrix is made at its first use."""
-        cP = np.asarray(cP, dtype=float)
+        if cP.__class__ is not np.ndarray or cP.dtype != _FLOAT:  # (the loop's arrays pass as they are)
+            cP = np.asarray(cP, dtype=float)
         if cP.ndim == 1:
             cP = cP[None]
         if cP.ndim != 2 or cP.shape[1] != 3:
