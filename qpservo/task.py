@@ -192,6 +192,49 @@ class VisualTask:
             start += dim
         return np.asarray(rows, dtype=int)
 
+    def image_point_numbers(self) -> np.ndarray | None:
+        """The number of each measured :class:`~qpservo.features.points.ImagePoint` point (the task's
+        image points in the order of :attr:`pairs`) among the complete task's image points, so that a
+        label names a point as the desired features number it whatever was lost; ``None`` when every
+        measurement is present (the numbers are then 0, 1, ...)."""
+        if self.complete:
+            return None
+        numbers, offset = [], 0
+        for _, desired, visible, _ in self._entries:
+            if not isinstance(desired, ImagePoint):
+                continue
+            if visible is None or visible is True:
+                numbers.extend(range(offset, offset + desired.n))
+            elif visible is not False:  # a mask over the desired points (all False: none measured)
+                numbers.extend(offset + np.flatnonzero(visible))
+            offset += desired.n
+        return np.asarray(numbers, dtype=int)
+
+    def with_features(self, features) -> VisualTask:
+        """A new task of the same pairs (desired features, visibility, interaction kind) whose measured
+        features are ``features``, one for each pair of :attr:`pairs` in order (a prediction of them):
+        its masks, :meth:`measured_rows` and :attr:`complete_dim` are this task's."""
+        features = list(features)
+        if len(features) != len(self.pairs):
+            raise InvalidShapeError(f"with_features needs one feature per measured pair ({len(self.pairs)}), "
+                                    f"got {len(features)}")
+        new, given = VisualTask(self.interaction), iter(features)
+        for feature, desired, visible, subset in self._entries:
+            dropped = visible is False or (isinstance(visible, np.ndarray) and not visible.any())
+            new._entries.append([feature if dropped else next(given), desired, visible, subset])
+        new._rebuild_pairs()
+        new._required_rank = self._required_rank
+        return new
+
+    def measured_feedforward(self, desired_rate=None, target_motion=None) -> tuple:
+        """``(desired_rate, target_motion)`` of the measured rows: each ``None``, given for them (k,), or
+        given for every row of the complete task (:attr:`complete_dim`,) while measurements are lost
+        (:meth:`measured_part`); unchanged while the task is complete (the law checks their shape)."""
+        if self.complete:
+            return desired_rate, target_motion
+        return tuple(None if value is None else self.measured_part(name, value)
+                     for name, value in (("desired_rate", desired_rate), ("target_motion", target_motion)))
+
     def measured_part(self, name: str, value) -> np.ndarray:
         """A per-row array of the task (a feedforward ``desired_rate`` or ``target_motion``) as the
         measured rows' (k,): ``value`` given for them (k,), or for every row of the complete task

@@ -272,3 +272,13 @@ def test_a_re_export_replaces_the_earlier_files_of_its_scenarios(tmp_path):
     again = bench.export([rec], tmp_path, every=3)
     assert sorted(p.name for p in tmp_path.glob(f"{sc}_*.npz")) == [f"{sc}_0000.npz", f"{sc}_0003.npz"]
     assert sorted(again) == sorted(tmp_path.glob(f"{sc}_*.npz")) and other.exists()
+
+
+def test_export_every_without_a_folder_is_refused_before_the_run(tmp_path):
+    from qpservo.errors import InvalidValueError
+
+    args = argparse.Namespace(quick=True, trials=None, seed=0, out=str(tmp_path / "s.json"), progress=False,
+                              export=None, export_every=3)
+    with pytest.raises(InvalidValueError, match="--export-every 3 needs --export DIR"):
+        bench.main(args)
+    assert not (tmp_path / "s.json").exists()

@@ -503,3 +503,9 @@ def test_a_line_or_moments_in_pixels_are_refused_as_points_are():
     with pytest.raises(InvalidValueError, match=r"ImageMoments y of vertex 2 is 90.*pixels"):
         qs.ImageMoments(np.array([0.1, 0.2, 0.15]), np.array([0.1, 0.1, 90.0]), [0.0, 0.0, 2.0])
     assert qs.Line(9.9, 0.2, [0.0, 0.0, 1.0, -0.5]).rho[0] == 9.9  # far, not pixels: kept
+    # geometry projected far off the axis is geometry, not a measurement (as ImagePoint.from_points)
+    cMo = np.eye(4)
+    cMo[:3, 3] = [6.0, 0.0, 0.5]
+    assert abs(qs.Line.from_pose(cMo, np.array([0.0, -0.1, 0.0]), np.array([0.0, 0.1, 0.0])).rho[0]) == pytest.approx(12.0)
+    square = np.array([[-0.05, -0.05, 0.0], [0.05, -0.05, 0.0], [0.05, 0.05, 0.0], [-0.05, 0.05, 0.0]])
+    assert qs.ImageMoments.from_polygon(cMo, square).x.min() > 10

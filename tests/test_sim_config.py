@@ -82,6 +82,7 @@ def test_replace_routes_each_field_to_its_part():
     (dict(principal_point_offset=(1.0, np.inf)), NonFiniteError, "principal_point_offset"),
     (dict(hand_eye_error=np.ones((4, 4))), QpServoError, "hand_eye_error"),
     (dict(control_rate=0.0), InvalidValueError, "control_rate"),
+    (dict(control_rate=1.0), InvalidValueError, "above 1 Hz"),
     (dict(gain=-1.0), InvalidValueError, "gain"),
     (dict(fov_gain=1.5), InvalidValueError, "fov_gain"),
     (dict(fov_margin=-3.0), InvalidValueError, "fov_margin"),

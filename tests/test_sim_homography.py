@@ -269,13 +269,19 @@ def test_four_disc_target_works_too():
 
 
 @pytest.mark.parametrize("builder", ["PoseTask", "TwoHalfDTask"])
-def test_a_marker_corner_out_of_the_image_is_kept_in_view_where_the_pose_puts_it(builder):
+@pytest.mark.parametrize("focal", [1.0, 1.2])
+def test_a_marker_corner_out_of_the_image_is_kept_in_view_where_the_pose_puts_it(builder, focal):
     """Geometric mode: a corner not found (out of the image) used to drop the tracked points, so the
     field-of-view limit had no rows until every corner was back; its projection by the pose the task
-    is built from stands for it now (the limit pushes it back)."""
+    is built from stands for it now (the limit pushes it back), through the true camera to pixels and
+    the law's camera back, as the corners found (a law whose focal length is 20 % off sees all four
+    as it would see them measured)."""
+    from dataclasses import replace
+
     from qpservo.sim import tasks
 
-    b = getattr(tasks, builder)(CAMERA)
+    law_camera = replace(CAMERA, px=CAMERA.px * focal, py=CAMERA.py * focal)
+    b = getattr(tasks, builder)(law_camera, true_camera=CAMERA)
     b.set_desired(CD_M_O, MARKER)
     cMo = pose_from_theta_u([0.19, 0.0, 0.45], [0.0, 0.0, 0.3])  # a corner beyond the right border
     obs = _observation(cMo)
@@ -284,6 +290,6 @@ def test_a_marker_corner_out_of_the_image_is_kept_in_view_where_the_pose_puts_it
     uv = obs.uv.copy()
     uv[outside] = np.nan
     task, points = b.build(Observation(uv=uv, found=~outside, cMo=cMo), cMo)
-    expected = MARKER @ cMo[:3, :3].T + cMo[:3, 3]
-    np.testing.assert_allclose(points.value.reshape(-1, 2), expected[:, :2] / expected[:, 2:], atol=1e-12)
-    assert CAMERA.normalized_to_pixel(points.x[1], points.y[1])[0] > CAMERA.width  # out, and said so
+    seen = np.column_stack(law_camera.pixel_to_normalized(obs.uv[:, 0], obs.uv[:, 1]))  # every corner measured
+    np.testing.assert_allclose(points.value.reshape(-1, 2), seen, atol=1e-12)
+    assert law_camera.normalized_to_pixel(points.x[1], points.y[1])[0] > CAMERA.width  # out, and said so

@@ -182,3 +182,51 @@ def test_a_field_of_view_limit_with_no_image_point_to_keep_says_so_once():
     assert step.problem.G.shape[0] == 0
     corners = qs.ImagePoint.from_points(cP)
     assert law.step(task, robot, robot.q_home, keep_visible=corners).problem.G.shape[0] == 8
+
+
+def test_a_predicted_step_keeps_the_masks_of_its_task():
+    """With latency compensation the law steps on a prediction of the task: it keeps the masks, so a
+    feedforward of the complete task's rows and the labels' point numbers hold there too."""
+    robot = panda()
+    task, current, desired = square()
+    fov = qs.FieldOfViewLimit(qs.PinholeCamera())
+    law = qs.QPLaw(gain=0.5, dt=0.01, limits=[fov], compensate_latency=True)
+    for _ in range(3):
+        law.step(task, robot, robot.q_home, measurement_age=0.02)
+    mask = np.array([False, True, True, True])
+    task.update(0, qs.ImagePoint(current.x[mask], current.y[mask], current.Z[mask]), visible=mask)
+    rate = np.linspace(-0.01, 0.01, 8)
+    step = law.step(task, robot, robot.q_home, desired_rate=rate, measurement_age=0.02)
+    assert step.prediction.compensated and step.status == "optimal"
+    np.testing.assert_array_equal(step.context.feedforward, rate[task.measured_rows()])
+    assert step.context.task.measured_rows().tolist() == task.measured_rows().tolist()
+    assert fov.row_label(0, step.context) == "FieldOfViewLimit[point 1 u max]"
+
+
+@pytest.mark.parametrize("wrap", ["EstimatedTask", "EstimatedInteraction"])
+def test_a_wrapped_task_with_every_point_lost_and_a_feedforward_stops_safely(wrap):
+    from qpservo import estimation
+
+    robot = panda()
+    task, current, desired = square()
+    J = robot.camera_jacobian(robot.q_home)
+    wrapped = (estimation.EstimatedTask(task, task.interaction_matrix() @ J) if wrap == "EstimatedTask"
+               else estimation.EstimatedInteraction(task, task.interaction_matrix()))
+    law = qs.QPLaw(gain=0.5, dt=0.01, limits=[qs.FieldOfViewLimit(qs.PinholeCamera())])
+    task.update(0, current, visible=False)
+    assert law.step(wrapped, robot, robot.q_home, desired_rate=np.zeros(8)).status == "safe_stop"
+    mask = np.array([False, True, True, True])
+    task.update(0, qs.ImagePoint(current.x[mask], current.y[mask], current.Z[mask]), visible=mask)
+    step = law.step(wrapped, robot, robot.q_home, desired_rate=np.arange(8.0) * 1e-3)
+    np.testing.assert_array_equal(step.context.feedforward, np.arange(2, 8) * 1e-3)
+
+
+def test_labels_of_two_image_point_pairs_number_the_complete_tasks_points():
+    robot = panda()
+    task, current, desired = square()
+    task.add(qs.ImagePoint.from_points(cP * [1, 1, 1.2]), qs.ImagePoint.from_points(cP * [1, 1, 1.1]))
+    mask = np.array([False, True, True, True])
+    task.update(0, qs.ImagePoint(current.x[mask], current.y[mask], current.Z[mask]), visible=mask)
+    fov = qs.FieldOfViewLimit(qs.PinholeCamera())
+    context = qs.QPLaw(gain=0.5, dt=0.01, limits=[fov]).context(task, robot, robot.q_home)
+    assert [fov.row_label(r, context).split()[1] for r in range(0, 14, 2)] == ["1", "2", "3", "4", "5", "6", "7"]

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._validation import whole_number
 from ..qp import composed
 
 PACKAGES = ("numpy", "scipy", "numba", "pin", "qpsolvers", "daqp", "proxsuite", "osqp", "clarabel", "piqp",
@@ -186,16 +187,7 @@ def int_option(args, name: str, default: int, minimum: int = 1) -> int:
     value = getattr(args, name, None)
     if value is None:
         return int(default)
-    try:
-        ok = not isinstance(value, bool) and int(value) == value and value >= minimum
-    except (TypeError, ValueError):
-        ok = False
-    if not ok:
-        from ..errors import InvalidValueError
-
-        flag = "--" + name.replace("_", "-")
-        raise InvalidValueError(f"{flag} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
+    return whole_number("--" + name.replace("_", "-"), value, minimum)
 
 
 def finite_or_none(value):

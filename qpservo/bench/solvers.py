@@ -610,6 +610,11 @@ def main(args: argparse.Namespace) -> int:
     trials = int_option(args, "trials", 1 if quick else DEFAULT_TRIALS)
     seed = int_option(args, "seed", 0, minimum=0)
     export_every = int_option(args, "export_every", 1)
+    if getattr(args, "export", None) is None and getattr(args, "export_every", None) is not None:
+        from ..errors import InvalidValueError
+
+        raise InvalidValueError(f"--export-every {args.export_every} needs --export DIR, the folder to write "
+                                "the problems in (without it nothing is exported)")
     data = run(trials, quick, progress=bool(getattr(args, "progress", True)), seed=seed,
                export_dir=getattr(args, "export", None), export_every=export_every)
     return write_outputs(data, out, markdown(data), plot,

@@ -62,6 +62,13 @@ class Line(Feature):
     angle_period = 2
 
     def __init__(self, rho, theta, plane):
+        self._build(rho, theta, plane)
+        _check_normalized(self.rho, "Line", ("rho",), "line",  # a measurement in pixels, by mistake
+                          "divide a distance in pixels by the focal length px")
+
+    def _build(self, rho, theta, plane) -> None:
+        """The checked line (every check but the one of a measurement in pixels: geometry projected
+        far off the optical axis is geometry, :meth:`from_pose`)."""
         self.rho = as_vector("rho", rho)
         self.theta = as_vector("theta", theta)
         n = self.rho.shape[0]
@@ -69,7 +76,6 @@ class Line(Feature):
             raise InvalidShapeError(
                 f"rho and theta must have the same length, got {n} and {self.theta.shape[0]}"
             )
-        _check_normalized(self.rho, "Line", ("rho",), "line")  # pixels passed by mistake
         plane = np.atleast_2d(as_finite("plane", plane))
         if plane.shape == (1, 4) and n > 1:
             plane = np.repeat(plane, n, axis=0)
@@ -87,7 +93,7 @@ class Line(Feature):
         :class:`InvalidDepthError`). For several lines use :meth:`from_segments`."""
         _check_in_front(cMo, oP1, oP2)
         rho, theta, plane_c = project_line(cMo, oP1, oP2, plane)
-        return cls(rho, theta, plane_c)
+        return cls._of_geometry(rho, theta, plane_c)
 
     @classmethod
     def from_segments(cls, cMo, oP1, oP2) -> Line:
@@ -97,7 +103,13 @@ class Line(Feature):
         oP2 = as_finite("oP2", np.atleast_2d(oP2), shape=(oP1.shape[0], 3))
         _check_in_front(cMo, oP1, oP2)
         rows = [project_line(cMo, a, b) for a, b in zip(oP1, oP2)]
-        return cls([r[0] for r in rows], [r[1] for r in rows], np.array([r[2] for r in rows]))
+        return cls._of_geometry([r[0] for r in rows], [r[1] for r in rows], np.array([r[2] for r in rows]))
+
+    @classmethod
+    def _of_geometry(cls, *args) -> Line:
+        line = cls.__new__(cls)
+        line._build(*args)
+        return line
 
     @property
     def value(self) -> np.ndarray:

@@ -208,6 +208,19 @@ class ImageMoments(Feature):
     KINDS: ClassVar[tuple[str, ...]] = ("polygon", "points")
 
     def __init__(self, x, y, plane, kind: str = "polygon", order: int = 3):
+        self._build(x, y, plane, kind, order)
+        _check_normalized(np.column_stack([self.x, self.y]).reshape(-1), "ImageMoments", ("x", "y"),
+                          "vertex" if kind == "polygon" else "point")  # a measurement in pixels, by mistake
+
+    @classmethod
+    def _of_geometry(cls, *args) -> ImageMoments:
+        """The moments of projected geometry (every check but the one of a measurement in pixels: a
+        target far off the optical axis is geometry)."""
+        moments = cls.__new__(cls)
+        moments._build(*args)
+        return moments
+
+    def _build(self, x, y, plane, kind: str, order: int) -> None:
         if kind not in self.KINDS:
             raise UnknownOptionError("moment object kind", kind, self.KINDS)
         if int(order) != order or order < 0:
@@ -215,8 +228,6 @@ class ImageMoments(Feature):
         self.x = as_finite("x", x, ndim=1).copy()
         self.y = as_finite("y", y, shape=self.x.shape).copy()
         self.plane = as_finite("plane", plane, shape=(3,)).copy()
-        _check_normalized(np.column_stack([self.x, self.y]).reshape(-1), "ImageMoments", ("x", "y"),
-                          "vertex" if kind == "polygon" else "point")  # pixels passed by mistake
         need = 3 if kind == "polygon" else 1
         if self.x.shape[0] < need:
             raise InvalidShapeError(
@@ -256,7 +267,7 @@ class ImageMoments(Feature):
     def from_polygon(cls, cMo, oP, order: int = 3) -> ImageMoments:
         """Dense moments of the planar polygon with object-frame vertices ``oP`` (N, 3) [m] seen from ``cMo``."""
         x, y, plane = project_polygon(cMo, oP)
-        return cls(x, y, plane, "polygon", order)
+        return cls._of_geometry(x, y, plane, "polygon", order)
 
     @classmethod
     def from_points(cls, cMo, oP, order: int = 3) -> ImageMoments:
@@ -264,7 +275,7 @@ class ImageMoments(Feature):
         cP = transform_points(cMo, as_finite("oP", oP, shape=(None, 3)), ("cMo", "oP"))
         Z = positive_depth("Z", cP[:, 2])
         plane = inverse_depth_plane(polygon_plane(cP))  # raises if the plane holds the optical center
-        return cls(cP[:, 0] / Z, cP[:, 1] / Z, plane, "points", order)
+        return cls._of_geometry(cP[:, 0] / Z, cP[:, 1] / Z, plane, "points", order)
 
     def _moment_rates(self) -> np.ndarray:
         """Interaction rows ``L[i, j]`` (6,) of :math:`m_{ij}` for i+j <= order (Chaumette 2004, eq. 11)."""

@@ -115,7 +115,7 @@ def image_points(x, y, Z, buffer):
 
 
 def _check_normalized(s: np.ndarray, what: str = "ImagePoint", names: tuple[str, ...] = ("x", "y"),
-                      item: str = "point") -> None:
+                      item: str = "point", hint: str = "convert them with camera.pixel_to_normalized(u, v)") -> None:
     """Refuse interleaved normalized coordinates s (len(names) N,) (``(x1, y1, x2, y2, ...)`` for
     points) beyond :data:`MAX_NORMALIZED` in magnitude: pixels passed by mistake. ``what`` names the
     feature, ``names`` the coordinates of one ``item`` in the error message."""
@@ -126,7 +126,7 @@ def _check_normalized(s: np.ndarray, what: str = "ImagePoint", names: tuple[str,
         raise InvalidValueError(
             f"{what} {names[i % k]} of {item} {i // k} is {s[i]:.6g}: normalized coordinates x = X/Z, "
             f"y = Y/Z [-] beyond +-{MAX_NORMALIZED:g} are more than 84 deg off the optical axis, outside "
-            "any pinhole image (pixels? convert them with camera.pixel_to_normalized(u, v))")
+            f"any pinhole image (pixels? {hint})")
 
 
 def _check_not_tiny(name: str, values: np.ndarray, what: str, unit: str, role: str) -> None:

@@ -23,6 +23,7 @@ import numpy as np
 from .. import linalg
 from .._validation import as_finite
 from ..errors import InvalidShapeError, InvalidValueError, UnknownOptionError
+from ..qp.context import measured_feedforward
 from ..task import VisualTask
 from .gain import AdaptiveGain, as_gain, gain_value
 from .redundancy import check_secondary, classic_projector, joint_limit_avoidance, large_projector
@@ -76,7 +77,7 @@ class ClassicLaw:
         self, task: VisualTask, desired_rate=None, target_motion=None
     ) -> np.ndarray:
         """Camera twist (6,) [m/s, rad/s] in the camera frame (free-flying camera, ViSP EYEINHAND_CAMERA)."""
-        return self.velocity(task.interaction_matrix(), task.error(), *_feedforward(task, desired_rate, target_motion))
+        return self.velocity(task.interaction_matrix(), task.error(), *measured_feedforward(task, desired_rate, target_motion))
 
     def joint_velocity(
         self,
@@ -96,7 +97,8 @@ class ClassicLaw:
                 end-effector frame.
             secondary: secondary task :math:`\dot e_2` (n,) [rad/s], projected by ``projector``
                 (``"classic"`` or ``"large"``) and added (Chaumette 2014, eqs. 9-10).
-            desired_rate, target_motion: as in :meth:`velocity`, (k,).
+            desired_rate, target_motion: as in :meth:`velocity`, (k,); while measurements are lost,
+                also (``task.complete_dim``,), of which the measured rows are taken.
 
         A task with its own ``joint_jacobian`` (k, n) (an estimate,
         :class:`~qpservo.estimation.EstimatedTask`) uses it as J in place of :math:`L\,{}^cV_e\,{}^eJ_e`
@@ -110,7 +112,7 @@ class ClassicLaw:
             cVe = linalg.kernel_array(as_finite("cVe", cVe, shape=(6, 6)))
             eJe = linalg.kernel_array(as_finite("eJe", eJe, shape=(6, None)))
         e = task.error()
-        desired_rate, target_motion = _feedforward(task, desired_rate, target_motion)
+        desired_rate, target_motion = measured_feedforward(task, desired_rate, target_motion)
         J = getattr(task, "joint_jacobian", None)
         if J is not None:  # an estimated task Jacobian (EstimatedTask) stands for L cVe eJe
             J = np.asarray(J, dtype=float)
@@ -256,12 +258,3 @@ class ClassicLaw:
         return joint_limit_avoidance(
             q, q_dot, q_min, q_max, self.projector("large"), rho, rho1, lambda_tune
         )
-
-
-def _feedforward(task, desired_rate, target_motion) -> tuple:
-    """The feedforward terms of a task's measured rows (each may be given for the complete task's rows
-    while measurements are lost: :meth:`~qpservo.task.VisualTask.measured_part`)."""
-    if not isinstance(task, VisualTask) or task.complete:
-        return desired_rate, target_motion
-    return tuple(None if value is None else task.measured_part(name, value)
-                 for name, value in (("desired_rate", desired_rate), ("target_motion", target_motion)))

@@ -32,7 +32,7 @@ from .._validation import as_pose, flag, positive_number
 from ..errors import InvalidValueError, ModelError, UnknownOptionError
 from ..features.base import Feature
 from ..qp.assembly import QPAssembly, intersect_boxes
-from ..qp.context import StepContext, feedforward_term
+from ..qp.context import StepContext, feedforward_term, measured_feedforward
 from ..qp.fallback import clip_to_box, keep_hard_rows, safe_command, used_slack
 from ..qp.lexicographic import SecondLevel, regularize_level1
 from ..qp.limits.base import BoxLimit, Limit
@@ -403,7 +403,7 @@ class QPLaw:
         """The :class:`~qpservo.qp.context.StepContext` of a step (what every term reads)."""
         ctx = StepContext(robot, q, task, self._dt, self._gain, self.fMc, keep_visible, None, self.q_dot_prev)
         if desired_rate is not None or target_motion is not None:
-            ctx.feedforward = feedforward_term(ctx.task_rows, desired_rate, target_motion, task)
+            ctx.feedforward = feedforward_term(ctx.task_rows, *measured_feedforward(task, desired_rate, target_motion))
         return ctx
 
     def camera_jacobian(self, robot, q) -> np.ndarray:
@@ -426,7 +426,9 @@ class QPLaw:
             q: joint positions (n,) [rad].
             keep_visible: an :class:`~qpservo.features.points.ImagePoint` (N points) or a list of them kept
                 in view by the field-of-view limits instead of the task's own image points.
-            desired_rate: :math:`\\dot s^*` (k,); target_motion: :math:`\\widehat{\\partial s/\\partial t}` (k,).
+            desired_rate: :math:`\\dot s^*` (k,); target_motion: :math:`\\widehat{\\partial s/\\partial t}` (k,)
+                [feature units / s], of the task's measured rows, or of every row of the complete task
+                (``task.complete_dim``,) while measurements are lost (its measured rows are taken).
             measurement_age: time since the task's measurements were taken [s]; with
                 ``measurement_timeout`` set, an older one stops the robot (safe stop).
 
@@ -447,6 +449,8 @@ class QPLaw:
             raise InvalidValueError(f"step needs a VisualTask (the features and their desired values), got {got}")
         if measurement_age is not None:
             measurement_age = positive_number("measurement_age [s]", measurement_age, allow_zero=True)
+        if desired_rate is not None or target_motion is not None:  # of the measured rows, before any prediction
+            desired_rate, target_motion = measured_feedforward(task, desired_rate, target_motion)
         if not self.tracks_predictions:
             return self._step(task, robot, q, keep_visible, desired_rate, target_motion, measurement_age)
         return self._predicted_step(task, robot, q, keep_visible, desired_rate, target_motion, measurement_age)
@@ -501,7 +505,7 @@ class QPLaw:
     def _step(self, task, robot, q, keep_visible, desired_rate, target_motion, measurement_age, memo=None,
               report=None) -> QPStep:
         t0 = perf_counter()
-        ctx = self.context(task, robot, q, keep_visible, desired_rate, target_motion)
+        ctx = self.context(task, robot, q, keep_visible)
         if memo is not None:
             ctx.memo.update(memo)
         seen = self._seen
@@ -512,6 +516,8 @@ class QPLaw:
             stop = self._stop_reason(task, measurement_age)
             if stop is not None:
                 return self._stopped(ctx, t0, stop)
+        if desired_rate is not None or target_motion is not None:  # (after the stop: all lost has no rows)
+            ctx.feedforward = feedforward_term(ctx.task_rows, desired_rate, target_motion)
         assembly, problem, result, solved, solve_time = self._attempt(ctx, soften=False)
         lb, ub = assembly.hard_box  # the command respects it
         results, status = ((_HARD, result),), "optimal"

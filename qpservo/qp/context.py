@@ -127,12 +127,16 @@ class TrackedPoints(NamedTuple):
         Z: depths (N,) [m].
         jacobian: :math:`L_p J_c` (2N, n) [1/s per rad/s], rows (x1, y1, x2, y2, ...).
         n: number of points N.
+        numbers: (N,) the number of each point among the task's desired image points where
+            measurements are lost (:meth:`VisualTask.image_point_numbers
+            <qpservo.task.VisualTask.image_point_numbers>`), for labels; ``None``: 0, 1, ..., N - 1.
     """
 
     xy: np.ndarray
     Z: np.ndarray
     jacobian: np.ndarray
     n: int
+    numbers: np.ndarray | None = None
 
 
 _new_tuple = tuple.__new__
@@ -266,7 +270,8 @@ class StepContext:
             self._e = e
         self._J = J
         if self.keep_visible is None and self._points is None:  # the points kept in view: these
-            self._points = _new_tuple(TrackedPoints, (s.reshape(n, 2), Z, J, n))  # (NamedTuple's __new__, unwrapped)
+            numbers = None if task.complete else task.image_point_numbers()  # (the class is VisualTask)
+            self._points = _new_tuple(TrackedPoints, (s.reshape(n, 2), Z, J, n, numbers))  # (NamedTuple's __new__, unwrapped)
         return True
 
     @property
@@ -336,7 +341,7 @@ class StepContext:
                     J = self.task_jacobian  # (a point task's pass keeps its points too)
                     if self._points is not None:
                         return self._points
-                return TrackedPoints(p.value.reshape(p.n, 2), p.Z, J, p.n)
+                return TrackedPoints(p.value.reshape(p.n, 2), p.Z, J, p.n, _numbers(task))
         if self.keep_visible is not None:
             kv = self.keep_visible
             try:
@@ -368,7 +373,16 @@ class StepContext:
             L = points[0].interaction_matrix() if len(points) == 1 else np.vstack(
                 [p.interaction_matrix() for p in points])
             J = product(L, self.camera_jacobian)
-        return TrackedPoints(xy, Z, J, xy.shape[0])
+        return TrackedPoints(xy, Z, J, xy.shape[0], None if self.keep_visible is not None else _numbers(self.task))
+
+
+def _numbers(task) -> np.ndarray | None:
+    """The task's image points' numbers among its desired ones (``None``: complete, or a task that
+    does not say)."""
+    if getattr(task, "complete", True):
+        return None
+    numbers = getattr(task, "image_point_numbers", None)
+    return None if numbers is None else numbers()
 
 
 _ZEROS: dict = {}
@@ -382,19 +396,23 @@ def _zeros(n: int) -> np.ndarray:
     return found
 
 
-def feedforward_term(k: int, desired_rate=None, target_motion=None, task=None) -> np.ndarray | None:
-    r""":math:`ff = \dot s^* - \widehat{\partial s/\partial t}` (k,) from the two optional terms (k,);
-    with a :class:`~qpservo.task.VisualTask` ``task``, each may also be given for the rows of the
-    complete task while measurements are lost (:meth:`~qpservo.task.VisualTask.measured_part`)."""
-    def part(name, value):
-        if isinstance(task, VisualTask):
-            return task.measured_part(name, value)
-        return as_finite(name, value, shape=(k,))
-
+def feedforward_term(k: int, desired_rate=None, target_motion=None) -> np.ndarray | None:
+    r""":math:`ff = \dot s^* - \widehat{\partial s/\partial t}` (k,) from the two optional terms (k,)
+    (of the measured rows: :func:`measured_feedforward` takes a lost-measurement task's ones first)."""
     ff = None
     if desired_rate is not None:
-        ff = part("desired_rate", desired_rate)
+        ff = as_finite("desired_rate", desired_rate, shape=(k,))
     if target_motion is not None:
-        tm = part("target_motion", target_motion)
+        tm = as_finite("target_motion", target_motion, shape=(k,))
         ff = -tm if ff is None else ff - tm
     return ff
+
+
+def measured_feedforward(task, desired_rate=None, target_motion=None) -> tuple:
+    """The feedforward terms of a task's measured rows: a task with lost measurements (a
+    :class:`~qpservo.task.VisualTask`, or a wrapper that has its ``measured_feedforward``) takes them
+    for the complete task's rows too; any other task's are returned as they are."""
+    if desired_rate is None and target_motion is None:
+        return None, None
+    measured = getattr(task, "measured_feedforward", None)
+    return (desired_rate, target_motion) if measured is None else measured(desired_rate, target_motion)

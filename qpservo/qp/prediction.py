@@ -41,7 +41,6 @@ from ..features.base import Feature
 from ..features.points import ImagePoint
 from ..features.pose import ThetaU, Translation
 from ..spatial import exp6, inverse, log6
-from ..task import VisualTask
 
 #: Keys of the step context's ``memo`` that the uncertain limits read.
 TWIST_BOUND = "uncertainty.twist_bound"  # (6,) bound on |J_c q_dot| of the step's command
@@ -359,9 +358,8 @@ class LatencyPredictor:
         mMn = self.displacement(t, age, q)
         nMm = inverse(mMn)
         xi = log6(mMn)
-        predicted = VisualTask(task.interaction)
-        for feature, desired in task.pairs:
-            predicted.add(self.predict_feature(feature, mMn, nMm, xi), desired)
+        # the same pairs, masks and desired features (a feedforward or a label of the complete task holds)
+        predicted = task.with_features([self.predict_feature(feature, mMn, nMm, xi) for feature, _ in task.pairs])
         jacobian = getattr(task, "joint_jacobian", None)
         if jacobian is not None:  # an EstimatedTask: its Jacobian stands
             predicted.joint_jacobian = jacobian

@@ -27,6 +27,7 @@ import numpy as np
 
 from .._validation import as_finite, as_pose, flag, positive_number
 from ..errors import InvalidValueError, UnknownOptionError
+from ..laws.qp import MAX_DT
 from ..spatial import pose_from_theta_u
 from ..task import INTERACTION_KINDS
 from .measurement import MODES, TARGET_KINDS
@@ -187,7 +188,9 @@ class SceneConfig:
     external_view: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        positive_number("control_rate [Hz]", self.control_rate)
+        if positive_number("control_rate [Hz]", self.control_rate) * MAX_DT <= 1.0:
+            raise InvalidValueError(f"control_rate [Hz] must be above {1.0 / MAX_DT:g} Hz (the QP law's period "
+                                    f"dt = 1/control_rate is under {MAX_DT:g} s), got {self.control_rate!r}")
         _option("integration", self.integration, INTEGRATIONS)
         _switch(self, "eye_to_hand")
         object.__setattr__(self, "occluders", tuple(self.occluders))

@@ -106,9 +106,11 @@ class TaskBuilder:
 
     def _points(self, obs: Observation, cMo) -> ImagePoint | None:
         """The tracked points to keep in view: the measured ones, and where a point was not found (out
-        of the image) its projection by the pose ``cMo`` the task is built from, so that the
-        field-of-view rows push it back rather than vanish; ``None`` where a point is behind the camera
-        or beyond any image (more than 84 deg off the axis)."""
+        of the image) its projection by the pose ``cMo`` the task is built from (the true pose in
+        geometric mode: :meth:`_pose`), taken through the true camera to pixels and normalized through
+        the law's as every measurement, so that the field-of-view rows push it back rather than
+        vanish; ``None`` where a point is behind the camera or beyond any image (more than 84 deg off
+        the axis)."""
         Z = self._depths(cMo)
         if np.any(Z <= 0):
             return None
@@ -119,7 +121,8 @@ class TaskBuilder:
             cP = self.oP[~found] @ cMo[:3, :3].T + cMo[:3, 3]
             if np.any(cP[:, 2] <= 0):
                 return None
-            xy[~found] = cP[:, :2] / cP[:, 2:]
+            uv = (self.true_camera or self.camera).normalized_to_pixel(cP[:, 0] / cP[:, 2], cP[:, 1] / cP[:, 2])
+            xy[~found] = _normalized(self.camera, np.column_stack(uv))
             if np.any(np.abs(xy) > MAX_NORMALIZED):
                 return None
         return ImagePoint(xy[:, 0], xy[:, 1], Z)

@@ -275,21 +275,10 @@ class FieldOfViewLimit(PointPrediction, Barrier):
         points = None if context is None else context.tracked_points
         if points is not None and row >= 2 * points.n:
             return f"{self.name}[camera twist {row - 2 * points.n} {'max' if side == 'upper' else 'min'}]"
-        return f"{self.name}[point {_point_number(row // 2, context)} {'uv'[row % 2]} {'max' if side == 'upper' else 'min'}]"
-
-
-
-def _point_number(i: int, context) -> int:
-    """The number of tracked point ``i`` in the task's desired feature: where a mask dropped points of
-    the task's one pair (:meth:`VisualTask.update <qpservo.task.VisualTask.update>`), the points kept
-    are numbered as the desired ones, so that a label names the same point whatever was lost."""
-    task = None if context is None or context.keep_visible is not None else context.task
-    visible = getattr(task, "visible", None)
-    if visible is not None and len(visible) == 1 and isinstance(visible[0], np.ndarray):
-        kept = np.flatnonzero(visible[0])
-        if i < kept.shape[0]:
-            return int(kept[i])
-    return i
+        i = row // 2
+        if points is not None and points.numbers is not None:  # measurements lost: the desired numbering
+            i = int(points.numbers[i])
+        return f"{self.name}[point {i} {'uv'[row % 2]} {'max' if side == 'upper' else 'min'}]"
 
 
 #: The field-of-view limits that said once that they keep nothing in view.
