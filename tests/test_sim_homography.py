@@ -293,3 +293,30 @@ def test_a_marker_corner_out_of_the_image_is_kept_in_view_where_the_pose_puts_it
     seen = np.column_stack(law_camera.pixel_to_normalized(obs.uv[:, 0], obs.uv[:, 1]))  # every corner measured
     np.testing.assert_allclose(points.value.reshape(-1, 2), seen, atol=1e-12)
     assert law_camera.normalized_to_pixel(points.x[1], points.y[1])[0] > CAMERA.width  # out, and said so
+
+
+def test_no_point_to_keep_at_a_step_is_an_empty_list_and_the_limit_does_not_warn():
+    """A marker corner behind the camera leaves a PBVS step no point to keep in view: the builder says
+    so with [] (not None, which means the task's own image points), and the law's field-of-view limit
+    then neither constrains nor warns that the task has no image point."""
+    import warnings
+
+    import qpservo as qs
+    from qpservo.sim.tasks import PoseTask
+
+    b = PoseTask(CAMERA)
+    b.set_desired(CD_M_O, MARKER)
+    cMo = pose_from_theta_u([0.0, 0.0, 0.03], [0.0, 1.4, 0.0])  # tilted 80 deg, 3 cm ahead: two corners behind
+    P = MARKER @ cMo[:3, :3].T + cMo[:3, 3]
+    assert (P[:, 2] <= 0).any() and (P[:, 2] > 0).any()
+    found = P[:, 2] > 0
+    uv = np.full((4, 2), np.nan)
+    uv[found] = np.column_stack(CAMERA.normalized_to_pixel(P[found, 0] / P[found, 2], P[found, 1] / P[found, 2]))
+    task, keep = b.build(Observation(uv=uv, found=found, cMo=cMo), cMo)
+    assert keep == []
+    robot = Robot.from_mjcf(models.path("panda"), camera_frame="camera")
+    law = qs.QPLaw(gain=0.5, dt=0.01, limits=[qs.FieldOfViewLimit(CAMERA)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        step = law.step(task, robot, robot.q_home, keep_visible=keep)
+    assert step.problem.G.shape[0] == 0

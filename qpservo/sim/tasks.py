@@ -104,32 +104,33 @@ class TaskBuilder:
             return self.Z_desired.copy()
         return (self.oP @ cMo[2, :3] + cMo[2, 3]) * self.depth_scale
 
-    def _points(self, obs: Observation, cMo) -> ImagePoint | None:
+    def _points(self, obs: Observation, cMo) -> ImagePoint | list:
         """The tracked points to keep in view: the measured ones, and where a point was not found (out
         of the image) its projection by the pose ``cMo`` the task is built from (the true pose in
         geometric mode: :meth:`_pose`), taken through the true camera to pixels and normalized through
         the law's as every measurement, so that the field-of-view rows push it back rather than
-        vanish; ``None`` where a point is behind the camera or beyond any image (more than 84 deg off
-        the axis)."""
+        vanish; ``[]`` (no point to keep at this step: the task's own features are no points) where a
+        point is behind the camera or beyond any image (more than 84 deg off the axis)."""
         Z = self._depths(cMo)
         if np.any(Z <= 0):
-            return None
+            return []
         found = np.asarray(obs.found, dtype=bool)
         xy = np.empty((found.shape[0], 2))
         xy[found] = _normalized(self.camera, obs.uv[found])
         if not found.all():
             cP = self.oP[~found] @ cMo[:3, :3].T + cMo[:3, 3]
             if np.any(cP[:, 2] <= 0):
-                return None
+                return []
             uv = (self.true_camera or self.camera).normalized_to_pixel(cP[:, 0] / cP[:, 2], cP[:, 1] / cP[:, 2])
             xy[~found] = _normalized(self.camera, np.column_stack(uv))
             if np.any(np.abs(xy) > MAX_NORMALIZED):
-                return None
+                return []
         return ImagePoint(xy[:, 0], xy[:, 1], Z)
 
     def build(self, obs: Observation, cMo_true) -> tuple[VisualTask, ImagePoint | None] | None:
-        """The task and the image points to keep in view (or ``None``) for one observation; ``None``
-        when the observation does not give the features (target lost). ``cMo_true``: true pose (4, 4)."""
+        """The task and the image points to keep in view (``None``: the task's own image points; ``[]``:
+        none at this step) for one observation; ``None`` when the observation does not give the
+        features (target lost). ``cMo_true``: true pose (4, 4)."""
         raise NotImplementedError
 
 
@@ -286,7 +287,7 @@ class EllipseTask(TaskBuilder):
         axes = 2.0 * np.sqrt(np.maximum(w, 0.0))[None, :] * V  # columns: semi-axes (filled ellipse)
         ends = np.array([s[:2] + axes[:, 0], s[:2] - axes[:, 0], s[:2] + axes[:, 1], s[:2] - axes[:, 1]])
         iZ = plane[0] * ends[:, 0] + plane[1] * ends[:, 1] + plane[2]
-        keep = ImagePoint(ends[:, 0], ends[:, 1], 1.0 / iZ) if np.all(iZ > 0) else None
+        keep = ImagePoint(ends[:, 0], ends[:, 1], 1.0 / iZ) if np.all(iZ > 0) else []  # []: none this step
         return task, keep
 
 
