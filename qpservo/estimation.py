@@ -299,6 +299,11 @@ class EstimatedInteraction:
         self.task = task
         self._L = L
 
+    @property
+    def estimate(self) -> np.ndarray:
+        r"""The estimate :math:`\hat L` (K, 6) of the complete task (every pair, every point)."""
+        return self._L
+
     def interaction_matrix(self) -> np.ndarray:
         r""":math:`\hat L` (k, 6) of the task's current measurements."""
         rows = _measured_rows(self.task, self._L.shape[0])

@@ -204,6 +204,54 @@ def test_a_predicted_step_keeps_the_masks_of_its_task():
 
 
 @pytest.mark.parametrize("wrap", ["EstimatedTask", "EstimatedInteraction"])
+def test_a_predicted_step_of_a_wrapped_task_keeps_its_masks(wrap):
+    from qpservo import estimation
+
+    robot = panda()
+    task, current, desired = square()
+    J = robot.camera_jacobian(robot.q_home)
+    wrapped = (estimation.EstimatedTask(task, task.interaction_matrix() @ J) if wrap == "EstimatedTask"
+               else estimation.EstimatedInteraction(task, task.interaction_matrix()))
+    law = qs.QPLaw(gain=0.5, dt=0.01, limits=[qs.FieldOfViewLimit(qs.PinholeCamera())], compensate_latency=True)
+    for _ in range(3):
+        law.step(wrapped, robot, robot.q_home, measurement_age=0.02)
+    mask = np.array([False, True, True, True])
+    task.update(0, qs.ImagePoint(current.x[mask], current.y[mask], current.Z[mask]), visible=mask)
+    step = law.step(wrapped, robot, robot.q_home, desired_rate=np.arange(8.0) * 1e-3, measurement_age=0.02)
+    assert step.prediction.compensated and step.status == "optimal"
+    assert step.context.task_jacobian.shape == (6, 7)
+    np.testing.assert_array_equal(step.context.feedforward, np.arange(2, 8) * 1e-3)
+
+
+def test_a_stopped_step_still_checks_and_keeps_its_feedforward():
+    """A stale measurement stops the step; its feedforward is checked (a wrong shape is an error) and
+    kept in the step's context as on any other step."""
+    robot = panda()
+    task, current, desired = square()
+    law = qs.QPLaw(gain=0.5, dt=0.01, measurement_timeout=0.1)
+    with pytest.raises(InvalidShapeError, match=r"desired_rate must have shape \(8,\)"):
+        law.step(task, robot, robot.q_home, desired_rate=np.zeros(3), measurement_age=1.0)
+    step = law.step(task, robot, robot.q_home, desired_rate=np.ones(8), measurement_age=1.0)
+    assert step.status == "safe_stop" and step.context.feedforward.tolist() == [1.0] * 8
+
+
+def test_occlusion_labels_number_the_points_as_the_field_of_view_does():
+    from qpservo.features.projection import transform_points
+
+    robot = panda()
+    task, current, desired = square()
+    mask = np.array([False, True, False, True])
+    task.update(0, qs.ImagePoint(current.x[mask], current.y[mask], current.Z[mask]), visible=mask)
+    camera = qs.PinholeCamera()
+    fov = qs.FieldOfViewLimit(camera)
+    ball = transform_points(robot.fMc(robot.q_home), np.array([[0.0, 0.0, 0.25]]))[0]
+    occlusion = qs.OcclusionLimit(camera, [qs.SphereOccluder(ball, 0.01)])
+    context = qs.QPLaw(gain=0.5, dt=0.01, limits=[fov, occlusion]).context(task, robot, robot.q_home)
+    assert fov.row_label(2, context) == "FieldOfViewLimit[point 3 u max]"
+    assert occlusion.row_label(1, context) == "OcclusionLimit[point 3 occluder 0]"
+
+
+@pytest.mark.parametrize("wrap", ["EstimatedTask", "EstimatedInteraction"])
 def test_a_wrapped_task_with_every_point_lost_and_a_feedforward_stops_safely(wrap):
     from qpservo import estimation
 

@@ -63,13 +63,13 @@ class Line(Feature):
 
     def __init__(self, rho, theta, plane):
         self._build(rho, theta, plane)
-        _check_normalized(self.rho, "Line", ("rho",), "line",  # a measurement in pixels, by mistake
-                          "divide a distance in pixels by the focal length px")
 
-    def _build(self, rho, theta, plane) -> None:
-        """The checked line (every check but the one of a measurement in pixels: geometry projected
-        far off the optical axis is geometry, :meth:`from_pose`)."""
+    def _build(self, rho, theta, plane, bounded: bool = True) -> None:
+        """Check and store (``bounded``: a rho beyond any image is refused first, as pixels given by
+        mistake; not for geometry projected far off the optical axis, :meth:`from_pose`)."""
         self.rho = as_vector("rho", rho)
+        if bounded:
+            _check_normalized(self.rho, "Line", ("rho",), "line", "divide a distance in pixels by the focal length px")
         self.theta = as_vector("theta", theta)
         n = self.rho.shape[0]
         if self.theta.shape[0] != n:
@@ -108,7 +108,7 @@ class Line(Feature):
     @classmethod
     def _of_geometry(cls, *args) -> Line:
         line = cls.__new__(cls)
-        line._build(*args)
+        line._build(*args, bounded=False)
         return line
 
     @property

@@ -209,24 +209,27 @@ class ImageMoments(Feature):
 
     def __init__(self, x, y, plane, kind: str = "polygon", order: int = 3):
         self._build(x, y, plane, kind, order)
-        _check_normalized(np.column_stack([self.x, self.y]).reshape(-1), "ImageMoments", ("x", "y"),
-                          "vertex" if kind == "polygon" else "point")  # a measurement in pixels, by mistake
 
     @classmethod
     def _of_geometry(cls, *args) -> ImageMoments:
         """The moments of projected geometry (every check but the one of a measurement in pixels: a
         target far off the optical axis is geometry)."""
         moments = cls.__new__(cls)
-        moments._build(*args)
+        moments._build(*args, bounded=False)
         return moments
 
-    def _build(self, x, y, plane, kind: str, order: int) -> None:
+    def _build(self, x, y, plane, kind: str, order: int, bounded: bool = True) -> None:
+        """Check and store (``bounded``: x, y beyond any image are refused first, as pixels given by
+        mistake; not for geometry, :meth:`_of_geometry`)."""
         if kind not in self.KINDS:
             raise UnknownOptionError("moment object kind", kind, self.KINDS)
         if int(order) != order or order < 0:
             raise InvalidValueError(f"moment order must be a non-negative integer, got {order}")
         self.x = as_finite("x", x, ndim=1).copy()
         self.y = as_finite("y", y, shape=self.x.shape).copy()
+        if bounded:  # a measurement in pixels, by mistake
+            _check_normalized(np.column_stack([self.x, self.y]).reshape(-1), "ImageMoments", ("x", "y"),
+                              "vertex" if kind == "polygon" else "point")
         self.plane = as_finite("plane", plane, shape=(3,)).copy()
         need = 3 if kind == "polygon" else 1
         if self.x.shape[0] < need:

@@ -506,6 +506,8 @@ class QPLaw:
               report=None) -> QPStep:
         t0 = perf_counter()
         ctx = self.context(task, robot, q, keep_visible)
+        if (desired_rate is not None or target_motion is not None) and getattr(task, "pairs", True):
+            ctx.feedforward = feedforward_term(ctx.task_rows, desired_rate, target_motion)  # (every pair lost: no rows)
         if memo is not None:
             ctx.memo.update(memo)
         seen = self._seen
@@ -516,8 +518,6 @@ class QPLaw:
             stop = self._stop_reason(task, measurement_age)
             if stop is not None:
                 return self._stopped(ctx, t0, stop)
-        if desired_rate is not None or target_motion is not None:  # (after the stop: all lost has no rows)
-            ctx.feedforward = feedforward_term(ctx.task_rows, desired_rate, target_motion)
         assembly, problem, result, solved, solve_time = self._attempt(ctx, soften=False)
         lb, ub = assembly.hard_box  # the command respects it
         results, status = ((_HARD, result),), "optimal"

@@ -138,6 +138,10 @@ class TrackedPoints(NamedTuple):
     n: int
     numbers: np.ndarray | None = None
 
+    def number(self, i: int) -> int:
+        """The label number of tracked point ``i`` (:attr:`numbers`, else ``i``)."""
+        return i if self.numbers is None else int(self.numbers[i])
+
 
 _new_tuple = tuple.__new__
 

@@ -364,7 +364,7 @@ class LatencyPredictor:
         if jacobian is not None:  # an EstimatedTask: its Jacobian stands
             predicted.joint_jacobian = jacobian
         elif isinstance(task, EstimatedInteraction):  # its estimated L stands (the measured rows)
-            predicted = EstimatedInteraction(predicted, task.interaction_matrix())
+            predicted = EstimatedInteraction(predicted, task.estimate)  # (the complete task's: the masks pick)
         if keep_visible is not None:
             keep_visible = (self.predict_points(keep_visible, nMm) if isinstance(keep_visible, ImagePoint)
                             else [self.predict_points(p, nMm) for p in keep_visible])

@@ -275,9 +275,7 @@ class FieldOfViewLimit(PointPrediction, Barrier):
         points = None if context is None else context.tracked_points
         if points is not None and row >= 2 * points.n:
             return f"{self.name}[camera twist {row - 2 * points.n} {'max' if side == 'upper' else 'min'}]"
-        i = row // 2
-        if points is not None and points.numbers is not None:  # measurements lost: the desired numbering
-            i = int(points.numbers[i])
+        i = row // 2 if points is None else points.number(row // 2)  # (measurements lost: the desired numbering)
         return f"{self.name}[point {i} {'uv'[row % 2]} {'max' if side == 'upper' else 'min'}]"
 
 

@@ -470,4 +470,5 @@ class OcclusionLimit(PointPrediction, Barrier):
         points = None if context is None else context.tracked_points
         if points is not None and row >= points.n * M:
             return f"{self.name}[camera twist {row - points.n * M} {'max' if side == 'upper' else 'min'}]"
-        return f"{self.name}[point {row // M} occluder {row % M}]"
+        i = row // M if points is None else points.number(row // M)  # (measurements lost: the desired numbering)
+        return f"{self.name}[point {i} occluder {row % M}]"
