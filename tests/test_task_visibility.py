@@ -100,6 +100,16 @@ def panda():
     return qs.Robot.from_mjcf(qs.models.path("panda"), camera_frame="camera")
 
 
+def wrapped_square(robot, wrap: str):
+    """:func:`square` and its task wrapped in an estimate (the analytic one, at the home pose)."""
+    from qpservo import estimation
+
+    task, current, desired = square()
+    if wrap == "EstimatedTask":
+        return task, current, desired, estimation.EstimatedTask(task, task.interaction_matrix() @ robot.camera_jacobian(robot.q_home))
+    return task, current, desired, estimation.EstimatedInteraction(task, task.interaction_matrix())
+
+
 def test_every_point_lost_with_a_feedforward_stops_safely_and_an_empty_mask_drops_the_pair():
     """A tracking loop passes its feedforward at every step: losing every measurement must stop the
     robot (as without it), not raise; a mask with no point measured is visible=False."""
@@ -205,13 +215,8 @@ def test_a_predicted_step_keeps_the_masks_of_its_task():
 
 @pytest.mark.parametrize("wrap", ["EstimatedTask", "EstimatedInteraction"])
 def test_a_predicted_step_of_a_wrapped_task_keeps_its_masks(wrap):
-    from qpservo import estimation
-
     robot = panda()
-    task, current, desired = square()
-    J = robot.camera_jacobian(robot.q_home)
-    wrapped = (estimation.EstimatedTask(task, task.interaction_matrix() @ J) if wrap == "EstimatedTask"
-               else estimation.EstimatedInteraction(task, task.interaction_matrix()))
+    task, current, desired, wrapped = wrapped_square(robot, wrap)
     law = qs.QPLaw(gain=0.5, dt=0.01, limits=[qs.FieldOfViewLimit(qs.PinholeCamera())], compensate_latency=True)
     for _ in range(3):
         law.step(wrapped, robot, robot.q_home, measurement_age=0.02)
@@ -253,13 +258,8 @@ def test_occlusion_labels_number_the_points_as_the_field_of_view_does():
 
 @pytest.mark.parametrize("wrap", ["EstimatedTask", "EstimatedInteraction"])
 def test_a_wrapped_task_with_every_point_lost_and_a_feedforward_stops_safely(wrap):
-    from qpservo import estimation
-
     robot = panda()
-    task, current, desired = square()
-    J = robot.camera_jacobian(robot.q_home)
-    wrapped = (estimation.EstimatedTask(task, task.interaction_matrix() @ J) if wrap == "EstimatedTask"
-               else estimation.EstimatedInteraction(task, task.interaction_matrix()))
+    task, current, desired, wrapped = wrapped_square(robot, wrap)
     law = qs.QPLaw(gain=0.5, dt=0.01, limits=[qs.FieldOfViewLimit(qs.PinholeCamera())])
     task.update(0, current, visible=False)
     assert law.step(wrapped, robot, robot.q_home, desired_rate=np.zeros(8)).status == "safe_stop"
