@@ -509,3 +509,6 @@ def test_a_line_or_moments_in_pixels_are_refused_as_points_are():
     assert abs(qs.Line.from_pose(cMo, np.array([0.0, -0.1, 0.0]), np.array([0.0, 0.1, 0.0])).rho[0]) == pytest.approx(12.0)
     square = np.array([[-0.05, -0.05, 0.0], [0.05, -0.05, 0.0], [0.05, 0.05, 0.0], [-0.05, 0.05, 0.0]])
     assert qs.ImageMoments.from_polygon(cMo, square).x.min() > 10
+    assert qs.Ellipse.from_circle(cMo, np.zeros(3), np.array([0.0, 0.0, 1.0]), 0.05).value[0] == pytest.approx(12.0)
+    with pytest.raises(InvalidValueError, match=r"Ellipse xc of ellipse 0 is 300.*pixels"):
+        qs.Ellipse(300.0, 2.0, 0.01, 0.0, 0.01, [0.0, 0.0, 2.0])

@@ -72,6 +72,15 @@ class Feature:
                 mask[i::period] = True
         return mask
 
+    @classmethod
+    def _of_geometry(cls, *args, **kwargs):
+        """An instance of projected geometry, for the ``from_*`` constructors of the features whose
+        ``_build(..., bounded=True)`` refuses measurements beyond any image (pixels given by mistake):
+        every other check stands, that one not (a target far off the optical axis is geometry)."""
+        feature = cls.__new__(cls)
+        feature._build(*args, bounded=False, **kwargs)
+        return feature
+
     def zero_desired(self) -> Feature:
         """Desired feature used when none is given (only pose features, whose s* is 0, have one)."""
         raise QpServoError(

@@ -46,8 +46,14 @@ class Ellipse(Feature):
     """
 
     def __init__(self, xc: float, yc: float, n20: float, n11: float, n02: float, plane):
+        self._build(xc, yc, n20, n11, n02, plane)
+
+    def _build(self, xc, yc, n20, n11, n02, plane, bounded: bool = True) -> None:
+        """Check and store (``bounded``: a centre beyond any image is refused first, as pixels given by
+        mistake; not for geometry, :meth:`from_circle`)."""
         s = as_finite("ellipse (xc, yc, n20, n11, n02)", [xc, yc, n20, n11, n02], shape=(5,))
-        _check_normalized(s[:2], "Ellipse", ("xc", "yc"), "ellipse")
+        if bounded:
+            _check_normalized(s[:2], "Ellipse", ("xc", "yc"), "ellipse")
         self.plane = as_finite("plane", plane, shape=(3,))
         if s[2] <= 0.0 or s[4] <= 0.0 or s[2] * s[4] - s[3] ** 2 <= 0.0:
             raise InvalidValueError(
@@ -66,7 +72,7 @@ class Ellipse(Feature):
     def from_circle(cls, cMo, center, normal, radius: float) -> Ellipse:
         """Image of the circle (object-frame ``center`` (3,) [m], ``normal`` (3,), ``radius`` [m]) seen from ``cMo``."""
         s, plane = project_circle(cMo, center, normal, radius)
-        return cls(*s, plane=plane)
+        return cls._of_geometry(*s, plane=plane)
 
     @property
     def value(self) -> np.ndarray:

@@ -105,12 +105,6 @@ class Line(Feature):
         rows = [project_line(cMo, a, b) for a, b in zip(oP1, oP2)]
         return cls._of_geometry([r[0] for r in rows], [r[1] for r in rows], np.array([r[2] for r in rows]))
 
-    @classmethod
-    def _of_geometry(cls, *args) -> Line:
-        line = cls.__new__(cls)
-        line._build(*args, bounded=False)
-        return line
-
     @property
     def value(self) -> np.ndarray:
         """Stacked ``(rho1, theta1, ..., rhoN, thetaN)``, shape (2N,)."""

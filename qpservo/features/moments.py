@@ -210,14 +210,6 @@ class ImageMoments(Feature):
     def __init__(self, x, y, plane, kind: str = "polygon", order: int = 3):
         self._build(x, y, plane, kind, order)
 
-    @classmethod
-    def _of_geometry(cls, *args) -> ImageMoments:
-        """The moments of projected geometry (every check but the one of a measurement in pixels: a
-        target far off the optical axis is geometry)."""
-        moments = cls.__new__(cls)
-        moments._build(*args, bounded=False)
-        return moments
-
     def _build(self, x, y, plane, kind: str, order: int, bounded: bool = True) -> None:
         """Check and store (``bounded``: x, y beyond any image are refused first, as pixels given by
         mistake; not for geometry, :meth:`_of_geometry`)."""
