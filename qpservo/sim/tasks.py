@@ -127,7 +127,7 @@ class TaskBuilder:
                 return []
         return ImagePoint(xy[:, 0], xy[:, 1], Z)
 
-    def build(self, obs: Observation, cMo_true) -> tuple[VisualTask, ImagePoint | None] | None:
+    def build(self, obs: Observation, cMo_true) -> tuple[VisualTask, ImagePoint | list | None] | None:
         """The task and the image points to keep in view (``None``: the task's own image points; ``[]``:
         none at this step) for one observation; ``None`` when the observation does not give the
         features (target lost). ``cMo_true``: true pose (4, 4)."""
