@@ -76,12 +76,15 @@ from .errors import (
     InvalidShapeError,
     InvalidValueError,
     ModelError,
+    NonFiniteError,
     UnknownOptionError,
 )
+from .features.base import Feature
 from .features.points import ImagePoint
 from .qp.context import StepContext
 from .qp.limits.base import Limit
 from .qp.limits.field_of_view import FieldOfViewLimit as _QPFieldOfViewLimit
+from .qp.limits.line_field_of_view import LineFieldOfViewLimit
 from .task import VisualTask
 
 #: Frame types of the camera frame: mink's (a body, site or geom in the vision convention) and
@@ -101,14 +104,33 @@ def _check_frame_type(frame_type: str) -> str:
     return frame_type
 
 
-def _frame_id(model: mujoco.MjModel, name: str, frame_type: str) -> int:
-    """Id of the ``frame_type`` element ``name``; :class:`InvalidFrameError` lists the valid names."""
+def _frame_id(model: mujoco.MjModel, name, frame_type: str) -> int:
+    """Id of the ``frame_type`` element ``name`` (its name, or its id as mink's ``get_frame_jacobian``
+    takes); :class:`InvalidFrameError` lists the valid names and says where else a name is found."""
+    count = getattr(model, _COUNT[frame_type])
+    if isinstance(name, (int, np.integer)) and not isinstance(name, bool):
+        if 0 <= name < count:
+            return int(name)
+        raise InvalidFrameError(f"{name} ({frame_type} id)", [f"0..{count - 1}"])
+    if not isinstance(name, str):
+        raise InvalidFrameError(f"{name!r} ({frame_type})", [], why=f"a frame is a name or an id, got {type(name).__name__}")
     i = mujoco.mj_name2id(model, _OBJ[frame_type], name)
     if i < 0:
-        valid = [mujoco.mj_id2name(model, _OBJ[frame_type], j) or ""
-                 for j in range(getattr(model, _COUNT[frame_type]))]
-        raise InvalidFrameError(f"{name} ({frame_type})", [v for v in valid if v])
+        valid = [mujoco.mj_id2name(model, _OBJ[frame_type], j) or "" for j in range(count)]
+        elsewhere = [kind for kind in FRAME_TYPES if kind != frame_type and mujoco.mj_name2id(model, _OBJ[kind], name) >= 0]
+        why = (f"the model has a {' and a '.join(elsewhere)} called {name!r}: pass frame_type="
+               f"{elsewhere[0]!r}" if elsewhere else None)
+        raise InvalidFrameError(f"{name} ({frame_type})", [v for v in valid if v], why=why)
     return i
+
+
+def _moved_frame(jacobian: np.ndarray, name, frame_type: str) -> np.ndarray:
+    """The camera Jacobian, refused when it is exactly zero: no joint moves the frame (a fixed camera),
+    and the servo would command nothing, step after step."""
+    if not jacobian.any():
+        raise ModelError(f"camera frame {name!r} ({frame_type}) is not moved by any joint: its Jacobian is zero "
+                         "and the servo would command nothing; give the frame of the camera the robot carries")
+    return jacobian
 
 
 def _mujoco_camera(configuration: mink.Configuration, cam_id: int) -> tuple[np.ndarray, np.ndarray, int]:
@@ -169,6 +191,13 @@ def camera_jacobian(configuration: mink.Configuration, frame_name: str, frame_ty
     return jac
 
 
+def _checked_configuration(configuration: mink.Configuration) -> None:
+    """Refuse a configuration whose joint positions are not finite (mink would hand out a NaN command)."""
+    q = configuration.q
+    if not np.all(np.isfinite(q)):
+        raise NonFiniteError(f"the mink configuration's q must be finite, got {q}")
+
+
 class ImageFeatureTask(mink.Task):
     r"""A qpservo :class:`~qpservo.task.VisualTask` as a ``mink.Task`` (module docstring).
 
@@ -196,16 +225,26 @@ class ImageFeatureTask(mink.Task):
 
     def __init__(self, visual_task: VisualTask, frame_name: str, frame_type: str = "body",
                  gain: float = 1.0, cost=1.0, lm_damping: float = 0.0):
-        if not isinstance(visual_task, VisualTask):
-            raise InvalidValueError(
-                f"ImageFeatureTask needs a qpservo VisualTask, got {type(visual_task).__name__}")
         self.visual_task = visual_task
-        self.frame_name = str(frame_name)
+        self.frame_name = frame_name if isinstance(frame_name, (int, np.integer)) else str(frame_name)
         self.frame_type = _check_frame_type(frame_type)
         self.gain, self.lm_damping, self.cost = gain, lm_damping, cost  # checked before mink's checks
         super().__init__(cost=self._cost, gain=self._gain, lm_damping=self._lm_damping)
 
     # -- parameters (checked; mink reads them as attributes) ------------------------------------
+    @property
+    def visual_task(self) -> VisualTask:
+        """The :class:`~qpservo.task.VisualTask` (may be reassigned: checked again)."""
+        return self._visual_task
+
+    @visual_task.setter
+    def visual_task(self, value: VisualTask) -> None:
+        if not isinstance(value, VisualTask):
+            hint = (": put it in a task, task = qs.VisualTask(); task.add(feature, desired)"
+                    if isinstance(value, Feature) else "")
+            raise InvalidValueError(f"ImageFeatureTask needs a qpservo VisualTask, got {type(value).__name__}{hint}")
+        self._visual_task = value
+
     @property
     def gain(self) -> float:
         r"""mink's gain :math:`\alpha \in [0, 1]` [-] (:math:`\lambda = \alpha / dt` [1/s])."""
@@ -261,12 +300,21 @@ class ImageFeatureTask(mink.Task):
     # -- mink.Task -------------------------------------------------------------------------------
     def compute_error(self, configuration: mink.Configuration) -> np.ndarray:
         """Error :math:`e = s - s^*` (k,) of the visual task's current features."""
+        _checked_configuration(configuration)
         return np.asarray(self.visual_task.error(), dtype=float)
 
     def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
-        r"""Task Jacobian :math:`L\,{}^cJ_c(q)` (k, nv) [feature units per rad]."""
+        r"""Task Jacobian :math:`L\,{}^cJ_c(q)` (k, nv) [feature units per rad].
+
+        Raises:
+            ModelError: a camera frame that no joint moves (its Jacobian is zero).
+            NonFiniteError: a configuration whose q is not finite.
+        """
+        _checked_configuration(configuration)
         L = self.visual_task.interaction_matrix()
-        return L @ camera_jacobian(configuration, self.frame_name, self.frame_type)
+        Jc = _moved_frame(camera_jacobian(configuration, self.frame_name, self.frame_type), self.frame_name,
+                          self.frame_type)
+        return L @ Jc
 
     def __repr__(self) -> str:
         return (f"ImageFeatureTask(k={self.visual_task.dim}, frame={self.frame_name!r} ({self.frame_type}), "
@@ -286,7 +334,9 @@ class _ConfigurationRobot:
         self.nq = configuration.model.nv
 
     def camera_jacobian(self, q=None) -> np.ndarray:
-        return camera_jacobian(self.configuration, self.camera_frame, self._camera_type)
+        _checked_configuration(self.configuration)
+        return _moved_frame(camera_jacobian(self.configuration, self.camera_frame, self._camera_type),
+                            self.camera_frame, self._camera_type)
 
     def _frame(self, frame: str) -> tuple[str, int | None]:
         if frame == self.camera_frame:
@@ -393,6 +443,10 @@ class QPServoLimit(mink.Limit):
         if limit.soft:
             raise InvalidValueError(
                 f"{limit.name} is soft, but mink has no slack variables: pass a hard limit (soft=False)")
+        if isinstance(limit, LineFieldOfViewLimit):  # it reads the task's lines, and a mink limit has no task
+            raise InvalidValueError(
+                f"{limit.name} keeps the task's lines in view, and a mink limit sees no task: it would have no "
+                "rows; keep points of the lines (their ends) in view with qpservo.mink.FieldOfViewLimit and track()")
         self.limit = limit
         self.frame_name = str(frame_name)
         self.frame_type = _check_frame_type(frame_type)

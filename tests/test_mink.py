@@ -511,6 +511,31 @@ def test_bad_input_names_the_bad_value(panda):
         FieldOfViewLimit("camera", "camera")
 
 
+def test_a_mink_users_mistakes_are_named_not_servoed_on(panda):
+    """A fixed frame (zero Jacobian: the servo commanded nothing), a NaN configuration (mink handed out
+    NaN), a reassigned task that is no VisualTask, a frame of the wrong type, a line limit that a mink
+    limit cannot feed (no rows): each raises, naming it; a frame id, as mink takes, works."""
+    model, robot = panda
+    cfg, task, seen = _state(model, robot, robot.q_home)
+    with pytest.raises(qs.ModelError, match="'panda_link0'.*not moved by any joint"):
+        ImageFeatureTask(task, "panda_link0").compute_jacobian(cfg)
+    bad = _configuration(model, np.r_[0.0, np.nan, robot.q_home[2:]])
+    for compute in (ImageFeatureTask(task, "camera").compute_error, ImageFeatureTask(task, "camera").compute_jacobian):
+        with pytest.raises(qs.NonFiniteError, match="configuration's q must be finite"):
+            compute(bad)
+    t = ImageFeatureTask(task, "camera")
+    with pytest.raises(qs.InvalidValueError, match="got ImagePoint: put it in a task"):
+        t.visual_task = seen
+    with pytest.raises(qs.InvalidFrameError, match="has a body and a camera called 'camera': pass frame_type='body'"):
+        camera_jacobian(cfg, "camera", "site")
+    by_id = camera_jacobian(cfg, model.body("camera").id, "body")
+    np.testing.assert_array_equal(by_id, camera_jacobian(cfg, "camera", "body"))
+    np.testing.assert_array_equal(ImageFeatureTask(task, model.body("camera").id).compute_jacobian(cfg),
+                                  ImageFeatureTask(task, "camera").compute_jacobian(cfg))
+    with pytest.raises(qs.InvalidValueError, match="lines in view.*no rows"):
+        QPServoLimit(qs.LineFieldOfViewLimit(CAMERA), "camera")
+
+
 # -- example 07 and the README -------------------------------------------------------------------
 
 
