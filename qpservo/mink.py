@@ -408,8 +408,9 @@ class QPServoLimit(mink.Limit):
     The terms read the step context of a robot built from mink's configuration: the camera frame's
     pose and Jacobian (:func:`camera_pose`, :func:`camera_jacobian`), the poses and Jacobians of bodies
     and sites, and the image points given to :meth:`track`. ``context.q`` is the configuration when
-    nq = nv, else a zero placeholder of size nv (such a model's terms must not read joint positions:
-    use mink's ``ConfigurationLimit`` for joints).
+    nq = nv, else a zero placeholder of size nv (such a model's terms must not read joint positions: a
+    limit that does, ``JointPositionLimit``, is refused there; use mink's ``ConfigurationLimit`` for
+    joints).
 
     **The previous command.** ``mink.solve_ik`` does not tell a limit what was commanded before, and some
     limits' rows depend on it (``context.q_dot_prev``): ``JointAccelerationLimit``
@@ -499,7 +500,15 @@ class QPServoLimit(mink.Limit):
         :meth:`commanded`, or ``None``)."""
         robot = _ConfigurationRobot(configuration, self.frame_name, self.frame_type)
         model = configuration.model
-        q = configuration.q if model.nq == model.nv else np.zeros(model.nv)
+        if model.nq == model.nv:
+            q = configuration.q
+        elif "q" in (self.limit.kernel_inputs or {}).values():  # joint positions it cannot be given
+            raise InvalidValueError(
+                f"{self.limit.name} reads joint positions, but the model's configuration (nq = {model.nq}) is "
+                f"not its tangent space (nv = {model.nv}: a free or ball joint): use mink's ConfigurationLimit "
+                "for the joints")
+        else:
+            q = np.zeros(model.nv)  # a placeholder: the terms here read frames, not joint positions
         prev = self._previous
         if prev is not None and prev.shape != (model.nv,):
             raise InvalidShapeError(f"commanded() gave a velocity of shape {prev.shape}, but the model has "

@@ -536,6 +536,23 @@ def test_a_mink_users_mistakes_are_named_not_servoed_on(panda):
         QPServoLimit(qs.LineFieldOfViewLimit(CAMERA), "camera")
 
 
+def test_a_limit_that_reads_joint_positions_is_refused_where_q_is_not_the_tangent_space():
+    """A free joint (nq = nv + 1): the wrapped limit was given q = 0 (a pan joint 0.1 rad from its limit
+    was allowed 0.5 rad a step); a limit that reads only frames still runs."""
+    xml = """<mujoco><worldbody><body name="base"><freejoint/><geom type="box" size=".1 .1 .1" mass="1"/>
+      <body name="head" pos="0 0 .2"><joint name="pan" axis="0 0 1" range="-1 1"/><geom size=".03" mass=".1"/>
+      <site name="cam" pos=".05 0 0" xyaxes="0 -1 0 0 0 -1"/></body></body></worldbody></mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    q = np.zeros(model.nq)
+    q[2], q[3], q[7] = 0.3, 1.0, 0.9
+    cfg = mink.Configuration(model, q)
+    joints = QPServoLimit(qs.JointPositionLimit(q_min=-np.ones(model.nv), q_max=np.ones(model.nv)), "cam", "site")
+    with pytest.raises(qs.InvalidValueError, match=r"reads joint positions.*nq = 8.*nv = 7.*ConfigurationLimit"):
+        joints.compute_qp_inequalities(cfg, 0.02)
+    speeds = QPServoLimit(qs.JointVelocityLimit(v_max=np.ones(model.nv)), "cam", "site")
+    assert speeds.compute_qp_inequalities(cfg, 0.02).G.shape == (2 * model.nv, model.nv)
+
+
 # -- example 07 and the README -------------------------------------------------------------------
 
 
