@@ -206,6 +206,23 @@ def test_moment_alpha_decision_for_points_does_not_depend_on_depth():
     assert decisions[-1] == 150
 
 
+def test_moment_alpha_keeps_its_branch_under_mild_perspective():
+    """A mildly asymmetric quadrilateral tilted 5 deg and turned -23.4 deg: one scale-free third-order
+    moment near zero changes sign under the tilt alone. Adding pi on any one sign change (ViSP's rule)
+    read alpha = 161 deg and every law stalled 1.65 rad off; the branch whose moments are nearer the
+    reference's reads the turn, as the same turn without tilt does."""
+    oP = np.array([[-0.12, -0.08, 0], [0.1, -0.1, 0], [0.13, 0.09, 0], [-0.1, 0.1, 0]])
+    cdMo = pose(np.eye(3), [0.0, 0.0, 0.5])
+    desired = ImageMoments.from_polygon(cdMo, oP)
+    flat = MomentAlpha(ImageMoments.from_polygon(pose(pin.exp3(-np.radians([0.0, 0.0, 23.4])), [0, 0, 0.5]), oP),
+                       reference=desired)
+    tilted = MomentAlpha(ImageMoments.from_polygon(pose(pin.exp3(-np.radians([5.0, 2.5, 23.4])), [0, 0, 0.5]), oP),
+                         reference=desired)
+    alpha_star = MomentAlpha(desired).value[0]
+    assert np.degrees(flat.value[0] - alpha_star) == pytest.approx(-23.4, abs=0.1)
+    assert abs(np.degrees(tilted.value[0] - flat.value[0])) < 5.0  # not 180 deg away
+
+
 @pytest.mark.parametrize("threshold", [np.nan, -1e-6, np.inf, None])
 def test_moment_alpha_threshold_must_be_finite_and_non_negative(threshold):
     m = ImageMoments([0.0, 0.2, 0.2, 0.0], [0.0, 0.0, 0.1, 0.1], [0.0, 0.0, 1.0])

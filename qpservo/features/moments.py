@@ -581,9 +581,11 @@ class MomentAlpha(_JetFeature):
                     )
             rot.append(acc)
         rot = np.array(rot)
-        flip = np.any(
-            (np.abs(rot) > self.threshold) & (np.abs(ref3) > self.threshold) & (rot * ref3 < 0.0)
-        )
+        # alpha + pi negates every third-order moment: the branch whose moments are nearer the
+        # reference's is kept (least squares over the moments above the threshold in both). ViSP adds
+        # pi when any one of them changes sign, which perspective alone does to a moment near zero.
+        used = (np.abs(rot) > self.threshold) & (np.abs(ref3) > self.threshold)
+        flip = float(np.dot(rot[used], ref3[used])) < 0.0
         if flip:
             alpha = alpha + (np.pi if alpha.value < 0.0 else -np.pi)
         return [alpha]
