@@ -489,8 +489,9 @@ class MomentAlpha(_JetFeature):
     As ViSP ``vpMomentAlpha`` / ``vpFeatureMomentAlpha``: alone it lies in (-pi/2, pi/2]; with a
     ``reference`` (the desired object) it is extended to (-pi, pi] by comparing the third-order
     centered moments rotated by :math:`\alpha - \alpha_{ref}` with the reference ones and adding pi
-    on a sign change (for non-symmetric objects): a third-order moment takes part when it exceeds
-    ``threshold`` (finite, >= 0) in magnitude, in the reference and rotated. Unlike ViSP's absolute
+    where they match them better negated (their dot product is negative; ViSP adds pi on any one sign
+    change, which perspective alone does to a moment near zero): a third-order moment takes part when
+    it exceeds ``threshold`` (finite, >= 0) in magnitude, in the reference and rotated. Unlike ViSP's absolute
     1e-6 on :math:`\mu_{pq}` (``vpMomentAlpha``, for dense and discrete objects alike), the
     threshold is applied to the scale-free :math:`\mu_3 / a^{5/2}` for a polygon
     (:math:`\mu_{pq} \sim s^{p+q+2}`, :math:`a = m_{00} \sim s^2`) and :math:`\mu_3 / a^{3/2}` for
