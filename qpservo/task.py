@@ -219,9 +219,8 @@ class VisualTask:
             raise InvalidShapeError(f"with_features needs one feature per measured pair ({len(self.pairs)}), "
                                     f"got {len(features)}")
         new, given = VisualTask(self.interaction), iter(features)
-        for feature, desired, visible, subset in self._entries:
-            dropped = visible is False or (isinstance(visible, np.ndarray) and not visible.any())
-            new._entries.append([feature if dropped else next(given), desired, visible, subset])
+        for feature, desired, visible, subset in self._entries:  # (a mask of no point is stored as False)
+            new._entries.append([feature if visible is False else next(given), desired, visible, subset])
         new._rebuild_pairs()
         new._required_rank = self._required_rank
         return new

@@ -82,9 +82,15 @@ class TaskBuilder:
                 "desired camera: every one must be in front of it (Z > 0; cdMo is the target's pose in the "
                 "desired camera frame, +Z along the optical axis)")
         self.Z_desired = cP[:, 2]
+        self.xy_desired = self._as_measured(cP)
+
+    def _as_measured(self, cP: np.ndarray) -> np.ndarray:
+        """Normalized coordinates (N, 2) [-] the law reads for camera-frame points ``cP`` (N, 3) [m] in
+        front of the camera: their pixels in the true camera, normalized through the law's, as every
+        measurement is."""
         true_cam = self.true_camera or self.camera
         uv = np.column_stack(true_cam.normalized_to_pixel(cP[:, 0] / cP[:, 2], cP[:, 1] / cP[:, 2]))
-        self.xy_desired = _normalized(self.camera, uv)
+        return _normalized(self.camera, uv)
 
     def _pose(self, obs: Observation) -> np.ndarray | None:
         """The target pose ``cMo`` (4, 4) the controller estimates from the measured corners (solvePnP
@@ -121,8 +127,7 @@ class TaskBuilder:
             cP = self.oP[~found] @ cMo[:3, :3].T + cMo[:3, 3]
             if np.any(cP[:, 2] <= 0):
                 return []
-            uv = (self.true_camera or self.camera).normalized_to_pixel(cP[:, 0] / cP[:, 2], cP[:, 1] / cP[:, 2])
-            xy[~found] = _normalized(self.camera, np.column_stack(uv))
+            xy[~found] = self._as_measured(cP)
             if np.any(np.abs(xy) > MAX_NORMALIZED):
                 return []
         return ImagePoint(xy[:, 0], xy[:, 1], Z)
